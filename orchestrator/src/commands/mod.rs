@@ -1,0 +1,31 @@
+//! One module per `swarm` subcommand. Each defines its `clap` arguments and a `run` function.
+
+use std::process::ExitCode;
+
+/// The result of a subcommand: an exit code, or an error printed by `main` (exit code 2).
+pub type CommandResult = anyhow::Result<ExitCode>;
+
+/// Returned by commands that a later issue builds.
+pub(crate) fn not_built(name: &str) -> CommandResult {
+    anyhow::bail!("`swarm {name}` is not built yet")
+}
+/// `swarm bench`.
+pub mod bench;
+/// `swarm calibrate`.
+pub mod calibrate;
+/// `swarm check`.
+pub mod check;
+/// `swarm launch`.
+pub mod launch;
+/// `swarm perceive`.
+pub mod perceive;
+/// `swarm render`.
+pub mod render;
+/// `swarm replay`.
+pub mod replay;
+/// `swarm simulate`.
+pub mod simulate;
+/// `swarm verify`.
+pub mod verify;
+/// `swarm view`.
+pub mod view;

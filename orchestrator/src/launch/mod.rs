@@ -1,0 +1,2 @@
+//! The launched swarm: spawning and supervising agent processes, the gossip scheduler,
+//! monitors and recording.

@@ -1,0 +1,7 @@
+//! The orchestrator behind the `swarm` CLI: scenario files, the commands (check, verify,
+//! simulate, render, perceive, launch, calibrate, bench, view), supervision of agent
+//! processes, recording and figures.
+
+pub mod commands;
+pub mod launch;
+pub mod scenario;

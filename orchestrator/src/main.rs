@@ -1,0 +1,69 @@
+//! `swarm`: check, verify, simulate, launch and study vision-based swarm formations.
+use clap::{Parser, Subcommand};
+use orchestrator::commands;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "swarm",
+    version,
+    about = "Vision-based swarm formation: check, verify, simulate, launch, calibrate, bench"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a scenario against the paper's theorems and print the verdict.
+    Check(commands::check::CheckArgs),
+    /// Exactly explore every reachable state of a small swarm.
+    Verify(commands::verify::VerifyArgs),
+    /// Simulate the quantized formation in-process, many seeded trials.
+    Simulate(commands::simulate::SimulateArgs),
+    /// Render the frame a drone's downward camera sees.
+    Render(commands::render::RenderArgs),
+    /// Estimate the relative position from two downward frames with OpenCV.
+    Perceive(commands::perceive::PerceiveArgs),
+    /// Launch a real multi-process swarm and record its convergence.
+    Launch(commands::launch::LaunchArgs),
+    /// Infer perception contracts from rendered data; draw the paper's figures.
+    Calibrate(commands::calibrate::CalibrateArgs),
+    /// Benchmark convergence time against the swarm size.
+    Bench(commands::bench::BenchArgs),
+    /// Attach a Rerun viewer to a running swarm.
+    View(commands::view::ViewArgs),
+    /// Turn a recorded run into a Rerun recording.
+    Replay(commands::replay::ReplayArgs),
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result: commands::CommandResult = match cli.command {
+        Command::Check(a) => commands::check::run(&a),
+        Command::Verify(a) => commands::verify::run(&a),
+        Command::Simulate(a) => commands::simulate::run(&a),
+        Command::Render(a) => commands::render::run(&a),
+        Command::Perceive(a) => commands::perceive::run(&a),
+        Command::Launch(a) => commands::launch::run(&a),
+        Command::Calibrate(a) => commands::calibrate::run(&a),
+        Command::Bench(a) => commands::bench::run(&a),
+        Command::View(a) => commands::view::run(&a),
+        Command::Replay(a) => commands::replay::run(&a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("swarm: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Scenario files (TOML): the raw serde form and the validated form every command uses.
