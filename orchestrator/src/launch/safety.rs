@@ -1,0 +1,282 @@
+//! The safety geometry: distances between agents over one round's motion, not only at its ends.
+//!
+//! In a round the movers (the gossip pair) move their bodies by `d_m(s)`, `s` in `[0, 1]` the
+//! common normalised time, and every agent behind a mover follows it: agent `k` is at
+//! `q_k + Σ_{m <= k} d_m(s)`. For `straight` paths every `d_m(s) = s δ_m` is linear, so the
+//! distance of two agents is `|r0 + s v|` and its minimum over the move has a closed form
+//! ([`min_distance_linear`]). For `log-polar` paths the distances are sampled at
+//! [`LOG_POLAR_SAMPLES`]` + 1` evenly spaced times and the smallest sample is refined by a
+//! golden-section search on its two neighbouring intervals (the distance is smooth there), so the
+//! reported minimum is within ~1e-9 m of the exact one unless two separate local minima fall
+//! into one sampling interval of 1/128 of the round.
+
+use super::motion::{PathKind, Vec2, add, norm, sub};
+
+/// Samples per round for log-polar motion (see the module docs).
+pub const LOG_POLAR_SAMPLES: usize = 128;
+
+/// One mover's path: its belief `from` and its target `to` (relative positions).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MoverPath {
+    /// Index of the moving agent (1..=N).
+    pub agent: usize,
+    /// How the relative position travels.
+    pub kind: PathKind,
+    /// The mover's belief `ŷ` at the start of the move.
+    pub from: Vec2,
+    /// The value of the mover's new cell.
+    pub to: Vec2,
+}
+
+impl MoverPath {
+    /// The body's displacement at normalised time `s`.
+    pub fn displacement(&self, s: f64) -> Vec2 {
+        self.kind.displacement(self.from, self.to, s)
+    }
+}
+
+/// Distances over one round's motion.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Clearance {
+    /// Smallest `|q_k - q_{k-1}|` over the motion, any `k`.
+    pub min_consecutive: f64,
+    /// Largest `|q_k - q_{k-1}|` over the motion, any `k`.
+    pub max_consecutive: f64,
+    /// Smallest distance between any two agents over the motion.
+    pub min_any: f64,
+    /// The two agents at `min_any`.
+    pub min_any_pair: (usize, usize),
+}
+
+/// `min_{s in [0,1]} |r0 + s v|`, in closed form.
+pub fn min_distance_linear(r0: Vec2, v: Vec2) -> f64 {
+    let vv = v[0] * v[0] + v[1] * v[1];
+    if vv == 0.0 {
+        return norm(r0);
+    }
+    let s = (-(r0[0] * v[0] + r0[1] * v[1]) / vv).clamp(0.0, 1.0);
+    norm([r0[0] + s * v[0], r0[1] + s * v[1]])
+}
+
+/// Distances between the agents at `start` (positions of agents `0..=N`) over the motion of
+/// `movers` (sorted by agent, at most one entry per agent). Needs at least two agents.
+pub fn clearance(start: &[Vec2], movers: &[MoverPath]) -> Clearance {
+    let all_straight = movers.iter().all(|m| m.kind == PathKind::Straight);
+    if all_straight {
+        // Total displacement of every agent at s = 1; positions are linear in s.
+        let shift = cumulative(start.len(), movers, |m| sub(m.to, m.from));
+        let mut c = Clearance::empty();
+        for b in 1..start.len() {
+            for a in 0..b {
+                let r0 = sub(start[b], start[a]);
+                let v = sub(shift[b], shift[a]);
+                let dmin = min_distance_linear(r0, v);
+                if b == a + 1 {
+                    // |r0 + s v| is convex in s: its maximum is at an end.
+                    let dmax = norm(r0).max(norm(add(r0, v)));
+                    c.consecutive(dmin, dmax);
+                }
+                c.any(dmin, a, b);
+            }
+        }
+        c
+    } else {
+        sampled_clearance(start, movers)
+    }
+}
+
+impl Clearance {
+    fn empty() -> Self {
+        Self {
+            min_consecutive: f64::INFINITY,
+            max_consecutive: 0.0,
+            min_any: f64::INFINITY,
+            min_any_pair: (0, 0),
+        }
+    }
+    fn consecutive(&mut self, dmin: f64, dmax: f64) {
+        self.min_consecutive = self.min_consecutive.min(dmin);
+        self.max_consecutive = self.max_consecutive.max(dmax);
+    }
+    fn any(&mut self, d: f64, a: usize, b: usize) {
+        if d < self.min_any {
+            self.min_any = d;
+            self.min_any_pair = (a, b);
+        }
+    }
+}
+
+/// `D_k = Σ_{m <= k} f(m)` for every agent `k`.
+fn cumulative(n: usize, movers: &[MoverPath], f: impl Fn(&MoverPath) -> Vec2) -> Vec<Vec2> {
+    let mut out = vec![[0.0, 0.0]; n];
+    let mut acc = [0.0, 0.0];
+    let mut next = 0;
+    for (k, slot) in out.iter_mut().enumerate() {
+        while next < movers.len() && movers[next].agent <= k {
+            acc = add(acc, f(&movers[next]));
+            next += 1;
+        }
+        *slot = acc;
+    }
+    out
+}
+
+fn positions_at(start: &[Vec2], movers: &[MoverPath], s: f64) -> Vec<Vec2> {
+    let shift = cumulative(start.len(), movers, |m| m.displacement(s));
+    start.iter().zip(&shift).map(|(q, d)| add(*q, *d)).collect()
+}
+
+fn sampled_clearance(start: &[Vec2], movers: &[MoverPath]) -> Clearance {
+    let n = start.len();
+    let samples: Vec<Vec<Vec2>> = (0..=LOG_POLAR_SAMPLES)
+        .map(|j| positions_at(start, movers, j as f64 / LOG_POLAR_SAMPLES as f64))
+        .collect();
+    let mut c = Clearance::empty();
+    for b in 1..n {
+        for a in 0..b {
+            let dist = |p: &Vec<Vec2>| norm(sub(p[b], p[a]));
+            let (mut jmin, mut dmin, mut dmax) = (0, f64::INFINITY, 0.0f64);
+            for (j, p) in samples.iter().enumerate() {
+                let d = dist(p);
+                if d < dmin {
+                    dmin = d;
+                    jmin = j;
+                }
+                dmax = dmax.max(d);
+            }
+            let lo = jmin.saturating_sub(1) as f64 / LOG_POLAR_SAMPLES as f64;
+            let hi = (jmin + 1).min(LOG_POLAR_SAMPLES) as f64 / LOG_POLAR_SAMPLES as f64;
+            let refined = golden_min(lo, hi, |s| {
+                let p = positions_at(start, movers, s);
+                norm(sub(p[b], p[a]))
+            });
+            let dmin = dmin.min(refined);
+            if b == a + 1 {
+                c.consecutive(dmin, dmax);
+            }
+            c.any(dmin, a, b);
+        }
+    }
+    c
+}
+
+/// Minimum of a unimodal `f` on `[lo, hi]` by golden-section search (60 iterations).
+fn golden_min(mut lo: f64, mut hi: f64, f: impl Fn(f64) -> f64) -> f64 {
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let mut x1 = hi - g * (hi - lo);
+    let mut x2 = lo + g * (hi - lo);
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..60 {
+        if f1 < f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - g * (hi - lo);
+            f1 = f(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + g * (hi - lo);
+            f2 = f(x2);
+        }
+    }
+    f1.min(f2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn sampled_min(r0: Vec2, v: Vec2) -> f64 {
+        (0..=10_000)
+            .map(|j| {
+                let s = j as f64 / 10_000.0;
+                norm([r0[0] + s * v[0], r0[1] + s * v[1]])
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn two_agents_crossing_head_on_meet_in_the_middle() {
+        // a at (0,0) -> (10,0), b at (10,0) -> (0,0): they pass through each other at s = 0.5.
+        let d = min_distance_linear([10.0, 0.0], [-20.0, 0.0]);
+        assert!(d.abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_swap_inside_the_chain_is_caught_mid_motion_although_both_ends_are_safe() {
+        // Agents 0, 1, 2 on a line 5 m apart. Agent 1 moves 10 m forward past agent 2, agent 2
+        // (a mover too) moves back so that its own relative position is unchanged in the end.
+        let start = [[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]];
+        let movers = [
+            MoverPath {
+                agent: 1,
+                kind: PathKind::Straight,
+                from: [5.0, 0.0],
+                to: [15.0, 0.0],
+            },
+            MoverPath {
+                agent: 2,
+                kind: PathKind::Straight,
+                from: [5.0, 0.0],
+                to: [-5.0, 0.0],
+            },
+        ];
+        let c = clearance(&start, &movers);
+        // Agent 1 ends at 15 and agent 2 stays at 10: both ends are 5 m apart, but y_2 goes
+        // from (5, 0) to (-5, 0) through 0 on the way.
+        assert!(c.min_consecutive < 1e-12, "{c:?}");
+    }
+
+    proptest! {
+        #[test]
+        fn closed_form_minimum_matches_dense_sampling(
+            x in -20.0..20.0f64, y in -20.0..20.0f64, vx in -40.0..40.0f64, vy in -40.0..40.0f64,
+        ) {
+            let exact = min_distance_linear([x, y], [vx, vy]);
+            let sampled = sampled_min([x, y], [vx, vy]);
+            prop_assert!(exact <= sampled + 1e-12);
+            prop_assert!(sampled - exact < 1e-2 * (1.0 + vx.abs() + vy.abs()) / 1000.0 + 1e-9);
+        }
+
+        #[test]
+        fn log_polar_minimum_is_no_larger_than_any_sample_and_close_to_a_fine_grid(
+            r1 in 2.5..15.0f64, t1 in -3.0..3.0f64, r2 in 2.5..15.0f64, t2 in -3.0..3.0f64,
+            k1 in -2i32..=2, k2 in -2i32..=2,
+        ) {
+            let y1 = [r1 * t1.cos(), r1 * t1.sin()];
+            let y2 = [r2 * t2.cos(), r2 * t2.sin()];
+            let start = [[0.0, 0.0], y1, add(y1, y2)];
+            let to1 = [y1[0] * 1.25f64.powi(k1), y1[1] * 1.25f64.powi(k1)];
+            let to2 = [-y2[1] * 1.25f64.powi(k2), y2[0] * 1.25f64.powi(k2)];
+            let movers = [
+                MoverPath { agent: 1, kind: PathKind::LogPolar, from: y1, to: to1 },
+                MoverPath { agent: 2, kind: PathKind::LogPolar, from: y2, to: to2 },
+            ];
+            let c = clearance(&start, &movers);
+            let mut fine = f64::INFINITY;
+            for j in 0..=20_000 {
+                let p = positions_at(&start, &movers, j as f64 / 20_000.0);
+                for (a, b) in [(0, 1), (1, 2), (0, 2)] {
+                    fine = fine.min(norm(sub(p[b], p[a])));
+                }
+            }
+            prop_assert!(c.min_any <= fine + 1e-9, "{} > {}", c.min_any, fine);
+            prop_assert!(fine - c.min_any < 1e-3, "{} vs {}", c.min_any, fine);
+        }
+
+        #[test]
+        fn agents_behind_the_movers_keep_their_relative_positions(
+            dx in -5.0..5.0f64, dy in -5.0..5.0f64,
+        ) {
+            // Only agent 1 moves; agents 2 and 3 follow rigidly, so the 2-3 distance is fixed.
+            let movers = [MoverPath { agent: 1, kind: PathKind::Straight, from: [5.0, 0.0], to: [5.0 + dx, dy] }];
+            let shift = cumulative(4, &movers, |m| sub(m.to, m.from));
+            prop_assert_eq!(shift[0], [0.0, 0.0]);
+            prop_assert_eq!(shift[2], shift[3]);
+            prop_assert_eq!(shift[1], shift[2]);
+        }
+    }
+}
