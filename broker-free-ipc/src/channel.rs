@@ -1,0 +1,453 @@
+//! Generic typed channels: [`Publisher<T>`] and [`Subscriber<T>`] for any [`Message`], with
+//! blocking receives that sleep on an iceoryx2 event (no CPU while idle) or busy-poll.
+//!
+//! Every topic is two iceoryx2 services with the same name: a publish-subscribe service that
+//! carries the data and an event service whose notification wakes the receivers. A publisher
+//! sends the sample first and notifies afterwards; a receiver always looks for data before it
+//! sleeps, so no wake-up is lost.
+
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::{ZeroCopySend, ipc};
+
+use crate::names::Topic;
+use crate::swarm::Swarm;
+
+/// A message type that can travel on a channel: fixed size, `#[repr(C)]`, no pointers.
+///
+/// Implement it with an empty `impl Message for MyType {}` after
+/// `#[repr(C)] #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]`.
+pub trait Message: ZeroCopySend + Copy + Default + Debug + 'static {}
+
+/// How a blocking receive waits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WaitMode {
+    /// Sleep on the topic's iceoryx2 event until a notification or the deadline (idle: no CPU).
+    #[default]
+    Event,
+    /// Spin on the subscriber until data or the deadline (lowest latency, burns one core).
+    BusyPoll,
+}
+
+/// Limits of a topic, fixed per topic kind so that every process opens it the same way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Qos {
+    pub(crate) max_publishers: usize,
+    pub(crate) max_subscribers: usize,
+    pub(crate) max_nodes: usize,
+    pub(crate) buffer: usize,
+}
+
+/// Opening a port (publisher or subscriber, frames or messages) failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PortOpenError {
+    /// The topic's service name is not valid for iceoryx2.
+    #[error(transparent)]
+    Name(#[from] crate::names::NameError),
+    /// The publish-subscribe service could not be opened or created.
+    #[error(
+        "cannot open or create the data service {service:?} for {type_name} ({source:?}); \
+         a process of the same run may use an incompatible type or limits for this topic"
+    )]
+    Service {
+        /// The service name.
+        service: String,
+        /// The payload type.
+        type_name: &'static str,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError,
+    },
+    /// The event service (wake-ups) could not be opened or created.
+    #[error("cannot open or create the event service {service:?} ({source:?})")]
+    Event {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::service::builder::event::EventOpenOrCreateError,
+    },
+    /// The publisher could not be created (e.g. another live publisher holds the only slot).
+    #[error("cannot create a publisher on {service:?} ({source:?})")]
+    Publisher {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::publisher::PublisherCreateError,
+    },
+    /// The subscriber could not be created (e.g. too many subscribers on the topic).
+    #[error("cannot create a subscriber on {service:?} ({source:?})")]
+    Subscriber {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::subscriber::SubscriberCreateError,
+    },
+    /// The notifier could not be created.
+    #[error("cannot create a notifier on {service:?} ({source:?})")]
+    Notifier {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::notifier::NotifierCreateError,
+    },
+    /// The listener could not be created.
+    #[error("cannot create a listener on {service:?} ({source:?})")]
+    Listener {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::listener::ListenerCreateError,
+    },
+}
+
+/// Sending a message failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SendError {
+    /// No sample could be loaned (all samples in flight).
+    #[error("cannot loan a sample on {service:?} ({source:?})")]
+    Loan {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::LoanError,
+    },
+    /// The sample could not be delivered.
+    #[error("cannot deliver a sample on {service:?} ({source:?})")]
+    Deliver {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::SendError,
+    },
+    /// The data went out but the receivers could not be woken up.
+    #[error("sent on {service:?} but the wake-up notification failed ({source:?})")]
+    Notify {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::notifier::NotifierNotifyError,
+    },
+}
+
+/// Receiving a message failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReceiveError {
+    /// iceoryx2 could not receive.
+    #[error("cannot receive on {service:?} ({source:?})")]
+    Receive {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::ReceiveError,
+    },
+    /// Sleeping on the topic's event failed (e.g. interrupted by a signal).
+    #[error("waiting for data on {service:?} failed ({source:?})")]
+    Wait {
+        /// The service name.
+        service: String,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::port::listener::ListenerWaitError,
+    },
+}
+
+/// The wake-up side of a topic (an iceoryx2 listener), shared by message and frame subscribers.
+/// Opaque; used by [`crate::wait::wait_any`].
+#[derive(Debug)]
+pub struct Wake {
+    pub(crate) service: String,
+    pub(crate) listener: Listener<ipc::Service>,
+}
+
+/// The notify side of a topic, shared by message and frame publishers.
+#[derive(Debug)]
+pub(crate) struct Ring {
+    pub(crate) service: String,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl Ring {
+    pub(crate) fn ring(&self) -> Result<(), SendError> {
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|source| SendError::Notify {
+                service: self.service.clone(),
+                source,
+            })
+    }
+}
+
+impl Wake {
+    /// Sleep until a notification arrives or `timeout` passes; drains pending notifications.
+    pub(crate) fn sleep(&self, timeout: Duration) -> Result<(), ReceiveError> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map(|_| ())
+            .map_err(|source| ReceiveError::Wait {
+                service: self.service.clone(),
+                source,
+            })
+    }
+
+    /// Drain pending notifications without sleeping.
+    pub(crate) fn drain(&self) -> Result<(), ReceiveError> {
+        self.listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(|source| ReceiveError::Wait {
+                service: self.service.clone(),
+                source,
+            })
+    }
+}
+
+fn open_event(
+    swarm: &Swarm,
+    topic: &Topic,
+    qos: Qos,
+) -> Result<
+    (
+        String,
+        iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+    ),
+    PortOpenError,
+> {
+    let name = swarm.service_name(topic)?;
+    let service = name.as_str().to_owned();
+    let factory = swarm
+        .node()
+        .service_builder(&name)
+        .event()
+        .max_notifiers(qos.max_publishers)
+        .max_listeners(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .open_or_create()
+        .map_err(|source| PortOpenError::Event {
+            service: service.clone(),
+            source,
+        })?;
+    Ok((service, factory))
+}
+
+pub(crate) fn open_ring(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Ring, PortOpenError> {
+    let (service, factory) = open_event(swarm, topic, qos)?;
+    let notifier =
+        factory
+            .notifier_builder()
+            .create()
+            .map_err(|source| PortOpenError::Notifier {
+                service: service.clone(),
+                source,
+            })?;
+    Ok(Ring { service, notifier })
+}
+
+pub(crate) fn open_wake(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Wake, PortOpenError> {
+    let (service, factory) = open_event(swarm, topic, qos)?;
+    let listener =
+        factory
+            .listener_builder()
+            .create()
+            .map_err(|source| PortOpenError::Listener {
+                service: service.clone(),
+                source,
+            })?;
+    Ok(Wake { service, listener })
+}
+
+type PubSubFactory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+
+fn open_pubsub<T: Message>(
+    swarm: &Swarm,
+    topic: &Topic,
+    qos: Qos,
+) -> Result<(String, PubSubFactory<T>), PortOpenError> {
+    let name = swarm.service_name(topic)?;
+    let service = name.as_str().to_owned();
+    let factory = swarm
+        .node()
+        .service_builder(&name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .subscriber_max_buffer_size(qos.buffer)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|source| PortOpenError::Service {
+            service: service.clone(),
+            type_name: std::any::type_name::<T>(),
+            source,
+        })?;
+    Ok((service, factory))
+}
+
+/// Sends messages of type `T` on one topic and wakes the subscribers.
+#[derive(Debug)]
+pub struct Publisher<T: Message> {
+    service: String,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    ring: Ring,
+}
+
+impl<T: Message> Publisher<T> {
+    pub(crate) fn open(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Self, PortOpenError> {
+        let (service, factory) = open_pubsub::<T>(swarm, topic, qos)?;
+        let publisher =
+            factory
+                .publisher_builder()
+                .create()
+                .map_err(|source| PortOpenError::Publisher {
+                    service: service.clone(),
+                    source,
+                })?;
+        let ring = open_ring(swarm, topic, qos)?;
+        tracing::debug!(service = %service, "publisher opened");
+        Ok(Self {
+            service,
+            publisher,
+            ring,
+        })
+    }
+
+    /// Sends a copy of `message` to every current subscriber and wakes them.
+    /// Returns the number of subscribers it was delivered to.
+    pub fn send(&self, message: &T) -> Result<usize, SendError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|source| SendError::Loan {
+                service: self.service.clone(),
+                source,
+            })?;
+        let delivered =
+            sample
+                .write_payload(*message)
+                .send()
+                .map_err(|source| SendError::Deliver {
+                    service: self.service.clone(),
+                    source,
+                })?;
+        self.ring.ring()?;
+        Ok(delivered)
+    }
+
+    /// The iceoryx2 service name of this topic.
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+/// Receives messages of type `T` from one topic.
+#[derive(Debug)]
+pub struct Subscriber<T: Message> {
+    service: String,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    wake: Wake,
+}
+
+impl<T: Message> Subscriber<T> {
+    pub(crate) fn open(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Self, PortOpenError> {
+        let (service, factory) = open_pubsub::<T>(swarm, topic, qos)?;
+        let subscriber = factory
+            .subscriber_builder()
+            .buffer_size(qos.buffer)
+            .create()
+            .map_err(|source| PortOpenError::Subscriber {
+                service: service.clone(),
+                source,
+            })?;
+        let wake = open_wake(swarm, topic, qos)?;
+        tracing::debug!(service = %service, "subscriber opened");
+        Ok(Self {
+            service,
+            subscriber,
+            wake,
+        })
+    }
+
+    /// The next message if one is waiting, without blocking.
+    pub fn try_recv(&self) -> Result<Option<T>, ReceiveError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(source) => Err(ReceiveError::Receive {
+                service: self.service.clone(),
+                source,
+            }),
+        }
+    }
+
+    /// The next message, waiting at most `timeout` by sleeping on the topic's event.
+    /// `Ok(None)` when the deadline passed without a message.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, ReceiveError> {
+        self.recv(WaitMode::Event, timeout)
+    }
+
+    /// The next message, waiting at most `timeout` in the given [`WaitMode`].
+    pub fn recv(&self, mode: WaitMode, timeout: Duration) -> Result<Option<T>, ReceiveError> {
+        let deadline = Instant::now().checked_add(timeout);
+        wait_for(&self.wake, mode, deadline, || self.try_recv(), |e| e)
+    }
+
+    /// The iceoryx2 service name of this topic.
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+impl<T: Message> crate::wait::Waitable for Subscriber<T> {
+    fn wake(&self) -> &Wake {
+        &self.wake
+    }
+
+    fn has_pending(&self) -> Result<bool, ReceiveError> {
+        self.subscriber
+            .has_samples()
+            .map_err(|source| ReceiveError::Receive {
+                service: self.service.clone(),
+                source: iceoryx2::port::ReceiveError::ConnectionFailure(source),
+            })
+    }
+}
+
+/// The wait loop of every blocking receive: poll, then sleep (or spin) until data or deadline.
+/// `deadline == None` means "no deadline" (a timeout too large to represent).
+pub(crate) fn wait_for<R, E>(
+    wake: &Wake,
+    mode: WaitMode,
+    deadline: Option<Instant>,
+    mut poll: impl FnMut() -> Result<Option<R>, E>,
+    wait_error: impl Fn(ReceiveError) -> E,
+) -> Result<Option<R>, E> {
+    loop {
+        if let Some(r) = poll()? {
+            return Ok(Some(r));
+        }
+        let now = Instant::now();
+        let remaining = match deadline {
+            Some(d) if d <= now => return Ok(None),
+            Some(d) => d - now,
+            None => Duration::from_secs(3600),
+        };
+        match mode {
+            WaitMode::Event => wake.sleep(remaining).map_err(&wait_error)?,
+            WaitMode::BusyPoll => std::hint::spin_loop(),
+        }
+    }
+}

@@ -1,0 +1,161 @@
+//! Liveness: which processes of a run are alive, which died, and removal of the stale
+//! resources a dead process left behind (iceoryx2's dead-node view).
+//!
+//! These functions need no open [`Swarm`](crate::Swarm): the orchestrator can call them for a
+//! run id after a child exited.
+
+use iceoryx2::config::Config;
+use iceoryx2::node::{Node, NodeState, NodeView};
+use iceoryx2::prelude::{CallbackProgression, ipc};
+
+use crate::names::{self, RunId};
+
+/// What iceoryx2 knows about a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Liveness {
+    /// Its process is alive.
+    Alive,
+    /// Its process died without cleaning up.
+    Dead,
+    /// No permission to tell.
+    Inaccessible,
+    /// Its resources are inconsistent.
+    Undefined,
+}
+
+/// One node of a run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeInfo {
+    /// iceoryx2's unique node id (decimal).
+    pub id: String,
+    /// The node name (e.g. `agent-3`), empty if unknown.
+    pub name: String,
+    /// The owning process, if known.
+    pub pid: Option<i32>,
+    /// Alive or dead.
+    pub liveness: Liveness,
+}
+
+/// The outcome of a cleanup.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CleanupReport {
+    /// Dead nodes whose resources were removed.
+    pub removed: Vec<NodeInfo>,
+    /// Dead nodes that could not be removed, with iceoryx2's reason.
+    pub failed: Vec<(NodeInfo, String)>,
+}
+
+/// Listing or cleaning nodes failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LivenessError {
+    /// A derived name is invalid.
+    #[error(transparent)]
+    Name(#[from] names::NameError),
+    /// iceoryx2 could not list the nodes.
+    #[error("cannot list the nodes of run {run} ({source:?})")]
+    List {
+        /// The run.
+        run: RunId,
+        /// The iceoryx2 error.
+        #[source]
+        source: iceoryx2::node::NodeListFailure,
+    },
+}
+
+fn info<V: NodeView>(view: &V, liveness: Liveness) -> NodeInfo {
+    let (name, pid) = match view.details() {
+        Some(d) => (d.name().as_str().to_owned(), Some(d.process_id().value())),
+        None => (String::new(), None),
+    };
+    NodeInfo {
+        id: view.id().to_string(),
+        name,
+        pid,
+        liveness,
+    }
+}
+
+fn state_info(state: &NodeState<ipc::Service>) -> NodeInfo {
+    match state {
+        NodeState::Alive(v) => info(v, Liveness::Alive),
+        NodeState::Dead(v) => info(v, Liveness::Dead),
+        NodeState::Inaccessible(id) => NodeInfo {
+            id: id.to_string(),
+            name: String::new(),
+            pid: None,
+            liveness: Liveness::Inaccessible,
+        },
+        NodeState::Undefined(id) => NodeInfo {
+            id: id.to_string(),
+            name: String::new(),
+            pid: None,
+            liveness: Liveness::Undefined,
+        },
+    }
+}
+
+/// Every node of run `run`.
+pub fn list_nodes(run: &RunId) -> Result<Vec<NodeInfo>, LivenessError> {
+    list_nodes_with(&names::iceoryx_config(run)?, run)
+}
+
+/// The dead nodes of run `run`, without removing them.
+pub fn dead_nodes(run: &RunId) -> Result<Vec<NodeInfo>, LivenessError> {
+    Ok(list_nodes(run)?
+        .into_iter()
+        .filter(|n| n.liveness == Liveness::Dead)
+        .collect())
+}
+
+/// Removes the stale resources of every dead node of run `run`.
+pub fn remove_dead_nodes(run: &RunId) -> Result<CleanupReport, LivenessError> {
+    remove_dead_nodes_with(&names::iceoryx_config(run)?, run)
+}
+
+pub(crate) fn list_nodes_with(
+    config: &Config,
+    run: &RunId,
+) -> Result<Vec<NodeInfo>, LivenessError> {
+    let mut out = Vec::new();
+    Node::<ipc::Service>::list(config, |state| {
+        out.push(state_info(&state));
+        CallbackProgression::Continue
+    })
+    .map_err(|source| LivenessError::List {
+        run: run.clone(),
+        source,
+    })?;
+    Ok(out)
+}
+
+pub(crate) fn remove_dead_nodes_with(
+    config: &Config,
+    run: &RunId,
+) -> Result<CleanupReport, LivenessError> {
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|source| LivenessError::List {
+        run: run.clone(),
+        source,
+    })?;
+    let mut report = CleanupReport::default();
+    for view in dead {
+        let node = info(&view, Liveness::Dead);
+        match view.blocking_remove_stale_resources(std::time::Duration::from_secs(1)) {
+            Ok(()) => {
+                tracing::info!(run = %run, node = %node.name, pid = ?node.pid, "removed stale resources of dead node");
+                report.removed.push(node);
+            }
+            Err(e) => {
+                tracing::warn!(run = %run, node = %node.name, pid = ?node.pid, error = ?e, "cannot remove dead node");
+                report.failed.push((node, format!("{e:?}")));
+            }
+        }
+    }
+    Ok(report)
+}

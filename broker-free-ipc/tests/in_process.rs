@@ -1,0 +1,86 @@
+//! Quick checks inside one process (two nodes of one run); the two-process tests are in
+//! `two_processes.rs`.
+
+use std::time::Duration;
+
+use broker_free_ipc::agent_to_agent::GossipExchange;
+use broker_free_ipc::liveness::Liveness;
+use broker_free_ipc::{FrameGeometry, PixelFormat, RunId, Swarm, WaitMode};
+
+#[test]
+fn a_frame_and_a_message_cross_between_two_nodes_of_one_run() {
+    let run = RunId::unique("inproc");
+    let a = Swarm::open(&run, "agent-0").expect("open a");
+    let b = Swarm::open(&run, "agent-1").expect("open b");
+    let sub = b.frame_subscriber(0).expect("sub");
+    let mut publisher = a.frame_publisher(0, 64 * 48 * 3).expect("pub");
+    let g = FrameGeometry {
+        width: 64,
+        height: 48,
+        pixel_format: PixelFormat::RGB8,
+    };
+    let mut loan = publisher.loan(g).expect("loan");
+    loan.header_mut().round = 5;
+    for (i, p) in loan.pixels_mut().iter_mut().enumerate() {
+        *p = (i % 253) as u8;
+    }
+    assert_eq!(loan.send().expect("send"), 1);
+    let frame = sub
+        .recv_timeout(Duration::from_secs(5))
+        .expect("recv")
+        .expect("a frame within 5 s");
+    assert_eq!(frame.header().round, 5);
+    assert_eq!(frame.pixels().len(), 64 * 48 * 3);
+    assert!(
+        frame
+            .pixels()
+            .iter()
+            .enumerate()
+            .all(|(i, p)| *p == (i % 253) as u8)
+    );
+
+    let gp = a.gossip_publisher(0).expect("gossip pub");
+    let gs = b.gossip_subscriber(0).expect("gossip sub");
+    let msg = GossipExchange {
+        round: 9,
+        sender: 0,
+        cell_k: -3,
+        ..GossipExchange::default()
+    };
+    gp.send(&msg).expect("send gossip");
+    assert_eq!(
+        gs.recv(WaitMode::BusyPoll, Duration::from_secs(5))
+            .expect("recv"),
+        Some(msg)
+    );
+    assert_eq!(
+        gs.recv_timeout(Duration::from_millis(20)).expect("recv"),
+        None
+    );
+
+    let nodes = a.nodes().expect("nodes");
+    let mut names: Vec<_> = nodes.iter().map(|n| n.name.clone()).collect();
+    names.sort();
+    assert_eq!(names, ["agent-0", "agent-1"]);
+    assert!(nodes.iter().all(|n| n.liveness == Liveness::Alive));
+}
+
+#[test]
+fn sending_an_unwritten_frame_is_an_error_and_too_large_a_frame_is_refused() {
+    let run = RunId::unique("inproc");
+    let a = Swarm::open(&run, "agent-0").expect("open");
+    let mut publisher = a.frame_publisher(0, 100).expect("pub");
+    let small = FrameGeometry {
+        width: 10,
+        height: 10,
+        pixel_format: PixelFormat::GRAY8,
+    };
+    let loan = publisher.loan(small).expect("loan");
+    assert!(loan.send().is_err());
+    let big = FrameGeometry {
+        width: 10,
+        height: 10,
+        pixel_format: PixelFormat::RGB8,
+    };
+    assert!(publisher.loan(big).is_err());
+}
