@@ -62,6 +62,16 @@ pub struct Report {
     pub moved_dx: f64,
     /// The displacement this agent applied in this round, y, metres.
     pub moved_dy: f64,
+    /// Added by the runtime: radial index of the agent's new controller cell after the round.
+    pub new_cell_k: i32,
+    /// Added by the runtime: angular index of the agent's new controller cell.
+    pub new_cell_s: i32,
+    /// Added by the runtime: EVALUATION ONLY: the agent's own true position after the round, x.
+    pub position_x: f64,
+    /// Added by the runtime: EVALUATION ONLY: the agent's own true position after the round, y.
+    pub position_y: f64,
+    /// Added by the runtime: the length of the path its body travelled this round, metres.
+    pub path_length_m: f64,
 }
 
 impl Message for Report {}

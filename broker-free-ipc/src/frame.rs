@@ -423,6 +423,46 @@ impl FramePublisher {
         self.max_frame_bytes
     }
 
+    /// FAULT INJECTION ONLY: sends `payload` with `header` exactly as given (no prefilling, no
+    /// checks), so tests can put malformed or truncated frames into real shared memory.
+    #[doc(hidden)]
+    pub fn send_raw_for_fault_injection(
+        &mut self,
+        header: FrameHeader,
+        payload: &[u8],
+    ) -> Result<usize, FrameSendError> {
+        let (agent, sequence) = (self.agent, header.sequence);
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(payload.len())
+            .map_err(|source| FrameSendError::Send {
+                agent,
+                sequence,
+                source: SendError::Loan {
+                    service: self.ring.service.clone(),
+                    source,
+                },
+            })?;
+        *sample.user_header_mut() = header;
+        let sample = sample.write_from_slice(payload);
+        sample.send().map_err(|source| FrameSendError::Send {
+            agent,
+            sequence,
+            source: SendError::Deliver {
+                service: self.ring.service.clone(),
+                source,
+            },
+        })?;
+        self.ring
+            .ring()
+            .map_err(|source| FrameSendError::Send {
+                agent,
+                sequence,
+                source,
+            })
+            .map(|()| 1)
+    }
+
     /// Loans a shared-memory buffer for one frame of `geometry`. The header is prefilled with
     /// the geometry, the agent, the magic, the version, the payload length and the next sequence
     /// number; set the rest through [`FrameLoan::header_mut`].
@@ -517,9 +557,9 @@ impl FrameLoan<'_> {
     /// The pixel buffer, zero-filled the first time (one memset of the frame), in shared memory.
     pub fn pixels_mut(&mut self) -> &mut [u8] {
         if !self.initialized {
-            for b in self.sample.payload_mut().iter_mut() {
-                b.write(0);
-            }
+            let buf = self.sample.payload_mut();
+            // SAFETY: writes `buf.len()` bytes inside the loaned buffer.
+            unsafe { std::ptr::write_bytes(buf.as_mut_ptr(), 0, buf.len()) };
             self.initialized = true;
         }
         let buf = self.sample.payload_mut();
@@ -543,9 +583,7 @@ impl FrameLoan<'_> {
                 expected: buf.len(),
             });
         }
-        for (d, s) in buf.iter_mut().zip(pixels) {
-            d.write(*s);
-        }
+        buf.write_copy_of_slice(pixels);
         self.initialized = true;
         Ok(())
     }
@@ -652,6 +690,16 @@ impl Frame {
             pixel_format: h.pixel_format,
         }
     }
+}
+
+/// FNV-1a (64 bit) of a byte slice: a cheap checksum to verify pixels end to end.
+pub fn pixel_checksum(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
 }
 
 /// Checks a header against the payload length it arrived with, and against the expected agent.

@@ -159,3 +159,71 @@ pub(crate) fn remove_dead_nodes_with(
     }
     Ok(report)
 }
+
+/// End-of-run housekeeping failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LeftoverError {
+    /// Listing the run's nodes failed.
+    #[error(transparent)]
+    Liveness(#[from] LivenessError),
+    /// Processes of the run are still registered; nothing was removed.
+    #[error(
+        "run {run} still has {nodes} node(s) ({names}); leftovers are only removed once every process has exited"
+    )]
+    StillInUse {
+        /// The run.
+        run: RunId,
+        /// How many nodes.
+        nodes: usize,
+        /// Their names.
+        names: String,
+    },
+    /// A file could not be removed.
+    #[error("cannot remove {path}")]
+    Remove {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Removes what iceoryx2 deliberately keeps after the last process of a run is gone: its
+/// 16-byte node-counter segment in `/dev/shm` (`<prefix>…node….global_mgmt`). Call it when every
+/// process of the run has exited (the orchestrator at the end of a run, tests at their end).
+/// Refuses, with [`LeftoverError::StillInUse`], while any node of the run is registered.
+/// Returns the number of files removed.
+pub fn remove_run_leftovers(run: &RunId) -> Result<usize, LeftoverError> {
+    let nodes = list_nodes(run)?;
+    if !nodes.is_empty() {
+        return Err(LeftoverError::StillInUse {
+            run: run.clone(),
+            nodes: nodes.len(),
+            names: nodes
+                .iter()
+                .map(|n| n.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+        });
+    }
+    let prefix = run.iceoryx_prefix();
+    let mut removed = 0;
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return Ok(0);
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(&prefix) && name.ends_with(".global_mgmt") {
+            let path = entry.path();
+            match std::fs::remove_file(&path) {
+                Ok(()) => removed += 1,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(source) => return Err(LeftoverError::Remove { path, source }),
+            }
+        }
+    }
+    tracing::debug!(run = %run, removed, "removed run leftovers");
+    Ok(removed)
+}

@@ -86,6 +86,12 @@ pub struct RoundCommand {
     pub sigma_log_r_per_m: f64,
     /// Log-normal model: standard deviation of the angular error, radians.
     pub sigma_theta: f64,
+    /// Added by the runtime: the displacement, x, metres, the receiving agent's body has followed
+    /// since its previous command (the sum of the displacements of the movers ahead of it); it
+    /// applies it before acting. Lets a round address only the agents that must act.
+    pub follow_dx: f64,
+    /// Added by the runtime: the follow displacement, y, metres (see `follow_dx`).
+    pub follow_dy: f64,
 }
 
 impl Message for RoundCommand {}

@@ -1,0 +1,356 @@
+//! `ipc-peer`: the second process of the crate's integration tests (and a small manual tool).
+//!
+//! ```text
+//! ipc-peer frames-pub --run R --agent A --width W --height H --format rgb8
+//!                     [--count N (0 = forever)] [--interval-ms M] [--seed S] [--round K] [--hold]
+//! ipc-peer frames-bad --run R --agent A [--hold]
+//! ipc-peer echo       --run R [--timeout-ms T]
+//! ```
+//! `frames-bad` sends one malformed frame (then a valid one) per line read from stdin.
+//! `frames-pub` prints `ready` and then `sent <sequence> <checksum>` per frame; with `--hold`
+//! it stays alive until its stdin closes. `echo` copies every message type it receives back on
+//! the `x/echo/<type>` topics, prints `ready` once its ports are open, and exits after echoing a
+//! `STOP` round command (or after `--timeout-ms`).
+
+use std::collections::HashMap;
+use std::io::{BufRead, Write};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use broker_free_ipc::agent_to_agent::{Displacement, GossipExchange};
+use broker_free_ipc::agent_to_orchestrator::{Exiting, Hello, Report};
+use broker_free_ipc::frame::{FRAME_MAGIC, FRAME_VERSION, pixel_checksum};
+use broker_free_ipc::names::{self, Topic};
+use broker_free_ipc::orchestrator_to_agent::{CommandKind, RoundCommand};
+use broker_free_ipc::wait::{Waitable, wait_any};
+use broker_free_ipc::{FrameGeometry, FrameHeader, Message, PixelFormat, RunId, Swarm};
+
+type BoxError = Box<dyn std::error::Error>;
+
+struct Args {
+    command: String,
+    kv: HashMap<String, String>,
+    flags: Vec<String>,
+}
+
+impl Args {
+    fn parse() -> Result<Self, BoxError> {
+        let mut it = std::env::args().skip(1);
+        let command = it
+            .next()
+            .ok_or("missing subcommand (frames-pub, frames-bad, echo)")?;
+        let (mut kv, mut flags) = (HashMap::new(), Vec::new());
+        let rest: Vec<String> = it.collect();
+        let mut i = 0;
+        while i < rest.len() {
+            let key = rest[i]
+                .strip_prefix("--")
+                .ok_or_else(|| format!("unexpected argument {:?}", rest[i]))?
+                .to_owned();
+            if key == "hold" {
+                flags.push(key);
+                i += 1;
+            } else {
+                let value = rest
+                    .get(i + 1)
+                    .ok_or_else(|| format!("--{key} needs a value"))?;
+                kv.insert(key, value.clone());
+                i += 2;
+            }
+        }
+        Ok(Self { command, kv, flags })
+    }
+
+    fn get<T: std::str::FromStr>(&self, key: &str, default: Option<T>) -> Result<T, BoxError>
+    where
+        T::Err: std::fmt::Display,
+    {
+        match (self.kv.get(key), default) {
+            (Some(v), _) => v.parse().map_err(|e| format!("--{key} {v:?}: {e}").into()),
+            (None, Some(d)) => Ok(d),
+            (None, None) => Err(format!("missing --{key}").into()),
+        }
+    }
+
+    fn hold(&self) -> bool {
+        self.flags.iter().any(|f| f == "hold")
+    }
+}
+
+/// A deterministic, non-trivial test pattern (xorshift64* per 8 bytes).
+fn fill_pattern(buf: &mut [u8], seed: u64, sequence: u64) {
+    let mut x = seed ^ sequence.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x2545_F491_4F6C_DD1D;
+    for chunk in buf.chunks_mut(8) {
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        let v = x.wrapping_mul(0x2545_F491_4F6C_DD1D).to_le_bytes();
+        chunk.copy_from_slice(&v[..chunk.len()]);
+    }
+}
+
+fn format_of(name: &str) -> Result<PixelFormat, BoxError> {
+    Ok(match name {
+        "gray8" => PixelFormat::GRAY8,
+        "rgb8" => PixelFormat::RGB8,
+        "bgr8" => PixelFormat::BGR8,
+        "rgba8" => PixelFormat::RGBA8,
+        other => {
+            return Err(format!("--format {other:?}: expected gray8, rgb8, bgr8 or rgba8").into());
+        }
+    })
+}
+
+fn say(line: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{line}");
+    let _ = out.flush();
+}
+
+fn wait_for_stdin_eof() {
+    let stdin = std::io::stdin();
+    for line in stdin.lock().lines() {
+        if line.is_err() {
+            break;
+        }
+    }
+}
+
+fn frames_pub(args: &Args) -> Result<(), BoxError> {
+    let run = RunId::new(&args.get::<String>("run", None)?)?;
+    let agent: u32 = args.get("agent", None)?;
+    let geometry = FrameGeometry {
+        width: args.get("width", None)?,
+        height: args.get("height", None)?,
+        pixel_format: format_of(&args.get::<String>("format", Some("rgb8".into()))?)?,
+    };
+    let count: u64 = args.get("count", Some(1))?;
+    let interval = Duration::from_millis(args.get("interval-ms", Some(0))?);
+    let seed: u64 = args.get("seed", Some(1))?;
+    let round: u64 = args.get("round", Some(0))?;
+    let swarm = Swarm::open(&run, &names::agent_node_name(agent))?;
+    let mut publisher = swarm.frame_publisher(agent, geometry.byte_len()?)?;
+    say(&format!(
+        "ready pid={} removed_dead={}",
+        std::process::id(),
+        swarm.cleaned_on_open().removed.len()
+    ));
+    // forever mode (--count 0) ends cleanly when stdin closes
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if count == 0 {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            wait_for_stdin_eof();
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        });
+    }
+    let mut n = 0;
+    while (count == 0 && !stop.load(std::sync::atomic::Ordering::Relaxed)) || n < count {
+        let mut loan = publisher.loan(geometry)?;
+        let sequence = loan.header().sequence;
+        loan.header_mut().round = round;
+        loan.header_mut().altitude_m = 12.5;
+        loan.header_mut().heading_rad = 0.25;
+        loan.header_mut().capture_time_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let pixels = loan.pixels_mut();
+        fill_pattern(pixels, seed, sequence);
+        let sum = pixel_checksum(pixels);
+        loan.send()?;
+        say(&format!("sent {sequence} {sum}"));
+        n += 1;
+        if !interval.is_zero() {
+            std::thread::sleep(interval);
+        }
+    }
+    if args.hold() && count != 0 {
+        wait_for_stdin_eof();
+    }
+    Ok(())
+}
+
+/// Blocks until the test writes a line (or closes stdin: then `false`).
+fn next_line() -> bool {
+    let mut line = String::new();
+    matches!(std::io::stdin().lock().read_line(&mut line), Ok(n) if n > 0)
+}
+
+fn frames_bad(args: &Args) -> Result<(), BoxError> {
+    let run = RunId::new(&args.get::<String>("run", None)?)?;
+    let agent: u32 = args.get("agent", None)?;
+    let swarm = Swarm::open(&run, &names::agent_node_name(agent))?;
+    let mut publisher = swarm.frame_publisher(agent, 640 * 480 * 3)?;
+    say("ready");
+    let good = FrameHeader {
+        magic: FRAME_MAGIC,
+        version: FRAME_VERSION,
+        agent,
+        pixel_format: PixelFormat::RGB8,
+        width: 640,
+        height: 480,
+        payload_len: 640 * 480 * 3,
+        ..FrameHeader::default()
+    };
+    let small = vec![7u8; 1000];
+    // 1: truncated: the header promises 640x480x3, only 1000 bytes are in shared memory
+    if !next_line() {
+        return Ok(());
+    }
+    publisher.send_raw_for_fault_injection(
+        FrameHeader {
+            sequence: 1,
+            ..good
+        },
+        &small,
+    )?;
+    // 2: bad magic
+    if !next_line() {
+        return Ok(());
+    }
+    publisher.send_raw_for_fault_injection(
+        FrameHeader {
+            sequence: 2,
+            magic: 0xdead_beef,
+            width: 10,
+            height: 10,
+            payload_len: 300,
+            ..good
+        },
+        &small[..300],
+    )?;
+    // 3: payload_len disagrees with the geometry
+    if !next_line() {
+        return Ok(());
+    }
+    publisher.send_raw_for_fault_injection(
+        FrameHeader {
+            sequence: 3,
+            width: 10,
+            height: 10,
+            payload_len: 301,
+            ..good
+        },
+        &small[..300],
+    )?;
+    // 4: unknown pixel format
+    if !next_line() {
+        return Ok(());
+    }
+    publisher.send_raw_for_fault_injection(
+        FrameHeader {
+            sequence: 4,
+            width: 10,
+            height: 10,
+            payload_len: 300,
+            pixel_format: PixelFormat(77),
+            ..good
+        },
+        &small[..300],
+    )?;
+    // 5: a valid frame after the bad ones
+    let mut pixels = vec![0u8; 640 * 480 * 3];
+    fill_pattern(&mut pixels, 5, 5);
+    if !next_line() {
+        return Ok(());
+    }
+    publisher.send_raw_for_fault_injection(
+        FrameHeader {
+            sequence: 5,
+            ..good
+        },
+        &pixels,
+    )?;
+    say(&format!("sent 5 {}", pixel_checksum(&pixels)));
+    if args.hold() {
+        wait_for_stdin_eof();
+    }
+    Ok(())
+}
+
+/// One echoed message type: subscriber on the normal topic, publisher on `x/echo/<name>`.
+struct Echo<T: Message> {
+    sub: broker_free_ipc::Subscriber<T>,
+    back: broker_free_ipc::Publisher<T>,
+}
+
+impl<T: Message> Echo<T> {
+    fn new(swarm: &Swarm, topic: &Topic, name: &str) -> Result<Self, BoxError> {
+        Ok(Self {
+            sub: swarm.subscriber::<T>(topic)?,
+            back: swarm.publisher::<T>(&Topic::custom(&format!("echo/{name}"))?)?,
+        })
+    }
+
+    /// Echo everything waiting; returns the messages echoed.
+    fn pump(&self) -> Result<Vec<T>, BoxError> {
+        let mut out = Vec::new();
+        while let Some(m) = self.sub.try_recv()? {
+            self.back.send(&m)?;
+            out.push(m);
+        }
+        Ok(out)
+    }
+}
+
+fn echo(args: &Args) -> Result<(), BoxError> {
+    let run = RunId::new(&args.get::<String>("run", None)?)?;
+    let timeout = Duration::from_millis(args.get("timeout-ms", Some(30_000))?);
+    let swarm = Swarm::open(&run, "echo")?;
+    let cmd = Echo::<RoundCommand>::new(&swarm, &names::round_commands(), "round-command")?;
+    let gossip_sub = swarm.gossip_subscriber(1)?;
+    let gossip = Echo::<GossipExchange> {
+        sub: gossip_sub,
+        back: swarm.publisher(&Topic::custom("echo/gossip")?)?,
+    };
+    let disp = Echo::<Displacement>::new(&swarm, &names::displacements(), "displacement")?;
+    let report = Echo::<Report>::new(&swarm, &names::reports(), "report")?;
+    let hello = Echo::<Hello>::new(&swarm, &names::hellos(), "hello")?;
+    let exiting = Echo::<Exiting>::new(&swarm, &names::exits(), "exiting")?;
+    say("ready");
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        let sources: [&dyn Waitable; 6] = [
+            &cmd.sub,
+            &gossip.sub,
+            &disp.sub,
+            &report.sub,
+            &hello.sub,
+            &exiting.sub,
+        ];
+        let _ready = wait_any(&sources, Duration::from_millis(200))?;
+        let commands = cmd.pump()?;
+        gossip.pump()?;
+        disp.pump()?;
+        report.pump()?;
+        hello.pump()?;
+        exiting.pump()?;
+        if commands.iter().any(|c| c.kind == CommandKind::STOP) {
+            return Ok(());
+        }
+    }
+    Err(format!("echo: no STOP command within {timeout:?}").into())
+}
+
+fn main() -> ExitCode {
+    let result = Args::parse().and_then(|args| match args.command.as_str() {
+        "frames-pub" => frames_pub(&args),
+        "frames-bad" => frames_bad(&args),
+        "echo" => echo(&args),
+        other => Err(format!("unknown subcommand {other:?} (frames-pub, frames-bad, echo)").into()),
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let mut msg = format!("ipc-peer: error: {e}");
+            let mut source = e.source();
+            while let Some(s) = source {
+                msg.push_str(&format!(": {s}"));
+                source = s.source();
+            }
+            eprintln!("{msg}");
+            ExitCode::from(2)
+        }
+    }
+}
