@@ -1,0 +1,1324 @@
+//! Environments, weather and the renderer of downward camera frames.
+//!
+//! Every environment is a surface over the world plane: a colour (already lit by a sun from the
+//! west-south-west at 50° elevation) and a height. The renderer casts one ray per pixel from the
+//! camera, finds where it first meets the surface (planar ground, a height field, or pillars with
+//! vertical walls), and then applies, in this order, the sun brightness, fog and sensor noise:
+//!
+//! - **fog**: Koschmieder's law on the optical path length `L` of the ray (metres),
+//!   `I = J · t + A · (1 - t)`, `t = exp(-β L)`, `β = 5 · fog` per metre, with the airlight
+//!   `A` a light grey scaled by the sun. At 12 m altitude `fog = 0.01` keeps ≈ 55 % of the
+//!   contrast, `0.03` ≈ 16 %, `0.05` ≈ 5 % (the paper's range: from no effect to almost no
+//!   matched features);
+//! - **sun**: a brightness factor on the lit colour (1 = nominal daylight);
+//! - **noise**: zero-mean sensor noise with the given standard deviation in 8-bit levels,
+//!   independent per pixel and channel, deterministic for (seed, pose).
+//!
+//! The surface colours are baked lazily into tiles of 256×256 texels of 4 cm, cached in the
+//! renderer (shared between threads); a frame then costs one bilinear lookup per pixel for planar
+//! scenes, a few for the height field.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::path::PathBuf;
+use std::str::FromStr;
+use std::sync::{Arc, RwLock};
+
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{Camera, CameraError, Pose};
+use crate::image::{Image, ImageError};
+use crate::noise::{fbm, hash2, mix, unit, value};
+
+/// Texel size of the baked tiles, metres.
+const TEXEL: f64 = 0.04;
+/// Texels per tile side (a tile stores one more sample per side for bilinear lookups).
+const TILE_N: usize = 256;
+const TILE_S: usize = TILE_N + 1;
+/// Tiles kept before the cache is emptied.
+const CACHE_TILES: usize = 160;
+
+/// Unit vector towards the sun (west-south-west, 50° elevation).
+const SUN: [f64; 3] = [-0.5908, -0.2532, 0.766];
+
+/// Mountains: terrain heights lie in [-MOUNTAIN_AMP, MOUNTAIN_AMP] metres.
+const MOUNTAIN_AMP: f64 = 3.2;
+/// Karst: pillar grid spacing, radii and heights (metres).
+const KARST_CELL: f64 = 13.0;
+const KARST_R: (f64, f64) = (1.8, 3.4);
+const KARST_H: (f64, f64) = (3.0, 6.0);
+
+/// Which world the camera looks at.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Environment {
+    /// A planar suburb: streets with markings, sidewalks, houses with pitched roofs, lawns, trees
+    /// (after AirSim's `AirSimNH`).
+    Neighborhood,
+    /// A height field with real relief (±3.2 m around the datum), grass low, rock on steep
+    /// slopes, snow high (after `LandscapeMountains`).
+    Mountains,
+    /// Tall limestone pillars (3–6 m, vertical walls, vegetated tops) over a forest canopy at
+    /// the datum (after `ZhangJiajie`).
+    Karst,
+    /// A ground plane textured from an orthophoto (north up, centred on the world origin,
+    /// mirrored beyond its edges).
+    Image {
+        /// The photo file.
+        path: PathBuf,
+        /// Ground size of one photo pixel, metres.
+        metres_per_pixel: f64,
+    },
+}
+
+impl Environment {
+    /// The name used on the command line and in scenario files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Environment::Neighborhood => "neighborhood",
+            Environment::Mountains => "mountains",
+            Environment::Karst => "karst",
+            Environment::Image { .. } => "image",
+        }
+    }
+
+    /// The three procedural environments.
+    pub fn procedural() -> [Environment; 3] {
+        [
+            Environment::Neighborhood,
+            Environment::Mountains,
+            Environment::Karst,
+        ]
+    }
+}
+
+impl fmt::Display for Environment {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Environment::Image {
+                path,
+                metres_per_pixel,
+            } => {
+                write!(f, "image({}, {metres_per_pixel} m/px)", path.display())
+            }
+            other => f.write_str(other.name()),
+        }
+    }
+}
+
+/// A procedural environment name was not recognised.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "unknown environment `{given}`: expected neighborhood, mountains or karst (an image needs a path)"
+)]
+pub struct ParseEnvironmentError {
+    /// What was given.
+    pub given: String,
+}
+
+impl FromStr for Environment {
+    type Err = ParseEnvironmentError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "neighborhood" => Ok(Environment::Neighborhood),
+            "mountains" => Ok(Environment::Mountains),
+            "karst" => Ok(Environment::Karst),
+            _ => Err(ParseEnvironmentError {
+                given: s.to_string(),
+            }),
+        }
+    }
+}
+
+/// Weather and light.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Weather {
+    /// Fog level, 0 = clear; the paper's range is 0 to 0.05 (valid: 0..=1).
+    pub fog: f64,
+    /// Sun brightness factor, 1 = nominal (valid: 0..=4).
+    pub sun: f64,
+    /// Sensor noise standard deviation in 8-bit levels (valid: 0..=64).
+    pub noise: f64,
+}
+
+impl Default for Weather {
+    /// Clear, nominal sun, sensor noise σ = 1.5 levels.
+    fn default() -> Self {
+        Weather {
+            fog: 0.0,
+            sun: 1.0,
+            noise: 1.5,
+        }
+    }
+}
+
+impl Weather {
+    /// Clear weather with the given fog level.
+    pub fn with_fog(fog: f64) -> Weather {
+        Weather {
+            fog,
+            ..Weather::default()
+        }
+    }
+
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        for (field, value, max) in [
+            ("fog", self.fog, 1.0),
+            ("sun", self.sun, 4.0),
+            ("noise", self.noise, 64.0),
+        ] {
+            if !(value.is_finite() && (0.0..=max).contains(&value)) {
+                return Err(RenderError::Weather {
+                    field,
+                    value,
+                    min: 0.0,
+                    max,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The fog extinction coefficient β, per metre.
+    pub fn extinction_per_m(&self) -> f64 {
+        5.0 * self.fog
+    }
+}
+
+/// Why a frame could not be rendered or a renderer built.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// The camera is invalid.
+    #[error("invalid camera")]
+    Camera(#[source] CameraError),
+    /// The pose is invalid.
+    #[error("invalid pose")]
+    Pose(#[source] CameraError),
+    /// A weather field is out of range.
+    #[error("weather `{field}` = {value} is out of range: expected {min}..={max}")]
+    Weather {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// Smallest valid value.
+        min: f64,
+        /// Largest valid value.
+        max: f64,
+    },
+    /// The output buffer does not fit the camera.
+    #[error("output buffer has {len} bytes, a {width}x{height} RGB frame needs {expected}")]
+    BufferSize {
+        /// Camera width.
+        width: u32,
+        /// Camera height.
+        height: u32,
+        /// Bytes given.
+        len: usize,
+        /// Bytes needed.
+        expected: usize,
+    },
+    /// The orthophoto of an `image` environment could not be read.
+    #[error("cannot load the orthophoto of the image environment")]
+    Orthophoto(#[source] ImageError),
+    /// `metres_per_pixel` of an `image` environment is not a positive finite number.
+    #[error("image environment {}: metres_per_pixel = {value} is invalid: expected a positive number", path.display())]
+    MetresPerPixel {
+        /// The photo.
+        path: PathBuf,
+        /// The rejected value.
+        value: f64,
+    },
+    /// The camera is at or below the surface it should look down at.
+    #[error("camera at altitude {altitude} m is not above the surface ({surface} m) at ({x}, {y})")]
+    BelowSurface {
+        /// East.
+        x: f64,
+        /// North.
+        y: f64,
+        /// Camera altitude.
+        altitude: f64,
+        /// Highest surface under the camera.
+        surface: f64,
+    },
+}
+
+/// One baked tile: lit colours (and heights for the height field, pillar-top colours for karst).
+struct Tile {
+    rgb: Vec<[u8; 3]>,
+    height: Vec<f32>,
+    top: Vec<[u8; 3]>,
+}
+
+/// A pillar of the karst environment.
+#[derive(Debug, Clone, Copy)]
+struct Pillar {
+    x: f64,
+    y: f64,
+    r: f64,
+    h: f64,
+    seed: u64,
+}
+
+enum Kind {
+    Neighborhood,
+    Mountains,
+    Karst,
+    Photo { image: Image, mpp: f64 },
+}
+
+/// Renders frames of one environment, deterministic for its seed. Build it once and reuse it:
+/// it caches the baked ground tiles. It is `Send + Sync`; rendering takes `&self`.
+pub struct Renderer {
+    environment: Environment,
+    seed: u64,
+    kind: Kind,
+    tiles: RwLock<HashMap<(i64, i64), Arc<Tile>>>,
+}
+
+impl fmt::Debug for Renderer {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Renderer")
+            .field("environment", &self.environment)
+            .field("seed", &self.seed)
+            .finish()
+    }
+}
+
+impl Renderer {
+    /// A renderer of `environment` for `seed` (the seed fixes the layout and the sensor noise).
+    pub fn new(environment: &Environment, seed: u64) -> Result<Renderer, RenderError> {
+        let kind = match environment {
+            Environment::Neighborhood => Kind::Neighborhood,
+            Environment::Mountains => Kind::Mountains,
+            Environment::Karst => Kind::Karst,
+            Environment::Image {
+                path,
+                metres_per_pixel,
+            } => {
+                if !(metres_per_pixel.is_finite() && *metres_per_pixel > 0.0) {
+                    return Err(RenderError::MetresPerPixel {
+                        path: path.clone(),
+                        value: *metres_per_pixel,
+                    });
+                }
+                let image = Image::load(path).map_err(RenderError::Orthophoto)?;
+                Kind::Photo {
+                    image,
+                    mpp: *metres_per_pixel,
+                }
+            }
+        };
+        Ok(Renderer {
+            environment: environment.clone(),
+            seed,
+            kind,
+            tiles: RwLock::new(HashMap::new()),
+        })
+    }
+
+    /// The environment rendered.
+    pub fn environment(&self) -> &Environment {
+        &self.environment
+    }
+
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Whether the surface has relief (is not the plane `z = 0`).
+    pub fn has_relief(&self) -> bool {
+        matches!(self.kind, Kind::Mountains | Kind::Karst)
+    }
+
+    /// Height of the surface at `(x, y)`: the terrain, the top of a pillar, or 0.
+    pub fn surface_height(&self, x: f64, y: f64) -> f64 {
+        match &self.kind {
+            Kind::Mountains => mountain_height(self.seed, x, y),
+            Kind::Karst => {
+                let mut top: f64 = 0.0;
+                for p in
+                    self.pillars_near(x - KARST_R.1, y - KARST_R.1, x + KARST_R.1, y + KARST_R.1)
+                {
+                    if (x - p.x).hypot(y - p.y) <= p.r {
+                        top = top.max(p.h);
+                    }
+                }
+                top
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// The altitude the pipeline should be given for a camera at `pose`: its height above the
+    /// ground it sees. For the planar environments and karst (whose forest floor is the datum)
+    /// this is `pose.altitude`; for the mountains it is the altitude above the mean terrain
+    /// height over the central half of the view (what a downward laser altimeter averaged over
+    /// the view, or a barometric altitude minus a terrain map, reports).
+    pub fn altitude_above_ground(&self, camera: &Camera, pose: &Pose) -> f64 {
+        match self.kind {
+            Kind::Mountains => {
+                let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+                let mut sum = 0.0;
+                let n = 9;
+                for i in 0..n {
+                    for j in 0..n {
+                        let u = w * (0.25 + 0.5 * f64::from(i) / f64::from(n - 1));
+                        let v = h * (0.25 + 0.5 * f64::from(j) / f64::from(n - 1));
+                        let (ox, oy) = camera.ray_offset(pose, u, v);
+                        sum += mountain_height(
+                            self.seed,
+                            pose.x + pose.altitude * ox,
+                            pose.y + pose.altitude * oy,
+                        );
+                    }
+                }
+                pose.altitude - sum / f64::from(n * n)
+            }
+            _ => pose.altitude,
+        }
+    }
+
+    /// Renders the frame seen from `pose` into `out` (RGB8, row-major, `camera.rgb_len()` bytes),
+    /// e.g. straight into a shared-memory sample.
+    pub fn render_into(
+        &self,
+        camera: &Camera,
+        pose: &Pose,
+        weather: &Weather,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
+        camera.validate().map_err(RenderError::Camera)?;
+        pose.validate().map_err(RenderError::Pose)?;
+        weather.validate()?;
+        let expected = camera.rgb_len();
+        if out.len() != expected {
+            return Err(RenderError::BufferSize {
+                width: camera.width,
+                height: camera.height,
+                len: out.len(),
+                expected,
+            });
+        }
+        let (z_lo, z_hi) = match self.kind {
+            Kind::Mountains => (-MOUNTAIN_AMP, MOUNTAIN_AMP),
+            Kind::Karst => (0.0, KARST_H.1),
+            _ => (0.0, 0.0),
+        };
+        let surface = self.surface_height(pose.x, pose.y);
+        if pose.altitude <= z_hi.max(surface) + 0.5 {
+            return Err(RenderError::BelowSurface {
+                x: pose.x,
+                y: pose.y,
+                altitude: pose.altitude,
+                surface: z_hi.max(surface),
+            });
+        }
+        let ctx = FrameCtx::new(camera, pose, weather, self.seed);
+        match &self.kind {
+            Kind::Photo { image, mpp } => {
+                let photo = PhotoSampler { image, mpp: *mpp };
+                render_planar(&ctx, out, |x, y| photo.sample(x, y));
+            }
+            _ => {
+                let (x0, y0, x1, y1) = ctx.footprint(z_lo, z_hi);
+                let view = self.tile_view(x0, y0, x1, y1);
+                match self.kind {
+                    Kind::Mountains => render_height_field(&ctx, out, &view),
+                    Kind::Karst => {
+                        let pillars = self.pillars_near(
+                            x0 - KARST_R.1,
+                            y0 - KARST_R.1,
+                            x1 + KARST_R.1,
+                            y1 + KARST_R.1,
+                        );
+                        render_karst(&ctx, out, &view, &pillars);
+                    }
+                    _ => render_planar(&ctx, out, |x, y| view.rgb(x, y)),
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Renders the frame seen from `pose` into a new image.
+    pub fn render(
+        &self,
+        camera: &Camera,
+        pose: &Pose,
+        weather: &Weather,
+    ) -> Result<Image, RenderError> {
+        let mut img = Image::new(camera.width, camera.height);
+        self.render_into(camera, pose, weather, img.data_mut())?;
+        Ok(img)
+    }
+
+    /// Tiles covering the world rectangle, baked if missing.
+    fn tile_view(&self, x0: f64, y0: f64, x1: f64, y1: f64) -> TileView {
+        let side = TILE_N as f64 * TEXEL;
+        let (tx0, ty0) = ((x0 / side).floor() as i64, (y0 / side).floor() as i64);
+        let (tx1, ty1) = ((x1 / side).floor() as i64, (y1 / side).floor() as i64);
+        let (nx, ny) = ((tx1 - tx0 + 1) as usize, (ty1 - ty0 + 1) as usize);
+        let mut tiles = Vec::with_capacity(nx * ny);
+        for ty in ty0..=ty1 {
+            for tx in tx0..=tx1 {
+                tiles.push(self.tile(tx, ty));
+            }
+        }
+        TileView {
+            tx0,
+            ty0,
+            nx,
+            ny,
+            tiles,
+        }
+    }
+
+    fn tile(&self, tx: i64, ty: i64) -> Arc<Tile> {
+        if let Ok(map) = self.tiles.read()
+            && let Some(t) = map.get(&(tx, ty))
+        {
+            return Arc::clone(t);
+        }
+        let tile = Arc::new(self.bake(tx, ty));
+        if let Ok(mut map) = self.tiles.write() {
+            if map.len() >= CACHE_TILES {
+                map.clear();
+            }
+            map.insert((tx, ty), Arc::clone(&tile));
+        }
+        tile
+    }
+
+    fn bake(&self, tx: i64, ty: i64) -> Tile {
+        let n = TILE_S * TILE_S;
+        let mut tile = Tile {
+            rgb: Vec::with_capacity(n),
+            height: Vec::new(),
+            top: Vec::new(),
+        };
+        let base_x = tx as f64 * TILE_N as f64 * TEXEL;
+        let base_y = ty as f64 * TILE_N as f64 * TEXEL;
+        let seed = self.seed;
+        match self.kind {
+            Kind::Mountains => tile.height.reserve(n),
+            Kind::Karst => tile.top.reserve(n),
+            _ => {}
+        }
+        for j in 0..TILE_S {
+            let y = base_y + j as f64 * TEXEL;
+            for i in 0..TILE_S {
+                let x = base_x + i as f64 * TEXEL;
+                match self.kind {
+                    Kind::Neighborhood => tile.rgb.push(to_u8(neighborhood_rgb(seed, x, y))),
+                    Kind::Mountains => {
+                        let (rgb, h) = mountain_rgb(seed, x, y);
+                        tile.rgb.push(to_u8(rgb));
+                        tile.height.push(h as f32);
+                    }
+                    Kind::Karst => {
+                        tile.rgb.push(to_u8(forest_rgb(seed, x, y)));
+                        tile.top.push(to_u8(pillar_top_rgb(seed, x, y)));
+                    }
+                    Kind::Photo { .. } => tile.rgb.push([0, 0, 0]),
+                }
+            }
+        }
+        tile
+    }
+
+    /// Pillars whose centres lie in cells touching the rectangle.
+    fn pillars_near(&self, x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<Pillar> {
+        let mut out = Vec::new();
+        let (cx0, cy0) = (
+            (x0 / KARST_CELL).floor() as i64,
+            (y0 / KARST_CELL).floor() as i64,
+        );
+        let (cx1, cy1) = (
+            (x1 / KARST_CELL).floor() as i64,
+            (y1 / KARST_CELL).floor() as i64,
+        );
+        for cy in cy0..=cy1 {
+            for cx in cx0..=cx1 {
+                if let Some(p) = karst_pillar(self.seed, cx, cy) {
+                    out.push(p);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Per-frame constants.
+struct FrameCtx {
+    width: usize,
+    height: usize,
+    focal: f64,
+    cx: f64,
+    cy: f64,
+    px: f64,
+    py: f64,
+    alt: f64,
+    fwd: (f64, f64),
+    right: (f64, f64),
+    sun: f32,
+    beta: f64,
+    airlight: [f32; 3],
+    noise_scale: f32,
+    noise_key: u64,
+}
+
+impl FrameCtx {
+    fn new(camera: &Camera, pose: &Pose, weather: &Weather, seed: u64) -> FrameCtx {
+        let (fwd, right) = pose.body_axes();
+        let (cx, cy) = camera.principal_point();
+        let sun = weather.sun as f32;
+        let air = 205.0 * (0.35 + 0.65 * sun.min(1.5));
+        let key = mix(seed
+            ^ mix(pose.x.to_bits()
+                ^ mix(
+                    pose.y.to_bits() ^ mix(pose.altitude.to_bits() ^ pose.heading_rad.to_bits())
+                )));
+        FrameCtx {
+            width: camera.width as usize,
+            height: camera.height as usize,
+            focal: camera.focal_px(),
+            cx,
+            cy,
+            px: pose.x,
+            py: pose.y,
+            alt: pose.altitude,
+            fwd,
+            right,
+            sun,
+            beta: weather.extinction_per_m(),
+            airlight: [air * 0.97, air * 0.99, air],
+            noise_scale: (weather.noise / 104.5) as f32,
+            noise_key: key,
+        }
+    }
+
+    /// Horizontal offset per metre of descent of the ray through pixel (u, v).
+    #[inline]
+    fn ray(&self, u: usize, v: usize) -> (f64, f64) {
+        let s = (u as f64 - self.cx) / self.focal;
+        let f = -(v as f64 - self.cy) / self.focal;
+        (
+            f * self.fwd.0 + s * self.right.0,
+            f * self.fwd.1 + s * self.right.1,
+        )
+    }
+
+    /// World bounding box of the surface seen, for heights in [z_lo, z_hi].
+    fn footprint(&self, z_lo: f64, z_hi: f64) -> (f64, f64, f64, f64) {
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for (u, v) in [
+            (0, 0),
+            (self.width - 1, 0),
+            (0, self.height - 1),
+            (self.width - 1, self.height - 1),
+        ] {
+            let d = self.ray(u, v);
+            for z in [z_lo, z_hi] {
+                let s = self.alt - z;
+                for p in [(self.px + s * d.0, self.py + s * d.1), (self.px, self.py)] {
+                    x0 = x0.min(p.0);
+                    y0 = y0.min(p.1);
+                    x1 = x1.max(p.0);
+                    y1 = y1.max(p.1);
+                }
+            }
+        }
+        (x0 - 0.5, y0 - 0.5, x1 + 0.5, y1 + 0.5)
+    }
+
+    /// Sun, fog over `path` metres, sensor noise; writes the pixel.
+    #[inline]
+    fn shade(&self, out: &mut [u8], index: usize, rgb: [f32; 3], path: f64) {
+        let t = if self.beta > 0.0 {
+            (-self.beta * path).exp() as f32
+        } else {
+            1.0
+        };
+        let bits = if self.noise_scale > 0.0 {
+            mix(self.noise_key ^ index as u64)
+        } else {
+            0
+        };
+        for c in 0..3 {
+            let mut v = rgb[c] * self.sun * t + self.airlight[c] * (1.0 - t);
+            if self.noise_scale > 0.0 {
+                let a = ((bits >> (16 * c)) & 0xFF) as f32;
+                let b = ((bits >> (16 * c + 8)) & 0xFF) as f32;
+                v += (a - b) * self.noise_scale;
+            }
+            out[index * 3 + c] = v.clamp(0.0, 255.0).round() as u8;
+        }
+    }
+}
+
+/// The baked tiles of one frame's footprint.
+struct TileView {
+    tx0: i64,
+    ty0: i64,
+    nx: usize,
+    ny: usize,
+    tiles: Vec<Arc<Tile>>,
+}
+
+impl TileView {
+    /// Tile and fractional texel coordinates of a world point (clamped to the view).
+    #[inline]
+    fn locate(&self, x: f64, y: f64) -> (&Tile, usize, usize, f32, f32) {
+        let gx = x / TEXEL - (self.tx0 * TILE_N as i64) as f64;
+        let gy = y / TEXEL - (self.ty0 * TILE_N as i64) as f64;
+        let max_x = (self.nx * TILE_N) as f64 - 1e-3;
+        let max_y = (self.ny * TILE_N) as f64 - 1e-3;
+        let gx = gx.clamp(0.0, max_x);
+        let gy = gy.clamp(0.0, max_y);
+        let (ix, iy) = (gx as usize, gy as usize);
+        let (tx, ty) = (ix / TILE_N, iy / TILE_N);
+        let tile = &self.tiles[ty * self.nx + tx];
+        (
+            tile,
+            ix - tx * TILE_N,
+            iy - ty * TILE_N,
+            (gx - ix as f64) as f32,
+            (gy - iy as f64) as f32,
+        )
+    }
+
+    #[inline]
+    fn rgb(&self, x: f64, y: f64) -> [f32; 3] {
+        let (t, i, j, fx, fy) = self.locate(x, y);
+        bilinear_rgb(&t.rgb, i, j, fx, fy)
+    }
+
+    #[inline]
+    fn top(&self, x: f64, y: f64) -> [f32; 3] {
+        let (t, i, j, fx, fy) = self.locate(x, y);
+        bilinear_rgb(&t.top, i, j, fx, fy)
+    }
+
+    #[inline]
+    fn height(&self, x: f64, y: f64) -> f64 {
+        let (t, i, j, fx, fy) = self.locate(x, y);
+        let k = j * TILE_S + i;
+        let h = &t.height;
+        let top = h[k] + (h[k + 1] - h[k]) * fx;
+        let bottom = h[k + TILE_S] + (h[k + TILE_S + 1] - h[k + TILE_S]) * fx;
+        f64::from(top + (bottom - top) * fy)
+    }
+}
+
+#[inline]
+fn bilinear_rgb(data: &[[u8; 3]], i: usize, j: usize, fx: f32, fy: f32) -> [f32; 3] {
+    let k = j * TILE_S + i;
+    let (a, b, c, d) = (data[k], data[k + 1], data[k + TILE_S], data[k + TILE_S + 1]);
+    let mut out = [0.0; 3];
+    for ch in 0..3 {
+        let top = f32::from(a[ch]) + (f32::from(b[ch]) - f32::from(a[ch])) * fx;
+        let bottom = f32::from(c[ch]) + (f32::from(d[ch]) - f32::from(c[ch])) * fx;
+        out[ch] = top + (bottom - top) * fy;
+    }
+    out
+}
+
+fn render_planar(ctx: &FrameCtx, out: &mut [u8], sample: impl Fn(f64, f64) -> [f32; 3]) {
+    for v in 0..ctx.height {
+        for u in 0..ctx.width {
+            let d = ctx.ray(u, v);
+            let rgb = sample(ctx.px + ctx.alt * d.0, ctx.py + ctx.alt * d.1);
+            let path = ctx.alt * (1.0 + d.0 * d.0 + d.1 * d.1).sqrt();
+            ctx.shade(out, v * ctx.width + u, rgb, path);
+        }
+    }
+}
+
+/// The terrain slope is bounded (see `mountain_height`) so that along every ray of a camera
+/// with a field of view under ~100° the height above the surface decreases monotonically: the
+/// first hit is the only hit, found by a fixed-point iteration started at the neighbour's height.
+fn render_height_field(ctx: &FrameCtx, out: &mut [u8], view: &TileView) {
+    let mut z = 0.0;
+    for v in 0..ctx.height {
+        for u in 0..ctx.width {
+            let d = ctx.ray(u, v);
+            let mut s = ctx.alt - z;
+            for _ in 0..24 {
+                let z_new = view.height(ctx.px + s * d.0, ctx.py + s * d.1);
+                let s_new = ctx.alt - z_new;
+                let done = (s_new - s).abs() < 1e-3;
+                s = s_new;
+                z = z_new;
+                if done {
+                    break;
+                }
+            }
+            let rgb = view.rgb(ctx.px + s * d.0, ctx.py + s * d.1);
+            let path = s * (1.0 + d.0 * d.0 + d.1 * d.1).sqrt();
+            ctx.shade(out, v * ctx.width + u, rgb, path);
+        }
+    }
+}
+
+fn render_karst(ctx: &FrameCtx, out: &mut [u8], view: &TileView, pillars: &[Pillar]) {
+    // Per pillar, the offset of the camera from its axis.
+    let q: Vec<(f64, f64, f64)> = pillars
+        .iter()
+        .map(|p| (ctx.px - p.x, ctx.py - p.y, p.r * p.r))
+        .collect();
+    for v in 0..ctx.height {
+        for u in 0..ctx.width {
+            let d = ctx.ray(u, v);
+            let dd = d.0 * d.0 + d.1 * d.1;
+            // Hit: (distance of descent s, pillar, is top).
+            let mut best: Option<(f64, usize, bool)> = None;
+            for (k, p) in pillars.iter().enumerate() {
+                let (qx, qy, r2) = q[k];
+                let s_top = ctx.alt - p.h;
+                let (tx, ty) = (qx + s_top * d.0, qy + s_top * d.1);
+                let hit = if tx * tx + ty * ty <= r2 {
+                    Some((s_top, true))
+                } else {
+                    let b = qx * d.0 + qy * d.1;
+                    let c = qx * qx + qy * qy - r2;
+                    let disc = b * b - dd * c;
+                    if disc >= 0.0 && dd > 0.0 {
+                        let s1 = (-b - disc.sqrt()) / dd;
+                        (s1 >= s_top && s1 <= ctx.alt).then_some((s1, false))
+                    } else {
+                        None
+                    }
+                };
+                if let Some((s, top)) = hit
+                    && best.is_none_or(|(bs, _, _)| s < bs)
+                {
+                    best = Some((s, k, top));
+                }
+            }
+            let (s, rgb) = match best {
+                None => (
+                    ctx.alt,
+                    view.rgb(ctx.px + ctx.alt * d.0, ctx.py + ctx.alt * d.1),
+                ),
+                Some((s, _, true)) => (s, view.top(ctx.px + s * d.0, ctx.py + s * d.1)),
+                Some((s, k, false)) => {
+                    let p = &pillars[k];
+                    let (wx, wy) = (ctx.px + s * d.0 - p.x, ctx.py + s * d.1 - p.y);
+                    (s, wall_rgb(p, wx, wy, ctx.alt - s))
+                }
+            };
+            let path = s * (1.0 + dd).sqrt();
+            ctx.shade(out, v * ctx.width + u, rgb, path);
+        }
+    }
+}
+
+struct PhotoSampler<'a> {
+    image: &'a Image,
+    mpp: f64,
+}
+
+impl PhotoSampler<'_> {
+    /// Bilinear sample at world (x, y): photo centred on the origin, north up, mirrored outside.
+    #[inline]
+    fn sample(&self, x: f64, y: f64) -> [f32; 3] {
+        let (w, h) = (self.image.width() as i64, self.image.height() as i64);
+        let gx = x / self.mpp + w as f64 / 2.0 - 0.5;
+        let gy = h as f64 / 2.0 - y / self.mpp - 0.5;
+        let (fx0, fy0) = (gx.floor(), gy.floor());
+        let (fx, fy) = ((gx - fx0) as f32, (gy - fy0) as f32);
+        let data = self.image.data();
+        let at = |i: i64, j: i64| {
+            let (i, j) = (mirror(i, w), mirror(j, h));
+            let k = (j * w + i) as usize * 3;
+            [
+                f32::from(data[k]),
+                f32::from(data[k + 1]),
+                f32::from(data[k + 2]),
+            ]
+        };
+        let (a, b, c, d) = (
+            at(fx0 as i64, fy0 as i64),
+            at(fx0 as i64 + 1, fy0 as i64),
+            at(fx0 as i64, fy0 as i64 + 1),
+            at(fx0 as i64 + 1, fy0 as i64 + 1),
+        );
+        let mut out = [0.0; 3];
+        for ch in 0..3 {
+            let top = a[ch] + (b[ch] - a[ch]) * fx;
+            let bottom = c[ch] + (d[ch] - c[ch]) * fx;
+            out[ch] = top + (bottom - top) * fy;
+        }
+        out
+    }
+}
+
+/// Mirror-repeat index into 0..n.
+#[inline]
+fn mirror(i: i64, n: i64) -> i64 {
+    let period = 2 * n;
+    let m = i.rem_euclid(period);
+    if m < n { m } else { period - 1 - m }
+}
+
+fn to_u8(rgb: [f64; 3]) -> [u8; 3] {
+    [
+        rgb[0].clamp(0.0, 255.0) as u8,
+        rgb[1].clamp(0.0, 255.0) as u8,
+        rgb[2].clamp(0.0, 255.0) as u8,
+    ]
+}
+
+fn lerp3(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
+}
+
+fn scale3(a: [f64; 3], k: f64) -> [f64; 3] {
+    [a[0] * k, a[1] * k, a[2] * k]
+}
+
+fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// Lambert shading of a surface with normal `n` (unit), relative to flat ground (= 1).
+fn lambert(n: [f64; 3]) -> f64 {
+    let ndl = (n[0] * SUN[0] + n[1] * SUN[1] + n[2] * SUN[2]).max(0.0);
+    (0.35 + 0.65 * ndl) / (0.35 + 0.65 * SUN[2])
+}
+
+// ---------------------------------------------------------------------------------------------
+// Neighborhood
+
+const BLOCK: f64 = 46.0;
+const ROAD_HALF: f64 = 3.5;
+const WALK: f64 = 1.6;
+
+fn neighborhood_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
+    let (bx, by) = ((x / BLOCK).floor(), (y / BLOCK).floor());
+    let (lx, ly) = (x - bx * BLOCK, y - by * BLOCK);
+    // Distance to the nearest road centre line (roads run along the block edges).
+    let dxr = lx.min(BLOCK - lx);
+    let dyr = ly.min(BLOCK - ly);
+    let grain = value(seed ^ 0xA5, x * 9.0, y * 9.0);
+    if dxr < ROAD_HALF || dyr < ROAD_HALF {
+        let mut c = 78.0 + 22.0 * grain + 10.0 * value(seed ^ 0xA6, x * 0.7, y * 0.7);
+        // Dashed centre lines, not inside crossings.
+        let on_x_road = dxr < ROAD_HALF && dyr >= ROAD_HALF + WALK;
+        let on_y_road = dyr < ROAD_HALF && dxr >= ROAD_HALF + WALK;
+        if (on_x_road && dxr < 0.08 && (y.rem_euclid(6.0)) < 3.0)
+            || (on_y_road && dyr < 0.08 && (x.rem_euclid(6.0)) < 3.0)
+        {
+            return [215.0, 190.0, 70.0];
+        }
+        // Crosswalk stripes at the crossings' edges.
+        let near_crossing_x = (ROAD_HALF..ROAD_HALF + 1.2).contains(&dyr) && dxr < ROAD_HALF - 0.3;
+        let near_crossing_y = (ROAD_HALF..ROAD_HALF + 1.2).contains(&dxr) && dyr < ROAD_HALF - 0.3;
+        if (near_crossing_x && (lx.rem_euclid(0.8)) < 0.4)
+            || (near_crossing_y && (ly.rem_euclid(0.8)) < 0.4)
+        {
+            c = 220.0;
+        }
+        // Manholes.
+        let h = hash2(
+            seed ^ 0x3A11,
+            (x / 11.0).floor() as i64,
+            (y / 11.0).floor() as i64,
+        );
+        let (mx, my) = (
+            (x / 11.0).floor() * 11.0 + 1.0 + 9.0 * unit(h),
+            (y / 11.0).floor() * 11.0 + 1.0 + 9.0 * unit(mix(h)),
+        );
+        let dm = (x - mx).hypot(y - my);
+        if dm < 0.35 {
+            c = if dm > 0.28 { 45.0 } else { 60.0 + 20.0 * grain };
+        }
+        return [c, c, c * 1.02];
+    }
+    if dxr < ROAD_HALF + WALK || dyr < ROAD_HALF + WALK {
+        // Sidewalk with slab joints.
+        let joint = (x.rem_euclid(1.5) < 0.05) || (y.rem_euclid(1.5) < 0.05);
+        let c = if joint { 120.0 } else { 168.0 + 18.0 * grain };
+        return [c, c * 0.98, c * 0.94];
+    }
+    // Inside the block: 2x2 lots.
+    let inner = BLOCK / 2.0;
+    let (lot_x, lot_y) = ((lx / inner).floor(), (ly / inner).floor());
+    let lot_id = hash2(
+        seed ^ 0x107,
+        (bx as i64) * 2 + lot_x as i64,
+        (by as i64) * 2 + lot_y as i64,
+    );
+    let (ox, oy) = (lx - lot_x * inner, ly - lot_y * inner); // 0..inner within the lot
+    // Trees (drawn over everything on the lot).
+    let tree_count = 2 + (lot_id % 5) as usize;
+    for t in 0..tree_count {
+        let th = mix(lot_id ^ ((t as u64 + 1) * 0x9E37));
+        let margin = ROAD_HALF + WALK + 1.0;
+        let tx = margin + (inner - 2.0 * margin) * unit(th);
+        let ty = margin + (inner - 2.0 * margin) * unit(mix(th));
+        let tr = 1.2 + 1.6 * unit(mix(mix(th)));
+        // Trees sit on the lot's outer side only (near sidewalks) or the back yard.
+        let (tx, ty) = if lot_x == 0.0 {
+            (tx, ty)
+        } else {
+            (inner - tx, ty)
+        };
+        let (dx, dy) = (ox - tx, oy - ty);
+        let dist = dx.hypot(dy);
+        // Lobed canopy outline.
+        let ang = dy.atan2(dx);
+        let lobes = 1.0 + 0.12 * (5.0 * ang + 6.0 * unit(th >> 7)).sin() + 0.07 * (9.0 * ang).sin();
+        if dist < tr * lobes {
+            let rel = dist / (tr * lobes);
+            let leaf = value(th ^ 0x1EAF, x * 5.0, y * 5.0);
+            let lit = 0.75 + 0.45 * ((dx * SUN[0] + dy * SUN[1]) / tr).clamp(-1.0, 1.0);
+            let k = (0.55 + 0.45 * (1.0 - rel * rel).sqrt())
+                * (0.75 + 0.5 * leaf)
+                * lit.clamp(0.5, 1.3);
+            let base = if unit(th >> 3) < 0.5 {
+                [52.0, 96.0, 40.0]
+            } else {
+                [70.0, 110.0, 48.0]
+            };
+            return scale3(base, k);
+        }
+    }
+    // The house.
+    let hw = 8.0 + 5.0 * unit(mix(lot_id ^ 1));
+    let hd = 7.0 + 4.0 * unit(mix(lot_id ^ 2));
+    let hcx = inner / 2.0 + 2.0 * (unit(mix(lot_id ^ 3)) - 0.5);
+    let hcy = inner / 2.0 + 2.0 * (unit(mix(lot_id ^ 4)) - 0.5);
+    let (rx, ry) = (ox - hcx, oy - hcy);
+    if rx.abs() < hw / 2.0 && ry.abs() < hd / 2.0 {
+        let palette = [
+            [150.0, 70.0, 50.0],
+            [85.0, 85.0, 92.0],
+            [120.0, 90.0, 60.0],
+            [70.0, 90.0, 110.0],
+            [160.0, 150.0, 140.0],
+            [95.0, 110.0, 80.0],
+        ];
+        let roof = palette[(mix(lot_id ^ 5) % palette.len() as u64) as usize];
+        // Pitched roof: the ridge runs along the longer side; the two halves are lit differently.
+        let (along, across, half) = if hw >= hd {
+            (rx, ry, hd / 2.0)
+        } else {
+            (ry, rx, hw / 2.0)
+        };
+        let _ = along;
+        let side = if across > 0.0 { 1.0 } else { -1.0 };
+        let sun_side = if hw >= hd { -SUN[1] } else { -SUN[0] };
+        let lit = if side * sun_side > 0.0 { 0.75 } else { 1.15 };
+        let shingle = if (across.abs() * 4.0).fract() < 0.12 {
+            0.85
+        } else {
+            1.0
+        };
+        let edge = if half - across.abs() < 0.25 || across.abs() < 0.08 {
+            0.7
+        } else {
+            1.0
+        };
+        // A chimney or skylight.
+        let (chx, chy) = (
+            hw * (unit(mix(lot_id ^ 6)) - 0.5) * 0.6,
+            hd * (unit(mix(lot_id ^ 7)) - 0.5) * 0.6,
+        );
+        if (rx - chx).abs() < 0.45 && (ry - chy).abs() < 0.45 {
+            return [60.0, 55.0, 52.0];
+        }
+        return scale3(roof, lit * shingle * edge * (0.9 + 0.2 * grain));
+    }
+    // Driveway from the house to the nearest road side (towards the block edge in y).
+    let toward_low_y = lot_y == 0.0;
+    let dw_x = hcx + hw / 2.0 - 2.0;
+    let in_driveway = (ox - dw_x).abs() < 1.5 && if toward_low_y { oy < hcy } else { oy > hcy };
+    if in_driveway {
+        let c = 150.0 + 20.0 * grain;
+        return [c, c * 0.97, c * 0.93];
+    }
+    // Lawn: mown grass with patches and stripes.
+    let patch = fbm(seed ^ 0x6A55, x, y, 4.0, 3, 0.5);
+    let stripe = if ((ox / 1.2).floor() as i64) % 2 == 0 {
+        1.06
+    } else {
+        0.95
+    };
+    let fine = value(seed ^ 0x6A56, x * 12.0, y * 12.0);
+    let k = (0.7 + 0.6 * patch) * stripe * (0.85 + 0.3 * fine);
+    let dry = smoothstep(0.6, 0.8, fbm(seed ^ 0xD7, x, y, 9.0, 2, 0.5));
+    scale3(lerp3([80.0, 140.0, 55.0], [140.0, 140.0, 70.0], dry), k)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Mountains
+
+/// Terrain height in metres, within ±MOUNTAIN_AMP. Octave wavelengths 64, 32, 16, 8 m with
+/// amplitudes chosen so the slope stays below ~0.6 (value noise's gradient ≤ 1.5 per lattice
+/// unit): with |ray offset| ≤ 1.25 (90° × 74° view) the ray-height function is a contraction.
+pub(crate) fn mountain_height(seed: u64, x: f64, y: f64) -> f64 {
+    let mut h = 0.0;
+    let amps = [0.52, 0.26, 0.14, 0.08];
+    let mut wl = 64.0;
+    for (o, a) in amps.iter().enumerate() {
+        let n = value(seed ^ (0x4D0 + o as u64), x / wl, y / wl);
+        // Ridged for the larger octaves: sharp crests.
+        let n = if o < 2 {
+            1.0 - (2.0 * n - 1.0).abs()
+        } else {
+            n
+        };
+        h += a * (2.0 * n - 1.0);
+        wl /= 2.0;
+    }
+    MOUNTAIN_AMP * h
+}
+
+fn mountain_rgb(seed: u64, x: f64, y: f64) -> ([f64; 3], f64) {
+    let h = mountain_height(seed, x, y);
+    let e = 0.08;
+    let hx = (mountain_height(seed, x + e, y) - mountain_height(seed, x - e, y)) / (2.0 * e);
+    let hy = (mountain_height(seed, x, y + e) - mountain_height(seed, x, y - e)) / (2.0 * e);
+    let norm = (hx * hx + hy * hy + 1.0).sqrt();
+    let n = [-hx / norm, -hy / norm, 1.0 / norm];
+    let slope = hx.hypot(hy);
+    let detail = fbm(seed ^ 0xDE7A, x, y, 1.6, 3, 0.55);
+    let fine = value(seed ^ 0xF1E, x * 7.0, y * 7.0);
+    let grass = lerp3(
+        [62.0, 104.0, 42.0],
+        [118.0, 128.0, 60.0],
+        fbm(seed ^ 0x6A, x, y, 6.0, 2, 0.5),
+    );
+    let rock = lerp3([108.0, 100.0, 92.0], [150.0, 142.0, 130.0], detail);
+    let snow = [232.0, 236.0, 244.0];
+    let rock_w = smoothstep(0.28, 0.42, slope + 0.25 * (detail - 0.5));
+    let snow_w = smoothstep(1.5, 2.0, h + 0.9 * (detail - 0.5));
+    let mut c = lerp3(grass, rock, rock_w);
+    c = lerp3(c, snow, snow_w * (1.0 - 0.6 * rock_w));
+    // Boulders and scree: dark spots on a jittered 1.3 m grid.
+    let (gx, gy) = ((x / 1.3).floor(), (y / 1.3).floor());
+    let bh = hash2(seed ^ 0xB01D, gx as i64, gy as i64);
+    let (bx, by) = (
+        (gx + 0.2 + 0.6 * unit(bh)) * 1.3,
+        (gy + 0.2 + 0.6 * unit(mix(bh))) * 1.3,
+    );
+    let br = 0.08 + 0.2 * unit(mix(mix(bh)));
+    let boulder = unit(bh >> 5) < 0.35 && (x - bx).hypot(y - by) < br;
+    let texture = (0.72 + 0.56 * detail) * (0.9 + 0.2 * fine);
+    let mut k = lambert(n) * texture;
+    if boulder {
+        k *= 0.55;
+    }
+    (scale3(c, k), h)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Karst
+
+fn karst_pillar(seed: u64, cx: i64, cy: i64) -> Option<Pillar> {
+    let h = hash2(seed ^ 0x4A57, cx, cy);
+    if unit(h) > 0.6 {
+        return None;
+    }
+    let r = KARST_R.0 + (KARST_R.1 - KARST_R.0) * unit(mix(h ^ 1));
+    let margin = r + 0.3;
+    let span = KARST_CELL - 2.0 * margin;
+    let x = cx as f64 * KARST_CELL + margin + span * unit(mix(h ^ 2));
+    let y = cy as f64 * KARST_CELL + margin + span * unit(mix(h ^ 3));
+    let height = KARST_H.0 + (KARST_H.1 - KARST_H.0) * unit(mix(h ^ 4));
+    Some(Pillar {
+        x,
+        y,
+        r,
+        h: height,
+        seed: mix(h ^ 5),
+    })
+}
+
+/// Forest canopy: crowns on a jittered 2.2 m grid, shaded, with dark gaps.
+fn forest_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
+    let cell = 2.2;
+    let (gx, gy) = ((x / cell).floor() as i64, (y / cell).floor() as i64);
+    let mut best: Option<(f64, f64, f64, u64)> = None; // (rel distance, dx, dy, hash)
+    for j in -1..=1 {
+        for i in -1..=1 {
+            let h = hash2(seed ^ 0xF0E5, gx + i, gy + j);
+            let cx = ((gx + i) as f64 + 0.15 + 0.7 * unit(h)) * cell;
+            let cy = ((gy + j) as f64 + 0.15 + 0.7 * unit(mix(h))) * cell;
+            let r = 0.9 + 0.7 * unit(mix(h ^ 9));
+            let (dx, dy) = (x - cx, y - cy);
+            let rel = dx.hypot(dy) / r;
+            if rel < 1.0 && best.is_none_or(|b| rel < b.0) {
+                best = Some((rel, dx / r, dy / r, h));
+            }
+        }
+    }
+    let fine = value(seed ^ 0x1EA, x * 6.0, y * 6.0);
+    match best {
+        Some((rel, dx, dy, h)) => {
+            let nz = (1.0 - rel * rel).max(0.0).sqrt();
+            let n = [dx, dy, nz.max(0.2)];
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            let shade = lambert([n[0] / len, n[1] / len, n[2] / len]);
+            let palette = [
+                [40.0, 88.0, 38.0],
+                [58.0, 100.0, 40.0],
+                [34.0, 74.0, 42.0],
+                [76.0, 104.0, 46.0],
+            ];
+            let base = palette[(h % 4) as usize];
+            scale3(base, shade * (0.8 + 0.35 * fine))
+        }
+        None => scale3([26.0, 40.0, 24.0], 0.8 + 0.4 * fine),
+    }
+}
+
+/// Pillar tops: shrubs and bare rock.
+fn pillar_top_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
+    let shrub = fbm(seed ^ 0x70B, x, y, 1.2, 3, 0.55);
+    let fine = value(seed ^ 0x70C, x * 8.0, y * 8.0);
+    let rock = smoothstep(0.62, 0.7, shrub);
+    let c = lerp3([70.0, 112.0, 52.0], [170.0, 160.0, 140.0], rock);
+    scale3(c, (0.7 + 0.5 * shrub) * (0.85 + 0.3 * fine))
+}
+
+/// Limestone walls: vertical streaks and strata, lit by the sun.
+fn wall_rgb(p: &Pillar, wx: f64, wy: f64, z: f64) -> [f32; 3] {
+    let ang = wy.atan2(wx);
+    let n = [ang.cos(), ang.sin(), 0.0];
+    let shade = lambert(n);
+    let arc = ang * p.r;
+    let streak = value(p.seed, arc * 3.0, z * 0.4);
+    let strata = value(p.seed ^ 0x57, arc * 0.5, z * 2.5);
+    let k = shade * (0.6 + 0.35 * streak + 0.25 * strata) * (0.75 + 0.25 * (z / p.h));
+    let c = scale3([176.0, 164.0, 142.0], k);
+    [c[0] as f32, c[1] as f32, c[2] as f32]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn std_dev(img: &Image) -> f64 {
+        let g = img.view().to_gray();
+        let mean = g.iter().map(|&v| f64::from(v)).sum::<f64>() / g.len() as f64;
+        (g.iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / g.len() as f64)
+            .sqrt()
+    }
+
+    #[test]
+    fn rendering_is_deterministic_for_a_seed_and_differs_between_seeds() {
+        let cam = Camera::new(160, 120, 90.0).expect("camera");
+        let pose = Pose::new(3.0, 4.0, 12.0, 0.3);
+        for env in Environment::procedural() {
+            let a = Renderer::new(&env, 7)
+                .expect("renderer")
+                .render(&cam, &pose, &Weather::default())
+                .expect("render");
+            let b = Renderer::new(&env, 7)
+                .expect("renderer")
+                .render(&cam, &pose, &Weather::default())
+                .expect("render");
+            let c = Renderer::new(&env, 8)
+                .expect("renderer")
+                .render(&cam, &pose, &Weather::default())
+                .expect("render");
+            assert_eq!(a, b, "{env}");
+            assert_ne!(a, c, "{env}");
+        }
+    }
+
+    #[test]
+    fn fog_reduces_contrast_monotonically() {
+        let cam = Camera::new(160, 120, 90.0).expect("camera");
+        let pose = Pose::new(0.0, 0.0, 12.0, 0.0);
+        for env in Environment::procedural() {
+            let r = Renderer::new(&env, 1).expect("renderer");
+            let mut last = f64::MAX;
+            for fog in [0.0, 0.01, 0.02, 0.05] {
+                let w = Weather {
+                    fog,
+                    sun: 1.0,
+                    noise: 0.0,
+                };
+                let s = std_dev(&r.render(&cam, &pose, &w).expect("render"));
+                assert!(
+                    s < last,
+                    "{env}: contrast {s} at fog {fog} is not below {last}"
+                );
+                last = s;
+            }
+        }
+    }
+
+    #[test]
+    fn a_wrong_buffer_or_weather_or_a_camera_inside_a_pillar_is_an_error() {
+        let cam = Camera::new(64, 48, 90.0).expect("camera");
+        let r = Renderer::new(&Environment::Neighborhood, 1).expect("renderer");
+        let mut small = vec![0u8; 10];
+        let err = r.render_into(
+            &cam,
+            &Pose::new(0.0, 0.0, 10.0, 0.0),
+            &Weather::default(),
+            &mut small,
+        );
+        assert!(matches!(err, Err(RenderError::BufferSize { .. })));
+        let err = r.render(
+            &cam,
+            &Pose::new(0.0, 0.0, 10.0, 0.0),
+            &Weather::with_fog(-0.1),
+        );
+        assert!(matches!(
+            err,
+            Err(RenderError::Weather { field: "fog", .. })
+        ));
+        let karst = Renderer::new(&Environment::Karst, 1).expect("renderer");
+        let err = karst.render(&cam, &Pose::new(0.0, 0.0, 4.0, 0.0), &Weather::default());
+        assert!(matches!(err, Err(RenderError::BelowSurface { .. })));
+    }
+
+    #[test]
+    fn the_mountain_terrain_stays_within_its_bounds_and_slope() {
+        for i in 0..4000 {
+            let (x, y) = (f64::from(i) * 0.37 - 700.0, f64::from(i % 97) * 1.9 - 90.0);
+            let h = mountain_height(3, x, y);
+            assert!(h.abs() <= MOUNTAIN_AMP, "h({x}, {y}) = {h}");
+            let g = (mountain_height(3, x + 0.01, y) - h)
+                .hypot(mountain_height(3, x, y + 0.01) - h)
+                / 0.01;
+            assert!(
+                g * 1.25 < 1.0,
+                "slope {g} at ({x}, {y}) breaks the single-hit guarantee"
+            );
+        }
+    }
+
+    #[test]
+    fn a_missing_orthophoto_is_an_error_naming_the_file() {
+        let env = Environment::Image {
+            path: PathBuf::from("/nonexistent/photo.jpg"),
+            metres_per_pixel: 0.1,
+        };
+        let err = Renderer::new(&env, 0).expect_err("missing file");
+        let text = format!(
+            "{err}: {}",
+            std::error::Error::source(&err)
+                .map(|s| s.to_string())
+                .unwrap_or_default()
+        );
+        assert!(text.contains("/nonexistent/photo.jpg"), "{text}");
+    }
+}
