@@ -5,6 +5,8 @@
 //!                     [--count N (0 = forever)] [--interval-ms M] [--seed S] [--round K] [--hold]
 //! ipc-peer frames-bad --run R --agent A [--hold]
 //! ipc-peer echo       --run R [--timeout-ms T]
+//! ipc-peer bench-recv|bench-send --transport wrapper|raw|uds --run R --size N --count M
+//!                     [--warmup W] [--gap-us G] [--wait event|busy] [--socket PATH]
 //! ```
 //! `frames-bad` sends one malformed frame (then a valid one) per line read from stdin.
 //! `frames-pub` prints `ready` and then `sent <sequence> <checksum>` per frame; with `--hold`
@@ -24,6 +26,8 @@ use broker_free_ipc::names::{self, Topic};
 use broker_free_ipc::orchestrator_to_agent::{CommandKind, RoundCommand};
 use broker_free_ipc::wait::{Waitable, wait_any};
 use broker_free_ipc::{FrameGeometry, FrameHeader, Message, PixelFormat, RunId, Swarm};
+
+mod bench;
 
 type BoxError = Box<dyn std::error::Error>;
 
@@ -338,6 +342,8 @@ fn main() -> ExitCode {
         "frames-pub" => frames_pub(&args),
         "frames-bad" => frames_bad(&args),
         "echo" => echo(&args),
+        "bench-send" => bench::send(&args),
+        "bench-recv" => bench::recv(&args),
         other => Err(format!("unknown subcommand {other:?} (frames-pub, frames-bad, echo)").into()),
     });
     match result {
