@@ -16,13 +16,28 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+/// Perception-contract inference from calibration samples.
+pub mod contract;
 /// The gossip law (eq. 4) for one pair, on cells and on real values.
 pub mod gossip;
 /// The log-polar quantizer, rounding, `ω` and the angular update variants.
 pub mod quantizer;
+/// The fast seeded parallel simulator of the z-system.
+pub mod simulate;
+/// The theorem checks and their single verdict.
+pub mod theorems;
+/// The exact verifier for small swarms (reachable states, absorbing Markov chain).
+pub mod verify;
+/// The z-system (eq. 5): index errors and quantized averaging.
+pub mod zsystem;
 
+pub use contract::{Contract, ContractError, Coverage, Sample, Unusable};
 pub use gossip::{GossipLaw, gossip_one, gossip_pair, gossip_pair_real};
 pub use quantizer::{
     AngleUpdate, Cell, LogPolarQuantizer, Omega, OmegaError, Polar, QuantizeError, QuantizerError,
     round_half_away, wrap_0_2pi, wrap_pm_pi,
 };
+pub use simulate::{Outcome, SimulateError, SimulationReport, Simulator, Trial, trial_seed};
+pub use theorems::{CheckInput, CheckReport, Theorem3, TheoremResult, Verdict};
+pub use verify::{DEFAULT_MAX_STATES, VerifyError, VerifyProblem, VerifyReport};
+pub use zsystem::{ZState, ZSystem};

@@ -1,0 +1,478 @@
+//! The paper's theorems as checks on a concrete scenario, gathered in one [`CheckReport`]
+//! that ends in a single [`Verdict`].
+//!
+//! `guaranteed` means: the z-system converges to the target with probability 1 and every cell
+//! it visits lies in the safe set. It requires the radial sum condition (Theorem 1), the sound
+//! angular condition (DESIGN.md §2; Theorem 1's angular condition is reported but flagged as
+//! insufficient), a safe target and `S_0` membership (Theorem 2).
+
+use crate::quantizer::{AngleUpdate, Cell, LogPolarQuantizer, Omega};
+use crate::zsystem::{ZState, lift_angular};
+use serde::Serialize;
+
+/// What the checks look at.
+#[derive(Debug, Clone)]
+pub struct CheckInput<'a> {
+    /// The quantizer.
+    pub quantizer: LogPolarQuantizer,
+    /// `ω`.
+    pub omega: Omega,
+    /// The angular update.
+    pub update: AngleUpdate,
+    /// Minimum safe distance, metres.
+    pub d_min: f64,
+    /// Maximum safe distance, metres.
+    pub d_max: f64,
+    /// Target cells, one per follower.
+    pub targets: &'a [Cell],
+    /// Initial cells, one per follower.
+    pub initial: &'a [Cell],
+    /// For each target given off the lattice, the distance it was moved when snapped (metres);
+    /// empty when the targets were given as cells.
+    pub snap_displacements_m: &'a [f64],
+}
+
+/// The final verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Verdict {
+    /// Converges to the target and stays safe.
+    Guaranteed,
+    /// At least one sufficient condition fails (see the reasons).
+    NotGuaranteed,
+}
+
+impl Verdict {
+    /// `guaranteed` or `not-guaranteed`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Verdict::Guaranteed => "guaranteed",
+            Verdict::NotGuaranteed => "not-guaranteed",
+        }
+    }
+}
+
+/// One check's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TheoremResult {
+    /// Stable id: `targets_on_lattice`, `target_safe`, `theorem1_radial`,
+    /// `theorem1_angular_paper`, `angular_sound`, `theorem2_s0`, `remark1_nonempty`.
+    pub id: &'static str,
+    /// Human title.
+    pub title: &'static str,
+    /// Whether the condition holds.
+    pub holds: bool,
+    /// Whether it is one of the sufficient conditions the verdict requires.
+    pub required: bool,
+    /// What was computed.
+    pub detail: String,
+}
+
+/// Theorem 3: `E[T] <= Δ²/8 · N(N²-1)(N-1)/4` gossip steps.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Theorem3 {
+    /// `Δ = max(I(d_max) - I(d_min), M - 1)`.
+    pub delta: i64,
+    /// `I(d_max) - I(d_min)`.
+    pub radial_span: i64,
+    /// `M - 1`.
+    pub angular_span: i64,
+    /// Number of followers `N`.
+    pub followers: usize,
+    /// The bound on the expected number of gossip steps.
+    pub bound_steps: f64,
+    /// Whether the bound applies (the verdict is `guaranteed`).
+    pub applies: bool,
+}
+
+/// All checks and the verdict.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CheckReport {
+    /// `guaranteed` or `not-guaranteed`.
+    pub verdict: Verdict,
+    /// Every reason for `not-guaranteed` (empty when guaranteed).
+    pub reasons: Vec<String>,
+    /// Every check, in order.
+    pub theorems: Vec<TheoremResult>,
+    /// Theorem 3.
+    pub theorem3: Theorem3,
+    /// `I(d_min)`.
+    pub i_d_min: i64,
+    /// `I(d_max)`.
+    pub i_d_max: i64,
+    /// The open interval `(lo, hi)` every radial error must lie in for `S_0` (Theorem 2).
+    pub s0_interval: (i64, i64),
+    /// Initial radial index errors.
+    pub z_radial: Vec<i64>,
+    /// Initial angular index errors (mod M).
+    pub z_angular: Vec<u32>,
+    /// The lift of the angular errors used by the sound condition, if it exists.
+    pub z_angular_lifted: Option<Vec<i64>>,
+}
+
+impl CheckReport {
+    /// The result with this id.
+    pub fn get(&self, id: &str) -> Option<&TheoremResult> {
+        self.theorems.iter().find(|t| t.id == id)
+    }
+}
+
+/// Theorem 3's bound for `n` followers and span `delta`.
+pub fn theorem3_bound(delta: i64, n: usize) -> f64 {
+    let d = delta as f64;
+    let n = n as f64;
+    d * d / 8.0 * (n * (n * n - 1.0) * (n - 1.0)) / 4.0
+}
+
+/// Runs every check.
+///
+/// Input lengths must agree (`targets.len() == initial.len() >= 2`), radii must be
+/// quantizable; otherwise the report is `not-guaranteed` with that reason.
+pub fn check(input: &CheckInput<'_>) -> CheckReport {
+    let q = input.quantizer;
+    let m = q.sectors();
+    let n = input.targets.len();
+    let mut theorems = Vec::new();
+    let mut reasons = Vec::new();
+
+    let i_d_min = q
+        .radial_index(input.d_min)
+        .map(i64::from)
+        .unwrap_or(i64::MIN / 4);
+    let i_d_max = q
+        .radial_index(input.d_max)
+        .map(i64::from)
+        .unwrap_or(i64::MAX / 4);
+    let radial_span = i_d_max - i_d_min;
+    let angular_span = i64::from(m) - 1;
+    let delta = radial_span.max(angular_span);
+    let mut theorem3 = Theorem3 {
+        delta,
+        radial_span,
+        angular_span,
+        followers: n,
+        bound_steps: theorem3_bound(delta, n),
+        applies: false,
+    };
+
+    if n != input.initial.len() || n < 2 {
+        reasons.push(format!(
+            "{} targets and {} initial cells: expected the same number, at least 2",
+            n,
+            input.initial.len()
+        ));
+        return CheckReport {
+            verdict: Verdict::NotGuaranteed,
+            reasons,
+            theorems,
+            theorem3,
+            i_d_min,
+            i_d_max,
+            s0_interval: (0, 0),
+            z_radial: Vec::new(),
+            z_angular: Vec::new(),
+            z_angular_lifted: None,
+        };
+    }
+    let z = ZState::from_cells(&q, input.initial, input.targets);
+
+    // Targets on the lattice.
+    let snapped = input
+        .snap_displacements_m
+        .iter()
+        .filter(|d| **d > 1e-9)
+        .count();
+    let largest = input
+        .snap_displacements_m
+        .iter()
+        .copied()
+        .fold(0.0f64, f64::max);
+    theorems.push(TheoremResult {
+        id: "targets_on_lattice",
+        title: "targets y* lie on the lattice W",
+        holds: true,
+        required: false,
+        detail: if snapped == 0 {
+            "every target is a lattice cell".to_string()
+        } else {
+            format!(
+                "{snapped} of {n} targets were snapped to the nearest cell (largest move {largest:.3} m); the controller converges to the snapped targets"
+            )
+        },
+    });
+
+    // Target in the safe set (Theorem 2's precondition), per cell value.
+    let unsafe_targets: Vec<usize> = input
+        .targets
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| {
+            let r = q.radial_value(c.k);
+            !(input.d_min < r && r < input.d_max)
+        })
+        .map(|(i, _)| i + 1)
+        .collect();
+    let target_safe = unsafe_targets.is_empty();
+    theorems.push(TheoremResult {
+        id: "target_safe",
+        title: "target y* in the safe set (d_min < r_i* < d_max)",
+        holds: target_safe,
+        required: true,
+        detail: if target_safe {
+            format!(
+                "every target radius a^k* lies in ({}, {}) m",
+                input.d_min, input.d_max
+            )
+        } else {
+            format!("targets of followers {unsafe_targets:?} lie outside the safe set")
+        },
+    });
+    if !target_safe {
+        reasons.push(format!(
+            "the target is not in the safe set: followers {unsafe_targets:?} have target radii outside ({}, {}) m",
+            input.d_min, input.d_max
+        ));
+    }
+
+    // Theorem 1, radial.
+    let sum_r: i64 = z.radial.iter().sum();
+    let t1r = sum_r == 0;
+    theorems.push(TheoremResult {
+        id: "theorem1_radial",
+        title: "Theorem 1 (radial): Σ I(r_i) = Σ I(r_i*)",
+        holds: t1r,
+        required: true,
+        detail: format!("Σ z_r = {sum_r}"),
+    });
+    if !t1r {
+        reasons.push(format!(
+            "Theorem 1 radial condition fails: Σ z_r = {sum_r} ≠ 0, so the radial errors settle in ξ = {{L, L+1}} with L = {} instead of 0",
+            sum_r.div_euclid(n as i64)
+        ));
+    }
+
+    // Theorem 1, angular, as the paper states it.
+    let mm = i64::from(m);
+    let sum_a: i64 = z.angular.iter().map(|&v| i64::from(v)).sum();
+    let t1a = sum_a.rem_euclid(mm) == 0;
+    theorems.push(TheoremResult {
+        id: "theorem1_angular_paper",
+        title: "Theorem 1 (angular, as stated): Σ z_θ ≡ 0 (mod M) — NOT sufficient (DESIGN.md §2)",
+        holds: t1a,
+        required: false,
+        detail: format!(
+            "Σ z_θ = {sum_a} ≡ {} (mod {m}); this condition alone does not imply convergence",
+            sum_a.rem_euclid(mm)
+        ),
+    });
+
+    // The sound angular condition.
+    let lifted = lift_angular(&z.angular, m);
+    let all_zero = z.angular.iter().all(|&v| v == 0);
+    let (sound, detail) = match input.update {
+        AngleUpdate::ShortestArc => match &lifted {
+            Some(l) => (
+                true,
+                format!(
+                    "lifted errors {l:?}: window narrower than M/2 = {}, sum 0",
+                    f64::from(m) / 2.0
+                ),
+            ),
+            None => (
+                false,
+                "no lift of the angular errors into a window narrower than M/2 with sum exactly 0"
+                    .to_string(),
+            ),
+        },
+        AngleUpdate::Paper => (
+            all_zero,
+            if all_zero {
+                "every angular error is 0 (nothing moves)".to_string()
+            } else {
+                "the `paper` update does not keep Σ z_θ (mod M); only all-zero angular errors are known to be safe".to_string()
+            },
+        ),
+    };
+    theorems.push(TheoremResult {
+        id: "angular_sound",
+        title: match input.update {
+            AngleUpdate::ShortestArc => {
+                "sound angular condition (shortest-arc): a lift in a window < M/2 with sum 0"
+            }
+            AngleUpdate::Paper => "sound angular condition (paper update): all angular errors 0",
+        },
+        holds: sound,
+        required: true,
+        detail: detail.clone(),
+    });
+    if !sound {
+        reasons.push(match input.update {
+            AngleUpdate::ShortestArc => format!(
+                "angular errors {:?} (mod {m}) cannot be lifted into a window narrower than M/2 with sum 0{}",
+                z.angular,
+                if t1a { " (Theorem 1's angular condition holds but is not sufficient)" } else { "" }
+            ),
+            AngleUpdate::Paper => format!(
+                "angle_update = \"paper\" with angular errors {:?}: the paper's update does not keep Σ z_θ (mod M), so Theorem 1's angular condition is not sufficient (DESIGN.md §2)",
+                z.angular
+            ),
+        });
+    }
+
+    // Theorem 2: S_0.
+    let min_t = input
+        .targets
+        .iter()
+        .map(|c| i64::from(c.k))
+        .min()
+        .unwrap_or(0);
+    let max_t = input
+        .targets
+        .iter()
+        .map(|c| i64::from(c.k))
+        .max()
+        .unwrap_or(0);
+    let lo = i_d_min - min_t;
+    let hi = i_d_max - max_t;
+    let outside: Vec<usize> = z
+        .radial
+        .iter()
+        .enumerate()
+        .filter(|(_, zi)| !(lo < **zi && **zi < hi))
+        .map(|(i, _)| i + 1)
+        .collect();
+    let in_s0 = outside.is_empty();
+    theorems.push(TheoremResult {
+        id: "theorem2_s0",
+        title: "Theorem 2: initial state in S_0 (I(d_min) - min I(r*) < z_r,i < I(d_max) - max I(r*))",
+        holds: in_s0,
+        required: true,
+        detail: format!(
+            "z_r = {:?} must lie in the open interval ({lo}, {hi}){}",
+            z.radial,
+            if in_s0 { String::new() } else { format!("; followers {outside:?} do not") }
+        ),
+    });
+    // Remark 1.
+    let nonempty = hi - lo >= 2;
+    theorems.push(TheoremResult {
+        id: "remark1_nonempty",
+        title: "Remark 1: S_0 is not empty",
+        holds: nonempty,
+        required: true,
+        detail: if nonempty {
+            format!("integers {}..={} are allowed", lo + 1, hi - 1)
+        } else {
+            format!(
+                "S_0 IS EMPTY: no integer lies strictly between {lo} and {hi}; the quantizer (a = {}) is too coarse for d_min = {}, d_max = {} and these targets, so no initial state is known to be safe",
+                q.step_radius(),
+                input.d_min,
+                input.d_max
+            )
+        },
+    });
+    if !nonempty {
+        reasons.push(format!(
+            "S_0 is empty (Remark 1): no integer lies strictly between {lo} and {hi}; choose a smaller step radius or targets further from d_min and d_max"
+        ));
+    } else if !in_s0 {
+        reasons.push(format!(
+            "Theorem 2 fails: radial errors of followers {outside:?} lie outside S_0 = ({lo}, {hi})"
+        ));
+    }
+
+    let verdict = if reasons.is_empty() {
+        Verdict::Guaranteed
+    } else {
+        Verdict::NotGuaranteed
+    };
+    theorem3.applies = verdict == Verdict::Guaranteed;
+    let _ = input.omega;
+    CheckReport {
+        verdict,
+        reasons,
+        theorems,
+        theorem3,
+        i_d_min,
+        i_d_max,
+        s0_interval: (lo, hi),
+        z_radial: z.radial,
+        z_angular: z.angular,
+        z_angular_lifted: lifted,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input<'a>(
+        q: LogPolarQuantizer,
+        update: AngleUpdate,
+        targets: &'a [Cell],
+        initial: &'a [Cell],
+    ) -> CheckInput<'a> {
+        CheckInput {
+            quantizer: q,
+            omega: Omega::new(0.6).expect("valid"),
+            update,
+            d_min: 2.0,
+            d_max: 20.0,
+            targets,
+            initial,
+            snap_displacements_m: &[],
+        }
+    }
+
+    #[test]
+    fn a_zero_sum_state_inside_s0_is_guaranteed() -> Result<(), crate::QuantizerError> {
+        let q = LogPolarQuantizer::new(1.25, 16)?;
+        let t = [Cell::new(7, 0); 3];
+        let i = [Cell::new(8, 1), Cell::new(6, 15), Cell::new(7, 0)];
+        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &i));
+        assert_eq!(r.verdict, Verdict::Guaranteed, "{:?}", r.reasons);
+        assert!(r.reasons.is_empty());
+        assert!(r.theorem3.applies);
+        // Δ = max(I(20) - I(2), 15) = max(13 - 3, 15) = 15.
+        assert_eq!(r.theorem3.delta, 15);
+        assert!((r.theorem3.bound_steps - 225.0 / 8.0 * (3.0 * 8.0 * 2.0) / 4.0).abs() < 1e-9);
+        Ok(())
+    }
+
+    #[test]
+    fn the_angular_counterexample_is_not_guaranteed_though_the_papers_condition_holds()
+    -> Result<(), crate::QuantizerError> {
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        let t = [Cell::new(7, 0); 2];
+        let i = [Cell::new(7, 1), Cell::new(7, 7)];
+        let r = check(&input(q, AngleUpdate::Paper, &t, &i));
+        assert_eq!(r.verdict, Verdict::NotGuaranteed);
+        assert!(r.get("theorem1_angular_paper").is_some_and(|t| t.holds));
+        assert!(r.get("angular_sound").is_some_and(|t| !t.holds));
+        assert!(r.reasons.iter().any(|s| s.contains("paper")));
+        Ok(())
+    }
+
+    #[test]
+    fn a_coarse_quantizer_makes_s0_empty_and_says_so() -> Result<(), crate::QuantizerError> {
+        let q = LogPolarQuantizer::new(4.0, 8)?;
+        let t = [Cell::new(1, 0); 2];
+        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &t));
+        assert_eq!(r.verdict, Verdict::NotGuaranteed);
+        assert!(r.get("remark1_nonempty").is_some_and(|t| !t.holds));
+        assert!(r.reasons.iter().any(|s| s.contains("S_0 is empty")));
+        Ok(())
+    }
+
+    #[test]
+    fn every_failing_condition_is_a_reason() -> Result<(), crate::QuantizerError> {
+        let q = LogPolarQuantizer::new(1.25, 16)?;
+        let t = [Cell::new(7, 0); 2];
+        // Radial sum 1, angular (4, 4) not liftable with sum 0, follower 1 beyond S_0.
+        let i = [Cell::new(20, 4), Cell::new(-12, 4)];
+        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &i));
+        assert_eq!(r.verdict, Verdict::NotGuaranteed);
+        assert!(r.reasons.len() >= 3, "{:?}", r.reasons);
+        Ok(())
+    }
+}

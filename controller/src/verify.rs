@@ -1,0 +1,808 @@
+//! The exact verifier for small swarms.
+//!
+//! From one or more initial z-states it explores every state reachable under every choice of
+//! adjacent pair, then decides for each initial state:
+//! - almost-sure convergence to the target under uniform random pair choice (iff the target can
+//!   still be reached from every state reachable from it: a finite absorbing Markov chain),
+//! - safety: every reachable radial cell's whole quantization region `[a^(k-½), a^(k+½)]` lies
+//!   in `[d_min, d_max]` (up to `1e-9` in units of `log_a`),
+//! - the exact expected number of gossip steps to reach the target, by solving the absorbing
+//!   chain's linear system `(I - P) E = 1` strongly-connected component by component
+//!   (dense elimination for small components, Gauss-Seidel for large ones).
+//!
+//! State spaces beyond [`VerifyProblem::max_states`] are refused with [`VerifyError::TooManyStates`].
+
+use crate::quantizer::{Cell, LogPolarQuantizer};
+use crate::zsystem::{ZState, ZSystem};
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// The default limit on the number of explored states.
+pub const DEFAULT_MAX_STATES: usize = 1_000_000;
+
+/// What to verify.
+#[derive(Debug, Clone)]
+pub struct VerifyProblem<'a> {
+    /// The z-system.
+    pub system: ZSystem,
+    /// The quantizer (for the safety regions).
+    pub quantizer: LogPolarQuantizer,
+    /// Minimum safe distance, metres.
+    pub d_min: f64,
+    /// Maximum safe distance, metres.
+    pub d_max: f64,
+    /// Target cells (their radial indices fix the safe error range of each follower).
+    pub targets: &'a [Cell],
+    /// Initial states (index errors), each of `targets.len()` followers.
+    pub initial: Vec<ZState>,
+    /// Refuse to explore more states than this.
+    pub max_states: usize,
+}
+
+/// Why verification could not be done.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum VerifyError {
+    /// The reachable state space exceeds the limit.
+    #[error(
+        "the reachable state space exceeds the limit of {limit} states ({followers} followers, {explored} explored so far); the exact verifier is for small swarms: use `swarm simulate`, or fewer followers / smaller errors"
+    )]
+    TooManyStates {
+        /// The limit.
+        limit: usize,
+        /// Followers.
+        followers: usize,
+        /// States explored when the limit was hit.
+        explored: usize,
+    },
+    /// The states cannot be packed into the verifier's 128-bit keys.
+    #[error(
+        "{followers} followers with radial errors spanning {radial_span} and {sectors} sectors need {bits} bits per state; the exact verifier handles at most 128"
+    )]
+    TooWide {
+        /// Followers.
+        followers: usize,
+        /// Largest minus smallest radial error.
+        radial_span: i64,
+        /// Sectors.
+        sectors: u32,
+        /// Bits needed.
+        bits: u32,
+    },
+    /// Inconsistent input.
+    #[error("verifier input: {0}")]
+    Input(String),
+    /// The iterative solver did not reach its tolerance.
+    #[error(
+        "the linear solver did not converge on a component of {size} states (relative change {change:e} after {sweeps} sweeps)"
+    )]
+    Solver {
+        /// Component size.
+        size: usize,
+        /// Last relative change.
+        change: f64,
+        /// Sweeps done.
+        sweeps: usize,
+    },
+}
+
+/// The verdict for one initial state.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct InitialVerdict {
+    /// The initial state.
+    pub state: ZState,
+    /// Converges to the target with probability 1.
+    pub converges: bool,
+    /// Every state reachable from it is safe.
+    pub safe: bool,
+    /// Exact expected number of gossip steps to the target (`None` when it does not converge
+    /// almost surely: the expectation is infinite).
+    pub expected_steps: Option<f64>,
+}
+
+/// The verifier's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VerifyReport {
+    /// Number of reachable states explored.
+    pub states: usize,
+    /// Number of transitions (states × pairs).
+    pub transitions: usize,
+    /// Every initial state converges almost surely.
+    pub converges: bool,
+    /// Every reachable state is safe.
+    pub safe: bool,
+    /// Expected steps from the first initial state (`None` if infinite).
+    pub expected_steps: Option<f64>,
+    /// Largest expected steps over the initial states (`None` if any is infinite).
+    pub max_expected_steps: Option<f64>,
+    /// The target state is reachable at all.
+    pub target_reachable: bool,
+    /// Reachable states from which the target cannot be reached.
+    pub stuck_states: usize,
+    /// Reachable states with an unsafe cell.
+    pub unsafe_states: usize,
+    /// One reachable state that cannot reach the target, if any.
+    pub example_stuck: Option<ZState>,
+    /// One reachable unsafe state, if any.
+    pub example_unsafe: Option<ZState>,
+    /// Per initial state.
+    pub per_initial: Vec<InitialVerdict>,
+}
+
+struct Codec {
+    n: usize,
+    rmin: i64,
+    rbits: u32,
+    abits: u32,
+}
+
+impl Codec {
+    fn encode(&self, radial: &[i64], angular: &[u32]) -> u128 {
+        let mut key = 0u128;
+        for (r, a) in radial.iter().zip(angular) {
+            key = (key << self.rbits) | (r - self.rmin) as u128;
+            key = (key << self.abits) | u128::from(*a);
+        }
+        key
+    }
+
+    fn decode(&self, mut key: u128, radial: &mut [i64], angular: &mut [u32]) {
+        let rmask = (1u128 << self.rbits) - 1;
+        let amask = (1u128 << self.abits) - 1;
+        for i in (0..self.n).rev() {
+            angular[i] = (key & amask) as u32;
+            key >>= self.abits;
+            radial[i] = (key & rmask) as i64 + self.rmin;
+            key >>= self.rbits;
+        }
+    }
+}
+
+fn bits_for(count: u64) -> u32 {
+    // Bits to hold values 0..count (count >= 1); at least 1.
+    (64 - (count.saturating_sub(1)).leading_zeros()).max(1)
+}
+
+/// Explores and decides. See the module docs.
+pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> {
+    let n = problem.targets.len();
+    if n < 2 {
+        return Err(VerifyError::Input(format!(
+            "{n} followers: expected at least 2"
+        )));
+    }
+    if problem.initial.is_empty() {
+        return Err(VerifyError::Input("no initial state".into()));
+    }
+    let m = problem.system.sectors;
+    for s in &problem.initial {
+        if s.radial.len() != n || s.angular.len() != n {
+            return Err(VerifyError::Input(format!(
+                "an initial state has {} radial and {} angular errors: expected {n} each",
+                s.radial.len(),
+                s.angular.len()
+            )));
+        }
+        if s.angular.iter().any(|&a| a >= m) {
+            return Err(VerifyError::Input(format!(
+                "angular errors {:?}: expected residues in 0..{m}",
+                s.angular
+            )));
+        }
+    }
+    // The radial window never widens, so every reachable value lies in [rmin, rmax].
+    let rmin = problem
+        .initial
+        .iter()
+        .flat_map(|s| s.radial.iter())
+        .copied()
+        .min()
+        .unwrap_or(0);
+    let rmax = problem
+        .initial
+        .iter()
+        .flat_map(|s| s.radial.iter())
+        .copied()
+        .max()
+        .unwrap_or(0);
+    let span = rmax - rmin;
+    let rbits = bits_for(span as u64 + 1);
+    let abits = bits_for(u64::from(m));
+    let total_bits = (rbits + abits) as usize * n;
+    if span > (1 << 40) || total_bits > 128 {
+        return Err(VerifyError::TooWide {
+            followers: n,
+            radial_span: span,
+            sectors: m,
+            bits: total_bits as u32,
+        });
+    }
+    let codec = Codec {
+        n,
+        rmin,
+        rbits,
+        abits,
+    };
+    let pairs = n - 1;
+
+    // Explore.
+    let mut keys: Vec<u128> = Vec::new();
+    let mut ids: HashMap<u128, u32> = HashMap::new();
+    let mut initial_ids = Vec::with_capacity(problem.initial.len());
+    for s in &problem.initial {
+        let key = codec.encode(&s.radial, &s.angular);
+        let id = *ids.entry(key).or_insert_with(|| {
+            keys.push(key);
+            (keys.len() - 1) as u32
+        });
+        initial_ids.push(id);
+    }
+    let too_many = |explored| VerifyError::TooManyStates {
+        limit: problem.max_states,
+        followers: n,
+        explored,
+    };
+    if keys.len() > problem.max_states {
+        return Err(too_many(keys.len()));
+    }
+    let mut succ: Vec<u32> = Vec::new();
+    let mut radial = vec![0i64; n];
+    let mut angular = vec![0u32; n];
+    let (mut r2, mut a2) = (vec![0i64; n], vec![0u32; n]);
+    let mut next = 0usize;
+    while next < keys.len() {
+        codec.decode(keys[next], &mut radial, &mut angular);
+        for p in 0..pairs {
+            r2.copy_from_slice(&radial);
+            a2.copy_from_slice(&angular);
+            crate::zsystem::radial_pair_step(problem.system.omega, &mut r2, p);
+            crate::zsystem::angular_pair_step(
+                problem.system.omega,
+                problem.system.update,
+                m,
+                &mut a2,
+                p,
+            );
+            let key = codec.encode(&r2, &a2);
+            let id = match ids.get(&key) {
+                Some(&id) => id,
+                None => {
+                    if keys.len() >= problem.max_states {
+                        return Err(too_many(keys.len()));
+                    }
+                    keys.push(key);
+                    let id = (keys.len() - 1) as u32;
+                    ids.insert(key, id);
+                    id
+                }
+            };
+            succ.push(id);
+        }
+        next += 1;
+    }
+    drop(ids);
+    let count = keys.len();
+    let target_key = codec.encode(&vec![0; n], &vec![0; n]);
+    let target = keys.iter().position(|&k| k == target_key);
+
+    // Safety of each state.
+    let ln_min = problem
+        .quantizer
+        .log_a(problem.d_min)
+        .unwrap_or(f64::NEG_INFINITY);
+    let ln_max = problem
+        .quantizer
+        .log_a(problem.d_max)
+        .unwrap_or(f64::INFINITY);
+    let kmin = (ln_min + 0.5 - 1e-9).ceil();
+    let kmax = (ln_max - 0.5 + 1e-9).floor();
+    let zrange: Vec<(f64, f64)> = problem
+        .targets
+        .iter()
+        .map(|t| (kmin - f64::from(t.k), kmax - f64::from(t.k)))
+        .collect();
+    let mut unsafe_flag = vec![false; count];
+    for (id, &key) in keys.iter().enumerate() {
+        codec.decode(key, &mut radial, &mut angular);
+        unsafe_flag[id] = radial
+            .iter()
+            .zip(&zrange)
+            .any(|(&z, &(lo, hi))| (z as f64) < lo || (z as f64) > hi);
+    }
+
+    // Reverse edges (CSR).
+    let mut indeg = vec![0u32; count + 1];
+    for &t in &succ {
+        indeg[t as usize + 1] += 1;
+    }
+    for i in 0..count {
+        indeg[i + 1] += indeg[i];
+    }
+    let mut fill = indeg.clone();
+    let mut pred = vec![0u32; succ.len()];
+    for (e, &t) in succ.iter().enumerate() {
+        let s = (e / pairs) as u32;
+        pred[fill[t as usize] as usize] = s;
+        fill[t as usize] += 1;
+    }
+    let reverse_reach = |seeds: &[bool]| -> Vec<bool> {
+        let mut mark = seeds.to_vec();
+        let mut stack: Vec<u32> = (0..count as u32).filter(|&i| mark[i as usize]).collect();
+        while let Some(v) = stack.pop() {
+            let (a, b) = (indeg[v as usize] as usize, indeg[v as usize + 1] as usize);
+            for &u in &pred[a..b] {
+                if !mark[u as usize] {
+                    mark[u as usize] = true;
+                    stack.push(u);
+                }
+            }
+        }
+        mark
+    };
+    let mut seed = vec![false; count];
+    if let Some(t) = target {
+        seed[t] = true;
+    }
+    let reaches_target = reverse_reach(&seed);
+    let stuck: Vec<bool> = reaches_target.iter().map(|r| !r).collect();
+    let reaches_stuck = reverse_reach(&stuck);
+    let reaches_unsafe = reverse_reach(&unsafe_flag);
+
+    // Expected steps on the good set (closed under successors).
+    let good: Vec<bool> = reaches_stuck.iter().map(|r| !r).collect();
+    let expected = expected_steps(count, pairs, &succ, &good, target)?;
+
+    let decode_state = |id: usize| {
+        let (mut r, mut a) = (vec![0i64; n], vec![0u32; n]);
+        codec.decode(keys[id], &mut r, &mut a);
+        ZState {
+            radial: r,
+            angular: a,
+        }
+    };
+    let per_initial: Vec<InitialVerdict> = initial_ids
+        .iter()
+        .zip(&problem.initial)
+        .map(|(&id, s)| InitialVerdict {
+            state: s.clone(),
+            converges: good[id as usize],
+            safe: !reaches_unsafe[id as usize],
+            expected_steps: expected[id as usize],
+        })
+        .collect();
+    let converges = per_initial.iter().all(|v| v.converges);
+    let max_expected = per_initial
+        .iter()
+        .map(|v| v.expected_steps)
+        .try_fold(0.0f64, |acc, e| e.map(|e| acc.max(e)));
+    Ok(VerifyReport {
+        states: count,
+        transitions: succ.len(),
+        converges,
+        safe: !unsafe_flag.iter().any(|&u| u),
+        expected_steps: per_initial.first().and_then(|v| v.expected_steps),
+        max_expected_steps: max_expected,
+        target_reachable: target.is_some(),
+        stuck_states: stuck.iter().filter(|&&s| s).count(),
+        unsafe_states: unsafe_flag.iter().filter(|&&u| u).count(),
+        example_stuck: stuck.iter().position(|&s| s).map(decode_state),
+        example_unsafe: unsafe_flag.iter().position(|&u| u).map(decode_state),
+        per_initial,
+    })
+}
+
+/// Solves `E[s] = 1 + (1/P) Σ_p E[succ_p(s)]`, `E[target] = 0`, on the states marked `good`
+/// (a set closed under successors from which the target is reached almost surely).
+fn expected_steps(
+    count: usize,
+    pairs: usize,
+    succ: &[u32],
+    good: &[bool],
+    target: Option<usize>,
+) -> Result<Vec<Option<f64>>, VerifyError> {
+    let mut e: Vec<Option<f64>> = vec![None; count];
+    let Some(target) = target else { return Ok(e) };
+    let sccs = tarjan(count, pairs, succ, good);
+    let p = 1.0 / pairs as f64;
+    let mut pos = vec![usize::MAX; count];
+    for comp in sccs {
+        if comp.len() == 1 && comp[0] as usize == target {
+            e[target] = Some(0.0);
+            continue;
+        }
+        for (i, &v) in comp.iter().enumerate() {
+            pos[v as usize] = i;
+        }
+        let k = comp.len();
+        let in_comp = |w: u32, pos: &[usize]| pos[w as usize] != usize::MAX;
+        // Right-hand side: 1 + p Σ E[outside successors]; every successor outside the component
+        // is already solved (Tarjan emits sinks first).
+        let mut rhs = vec![1.0f64; k];
+        for (i, &v) in comp.iter().enumerate() {
+            for &w in &succ[v as usize * pairs..(v as usize + 1) * pairs] {
+                if !in_comp(w, &pos) {
+                    rhs[i] += p * e[w as usize].unwrap_or(f64::NAN);
+                }
+            }
+        }
+        let x = if k <= 600 {
+            let mut a = vec![0.0f64; k * k];
+            for (i, &v) in comp.iter().enumerate() {
+                a[i * k + i] += 1.0;
+                for &w in &succ[v as usize * pairs..(v as usize + 1) * pairs] {
+                    if in_comp(w, &pos) {
+                        a[i * k + pos[w as usize]] -= p;
+                    }
+                }
+            }
+            solve_dense(&mut a, &mut rhs, k)
+        } else {
+            gauss_seidel(&comp, pairs, succ, &pos, &rhs, p)?
+        };
+        for (i, &v) in comp.iter().enumerate() {
+            e[v as usize] = Some(x[i]);
+            pos[v as usize] = usize::MAX;
+        }
+    }
+    Ok(e)
+}
+
+fn solve_dense(a: &mut [f64], b: &mut [f64], k: usize) -> Vec<f64> {
+    for col in 0..k {
+        let piv = (col..k)
+            .max_by(|&i, &j| a[i * k + col].abs().total_cmp(&a[j * k + col].abs()))
+            .unwrap_or(col);
+        if piv != col {
+            for c in 0..k {
+                a.swap(col * k + c, piv * k + c);
+            }
+            b.swap(col, piv);
+        }
+        let d = a[col * k + col];
+        for row in col + 1..k {
+            let f = a[row * k + col] / d;
+            if f != 0.0 {
+                for c in col..k {
+                    a[row * k + c] -= f * a[col * k + c];
+                }
+                b[row] -= f * b[col];
+            }
+        }
+    }
+    let mut x = vec![0.0; k];
+    for row in (0..k).rev() {
+        let mut s = b[row];
+        for c in row + 1..k {
+            s -= a[row * k + c] * x[c];
+        }
+        x[row] = s / a[row * k + row];
+    }
+    x
+}
+
+fn gauss_seidel(
+    comp: &[u32],
+    pairs: usize,
+    succ: &[u32],
+    pos: &[usize],
+    rhs: &[f64],
+    p: f64,
+) -> Result<Vec<f64>, VerifyError> {
+    let k = comp.len();
+    let mut x = vec![0.0f64; k];
+    let max_sweeps = 200_000;
+    let mut change = f64::INFINITY;
+    for sweep in 0..max_sweeps {
+        let mut delta: f64 = 0.0;
+        let mut scale: f64 = 0.0;
+        for (i, &v) in comp.iter().enumerate() {
+            let mut s = rhs[i];
+            let mut selfw = 0.0;
+            for &w in &succ[v as usize * pairs..(v as usize + 1) * pairs] {
+                let j = pos[w as usize];
+                if j == usize::MAX {
+                    continue;
+                }
+                if j == i {
+                    selfw += p;
+                } else {
+                    s += p * x[j];
+                }
+            }
+            let new = s / (1.0 - selfw);
+            delta = delta.max((new - x[i]).abs());
+            scale = scale.max(new.abs());
+            x[i] = new;
+        }
+        change = delta / scale.max(1.0);
+        if change < 1e-13 {
+            return Ok(x);
+        }
+        if sweep + 1 == max_sweeps {
+            break;
+        }
+    }
+    Err(VerifyError::Solver {
+        size: k,
+        change,
+        sweeps: max_sweeps,
+    })
+}
+
+/// Strongly connected components of the subgraph on `include`, in reverse topological order
+/// (a component comes after every component it can reach). Iterative Tarjan.
+fn tarjan(count: usize, pairs: usize, succ: &[u32], include: &[bool]) -> Vec<Vec<u32>> {
+    const UNSEEN: u32 = u32::MAX;
+    let mut index = vec![UNSEEN; count];
+    let mut low = vec![0u32; count];
+    let mut on_stack = vec![false; count];
+    let mut stack: Vec<u32> = Vec::new();
+    let mut calls: Vec<(u32, usize)> = Vec::new();
+    let mut counter = 0u32;
+    let mut out = Vec::new();
+    for root in 0..count {
+        if !include[root] || index[root] != UNSEEN {
+            continue;
+        }
+        index[root] = counter;
+        low[root] = counter;
+        counter += 1;
+        stack.push(root as u32);
+        on_stack[root] = true;
+        calls.push((root as u32, 0));
+        while let Some(&mut (v, ref mut edge)) = calls.last_mut() {
+            let vu = v as usize;
+            if *edge < pairs {
+                let w = succ[vu * pairs + *edge] as usize;
+                *edge += 1;
+                if !include[w] {
+                    continue;
+                }
+                if index[w] == UNSEEN {
+                    index[w] = counter;
+                    low[w] = counter;
+                    counter += 1;
+                    stack.push(w as u32);
+                    on_stack[w] = true;
+                    calls.push((w as u32, 0));
+                } else if on_stack[w] {
+                    low[vu] = low[vu].min(index[w]);
+                }
+            } else {
+                calls.pop();
+                if let Some(&(u, _)) = calls.last() {
+                    low[u as usize] = low[u as usize].min(low[vu]);
+                }
+                if low[vu] == index[vu] {
+                    let mut comp = Vec::new();
+                    while let Some(w) = stack.pop() {
+                        on_stack[w as usize] = false;
+                        comp.push(w);
+                        if w == v {
+                            break;
+                        }
+                    }
+                    out.push(comp);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Every z-state of a box: radial errors in `-radial..=radial`, angular residues `0..m`
+/// (or only `0` when `angular_zero`), for `n` followers.
+pub fn box_states(n: usize, radial: i64, m: u32, angular_zero: bool) -> Vec<ZState> {
+    let rvals: Vec<i64> = (-radial..=radial).collect();
+    let avals: Vec<u32> = if angular_zero {
+        vec![0]
+    } else {
+        (0..m).collect()
+    };
+    let mut out = Vec::new();
+    let mut r = vec![0usize; n];
+    loop {
+        let mut a = vec![0usize; n];
+        loop {
+            out.push(ZState {
+                radial: r.iter().map(|&i| rvals[i]).collect(),
+                angular: a.iter().map(|&i| avals[i]).collect(),
+            });
+            if !odometer(&mut a, avals.len()) {
+                break;
+            }
+        }
+        if !odometer(&mut r, rvals.len()) {
+            break;
+        }
+    }
+    out
+}
+
+fn odometer(digits: &mut [usize], base: usize) -> bool {
+    for d in digits.iter_mut() {
+        *d += 1;
+        if *d < base {
+            return true;
+        }
+        *d = 0;
+    }
+    false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::quantizer::{AngleUpdate, Omega};
+    use crate::theorems::{CheckInput, Verdict, check};
+
+    fn problem<'a>(
+        targets: &'a [Cell],
+        q: LogPolarQuantizer,
+        update: AngleUpdate,
+        initial: Vec<ZState>,
+    ) -> VerifyProblem<'a> {
+        VerifyProblem {
+            system: ZSystem::new(Omega::new(0.6).expect("valid"), update, q.sectors()),
+            quantizer: q,
+            d_min: 2.0,
+            d_max: 20.0,
+            targets,
+            initial,
+            max_states: DEFAULT_MAX_STATES,
+        }
+    }
+
+    #[test]
+    fn two_followers_one_step_apart_need_exactly_one_step() -> Result<(), Box<dyn std::error::Error>>
+    {
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        let t = [Cell::new(7, 0); 2];
+        let s = ZState {
+            radial: vec![2, -2],
+            angular: vec![0, 0],
+        };
+        let r = verify(&problem(&t, q, AngleUpdate::ShortestArc, vec![s]))?;
+        assert!(r.converges && r.safe);
+        assert_eq!(r.expected_steps, Some(1.0));
+        Ok(())
+    }
+
+    #[test]
+    fn three_followers_expected_steps_match_a_hand_computation()
+    -> Result<(), Box<dyn std::error::Error>> {
+        // z = (1, -1, 0): pair 0 -> (0, 0, 0) done; pair 1 -> (1, 0, -1).
+        // From (1, 0, -1): pair 0 -> (0, 1, -1), pair 1 -> (1, -1, 0); both distance-1 swaps.
+        // By symmetry every non-target state with one +1 and one -1 has E = 2 if adjacent
+        // (+1 next to -1: one pair of two finishes) ... computed: E(adjacent) = 2, E(apart) = 3.
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        let t = [Cell::new(7, 0); 3];
+        let adjacent = ZState {
+            radial: vec![1, -1, 0],
+            angular: vec![0, 0, 0],
+        };
+        let apart = ZState {
+            radial: vec![1, 0, -1],
+            angular: vec![0, 0, 0],
+        };
+        let r = verify(&problem(
+            &t,
+            q,
+            AngleUpdate::ShortestArc,
+            vec![adjacent, apart],
+        ))?;
+        let e: Vec<f64> = r
+            .per_initial
+            .iter()
+            .map(|v| v.expected_steps.unwrap_or(f64::NAN))
+            .collect();
+        // E_adj = 1 + ½·0 + ½·E_apart; E_apart = 1 + ½ E_adj' + ½ E_adj'' (both adjacent)
+        // => E_apart = 1 + E_adj, E_adj = 1 + ½(1 + E_adj) => E_adj = 3, E_apart = 4.
+        assert!((e[0] - 3.0).abs() < 1e-9, "{e:?}");
+        assert!((e[1] - 4.0).abs() < 1e-9, "{e:?}");
+        Ok(())
+    }
+
+    #[test]
+    fn the_angular_counterexample_does_not_converge_under_paper()
+    -> Result<(), Box<dyn std::error::Error>> {
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        let t = [Cell::new(7, 0); 2];
+        let s = ZState {
+            radial: vec![0, 0],
+            angular: vec![1, 7],
+        };
+        let r = verify(&problem(&t, q, AngleUpdate::Paper, vec![s.clone()]))?;
+        assert!(!r.converges);
+        assert!(!r.target_reachable);
+        assert_eq!(r.expected_steps, None);
+        let r = verify(&problem(&t, q, AngleUpdate::ShortestArc, vec![s]))?;
+        assert!(r.converges);
+        Ok(())
+    }
+
+    #[test]
+    fn an_oversized_state_space_is_refused_with_a_clear_message()
+    -> Result<(), Box<dyn std::error::Error>> {
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        let t = [Cell::new(7, 0); 4];
+        let mut p = problem(&t, q, AngleUpdate::ShortestArc, box_states(4, 3, 8, false));
+        p.max_states = 1000;
+        let e = verify(&p).expect_err("too many states");
+        assert!(matches!(e, VerifyError::TooManyStates { limit: 1000, .. }));
+        assert!(e.to_string().contains("limit of 1000 states"));
+        Ok(())
+    }
+
+    /// Runs the verifier over every state of a box and checks that every state the theorem
+    /// checks call `guaranteed` converges almost surely and stays safe.
+    fn no_guaranteed_state_fails(
+        n: usize,
+        m: u32,
+        radial: i64,
+        update: AngleUpdate,
+        k_target: i32,
+        d_min: f64,
+        d_max: f64,
+    ) -> Result<usize, Box<dyn std::error::Error>> {
+        let q = LogPolarQuantizer::new(1.25, m)?;
+        let targets: Vec<Cell> = (0..n)
+            .map(|i| Cell::new(k_target + i as i32 % 2, (i as u32 * 3) % m))
+            .collect();
+        let states = box_states(n, radial, m, false);
+        let mut p = problem(&targets, q, update, states);
+        p.d_min = d_min;
+        p.d_max = d_max;
+        let report = verify(&p)?;
+        let mut guaranteed = 0;
+        for v in &report.per_initial {
+            let cells = v.state.to_cells(&q, &targets);
+            let c = check(&CheckInput {
+                quantizer: q,
+                omega: p.system.omega,
+                update,
+                d_min,
+                d_max,
+                targets: &targets,
+                initial: &cells,
+                snap_displacements_m: &[],
+            });
+            if c.verdict == Verdict::Guaranteed {
+                guaranteed += 1;
+                assert!(
+                    v.converges,
+                    "guaranteed but does not converge: {:?}",
+                    v.state
+                );
+                assert!(v.safe, "guaranteed but unsafe: {:?}", v.state);
+                assert!(
+                    v.expected_steps
+                        .is_some_and(|e| e <= c.theorem3.bound_steps + 1e-9),
+                    "expected steps {:?} above Theorem 3's bound {}",
+                    v.expected_steps,
+                    c.theorem3.bound_steps
+                );
+            }
+        }
+        // Some states must be unsafe or stuck, else the box tests nothing.
+        assert!(report.unsafe_states > 0 || report.stuck_states > 0);
+        Ok(guaranteed)
+    }
+
+    #[test]
+    fn no_guaranteed_state_of_small_boxes_fails_to_converge_or_to_stay_safe()
+    -> Result<(), Box<dyn std::error::Error>> {
+        // I(2) = 3, I(20) = 13 for a = 1.25; targets at k = 5, 6 put the box edges outside S_0.
+        for (n, m, update) in [
+            (2, 8, AngleUpdate::ShortestArc),
+            (2, 8, AngleUpdate::Paper),
+            (3, 8, AngleUpdate::ShortestArc),
+            (3, 6, AngleUpdate::Paper),
+            (4, 4, AngleUpdate::ShortestArc),
+            (4, 3, AngleUpdate::Paper),
+        ] {
+            let g = no_guaranteed_state_fails(n, m, 3, update, 5, 2.0, 20.0)?;
+            assert!(g > 0, "no guaranteed state in the box n={n} m={m} {update}");
+        }
+        Ok(())
+    }
+}
