@@ -15,7 +15,7 @@ use broker_free_ipc::RunId;
 use broker_free_ipc::liveness;
 
 const PEER: &str = env!("CARGO_BIN_EXE_ipc-peer");
-const REPS: usize = 3;
+const REPS: usize = 7;
 const SIZES: [usize; 4] = [64, 64 * 1024, 921_600, 4 * 1024 * 1024];
 
 struct Proc {
@@ -171,8 +171,14 @@ fn latency(transport: &str, size: usize, wait: Wait, dir: &std::path::Path) -> (
 }
 
 fn throughput(transport: &str, size: usize, dir: &std::path::Path) -> (f64, u64) {
-    let count = if size >= 900_000 { 300 } else { 3000 };
-    let o = one(transport, size, count, 0, Wait::Event, dir);
+    // about a quarter of a second of streaming per run
+    let count = match size {
+        s if s >= 4 * 1024 * 1024 => 1000,
+        s if s >= 900_000 => 4000,
+        s if s >= 65536 => 30_000,
+        _ => 200_000,
+    };
+    let o = one(transport, size, count, 0, Wait::Busy, dir);
     let n = o.latencies_ns.len() as f64;
     let rate = if o.elapsed_ns == 0 {
         f64::NAN
@@ -199,6 +205,14 @@ fn machine() -> String {
     format!("{cpu}, nproc = {cores}, Linux {kernel}")
 }
 
+/// The 1-minute load average (other processes on the machine disturb the measurement).
+fn load() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().map(str::to_owned))
+        .unwrap_or_else(|| "?".into())
+}
+
 fn human(size: usize) -> String {
     match size {
         64 => "64 B".into(),
@@ -220,7 +234,8 @@ fn main() {
         ("uds", Wait::Event),
     ];
     println!("machine: {}", machine());
-    println!("repetitions per configuration: {REPS} (interleaved); table = median over them\n");
+    println!("repetitions per configuration: {REPS} (interleaved); table = median over them");
+    println!("load average (1 min) at start: {}\n", load());
     let mut lat: std::collections::HashMap<(usize, usize), Vec<(f64, f64)>> = Default::default();
     let mut thr: std::collections::HashMap<(usize, usize), Vec<(f64, u64)>> = Default::default();
     for rep in 0..REPS {
@@ -296,7 +311,7 @@ fn main() {
         );
     }
     println!();
-    println!("### Throughput (sender as fast as it can, receiver woken by events)");
+    println!("### Throughput (sender as fast as it can, receiver busy-polling)");
     println!();
     println!(
         "| payload | wrapper msg/s (MB/s) | raw iceoryx2 msg/s (MB/s) | Unix socket msg/s (MB/s) | wrapper/raw | wrapper/socket | dropped (wrapper, raw; overwritten in the subscriber's 2-slot queue) |"
@@ -319,10 +334,38 @@ fn main() {
             r[1].dropped,
         );
     }
+    // ratios paired per repetition (both measured back to back), then the median
+    let paired = |size: usize, a: usize, b: usize| -> f64 {
+        let (va, vb) = (&lat[&(size, a)], &lat[&(size, b)]);
+        let mut r: Vec<f64> = va.iter().zip(vb).map(|(x, y)| x.0 / y.0).collect();
+        median(&mut r)
+    };
+    println!();
+    println!("### Paired ratios (median over repetitions of the per-repetition ratio of medians)");
+    println!();
+    println!(
+        "| payload | wrapper/raw (event) | wrapper/raw (busy-poll) | socket/wrapper (event) | socket/wrapper (busy-poll) |"
+    );
+    println!("|---|---|---|---|---|");
+    let mut worst_paired = 0.0f64;
+    for &size in &SIZES {
+        let (we, wb, se, sb) = (
+            paired(size, 0, 1),
+            paired(size, 2, 3),
+            paired(size, 4, 0),
+            paired(size, 4, 2),
+        );
+        worst_paired = worst_paired.max(we).max(wb);
+        println!(
+            "| {} | {we:.2}x | {wb:.2}x | {se:.1}x | {sb:.1}x |",
+            human(size)
+        );
+    }
     let w = row(921_600, 0);
     let wb = row(921_600, 2);
     let s = row(921_600, 4);
     println!();
+    println!("load average (1 min) at end: {}", load());
     println!("targets:");
     let worst_ratio = SIZES
         .iter()

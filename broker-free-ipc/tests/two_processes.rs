@@ -629,3 +629,52 @@ fn an_invalid_run_id_is_a_typed_error() {
     let err = Swarm::open_str("bad run/id", "x").expect_err("must fail");
     assert!(err.to_string().contains("run id"), "{err}");
 }
+
+#[test]
+fn a_killed_process_is_dead_to_iceoryx2_even_before_it_is_reaped() {
+    let run = run_id("zombie");
+    let mut peer = Peer::spawn(&[
+        "frames-pub",
+        "--run",
+        run.as_str(),
+        "--agent",
+        "0",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--count",
+        "0",
+        "--interval-ms",
+        "5",
+    ]);
+    peer.expect_line("ready");
+    let pid = peer.pid();
+    let alive = liveness::list_nodes(&run).expect("list");
+    assert!(
+        alive
+            .iter()
+            .any(|n| n.pid == Some(pid) && n.liveness == Liveness::Alive),
+        "{alive:?}"
+    );
+    // SIGKILL without waiting: the process is a zombie now
+    peer.child.kill().expect("SIGKILL");
+    let deadline = Instant::now() + PATIENCE;
+    loop {
+        let nodes = liveness::list_nodes(&run).expect("list");
+        if nodes
+            .iter()
+            .any(|n| n.pid == Some(pid) && n.liveness == Liveness::Dead)
+        {
+            break;
+        }
+        assert!(Instant::now() < deadline, "never seen dead: {nodes:?}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let report = liveness::remove_dead_nodes(&run).expect("cleanup");
+    assert_eq!(report.removed.len(), 1, "{report:?}");
+    assert!(report.failed.is_empty(), "{report:?}");
+    assert!(liveness::list_nodes(&run).expect("list").is_empty());
+    assert!(liveness::remove_run_leftovers(&run).expect("housekeeping") >= 1);
+    assert_eq!(run_files(&run), BTreeSet::new());
+}
