@@ -7,5 +7,17 @@
 //! assert_eq!(mid, [1.0, 0.0]);
 //! ```
 
+/// The body: true position and kinematics.
+pub mod body;
+/// The camera of the `vision` model.
+pub mod camera;
+/// Chrome/Perfetto trace events from `tracing` spans.
+pub mod chrome_trace;
+/// The run configuration (JSON, written by the orchestrator) and fault-injection flags.
+pub mod config;
 /// Motion paths shared by the agent's body and the orchestrator's safety monitor.
 pub mod motion;
+/// Truth-plus-error perception models.
+pub mod perception;
+/// The agent process: ports, round protocol, faults, liveness.
+pub mod runtime;

@@ -1,12 +1,170 @@
-//! `swarm launch`.
+//! `swarm launch`: a real multi-process swarm, one `agent` process per drone.
 
 use super::CommandResult;
+use crate::launch::config::{Fault, MoveFrom};
+use crate::launch::run::{LaunchOptions, Outcome, describe_endings, launch};
+use crate::scenario::Scenario;
+use anyhow::Context;
+use broker_free_ipc::RunId;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 /// Arguments of `swarm launch`.
 #[derive(Debug, clap::Args)]
-pub struct LaunchArgs {}
+pub struct LaunchArgs {
+    /// Scenario file (TOML); without one, the embedded default (8 followers, `contract`).
+    pub scenario: Option<PathBuf>,
+    /// Output folder for `rounds.jsonl`, `summary.json` and the agents' logs
+    /// [default: ./runs/<run id>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write a Chrome/Perfetto trace (JSON) of every process's spans to FILE.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// The run id: prefix of every shared-memory resource of the run [default: unique].
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Run exactly this many rounds, also after convergence (for benchmarks).
+    #[arg(long)]
+    pub rounds: Option<u64>,
+    /// Inject a fault into an agent: `AGENT:crash-after-round=K`, `AGENT:abort-after-round=K`,
+    /// `AGENT:silent-after-round=K` or `AGENT:ignore-stop` (repeatable).
+    #[arg(long = "fault", value_parser = parse_fault)]
+    pub faults: Vec<(u32, Fault)>,
+    /// What a mover's displacement starts from: `cell` (the value of its perceived cell, the
+    /// paper's model) or `estimate` (its raw estimate ŷ, DESIGN.md §3 step 4 read literally).
+    #[arg(long, default_value = "cell", value_parser = MoveFrom::parse)]
+    pub move_from: MoveFrom,
+    /// No live line.
+    #[arg(long)]
+    pub quiet: bool,
+    /// The `agent` binary [default: next to `swarm`].
+    #[arg(long)]
+    pub agent_bin: Option<PathBuf>,
+    /// Grace period of each stage of the staged stop, milliseconds.
+    #[arg(long, default_value_t = 2000)]
+    pub stop_grace_ms: u64,
+    /// How long the agents may take to start, milliseconds.
+    #[arg(long, default_value_t = 30_000)]
+    pub startup_timeout_ms: u64,
+}
+
+fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
+    let (agent, fault) = s
+        .split_once(':')
+        .ok_or_else(|| format!("fault {s:?}: expected AGENT:FAULT, e.g. 3:crash-after-round=5"))?;
+    let agent = agent
+        .parse::<u32>()
+        .map_err(|e| format!("fault {s:?}: agent {agent:?} is not a number ({e})"))?;
+    Ok((agent, Fault::parse(fault)?))
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 /// Runs `swarm launch`.
-pub fn run(_args: &LaunchArgs) -> CommandResult {
-    super::not_built("launch")
+pub fn run(args: &LaunchArgs) -> CommandResult {
+    let scenario = Scenario::load_or_default(args.scenario.as_deref())?;
+    let run_id = match &args.run_id {
+        Some(r) => RunId::new(r).with_context(|| format!("--run-id {r:?}"))?,
+        None => RunId::unique(&scenario.name),
+    };
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(run_id.as_str()));
+    let agent_bin = match &args.agent_bin {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .context("cannot locate the swarm binary")?
+            .with_file_name("agent"),
+    };
+    anyhow::ensure!(
+        agent_bin.exists(),
+        "the agent binary {} does not exist (build it: cargo build --bins, or pass --agent-bin)",
+        agent_bin.display()
+    );
+    for (agent, _) in &args.faults {
+        anyhow::ensure!(
+            (*agent as usize) <= scenario.swarm.followers,
+            "--fault {agent}:...: there are only agents 0..={}",
+            scenario.swarm.followers
+        );
+    }
+    // Ctrl-C and SIGTERM: stop the swarm in stages; the agents are in their own process group.
+    if let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
+        tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
+    }
+    let opts = LaunchOptions {
+        scenario,
+        run_id,
+        out_dir: out_dir.clone(),
+        agent_bin,
+        trace: args.trace.clone(),
+        move_from: args.move_from,
+        faults: args.faults.clone(),
+        rounds: args.rounds,
+        live: !args.quiet,
+        startup_timeout: Duration::from_millis(args.startup_timeout_ms),
+        stop_grace: Duration::from_millis(args.stop_grace_ms),
+    };
+    eprintln!(
+        "swarm launch: {} ({} followers, {} perception, seed {}), run {}, recording to {}",
+        opts.scenario.name,
+        opts.scenario.swarm.followers,
+        opts.scenario.perception.model.name(),
+        opts.scenario.seed,
+        opts.run_id,
+        out_dir.display()
+    );
+    let s = launch(&opts, &INTERRUPTED)
+        .with_context(|| format!("swarm launch of {}", opts.scenario.origin))?;
+    let m = &s.monitors;
+    println!(
+        "outcome:              {} ({})",
+        serde_json::to_value(s.outcome)?.as_str().unwrap_or("?"),
+        s.message
+    );
+    println!(
+        "rounds:               {} ({:.0} rounds/s, {:.2} s wall, {:.1} s simulated)",
+        s.rounds, s.rounds_per_second, s.wall_seconds, s.sim_seconds
+    );
+    if let Some(r) = s.converged_at_round {
+        println!(
+            "converged at round:   {r} ({:.1} simulated s)",
+            s.sim_seconds_to_convergence.unwrap_or(0.0)
+        );
+    }
+    println!(
+        "perception contract:  {} violations in {} estimates ({} skipped rounds)",
+        m.contract_violations, m.estimates, m.skipped_rounds
+    );
+    println!(
+        "safety:               {} violating rounds; closest consecutive {:.3} m, farthest {:.3} m, closest any two {:.3} m (agents {} and {})",
+        m.safety_violations,
+        m.worst_min_consecutive_m,
+        m.worst_max_consecutive_m,
+        m.worst_min_any_m,
+        m.worst_pair.0,
+        m.worst_pair.1
+    );
+    println!("agents:               {}", describe_endings(&s.agents));
+    if !s.final_position_mismatches.is_empty() {
+        println!(
+            "position mismatches:  agents {:?}",
+            s.final_position_mismatches
+        );
+    }
+    if !s.leftover_resources.is_empty() {
+        println!("leftover resources:   {:?}", s.leftover_resources);
+    }
+    println!("recorded:             {}", out_dir.display());
+    if let Some(t) = &args.trace {
+        println!("trace:                {}", t.display());
+    }
+    if s.outcome == Outcome::AgentCrashed || s.outcome == Outcome::AgentHung {
+        eprintln!("swarm launch: {}", s.message);
+    }
+    Ok(ExitCode::from(s.outcome.exit_code()))
 }

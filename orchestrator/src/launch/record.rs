@@ -1,0 +1,204 @@
+//! Recording a launched run: `rounds.jsonl` (one JSON object per round, flushed as it is
+//! written) and `summary.json` (written at the end, also after an interruption or a failure).
+
+use super::motion::Vec2;
+use super::safety::Clearance;
+use controller::Cell;
+use serde::Serialize;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Writing a record failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// A file could not be created or written.
+    #[error("cannot write {path}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A record could not be serialised.
+    #[error("cannot serialise a record for {path}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The serde error.
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+/// What one mover of a round perceived, decided and did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MoverRecord {
+    /// The agent (1..=N).
+    pub agent: u32,
+    /// Its estimate `ŷ` (cartesian, metres); `None` when its perception failed.
+    pub perceived: Option<Vec2>,
+    /// `Q(ŷ)`; `None` when its perception failed.
+    pub perceived_cell: Option<Cell>,
+    /// The true relative position `y` before the move.
+    pub true_before: Vec2,
+    /// `Q(y)` before the move (the cell the perception contract compares with).
+    pub true_cell: Option<Cell>,
+    /// Whether `Q(ŷ) == Q(y)`; `None` when there was no estimate.
+    pub contract_ok: Option<bool>,
+    /// The cell the controller moved to (its controller cell after the round).
+    pub new_cell: Cell,
+    /// The commanded displacement `value(new) - ŷ` (zero when the pair skipped).
+    pub displacement: Vec2,
+    /// The true relative position after the move.
+    pub true_after: Vec2,
+    /// Why there was no estimate (`dropout`, `failed`, ...).
+    pub miss: Option<String>,
+}
+
+/// One line of `rounds.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RoundRecord {
+    /// The round, from 1.
+    pub round: u64,
+    /// The gossip pair `(i, i+1)`.
+    pub pair: [u32; 2],
+    /// True when the pair did not move (a perception failure of either).
+    pub skipped: bool,
+    /// The two movers.
+    pub movers: Vec<MoverRecord>,
+    /// Contract violations in this round (estimates with `Q(ŷ) != Q(y)`).
+    pub contract_violations: u32,
+    /// Distances over this round's motion.
+    pub clearance: Clearance,
+    /// Whether the round stayed in the safe set (`d_min < |y_i| < d_max`, no two agents closer
+    /// than `d_min`) throughout the motion.
+    pub safe: bool,
+    /// `z_i = I(cell_i) - I(target_i)` per follower, radial and angular (shortest-arc) index.
+    pub z: Vec<[i64; 2]>,
+    /// Simulated time at the end of the round, seconds.
+    pub sim_time_s: f64,
+    /// Whether the run has converged after this round.
+    pub converged: bool,
+}
+
+/// Writes `rounds.jsonl`, one flushed line per round.
+#[derive(Debug)]
+pub struct RoundLog {
+    path: PathBuf,
+    out: BufWriter<File>,
+    lines: u64,
+}
+
+impl RoundLog {
+    /// Creates (truncates) `dir/rounds.jsonl`.
+    pub fn create(dir: &Path) -> Result<Self, RecordError> {
+        let path = dir.join("rounds.jsonl");
+        let file = File::create(&path).map_err(|source| RecordError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        Ok(Self {
+            path,
+            out: BufWriter::new(file),
+            lines: 0,
+        })
+    }
+
+    /// Appends one round and flushes it to the file.
+    pub fn write(&mut self, record: &RoundRecord) -> Result<(), RecordError> {
+        serde_json::to_writer(&mut self.out, record).map_err(|source| RecordError::Json {
+            path: self.path.clone(),
+            source,
+        })?;
+        self.out
+            .write_all(b"\n")
+            .and_then(|()| self.out.flush())
+            .map_err(|source| RecordError::Io {
+                path: self.path.clone(),
+                source,
+            })?;
+        self.lines += 1;
+        Ok(())
+    }
+
+    /// Lines written so far.
+    pub fn lines(&self) -> u64 {
+        self.lines
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// Writes `value` as pretty JSON to `path` atomically (a temp file renamed over it).
+pub fn write_json_atomic(path: &Path, value: &impl Serialize) -> Result<(), RecordError> {
+    let tmp = path.with_extension("json.tmp");
+    let io = |source| RecordError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut text = serde_json::to_vec_pretty(value).map_err(|source| RecordError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    text.push(b'\n');
+    std::fs::write(&tmp, &text).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(round: u64) -> RoundRecord {
+        RoundRecord {
+            round,
+            pair: [1, 2],
+            skipped: false,
+            movers: vec![],
+            contract_violations: 0,
+            clearance: Clearance {
+                min_consecutive: 5.0,
+                max_consecutive: 5.0,
+                min_any: 5.0,
+                min_any_pair: (0, 1),
+            },
+            safe: true,
+            z: vec![[0, 0], [1, -1]],
+            sim_time_s: 0.5,
+            converged: false,
+        }
+    }
+
+    #[test]
+    fn every_round_is_on_disk_as_soon_as_it_is_written() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let mut log = RoundLog::create(dir.path()).expect("create");
+        for k in 1..=3 {
+            log.write(&record(k)).expect("write");
+            // Read while the writer is still open: the line must already be there.
+            let text = std::fs::read_to_string(log.path()).expect("read");
+            assert_eq!(text.lines().count() as u64, k);
+            let last: serde_json::Value =
+                serde_json::from_str(text.lines().last().expect("a line")).expect("json");
+            assert_eq!(last["round"], k);
+            assert_eq!(last["z"][1][1], -1);
+        }
+    }
+
+    #[test]
+    fn atomic_json_replaces_the_file_whole() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join("summary.json");
+        write_json_atomic(&p, &serde_json::json!({"outcome": "running"})).expect("write");
+        write_json_atomic(&p, &serde_json::json!({"outcome": "converged"})).expect("write");
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&p).expect("read")).expect("json");
+        assert_eq!(v["outcome"], "converged");
+        assert!(!p.with_extension("json.tmp").exists());
+    }
+}
