@@ -1,12 +1,255 @@
-//! `swarm check`.
+//! `swarm check [SCENARIO.toml] [--json]`: the paper's theorems on a scenario, one verdict.
+//!
+//! Exit code 0 when the verdict is `guaranteed`, 1 when `not-guaranteed`, 2 on bad input.
 
 use super::CommandResult;
+use crate::scenario::Scenario;
+use anyhow::Context;
+use controller::theorems::{CheckInput, CheckReport, Verdict, check};
+use serde_json::{Value, json};
+use std::path::PathBuf;
+use std::process::ExitCode;
 
 /// Arguments of `swarm check`.
 #[derive(Debug, clap::Args)]
-pub struct CheckArgs {}
+pub struct CheckArgs {
+    /// Scenario file (TOML); the embedded default scenario when omitted.
+    pub scenario: Option<PathBuf>,
+    /// Print one JSON object (stable field names, see the README) instead of the report.
+    #[arg(long)]
+    pub json: bool,
+}
 
 /// Runs `swarm check`.
-pub fn run(_args: &CheckArgs) -> CommandResult {
-    super::not_built("check")
+pub fn run(args: &CheckArgs) -> CommandResult {
+    let scenario = load(args.scenario.as_deref())?;
+    let report = check_scenario(&scenario);
+    if args.json {
+        let mut v = scenario_json(&scenario);
+        merge(&mut v, check_json(&report));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("encoding the report as JSON")?
+        );
+    } else {
+        print!("{}", scenario_text(&scenario));
+        print!("{}", check_text(&report));
+    }
+    Ok(match report.verdict {
+        Verdict::Guaranteed => ExitCode::SUCCESS,
+        Verdict::NotGuaranteed => ExitCode::from(1),
+    })
+}
+
+/// Loads the scenario or the embedded default, with context for the error message.
+pub(crate) fn load(path: Option<&std::path::Path>) -> anyhow::Result<Scenario> {
+    Ok(Scenario::load_or_default(path)?)
+}
+
+/// The theorem checks of a scenario.
+pub fn check_scenario(s: &Scenario) -> CheckReport {
+    let targets = s.target_cells();
+    let displacements: Vec<f64> = s
+        .formation
+        .targets
+        .iter()
+        .map(|t| t.displacement_m)
+        .collect();
+    check(&CheckInput {
+        quantizer: s.quantizer,
+        omega: s.omega,
+        update: s.angle_update,
+        d_min: s.safety.d_min,
+        d_max: s.safety.d_max,
+        targets: &targets,
+        initial: &s.initial.cells,
+        snap_displacements_m: &displacements,
+    })
+}
+
+pub(crate) fn merge(into: &mut Value, from: Value) {
+    if let (Value::Object(a), Value::Object(b)) = (into, from) {
+        a.extend(b);
+    }
+}
+
+fn polar_json(p: controller::Polar) -> Value {
+    json!({ "r": p.r, "theta_deg": p.theta.to_degrees() })
+}
+
+/// The `scenario` part shared by the three commands' JSON.
+pub(crate) fn scenario_json(s: &Scenario) -> Value {
+    json!({
+        "scenario": {
+            "name": s.name,
+            "origin": s.origin,
+            "seed": s.seed,
+            "followers": s.swarm.followers,
+            "step_radius": s.quantizer.step_radius(),
+            "sectors": s.quantizer.sectors(),
+            "omega": s.omega.get(),
+            "angle_update": s.angle_update.name(),
+            "d_min": s.safety.d_min,
+            "d_max": s.safety.d_max,
+            "shape": s.formation.shape.name(),
+            "initial_kind": s.initial.kind.name(),
+        },
+        "targets": s.formation.targets.iter().enumerate().map(|(i, t)| json!({
+            "follower": i + 1,
+            "given": polar_json(t.given),
+            "cell": { "k": t.cell.k, "s": t.cell.s },
+            "snapped": polar_json(t.snapped),
+            "displacement_m": t.displacement_m,
+        })).collect::<Vec<_>>(),
+        "initial": s.initial.cells.iter().map(|c| json!({ "k": c.k, "s": c.s })).collect::<Vec<_>>(),
+        "z_radial": s.z_radial(),
+        "z_angular": s.z_angular(),
+    })
+}
+
+fn check_json(r: &CheckReport) -> Value {
+    json!({
+        "verdict": r.verdict.name(),
+        "reasons": r.reasons,
+        "theorems": r.theorems.iter().map(|t| json!({
+            "id": t.id,
+            "title": t.title,
+            "holds": t.holds,
+            "required": t.required,
+            "detail": t.detail,
+        })).collect::<Vec<_>>(),
+        "theorem3": {
+            "delta": r.theorem3.delta,
+            "radial_span": r.theorem3.radial_span,
+            "angular_span": r.theorem3.angular_span,
+            "followers": r.theorem3.followers,
+            "bound_steps": r.theorem3.bound_steps,
+            "applies": r.theorem3.applies,
+        },
+        "i_d_min": r.i_d_min,
+        "i_d_max": r.i_d_max,
+        "s0_interval": [r.s0_interval.0, r.s0_interval.1],
+        "z_angular_lifted": r.z_angular_lifted,
+    })
+}
+
+/// The readable scenario header shared by the three commands.
+pub(crate) fn scenario_text(s: &Scenario) -> String {
+    use std::fmt::Write;
+    let q = &s.quantizer;
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "scenario   {} ({}), {} followers, seed {}",
+        s.name, s.origin, s.swarm.followers, s.seed
+    );
+    let _ = writeln!(
+        o,
+        "quantizer  a = {}, M = {} (θ_b = {:.3}°), ω = {}, angle update {}",
+        q.step_radius(),
+        q.sectors(),
+        q.step_angle().to_degrees(),
+        s.omega,
+        s.angle_update
+    );
+    let (lo, hi) = s.safety_indices();
+    let _ = writeln!(
+        o,
+        "safety     d_min = {} m, d_max = {} m  (I(d_min) = {lo}, I(d_max) = {hi})",
+        s.safety.d_min, s.safety.d_max
+    );
+    let _ = writeln!(
+        o,
+        "formation  {} , targets snapped to the lattice:",
+        s.formation.shape.name()
+    );
+    let _ = writeln!(
+        o,
+        "  follower   given r, θ            cell          snapped r, θ        moved   initial cell   z_r  z_θ"
+    );
+    let (zr, za) = (s.z_radial(), s.z_angular());
+    for (i, t) in s.formation.targets.iter().enumerate() {
+        let c = s.initial.cells[i];
+        let _ = writeln!(
+            o,
+            "  {:>8}   {:>7.3} m {:>7.2}°   {:<13} {:>7.3} m {:>7.2}°  {:>6.3} m  {:<13} {:>4} {:>4}",
+            i + 1,
+            t.given.r,
+            controller::wrap_0_2pi(t.given.theta).to_degrees(),
+            t.cell.to_string(),
+            t.snapped.r,
+            t.snapped.theta.to_degrees(),
+            t.displacement_m,
+            c.to_string(),
+            zr[i],
+            za[i]
+        );
+    }
+    o
+}
+
+fn check_text(r: &CheckReport) -> String {
+    use std::fmt::Write;
+    let mut o = String::new();
+    let _ = writeln!(o, "checks");
+    for t in &r.theorems {
+        let mark = match (t.holds, t.required) {
+            (true, _) => "ok  ",
+            (false, true) => "FAIL",
+            (false, false) => "no  ",
+        };
+        let _ = writeln!(o, "  [{mark}] {}", t.title);
+        let _ = writeln!(o, "         {}", t.detail);
+    }
+    let t3 = &r.theorem3;
+    let _ = writeln!(
+        o,
+        "Theorem 3  Δ = max(I(d_max) - I(d_min), M - 1) = max({}, {}) = {}; E[T] <= Δ²/8 · N(N²-1)(N-1)/4 = {:.1} gossip steps{}",
+        t3.radial_span,
+        t3.angular_span,
+        t3.delta,
+        t3.bound_steps,
+        if t3.applies {
+            ""
+        } else {
+            " (does not apply: not guaranteed)"
+        }
+    );
+    let _ = writeln!(o, "verdict    {}", r.verdict.name());
+    for reason in &r.reasons {
+        let _ = writeln!(o, "  - {reason}");
+    }
+    o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_scenario_is_guaranteed() -> anyhow::Result<()> {
+        let s = Scenario::default_embedded()?;
+        let r = check_scenario(&s);
+        assert_eq!(r.verdict, Verdict::Guaranteed, "{:?}", r.reasons);
+        Ok(())
+    }
+
+    #[test]
+    fn the_json_carries_the_documented_fields() -> anyhow::Result<()> {
+        let s = Scenario::default_embedded()?;
+        let mut v = scenario_json(&s);
+        merge(&mut v, check_json(&check_scenario(&s)));
+        for key in [
+            "verdict", "reasons", "theorems", "theorem3", "targets", "scenario", "z_radial",
+        ] {
+            assert!(v.get(key).is_some(), "missing {key}");
+        }
+        assert!(
+            v["theorem3"]["bound_steps"]
+                .as_f64()
+                .is_some_and(|b| b > 0.0)
+        );
+        assert_eq!(v["verdict"], "guaranteed");
+        Ok(())
+    }
 }

@@ -1,12 +1,151 @@
-//! `swarm verify`.
+//! `swarm verify [SCENARIO.toml] [--json] [--max-states N]`: exact exploration of every state
+//! reachable from the scenario's initial state.
+//!
+//! Exit code 0 when it converges almost surely and stays safe, 1 otherwise, 2 on bad input or
+//! a state space over the limit.
 
 use super::CommandResult;
+use super::check::{check_scenario, load, merge, scenario_json, scenario_text};
+use anyhow::Context;
+use controller::verify::{DEFAULT_MAX_STATES, VerifyProblem, VerifyReport, verify};
+use controller::zsystem::{ZState, ZSystem};
+use serde_json::json;
+use std::path::PathBuf;
+use std::process::ExitCode;
 
 /// Arguments of `swarm verify`.
 #[derive(Debug, clap::Args)]
-pub struct VerifyArgs {}
+pub struct VerifyArgs {
+    /// Scenario file (TOML); the embedded default scenario when omitted.
+    pub scenario: Option<PathBuf>,
+    /// Print one JSON object (stable field names, see the README) instead of the report.
+    #[arg(long)]
+    pub json: bool,
+    /// Refuse state spaces larger than this.
+    #[arg(long, default_value_t = DEFAULT_MAX_STATES)]
+    pub max_states: usize,
+}
 
 /// Runs `swarm verify`.
-pub fn run(_args: &VerifyArgs) -> CommandResult {
-    super::not_built("verify")
+pub fn run(args: &VerifyArgs) -> CommandResult {
+    let s = load(args.scenario.as_deref())?;
+    let targets = s.target_cells();
+    let initial = ZState::from_cells(&s.quantizer, &s.initial.cells, &targets);
+    let started = std::time::Instant::now();
+    let report = verify(&VerifyProblem {
+        system: ZSystem::new(s.omega, s.angle_update, s.quantizer.sectors()),
+        quantizer: s.quantizer,
+        d_min: s.safety.d_min,
+        d_max: s.safety.d_max,
+        targets: &targets,
+        initial: vec![initial],
+        max_states: args.max_states,
+    })
+    .with_context(|| format!("{}: exact verification", s.origin))?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let check = check_scenario(&s);
+    if args.json {
+        let mut v = scenario_json(&s);
+        merge(&mut v, report_json(&report, elapsed));
+        merge(
+            &mut v,
+            json!({ "check_verdict": check.verdict.name(), "theorem3_bound_steps": check.theorem3.bound_steps }),
+        );
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("encoding the report as JSON")?
+        );
+    } else {
+        print!("{}", scenario_text(&s));
+        print!("{}", report_text(&report, elapsed));
+        println!(
+            "check      verdict {} ; Theorem 3 bound {:.1} steps",
+            check.verdict.name(),
+            check.theorem3.bound_steps
+        );
+    }
+    Ok(if report.converges && report.safe {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+fn report_json(r: &VerifyReport, elapsed_s: f64) -> serde_json::Value {
+    json!({
+        "states": r.states,
+        "transitions": r.transitions,
+        "converges": r.converges,
+        "safe": r.safe,
+        "expected_steps": r.expected_steps,
+        "target_reachable": r.target_reachable,
+        "stuck_states": r.stuck_states,
+        "unsafe_states": r.unsafe_states,
+        "example_stuck": r.example_stuck,
+        "example_unsafe": r.example_unsafe,
+        "elapsed_s": elapsed_s,
+    })
+}
+
+fn report_text(r: &VerifyReport, elapsed_s: f64) -> String {
+    use std::fmt::Write;
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "explored   {} reachable states, {} transitions in {:.3} s",
+        r.states, r.transitions, elapsed_s
+    );
+    let _ = writeln!(
+        o,
+        "converges  {} (almost surely, uniform random pair choice){}",
+        if r.converges { "yes" } else { "NO" },
+        if r.target_reachable {
+            ""
+        } else {
+            "; the target is never reached"
+        }
+    );
+    if let Some(s) = &r.example_stuck {
+        let _ = writeln!(
+            o,
+            "           {} states cannot reach the target, e.g. z_r = {:?}, z_θ = {:?}",
+            r.stuck_states, s.radial, s.angular
+        );
+    }
+    let _ = writeln!(o, "safe       {}", if r.safe { "yes" } else { "NO" });
+    if let Some(s) = &r.example_unsafe {
+        let _ = writeln!(
+            o,
+            "           {} reachable states have a cell outside (d_min, d_max), e.g. z_r = {:?}",
+            r.unsafe_states, s.radial
+        );
+    }
+    match r.expected_steps {
+        Some(e) => {
+            let _ = writeln!(o, "E[steps]   {e:.6} gossip steps to the target (exact)");
+        }
+        None => {
+            let _ = writeln!(
+                o,
+                "E[steps]   infinite (the target is not reached almost surely)"
+            );
+        }
+    }
+    o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_oversized_state_space_is_an_error_naming_the_limit() {
+        let e = run(&VerifyArgs {
+            scenario: None,
+            json: false,
+            max_states: 10,
+        })
+        .expect_err("the default scenario has more than 10 states");
+        assert!(format!("{e:#}").contains("limit of 10 states"), "{e:#}");
+    }
 }
