@@ -891,6 +891,59 @@ mod tests {
     }
 
     #[test]
+    fn validate_accepts_exactly_the_frames_whose_header_and_payload_agree() {
+        // a sweep over edge and ordinary values of every field that validation looks at
+        let dims = [0u32, 1, 2, 3, 640, 1280, 65_535, 1 << 20, u32::MAX];
+        let formats = [
+            PixelFormat(0),
+            PixelFormat::GRAY8,
+            PixelFormat::RGB8,
+            PixelFormat::RGBA8,
+            PixelFormat(9),
+        ];
+        let mut accepted = 0;
+        for &w in &dims {
+            for &h in &dims {
+                for &f in &formats {
+                    let exact = f.channels().and_then(|c| {
+                        (w as usize)
+                            .checked_mul(h as usize)?
+                            .checked_mul(c as usize)
+                    });
+                    let lens = [
+                        0usize,
+                        1,
+                        921_600,
+                        exact.unwrap_or(7),
+                        exact.map_or(8, |e| e + 1),
+                    ];
+                    for &declared in &lens {
+                        for &actual in &lens {
+                            let hd = FrameHeader {
+                                payload_len: declared as u64,
+                                ..header(w, h, f)
+                            };
+                            let ok = validate(&hd, actual, 2).is_ok();
+                            let should = w > 0
+                                && h > 0
+                                && exact.is_some_and(|e| e == declared && e == actual);
+                            assert_eq!(
+                                ok, should,
+                                "{w}x{h} {f:?} declared {declared} actual {actual}"
+                            );
+                            accepted += usize::from(ok);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            accepted > 20,
+            "the sweep must contain valid frames too ({accepted})"
+        );
+    }
+
+    #[test]
     fn a_short_payload_is_truncated() {
         assert_eq!(
             validate(&header(640, 480, PixelFormat::RGB8), 1000, 2),
