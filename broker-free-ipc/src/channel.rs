@@ -409,6 +409,15 @@ impl<T: Message> Subscriber<T> {
     pub fn service(&self) -> &str {
         &self.service
     }
+
+    /// Connects to every publisher of the topic that exists now and tells whether data is
+    /// waiting. iceoryx2 connects lazily, whenever a subscriber polls: a message whose publisher
+    /// is gone before this subscriber ever polled while it was alive is lost, while one whose
+    /// publisher this subscriber had already seen survives the publisher's exit. Poll once after
+    /// the peers announced themselves (every receive call polls too).
+    pub fn has_pending(&self) -> Result<bool, ReceiveError> {
+        crate::wait::Waitable::has_pending(self)
+    }
 }
 
 impl<T: Message> crate::wait::Waitable for Subscriber<T> {

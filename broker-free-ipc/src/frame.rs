@@ -833,6 +833,12 @@ impl FrameSubscriber {
         )
     }
 
+    /// Connects to the topic's current publisher and tells whether a frame is waiting (see
+    /// [`crate::Subscriber::has_pending`] on lazy connections).
+    pub fn has_pending(&self) -> Result<bool, ReceiveError> {
+        crate::wait::Waitable::has_pending(self)
+    }
+
     /// The newest waiting frame, dropping older ones (malformed ones are skipped and logged);
     /// `Ok(None)` if none is waiting.
     pub fn latest(&self) -> Result<Option<Frame>, FrameReceiveError> {

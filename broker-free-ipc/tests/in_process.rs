@@ -84,3 +84,64 @@ fn sending_an_unwritten_frame_is_an_error_and_too_large_a_frame_is_refused() {
     };
     assert!(publisher.loan(big).is_err());
 }
+
+/// CPU time (user + system, in clock ticks) this thread has used so far.
+fn thread_cpu_ticks() -> u64 {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").expect("/proc/thread-self/stat");
+    // fields after the parenthesised command name; utime and stime are fields 14 and 15
+    let rest = &stat[stat.rfind(')').expect("comm") + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    f[11].parse::<u64>().expect("utime") + f[12].parse::<u64>().expect("stime")
+}
+
+#[test]
+fn an_idle_event_wait_uses_no_cpu_while_busy_polling_does() {
+    let run = RunId::unique("idle");
+    let swarm = Swarm::open(&run, "agent-1").expect("open");
+    let sub = swarm.report_subscriber().expect("sub");
+    let wait = Duration::from_millis(600);
+
+    let t0 = thread_cpu_ticks();
+    assert_eq!(sub.recv(WaitMode::Event, wait).expect("recv"), None);
+    let event_ticks = thread_cpu_ticks() - t0;
+
+    let t1 = thread_cpu_ticks();
+    assert_eq!(sub.recv(WaitMode::BusyPoll, wait).expect("recv"), None);
+    let busy_ticks = thread_cpu_ticks() - t1;
+
+    // a tick is 10 ms: sleeping 600 ms on the event may cost a tick or two of bookkeeping
+    assert!(event_ticks <= 3, "event wait burned {event_ticks} ticks");
+    assert!(
+        busy_ticks > event_ticks,
+        "busy {busy_ticks} vs event {event_ticks}"
+    );
+}
+
+#[test]
+fn wait_any_reports_which_subscriber_has_data_and_times_out_empty() {
+    use broker_free_ipc::agent_to_agent::Displacement;
+    use broker_free_ipc::wait::wait_any;
+    let run = RunId::unique("waitany");
+    let a = Swarm::open(&run, "agent-0").expect("open");
+    let b = Swarm::open(&run, "agent-1").expect("open");
+    let commands = b.round_command_subscriber().expect("sub");
+    let moves = b.displacement_subscriber().expect("sub");
+    assert_eq!(
+        wait_any(&[&commands, &moves], Duration::from_millis(50)).expect("wait"),
+        Vec::<usize>::new()
+    );
+    let d = Displacement {
+        sender: 0,
+        dx: 1.0,
+        ..Displacement::default()
+    };
+    // keep the publisher alive: a subscriber that never polled while it lived misses its data
+    let publisher = a.displacement_publisher().expect("pub");
+    publisher.send(&d).expect("send");
+    assert_eq!(
+        wait_any(&[&commands, &moves], Duration::from_secs(5)).expect("wait"),
+        vec![1]
+    );
+    assert_eq!(moves.try_recv().expect("recv"), Some(d));
+    assert!(commands.try_recv().expect("recv").is_none());
+}

@@ -678,3 +678,20 @@ fn a_killed_process_is_dead_to_iceoryx2_even_before_it_is_reaped() {
     assert!(liveness::remove_run_leftovers(&run).expect("housekeeping") >= 1);
     assert_eq!(run_files(&run), BTreeSet::new());
 }
+
+#[test]
+fn a_last_message_survives_its_senders_exit_once_the_receiver_has_polled() {
+    let run = run_id("last");
+    let swarm = Swarm::open(&run, "orchestrator").expect("open");
+    let hellos = swarm.hello_subscriber().expect("sub");
+    let mut peer = Peer::spawn(&["hello-and-exit", "--run", run.as_str(), "--agent", "5"]);
+    peer.expect_line("ready");
+    // connect to the peer's publisher while it is alive
+    assert!(!hellos.has_pending().expect("poll"));
+    let pid = peer.pid() as u32;
+    peer.say("go");
+    assert!(peer.finish().success());
+    // the sender has exited; its message is still delivered
+    let hello = hellos.recv_timeout(PATIENCE).expect("recv");
+    assert_eq!(hello.map(|h| (h.agent, h.pid, h.ready)), Some((5, pid, 1)));
+}

@@ -5,6 +5,7 @@
 //!                     [--count N (0 = forever)] [--interval-ms M] [--seed S] [--round K] [--hold]
 //! ipc-peer frames-bad --run R --agent A [--hold]
 //! ipc-peer echo       --run R [--timeout-ms T]
+//! ipc-peer hello-and-exit --run R [--agent A]
 //! ipc-peer bench-recv|bench-send --transport wrapper|raw|uds --run R --size N --count M
 //!                     [--warmup W] [--gap-us G] [--wait event|busy] [--socket PATH]
 //! ```
@@ -337,11 +338,33 @@ fn echo(args: &Args) -> Result<(), BoxError> {
     Err(format!("echo: no STOP command within {timeout:?}").into())
 }
 
+/// Opens the hello publisher, prints `ready`, waits for a line on stdin, sends one `Hello` and
+/// exits at once (the last message of a process that ends right after sending).
+fn hello_and_exit(args: &Args) -> Result<(), BoxError> {
+    let run = RunId::new(&args.get::<String>("run", None)?)?;
+    let agent: u32 = args.get("agent", Some(1))?;
+    let swarm = Swarm::open(&run, &names::agent_node_name(agent))?;
+    let hellos = swarm.hello_publisher()?;
+    say("ready");
+    if !next_line() {
+        return Ok(());
+    }
+    let hello = Hello {
+        agent,
+        pid: std::process::id(),
+        ready: 1,
+        ..Hello::default()
+    };
+    hellos.send(&hello)?;
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let result = Args::parse().and_then(|args| match args.command.as_str() {
         "frames-pub" => frames_pub(&args),
         "frames-bad" => frames_bad(&args),
         "echo" => echo(&args),
+        "hello-and-exit" => hello_and_exit(&args),
         "bench-send" => bench::send(&args),
         "bench-recv" => bench::recv(&args),
         other => Err(format!("unknown subcommand {other:?} (frames-pub, frames-bad, echo)").into()),
