@@ -33,10 +33,12 @@ pub enum ScenarioError {
         source: std::io::Error,
     },
     /// TOML syntax, a wrong type or an unknown key.
-    #[error("{origin}: {}{message}", key.as_ref().map(|k| format!("key {k}: ")).unwrap_or_default())]
+    #[error("{origin}: {}{}{message}", line.map(|l| format!("line {l}: ")).unwrap_or_default(), key.as_ref().map(|k| format!("key {k}: ")).unwrap_or_default())]
     Parse {
         /// The file (or `<embedded default scenario>`).
         origin: String,
+        /// The 1-based line of the error, when known.
+        line: Option<usize>,
         /// The key the error is at, when it can be located.
         key: Option<String>,
         /// The parser's message (with line and column).
@@ -527,6 +529,9 @@ impl Scenario {
     ) -> Result<Self, ScenarioError> {
         let raw: RawScenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             origin: origin.to_string(),
+            line: e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1),
             key: e.span().and_then(|s| key_at(text, s.start)),
             message: e.message().trim().to_string(),
         })?;
