@@ -178,7 +178,7 @@ fn throughput(transport: &str, size: usize, dir: &std::path::Path) -> (f64, u64)
         s if s >= 65536 => 30_000,
         _ => 200_000,
     };
-    let o = one(transport, size, count, 0, Wait::Busy, dir);
+    let o = one(transport, size, count, 0, Wait::Event, dir);
     let n = o.latencies_ns.len() as f64;
     let rate = if o.elapsed_ns == 0 {
         f64::NAN
@@ -311,10 +311,12 @@ fn main() {
         );
     }
     println!();
-    println!("### Throughput (sender as fast as it can, receiver busy-polling)");
+    println!(
+        "### Throughput (sender as fast as it can, receiver woken by events; payloads delivered per second)"
+    );
     println!();
     println!(
-        "| payload | wrapper msg/s (MB/s) | raw iceoryx2 msg/s (MB/s) | Unix socket msg/s (MB/s) | wrapper/raw | wrapper/socket | dropped (wrapper, raw; overwritten in the subscriber's 2-slot queue) |"
+        "| payload | wrapper msg/s (MB/s) | raw iceoryx2 msg/s (MB/s) | Unix socket msg/s (MB/s) | wrapper/raw | wrapper/socket | skipped (wrapper, raw: the channel keeps the newest 2, a slower receiver skips) |"
     );
     println!("|---|---|---|---|---|---|---|");
     for &size in &SIZES {
