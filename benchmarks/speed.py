@@ -2,8 +2,9 @@
 """Speed benchmark: `swarm simulate` (Rust, one thread) against the plain Python reference
 (`zsystem_reference.py`) on the same scenario and the same initial state, in the same run.
 
-Each implementation runs `--runs` times; the table shows the median gossip steps per second
-and the ratio. Targets (issue #2, section 4): Rust >= 1e8 steps/s per core, and >= 100x the
+Each implementation runs `--runs` times, alternating; the table shows the median gossip steps
+per CPU-second (CPU time of the process, so a busy machine does not distort the per-core rate)
+and per wall-clock second, and the ratios. Targets (issue #2, section 4): Rust >= 1e8 steps/s per core, and >= 100x the
 Python reference. Exit code 0 when both hold, 1 otherwise.
 
     cargo build --release -p orchestrator
@@ -46,34 +47,38 @@ def main():
         json.dump(check, f)
         check_path = f.name
 
-    rust, py = [], []
+    rust, py, rust_wall, py_wall = [], [], [], []
     rust_means, py_means = [], []
     for run in range(args.runs):
         r = run_json([args.swarm, "simulate", "--json", "--threads", "1", "--trials", str(args.rust_trials),
                       "--seed", str(args.seed + run), args.scenario])
-        rust.append(r["steps_per_second"])
+        rust.append(r["steps_per_cpu_second"] or r["steps_per_second"])
+        rust_wall.append(r["steps_per_second"])
         rust_means.append(r["mean_steps"])
         p = run_json([sys.executable, os.path.join(HERE, "zsystem_reference.py"), check_path,
                       "--trials", str(args.python_trials), "--seed", str(args.seed + run)])
-        py.append(p["steps_per_second"])
+        py.append(p["steps_per_cpu_second"] or p["steps_per_second"])
+        py_wall.append(p["steps_per_second"])
         py_means.append(p["mean_steps"])
-        print(f"run {run + 1}/{args.runs}: rust {rust[-1]:.3e} steps/s, python {py[-1]:.3e} steps/s", file=sys.stderr)
+        print(f"run {run + 1}/{args.runs}: rust {rust[-1]:.3e}, python {py[-1]:.3e} steps per CPU-second", file=sys.stderr)
     os.unlink(check_path)
 
     rm, pm = statistics.median(rust), statistics.median(py)
+    rw, pw = statistics.median(rust_wall), statistics.median(py_wall)
     ratio = rm / pm if pm > 0 else float("inf")
+    ratio_wall = rw / pw if pw > 0 else float("inf")
     sc = check["scenario"]
     print(f"scenario {sc['name']}: {sc['followers']} followers, M = {sc['sectors']}, omega = {sc['omega']}, "
-          f"{sc['angle_update']}; {args.runs} runs each, median")
+          f"{sc['angle_update']}; {args.runs} runs each, medians")
     print()
-    print("| implementation | trials per run | mean steps per trial | median steps/s | ratio |")
-    print("|---|---:|---:|---:|---:|")
-    print(f"| Rust `swarm simulate --threads 1` | {args.rust_trials} | {statistics.mean(rust_means):.0f} | {rm:.3e} | {ratio:.0f}x |")
-    print(f"| Python reference (`zsystem_reference.py`) | {args.python_trials} | {statistics.mean(py_means):.0f} | {pm:.3e} | 1x |")
+    print("| implementation | trials per run | mean steps per trial | steps per CPU-second | ratio | steps per wall-second | ratio |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    print(f"| Rust `swarm simulate --threads 1` | {args.rust_trials} | {statistics.mean(rust_means):.0f} | {rm:.3e} | {ratio:.0f}x | {rw:.3e} | {ratio_wall:.0f}x |")
+    print(f"| Python reference (`zsystem_reference.py`) | {args.python_trials} | {statistics.mean(py_means):.0f} | {pm:.3e} | 1x | {pw:.3e} | 1x |")
     print()
     ok_abs = rm >= 1e8
     ok_ratio = ratio >= 100
-    print(f">= 1e8 steps/s per core: {'PASS' if ok_abs else 'FAIL'} ({rm:.3e})")
+    print(f">= 1e8 steps per CPU-second (per core): {'PASS' if ok_abs else 'FAIL'} ({rm:.3e})")
     print(f">= 100x the Python reference: {'PASS' if ok_ratio else 'FAIL'} ({ratio:.0f}x)")
     sys.exit(0 if ok_abs and ok_ratio else 1)
 

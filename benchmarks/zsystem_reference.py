@@ -112,12 +112,14 @@ def main():
     outcomes = {"target": 0, "equilibrium": 0, "budget": 0}
     steps_all = []
     start = time.perf_counter()
+    cpu_start = time.process_time()
     for t in range(args.trials):
         rng = random.Random(args.seed * 1_000_003 + t)
         outcome, steps = run_trial(c["z_radial"], c["z_angular"], m, w, update, args.max_steps, rng)
         outcomes[outcome] += 1
         steps_all.append(steps)
     elapsed = time.perf_counter() - start
+    cpu = time.process_time() - cpu_start
     total = sum(steps_all)
     print(json.dumps({
         "implementation": "python-reference",
@@ -129,6 +131,8 @@ def main():
         "total_steps": total,
         "elapsed_s": elapsed,
         "steps_per_second": total / elapsed if elapsed > 0 else 0.0,
+        "cpu_s": cpu,
+        "steps_per_cpu_second": total / cpu if cpu > 0 else None,
     }))
 
 

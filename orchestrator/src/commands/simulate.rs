@@ -63,8 +63,15 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
     let pool = builder.build().context("starting the worker threads")?;
     let threads = pool.current_num_threads();
     let started = std::time::Instant::now();
+    let cpu_before = process_cpu_seconds();
     let report = pool.install(|| sim.simulate(args.trials, seed));
     let elapsed = started.elapsed().as_secs_f64();
+    // CPU time of every thread of the process (the pool is still alive): speed per core that
+    // does not depend on how busy the machine is.
+    let cpu = match (cpu_before, process_cpu_seconds()) {
+        (Some(a), Some(b)) if b > a => Some(b - a),
+        _ => None,
+    };
     let sps = if elapsed > 0.0 {
         report.total_steps as f64 / elapsed
     } else {
@@ -81,6 +88,13 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
     if args.json {
         let mut v = scenario_json(&s);
         merge(&mut v, report_json(&report, elapsed, sps, threads));
+        merge(
+            &mut v,
+            json!({
+                "cpu_s": cpu,
+                "steps_per_cpu_second": cpu.map(|c| report.total_steps as f64 / c),
+            }),
+        );
         println!(
             "{}",
             serde_json::to_string(&v).context("encoding the report as JSON")?
@@ -88,8 +102,26 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
     } else {
         print!("{}", scenario_text(&s));
         print!("{}", report_text(&report, elapsed, sps, threads));
+        if let Some(c) = cpu {
+            println!(
+                "cpu        {c:.3} s of CPU time: {:.3e} steps per CPU-second (per core)",
+                report.total_steps as f64 / c
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Total CPU time of all threads of this process, seconds, from `/proc/self/task/*/schedstat`
+/// (Linux; `None` elsewhere).
+fn process_cpu_seconds() -> Option<f64> {
+    let mut total_ns: u64 = 0;
+    for entry in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = entry.ok()?.path().join("schedstat");
+        let text = std::fs::read_to_string(path).ok()?;
+        total_ns += text.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total_ns as f64 * 1e-9)
 }
 
 fn report_json(r: &SimulationReport, elapsed: f64, sps: f64, threads: usize) -> serde_json::Value {
