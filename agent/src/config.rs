@@ -7,7 +7,6 @@
 use super::motion::PathKind;
 use controller::{AngleUpdate, Cell};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
 
 /// Everything an agent needs besides its id and initial position.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -156,18 +155,20 @@ pub enum ModelSpec {
     Vision(VisionSpec),
 }
 
-/// The rendered world of the `vision` model.
+/// The rendered world and the pipeline of the `vision` model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VisionSpec {
-    /// Environment kind (`neighborhood`, `mountains`, `karst`, `image`).
-    pub environment: String,
-    /// Fog density.
-    pub fog: f64,
-    /// Ground image for the `image` environment.
-    pub image: Option<PathBuf>,
-    /// Seed of the procedural environment.
+    /// The environment the cameras look at.
+    pub environment: vision::Environment,
+    /// Seed of the procedural environment (every agent renders the same world).
     pub seed: u64,
+    /// Fog, sun and sensor noise.
+    pub weather: vision::Weather,
+    /// The downward camera.
+    pub camera: vision::Camera,
+    /// The relative-pose pipeline's options (detector, matcher, thresholds).
+    pub pipeline: vision::PipelineOptions,
 }
 
 /// A fault the agent injects into itself (for the supervision tests). Rounds count from 1;

@@ -354,9 +354,17 @@ impl Agent {
         self.last_round = round;
         self.body.follow([cmd.follow_dx, cmd.follow_dy])?;
         let (lo, hi) = (cmd.pair_lo, cmd.pair_hi);
+        // The lower agent of the pair both publishes its frame and perceives with it: it renders
+        // once, into its own buffer, and copies that into the loan.
+        let mut own_rendered = None;
+        if id == lo
+            && let Some(c) = self.camera.as_mut()
+        {
+            own_rendered = Some(c.render_own(self.body.position()).is_ok());
+        }
         if id + 1 == lo || id == lo {
             let _s = tracing::info_span!("capture", agent = id, round).entered();
-            self.capture(round)?;
+            self.capture(round, own_rendered == Some(true))?;
         }
         if id != lo && id != hi {
             return Ok(());
@@ -365,7 +373,7 @@ impl Agent {
         let deadline = Instant::now() + Duration::from_millis(self.config.waits.peer_ms);
         let perceived = {
             let _s = tracing::info_span!("perceive", agent = id, round).entered();
-            self.perceive(cmd, deadline)?
+            self.perceive(cmd, deadline, own_rendered)?
         };
         let mut flags = perceived.flags;
         let my_cell = match perceived.estimate {
@@ -451,9 +459,12 @@ impl Agent {
     /// Publishes a frame taken at the true pose (a rendered image for `vision`; a 1-pixel frame
     /// otherwise, whose header still carries the evaluation-only ground truth that the
     /// truth-plus-error models are defined by).
-    fn capture(&mut self, round: u64) -> Result<(), AgentError> {
+    fn capture(&mut self, round: u64, copy_own: bool) -> Result<(), AgentError> {
         let p = self.body.position();
-        let altitude = self.body.altitude_m();
+        let altitude = match &self.camera {
+            Some(c) => c.altimeter(p),
+            None => self.body.altitude_m(),
+        };
         let geometry = match &self.camera {
             Some(c) => c.geometry(),
             None => FrameGeometry {
@@ -476,6 +487,7 @@ impl Agent {
             };
         }
         match &mut self.camera {
+            Some(c) if copy_own => loan.pixels_mut().copy_from_slice(c.own_frame()),
             Some(c) => {
                 let _s = tracing::info_span!("render", agent = self.id, round).entered();
                 c.render_into(p, loan.pixels_mut())?;
@@ -487,12 +499,26 @@ impl Agent {
         Ok(())
     }
 
-    fn perceive(&mut self, cmd: &RoundCommand, deadline: Instant) -> Result<Perceived, AgentError> {
+    fn perceive(
+        &mut self,
+        cmd: &RoundCommand,
+        deadline: Instant,
+        own_rendered: Option<bool>,
+    ) -> Result<Perceived, AgentError> {
         let round = cmd.round;
         let me = self.body.position();
         let Some(sub_in) = &self.frames_in else {
             return Err(AgentError::Config("the leader has no predecessor".into()));
         };
+        // `Some(ok)`: rendered already at capture (the pair's lower agent).
+        let mut own_ok = own_rendered.unwrap_or(true);
+        if own_rendered.is_none()
+            && let Some(camera) = self.camera.as_mut()
+            && let Err(e) = camera.render_own(me)
+        {
+            tracing::warn!(agent = self.id, round, error = %e, "cannot render the own frame");
+            own_ok = false;
+        }
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             let frame = match sub_in.recv_timeout(left) {
@@ -521,7 +547,11 @@ impl Agent {
                         .camera
                         .as_mut()
                         .ok_or_else(|| AgentError::Config("vision without a camera".into()))?;
-                    camera.estimate(frame.pixels(), me, &mut rng)
+                    if own_ok {
+                        camera.estimate(frame.pixels(), frame.header().altitude_m, &mut rng)
+                    } else {
+                        Err(Miss::Failed)
+                    }
                 }
             };
             return Ok(Perceived {

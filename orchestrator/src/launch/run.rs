@@ -10,7 +10,7 @@ use super::record::{RecordError, RoundLog, write_json_atomic};
 use super::scheduler::Scheduler;
 use super::supervise::{SpawnError, Supervisor, describe_status};
 use super::world::{Totals, World, WorldError};
-use crate::scenario::{MotionPath, PerceptionModel, Scenario};
+use crate::scenario::{Detector, EnvironmentKind, MotionPath, PerceptionModel, Scenario};
 use broker_free_ipc::agent_to_orchestrator::{Exiting, Hello, Report};
 use broker_free_ipc::channel::{PortOpenError, ReceiveError, SendError};
 use broker_free_ipc::names::{NameError, Topic};
@@ -85,7 +85,7 @@ pub enum LaunchError {
         run: String,
         /// The error.
         #[source]
-        source: SwarmOpenError,
+        source: Box<SwarmOpenError>,
     },
     /// A port could not be opened.
     #[error("cannot open a port of run {run}")]
@@ -94,7 +94,7 @@ pub enum LaunchError {
         run: String,
         /// The error.
         #[source]
-        source: PortOpenError,
+        source: Box<PortOpenError>,
     },
     /// A topic name is invalid.
     #[error("topic name")]
@@ -354,10 +354,33 @@ pub fn agent_config(
             }
         }
         PerceptionModel::Vision => ModelSpec::Vision(VisionSpec {
-            environment: s.environment.kind.name().to_owned(),
-            fog: s.environment.fog,
-            image: s.environment.image.clone(),
+            environment: match s.environment.kind {
+                EnvironmentKind::Neighborhood => vision::Environment::Neighborhood,
+                EnvironmentKind::Mountains => vision::Environment::Mountains,
+                EnvironmentKind::Karst => vision::Environment::Karst,
+                EnvironmentKind::Image => vision::Environment::Image {
+                    path: s
+                        .environment
+                        .image
+                        .clone()
+                        .ok_or_else(|| LaunchError::Scenario {
+                            origin: s.origin.clone(),
+                            reason: "environment.image: the image environment needs a file".into(),
+                        })?,
+                    metres_per_pixel: s.environment.metres_per_pixel,
+                },
+            },
             seed: s.seed,
+            weather: vision::Weather {
+                fog: s.environment.fog,
+                ..vision::Weather::default()
+            },
+            camera: vision::Camera::default(),
+            pipeline: vision::PipelineOptions::with_detector(match s.perception.detector {
+                Detector::Orb => vision::Detector::Orb,
+                Detector::Sift => vision::Detector::Sift,
+                Detector::Akaze => vision::Detector::Akaze,
+            }),
         }),
     };
     let round_ms = s.run.round_timeout_ms.max(1);
@@ -381,8 +404,11 @@ pub fn agent_config(
         move_from,
         max_speed_mps: s.swarm.speed_mps,
         altitude_m: s.swarm.altitude_m,
+        // Agents give up on a silent peer after half the round deadline, so their own report
+        // (naming what they waited for) reaches the orchestrator before it gives up on the round
+        // and the hung agent is the one named.
         waits: Waits {
-            peer_ms: round_ms,
+            peer_ms: (round_ms / 2).max(1),
             ..Waits::default()
         },
     })
@@ -486,11 +512,11 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
     let run = opts.run_id.as_str().to_owned();
     let port = |source| LaunchError::Port {
         run: run.clone(),
-        source,
+        source: Box::new(source),
     };
     let swarm = Swarm::open(&opts.run_id, "orchestrator").map_err(|source| LaunchError::Open {
         run: run.clone(),
-        source,
+        source: Box::new(source),
     })?;
     // Subscribers first, so no hello or report is sent before anyone listens.
     let reports = swarm.report_subscriber().map_err(port)?;

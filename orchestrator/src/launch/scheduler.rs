@@ -1,7 +1,14 @@
 //! The gossip scheduler: one adjacent pair `(i, i+1)` of followers per round, uniformly at
 //! random, from a generator seeded by the scenario's seed.
+//!
+//! It draws exactly as the controller's simulator draws trial 0 (`swarm simulate` with the same
+//! seed): a Xoshiro256++ generator seeded with `controller::trial_seed(seed, 0)` and Lemire's
+//! bounded draw over the `N - 1` pairs, so with `exact` perception a launched swarm and the
+//! simulator go through the same pairs and the same cells.
 
-use rand::{Rng, SeedableRng};
+use controller::simulate::bounded;
+use controller::trial_seed;
+use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// Draws the pairs of a run.
@@ -15,14 +22,16 @@ impl Scheduler {
     /// A scheduler for `followers >= 2` followers (pairs `(1,2) .. (N-1,N)`), seeded by `seed`.
     pub fn new(seed: u64, followers: u32) -> Self {
         Self {
-            rng: Xoshiro256PlusPlus::seed_from_u64(seed),
+            rng: Xoshiro256PlusPlus::seed_from_u64(trial_seed(seed, 0)),
             followers,
         }
     }
 
     /// The lower agent `i` of the next pair `(i, i+1)`, uniform in `1..N`.
     pub fn next_pair(&mut self) -> u32 {
-        self.rng.random_range(1..self.followers)
+        let pairs = u64::from(self.followers.saturating_sub(1).max(1));
+        // bounded() < pairs <= u32::MAX, so the cast is exact.
+        bounded(&mut self.rng, pairs) as u32 + 1
     }
 }
 
@@ -43,6 +52,39 @@ mod tests {
         for c in &counts[1..] {
             assert!((9_000..11_000).contains(c), "{counts:?}");
         }
+    }
+
+    #[test]
+    fn the_pairs_and_the_step_count_agree_with_the_controller_simulator() {
+        use controller::{LogPolarQuantizer, Omega, Outcome, Simulator, ZState, ZSystem};
+        let q = LogPolarQuantizer::new(1.25, 16).expect("q");
+        let law = controller::GossipLaw::new(q, Omega::new(0.6).expect("w"), Default::default());
+        let targets = vec![controller::Cell::new(7, 8); 6];
+        let mut cells: Vec<controller::Cell> = [(9, 8), (5, 9), (8, 7), (6, 8), (7, 10), (7, 6)]
+            .iter()
+            .map(|&(k, s)| controller::Cell::new(k, s))
+            .collect();
+        let initial = ZState::from_cells(&q, &cells, &targets);
+        let system = ZSystem::new(law.omega, law.update, q.sectors());
+        let sim = Simulator::new(system, &initial, 10_000).expect("simulator");
+        let (outcome, steps) = sim.run_trial(trial_seed(5, 0));
+        assert_eq!(outcome, Outcome::Target);
+        // Replaying the scheduler's pairs through eq. 4 on cells reaches the target in the
+        // same number of steps.
+        let mut sched = Scheduler::new(5, 6);
+        let mut mine = 0;
+        while cells != targets {
+            let i = sched.next_pair() as usize;
+            let (a, b) = law.pair(cells[i - 1], cells[i], targets[i - 1], targets[i]);
+            cells[i - 1] = a;
+            cells[i] = b;
+            mine += 1;
+            assert!(
+                mine <= steps,
+                "scheduler replay is longer than the simulator's trial"
+            );
+        }
+        assert_eq!(mine, steps);
     }
 
     #[test]

@@ -1,0 +1,657 @@
+//! End-to-end tests of `swarm launch`: real `swarm` and `agent` processes over real shared
+//! memory, each test with its own temp dir and run id, under a watchdog.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use swarm_e2e::{
+    agent_pids, alive, bin, children, rounds, run, run_resources, start, summary, unique_run_id,
+};
+
+const WATCHDOG: Duration = Duration::from_secs(240);
+
+/// A line of `followers` followers, 5 m apart, inside the guarantees, with `perception` lines.
+fn scenario(followers: usize, perception: &str, extra: &str) -> String {
+    format!(
+        r#"name = "e2e"
+seed = 11
+
+[swarm]
+followers = {followers}
+altitude_m = 12.0
+speed_mps = 5.0
+
+[quantizer]
+step_radius = 1.25
+sectors = 16
+omega = 0.6
+angle_update = "shortest-arc"
+
+[safety]
+d_min = 2.0
+d_max = 20.0
+
+[formation]
+shape = "line"
+spacing_m = 5.0
+heading_deg = 180.0
+
+[perception]
+{perception}
+
+[run]
+max_rounds = 20000
+round_timeout_ms = 5000
+{extra}
+"#
+    )
+}
+
+/// The paper's angular counterexample (DESIGN.md §2): M = 8, ω = 0.6, z_θ = (1, 7).
+fn counterexample(update: &str, max_rounds: u64) -> String {
+    format!(
+        r#"name = "angular-counterexample"
+seed = 3
+
+[swarm]
+followers = 2
+
+[quantizer]
+step_radius = 1.25
+sectors = 8
+omega = 0.6
+angle_update = "{update}"
+
+[safety]
+d_min = 2.0
+d_max = 20.0
+
+[formation]
+shape = "line"
+spacing_m = 5.0
+heading_deg = 180.0
+
+[initial]
+kind = "explicit"
+z_radial = [0, 0]
+z_angular = [1, 7]
+
+[perception]
+model = "exact"
+
+[run]
+max_rounds = {max_rounds}
+round_timeout_ms = 5000
+"#
+    )
+}
+
+struct Launched {
+    dir: tempfile::TempDir,
+    run_id: String,
+    out: swarm_e2e::Finished,
+}
+
+impl Launched {
+    fn out_dir(&self) -> PathBuf {
+        self.dir.path().join("out")
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write scenario");
+    p
+}
+
+/// Runs `swarm launch` on `scenario` (None = embedded default) with extra arguments.
+fn launch(tag: &str, scenario: Option<&str>, extra: &[&str]) -> Launched {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run_id = unique_run_id(tag);
+    let out = dir.path().join("out");
+    let mut args: Vec<String> = vec!["launch".into()];
+    if let Some(text) = scenario {
+        args.push(
+            write(dir.path(), "scenario.toml", text)
+                .display()
+                .to_string(),
+        );
+    }
+    args.extend([
+        "--out".into(),
+        out.display().to_string(),
+        "--run-id".into(),
+        run_id.clone(),
+        "--quiet".into(),
+    ]);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = run(&bin("swarm"), &refs, WATCHDOG);
+    Launched { dir, run_id, out }
+}
+
+/// Every agent process is gone and the run left nothing in shared memory.
+fn assert_clean(l: &Launched, s: &Value) {
+    let pids = agent_pids(s);
+    assert!(!pids.is_empty());
+    for pid in pids {
+        assert!(!alive(pid), "agent process {pid} survived the run");
+    }
+    assert_eq!(
+        run_resources(&l.run_id),
+        Vec::<String>::new(),
+        "run resources left behind"
+    );
+    assert_eq!(s["leftover_resources"].as_array().map(Vec::len), Some(0));
+}
+
+fn assert_converged_cleanly(l: &Launched) -> Value {
+    let s = summary(&l.out_dir());
+    assert!(
+        l.out.status.success(),
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        l.out.status,
+        l.out.stdout,
+        l.out.stderr
+    );
+    assert_eq!(s["outcome"], "converged", "{s:#}");
+    assert_eq!(s["monitors"]["contract_violations"], 0);
+    assert_eq!(s["monitors"]["safety_violations"], 0);
+    assert!(s["monitors"]["estimates"].as_u64().expect("estimates") > 0);
+    assert_eq!(
+        s["final_position_mismatches"].as_array().map(Vec::len),
+        Some(0)
+    );
+    let z = s["final_z"].as_array().expect("z");
+    assert!(z.iter().all(|v| v[0] == 0 && v[1] == 0), "final z {z:?}");
+    let lines = rounds(&l.out_dir());
+    assert_eq!(lines.len() as u64, s["rounds"].as_u64().expect("rounds"));
+    assert_eq!(
+        lines.last().map(|r| r["converged"].clone()),
+        Some(Value::Bool(true))
+    );
+    // Lock-step rounds, each with an adjacent pair.
+    for (k, r) in lines.iter().enumerate() {
+        assert_eq!(r["round"], k as u64 + 1);
+        let (i, j) = (
+            r["pair"][0].as_u64().expect("i"),
+            r["pair"][1].as_u64().expect("j"),
+        );
+        assert_eq!(j, i + 1);
+        assert!(r["safe"].as_bool().expect("safe"));
+    }
+    assert_clean(l, &s);
+    s
+}
+
+#[test]
+fn the_default_swarm_converges_with_contract_perception_and_leaves_nothing_behind() {
+    let l = launch("def", None, &[]);
+    let s = assert_converged_cleanly(&l);
+    assert_eq!(s["scenario"]["perception"]["model"], "contract");
+    assert_eq!(s["scenario"]["swarm"]["followers"], 8);
+    // One agent process per drone: the leader and 8 followers, all exited normally.
+    let agents = s["agents"].as_array().expect("agents");
+    assert_eq!(agents.len(), 9);
+    assert!(
+        agents
+            .iter()
+            .all(|a| a["stage"] == "exited" && a["status"] == "exit status 0")
+    );
+    assert!(l.out.stdout.contains("outcome:") && l.out.stdout.contains("converged"));
+    assert_eq!(s["seed"], 7);
+}
+
+#[test]
+fn exact_perception_converges_with_no_violations() {
+    let l = launch("exact", Some(&scenario(6, "model = \"exact\"", "")), &[]);
+    assert_converged_cleanly(&l);
+}
+
+#[test]
+fn contract_perception_with_log_polar_paths_converges_with_no_violations() {
+    let l = launch(
+        "lp",
+        Some(&scenario(
+            5,
+            "model = \"contract\"",
+            "[motion]\npath = \"log-polar\"\n",
+        )),
+        &[],
+    );
+    let s = assert_converged_cleanly(&l);
+    assert_eq!(s["scenario"]["motion"]["path"], "log-polar");
+}
+
+#[test]
+fn lognormal_perception_with_large_sigma_counts_violations_and_says_whether_it_converged() {
+    let l = launch(
+        "logn",
+        Some(&scenario(
+            4,
+            "model = \"lognormal\"\nsigma_r0 = 0.3\nsigma_r_slope = 0.0\nsigma_theta_deg = 10.0",
+            "",
+        )
+        .replace("max_rounds = 20000", "max_rounds = 400")),
+        &[],
+    );
+    let s = summary(&l.out_dir());
+    let outcome = s["outcome"].as_str().expect("outcome");
+    assert!(
+        outcome == "converged" || outcome == "not-converged",
+        "{s:#}"
+    );
+    let code = l.out.status.code();
+    assert_eq!(code, Some(if outcome == "converged" { 0 } else { 1 }));
+    let violations = s["monitors"]["contract_violations"]
+        .as_u64()
+        .expect("violations");
+    assert!(violations > 0, "{s:#}");
+    // The per-round records add up to the total.
+    let lines = rounds(&l.out_dir());
+    let sum: u64 = lines
+        .iter()
+        .map(|r| r["contract_violations"].as_u64().expect("count"))
+        .sum();
+    assert_eq!(sum, violations);
+    let flagged = lines
+        .iter()
+        .flat_map(|r| r["movers"].as_array().expect("movers").iter())
+        .filter(|m| m["contract_ok"] == Value::Bool(false))
+        .count() as u64;
+    assert_eq!(flagged, violations);
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn the_angular_counterexample_with_paper_updates_does_not_reach_the_target() {
+    let l = launch("cexp", Some(&counterexample("paper", 300)), &[]);
+    let s = summary(&l.out_dir());
+    assert_eq!(s["outcome"], "not-converged", "{s:#}");
+    assert_eq!(l.out.status.code(), Some(1));
+    assert_eq!(s["rounds"], 300);
+    let z = s["final_z"].as_array().expect("z");
+    assert!(
+        z.iter().any(|v| v[1] != 0),
+        "angular errors vanished: {z:?}"
+    );
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn the_angular_counterexample_converges_with_shortest_arc_updates() {
+    let l = launch("cexs", Some(&counterexample("shortest-arc", 300)), &[]);
+    assert_converged_cleanly(&l);
+}
+
+#[test]
+fn an_agent_crashing_after_round_k_ends_the_run_naming_it_with_k_rounds_recorded() {
+    // Two followers: the only pair is (1, 2), so agent 2 takes part in every round and the
+    // counterexample never converges: the crash comes right after round 5.
+    let l = launch(
+        "crash",
+        Some(&counterexample("paper", 1000)),
+        &["--fault", "2:crash-after-round=5"],
+    );
+    let s = summary(&l.out_dir());
+    assert_eq!(s["outcome"], "agent-crashed", "{s:#}");
+    assert_eq!(s["failed_agent"], 2);
+    assert_eq!(s["failed_status"], "exit status 3");
+    assert_eq!(l.out.status.code(), Some(3));
+    assert!(
+        l.out.stderr.contains("agent 2") && l.out.stderr.contains("exit status 3"),
+        "stderr: {}",
+        l.out.stderr
+    );
+    assert_eq!(rounds(&l.out_dir()).len(), 5);
+    assert_eq!(s["rounds"], 5);
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn an_agent_killed_by_a_signal_is_reported_with_the_signal() {
+    let l = launch(
+        "abort",
+        Some(&counterexample("paper", 1000)),
+        &["--fault", "1:abort-after-round=2"],
+    );
+    let s = summary(&l.out_dir());
+    assert_eq!(s["outcome"], "agent-crashed", "{s:#}");
+    assert_eq!(s["failed_agent"], 1);
+    assert!(
+        s["failed_status"]
+            .as_str()
+            .expect("status")
+            .contains("SIGABRT"),
+        "{s:#}"
+    );
+    assert_eq!(rounds(&l.out_dir()).len(), 2);
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn a_silent_agent_is_reported_as_hung_and_stopped() {
+    let text =
+        counterexample("paper", 1000).replace("round_timeout_ms = 5000", "round_timeout_ms = 800");
+    let l = launch(
+        "hang",
+        Some(&text),
+        &[
+            "--fault",
+            "2:silent-after-round=3",
+            "--stop-grace-ms",
+            "500",
+        ],
+    );
+    let s = summary(&l.out_dir());
+    assert_eq!(s["outcome"], "agent-hung", "{s:#}");
+    assert_eq!(s["failed_agent"], 2);
+    assert!(s["message"].as_str().expect("message").contains("agent 2"));
+    assert_eq!(rounds(&l.out_dir()).len(), 3);
+    assert_eq!(l.out.status.code(), Some(3));
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn an_agent_ignoring_the_stop_request_is_killed_in_the_last_stage() {
+    let l = launch(
+        "ign",
+        Some(&scenario(3, "model = \"exact\"", "")),
+        &["--fault", "1:ignore-stop", "--stop-grace-ms", "300"],
+    );
+    let s = summary(&l.out_dir());
+    assert_eq!(s["outcome"], "converged", "{s:#}");
+    let agents = s["agents"].as_array().expect("agents");
+    let one = agents.iter().find(|a| a["agent"] == 1).expect("agent 1");
+    assert_eq!(one["stage"], "killed", "{s:#}");
+    assert!(
+        agents
+            .iter()
+            .filter(|a| a["agent"] != 1)
+            .all(|a| a["stage"] == "exited")
+    );
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn two_swarms_launched_at_the_same_time_finish_independently() {
+    let text = scenario(5, "model = \"contract\"", "");
+    let (a, b) = std::thread::scope(|sc| {
+        let a = sc.spawn(|| launch("twa", Some(&text), &[]));
+        let b = sc.spawn(|| launch("twb", Some(&text), &[]));
+        (a.join().expect("a"), b.join().expect("b"))
+    });
+    let sa = assert_converged_cleanly(&a);
+    let sb = assert_converged_cleanly(&b);
+    assert_ne!(sa["run_id"], sb["run_id"]);
+    // Same scenario and seed: the same rounds, although the processes ran concurrently.
+    assert_eq!(sa["rounds"], sb["rounds"]);
+    assert_eq!(
+        rounds(&a.out_dir()),
+        rounds(&b.out_dir()).into_iter().collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn ctrl_c_stops_the_swarm_in_stages_and_the_summary_says_interrupted() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run_id = unique_run_id("int");
+    let out = dir.path().join("out");
+    let sc = write(dir.path(), "s.toml", &counterexample("paper", 100_000_000));
+    let child = start(
+        &bin("swarm"),
+        &[
+            "launch",
+            &sc.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+            "--run-id",
+            &run_id,
+            "--quiet",
+        ],
+    );
+    let pid = child.id();
+    wait_for_rounds(&out, 20);
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status()
+        .expect("kill");
+    assert!(status.success());
+    let f = swarm_e2e::finish(child, WATCHDOG);
+    assert_eq!(f.status.code(), Some(130), "stderr: {}", f.stderr);
+    let s = summary(&out);
+    assert_eq!(s["outcome"], "interrupted", "{s:#}");
+    let lines = rounds(&out);
+    assert!(lines.len() as u64 >= 20);
+    assert_eq!(lines.len() as u64, s["rounds"].as_u64().expect("rounds"));
+    for pid in agent_pids(&s) {
+        assert!(!alive(pid), "agent {pid} survived");
+    }
+    assert_eq!(run_resources(&run_id), Vec::<String>::new());
+}
+
+#[test]
+fn agents_exit_on_their_own_when_the_orchestrator_is_killed() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run_id = unique_run_id("orph");
+    let out = dir.path().join("out");
+    let sc = write(dir.path(), "s.toml", &counterexample("paper", 100_000_000));
+    let mut child = start(
+        &bin("swarm"),
+        &[
+            "launch",
+            &sc.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+            "--run-id",
+            &run_id,
+            "--quiet",
+        ],
+    );
+    wait_for_rounds(&out, 10);
+    let agents = children(child.id());
+    assert_eq!(
+        agents.len(),
+        3,
+        "expected 3 agent processes, found {agents:?}"
+    );
+    child.kill().expect("SIGKILL the orchestrator");
+    let _ = child.wait();
+    // Watchdog, not a speed assertion: they notice within a poll period (250 ms).
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while agents.iter().any(|p| alive(*p)) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let survivors: Vec<u32> = agents.iter().copied().filter(|p| alive(*p)).collect();
+    assert!(
+        survivors.is_empty(),
+        "agents {survivors:?} outlived their orchestrator"
+    );
+    // The recording of the rounds before the kill is readable.
+    assert!(rounds(&out).len() >= 10);
+    // The last agent out removed the dead orchestrator's resources and the run's leftovers.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !run_resources(&run_id).is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(run_resources(&run_id), Vec::<String>::new());
+}
+
+#[test]
+fn the_trace_has_one_track_per_agent_with_the_round_phases() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let trace = dir.path().join("trace.json");
+    let l = launch(
+        "trace",
+        Some(&scenario(3, "model = \"exact\"", "")),
+        &["--trace", &trace.display().to_string()],
+    );
+    assert_converged_cleanly(&l);
+    let doc: Value = serde_json::from_slice(&std::fs::read(&trace).expect("trace")).expect("json");
+    let events = doc["traceEvents"].as_array().expect("events");
+    let spans: Vec<&Value> = events.iter().filter(|e| e["ph"] == "X").collect();
+    for phase in [
+        "capture", "publish", "perceive", "exchange", "update", "move", "round",
+    ] {
+        assert!(spans.iter().any(|e| e["name"] == phase), "no {phase} span");
+    }
+    // Agent spans carry the agent id and the round, on the agent's own track.
+    for e in spans.iter().filter(|e| e["name"] == "perceive") {
+        let agent = e["args"]["agent"].as_u64().expect("agent");
+        assert_eq!(e["tid"].as_u64(), Some(agent + 1));
+        assert!(e["args"]["round"].as_u64().expect("round") >= 1);
+    }
+    let tracks: std::collections::BTreeSet<u64> =
+        spans.iter().filter_map(|e| e["tid"].as_u64()).collect();
+    // Orchestrator (0) and the four agents (1..=4).
+    assert_eq!(tracks, (0..=4).collect());
+    let names = events.iter().filter(|e| e["name"] == "thread_name").count();
+    assert_eq!(names, 5);
+}
+
+#[test]
+fn a_bad_scenario_is_an_error_naming_the_key() {
+    let l = launch("bad", Some(&scenario(3, "model = \"telepathy\"", "")), &[]);
+    assert_eq!(l.out.status.code(), Some(2));
+    assert!(
+        l.out.stderr.contains("perception.model"),
+        "{}",
+        l.out.stderr
+    );
+}
+
+fn wait_for_rounds(out: &Path, k: usize) {
+    let deadline = Instant::now() + WATCHDOG;
+    loop {
+        let n = std::fs::read_to_string(out.join("rounds.jsonl"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if n >= k {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "watchdog: only {n} rounds recorded"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// An independent replica of the controller simulator's generator (Xoshiro256++ seeded through
+/// SplitMix64 with `trial_seed(seed, 0)`, Lemire's bounded draw) and of eq. 5 on index errors,
+/// written from their definitions, to check the launched swarm against.
+mod replica {
+    fn splitmix(x: &mut u64) -> u64 {
+        *x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = *x;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// `trial_seed(seed, 0)`: SplitMix64's output for `seed + golden-gamma`.
+    pub(crate) fn trial0(seed: u64) -> u64 {
+        let mut x = seed;
+        splitmix(&mut x)
+    }
+
+    pub(crate) struct Xoshiro([u64; 4]);
+
+    impl Xoshiro {
+        pub(crate) fn seed(seed: u64) -> Self {
+            let mut x = seed;
+            Self([
+                splitmix(&mut x),
+                splitmix(&mut x),
+                splitmix(&mut x),
+                splitmix(&mut x),
+            ])
+        }
+        fn next(&mut self) -> u64 {
+            let s = &mut self.0;
+            let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
+            let t = s[1] << 17;
+            s[2] ^= s[0];
+            s[3] ^= s[1];
+            s[1] ^= s[2];
+            s[0] ^= s[3];
+            s[2] ^= t;
+            s[3] = s[3].rotate_left(45);
+            result
+        }
+        /// Lemire's unbiased draw in `0..n`.
+        pub(crate) fn below(&mut self, n: u64) -> u64 {
+            loop {
+                let m = u128::from(self.next()) * u128::from(n);
+                let low = m as u64;
+                if low >= n.wrapping_neg() % n {
+                    return (m >> 64) as u64;
+                }
+            }
+        }
+    }
+
+    fn round_half_away(x: f64) -> i64 {
+        x.round() as i64
+    }
+
+    /// One step of eq. 5 for a pair (radial, and shortest-arc angular modulo `m`).
+    pub(crate) fn step(omega: f64, m: i64, zi: [i64; 2], zj: [i64; 2]) -> ([i64; 2], [i64; 2]) {
+        let r = |a: i64, b: i64| a + round_half_away(omega * (b - a) as f64);
+        let arc = |d: i64| {
+            let d = d.rem_euclid(m);
+            if 2 * d >= m { d - m } else { d }
+        };
+        let wrap = |v: i64| arc(v);
+        let ai = wrap(zi[1] + round_half_away(omega * arc(zj[1] - zi[1]) as f64));
+        let aj = wrap(zj[1] + round_half_away(omega * arc(zi[1] - zj[1]) as f64));
+        ([r(zi[0], zj[0]), ai], [r(zj[0], zi[0]), aj])
+    }
+}
+
+#[test]
+fn with_exact_perception_the_launched_swarm_goes_through_the_simulators_pairs_and_cells() {
+    let text = scenario(6, "model = \"exact\"", "");
+    let l = launch("agree", Some(&text), &[]);
+    let s = assert_converged_cleanly(&l);
+    let lines = rounds(&l.out_dir());
+    // The simulator's trial 0 with the same seed reaches the target in the same number of steps.
+    let sc = l.dir.path().join("scenario.toml");
+    let sim = run(
+        &bin("swarm"),
+        &[
+            "simulate",
+            &sc.display().to_string(),
+            "--trials",
+            "1",
+            "--json",
+        ],
+        WATCHDOG,
+    );
+    assert!(sim.status.success(), "{}", sim.stderr);
+    let v: Value = serde_json::from_str(&sim.stdout).expect("simulate --json");
+    assert_eq!(v["trials"][0]["outcome"], "target", "{v:#}");
+    assert_eq!(
+        v["trials"][0]["steps"], s["rounds"],
+        "simulate: {v:#}\nlaunch: {s:#}"
+    );
+    // Round by round: the same pair from the same generator, the same z-vector by eq. 5.
+    let seed = s["seed"].as_u64().expect("seed");
+    let mut rng = replica::Xoshiro::seed(replica::trial0(seed));
+    let first: Vec<[i64; 2]> = serde_json::from_value(lines[0]["z"].clone()).expect("z");
+    let n = first.len() as u64;
+    let mut z: Option<Vec<[i64; 2]>> = None;
+    for r in &lines {
+        let i = rng.below(n - 1) as usize + 1;
+        assert_eq!(r["pair"][0], i as u64, "round {}", r["round"]);
+        let got: Vec<[i64; 2]> = serde_json::from_value(r["z"].clone()).expect("z");
+        if let Some(prev) = &z {
+            let mut want = prev.clone();
+            let (a, b) = replica::step(0.6, 16, prev[i - 1], prev[i]);
+            want[i - 1] = a;
+            want[i] = b;
+            assert_eq!(got, want, "round {}", r["round"]);
+        }
+        z = Some(got);
+    }
+}
