@@ -205,15 +205,27 @@ impl Simulator {
     /// Runs one trial with the generator seeded by `seed`.
     pub fn run_trial(&self, seed: u64) -> (Outcome, u64) {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        match (self.radial_active, self.angular_active) {
-            (false, false) => (Outcome::Target, 0),
-            (true, false) => self.run::<true, false>(&mut rng),
-            (false, true) => self.run::<false, true>(&mut rng),
-            (true, true) => self.run::<true, true>(&mut rng),
+        match (
+            self.radial_active,
+            self.angular_active,
+            self.check_equilibrium,
+        ) {
+            (false, false, _) => (Outcome::Target, 0),
+            (true, false, false) => self.run::<true, false, false>(&mut rng),
+            (false, true, false) => self.run::<false, true, false>(&mut rng),
+            (true, true, false) => self.run::<true, true, false>(&mut rng),
+            (true, false, true) => self.run::<true, false, true>(&mut rng),
+            (false, true, true) => self.run::<false, true, true>(&mut rng),
+            (true, true, true) => self.run::<true, true, true>(&mut rng),
         }
     }
 
-    fn run<const R: bool, const A: bool>(&self, rng: &mut Xoshiro256PlusPlus) -> (Outcome, u64) {
+    /// The inner loop, specialised on which coordinates move (`R`, `A`) and whether an
+    /// equilibrium other than the target is possible (`EQ`).
+    fn run<const R: bool, const A: bool, const EQ: bool>(
+        &self,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> (Outcome, u64) {
         let mut r = self.radial0.clone();
         let mut a = self.angular0.clone();
         let pairs = (self.n - 1) as u64;
@@ -224,7 +236,7 @@ impl Simulator {
         let mut nonzero: i64 = r.iter().filter(|&&z| z != 0).count() as i64
             + a.iter().filter(|&&z| z != 0).count() as i64;
         let mut steps = 0u64;
-        if self.check_equilibrium && self.trapped(&r, &a) {
+        if EQ && self.trapped(&r, &a) {
             return (Outcome::Equilibrium, 0);
         }
         while steps < self.max_steps {
@@ -261,7 +273,7 @@ impl Simulator {
             if nonzero == 0 {
                 return (Outcome::Target, steps);
             }
-            if self.check_equilibrium && changed && self.trapped(&r, &a) {
+            if EQ && changed && self.trapped(&r, &a) {
                 return (Outcome::Equilibrium, steps);
             }
         }
