@@ -4,12 +4,22 @@
 use std::time::Duration;
 
 use broker_free_ipc::agent_to_agent::GossipExchange;
-use broker_free_ipc::liveness::Liveness;
+use broker_free_ipc::liveness::{self, Liveness};
 use broker_free_ipc::{FrameGeometry, PixelFormat, RunId, Swarm, WaitMode};
+
+/// Removes the run's leftover segment when dropped (declare it before the run's `Swarm`s).
+struct Tidy(RunId);
+
+impl Drop for Tidy {
+    fn drop(&mut self) {
+        let _ = liveness::remove_run_leftovers(&self.0);
+    }
+}
 
 #[test]
 fn a_frame_and_a_message_cross_between_two_nodes_of_one_run() {
     let run = RunId::unique("inproc");
+    let _tidy = Tidy(run.clone());
     let a = Swarm::open(&run, "agent-0").expect("open a");
     let b = Swarm::open(&run, "agent-1").expect("open b");
     let sub = b.frame_subscriber(0).expect("sub");
@@ -68,6 +78,7 @@ fn a_frame_and_a_message_cross_between_two_nodes_of_one_run() {
 #[test]
 fn sending_an_unwritten_frame_is_an_error_and_too_large_a_frame_is_refused() {
     let run = RunId::unique("inproc");
+    let _tidy = Tidy(run.clone());
     let a = Swarm::open(&run, "agent-0").expect("open");
     let mut publisher = a.frame_publisher(0, 100).expect("pub");
     let small = FrameGeometry {
@@ -97,6 +108,7 @@ fn thread_cpu_ticks() -> u64 {
 #[test]
 fn an_idle_event_wait_uses_no_cpu_while_busy_polling_does() {
     let run = RunId::unique("idle");
+    let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "agent-1").expect("open");
     let sub = swarm.report_subscriber().expect("sub");
     let wait = Duration::from_millis(600);
@@ -122,6 +134,7 @@ fn wait_any_reports_which_subscriber_has_data_and_times_out_empty() {
     use broker_free_ipc::agent_to_agent::Displacement;
     use broker_free_ipc::wait::wait_any;
     let run = RunId::unique("waitany");
+    let _tidy = Tidy(run.clone());
     let a = Swarm::open(&run, "agent-0").expect("open");
     let b = Swarm::open(&run, "agent-1").expect("open");
     let commands = b.round_command_subscriber().expect("sub");

@@ -118,6 +118,16 @@ fn run_id(tag: &str) -> RunId {
     RunId::unique(tag)
 }
 
+/// Removes the run's leftover segment when dropped (declare it before the run's `Swarm` and
+/// peers, so it is dropped after them).
+struct Tidy(RunId);
+
+impl Drop for Tidy {
+    fn drop(&mut self) {
+        let _ = liveness::remove_run_leftovers(&self.0);
+    }
+}
+
 /// Every file iceoryx2 made for run `run` (shared memory and the /tmp/iceoryx2 tree).
 fn run_files(run: &RunId) -> BTreeSet<PathBuf> {
     fn walk(dir: &std::path::Path, prefix: &str, out: &mut BTreeSet<PathBuf>) {
@@ -151,6 +161,7 @@ fn frames_cross_between_two_processes_bit_exact_for_several_sizes() {
     ];
     for (width, height, format, channels) in sizes {
         let run = run_id("frames");
+        let _tidy = Tidy(run.clone());
         let swarm = Swarm::open(&run, "agent-1").expect("open");
         let sub = swarm.frame_subscriber(0).expect("subscriber");
         let (w, h) = (width.to_string(), height.to_string());
@@ -240,6 +251,7 @@ fn echo_sub<T: Message>(swarm: &Swarm, name: &str) -> broker_free_ipc::Subscribe
 #[test]
 fn every_message_type_round_trips_between_two_processes() {
     let run = run_id("echo");
+    let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "orchestrator").expect("open");
     let e_cmd = echo_sub::<RoundCommand>(&swarm, "round-command");
     let e_gossip = echo_sub::<GossipExchange>(&swarm, "gossip");
@@ -334,6 +346,7 @@ fn every_message_type_round_trips_between_two_processes() {
 #[test]
 fn two_concurrent_runs_are_isolated() {
     let (run_a, run_b) = (run_id("iso-a"), run_id("iso-b"));
+    let (_tidy_a, _tidy_b) = (Tidy(run_a.clone()), Tidy(run_b.clone()));
     let swarm_a = Swarm::open(&run_a, "agent-1").expect("open a");
     let swarm_b = Swarm::open(&run_b, "agent-1").expect("open b");
     let sub_a = swarm_a.frame_subscriber(0).expect("sub a");
@@ -423,6 +436,7 @@ fn two_concurrent_runs_are_isolated() {
 #[test]
 fn a_publisher_killed_mid_stream_is_detected_cleaned_up_and_replaced() {
     let run = run_id("kill");
+    let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "orchestrator").expect("open");
     let sub = swarm.frame_subscriber(0).expect("sub");
     let before = run_files(&run);
@@ -520,6 +534,7 @@ fn a_publisher_killed_mid_stream_is_detected_cleaned_up_and_replaced() {
 #[test]
 fn a_late_subscriber_gets_the_next_frame_not_an_old_one_or_garbage() {
     let run = run_id("late");
+    let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "agent-1").expect("open");
     let peer = Peer::spawn(&[
         "frames-pub",
@@ -573,6 +588,7 @@ fn a_late_subscriber_gets_the_next_frame_not_an_old_one_or_garbage() {
 #[test]
 fn malformed_and_truncated_frames_give_typed_errors() {
     let run = run_id("bad");
+    let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "agent-1").expect("open");
     let sub = swarm.frame_subscriber(0).expect("sub");
     let mut peer = Peer::spawn(&[
@@ -633,6 +649,7 @@ fn an_invalid_run_id_is_a_typed_error() {
 #[test]
 fn a_killed_process_is_dead_to_iceoryx2_even_before_it_is_reaped() {
     let run = run_id("zombie");
+    let _tidy = Tidy(run.clone());
     let mut peer = Peer::spawn(&[
         "frames-pub",
         "--run",
@@ -682,6 +699,7 @@ fn a_killed_process_is_dead_to_iceoryx2_even_before_it_is_reaped() {
 #[test]
 fn a_last_message_survives_its_senders_exit_once_the_receiver_has_polled() {
     let run = run_id("last");
+    let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "orchestrator").expect("open");
     let hellos = swarm.hello_subscriber().expect("sub");
     let mut peer = Peer::spawn(&["hello-and-exit", "--run", run.as_str(), "--agent", "5"]);
