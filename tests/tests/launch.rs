@@ -655,3 +655,60 @@ fn with_exact_perception_the_launched_swarm_goes_through_the_simulators_pairs_an
         z = Some(got);
     }
 }
+
+#[test]
+fn vision_perception_estimates_from_rendered_frames_and_counts_failures_as_skips() {
+    let l = launch(
+        "vis",
+        Some(&scenario(
+            2,
+            "model = \"vision\"",
+            "[environment]\nkind = \"neighborhood\"\n",
+        )),
+        &["--rounds", "6"],
+    );
+    let s = summary(&l.out_dir());
+    assert_eq!(s["outcome"], "rounds-done", "{s:#}\n{}", l.out.stderr);
+    assert_eq!(s["rounds"], 6);
+    let lines = rounds(&l.out_dir());
+    assert_eq!(lines.len(), 6);
+    let movers: Vec<&Value> = lines
+        .iter()
+        .flat_map(|r| r["movers"].as_array().expect("movers").iter())
+        .collect();
+    let estimated: Vec<&&Value> = movers
+        .iter()
+        .filter(|m| !m["perceived"].is_null())
+        .collect();
+    // Each mover either has an estimate or says why not; a miss makes its round a skip.
+    for m in &movers {
+        if m["perceived"].is_null() {
+            assert!(m["miss"].is_string(), "{m:#}");
+        }
+    }
+    for r in &lines {
+        let missed = r["movers"]
+            .as_array()
+            .expect("movers")
+            .iter()
+            .any(|m| m["perceived"].is_null());
+        if missed {
+            assert_eq!(r["skipped"], true, "{r:#}");
+        }
+    }
+    // The OpenCV pipeline on real rendered pixels finds the predecessor: its estimates land
+    // within a metre of the truth (the spacing is 5 m), and the contract is checked for each.
+    assert!(!estimated.is_empty(), "no estimate at all: {s:#}");
+    for m in &estimated {
+        let (p, t) = (&m["perceived"], &m["true_before"]);
+        let err = (p[0].as_f64().expect("x") - t[0].as_f64().expect("x"))
+            .hypot(p[1].as_f64().expect("y") - t[1].as_f64().expect("y"));
+        assert!(err < 1.0, "estimate {p} vs truth {t}");
+        assert!(m["contract_ok"].is_boolean());
+    }
+    assert_eq!(
+        s["monitors"]["estimates"].as_u64(),
+        Some(estimated.len() as u64)
+    );
+    assert_clean(&l, &s);
+}
