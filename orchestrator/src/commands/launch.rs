@@ -49,11 +49,6 @@ pub struct LaunchArgs {
     /// How long the agents may take to start, milliseconds.
     #[arg(long, default_value_t = 30_000)]
     pub startup_timeout_ms: u64,
-    /// Show the run in Rerun from its start, in a separate `swarm view` process: `--view`
-    /// starts a viewer, `--view=PORT` serves for `rerun --connect`, `--view=FILE.rrd` records.
-    #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "spawn",
-          value_name = "spawn|PORT|FILE.rrd", value_parser = crate::viewer::hook::ViewMode::parse)]
-    pub view: Option<crate::viewer::hook::ViewMode>,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -123,47 +118,46 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         opts.run_id,
         out_dir.display()
     );
-    // For viewers (`swarm view`, `--view`): the run's static facts, before any round.
-    crate::viewer::header::RunHeader::from_scenario(
-        &opts.scenario,
-        opts.run_id.as_str(),
-        std::process::id(),
-    )
-    .write(&out_dir)
-    .context("writing the viewer header")?;
-    let view = match &args.view {
-        Some(mode) => Some(
-            crate::viewer::hook::spawn_view(&std::env::current_exe()?, &out_dir, mode)
-                .context("cannot start `swarm view`")?,
-        ),
-        None => None,
-    };
     let s = launch(&opts, &INTERRUPTED);
-    if let Some(v) = view {
-        v.finish(s.is_err(), opts.stop_grace);
-    }
     let s = s.with_context(|| format!("swarm launch of {}", opts.scenario.origin))?;
+    let mut o = String::new();
+    macro_rules! outln {
+        ($o:expr, $($arg:tt)*) => {{
+            use std::fmt::Write as _;
+            let _ = writeln!($o, $($arg)*);
+        }};
+    }
     let m = &s.monitors;
-    println!(
+    outln!(
+        o,
         "outcome:              {} ({})",
         serde_json::to_value(s.outcome)?.as_str().unwrap_or("?"),
         s.message
     );
-    println!(
+    outln!(
+        o,
         "rounds:               {} ({:.0} rounds/s, {:.2} s wall, {:.1} s simulated)",
-        s.rounds, s.rounds_per_second, s.wall_seconds, s.sim_seconds
+        s.rounds,
+        s.rounds_per_second,
+        s.wall_seconds,
+        s.sim_seconds
     );
     if let Some(r) = s.converged_at_round {
-        println!(
+        outln!(
+            o,
             "converged at round:   {r} ({:.1} simulated s)",
             s.sim_seconds_to_convergence.unwrap_or(0.0)
         );
     }
-    println!(
+    outln!(
+        o,
         "perception contract:  {} violations in {} estimates ({} skipped rounds)",
-        m.contract_violations, m.estimates, m.skipped_rounds
+        m.contract_violations,
+        m.estimates,
+        m.skipped_rounds
     );
-    println!(
+    outln!(
+        o,
         "safety:               {} violating rounds; closest consecutive {:.3} m, farthest {:.3} m, closest any two {:.3} m (agents {} and {})",
         m.safety_violations,
         m.worst_min_consecutive_m,
@@ -172,19 +166,25 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         m.worst_pair.0,
         m.worst_pair.1
     );
-    println!("agents:               {}", describe_endings(&s.agents));
+    outln!(o, "agents:               {}", describe_endings(&s.agents));
     if !s.final_position_mismatches.is_empty() {
-        println!(
+        outln!(
+            o,
             "position mismatches:  agents {:?}",
             s.final_position_mismatches
         );
     }
     if !s.leftover_resources.is_empty() {
-        println!("leftover resources:   {:?}", s.leftover_resources);
+        outln!(o, "leftover resources:   {:?}", s.leftover_resources);
     }
-    println!("recorded:             {}", out_dir.display());
+    outln!(o, "recorded:             {}", out_dir.display());
     if let Some(t) = &args.trace {
-        println!("trace:                {}", t.display());
+        outln!(o, "trace:                {}", t.display());
+    }
+    // A closed stdout (`| head`) must not turn a finished run into a panic.
+    {
+        use std::io::Write as _;
+        let _ = std::io::stdout().lock().write_all(o.as_bytes());
     }
     if s.outcome == Outcome::AgentCrashed || s.outcome == Outcome::AgentHung {
         eprintln!("swarm launch: {}", s.message);
