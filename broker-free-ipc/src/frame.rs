@@ -5,7 +5,8 @@
 //! zero-filling first, [`FrameLoan::pixels_uninit_mut`]) and [`FrameLoan::send`] hands it over
 //! with a fixed-size [`FrameHeader`]. A [`FrameSubscriber`] reads the pixels in place through a
 //! borrowed [`Frame`]. The subscriber checks the header against the payload before it shows a
-//! single byte: a malformed or truncated frame is a [`FrameReceiveError::Malformed`], never an
+//! single byte: a malformed or truncated frame is a
+//! [`FrameReceiveError::Malformed`](crate::frame::FrameReceiveError::Malformed), never an
 //! out-of-bounds read.
 
 use std::mem::MaybeUninit;

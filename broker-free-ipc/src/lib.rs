@@ -53,6 +53,30 @@
 //! # Ok(())
 //! # }
 //! ```
+//!
+//! # Delivery rules (iceoryx2 semantics)
+//!
+//! - No history: a subscriber receives what is sent after it exists.
+//! - Connections are lazy: a subscriber connects to a publisher when it polls. Once connected, a
+//!   message survives its sender's exit; a message from a publisher that is gone before the
+//!   subscriber ever polled is lost. Create publishers at start-up and keep them.
+//! - Frames keep the newest two per subscriber; message topics buffer 64 (16 for gossip).
+//!
+//! # Liveness
+//!
+//! ```no_run
+//! use broker_free_ipc::{RunId, liveness};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let run = RunId::new("demo-run")?;
+//! for node in liveness::dead_nodes(&run)? {
+//!     println!("{} (pid {:?}) died", node.name, node.pid);
+//! }
+//! let report = liveness::remove_dead_nodes(&run)?; // their stale resources are gone
+//! assert!(report.failed.is_empty());
+//! # Ok(())
+//! # }
+//! ```
 
 /// Messages between agents (gossip, displacements).
 pub mod agent_to_agent;
