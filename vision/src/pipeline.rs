@@ -25,6 +25,7 @@ use opencv::calib3d;
 use opencv::core::{self, DMatch, KeyPoint, Mat, Point2f, Ptr, Vector};
 use opencv::features2d::{self, AKAZE, BFMatcher, FlannBasedMatcher, ORB, SIFT};
 use opencv::flann;
+use opencv::imgproc;
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -188,6 +189,12 @@ pub struct PipelineOptions {
     pub homography_score_threshold: f64,
     /// Largest accepted difference between the estimated rotation and the headings' one, radians.
     pub max_rotation_error_rad: f64,
+    /// Refine matched keypoints to sub-pixel accuracy (`cornerSubPix`, 5×5 window; a point
+    /// that moves more than 1 px keeps its detected position).
+    pub subpixel: bool,
+    /// Essential model: after five-point RANSAC and recoverPose, fix the rotation to the
+    /// headings' (the cameras are level) and re-estimate only the translation direction.
+    pub known_rotation: bool,
 }
 
 impl Default for PipelineOptions {
@@ -205,6 +212,8 @@ impl Default for PipelineOptions {
             min_inliers: 8,
             homography_score_threshold: 0.45,
             max_rotation_error_rad: 0.2,
+            subpixel: false,
+            known_rotation: true,
         }
     }
 }
@@ -470,6 +479,9 @@ impl fmt::Debug for Pipeline {
 struct Features {
     keypoints: Vector<KeyPoint>,
     descriptors: Mat,
+    gray: Vec<u8>,
+    width: i32,
+    height: i32,
 }
 
 impl Pipeline {
@@ -545,19 +557,22 @@ impl Pipeline {
 
     fn features(&mut self, view: ImageView<'_>, frame: Frame) -> Result<Features, EstimateError> {
         let gray = view.to_gray();
-        let mat = Mat::new_rows_cols_with_data(view.height() as i32, view.width() as i32, &gray)
-            .map_err(cv("wrapping the frame"))?;
         let mut keypoints = Vector::new();
         let mut descriptors = Mat::default();
-        self.detector
-            .detect_and_compute(
-                &mat,
-                &core::no_array(),
-                &mut keypoints,
-                &mut descriptors,
-                false,
-            )
-            .map_err(cv("detecting features"))?;
+        {
+            let mat =
+                Mat::new_rows_cols_with_data(view.height() as i32, view.width() as i32, &gray)
+                    .map_err(cv("wrapping the frame"))?;
+            self.detector
+                .detect_and_compute(
+                    &mat,
+                    &core::no_array(),
+                    &mut keypoints,
+                    &mut descriptors,
+                    false,
+                )
+                .map_err(cv("detecting features"))?;
+        }
         let needed = self.options.min_features.max(2);
         if keypoints.len() < needed || descriptors.rows() < needed as i32 {
             return Err(EstimateError::TooFewFeatures {
@@ -569,6 +584,9 @@ impl Pipeline {
         Ok(Features {
             keypoints,
             descriptors,
+            gray,
+            width: view.width() as i32,
+            height: view.height() as i32,
         })
     }
 
@@ -660,8 +678,12 @@ impl Pipeline {
         }
         let fa = self.features(pred, Frame::Pred)?;
         let fb = self.features(cur, Frame::Cur)?;
-        let (p1, p2) = self.matches(&fa, &fb)?;
+        let (mut p1, mut p2) = self.matches(&fa, &fb)?;
         let needed = self.options.min_matches.max(8);
+        if self.options.subpixel && p1.len() >= needed {
+            refine_subpixel(&fa, &mut p1)?;
+            refine_subpixel(&fb, &mut p2)?;
+        }
         if p1.len() < needed {
             return Err(EstimateError::TooFewMatches {
                 found: p1.len(),
@@ -709,7 +731,16 @@ impl Pipeline {
                     },
                 )?;
                 self.check_inliers(model, h.inliers.iter().filter(|&&b| b).count(), p1.len())?;
-                solve_homography(&h, &k, altitude, expected_yaw)?
+                solve_homography(
+                    &h,
+                    (&v1, &v2),
+                    &k,
+                    altitude,
+                    expected_yaw,
+                    self.options
+                        .known_rotation
+                        .then(|| (rotation_z(expected_yaw), camera.intrinsics())),
+                )?
             }
             Model::Essential => {
                 let e = fit_essential(&v1, &v2, &k, self.options.essential_ransac_px)?.ok_or(
@@ -725,8 +756,10 @@ impl Pipeline {
                     &v2,
                     &k,
                     altitude,
-                    expected_yaw,
                     self.options.min_inliers,
+                    self.options
+                        .known_rotation
+                        .then(|| (rotation_z(expected_yaw), camera.intrinsics())),
                 )?
             }
         };
@@ -805,6 +838,33 @@ impl Pipeline {
     }
 }
 
+/// Refines points in place with `cornerSubPix`; points that move more than 1 px are kept.
+fn refine_subpixel(f: &Features, points: &mut [Point2f]) -> Result<(), EstimateError> {
+    let mat = Mat::new_rows_cols_with_data(f.height, f.width, &f.gray)
+        .map_err(cv("wrapping the frame"))?;
+    let mut refined: Vector<Point2f> = points.iter().copied().collect();
+    let criteria =
+        core::TermCriteria::new(core::TermCriteria_COUNT + core::TermCriteria_EPS, 20, 0.01)
+            .map_err(cv("building termination criteria"))?;
+    imgproc::corner_sub_pix(
+        &mat,
+        &mut refined,
+        core::Size::new(2, 2),
+        core::Size::new(-1, -1),
+        criteria,
+    )
+    .map_err(cv("refining keypoints"))?;
+    for (p, q) in points.iter_mut().zip(refined.iter()) {
+        if q.x.is_finite() && q.y.is_finite() && (q.x - p.x).hypot(q.y - p.y) <= 1.0 {
+            *p = q;
+        }
+    }
+    Ok(())
+}
+
+/// The headings' camera rotation and the intrinsics, when the rotation is taken as known.
+type KnownRotation = Option<([[f64; 3]; 3], [[f64; 3]; 3])>;
+
 /// A fitted model with its RANSAC inlier mask.
 struct Fit {
     matrix: [[f64; 3]; 3],
@@ -869,8 +929,17 @@ fn fit_essential(
     px: f64,
 ) -> Result<Option<Fit>, EstimateError> {
     let mut mask = Mat::default();
-    let e = calib3d::find_essential_mat(p1, p2, k, calib3d::RANSAC, 0.999, px, 1000, &mut mask)
-        .map_err(cv("fitting the essential matrix"))?;
+    let e = calib3d::find_essential_mat(
+        p1,
+        p2,
+        k,
+        calib3d::USAC_ACCURATE,
+        0.999,
+        px,
+        1000,
+        &mut mask,
+    )
+    .map_err(cv("fitting the essential matrix"))?;
     if e.empty() || e.rows() < 3 || e.cols() != 3 {
         return Ok(None);
     }
@@ -896,9 +965,11 @@ fn fit_essential(
 
 fn solve_homography(
     h: &Fit,
+    (p1, p2): (&Vector<Point2f>, &Vector<Point2f>),
     k: &Mat,
     altitude: f64,
     expected_yaw: f64,
+    known_rotation: KnownRotation,
 ) -> Result<Solved, EstimateError> {
     let model = Model::Homography;
     let mut rs: Vector<Mat> = Vector::new();
@@ -907,7 +978,7 @@ fn solve_homography(
     calib3d::decompose_homography_mat(&h.mat, k, &mut rs, &mut ts, &mut ns)
         .map_err(cv("decomposing the homography"))?;
     // Best: normal closest to the camera axis, then rotation closest to the headings.
-    let mut best: Option<(f64, Solved)> = None;
+    let mut best: Option<(f64, [f64; 3], Solved)> = None;
     for i in 0..rs.len() {
         let r = mat3(&rs.get(i).map_err(cv("reading rotations"))?, 0)
             .map_err(cv("reading rotations"))?;
@@ -922,9 +993,10 @@ fn solve_homography(
         let d = altitude * n[2];
         let tm = [t[0] * d, t[1] * d, t[2] * d];
         let centre = neg_rt_t(&r, &tm);
-        if best.as_ref().is_none_or(|(c, _)| cost < *c) {
+        if best.as_ref().is_none_or(|(c, _, _)| cost < *c) {
             best = Some((
                 cost,
+                t,
                 Solved {
                     centre,
                     yaw,
@@ -934,10 +1006,20 @@ fn solve_homography(
             ));
         }
     }
-    best.map(|(_, s)| s).ok_or(EstimateError::Degenerate {
+    let (_, t_hint, mut solved) = best.ok_or(EstimateError::Degenerate {
         model,
         reason: Degeneracy::NoPhysicalSolution,
-    })
+    })?;
+    if let Some((r_imu, kk)) = known_rotation
+        && let Some((t_ref, xyz)) =
+            refine_translation(&r_imu, &t_hint, p1, p2, &solved.inliers, &kk)
+        && let Some(z0) = ground_depth_on_axis(&xyz)
+    {
+        let scale = altitude / z0;
+        let tm = [t_ref[0] * scale, t_ref[1] * scale, t_ref[2] * scale];
+        solved.centre = neg_rt_t(&r_imu, &tm);
+    }
+    Ok(solved)
 }
 
 fn solve_essential(
@@ -946,8 +1028,8 @@ fn solve_essential(
     p2: &Vector<Point2f>,
     k: &Mat,
     altitude: f64,
-    _expected_yaw: f64,
     min_inliers: usize,
+    known_rotation: KnownRotation,
 ) -> Result<Solved, EstimateError> {
     let model = Model::Essential;
     let mut r = Mat::default();
@@ -978,6 +1060,25 @@ fn solve_essential(
     let r = mat3(&r, 0).map_err(cv("reading the rotation"))?;
     let t = vec3(&t).map_err(cv("reading the translation"))?;
     let inliers = mask_vec(&mask, p1.len()).map_err(cv("reading the pose mask"))?;
+    let yaw = r[1][0].atan2(r[0][0]);
+    if let Some((r_imu, kk)) = known_rotation {
+        // The rotation is known from the headings: re-estimate only the translation direction
+        // (2 degrees of freedom instead of 5) and triangulate with it.
+        if let Some((t_ref, xyz)) = refine_translation(&r_imu, &t, p1, p2, &inliers, &kk) {
+            let z0 = ground_depth_on_axis(&xyz).ok_or(EstimateError::Degenerate {
+                model,
+                reason: Degeneracy::NoGroundDepth,
+            })?;
+            let scale = altitude / z0;
+            let tm = [t_ref[0] * scale, t_ref[1] * scale, t_ref[2] * scale];
+            return Ok(Solved {
+                centre: neg_rt_t(&r_imu, &tm),
+                yaw,
+                matrix: e.matrix,
+                inliers,
+            });
+        }
+    }
     // Triangulated points (4 x N, homogeneous, camera-1 frame, unit baseline).
     let mut xyz = Vec::new();
     for (i, &inl) in inliers.iter().enumerate() {
@@ -1003,13 +1104,155 @@ fn solve_essential(
     })?;
     let scale = altitude / z0;
     let tm = [t[0] * scale, t[1] * scale, t[2] * scale];
-    let yaw = r[1][0].atan2(r[0][0]);
     Ok(Solved {
         centre: neg_rt_t(&r, &tm),
         yaw,
         matrix: e.matrix,
         inliers,
     })
+}
+
+/// The camera rotation of a relative yaw `yaw` (camera z points down, so a counter-clockwise
+/// turn seen from above is a rotation by `yaw` about camera z): `X₂ = R X₁ + t`.
+fn rotation_z(yaw: f64) -> [[f64; 3]; 3] {
+    let (s, c) = yaw.sin_cos();
+    [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn mat_vec(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
+}
+
+/// The unit eigenvector of the smallest eigenvalue of a symmetric 3×3 matrix (cyclic Jacobi).
+#[allow(clippy::needless_range_loop)] // index arithmetic mirrors the textbook rotation
+fn smallest_eigenvector(mut a: [[f64; 3]; 3]) -> Option<[f64; 3]> {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..50 {
+        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+        if off < 1e-15 {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q].abs() < 1e-300 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            for k in 0..3 {
+                let (akp, akq) = (a[k][p], a[k][q]);
+                a[k][p] = c * akp - s * akq;
+                a[k][q] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let (apk, aqk) = (a[p][k], a[q][k]);
+                a[p][k] = c * apk - s * aqk;
+                a[q][k] = s * apk + c * aqk;
+            }
+            for row in v.iter_mut() {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    let i = (0..3).min_by(|&x, &y| a[x][x].total_cmp(&a[y][y]))?;
+    let e = [v[0][i], v[1][i], v[2][i]];
+    let n = dot(e, e).sqrt();
+    (n > 0.0 && n.is_finite()).then(|| [e[0] / n, e[1] / n, e[2] / n])
+}
+
+/// With the rotation `r` known, the epipolar constraint `t · (R x₁ × x₂) = 0` is linear in `t`:
+/// `t` is the smallest eigenvector of `Σ nᵢ nᵢᵀ` (`nᵢ` the normalised constraint rows), refitted
+/// once without the rows whose angular residual exceeds 3× the median. The sign follows
+/// `t_hint` (recoverPose's cheirality-checked translation). Returns the unit translation and
+/// the inliers triangulated in the first camera's frame.
+fn refine_translation(
+    r: &[[f64; 3]; 3],
+    t_hint: &[f64; 3],
+    p1: &Vector<Point2f>,
+    p2: &Vector<Point2f>,
+    inliers: &[bool],
+    k: &[[f64; 3]; 3],
+) -> Option<([f64; 3], Vec<[f64; 3]>)> {
+    let (f, cx, cy) = (k[0][0], k[0][2], k[1][2]);
+    let norm = |p: Point2f| [(f64::from(p.x) - cx) / f, (f64::from(p.y) - cy) / f, 1.0];
+    let mut pairs = Vec::new();
+    for (i, &inl) in inliers.iter().enumerate() {
+        if inl {
+            let (a, b) = (p1.get(i).ok()?, p2.get(i).ok()?);
+            let x1 = norm(a);
+            pairs.push((x1, mat_vec(r, x1), norm(b)));
+        }
+    }
+    if pairs.len() < 8 {
+        return None;
+    }
+    let rows: Vec<[f64; 3]> = pairs
+        .iter()
+        .map(|(_, a, b)| {
+            let n = cross(*a, *b);
+            let l = dot(n, n).sqrt().max(1e-12);
+            [n[0] / l, n[1] / l, n[2] / l]
+        })
+        .collect();
+    let solve = |keep: &[bool]| {
+        let mut m = [[0.0; 3]; 3];
+        for (row, _) in rows.iter().zip(keep).filter(|(_, k)| **k) {
+            for i in 0..3 {
+                for j in 0..3 {
+                    m[i][j] += row[i] * row[j];
+                }
+            }
+        }
+        smallest_eigenvector(m)
+    };
+    let mut t = solve(&vec![true; rows.len()])?;
+    let mut res: Vec<f64> = rows.iter().map(|row| dot(*row, t).abs()).collect();
+    let mut sorted = res.clone();
+    sorted.sort_by(f64::total_cmp);
+    let limit = 3.0 * sorted[sorted.len() / 2].max(1e-9);
+    let keep: Vec<bool> = res.iter().map(|&e| e <= limit).collect();
+    if keep.iter().filter(|k| **k).count() >= 8 {
+        t = solve(&keep)?;
+        res = rows.iter().map(|row| dot(*row, t).abs()).collect();
+    }
+    if dot(t, *t_hint) < 0.0 {
+        t = [-t[0], -t[1], -t[2]];
+    }
+    // Triangulate: Z₁ a - Z₂ b = -t (least squares in Z₁, Z₂).
+    let mut xyz = Vec::new();
+    for ((x1, a, b), e) in pairs.iter().zip(&res) {
+        if *e > limit {
+            continue;
+        }
+        let (aa, ab, bb) = (dot(*a, *a), dot(*a, *b), dot(*b, *b));
+        let (at, bt) = (dot(*a, t), dot(*b, t));
+        let det = aa * bb - ab * ab;
+        if det.abs() < 1e-12 {
+            continue;
+        }
+        let z1 = (-at * bb + ab * bt) / det;
+        let z2 = (aa * bt - ab * at) / det;
+        if z1 > 0.0 && z2 > 0.0 && z1.is_finite() {
+            xyz.push([x1[0] * z1, x1[1] * z1, z1]);
+        }
+    }
+    Some((t, xyz))
 }
 
 fn points_at(points: &Mat, row: i32, col: usize) -> Result<f64, EstimateError> {
@@ -1027,44 +1270,75 @@ fn points_at(points: &Mat, row: i32, col: usize) -> Result<f64, EstimateError> {
     Ok(v)
 }
 
-/// Depth on the optical axis of the plane robustly fitted to the points `z = a + b·x/z·z...`:
-/// the plane `z = a + b x + c y` by least squares, refitted twice after dropping points whose
-/// residual exceeds 2.5 robust standard deviations. Returns `a` (the depth at `x = y = 0`).
+/// Depth on the optical axis of the ground, from triangulated points (camera-1 frame).
+///
+/// Up to three planes `z = a + b x + c y` are extracted one after the other by RANSAC (inliers
+/// within 5 % of the depth; 300 samples from a fixed-seed generator, so the result is
+/// deterministic) and refined by least squares; each must hold at least 20 % of the points.
+/// The ground is the **deepest** of them on the optical axis (`a`): raised structures (pillar
+/// tops, roofs) are nearer to the camera than the ground around them.
 pub(crate) fn ground_depth_on_axis(points: &[[f64; 3]]) -> Option<f64> {
-    if points.len() < 5 {
+    use rand::{Rng, SeedableRng};
+    let n = points.len();
+    if n < 5 {
         return None;
     }
-    let mut keep: Vec<bool> = vec![true; points.len()];
-    let mut coef = None;
-    for _ in 0..4 {
-        let sel: Vec<&[f64; 3]> = points
-            .iter()
-            .zip(&keep)
-            .filter(|(_, k)| **k)
-            .map(|(p, _)| p)
-            .collect();
-        if sel.len() < 5 {
+    let min_support = (n / 5).max(5);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(0x5EED ^ n as u64);
+    let mut remaining: Vec<usize> = (0..n).collect();
+    let mut best_depth: Option<f64> = None;
+    let is_inlier = |c: &[f64; 3], p: &[f64; 3]| {
+        (p[2] - (c[0] + c[1] * p[0] + c[2] * p[1])).abs() < 0.05 * p[2]
+    };
+    for _ in 0..3 {
+        if remaining.len() < min_support {
             break;
         }
-        let c = fit_plane(&sel)?;
-        let res: Vec<f64> = points
-            .iter()
-            .map(|p| p[2] - (c[0] + c[1] * p[0] + c[2] * p[1]))
-            .collect();
-        let mut abs: Vec<f64> = res
-            .iter()
-            .zip(&keep)
-            .filter(|(_, k)| **k)
-            .map(|(r, _)| r.abs())
-            .collect();
-        abs.sort_by(f64::total_cmp);
-        let mad = abs[abs.len() / 2].max(1e-9);
-        let limit = 2.5 * 1.4826 * mad;
-        keep = res.iter().map(|r| r.abs() <= limit).collect();
-        coef = Some(c);
+        let mut best: Option<([f64; 3], usize)> = None;
+        for _ in 0..300 {
+            let i = remaining[rng.random_range(0..remaining.len())];
+            let j = remaining[rng.random_range(0..remaining.len())];
+            let k = remaining[rng.random_range(0..remaining.len())];
+            if i == j || j == k || i == k {
+                continue;
+            }
+            let Some(c) = fit_plane(&[&points[i], &points[j], &points[k]]) else {
+                continue;
+            };
+            let count = remaining
+                .iter()
+                .filter(|&&m| is_inlier(&c, &points[m]))
+                .count();
+            if best.is_none_or(|(_, b)| count > b) {
+                best = Some((c, count));
+            }
+        }
+        let Some((mut c, _)) = best else { break };
+        for _ in 0..2 {
+            let sel: Vec<&[f64; 3]> = remaining
+                .iter()
+                .map(|&m| &points[m])
+                .filter(|p| is_inlier(&c, p))
+                .collect();
+            if sel.len() < 3 {
+                break;
+            }
+            match fit_plane(&sel) {
+                Some(refined) => c = refined,
+                None => break,
+            }
+        }
+        let (inl, rest): (Vec<usize>, Vec<usize>) =
+            remaining.iter().partition(|&&m| is_inlier(&c, &points[m]));
+        if inl.len() < min_support {
+            break;
+        }
+        if c[0].is_finite() && c[0] > 0.0 && best_depth.is_none_or(|d| c[0] > d) {
+            best_depth = Some(c[0]);
+        }
+        remaining = rest;
     }
-    let a = coef?[0];
-    (a.is_finite() && a > 0.0).then_some(a)
+    best_depth
 }
 
 /// Least squares `z = a + b x + c y` via the 3x3 normal equations.

@@ -19,6 +19,7 @@
 //! scenes, a few for the height field.
 
 use std::collections::HashMap;
+use std::f64::consts::PI;
 use std::fmt;
 use std::path::PathBuf;
 use std::str::FromStr;
@@ -44,8 +45,8 @@ const SUN: [f64; 3] = [-0.5908, -0.2532, 0.766];
 /// Mountains: terrain heights lie in [-MOUNTAIN_AMP, MOUNTAIN_AMP] metres.
 const MOUNTAIN_AMP: f64 = 3.2;
 /// Karst: pillar grid spacing, radii and heights (metres).
-const KARST_CELL: f64 = 13.0;
-const KARST_R: (f64, f64) = (1.8, 3.4);
+const KARST_CELL: f64 = 10.0;
+const KARST_R: (f64, f64) = (2.0, 3.6);
 const KARST_H: (f64, f64) = (3.0, 6.0);
 
 /// Which world the camera looks at.
@@ -183,7 +184,7 @@ impl Weather {
 
     /// The fog extinction coefficient β, per metre.
     pub fn extinction_per_m(&self) -> f64 {
-        5.0 * self.fog
+        2.5 * self.fog
     }
 }
 
@@ -427,7 +428,7 @@ impl Renderer {
                 let (x0, y0, x1, y1) = ctx.footprint(z_lo, z_hi);
                 let view = self.tile_view(x0, y0, x1, y1);
                 match self.kind {
-                    Kind::Mountains => render_height_field(&ctx, out, &view),
+                    Kind::Mountains => render_height_field(&ctx, out, &view, z_lo, z_hi),
                     Kind::Karst => {
                         let pillars = self.pillars_near(
                             x0 - KARST_R.1,
@@ -741,27 +742,53 @@ fn render_planar(ctx: &FrameCtx, out: &mut [u8], sample: impl Fn(f64, f64) -> [f
 /// The terrain slope is bounded (see `mountain_height`) so that along every ray of a camera
 /// with a field of view under ~100° the height above the surface decreases monotonically: the
 /// first hit is the only hit, found by a fixed-point iteration started at the neighbour's height.
-fn render_height_field(ctx: &FrameCtx, out: &mut [u8], view: &TileView) {
+fn render_height_field(ctx: &FrameCtx, out: &mut [u8], view: &TileView, z_lo: f64, z_hi: f64) {
     let mut z = 0.0;
     for v in 0..ctx.height {
         for u in 0..ctx.width {
             let d = ctx.ray(u, v);
+            let height_at = |s: f64| view.height(ctx.px + s * d.0, ctx.py + s * d.1);
             let mut s = ctx.alt - z;
-            for _ in 0..24 {
-                let z_new = view.height(ctx.px + s * d.0, ctx.py + s * d.1);
-                let s_new = ctx.alt - z_new;
-                let done = (s_new - s).abs() < 1e-3;
+            let mut converged = false;
+            for _ in 0..12 {
+                let s_new = ctx.alt - height_at(s);
+                converged = (s_new - s).abs() < 1e-3;
                 s = s_new;
-                z = z_new;
-                if done {
+                if converged {
                     break;
                 }
             }
+            if !converged {
+                s = first_hit(&height_at, ctx.alt, z_lo, z_hi);
+            }
+            z = ctx.alt - s;
             let rgb = view.rgb(ctx.px + s * d.0, ctx.py + s * d.1);
             let path = s * (1.0 + d.0 * d.0 + d.1 * d.1).sqrt();
             ctx.shade(out, v * ctx.width + u, rgb, path);
         }
     }
+}
+
+/// The first descent `s` at which the ray (height `alt - s`) meets the surface, by marching in
+/// 5 cm steps from above the highest terrain and bisecting the step that crosses it.
+fn first_hit(height_at: &impl Fn(f64) -> f64, alt: f64, z_lo: f64, z_hi: f64) -> f64 {
+    let (s_lo, s_hi) = (alt - z_hi, alt - z_lo);
+    let step = 0.05;
+    let above = |s: f64| (alt - s) - height_at(s);
+    let mut a = s_lo;
+    while a < s_hi {
+        let b = (a + step).min(s_hi);
+        if above(b) <= 0.0 {
+            let (mut lo, mut hi) = (a, b);
+            for _ in 0..20 {
+                let mid = 0.5 * (lo + hi);
+                if above(mid) > 0.0 { lo = mid } else { hi = mid }
+            }
+            return 0.5 * (lo + hi);
+        }
+        a = b;
+    }
+    s_hi
 }
 
 fn render_karst(ctx: &FrameCtx, out: &mut [u8], view: &TileView, pillars: &[Pillar]) {
@@ -1063,13 +1090,13 @@ fn neighborhood_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
 // ---------------------------------------------------------------------------------------------
 // Mountains
 
-/// Terrain height in metres, within ±MOUNTAIN_AMP. Octave wavelengths 64, 32, 16, 8 m with
+/// Terrain height in metres, within ±MOUNTAIN_AMP. Octave wavelengths 40, 20, 10, 5 m with
 /// amplitudes chosen so the slope stays below ~0.6 (value noise's gradient ≤ 1.5 per lattice
 /// unit): with |ray offset| ≤ 1.25 (90° × 74° view) the ray-height function is a contraction.
 pub(crate) fn mountain_height(seed: u64, x: f64, y: f64) -> f64 {
     let mut h = 0.0;
-    let amps = [0.52, 0.26, 0.14, 0.08];
-    let mut wl = 64.0;
+    let amps = [0.5, 0.28, 0.14, 0.08];
+    let mut wl = 40.0;
     for (o, a) in amps.iter().enumerate() {
         let n = value(seed ^ (0x4D0 + o as u64), x / wl, y / wl);
         // Ridged for the larger octaves: sharp crests.
@@ -1086,26 +1113,32 @@ pub(crate) fn mountain_height(seed: u64, x: f64, y: f64) -> f64 {
 
 fn mountain_rgb(seed: u64, x: f64, y: f64) -> ([f64; 3], f64) {
     let h = mountain_height(seed, x, y);
-    let e = 0.08;
+    let e = 0.05;
     let hx = (mountain_height(seed, x + e, y) - mountain_height(seed, x - e, y)) / (2.0 * e);
     let hy = (mountain_height(seed, x, y + e) - mountain_height(seed, x, y - e)) / (2.0 * e);
-    let norm = (hx * hx + hy * hy + 1.0).sqrt();
-    let n = [-hx / norm, -hy / norm, 1.0 / norm];
+    // Shading exaggerates the relief five-fold, as a low sun does.
+    let (sx, sy) = (5.0 * hx, 5.0 * hy);
+    let snorm = (sx * sx + sy * sy + 1.0).sqrt();
+    let n = [-sx / snorm, -sy / snorm, 1.0 / snorm];
     let slope = hx.hypot(hy);
     let detail = fbm(seed ^ 0xDE7A, x, y, 1.6, 3, 0.55);
+    let crack = value(seed ^ 0xC4AC, (x + y) * 2.5, (x - y) * 0.4);
     let fine = value(seed ^ 0xF1E, x * 7.0, y * 7.0);
-    let grass = lerp3(
-        [62.0, 104.0, 42.0],
-        [118.0, 128.0, 60.0],
-        fbm(seed ^ 0x6A, x, y, 6.0, 2, 0.5),
+    let meadow = fbm(seed ^ 0x6A, x, y, 5.0, 2, 0.5);
+    let grass = lerp3([58.0, 98.0, 40.0], [128.0, 134.0, 62.0], meadow);
+    let rock = scale3(
+        lerp3([96.0, 90.0, 84.0], [158.0, 150.0, 138.0], detail),
+        0.8 + 0.4 * crack,
     );
-    let rock = lerp3([108.0, 100.0, 92.0], [150.0, 142.0, 130.0], detail);
-    let snow = [232.0, 236.0, 244.0];
-    let rock_w = smoothstep(0.28, 0.42, slope + 0.25 * (detail - 0.5));
-    let snow_w = smoothstep(1.5, 2.0, h + 0.9 * (detail - 0.5));
+    let snow = scale3([236.0, 240.0, 248.0], 0.78 + 0.12 * fine);
+    // Bands by height (with ragged edges), rock also wherever it is steep.
+    let rock_w =
+        smoothstep(-0.9, -0.3, h + 1.2 * (detail - 0.5)).max(smoothstep(0.32, 0.45, slope));
+    let snow_w =
+        smoothstep(1.0, 1.4, h + 1.0 * (detail - 0.5)) * (1.0 - smoothstep(0.5, 0.65, slope));
     let mut c = lerp3(grass, rock, rock_w);
-    c = lerp3(c, snow, snow_w * (1.0 - 0.6 * rock_w));
-    // Boulders and scree: dark spots on a jittered 1.3 m grid.
+    c = lerp3(c, snow, snow_w);
+    // Boulders and scree: dark spots on a jittered 1.3 m grid (not on snow).
     let (gx, gy) = ((x / 1.3).floor(), (y / 1.3).floor());
     let bh = hash2(seed ^ 0xB01D, gx as i64, gy as i64);
     let (bx, by) = (
@@ -1113,11 +1146,11 @@ fn mountain_rgb(seed: u64, x: f64, y: f64) -> ([f64; 3], f64) {
         (gy + 0.2 + 0.6 * unit(mix(bh))) * 1.3,
     );
     let br = 0.08 + 0.2 * unit(mix(mix(bh)));
-    let boulder = unit(bh >> 5) < 0.35 && (x - bx).hypot(y - by) < br;
+    let boulder = unit(bh >> 5) < 0.18 && (x - bx).hypot(y - by) < br && snow_w < 0.5;
     let texture = (0.72 + 0.56 * detail) * (0.9 + 0.2 * fine);
     let mut k = lambert(n) * texture;
     if boulder {
-        k *= 0.55;
+        k *= 0.62;
     }
     (scale3(c, k), h)
 }
@@ -1127,7 +1160,7 @@ fn mountain_rgb(seed: u64, x: f64, y: f64) -> ([f64; 3], f64) {
 
 fn karst_pillar(seed: u64, cx: i64, cy: i64) -> Option<Pillar> {
     let h = hash2(seed ^ 0x4A57, cx, cy);
-    if unit(h) > 0.6 {
+    if unit(h) > 0.7 {
         return None;
     }
     let r = KARST_R.0 + (KARST_R.1 - KARST_R.0) * unit(mix(h ^ 1));
@@ -1197,11 +1230,16 @@ fn wall_rgb(p: &Pillar, wx: f64, wy: f64, z: f64) -> [f32; 3] {
     let ang = wy.atan2(wx);
     let n = [ang.cos(), ang.sin(), 0.0];
     let shade = lambert(n);
-    let arc = ang * p.r;
-    let streak = value(p.seed, arc * 3.0, z * 0.4);
-    let strata = value(p.seed ^ 0x57, arc * 0.5, z * 2.5);
-    let k = shade * (0.6 + 0.35 * streak + 0.25 * strata) * (0.75 + 0.25 * (z / p.h));
-    let c = scale3([176.0, 164.0, 142.0], k);
+    let arc = (ang + PI) * p.r;
+    let streak = value(p.seed, arc * 2.5, z * 0.3);
+    let strata = value(p.seed ^ 0x57, arc * 0.4, z * 3.0);
+    let grain = value(p.seed ^ 0x58, arc * 12.0, z * 12.0);
+    let moss = smoothstep(0.6, 0.7, value(p.seed ^ 0x59, arc * 1.2, z * 1.2));
+    let k = shade
+        * (0.45 + 0.45 * streak + 0.3 * strata)
+        * (0.85 + 0.3 * grain)
+        * (0.7 + 0.3 * (z / p.h));
+    let c = scale3(lerp3([182.0, 170.0, 148.0], [70.0, 96.0, 52.0], moss), k);
     [c[0] as f32, c[1] as f32, c[2] as f32]
 }
 
