@@ -2,6 +2,7 @@
 //! simulate, render, perceive, launch, calibrate, bench, view), supervision of agent
 //! processes, recording and figures.
 
+pub mod bench;
 pub mod commands;
 pub mod launch;
 pub mod scenario;

@@ -1,12 +1,402 @@
-//! `swarm bench`.
+//! `swarm bench [SCENARIO.toml] --n 2,4,8,... [--trials K] [--mode simulate|launch|both]
+//! [--seed S] [--out DIR]`: gossip steps to convergence against the swarm size `N`, beside
+//! Theorem 3's bound, the verifier's exact expectation (small `N`) and the fitted growth
+//! exponent. Writes `bench.csv`, `bench.json`, `bench.png` and `bench.svg` into `--out`.
+//!
+//! Exit code 0 after a run (whatever the outcomes), 2 on bad input or a failed launch.
 
 use super::CommandResult;
+use crate::bench::exact::{ExactError, exact_inside};
+use crate::bench::instance::{Instance, ScenarioSource, Variant};
+use crate::bench::launch::{LaunchSettings, launch_row};
+use crate::bench::plot::plot;
+use crate::bench::report::{Mode, Row, fits, table_text, write_csv, write_json};
+use crate::bench::simulate::{budget, simulate_row};
+use crate::scenario::{PerceptionModel, Scenario};
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde_json::json;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Which modes run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModeArg {
+    /// The in-process simulator (up to N = 10000).
+    Simulate,
+    /// Real launched swarms (N <= --launch-max-n).
+    Launch,
+    /// Both, on the same trial seeds.
+    Both,
+}
+
+/// Which initial-state distributions run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum VariantArg {
+    /// Inside Theorems 1 and 2.
+    Inside,
+    /// Outside them (N <= --outside-max-n).
+    Outside,
+    /// Both.
+    Both,
+}
 
 /// Arguments of `swarm bench`.
 #[derive(Debug, clap::Args)]
-pub struct BenchArgs {}
+pub struct BenchArgs {
+    /// Scenario file (TOML) giving the shape, quantizer and safety set; the embedded default
+    /// scenario when omitted.
+    pub scenario: Option<PathBuf>,
+    /// Swarm sizes (followers), comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "2,3,4,8,16,32,64,128,256,512,1024"
+    )]
+    pub n: Vec<usize>,
+    /// Trials per size of the simulator.
+    #[arg(long, default_value_t = 64)]
+    pub trials: usize,
+    /// simulate, launch or both.
+    #[arg(long, value_enum, default_value_t = ModeArg::Simulate)]
+    pub mode: ModeArg,
+    /// The seed every trial derives from [default: the scenario's `seed`].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output folder.
+    #[arg(long, default_value = "bench-results")]
+    pub out: PathBuf,
+    /// inside, outside or both.
+    #[arg(long, value_enum, default_value_t = VariantArg::Both)]
+    pub variant: VariantArg,
+    /// Largest N of the `outside` rows (their equilibrium detection costs O(N) per step).
+    #[arg(long, default_value_t = 64)]
+    pub outside_max_n: usize,
+    /// Step budget per trial as a multiple of Theorem 3's bound.
+    #[arg(long, default_value_t = 1.0)]
+    pub budget_factor: f64,
+    /// Cap on the step budget per trial.
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// Most initial states for the exact expectation (0: none).
+    #[arg(long, default_value_t = 200_000)]
+    pub exact_max_states: usize,
+    /// Simulator threads [default: all cores].
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Largest N of the launched rows.
+    #[arg(long, default_value_t = 64)]
+    pub launch_max_n: usize,
+    /// Launched trials per size (the first trial seeds of the simulate rows).
+    #[arg(long, default_value_t = 3)]
+    pub launch_trials: usize,
+    /// Perception model of the launched swarms: exact, contract, lognormal, empirical, vision
+    /// [default: the scenario's].
+    #[arg(long)]
+    pub perception: Option<String>,
+    /// Most rounds of one launched run.
+    #[arg(long, default_value_t = 200_000)]
+    pub launch_max_rounds: u64,
+    /// The `agent` binary [default: next to `swarm`].
+    #[arg(long)]
+    pub agent_bin: Option<PathBuf>,
+    /// How long launched agents may take to start, milliseconds.
+    #[arg(long, default_value_t = 30_000)]
+    pub startup_timeout_ms: u64,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+fn parse_perception(s: &str) -> anyhow::Result<PerceptionModel> {
+    Ok(match s {
+        "exact" => PerceptionModel::Exact,
+        "contract" => PerceptionModel::Contract,
+        "lognormal" => PerceptionModel::Lognormal,
+        "empirical" => PerceptionModel::Empirical,
+        "vision" => PerceptionModel::Vision,
+        _ => anyhow::bail!(
+            "--perception {s:?}: expected exact, contract, lognormal, empirical or vision"
+        ),
+    })
+}
+
+struct Plan {
+    inst: Instance,
+    rows: Vec<(Mode, Variant, usize)>,
+}
 
 /// Runs `swarm bench`.
-pub fn run(_args: &BenchArgs) -> CommandResult {
-    super::not_built("bench")
+pub fn run(args: &BenchArgs) -> CommandResult {
+    let started = Instant::now();
+    let source = ScenarioSource::load(args.scenario.as_deref())?;
+    let seed = args.seed.unwrap_or(source.base.seed);
+    let mut sizes = args.n.clone();
+    sizes.sort_unstable();
+    sizes.dedup();
+    if sizes.is_empty() {
+        anyhow::bail!("--n: expected at least one swarm size");
+    }
+    for &n in &sizes {
+        if !(2..=Scenario::MAX_FOLLOWERS).contains(&n) {
+            anyhow::bail!(
+                "--n {n}: expected swarm sizes in 2..={}",
+                Scenario::MAX_FOLLOWERS
+            );
+        }
+    }
+    if args.trials == 0 {
+        anyhow::bail!("--trials 0: expected at least one trial");
+    }
+    if !(args.budget_factor.is_finite() && args.budget_factor > 0.0) {
+        anyhow::bail!(
+            "--budget-factor {}: expected a finite number > 0",
+            args.budget_factor
+        );
+    }
+    let simulate = matches!(args.mode, ModeArg::Simulate | ModeArg::Both);
+    let launching = matches!(args.mode, ModeArg::Launch | ModeArg::Both);
+    let perception = args
+        .perception
+        .as_deref()
+        .map(parse_perception)
+        .transpose()?;
+    if launching {
+        if args.launch_trials == 0 {
+            anyhow::bail!("--launch-trials 0: expected at least one trial");
+        }
+        if args.launch_max_n > broker_free_ipc::MAX_AGENTS {
+            anyhow::bail!(
+                "--launch-max-n {}: a launched swarm has at most {} followers",
+                args.launch_max_n,
+                broker_free_ipc::MAX_AGENTS
+            );
+        }
+        if !sizes.iter().any(|&n| n <= args.launch_max_n) {
+            anyhow::bail!(
+                "--mode {}: no size in --n is at most --launch-max-n {}",
+                if simulate { "both" } else { "launch" },
+                args.launch_max_n
+            );
+        }
+    }
+    let agent_bin = match &args.agent_bin {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .context("cannot locate the swarm binary")?
+            .with_file_name("agent"),
+    };
+    if launching && !agent_bin.exists() {
+        anyhow::bail!(
+            "the agent binary {} does not exist (build it: cargo build --bins, or pass --agent-bin)",
+            agent_bin.display()
+        );
+    }
+    let variants: Vec<Variant> = match args.variant {
+        VariantArg::Inside => vec![Variant::Inside],
+        VariantArg::Outside => vec![Variant::Outside],
+        VariantArg::Both => vec![Variant::Inside, Variant::Outside],
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+
+    // The plan: every (mode, variant, N) row and its trial count.
+    let mut plans = Vec::new();
+    for &n in &sizes {
+        let inst = Instance::new(&source, n)
+            .with_context(|| format!("building the instance with {n} followers"))?;
+        let mut rows = Vec::new();
+        for &v in &variants {
+            if v == Variant::Outside && n > args.outside_max_n {
+                continue;
+            }
+            if simulate {
+                rows.push((Mode::Simulate, v, args.trials));
+            }
+            if launching && n <= args.launch_max_n {
+                rows.push((Mode::Launch, v, args.launch_trials));
+            }
+        }
+        plans.push(Plan { inst, rows });
+    }
+    let total: u64 = plans
+        .iter()
+        .flat_map(|p| p.rows.iter().map(|r| r.2 as u64))
+        .sum();
+
+    if launching && let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
+        tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
+    }
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = args.threads {
+        if t == 0 {
+            anyhow::bail!("--threads 0: expected at least one thread");
+        }
+        builder = builder.num_threads(t);
+    }
+    let pool = builder.build().context("starting the worker threads")?;
+    let threads = pool.current_num_threads();
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+        b.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:40.cyan/blue}] {pos}/{len} trials  {msg}",
+            )
+            .context("progress bar template")?
+            .progress_chars("=> "),
+        );
+        b.enable_steady_tick(Duration::from_millis(200));
+        b
+    };
+    let settings = LaunchSettings {
+        perception,
+        agent_bin,
+        out_dir: args.out.join("launch"),
+        max_rounds: args.launch_max_rounds,
+        startup_timeout: Duration::from_millis(args.startup_timeout_ms),
+        stop_grace: Duration::from_millis(2000),
+    };
+
+    let mut rows: Vec<Row> = Vec::new();
+    for plan in &plans {
+        let inst = &plan.inst;
+        let n = inst.followers;
+        let b = budget(inst, args.budget_factor, args.max_steps);
+        let exact = if plan.rows.iter().any(|r| r.1 == Variant::Inside) {
+            if args.exact_max_states == 0 {
+                Err("exact values disabled (--exact-max-states 0)".to_string())
+            } else {
+                bar.set_message(format!("N = {n}: exact expectation"));
+                match exact_inside(inst, args.exact_max_states) {
+                    Ok(e) => Ok(e),
+                    Err(e @ ExactError::TooLarge { .. }) => Err(e.to_string()),
+                    Err(e) => {
+                        tracing::warn!(followers = n, error = %e, "no exact value");
+                        Err(format!("{e:#}"))
+                    }
+                }
+            }
+        } else {
+            Err("outside variant: the verifier gives E[T] to the target only".into())
+        };
+        for &(mode, variant, trials) in &plan.rows {
+            if INTERRUPTED.load(Ordering::SeqCst) {
+                anyhow::bail!("interrupted");
+            }
+            bar.set_message(format!("N = {n}, {} {}", mode.name(), variant.name()));
+            let tick = || bar.inc(1);
+            let mut row = match mode {
+                Mode::Simulate => {
+                    pool.install(|| simulate_row(inst, variant, trials, seed, b, &tick))?
+                }
+                Mode::Launch => launch_row(
+                    inst,
+                    variant,
+                    trials,
+                    seed,
+                    b,
+                    &settings,
+                    &INTERRUPTED,
+                    &tick,
+                )?,
+            };
+            match (&exact, variant) {
+                (Ok(e), Variant::Inside) => row.set_exact(e.mean_steps),
+                (Err(note), Variant::Inside) => row.exact_note = Some(note.clone()),
+                (_, Variant::Outside) => {
+                    row.exact_note =
+                        Some("outside variant: the verifier gives E[T] to the target only".into())
+                }
+            }
+            tracing::info!(
+                mode = mode.name(),
+                variant = variant.name(),
+                followers = n,
+                mean = row.stats.mean,
+                bound = row.bound,
+                "row done"
+            );
+            if mode == Mode::Launch
+                && let Some(sim) = rows
+                    .iter()
+                    .find(|r| r.mode == Mode::Simulate && r.variant == variant && r.n == n)
+            {
+                let same = row
+                    .trials
+                    .iter()
+                    .zip(&sim.trials)
+                    .filter(|(l, s)| l.seed == s.seed && l.steps == s.steps)
+                    .count();
+                row.simulate_agree = Some(same as f64 / row.trials.len().max(1) as f64);
+            }
+            rows.push(row);
+        }
+    }
+    bar.finish_and_clear();
+    let fit = fits(&rows);
+
+    let csv = args.out.join("bench.csv");
+    let json_path = args.out.join("bench.json");
+    let png = args.out.join("bench.png");
+    let svg = args.out.join("bench.svg");
+    write_csv(&csv, &rows)?;
+    let s = &source.base;
+    let title = format!(
+        "{}: gossip steps to convergence vs N (a = {}, M = {}, ω = {}, {} trials/size, seed {seed})",
+        s.name,
+        s.quantizer.step_radius(),
+        s.quantizer.sectors(),
+        s.omega,
+        args.trials
+    );
+    plot(&png, &svg, &title, &rows, &fit)?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let doc = json!({
+        "seed": seed,
+        "scenario": crate::launch::run::scenario_json(s),
+        "scenario_origin": source.origin(),
+        "rule": {
+            "formation": "the scenario re-read with swarm.followers = N (same shape, spacing, heading, quantizer, safety set); an explicit target list is repeated cyclically",
+            "inside": "radial errors i.i.d. uniform on [-w, w] (w = min(-lo, hi) - 1 for S_0 = (lo, hi)) conditioned on sum 0; angular lifted errors i.i.d. uniform on [-v, v] (v = ceil(M/4) - 1; 0 for the paper update) conditioned on sum 0, mod M",
+            "outside": "radial errors i.i.d. uniform on [-W, W] with W = hi - lo, angular errors i.i.d. uniform on 0..M",
+            "trial_seed": "trial_seed(trial_seed(seed, 2N + variant), t) with variant inside = 0, outside = 1; the initial state is drawn from it on its own stream, the pairs from it",
+            "budget": format!("{} x Theorem 3's bound{}", args.budget_factor, args.max_steps.map(|c| format!(", at most {c}")).unwrap_or_default()),
+            "steps": "gossip steps until the target (or a closed set without it, or the budget); statistics over all trials",
+            "p95": "nearest rank ceil(0.95 K)",
+        },
+        "args": {
+            "n": sizes,
+            "trials": args.trials,
+            "mode": format!("{:?}", args.mode).to_lowercase(),
+            "variant": format!("{:?}", args.variant).to_lowercase(),
+            "outside_max_n": args.outside_max_n,
+            "budget_factor": args.budget_factor,
+            "max_steps": args.max_steps,
+            "exact_max_states": args.exact_max_states,
+            "launch_max_n": args.launch_max_n,
+            "launch_trials": args.launch_trials,
+            "perception": args.perception,
+        },
+        "threads": threads,
+        "elapsed_s": elapsed,
+        "fits": fit,
+        "rows": rows,
+        "files": { "csv": csv, "json": json_path, "png": png, "svg": svg },
+    });
+    write_json(&json_path, &doc)?;
+    print!("{}", table_text(&rows, &fit));
+    println!(
+        "\nwrote {}, {}, {}, {} ({elapsed:.1} s, {threads} threads, seed {seed})",
+        csv.display(),
+        json_path.display(),
+        png.display(),
+        svg.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,302 @@
+//! The log-log plot (PNG and SVG): measured steps against N, Theorem 3's bound, the exact
+//! values, a `c · N³ ln N` reference, with the fitted slopes in the legend.
+
+use super::instance::Variant;
+use super::report::{Mode, Row, SeriesFit};
+use super::stats::n3_log_n;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// The font shipped with the orchestrator.
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+/// Why the plot could not be drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The shipped font was rejected.
+    #[error("the shipped font orchestrator/assets/DejaVuSans.ttf could not be registered")]
+    Font,
+    /// Nothing to plot.
+    #[error("no row has a positive mean: nothing to plot")]
+    Empty,
+    /// The drawing backend failed.
+    #[error("{path}: drawing failed: {message}")]
+    Draw {
+        /// The file.
+        path: PathBuf,
+        /// The backend's message.
+        message: String,
+    },
+}
+
+fn register_font() -> Result<(), PlotError> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+    });
+    if ok { Ok(()) } else { Err(PlotError::Font) }
+}
+
+/// Draws `bench.png` and `bench.svg` (same content) at `png` and `svg`.
+pub fn plot(
+    png: &Path,
+    svg: &Path,
+    title: &str,
+    rows: &[Row],
+    fits: &[SeriesFit],
+) -> Result<(), PlotError> {
+    register_font()?;
+    {
+        let root = BitMapBackend::new(png, (1400, 900)).into_drawing_area();
+        draw(&root, title, rows, fits).map_err(|message| PlotError::Draw {
+            path: png.to_path_buf(),
+            message,
+        })?;
+        root.present().map_err(|e| PlotError::Draw {
+            path: png.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    }
+    let root = SVGBackend::new(svg, (1400, 900)).into_drawing_area();
+    draw(&root, title, rows, fits).map_err(|message| PlotError::Draw {
+        path: svg.to_path_buf(),
+        message,
+    })?;
+    root.present().map_err(|e| PlotError::Draw {
+        path: svg.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+fn series(rows: &[Row], mode: Mode, variant: Variant) -> Vec<&Row> {
+    let mut v: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.mode == mode && r.variant == variant && r.stats.mean > 0.0)
+        .collect();
+    v.sort_by_key(|r| r.n);
+    v
+}
+
+fn slope_text(fits: &[SeriesFit], mode: Mode, variant: Variant) -> String {
+    fits.iter()
+        .find(|f| f.mode == mode && f.variant == variant)
+        .map(|f| match f.mean_upper {
+            Some(u) if u.x_min > f.mean.x_min => format!(
+                "fitted slope {:.2} (N ≥ {}: {:.2})",
+                f.mean.slope, u.x_min, u.slope
+            ),
+            _ => format!("fitted slope {:.2}", f.mean.slope),
+        })
+        .unwrap_or_else(|| "one size: no slope".into())
+}
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    rows: &[Row],
+    fits: &[SeriesFit],
+) -> Result<(), String> {
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let plotted: Vec<&Row> = rows.iter().filter(|r| r.stats.mean > 0.0).collect();
+    if plotted.is_empty() {
+        return Err(PlotError::Empty.to_string());
+    }
+    let n_min = plotted.iter().map(|r| r.n).min().unwrap_or(2) as f64;
+    let n_max = plotted.iter().map(|r| r.n).max().unwrap_or(4) as f64;
+    let mut y_min = f64::INFINITY;
+    let mut y_max = 0.0f64;
+    for r in &plotted {
+        for v in [
+            r.stats.mean,
+            r.stats.p95,
+            r.bound,
+            r.exact.unwrap_or(r.stats.mean),
+        ] {
+            if v > 0.0 && v.is_finite() {
+                y_min = y_min.min(v);
+                y_max = y_max.max(v);
+            }
+        }
+    }
+    let x_range = (n_min / 1.3)..(n_max * 1.3);
+    let y_range = (y_min / 3.0)..(y_max * 3.0);
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 26))
+        .margin(20)
+        .x_label_area_size(60)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x_range.log_scale(), y_range.log_scale())
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("followers N")
+        .y_desc("gossip steps to convergence")
+        .label_style(("sans-serif", 18))
+        .axis_desc_style(("sans-serif", 20))
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0e}"))
+        .draw()
+        .map_err(|x| e(&x))?;
+
+    let blue = RGBColor(31, 119, 180);
+    let orange = RGBColor(255, 127, 14);
+    let green = RGBColor(44, 160, 44);
+    let red = RGBColor(214, 39, 40);
+    let grey = RGBColor(110, 110, 110);
+
+    // Theorem 3's bound (over every N with an inside row).
+    let mut bound_pts: Vec<(f64, f64)> = plotted
+        .iter()
+        .filter(|r| r.variant == Variant::Inside)
+        .map(|r| (r.n as f64, r.bound))
+        .collect();
+    bound_pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    bound_pts.dedup_by(|a, b| a.0 == b.0);
+    if !bound_pts.is_empty() {
+        let slope = fits
+            .iter()
+            .find(|f| f.variant == Variant::Inside)
+            .and_then(|f| f.bound)
+            .map(|b| format!(", slope {:.2}", b.slope))
+            .unwrap_or_default();
+        chart
+            .draw_series(LineSeries::new(bound_pts.clone(), red.stroke_width(3)))
+            .map_err(|x| e(&x))?
+            .label(format!(
+                "Theorem 3 bound Δ²/8 · N(N²−1)(N−1)/4, Δ = {}{slope}",
+                plotted.first().map_or(0, |r| r.delta)
+            ))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], red.stroke_width(3)));
+    }
+
+    let styles = [
+        (
+            Mode::Simulate,
+            Variant::Inside,
+            blue,
+            "simulated mean, inside Theorems 1–2",
+        ),
+        (
+            Mode::Simulate,
+            Variant::Outside,
+            orange,
+            "simulated mean, outside them (steps until settled)",
+        ),
+        (
+            Mode::Launch,
+            Variant::Inside,
+            green,
+            "launched swarms, inside",
+        ),
+        (
+            Mode::Launch,
+            Variant::Outside,
+            grey,
+            "launched swarms, outside",
+        ),
+    ];
+    for (mode, variant, color, name) in styles {
+        let s = series(rows, mode, variant);
+        if s.is_empty() {
+            continue;
+        }
+        let pts: Vec<(f64, f64)> = s.iter().map(|r| (r.n as f64, r.stats.mean)).collect();
+        let label = format!("{name}: {}", slope_text(fits, mode, variant));
+        match mode {
+            Mode::Simulate => {
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                    .map_err(|x| e(&x))?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 30, y)], color.stroke_width(2))
+                    });
+                chart
+                    .draw_series(pts.iter().map(|&p| Circle::new(p, 5, color.filled())))
+                    .map_err(|x| e(&x))?;
+                let p95: Vec<(f64, f64)> = s.iter().map(|r| (r.n as f64, r.stats.p95)).collect();
+                chart
+                    .draw_series(
+                        p95.iter()
+                            .map(|&p| TriangleMarker::new(p, 5, color.stroke_width(1))),
+                    )
+                    .map_err(|x| e(&x))?;
+            }
+            Mode::Launch => {
+                chart
+                    .draw_series(pts.iter().map(|&p| {
+                        Rectangle::new(
+                            [(p.0 / 1.04, p.1 / 1.12), (p.0 * 1.04, p.1 * 1.12)],
+                            color.stroke_width(3),
+                        )
+                    }))
+                    .map_err(|x| e(&x))?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x + 9, y - 6), (x + 21, y + 6)], color.stroke_width(3))
+                    });
+            }
+        }
+    }
+    // The p95 markers' legend entry (drawn once, off the data).
+    if !series(rows, Mode::Simulate, Variant::Inside).is_empty() {
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+            .map_err(|x| e(&x))?
+            .label("open triangles: 95th percentile of the same trials")
+            .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 5, blue.stroke_width(1)));
+    }
+
+    // Exact values.
+    let exact: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.mode == Mode::Simulate)
+        .filter_map(|r| r.exact.map(|x| (r.n as f64, x)))
+        .collect();
+    if !exact.is_empty() {
+        chart
+            .draw_series(
+                exact
+                    .iter()
+                    .map(|&p| Cross::new(p, 9, BLACK.stroke_width(2))),
+            )
+            .map_err(|x| e(&x))?
+            .label("exact E[T] of the inside distribution (verifier)")
+            .legend(|(x, y)| Cross::new((x + 15, y), 7, BLACK.stroke_width(2)));
+    }
+
+    // c · N³ ln N through the inside simulate means.
+    if let Some(c) = fits
+        .iter()
+        .find(|f| f.mode == Mode::Simulate && f.variant == Variant::Inside)
+        .and_then(|f| f.n3logn_constant)
+    {
+        let lo = n_min.max(2.0);
+        let pts: Vec<(f64, f64)> = (0..=60)
+            .map(|i| lo * (n_max / lo).powf(f64::from(i) / 60.0))
+            .map(|n| (n, c * n3_log_n(n)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts, grey.stroke_width(1)))
+            .map_err(|x| e(&x))?
+            .label(format!(
+                "c · N³ ln N, the shape of Etesami–Başar's O(N³ log N) (c = {c:.3})"
+            ))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 30, y)], grey.stroke_width(1))
+            });
+    }
+
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("sans-serif", 17))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|x| e(&x))?;
+    Ok(())
+}

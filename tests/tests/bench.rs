@@ -1,0 +1,256 @@
+//! End-to-end tests of `swarm bench`: the real binary on small swarms, its CSV, JSON and plot.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::Duration;
+use swarm_e2e::{bin, run};
+
+/// Splits one CSV line (fields may be quoted, `""` escapes a quote).
+fn split_csv(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut quoted = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+fn read_csv(path: &Path) -> Vec<HashMap<String, String>> {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = split_csv(lines.next().expect("a header line"));
+    lines
+        .map(|l| {
+            let f = split_csv(l);
+            assert_eq!(
+                f.len(),
+                header.len(),
+                "row {l:?} has the wrong number of fields"
+            );
+            header.iter().cloned().zip(f).collect()
+        })
+        .collect()
+}
+
+fn num(row: &HashMap<String, String>, key: &str) -> f64 {
+    row[key]
+        .parse()
+        .unwrap_or_else(|e| panic!("column {key} = {:?}: {e}", row[key]))
+}
+
+/// Theorem 3 for the embedded default scenario (a = 1.25, M = 16, d_min = 2, d_max = 20),
+/// computed here independently: Δ = max(I(20) - I(2), M - 1).
+fn theorem3(n: f64) -> f64 {
+    let index = |r: f64| (r.ln() / 1.25f64.ln()).round();
+    let delta = (index(20.0) - index(2.0)).max(15.0);
+    delta * delta / 8.0 * n * (n * n - 1.0) * (n - 1.0) / 4.0
+}
+
+fn bench(out: &Path, extra: &[&str]) -> swarm_e2e::Finished {
+    let out_s = out.display().to_string();
+    let mut args = vec!["bench", "--out", &out_s, "--quiet"];
+    args.extend_from_slice(extra);
+    run(&bin("swarm"), &args, Duration::from_secs(600))
+}
+
+#[test]
+fn small_swarms_agree_with_the_verifier_and_the_bound_column_is_theorem_3() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("b");
+    let f = bench(
+        &out,
+        &[
+            "--n",
+            "2,3,4",
+            "--trials",
+            "4000",
+            "--seed",
+            "11",
+            "--variant",
+            "inside",
+        ],
+    );
+    assert!(f.status.success(), "stderr:\n{}", f.stderr);
+    let rows = read_csv(&out.join("bench.csv"));
+    assert_eq!(rows.len(), 3, "{rows:?}");
+    for (row, n) in rows.iter().zip([2.0, 3.0, 4.0]) {
+        assert_eq!(row["mode"], "simulate");
+        assert_eq!(row["variant"], "inside");
+        assert_eq!(num(row, "n"), n);
+        assert_eq!(num(row, "trials"), 4000.0);
+        assert_eq!(num(row, "seed"), 11.0);
+        // The bound column is Theorem 3's formula, and applies (every draw is guaranteed).
+        let bound = num(row, "bound_theorem3");
+        assert!(
+            (bound - theorem3(n)).abs() <= 1e-9 * bound,
+            "N {n}: {bound}"
+        );
+        assert_eq!(row["bound_applies"], "true");
+        assert_eq!(num(row, "frac_guaranteed"), 1.0);
+        assert_eq!(num(row, "frac_target"), 1.0);
+        // The simulated mean agrees with the exact expectation within 4 standard errors.
+        let (mean, se, exact) = (num(row, "mean"), num(row, "se"), num(row, "exact"));
+        assert!(se > 0.0);
+        assert!(
+            (mean - exact).abs() <= 4.0 * se,
+            "N {n}: mean {mean} ± {se}, exact {exact}"
+        );
+        assert!((num(row, "exact_z") - (mean - exact) / se).abs() < 1e-6);
+        assert!(mean < bound);
+        assert!(num(row, "median") <= num(row, "p95"));
+        assert!(num(row, "p95") <= num(row, "max"));
+    }
+    // N = 2 by hand: E[T] = 72/49 (see bench::exact's unit test).
+    assert!((num(&rows[0], "exact") - 72.0 / 49.0).abs() < 1e-9);
+
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).expect("bench.json"))
+            .expect("valid JSON");
+    assert_eq!(json["seed"], 11);
+    assert_eq!(json["rows"].as_array().map(Vec::len), Some(3));
+    assert_eq!(
+        json["rows"][2]["trials"].as_array().map(Vec::len),
+        Some(4000)
+    );
+    assert!(
+        json["fits"][0]["mean"]["slope"]
+            .as_f64()
+            .is_some_and(|s| s > 0.0)
+    );
+    let png = std::fs::read(out.join("bench.png")).expect("bench.png");
+    assert!(png.starts_with(b"\x89PNG"), "not a PNG");
+    let svg = std::fs::read_to_string(out.join("bench.svg")).expect("bench.svg");
+    assert!(svg.contains("<svg") && svg.contains("Theorem 3"));
+    assert!(f.stdout.contains("fitted exponent"), "{}", f.stdout);
+
+    // The same seed reproduces every trial.
+    let again = dir.path().join("again");
+    let g = bench(
+        &again,
+        &[
+            "--n",
+            "2,3,4",
+            "--trials",
+            "4000",
+            "--seed",
+            "11",
+            "--variant",
+            "inside",
+        ],
+    );
+    assert!(g.status.success(), "stderr:\n{}", g.stderr);
+    let rows2 = read_csv(&again.join("bench.csv"));
+    for (a, b) in rows.iter().zip(&rows2) {
+        for key in ["mean", "median", "p95", "max", "exact"] {
+            assert_eq!(a[key], b[key], "{key}");
+        }
+    }
+}
+
+#[test]
+fn the_outside_variant_reports_trials_that_never_converge() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("b");
+    let f = bench(
+        &out,
+        &[
+            "--n",
+            "4,8",
+            "--trials",
+            "300",
+            "--seed",
+            "5",
+            "--variant",
+            "outside",
+        ],
+    );
+    assert!(f.status.success(), "stderr:\n{}", f.stderr);
+    let rows = read_csv(&out.join("bench.csv"));
+    assert_eq!(rows.len(), 2);
+    for row in &rows {
+        assert_eq!(row["variant"], "outside");
+        assert_eq!(row["bound_applies"], "false");
+        assert!(num(row, "frac_guaranteed") < 0.5);
+        // Most wide, non-zero-sum initial states end in an equilibrium, not the target.
+        assert!(num(row, "frac_equilibrium") > 0.5, "{row:?}");
+        let total = num(row, "frac_target")
+            + num(row, "frac_equilibrium")
+            + num(row, "frac_not_converged_budget");
+        assert!((total - 1.0).abs() < 1e-9);
+        assert!(row["exact"].is_empty());
+    }
+}
+
+#[test]
+fn launched_swarms_converge_at_the_round_the_z_system_predicts() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("b");
+    let f = bench(
+        &out,
+        &[
+            "--mode",
+            "both",
+            "--n",
+            "2,3",
+            "--trials",
+            "200",
+            "--launch-trials",
+            "2",
+            "--perception",
+            "exact",
+            "--variant",
+            "inside",
+            "--seed",
+            "3",
+            "--agent-bin",
+            &bin("agent").display().to_string(),
+        ],
+    );
+    assert!(f.status.success(), "stderr:\n{}", f.stderr);
+    let rows = read_csv(&out.join("bench.csv"));
+    let launched: Vec<_> = rows.iter().filter(|r| r["mode"] == "launch").collect();
+    assert_eq!(launched.len(), 2, "{rows:?}");
+    for row in launched {
+        assert_eq!(num(row, "trials"), 2.0);
+        assert_eq!(row["perception"], "exact");
+        assert_eq!(num(row, "frac_target"), 1.0);
+        assert_eq!(num(row, "replay_agree"), 1.0, "{row:?}");
+        // Same seeds as the simulate row: the same initial states and pairs, the same steps.
+        assert_eq!(num(row, "simulate_agree"), 1.0, "{row:?}");
+        assert_eq!(num(row, "contract_violations"), 0.0);
+        assert_eq!(num(row, "safety_violations"), 0.0);
+        assert!(num(row, "wall_per_round_ms") > 0.0);
+        // Beside the simulate row of the same N, same bound and exact value.
+        let sim = rows
+            .iter()
+            .find(|r| r["mode"] == "simulate" && r["n"] == row["n"])
+            .expect("a simulate row of the same N");
+        assert_eq!(sim["bound_theorem3"], row["bound_theorem3"]);
+        assert_eq!(sim["exact"], row["exact"]);
+    }
+    // Each launched trial left its recording.
+    let runs = std::fs::read_dir(out.join("launch"))
+        .expect("launch folder")
+        .count();
+    assert_eq!(runs, 4);
+}
+
+#[test]
+fn a_bad_size_is_an_error_naming_the_argument() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let f = bench(&dir.path().join("b"), &["--n", "1,4"]);
+    assert_eq!(f.status.code(), Some(2));
+    assert!(f.stderr.contains("--n 1"), "{}", f.stderr);
+}
