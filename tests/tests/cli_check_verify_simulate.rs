@@ -244,3 +244,20 @@ fn verify_refuses_a_state_space_over_the_limit() {
         stderr(&out)
     );
 }
+
+#[test]
+fn verify_over_a_box_finds_no_guaranteed_state_that_fails() {
+    let path = example("angular-counterexample.toml");
+    let out = swarm(&["verify", "--json", "--box", "3", &path]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let v = json(&out);
+    assert_eq!(v["box"]["initial_states"], 7 * 7 * 8 * 8);
+    assert!(v["box"]["guaranteed"].as_u64().is_some_and(|g| g > 0));
+    assert_eq!(v["box"]["guaranteed_failing"], 0);
+    // Under `paper` most of the box does not converge: the comparison is not vacuous.
+    assert!(
+        v["box"]["converging"]
+            .as_u64()
+            .is_some_and(|c| c < 7 * 7 * 8 * 8)
+    );
+}

@@ -2,7 +2,8 @@
 //! reachable from the scenario's initial state.
 //!
 //! Exit code 0 when it converges almost surely and stays safe, 1 otherwise, 2 on bad input or
-//! a state space over the limit.
+//! a state space over the limit. With `--box R`: exit code 0 when no state that `check` calls
+//! `guaranteed` fails.
 
 use super::CommandResult;
 use super::check::{check_scenario, load, merge, scenario_json, scenario_text};
@@ -24,11 +25,19 @@ pub struct VerifyArgs {
     /// Refuse state spaces larger than this.
     #[arg(long, default_value_t = DEFAULT_MAX_STATES)]
     pub max_states: usize,
+    /// Instead of the scenario's initial state, verify every state of the box of index errors
+    /// with radial errors in `-R..=R` and every angular residue, and compare each with the
+    /// verdict of `swarm check` (the scenario gives the quantizer, targets and safety).
+    #[arg(long, value_name = "R")]
+    pub r#box: Option<i64>,
 }
 
 /// Runs `swarm verify`.
 pub fn run(args: &VerifyArgs) -> CommandResult {
     let s = load(args.scenario.as_deref())?;
+    if let Some(radius) = args.r#box {
+        return run_box(&s, radius, args);
+    }
     let targets = s.target_cells();
     let initial = ZState::from_cells(&s.quantizer, &s.initial.cells, &targets);
     let started = std::time::Instant::now();
@@ -65,6 +74,106 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
         );
     }
     Ok(if report.converges && report.safe {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// `--box R`: every state of the box, each compared with the theorem checks.
+fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> CommandResult {
+    if !(0..=64).contains(&radius) {
+        anyhow::bail!("--box {radius}: expected a radius in 0..=64");
+    }
+    let n = s.swarm.followers;
+    let m = s.quantizer.sectors();
+    let count = (2.0 * radius as f64 + 1.0).powi(n as i32) * f64::from(m).powi(n as i32);
+    if count > args.max_states as f64 {
+        anyhow::bail!(
+            "--box {radius}: the box holds {count:.0} states ({n} followers, M = {m}), over the limit of {} states",
+            args.max_states
+        );
+    }
+    let targets = s.target_cells();
+    let states = controller::verify::box_states(n, radius, m, false);
+    let started = std::time::Instant::now();
+    let report = verify(&VerifyProblem {
+        system: ZSystem::new(s.omega, s.angle_update, m),
+        quantizer: s.quantizer,
+        d_min: s.safety.d_min,
+        d_max: s.safety.d_max,
+        targets: &targets,
+        initial: states,
+        max_states: args.max_states,
+    })
+    .with_context(|| format!("{}: exact verification of the box ±{radius}", s.origin))?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let (mut guaranteed, mut failing, mut converging, mut safe) = (0usize, 0usize, 0usize, 0usize);
+    let mut first_failing = None;
+    for v in &report.per_initial {
+        converging += usize::from(v.converges);
+        safe += usize::from(v.safe);
+        let cells = v.state.to_cells(&s.quantizer, &targets);
+        let c = controller::theorems::check(&controller::theorems::CheckInput {
+            quantizer: s.quantizer,
+            omega: s.omega,
+            update: s.angle_update,
+            d_min: s.safety.d_min,
+            d_max: s.safety.d_max,
+            targets: &targets,
+            initial: &cells,
+            snap_displacements_m: &[],
+        });
+        if c.verdict == controller::theorems::Verdict::Guaranteed {
+            guaranteed += 1;
+            if !(v.converges && v.safe) {
+                failing += 1;
+                first_failing.get_or_insert_with(|| v.state.clone());
+            }
+        }
+    }
+    let initial_states = report.per_initial.len();
+    if args.json {
+        let mut v = scenario_json(s);
+        merge(
+            &mut v,
+            json!({
+                "box": {
+                    "radius": radius,
+                    "initial_states": initial_states,
+                    "converging": converging,
+                    "safe": safe,
+                    "guaranteed": guaranteed,
+                    "guaranteed_failing": failing,
+                    "example_guaranteed_failing": first_failing,
+                },
+                "states": report.states,
+                "transitions": report.transitions,
+                "elapsed_s": elapsed,
+            }),
+        );
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("encoding the report as JSON")?
+        );
+    } else {
+        print!("{}", scenario_text(s));
+        println!(
+            "box        radial errors in ±{radius}, every angular residue: {initial_states} initial states, {} reachable states explored in {elapsed:.3} s",
+            report.states
+        );
+        println!(
+            "converge   {converging} of {initial_states} almost surely; safe {safe} of {initial_states}"
+        );
+        println!(
+            "check      {guaranteed} called guaranteed; {failing} of them fail to converge or to stay safe{}",
+            first_failing
+                .as_ref()
+                .map(|f| format!(" (e.g. z_r = {:?}, z_θ = {:?})", f.radial, f.angular))
+                .unwrap_or_default()
+        );
+    }
+    Ok(if failing == 0 {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
@@ -144,6 +253,7 @@ mod tests {
             scenario: None,
             json: false,
             max_states: 10,
+            r#box: None,
         })
         .expect_err("the default scenario has more than 10 states");
         assert!(format!("{e:#}").contains("limit of 10 states"), "{e:#}");
