@@ -121,14 +121,19 @@ fn draw<DB: DrawingBackend>(
             }
         }
     }
-    let x_range = (n_min / 1.3)..(n_max * 1.3);
+    let mut keys: Vec<f64> = plotted.iter().map(|r| r.n as f64).collect();
+    keys.sort_by(f64::total_cmp);
+    keys.dedup();
+    let x_range = ((n_min / 1.3)..(n_max * 1.3))
+        .log_scale()
+        .with_key_points(keys);
     let y_range = (y_min / 3.0)..(y_max * 3.0);
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 26))
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(90)
-        .build_cartesian_2d(x_range.log_scale(), y_range.log_scale())
+        .build_cartesian_2d(x_range, y_range.log_scale())
         .map_err(|x| e(&x))?;
     chart
         .configure_mesh()
@@ -246,7 +251,7 @@ fn draw<DB: DrawingBackend>(
         chart
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
             .map_err(|x| e(&x))?
-            .label("open triangles: 95th percentile of the same trials")
+            .label("triangles: 95th percentile of the same trials")
             .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 5, blue.stroke_width(1)));
     }
 
