@@ -3,6 +3,7 @@
 //! processes, recording and figures.
 
 pub mod bench;
+pub mod calibrate;
 pub mod commands;
 pub mod launch;
 pub mod scenario;

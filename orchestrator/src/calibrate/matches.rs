@@ -1,0 +1,224 @@
+//! Fig. 6: the inlier feature matches of one fixed relative position, for each environment
+//! (grid rows) and fog level (grid columns). Each tile shows the predecessor's frame (left) and
+//! the follower's (right) at half size, with a line per inlier correspondence.
+
+use super::plots::{PlotError, register_font};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use vision::Image;
+
+/// What one tile shows.
+#[derive(Debug, Clone)]
+pub struct MatchTile {
+    /// Environment.
+    pub env: String,
+    /// Fog level.
+    pub fog: f64,
+    /// Predecessor's frame.
+    pub pred: Image,
+    /// Follower's frame.
+    pub cur: Image,
+    /// The estimate's outcome.
+    pub outcome: TileOutcome,
+}
+
+/// The pipeline's outcome on a tile.
+#[derive(Debug, Clone)]
+pub enum TileOutcome {
+    /// An estimate: its matches, inliers, the inlier pairs (pixels) and the estimated distance.
+    Estimated {
+        /// Matches after the ratio test.
+        matches: usize,
+        /// Model inliers.
+        inliers: usize,
+        /// `[u_pred, v_pred, u_cur, v_cur]` in pixels.
+        pairs: Vec<[f32; 4]>,
+        /// Estimated distance, metres.
+        r_hat: f64,
+    },
+    /// The estimate failed.
+    Failed {
+        /// The pipeline's message.
+        reason: String,
+    },
+}
+
+const SCALE: u32 = 2;
+const LABEL_H: u32 = 34;
+const GAP: u32 = 10;
+const HEADER_H: u32 = 56;
+/// At most this many inlier lines per tile (evenly chosen), so the picture stays legible.
+const MAX_LINES: usize = 120;
+
+fn blit_half(buf: &mut [u8], stride_w: u32, x0: u32, y0: u32, img: &Image) {
+    let (w, h) = (img.width() / SCALE, img.height() / SCALE);
+    let src = img.data();
+    let iw = img.width() as usize;
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = [0u32; 3];
+            for dy in 0..SCALE {
+                for dx in 0..SCALE {
+                    let sx = (x * SCALE + dx) as usize;
+                    let sy = (y * SCALE + dy) as usize;
+                    let i = (sy * iw + sx) * 3;
+                    for c in 0..3 {
+                        acc[c] += u32::from(src[i + c]);
+                    }
+                }
+            }
+            let o = (((y0 + y) * stride_w + x0 + x) * 3) as usize;
+            for c in 0..3 {
+                buf[o + c] = (acc[c] / (SCALE * SCALE)) as u8;
+            }
+        }
+    }
+}
+
+fn hue(i: usize) -> RGBColor {
+    let h = (i as f64 * 0.618_034) % 1.0 * 6.0;
+    let x = 1.0 - (h % 2.0 - 1.0).abs();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, x, 0.0),
+        1 => (x, 1.0, 0.0),
+        2 => (0.0, 1.0, x),
+        3 => (0.0, x, 1.0),
+        4 => (x, 0.0, 1.0),
+        _ => (1.0, 0.0, x),
+    };
+    let s = |v: f64| (55.0 + 200.0 * v) as u8;
+    RGBColor(s(r), s(g), s(b))
+}
+
+fn draw_overlay<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    tiles: &[MatchTile],
+    envs: &[String],
+    fogs: &[f64],
+    tile_w: u32,
+    tile_h: u32,
+    half_w: u32,
+) -> Result<(), String> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.draw(&Text::new(
+        "Fig. 6 — inlier feature matches, one relative position (r = 6 m, θ = 30°)",
+        (12, 6),
+        ("sans-serif", 20).into_font(),
+    ))
+    .map_err(e)?;
+    root.draw(&Text::new(
+        "left: predecessor's frame, right: follower's frame (half size)",
+        (12, 30),
+        ("sans-serif", 16).into_font(),
+    ))
+    .map_err(e)?;
+    for (ei, env) in envs.iter().enumerate() {
+        for (fi, fog) in fogs.iter().enumerate() {
+            let Some(t) = tiles.iter().find(|t| &t.env == env && t.fog == *fog) else {
+                continue;
+            };
+            let x0 = GAP + fi as u32 * (tile_w + GAP);
+            let y0 = HEADER_H + ei as u32 * (tile_h + LABEL_H + GAP);
+            let (label, colour) = match &t.outcome {
+                TileOutcome::Estimated {
+                    matches,
+                    inliers,
+                    r_hat,
+                    ..
+                } => (
+                    format!(
+                        "{env}, fog {fog}: {inliers} inliers of {matches} matches, estimated r = {r_hat:.2} m"
+                    ),
+                    BLACK,
+                ),
+                TileOutcome::Failed { reason } => {
+                    (format!("{env}, fog {fog}: FAILED — {reason}"), RED)
+                }
+            };
+            let font = ("sans-serif", 17).into_font().color(&colour);
+            root.draw(&Text::new(label, (x0 as i32 + 2, y0 as i32 + 8), font))
+                .map_err(e)?;
+            let top = (y0 + LABEL_H) as i32;
+            if let TileOutcome::Estimated { pairs, .. } = &t.outcome {
+                let step = pairs.len().div_ceil(MAX_LINES).max(1);
+                for (k, p) in pairs.iter().step_by(step).enumerate() {
+                    let a = (
+                        x0 as i32 + (p[0] / SCALE as f32) as i32,
+                        top + (p[1] / SCALE as f32) as i32,
+                    );
+                    let b = (
+                        (x0 + half_w) as i32 + (p[2] / SCALE as f32) as i32,
+                        top + (p[3] / SCALE as f32) as i32,
+                    );
+                    let c = hue(k);
+                    root.draw(&PathElement::new(vec![a, b], c.stroke_width(1)))
+                        .map_err(e)?;
+                    root.draw(&Circle::new(a, 3, c.stroke_width(2)))
+                        .map_err(e)?;
+                    root.draw(&Circle::new(b, 3, c.stroke_width(2)))
+                        .map_err(e)?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Draws Fig. 6 into `<base>.png` (PNG only: the tiles are photographs).
+pub fn fig6(
+    base: &Path,
+    tiles: &[MatchTile],
+    envs: &[String],
+    fogs: &[f64],
+) -> Result<PathBuf, PlotError> {
+    register_font()?;
+    let Some(first) = tiles.first() else {
+        return Err(PlotError::NoData {
+            figure: "Fig. 6",
+            reason: "no tile".into(),
+        });
+    };
+    let half_w = first.pred.width() / SCALE;
+    let tile_w = 2 * half_w;
+    let tile_h = first.pred.height() / SCALE;
+    let w = GAP + fogs.len() as u32 * (tile_w + GAP);
+    let h = HEADER_H + envs.len() as u32 * (tile_h + LABEL_H + GAP);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    for (ei, env) in envs.iter().enumerate() {
+        for (fi, fog) in fogs.iter().enumerate() {
+            let Some(t) = tiles.iter().find(|t| &t.env == env && t.fog == *fog) else {
+                continue;
+            };
+            if t.pred.width() / SCALE != half_w || t.cur.width() / SCALE != half_w {
+                return Err(PlotError::NoData {
+                    figure: "Fig. 6",
+                    reason: "tiles of different sizes".into(),
+                });
+            }
+            let x0 = GAP + fi as u32 * (tile_w + GAP);
+            let y0 = HEADER_H + ei as u32 * (tile_h + LABEL_H + GAP) + LABEL_H;
+            blit_half(&mut buf, w, x0, y0, &t.pred);
+            blit_half(&mut buf, w, x0 + half_w, y0, &t.cur);
+        }
+    }
+    let path = base.with_extension("png");
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        draw_overlay(&root, tiles, envs, fogs, tile_w, tile_h, half_w)
+            .and_then(|()| root.present().map_err(|x| x.to_string()))
+            .map_err(|message| PlotError::Draw {
+                path: path.clone(),
+                message,
+            })?;
+    }
+    let img = Image::from_rgb(w, h, buf).map_err(|x| PlotError::Draw {
+        path: path.clone(),
+        message: x.to_string(),
+    })?;
+    img.save(&path).map_err(|x| PlotError::Draw {
+        path: path.clone(),
+        message: x.to_string(),
+    })?;
+    Ok(path)
+}

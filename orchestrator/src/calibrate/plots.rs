@@ -1,0 +1,732 @@
+//! The paper's §IV figures drawn with plotters from the calibration rows (PNG and SVG):
+//! Fig. 4 (perceived vs true distance and angle with the 99 % / 90 % contract bounds), Fig. 7
+//! (perceived distances and bounds per fog level) and Fig. 8 (inferred `a` against fog).
+
+use super::data::Row;
+use super::infer::GroupSummary;
+use controller::wrap_pm_pi;
+use plotters::coord::Shift;
+use plotters::coord::combinators::LogCoord;
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
+use plotters::element::{Circle, DashedPathElement, PathElement, TriangleMarker};
+use plotters::prelude::*;
+use std::f64::consts::{PI, TAU};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// The shipped font, registered as `sans-serif` for the bitmap backend.
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+/// matplotlib's blue, the paper's sample colour.
+pub const BLUE: RGBColor = RGBColor(31, 119, 180);
+/// matplotlib's red, the paper's bound colour.
+pub const RED: RGBColor = RGBColor(214, 39, 40);
+const ENV_COLOURS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
+
+/// Drawing a figure failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The shipped font could not be registered.
+    #[error("the shipped font orchestrator/assets/DejaVuSans.ttf is not a valid font")]
+    Font,
+    /// Drawing or writing a file failed.
+    #[error("cannot draw {path}: {message}")]
+    Draw {
+        /// The file.
+        path: PathBuf,
+        /// What plotters said.
+        message: String,
+    },
+    /// There is nothing to draw.
+    #[error("cannot draw {figure}: {reason}")]
+    NoData {
+        /// The figure.
+        figure: &'static str,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Registers the shipped font once (plotters' `ab_glyph` backend has no system fonts).
+pub fn register_font() -> Result<(), PlotError> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+    });
+    if ok { Ok(()) } else { Err(PlotError::Font) }
+}
+
+type DrawResult = Result<(), String>;
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+/// Draws with `draw` into `<base>.png` and `<base>.svg`.
+macro_rules! png_and_svg {
+    ($base:expr, $size:expr, $draw:ident, $($arg:expr),*) => {{
+        let base: &Path = $base;
+        let mut written = Vec::new();
+        let png = base.with_extension("png");
+        {
+            let root = BitMapBackend::new(&png, $size).into_drawing_area();
+            $draw(&root, $($arg),*)
+                .and_then(|()| root.present().map_err(err))
+                .map_err(|message| PlotError::Draw { path: png.clone(), message })?;
+        }
+        written.push(png);
+        let svg = base.with_extension("svg");
+        {
+            let root = SVGBackend::new(&svg, $size).into_drawing_area();
+            $draw(&root, $($arg),*)
+                .and_then(|()| root.present().map_err(err))
+                .map_err(|message| PlotError::Draw { path: svg.clone(), message })?;
+        }
+        written.push(svg);
+        Ok::<Vec<PathBuf>, PlotError>(written)
+    }};
+}
+
+/// A line drawn over a scatter panel.
+#[derive(Debug, Clone)]
+struct Line {
+    points: Vec<(f64, f64)>,
+    kind: LineKind,
+    label: Option<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum LineKind {
+    Identity,
+    Solid,
+    Dashed,
+}
+
+/// One scatter panel: samples, the identity line and the contract bounds.
+#[derive(Debug, Clone)]
+struct Panel {
+    title: String,
+    x_desc: String,
+    y_desc: String,
+    x: Range<f64>,
+    y: Range<f64>,
+    log: bool,
+    points: Vec<(f64, f64)>,
+    lines: Vec<Line>,
+    font: u32,
+}
+
+fn fmt_tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if a >= 100.0 || (a - a.round()).abs() < 1e-9 {
+        format!("{v:.0}")
+    } else if a >= 1.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> DrawResult {
+    if p.log {
+        draw_panel(
+            area,
+            p,
+            LogCoord::<f64>::from(p.x.clone().log_scale()),
+            LogCoord::<f64>::from(p.y.clone().log_scale()),
+        )
+    } else {
+        draw_panel(
+            area,
+            p,
+            RangedCoordf64::from(p.x.clone()),
+            RangedCoordf64::from(p.y.clone()),
+        )
+    }
+}
+
+fn draw_panel<DB, X, Y>(area: &DrawingArea<DB, Shift>, p: &Panel, x: X, y: Y) -> DrawResult
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let f = p.font;
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, ("sans-serif", f + 2))
+        .margin(12)
+        .x_label_area_size(f * 5 / 2)
+        .y_label_area_size(f * 7 / 2)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(p.x_desc.as_str())
+        .y_desc(p.y_desc.as_str())
+        .label_style(("sans-serif", f - 2))
+        .axis_desc_style(("sans-serif", f))
+        .x_label_formatter(&|v| fmt_tick(*v))
+        .y_label_formatter(&|v| fmt_tick(*v))
+        .x_labels(10)
+        .y_labels(if p.log { 6 } else { 10 })
+        .max_light_lines(if p.log { 0 } else { 2 })
+        .light_line_style(RGBColor(238, 238, 238))
+        .draw()
+        .map_err(err)?;
+    let (xr, yr) = (p.x.clone(), p.y.clone());
+    chart
+        .draw_series(
+            p.points
+                .iter()
+                .filter(|(a, b)| xr.contains(a) && yr.contains(b))
+                .map(|&pt| Circle::new(pt, 2, BLUE.mix(0.6).filled())),
+        )
+        .map_err(err)?
+        .label("samples")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, BLUE.filled()));
+    for l in &p.lines {
+        let pts: Vec<(f64, f64)> = l.points.clone();
+        let anno = match l.kind {
+            LineKind::Identity => chart
+                .draw_series(LineSeries::new(pts, BLACK.stroke_width(2)))
+                .map_err(err)?,
+            LineKind::Solid => chart
+                .draw_series(LineSeries::new(pts, RED.stroke_width(2)))
+                .map_err(err)?,
+            LineKind::Dashed => chart
+                .draw_series(DashedLineSeries::new(pts, 8, 6, RED.stroke_width(2)))
+                .map_err(err)?,
+        };
+        if let Some(label) = &l.label {
+            let kind = l.kind;
+            anno.label(label.as_str())
+                .legend(move |(x, y)| legend_line(kind, x, y));
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font(("sans-serif", f - 2))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+fn legend_line<DB: DrawingBackend>(
+    kind: LineKind,
+    x: i32,
+    y: i32,
+) -> DynElement<'static, DB, (i32, i32)> {
+    match kind {
+        LineKind::Identity => {
+            PathElement::new(vec![(x, y), (x + 22, y)], BLACK.stroke_width(2)).into_dyn()
+        }
+        LineKind::Solid => {
+            PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(2)).into_dyn()
+        }
+        LineKind::Dashed => {
+            DashedPathElement::new(vec![(x, y), (x + 22, y)], 6, 4, RED.stroke_width(2)).into_dyn()
+        }
+    }
+}
+
+/// `(a_99, a_90)` and `(θ_b,99, θ_b,90)` of a group, for its first two coverages.
+fn bounds(g: &GroupSummary) -> Vec<(f64, f64, f64)> {
+    g.contracts
+        .iter()
+        .map(|c| (c.p, c.a_p, c.theta_b_p_rad))
+        .collect()
+}
+
+fn kind_for(i: usize) -> LineKind {
+    if i == 0 {
+        LineKind::Solid
+    } else {
+        LineKind::Dashed
+    }
+}
+
+fn pct(p: f64) -> String {
+    let v = p * 100.0;
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{v:.0} %")
+    } else {
+        format!("{v} %")
+    }
+}
+
+/// Radial bounds `r·a^(±1/2)` over `xs`.
+fn radial_lines(g: &GroupSummary, xs: &[f64], labels: bool) -> Vec<Line> {
+    let mut lines = vec![Line {
+        points: xs.iter().map(|&r| (r, r)).collect(),
+        kind: LineKind::Identity,
+        label: labels.then(|| "no error".to_string()),
+    }];
+    for (i, (p, a, _)) in bounds(g).into_iter().enumerate().take(2) {
+        let k = a.sqrt();
+        for (j, s) in [k, 1.0 / k].into_iter().enumerate() {
+            lines.push(Line {
+                points: xs.iter().map(|&r| (r, r * s)).collect(),
+                kind: kind_for(i),
+                label: (labels && j == 0).then(|| format!("{} bound (a = {a:.3})", pct(p))),
+            });
+        }
+    }
+    lines
+}
+
+fn grid(lo: f64, hi: f64, n: usize, log: bool) -> Vec<f64> {
+    (0..=n)
+        .map(|i| {
+            let t = i as f64 / n as f64;
+            if log {
+                (lo.ln() + t * (hi.ln() - lo.ln())).exp()
+            } else {
+                lo + t * (hi - lo)
+            }
+        })
+        .collect()
+}
+
+/// The data of Fig. 4 for one group.
+#[derive(Debug)]
+pub struct Fig4<'a> {
+    /// The group's rows.
+    pub rows: &'a [Row],
+    /// Its inferred contracts.
+    pub summary: &'a GroupSummary,
+    /// Annulus of the study, metres.
+    pub r_range: (f64, f64),
+}
+
+fn draw_fig4<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig4<'_>) -> DrawResult {
+    root.fill(&WHITE).map_err(err)?;
+    let g = d.summary;
+    let (r_min, r_max) = d.r_range;
+    let est: Vec<&Row> = d.rows.iter().filter(|r| r.r_hat.is_some()).collect();
+    let pts_r: Vec<(f64, f64)> = est
+        .iter()
+        .filter_map(|r| r.r_hat.map(|h| (r.r, h)))
+        .collect();
+    let pts_t: Vec<(f64, f64)> = est
+        .iter()
+        .filter_map(|r| r.theta_hat.map(|h| (r.theta, h)))
+        .collect();
+    let pts_e: Vec<(f64, f64)> = est
+        .iter()
+        .filter_map(|r| r.theta_hat.map(|h| (r.theta, wrap_pm_pi(h - r.theta))))
+        .collect();
+    let y_cap = 2.0 * r_max;
+    let above = pts_r.iter().filter(|(_, h)| *h > y_cap).count();
+    let header = format!(
+        "Fig. 4 — {}, fog {}: {} samples, {} failed estimates (not shown){}",
+        g.env,
+        g.fog,
+        g.samples,
+        g.failed,
+        if above > 0 {
+            format!(", {above} estimates above {y_cap} m off the linear panel")
+        } else {
+            String::new()
+        }
+    );
+    let (top, body) = root.split_vertically(50);
+    top.draw(&Text::new(header, (20, 14), ("sans-serif", 24).into_font()))
+        .map_err(err)?;
+    let areas = body.split_evenly((2, 2));
+    let xs_lin = grid(0.0, r_max * 1.02, 100, false);
+    let xs_log = grid(r_min * 0.98, r_max * 1.02, 100, true);
+    let f = 20;
+    panel(
+        &areas[0],
+        &Panel {
+            title: "(a) distance, linear scale".into(),
+            x_desc: "true distance r (m)".into(),
+            y_desc: "perceived distance (m)".into(),
+            x: 0.0..r_max * 1.02,
+            y: 0.0..y_cap,
+            log: false,
+            points: pts_r.clone(),
+            lines: radial_lines(g, &xs_lin, true),
+            font: f,
+        },
+    )?;
+    let (ylo, yhi) = (r_min / 3.0, r_max * 3.0);
+    panel(
+        &areas[1],
+        &Panel {
+            title: "(b) distance, log scale".into(),
+            x_desc: "true distance r (m, log)".into(),
+            y_desc: "perceived distance (m, log)".into(),
+            x: r_min * 0.98..r_max * 1.02,
+            y: ylo..yhi,
+            log: true,
+            points: pts_r,
+            lines: radial_lines(g, &xs_log, true),
+            font: f,
+        },
+    )?;
+    let ts = grid(0.0, TAU, 100, false);
+    let mut tl = vec![Line {
+        points: ts.iter().map(|&t| (t, t)).collect(),
+        kind: LineKind::Identity,
+        label: Some("no error".into()),
+    }];
+    let mut el = vec![Line {
+        points: vec![(0.0, 0.0), (TAU, 0.0)],
+        kind: LineKind::Identity,
+        label: Some("no error".into()),
+    }];
+    for (i, (p, _, tb)) in bounds(g).into_iter().enumerate().take(2) {
+        for (j, s) in [0.5 * tb, -0.5 * tb].into_iter().enumerate() {
+            let label =
+                (j == 0).then(|| format!("{} bound (θ_b = {:.2}°)", pct(p), tb.to_degrees()));
+            tl.push(Line {
+                points: ts.iter().map(|&t| (t, t + s)).collect(),
+                kind: kind_for(i),
+                label: label.clone(),
+            });
+            el.push(Line {
+                points: vec![(0.0, s), (TAU, s)],
+                kind: kind_for(i),
+                label,
+            });
+        }
+    }
+    panel(
+        &areas[2],
+        &Panel {
+            title: "(c) angle in [0, 2π)".into(),
+            x_desc: "true angle θ (rad)".into(),
+            y_desc: "perceived angle (rad)".into(),
+            x: 0.0..TAU,
+            y: 0.0..TAU,
+            log: false,
+            points: pts_t,
+            lines: tl,
+            font: f,
+        },
+    )?;
+    // The angular errors are small next to π: show ±4 × the widest bound (at least ±0.05 rad)
+    // and say how many fall outside.
+    let widest = bounds(g).iter().map(|b| b.2).fold(0.0f64, f64::max);
+    let half = (2.0 * widest).clamp(0.05, PI);
+    let outside = pts_e.iter().filter(|(_, e)| e.abs() > half).count();
+    panel(
+        &areas[3],
+        &Panel {
+            title: format!(
+                "(d) angle error wrapped to [-π, π){}",
+                if outside > 0 {
+                    format!(": {outside} beyond ±{half:.2} rad not shown")
+                } else {
+                    String::new()
+                }
+            ),
+            x_desc: "true angle θ (rad)".into(),
+            y_desc: "perceived − true angle (rad)".into(),
+            x: 0.0..TAU,
+            y: -half..half,
+            log: false,
+            points: pts_e,
+            lines: el,
+            font: f,
+        },
+    )?;
+    Ok(())
+}
+
+/// Writes Fig. 4 of one group to `<base>.png` and `<base>.svg`.
+pub fn fig4(base: &Path, d: &Fig4<'_>) -> Result<Vec<PathBuf>, PlotError> {
+    register_font()?;
+    if d.summary.contracts.is_empty() {
+        return Err(PlotError::NoData {
+            figure: "Fig. 4",
+            reason: format!(
+                "{} at fog {} has no contract: {}",
+                d.summary.env,
+                d.summary.fog,
+                d.summary.no_contract.clone().unwrap_or_default()
+            ),
+        });
+    }
+    png_and_svg!(base, (1600, 1250), draw_fig4, d)
+}
+
+/// The data of Fig. 7: for each environment (rows of the grid) and fog level (columns) the
+/// rows and contracts.
+#[derive(Debug)]
+pub struct Fig7<'a> {
+    /// `(rows, summary)` per group, environments in order, fog levels in order.
+    pub groups: Vec<(&'a [Row], &'a GroupSummary)>,
+    /// Environments in order.
+    pub envs: Vec<String>,
+    /// Fog levels in order.
+    pub fogs: Vec<f64>,
+    /// Annulus, metres.
+    pub r_range: (f64, f64),
+}
+
+fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) -> DrawResult {
+    root.fill(&WHITE).map_err(err)?;
+    let (top, body) = root.split_vertically(50);
+    top.draw(&Text::new(
+        "Fig. 7 — perceived against true distance per fog level: 99 % bound solid, 90 % dashed; failed estimates not drawn",
+        (20, 14),
+        ("sans-serif", 22).into_font(),
+    ))
+    .map_err(err)?;
+    let areas = body.split_evenly((d.envs.len(), d.fogs.len()));
+    let (_, r_max) = d.r_range;
+    let xs = grid(0.0, r_max * 1.02, 80, false);
+    for (ei, env) in d.envs.iter().enumerate() {
+        for (fi, fog) in d.fogs.iter().enumerate() {
+            let area = &areas[ei * d.fogs.len() + fi];
+            let Some((rows, g)) = d
+                .groups
+                .iter()
+                .find(|(_, g)| &g.env == env && g.fog == *fog)
+            else {
+                continue;
+            };
+            let pts: Vec<(f64, f64)> = rows
+                .iter()
+                .filter_map(|r| r.r_hat.map(|h| (r.r, h)))
+                .collect();
+            let a_text: Vec<String> = g
+                .contracts
+                .iter()
+                .take(2)
+                .map(|c| format!("a{:.0} = {:.3}", c.p * 100.0, c.a_p))
+                .collect();
+            panel(
+                area,
+                &Panel {
+                    title: format!(
+                        "{env}, fog {fog}: {}, {:.0} % failed",
+                        a_text.join(", "),
+                        g.failure_rate * 100.0
+                    ),
+                    x_desc: "true r (m)".into(),
+                    y_desc: "perceived r (m)".into(),
+                    x: 0.0..r_max * 1.02,
+                    y: 0.0..2.0 * r_max,
+                    log: false,
+                    points: pts,
+                    lines: radial_lines(g, &xs, false),
+                    font: 16,
+                },
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes Fig. 7 to `<base>.png` and `<base>.svg`.
+pub fn fig7(base: &Path, d: &Fig7<'_>) -> Result<Vec<PathBuf>, PlotError> {
+    register_font()?;
+    if d.envs.is_empty() || d.fogs.is_empty() {
+        return Err(PlotError::NoData {
+            figure: "Fig. 7",
+            reason: "no environment or fog level".into(),
+        });
+    }
+    let size = (
+        (d.fogs.len() as u32 * 460).max(900),
+        d.envs.len() as u32 * 400 + 50,
+    );
+    png_and_svg!(base, size, draw_fig7, d)
+}
+
+/// The data of Fig. 8: the summaries of every group.
+#[derive(Debug)]
+pub struct Fig8<'a> {
+    /// Every group.
+    pub groups: &'a [GroupSummary],
+    /// Environments in order.
+    pub envs: Vec<String>,
+}
+
+fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) -> DrawResult {
+    root.fill(&WHITE).map_err(err)?;
+    let (left, right) = root.split_horizontally(root.dim_in_pixel().0 * 3 / 5);
+    let fogs: Vec<f64> = d.groups.iter().map(|g| g.fog).collect();
+    let fog_max = fogs.iter().copied().fold(0.0f64, f64::max);
+    let x_hi = if fog_max > 0.0 { fog_max * 1.05 } else { 1e-3 };
+    let a_all: Vec<f64> = d
+        .groups
+        .iter()
+        .flat_map(|g| g.contracts.iter().take(2).map(|c| c.a_p))
+        .filter(|a| a.is_finite() && *a > 0.0)
+        .collect();
+    let a_lo = a_all.iter().copied().fold(f64::INFINITY, f64::min);
+    let a_hi = a_all.iter().copied().fold(0.0f64, f64::max);
+    let (a_lo, a_hi) = if a_all.is_empty() {
+        (1.0, 10.0)
+    } else {
+        ((a_lo / 1.05).min(1.0), (a_hi * 1.5).max(a_lo * 1.2))
+    };
+    let mut chart = ChartBuilder::on(&left)
+        .caption(
+            "Fig. 8 — inferred step radius a against fog",
+            ("sans-serif", 24),
+        )
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..x_hi, (a_lo..a_hi).log_scale())
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("fog level (AirSim-like 0..1 scale)")
+        .y_desc("step radius a (log scale, dimensionless)")
+        .label_style(("sans-serif", 18))
+        .axis_desc_style(("sans-serif", 20))
+        .x_label_formatter(&|v| format!("{v:.3}"))
+        .y_label_formatter(&|v| fmt_tick(*v))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for (ei, env) in d.envs.iter().enumerate() {
+        let colour = ENV_COLOURS[ei % ENV_COLOURS.len()];
+        let mut gs: Vec<&GroupSummary> = d.groups.iter().filter(|g| &g.env == env).collect();
+        gs.sort_by(|a, b| a.fog.total_cmp(&b.fog));
+        for ci in 0..2 {
+            let pts: Vec<(f64, f64)> = gs
+                .iter()
+                .filter_map(|g| g.contracts.get(ci).map(|c| (g.fog, c.a_p)))
+                .collect();
+            let Some(p) = gs.iter().find_map(|g| g.contracts.get(ci).map(|c| c.p)) else {
+                continue;
+            };
+            let label = format!("{env}, {}", pct(p));
+            if ci == 0 {
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(3)))
+                    .map_err(err)?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(3))
+                    });
+                chart
+                    .draw_series(pts.iter().map(|&pt| Circle::new(pt, 5, colour.filled())))
+                    .map_err(err)?;
+            } else {
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        pts.clone(),
+                        10,
+                        6,
+                        colour.stroke_width(2),
+                    ))
+                    .map_err(err)?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        DashedPathElement::new(
+                            vec![(x, y), (x + 22, y)],
+                            6,
+                            4,
+                            colour.stroke_width(2),
+                        )
+                    });
+                chart
+                    .draw_series(
+                        pts.iter()
+                            .map(|&pt| TriangleMarker::new(pt, 6, colour.filled())),
+                    )
+                    .map_err(err)?;
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font(("sans-serif", 17))
+        .draw()
+        .map_err(err)?;
+
+    let mut chart = ChartBuilder::on(&right)
+        .caption("failed estimates (not in a)", ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..x_hi, 0.0..100.0)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("fog level")
+        .y_desc("failed estimates (%)")
+        .label_style(("sans-serif", 18))
+        .axis_desc_style(("sans-serif", 20))
+        .x_label_formatter(&|v| format!("{v:.3}"))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for (ei, env) in d.envs.iter().enumerate() {
+        let colour = ENV_COLOURS[ei % ENV_COLOURS.len()];
+        let mut gs: Vec<&GroupSummary> = d.groups.iter().filter(|g| &g.env == env).collect();
+        gs.sort_by(|a, b| a.fog.total_cmp(&b.fog));
+        let pts: Vec<(f64, f64)> = gs.iter().map(|g| (g.fog, g.failure_rate * 100.0)).collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(3)))
+            .map_err(err)?
+            .label(env.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(3))
+            });
+        chart
+            .draw_series(pts.iter().map(|&pt| Circle::new(pt, 5, colour.filled())))
+            .map_err(err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font(("sans-serif", 17))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// Writes Fig. 8 to `<base>.png` and `<base>.svg`.
+pub fn fig8(base: &Path, d: &Fig8<'_>) -> Result<Vec<PathBuf>, PlotError> {
+    register_font()?;
+    if d.groups.iter().all(|g| g.contracts.is_empty()) {
+        return Err(PlotError::NoData {
+            figure: "Fig. 8",
+            reason: "no group has an inferred contract".into(),
+        });
+    }
+    png_and_svg!(base, (1500, 650), draw_fig8, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_short_and_readable() {
+        assert_eq!(fmt_tick(0.0), "0");
+        assert_eq!(fmt_tick(20.0), "20");
+        assert_eq!(fmt_tick(2.5), "2.5");
+        assert_eq!(fmt_tick(0.126), "0.13");
+    }
+
+    #[test]
+    fn the_shipped_font_registers() {
+        register_font().expect("font");
+    }
+}
