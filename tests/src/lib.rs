@@ -57,29 +57,42 @@ pub fn start(program: &Path, args: &[&str]) -> Child {
 }
 
 /// Waits for `child` under a watchdog: if it has not exited after `limit`, it is killed and the
-/// test fails (the limit is a hang detector, not a speed assertion).
+/// test fails (the limit is a hang detector, not a speed assertion). Its output is drained while
+/// it runs, so a child writing more than a pipe holds never blocks.
 pub fn finish(mut child: Child, limit: Duration) -> Finished {
+    fn drain(pipe: Option<impl std::io::Read + Send + 'static>) -> std::thread::JoinHandle<String> {
+        std::thread::spawn(move || {
+            let mut text = String::new();
+            if let Some(mut p) = pipe {
+                let mut bytes = Vec::new();
+                let _ = p.read_to_end(&mut bytes);
+                text = String::from_utf8_lossy(&bytes).into_owned();
+            }
+            text
+        })
+    }
+    let out = drain(child.stdout.take());
+    let err = drain(child.stderr.take());
     let deadline = Instant::now() + limit;
-    loop {
+    let status = loop {
         match child.try_wait() {
-            Ok(Some(_)) => break,
+            Ok(Some(status)) => break status,
             Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
             Ok(None) => {
                 let _ = child.kill();
-                let out = child.wait_with_output().expect("output");
+                let _ = child.wait();
                 panic!(
                     "watchdog: process still running after {limit:?}; stderr:\n{}",
-                    String::from_utf8_lossy(&out.stderr)
+                    err.join().unwrap_or_default()
                 );
             }
             Err(e) => panic!("wait failed: {e}"),
         }
-    }
-    let out = child.wait_with_output().expect("output");
+    };
     Finished {
-        status: out.status,
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        status,
+        stdout: out.join().unwrap_or_default(),
+        stderr: err.join().unwrap_or_default(),
     }
 }
 
