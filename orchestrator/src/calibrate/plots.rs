@@ -193,7 +193,16 @@ where
         .label("samples")
         .legend(|(x, y)| Circle::new((x + 10, y), 3, BLUE.filled()));
     for l in &p.lines {
-        let pts: Vec<(f64, f64)> = l.points.clone();
+        // Keep the part inside the panel (plotters would clamp the rest onto the border).
+        let pts: Vec<(f64, f64)> = l
+            .points
+            .iter()
+            .copied()
+            .filter(|(a, b)| (xr.start..=xr.end).contains(a) && (yr.start..=yr.end).contains(b))
+            .collect();
+        if pts.len() < 2 {
+            continue;
+        }
         let anno = match l.kind {
             LineKind::Identity => chart
                 .draw_series(LineSeries::new(pts, BLACK.stroke_width(2)))
@@ -344,8 +353,8 @@ fn draw_fig4<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig4<'_>) ->
     top.draw(&Text::new(header, (20, 14), ("sans-serif", 24).into_font()))
         .map_err(err)?;
     let areas = body.split_evenly((2, 2));
-    let xs_lin = grid(0.0, r_max * 1.02, 100, false);
-    let xs_log = grid(r_min * 0.98, r_max * 1.02, 100, true);
+    let xs_lin = grid(0.0, r_max * 1.02, 400, false);
+    let xs_log = grid(r_min * 0.98, r_max * 1.02, 400, true);
     let f = 20;
     panel(
         &areas[0],
@@ -376,7 +385,7 @@ fn draw_fig4<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig4<'_>) ->
             font: f,
         },
     )?;
-    let ts = grid(0.0, TAU, 100, false);
+    let ts = grid(0.0, TAU, 400, false);
     let mut tl = vec![Line {
         points: ts.iter().map(|&t| (t, t)).collect(),
         kind: LineKind::Identity,
@@ -488,7 +497,7 @@ fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) ->
     .map_err(err)?;
     let areas = body.split_evenly((d.envs.len(), d.fogs.len()));
     let (_, r_max) = d.r_range;
-    let xs = grid(0.0, r_max * 1.02, 80, false);
+    let xs = grid(0.0, r_max * 1.02, 300, false);
     for (ei, env) in d.envs.iter().enumerate() {
         for (fi, fog) in d.fogs.iter().enumerate() {
             let area = &areas[ei * d.fogs.len() + fi];
