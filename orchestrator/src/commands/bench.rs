@@ -56,8 +56,9 @@ pub struct BenchArgs {
         default_value = "2,3,4,8,16,32,64,128,256,512,1024"
     )]
     pub n: Vec<usize>,
-    /// Trials per size of the simulator.
-    #[arg(long, default_value_t = 64)]
+    /// Trials per size of the simulator (32 keeps the default run under 10 minutes on two
+    /// busy cores: N = 1024 costs about 4.4e8 steps per trial).
+    #[arg(long, default_value_t = 32)]
     pub trials: usize,
     /// simulate, launch or both.
     #[arg(long, value_enum, default_value_t = ModeArg::Simulate)]
