@@ -23,6 +23,8 @@
 
 /// The pinhole camera and the drone pose.
 pub mod camera;
+/// The paper's Fig. 3: frames side by side with the inlier matches.
+pub mod draw;
 /// Owned and borrowed RGB8 images, PNG input and output.
 pub mod image;
 mod noise;
@@ -32,6 +34,7 @@ pub mod pipeline;
 pub mod scene;
 
 pub use camera::{Camera, CameraError, Pose};
+pub use draw::{DrawError, draw_matches};
 pub use image::{Image, ImageError, ImageView};
 pub use pipeline::{
     Degeneracy, Detector, Diagnostics, EstimateError, Frame, Headings, Matcher, Model, ModelChoice,

@@ -556,7 +556,7 @@ impl Pipeline {
     }
 
     fn features(&mut self, view: ImageView<'_>, frame: Frame) -> Result<Features, EstimateError> {
-        let gray = view.to_gray();
+        let gray = gray_like_opencv(view).map_err(cv("converting the frame to grey"))?;
         let mut keypoints = Vector::new();
         let mut descriptors = Mat::default();
         {
@@ -836,6 +836,16 @@ impl Pipeline {
         }
         Ok(())
     }
+}
+
+/// Grey levels exactly as OpenCV's `cvtColor(RGB2GRAY)` computes them (so results match
+/// OpenCV pipelines written in other languages bit for bit).
+fn gray_like_opencv(view: ImageView<'_>) -> opencv::Result<Vec<u8>> {
+    let flat = Mat::from_slice(view.data())?;
+    let rgb = flat.reshape(3, view.height() as i32)?;
+    let mut gray = Mat::default();
+    imgproc::cvt_color(&rgb, &mut gray, imgproc::COLOR_RGB2GRAY, 0)?;
+    Ok(gray.data_bytes()?.to_vec())
 }
 
 /// Refines points in place with `cornerSubPix`; points that move more than 1 px are kept.

@@ -1,12 +1,125 @@
-//! `swarm perceive`.
+//! `swarm perceive`: the relative position of the current drone from two downward frames.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use vision::{Camera, Headings, Image, Pipeline, PipelineOptions};
 
 use super::CommandResult;
 
 /// Arguments of `swarm perceive`.
 #[derive(Debug, clap::Args)]
-pub struct PerceiveArgs {}
+pub struct PerceiveArgs {
+    /// The predecessor's frame.
+    pub pred: PathBuf,
+    /// The current drone's frame.
+    pub cur: PathBuf,
+    /// Height of the predecessor's camera above the ground it sees, metres.
+    #[arg(long)]
+    pub altitude: f64,
+    /// Heading of both drones (or of the predecessor, with --cur-heading), degrees
+    /// counter-clockwise from east.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub heading: f64,
+    /// Heading of the current drone, degrees (default: --heading).
+    #[arg(long, allow_hyphen_values = true)]
+    pub cur_heading: Option<f64>,
+    /// Feature detector: orb, sift or akaze.
+    #[arg(long, default_value = "orb")]
+    pub detector: String,
+    /// Matcher: bf or flann.
+    #[arg(long, default_value = "bf")]
+    pub matcher: String,
+    /// Model: auto, homography or essential.
+    #[arg(long, default_value = "auto")]
+    pub model: String,
+    /// Horizontal field of view of the camera, degrees.
+    #[arg(long, default_value_t = 90.0)]
+    pub hfov: f64,
+    /// Print the estimate as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the two frames side by side with the inlier matches drawn.
+    #[arg(long)]
+    pub draw: Option<PathBuf>,
+}
 
 /// Runs `swarm perceive`.
-pub fn run(_args: &PerceiveArgs) -> CommandResult {
-    super::not_built("perceive")
+pub fn run(args: &PerceiveArgs) -> CommandResult {
+    let pred = Image::load(&args.pred)
+        .with_context(|| format!("predecessor frame {}", args.pred.display()))?;
+    let cur =
+        Image::load(&args.cur).with_context(|| format!("current frame {}", args.cur.display()))?;
+    if (pred.width(), pred.height()) != (cur.width(), cur.height()) {
+        anyhow::bail!(
+            "frames differ in size: {} is {}x{}, {} is {}x{}",
+            args.pred.display(),
+            pred.width(),
+            pred.height(),
+            args.cur.display(),
+            cur.width(),
+            cur.height()
+        );
+    }
+    let camera = Camera::new(pred.width(), pred.height(), args.hfov).context("--hfov")?;
+    let options = PipelineOptions {
+        detector: args.detector.parse().context("--detector")?,
+        matcher: args.matcher.parse().context("--matcher")?,
+        model: args.model.parse().context("--model")?,
+        ..PipelineOptions::default()
+    };
+    let headings = Headings {
+        pred_rad: args.heading.to_radians(),
+        cur_rad: args.cur_heading.unwrap_or(args.heading).to_radians(),
+    };
+    let mut pipeline = Pipeline::new(&options).context("creating the pipeline")?;
+    let estimate = pipeline
+        .estimate(pred.view(), cur.view(), &camera, args.altitude, headings)
+        .with_context(|| {
+            format!(
+                "estimating the relative position from {} and {}",
+                args.pred.display(),
+                args.cur.display()
+            )
+        })?;
+    if let Some(path) = &args.draw {
+        let figure = vision::draw_matches(pred.view(), cur.view(), &estimate)
+            .context("drawing the matches")?;
+        figure
+            .save(path)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    let d = &estimate.diagnostics;
+    if args.json {
+        let mut value = serde_json::to_value(&estimate).context("serialising the estimate")?;
+        if let Some(obj) = value.get_mut("diagnostics").and_then(|v| v.as_object_mut()) {
+            obj.remove("inlier_pairs");
+        }
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&value).context("serialising the estimate")?
+        );
+    } else {
+        println!(
+            "dx {:.3} m  dy {:.3} m  r {:.3} m  theta {:.2}° ({:.4} rad, in [0, 2π))",
+            estimate.dx,
+            estimate.dy,
+            estimate.r,
+            estimate.theta.to_degrees(),
+            estimate.theta
+        );
+        println!(
+            "model {}  keypoints {}/{}  matches {}  inliers {}  R_H {}  relative yaw {:.2}°",
+            d.model,
+            d.keypoints_pred,
+            d.keypoints_cur,
+            d.matches,
+            d.inliers,
+            d.homography_score_ratio
+                .map_or("-".to_string(), |r| format!("{r:.3}")),
+            d.rotation_rad.to_degrees()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
