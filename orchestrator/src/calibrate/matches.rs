@@ -133,7 +133,11 @@ fn draw_overlay<DB: DrawingBackend>(
                     BLACK,
                 ),
                 TileOutcome::Failed { reason } => {
-                    (format!("{env}, fog {fog}: FAILED — {reason}"), RED)
+                    let mut r: String = reason.chars().take(48).collect();
+                    if r.len() < reason.len() {
+                        r.push('…');
+                    }
+                    (format!("{env}, fog {fog}: FAILED — {r}"), RED)
                 }
             };
             let font = ("sans-serif", 17).into_font().color(&colour);

@@ -122,6 +122,19 @@ struct Panel {
     font: u32,
 }
 
+/// A value with about three significant digits.
+fn short(v: f64) -> String {
+    if v >= 1000.0 {
+        format!("{v:.3e}")
+    } else if v >= 100.0 {
+        format!("{v:.0}")
+    } else if v >= 10.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
 fn fmt_tick(v: f64) -> String {
     let a = v.abs();
     if a == 0.0 {
@@ -516,14 +529,15 @@ fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) ->
                 .contracts
                 .iter()
                 .take(2)
-                .map(|c| format!("a{:.0} = {:.3}", c.p * 100.0, c.a_p))
+                .map(|c| format!("a{:.0} {}", c.p * 100.0, short(c.a_p)))
                 .collect();
             panel(
                 area,
                 &Panel {
                     title: format!(
-                        "{env}, fog {fog}: {}, {:.0} % failed",
+                        "{env} {fog}: {}{}{:.0} % failed",
                         a_text.join(", "),
+                        if a_text.is_empty() { "" } else { ", " },
                         g.failure_rate * 100.0
                     ),
                     x_desc: "true r (m)".into(),
@@ -533,7 +547,7 @@ fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) ->
                     log: false,
                     points: pts,
                     lines: radial_lines(g, &xs, false),
-                    font: 16,
+                    font: 15,
                 },
             )?;
         }
@@ -597,7 +611,7 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
         .map_err(err)?;
     chart
         .configure_mesh()
-        .x_desc("fog level (AirSim-like 0..1 scale)")
+        .x_desc("fog level (vision Weather::fog)")
         .y_desc("step radius a (log scale, dimensionless)")
         .label_style(("sans-serif", 18))
         .axis_desc_style(("sans-serif", 20))
@@ -677,6 +691,7 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
         .configure_mesh()
         .x_desc("fog level")
         .y_desc("failed estimates (%)")
+        .y_label_formatter(&|v| format!("{v:.0}"))
         .label_style(("sans-serif", 18))
         .axis_desc_style(("sans-serif", 20))
         .x_label_formatter(&|v| format!("{v:.3}"))
