@@ -146,7 +146,7 @@ pub struct Agent {
     reports: Publisher<Report>,
     exits: Publisher<Exiting>,
     /// Kept open for the whole run: a subscriber loses the samples of a closed publisher.
-    _hello: Publisher<Hello>,
+    hello: Publisher<Hello>,
 }
 
 impl std::fmt::Debug for Agent {
@@ -260,7 +260,7 @@ impl Agent {
             gossip_from_next,
             reports,
             exits,
-            _hello: hello,
+            hello,
         })
     }
 
@@ -270,8 +270,19 @@ impl Agent {
         let poll = Duration::from_millis(self.config.waits.liveness_poll_ms.max(1));
         let silence = Duration::from_millis(self.config.waits.silence_ms);
         let mut last_command = Instant::now();
+        let mut commanded = false;
         loop {
             let Some(cmd) = self.commands.recv_timeout(poll)? else {
+                if !commanded {
+                    // Until the first command, say hello again each poll period: a hello lost
+                    // in a full buffer (many agents starting at once) must not stall the start.
+                    self.hello.send(&Hello {
+                        agent: self.id,
+                        pid: std::process::id(),
+                        ready: 1,
+                        ..Default::default()
+                    })?;
+                }
                 if std::os::unix::process::parent_id() != parent {
                     tracing::warn!(agent = self.id, parent, "orchestrator gone: exiting");
                     return Ok(Exit::OrchestratorGone);
@@ -283,6 +294,7 @@ impl Agent {
                 continue;
             };
             last_command = Instant::now();
+            commanded = true;
             match cmd.kind {
                 CommandKind::ROUND => {
                     if self.injected_fault(cmd.round) {

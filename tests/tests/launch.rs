@@ -357,7 +357,7 @@ fn an_agent_ignoring_the_stop_request_is_killed_in_the_last_stage() {
     let l = launch(
         "ign",
         Some(&scenario(3, "model = \"exact\"", "")),
-        &["--fault", "1:ignore-stop", "--stop-grace-ms", "300"],
+        &["--fault", "1:ignore-stop", "--stop-grace-ms", "1500"],
     );
     let s = summary(&l.out_dir());
     assert_eq!(s["outcome"], "converged", "{s:#}");

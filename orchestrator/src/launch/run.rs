@@ -451,11 +451,12 @@ fn round_seed(seed: u64, round: u64) -> u64 {
 }
 
 struct Ports {
-    swarm: Swarm,
     commands: Vec<Publisher<RoundCommand>>,
     reports: Subscriber<Report>,
     hellos: Subscriber<Hello>,
     exits: Subscriber<Exiting>,
+    /// The orchestrator's node; declared last so it is dropped after every port.
+    _swarm: Swarm,
 }
 
 /// How the round loop ended.
@@ -531,11 +532,11 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         );
     }
     let ports = Ports {
-        swarm,
         commands,
         reports,
         hellos,
         exits,
+        _swarm: swarm,
     };
     let y0 = initial_relative_positions(s);
     let mut world = World::new(
@@ -662,11 +663,8 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
             status: describe_status(e.status()),
         })
         .collect();
-    let _ = ports.swarm.remove_dead_nodes();
     drop(ports);
-    if let Err(e) = broker_free_ipc::liveness::remove_run_leftovers(&opts.run_id) {
-        tracing::warn!(error = %e, "run leftovers not removed");
-    }
+    clean_up_run(&opts.run_id);
     let leftover_resources = leftovers(&opts.run_id);
     if let (Some(t), Some(path)) = (&orchestrator_trace, &opts.trace) {
         let own = trace_dir.join("orchestrator.json");
@@ -717,6 +715,29 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
     };
     write_json_atomic(&out.join("summary.json"), &summary)?;
     Ok(summary)
+}
+
+/// Once every process of the run has exited: removes the resources of dead nodes (agents that
+/// were killed cannot clean up after themselves) and the run's leftover files. Agents that exit
+/// at the same moment clean up too, so this retries for a moment while nodes are still listed.
+fn clean_up_run(run: &RunId) {
+    use broker_free_ipc::liveness::{LeftoverError, remove_dead_nodes, remove_run_leftovers};
+    let deadline = Instant::now() + Duration::from_secs(2);
+    loop {
+        if let Err(e) = remove_dead_nodes(run) {
+            tracing::debug!(error = %e, "dead-node cleanup");
+        }
+        match remove_run_leftovers(run) {
+            Ok(_) => return,
+            Err(LeftoverError::StillInUse { .. }) if Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(e) => {
+                tracing::warn!(run = %run, error = %e, "run leftovers not removed");
+                return;
+            }
+        }
+    }
 }
 
 /// Files under /dev/shm and the iceoryx2 folders that carry the run's prefix.
@@ -812,6 +833,12 @@ fn wait_for_hellos(
                 ready[h.agent as usize] = true;
             }
             Ok(_) => {}
+            Err(_) if interrupt.load(Ordering::Relaxed) => {
+                return Some(LoopEnd::new(
+                    Outcome::Interrupted,
+                    "interrupted during start-up",
+                ));
+            }
             Err(e) => {
                 return Some(LoopEnd::new(
                     Outcome::Error,
@@ -979,6 +1006,13 @@ fn rounds(
         let reports = match wait_reports(ports, sup, round, lo, timeout, interrupt, logs) {
             Ok(Wait::Got(r)) => r,
             Ok(Wait::End(e)) => return e,
+            // A Ctrl-C can interrupt the wait on the event itself.
+            Err(_) if interrupt.load(Ordering::Relaxed) => {
+                return LoopEnd::new(
+                    Outcome::Interrupted,
+                    format!("interrupted in round {round}"),
+                );
+            }
             Err(e) => {
                 return LoopEnd::new(
                     Outcome::Error,
