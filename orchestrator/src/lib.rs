@@ -7,3 +7,4 @@ pub mod calibrate;
 pub mod commands;
 pub mod launch;
 pub mod scenario;
+pub mod viewer;

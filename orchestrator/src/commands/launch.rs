@@ -49,6 +49,11 @@ pub struct LaunchArgs {
     /// How long the agents may take to start, milliseconds.
     #[arg(long, default_value_t = 30_000)]
     pub startup_timeout_ms: u64,
+    /// Show the run in Rerun from its start, in a separate `swarm view` process: `--view`
+    /// starts a viewer, `--view=PORT` serves for `rerun --connect`, `--view=FILE.rrd` records.
+    #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "spawn",
+          value_name = "spawn|PORT|FILE.rrd", value_parser = crate::viewer::hook::ViewMode::parse)]
+    pub view: Option<crate::viewer::hook::ViewMode>,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -118,7 +123,25 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         opts.run_id,
         out_dir.display()
     );
+    // For viewers (`swarm view`, `--view`): the run's static facts, before any round.
+    crate::viewer::header::RunHeader::from_scenario(
+        &opts.scenario,
+        opts.run_id.as_str(),
+        std::process::id(),
+    )
+    .write(&out_dir)
+    .context("writing the viewer header")?;
+    let view = match &args.view {
+        Some(mode) => Some(
+            crate::viewer::hook::spawn_view(&std::env::current_exe()?, &out_dir, mode)
+                .context("cannot start `swarm view`")?,
+        ),
+        None => None,
+    };
     let s = launch(&opts, &INTERRUPTED);
+    if let Some(v) = view {
+        v.finish(s.is_err(), opts.stop_grace);
+    }
     let s = s.with_context(|| format!("swarm launch of {}", opts.scenario.origin))?;
     let mut o = String::new();
     macro_rules! outln {

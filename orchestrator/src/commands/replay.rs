@@ -1,12 +1,59 @@
-//! `swarm replay`.
+//! `swarm replay`: turn a recorded run (its `rounds.jsonl`) into a Rerun recording.
 
 use super::CommandResult;
+use std::path::PathBuf;
 
 /// Arguments of `swarm replay`.
 #[derive(Debug, clap::Args)]
-pub struct ReplayArgs {}
+pub struct ReplayArgs {
+    /// The run folder (with `rounds.jsonl` and `view-header.json` or `summary.json`).
+    #[arg(required_unless_present = "inspect")]
+    pub run_dir: Option<PathBuf>,
+    /// Write the recording to FILE.rrd [default: RUN_DIR/recording.rrd].
+    #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["spawn", "port"])]
+    pub save: Option<PathBuf>,
+    /// Start a Rerun viewer (`rerun` on PATH) and stream to it.
+    #[arg(long, conflicts_with = "port")]
+    pub spawn: bool,
+    /// Serve the recording on 127.0.0.1:PORT for `rerun --connect` until Ctrl-C.
+    #[arg(long)]
+    pub port: Option<u16>,
+    /// Instead: read FILE.rrd back and print, as JSON, its entities, their `round` time steps
+    /// and components.
+    #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["run_dir", "save", "spawn", "port"])]
+    pub inspect: Option<PathBuf>,
+}
 
 /// Runs `swarm replay`.
+#[cfg(not(feature = "rerun"))]
 pub fn run(_args: &ReplayArgs) -> CommandResult {
-    super::not_built("replay")
+    anyhow::bail!("{}", crate::viewer::NOT_BUILT)
+}
+
+/// Runs `swarm replay`.
+#[cfg(feature = "rerun")]
+pub fn run(args: &ReplayArgs) -> CommandResult {
+    use crate::viewer::follow::Mode;
+    use crate::viewer::rerun_sink::Target;
+    use anyhow::Context;
+    if let Some(file) = &args.inspect {
+        let contents = crate::viewer::rrd::inspect(file)?;
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&contents).context("serialising the contents")?
+        );
+        return Ok(std::process::ExitCode::SUCCESS);
+    }
+    let dir = args
+        .run_dir
+        .as_ref()
+        .context("a run folder is required (or --inspect FILE.rrd)")?;
+    anyhow::ensure!(dir.is_dir(), "run folder {} does not exist", dir.display());
+    let target = match (&args.save, args.spawn, args.port) {
+        (Some(f), _, _) => Target::Save(f.clone()),
+        (None, true, _) => Target::Spawn,
+        (None, false, Some(port)) => Target::Serve { port },
+        (None, false, None) => Target::Save(dir.join("recording.rrd")),
+    };
+    super::view::show(dir, &target, Mode::Replay, false)
 }

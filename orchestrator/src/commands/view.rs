@@ -1,12 +1,190 @@
-//! `swarm view`.
+//! `swarm view`: attach a Rerun viewer to a running swarm, at any time.
 
 use super::CommandResult;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `swarm view`.
 #[derive(Debug, clap::Args)]
-pub struct ViewArgs {}
+pub struct ViewArgs {
+    /// The run: its folder, or its run id (a folder under --runs-dir) [default: the only
+    /// running swarm under --runs-dir].
+    pub run: Option<String>,
+    /// Where `swarm launch` puts runs by default.
+    #[arg(long, default_value = "runs")]
+    pub runs_dir: PathBuf,
+    /// Serve the recording on 127.0.0.1:PORT for `rerun --connect` (the default, port 9876).
+    #[arg(long, conflicts_with_all = ["spawn", "save"])]
+    pub port: Option<u16>,
+    /// Start a Rerun viewer (`rerun` on PATH) and stream to it.
+    #[arg(long, conflicts_with = "save")]
+    pub spawn: bool,
+    /// Write the recording to FILE.rrd instead.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub save: Option<PathBuf>,
+    /// When serving, exit once the run ends instead of serving until Ctrl-C.
+    #[arg(long)]
+    pub exit_at_end: bool,
+}
+
+/// The run folder named by `run` (a path or a run id), or the only running swarm.
+pub fn resolve_run(run: Option<&str>, runs_dir: &Path) -> anyhow::Result<PathBuf> {
+    use crate::viewer::follow::running_swarms;
+    match run {
+        Some(r) => {
+            let as_path = PathBuf::from(r);
+            if as_path.is_dir() {
+                return Ok(as_path);
+            }
+            let under = runs_dir.join(r);
+            anyhow::ensure!(
+                under.is_dir(),
+                "run {r:?}: neither a folder nor a run id under {} (running there: {})",
+                runs_dir.display(),
+                describe(&running_swarms(runs_dir))
+            );
+            Ok(under)
+        }
+        None => {
+            let running = running_swarms(runs_dir);
+            match running.as_slice() {
+                [one] => Ok(one.clone()),
+                [] => anyhow::bail!(
+                    "no running swarm under {} (start one with `swarm launch`, or name a run folder)",
+                    runs_dir.display()
+                ),
+                many => anyhow::bail!(
+                    "{} swarms are running under {}: name one of {}",
+                    many.len(),
+                    runs_dir.display(),
+                    describe(many)
+                ),
+            }
+        }
+    }
+}
+
+fn describe(runs: &[PathBuf]) -> String {
+    if runs.is_empty() {
+        return "none".into();
+    }
+    runs.iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
 
 /// Runs `swarm view`.
+#[cfg(not(feature = "rerun"))]
 pub fn run(_args: &ViewArgs) -> CommandResult {
-    super::not_built("view")
+    anyhow::bail!("{}", crate::viewer::NOT_BUILT)
+}
+
+/// Runs `swarm view`.
+#[cfg(feature = "rerun")]
+pub fn run(args: &ViewArgs) -> CommandResult {
+    use crate::viewer::rerun_sink::Target;
+    let dir = resolve_run(args.run.as_deref(), &args.runs_dir)?;
+    let target = match (&args.save, args.spawn, args.port) {
+        (Some(f), _, _) => Target::Save(f.clone()),
+        (None, true, _) => Target::Spawn,
+        (None, false, p) => Target::Serve {
+            port: p.unwrap_or(9876),
+        },
+    };
+    show(
+        &dir,
+        &target,
+        crate::viewer::follow::Mode::Follow,
+        args.exit_at_end,
+    )
+}
+
+/// Shows the run in `dir` on `target`; shared by `swarm view` (follow) and `swarm replay`.
+#[cfg(feature = "rerun")]
+pub(crate) fn show(
+    dir: &Path,
+    target: &crate::viewer::rerun_sink::Target,
+    mode: crate::viewer::follow::Mode,
+    exit_at_end: bool,
+) -> CommandResult {
+    use crate::viewer::follow::{Ending, drive};
+    use crate::viewer::header::RunHeader;
+    use crate::viewer::rerun_sink::{RerunSink, Target, connect_url, open};
+    use anyhow::Context;
+    use std::process::ExitCode;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    // The header names the run (the recording id); in follow mode `drive` waits for it.
+    let (run_id, followers) = match RunHeader::read(dir) {
+        Ok(h) => (h.run_id, h.followers),
+        Err(_) if mode == crate::viewer::follow::Mode::Follow => (
+            dir.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "swarm".into()),
+            0,
+        ),
+        Err(e) => return Err(e).with_context(|| format!("run folder {}", dir.display())),
+    };
+    let rec = open(target, &run_id, followers).with_context(|| match target {
+        Target::Serve { port } => format!("cannot serve on 127.0.0.1:{port} (port in use?)"),
+        Target::Spawn => format!(
+            "cannot start the Rerun viewer `rerun`: install it with {}",
+            crate::viewer::INSTALL_VIEWER
+        ),
+        Target::Save(p) => format!("cannot write {}", p.display()),
+    })?;
+    match target {
+        Target::Serve { port } => eprintln!(
+            "swarm view: serving run {run_id} on 127.0.0.1:{port}; see it with: rerun --connect {}",
+            connect_url(*port)
+        ),
+        Target::Spawn => eprintln!("swarm view: streaming run {run_id} to a Rerun viewer"),
+        Target::Save(p) => eprintln!("swarm view: recording run {run_id} to {}", p.display()),
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // Ignored when a handler is already installed (e.g. by the caller).
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
+    }
+    let mut sink = RerunSink::new(rec);
+    let report = drive(dir, &mut sink, mode, &stop, |r| {
+        if r.attached_live {
+            println!(
+                "attached to run {} at round {} (the run is still going)",
+                r.run_id, r.attached_at_round
+            );
+        } else {
+            println!(
+                "read run {}: {} rounds recorded",
+                r.run_id, r.attached_at_round
+            );
+        }
+    })
+    .with_context(|| format!("viewing {}", dir.display()))?;
+    let ending = match &report.ending {
+        Ending::Replayed => "replayed".to_owned(),
+        Ending::Finished(o) => format!("run finished: {o}"),
+        Ending::Vanished => "the launch process is gone without a summary".to_owned(),
+        Ending::Interrupted => "interrupted".to_owned(),
+    };
+    println!(
+        "shown: {} rounds of run {} ({ending})",
+        report.rounds, report.run_id
+    );
+    if let Target::Serve { port } = target
+        && !exit_at_end
+        && report.ending != Ending::Interrupted
+    {
+        eprintln!(
+            "swarm view: still serving on 127.0.0.1:{port} ({}); Ctrl-C to stop",
+            connect_url(*port)
+        );
+        while !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+    }
+    drop(sink);
+    Ok(ExitCode::SUCCESS)
 }

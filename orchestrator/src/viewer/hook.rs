@@ -1,0 +1,107 @@
+//! What `swarm launch` does for viewers: write the header at the start, and with `--view`
+//! start `swarm view` for its own run folder as a separate process (so the swarm never waits
+//! for it) and wait for it at the end.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+/// Where `swarm launch --view[=MODE]` sends the run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ViewMode {
+    /// `--view` or `--view=spawn`: start a Rerun viewer.
+    Spawn,
+    /// `--view=PORT`: serve on 127.0.0.1:PORT for `rerun --connect` while the run lasts.
+    Serve(u16),
+    /// `--view=FILE.rrd`: record to a file.
+    Save(PathBuf),
+}
+
+impl ViewMode {
+    /// Parses `spawn`, a port number, or a path ending in `.rrd`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        if s == "spawn" {
+            return Ok(Self::Spawn);
+        }
+        if let Ok(port) = s.parse::<u16>() {
+            return Ok(Self::Serve(port));
+        }
+        if s.ends_with(".rrd") {
+            return Ok(Self::Save(PathBuf::from(s)));
+        }
+        Err(format!(
+            "--view={s:?}: expected `spawn`, a port number (serve for `rerun --connect`) or a FILE.rrd"
+        ))
+    }
+
+    fn args(&self) -> Vec<String> {
+        match self {
+            Self::Spawn => vec!["--spawn".into()],
+            // Serving ends with the run, so that `swarm launch` does not wait for a Ctrl-C.
+            Self::Serve(p) => vec!["--port".into(), p.to_string(), "--exit-at-end".into()],
+            Self::Save(f) => vec!["--save".into(), f.display().to_string()],
+        }
+    }
+}
+
+/// The `swarm view` process of a launch.
+#[derive(Debug)]
+pub struct ViewChild {
+    child: Child,
+}
+
+/// Starts `swarm view RUN_DIR ...` (the same `swarm` binary) for the run in `out_dir`.
+pub fn spawn_view(swarm: &Path, out_dir: &Path, mode: &ViewMode) -> std::io::Result<ViewChild> {
+    let child = Command::new(swarm)
+        .arg("view")
+        .arg(out_dir)
+        .args(mode.args())
+        // Its progress lines would mix with the launch's report; its errors still show.
+        .stdout(std::process::Stdio::null())
+        .spawn()?;
+    Ok(ViewChild { child })
+}
+
+impl ViewChild {
+    /// Waits for the viewer process. It ends by itself once the run's `summary.json` is
+    /// written; when the launch failed before any
+    /// summary, it is asked to stop (SIGTERM), then killed after `grace`.
+    pub fn finish(mut self, launch_failed: bool, grace: Duration) {
+        if launch_failed {
+            let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+            let deadline = Instant::now() + grace;
+            while Instant::now() < deadline {
+                if matches!(self.child.try_wait(), Ok(Some(_))) {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = self.child.kill();
+        }
+        match self.child.wait() {
+            Ok(s) if !s.success() => {
+                tracing::warn!(status = %s, "swarm view ended with an error");
+            }
+            Ok(_) => {}
+            Err(e) => tracing::warn!(error = %e, "cannot wait for swarm view"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn view_modes_parse_and_bad_ones_say_what_is_expected() {
+        assert_eq!(ViewMode::parse("spawn"), Ok(ViewMode::Spawn));
+        assert_eq!(ViewMode::parse("9877"), Ok(ViewMode::Serve(9877)));
+        assert_eq!(
+            ViewMode::parse("out/run.rrd"),
+            Ok(ViewMode::Save("out/run.rrd".into()))
+        );
+        let e = ViewMode::parse("nope").expect_err("bad");
+        assert!(e.contains("expected `spawn`"), "{e}");
+    }
+}

@@ -1,0 +1,448 @@
+//! The Rerun side: a [`FrameSink`] that logs each round at time `round` (and `sim_time`), the
+//! blueprint of the first layout, and the opening of a recording stream (serve, spawn, save).
+//!
+//! Entities (the y axis is flipped so that north is up in Rerun's 2-D view):
+//! `world/agents` (labelled points), `world/targets` (static), `world/trails`, `world/pair`,
+//! `world/moves`, `world/lattice/{rings,rays,cell}`, `z/radial/<i>`, `z/angular/<i>`,
+//! `contract/{violations,violations_total}`, `distance/{min_any,min_consecutive,max_consecutive,d_min,d_max}`,
+//! `time/{sim_dt_s,wall_dt_ms}`, `events` (text log) and `run` (a text document).
+
+use super::follow::{FrameSink, SinkError};
+use super::state::{Event, Frame, Level, MAX_SERIES_FOLLOWERS, WorldState};
+use rerun::blueprint::components::{PanelState, PlayState};
+use rerun::blueprint::{
+    Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial2DView,
+    TextLogView, TimePanel, TimeSeriesView, Vertical,
+};
+use rerun::{
+    Arrows2D, Color, LineStrips2D, Points2D, RecordingStream, Scalars, SeriesLines, TextDocument,
+    TextLog,
+};
+
+/// The application id of every recording of a swarm.
+pub const APPLICATION_ID: &str = "swarm";
+
+const LEADER: [u8; 3] = [240, 160, 20];
+const FOLLOWER: [u8; 3] = [70, 130, 200];
+const ACTIVE: [u8; 3] = [220, 40, 40];
+const TARGET: [u8; 3] = [150, 150, 150];
+const LATTICE: [u8; 3] = [120, 170, 120];
+
+fn sink_err(what: impl Into<String>) -> impl FnOnce(rerun::RecordingStreamError) -> SinkError {
+    let what = what.into();
+    move |e| SinkError {
+        what,
+        source: Some(Box::new(e)),
+    }
+}
+
+fn rgb(c: [u8; 3]) -> Color {
+    Color::from_rgb(c[0], c[1], c[2])
+}
+
+fn p(q: [f64; 2]) -> [f32; 2] {
+    [q[0] as f32, -q[1] as f32]
+}
+
+fn circle(center: [f64; 2], r: f64) -> Vec<[f32; 2]> {
+    (0..=96)
+        .map(|k| {
+            let t = f64::from(k) * std::f64::consts::TAU / 96.0;
+            p([center[0] + r * t.cos(), center[1] + r * t.sin()])
+        })
+        .collect()
+}
+
+/// The first layout: the world on the left; `z`, distances, violations and time per round, and
+/// the events on the right.
+pub fn blueprint(followers: usize) -> Blueprint {
+    let series = |name: &str, origin: &str| -> ContainerLike {
+        TimeSeriesView::new(name).with_origin(origin).into()
+    };
+    let mut right = vec![
+        series("z radial (per follower)", "/z/radial"),
+        series("z angular (per follower)", "/z/angular"),
+    ];
+    if followers > MAX_SERIES_FOLLOWERS {
+        right.truncate(0);
+        right.push(series("z spread", "/z"));
+    }
+    right.push(series("distances vs d_min, d_max (m)", "/distance"));
+    right.push(series("contract violations", "/contract"));
+    right.push(series("time per round", "/time"));
+    right.push(TextLogView::new("events").with_origin("/events").into());
+    Blueprint::new(
+        Horizontal::new([
+            Spatial2DView::new("world").with_origin("/world").into(),
+            Vertical::new(right).into(),
+        ])
+        .with_column_shares([0.55, 0.45]),
+    )
+    .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+    // On the `round` time line, following the newest round (a live run moves on its own).
+    .with_time_panel(
+        TimePanel::new()
+            .with_timeline("round")
+            .with_play_state(PlayState::Following)
+            .with_state(PanelState::Collapsed),
+    )
+}
+
+/// Logs a run's frames to a Rerun recording stream.
+#[derive(Debug)]
+pub struct RerunSink {
+    rec: RecordingStream,
+    followers: usize,
+}
+
+impl RerunSink {
+    /// A sink writing to `rec`.
+    pub fn new(rec: RecordingStream) -> Self {
+        Self { rec, followers: 0 }
+    }
+
+    /// The stream.
+    pub fn stream(&self) -> &RecordingStream {
+        &self.rec
+    }
+
+    fn log_events(&self, events: &[Event]) -> Result<(), SinkError> {
+        for e in events {
+            let level = match e.level {
+                Level::Info => rerun::TextLogLevel::INFO,
+                Level::Warn => rerun::TextLogLevel::WARN,
+                Level::Error => rerun::TextLogLevel::ERROR,
+            };
+            self.rec
+                .log("events", &TextLog::new(e.text.as_str()).with_level(level))
+                .map_err(sink_err("logging an event"))?;
+        }
+        Ok(())
+    }
+
+    fn log_world(&self, state: &WorldState, f: &Frame) -> Result<(), SinkError> {
+        let rec = &self.rec;
+        let err = |what: &str| sink_err(format!("logging {what} of round {}", f.round));
+        let pair = f.pair.unwrap_or([0, 0]);
+        let active = |i: usize| f.pair.is_some() && (i as u32 == pair[0] || i as u32 == pair[1]);
+        let colors: Vec<Color> = (0..f.positions.len())
+            .map(|i| {
+                if active(i) {
+                    rgb(ACTIVE)
+                } else if i == 0 {
+                    rgb(LEADER)
+                } else {
+                    rgb(FOLLOWER)
+                }
+            })
+            .collect();
+        let labels: Vec<String> = (0..f.positions.len())
+            .map(|i| {
+                if i == 0 {
+                    "0 leader".to_owned()
+                } else {
+                    i.to_string()
+                }
+            })
+            .collect();
+        let radius = (state.header().d_min * 0.25) as f32;
+        rec.log(
+            "world/agents",
+            &Points2D::new(f.positions.iter().map(|q| p(*q)))
+                .with_colors(colors)
+                .with_labels(labels)
+                .with_radii(vec![radius; f.positions.len()]),
+        )
+        .map_err(err("the agents"))?;
+        rec.log(
+            "world/trails",
+            &LineStrips2D::new(
+                state
+                    .trails()
+                    .into_iter()
+                    .map(|t| t.into_iter().map(p).collect::<Vec<_>>()),
+            )
+            .with_colors([Color::from_unmultiplied_rgba(70, 130, 200, 120)])
+            .with_radii([radius * 0.2]),
+        )
+        .map_err(err("the trails"))?;
+        if let Some([lo, hi]) = f.pair {
+            let (a, b) = (lo as usize, hi as usize);
+            if b < f.positions.len() {
+                rec.log(
+                    "world/pair",
+                    &LineStrips2D::new([vec![p(f.positions[a]), p(f.positions[b])]])
+                        .with_colors([rgb(ACTIVE)])
+                        .with_radii([radius * 0.35])
+                        .with_labels([format!("pair ({lo}, {hi})")]),
+                )
+                .map_err(err("the pair"))?;
+            }
+            rec.log(
+                "world/moves",
+                &Arrows2D::from_vectors(f.moves.iter().map(|(from, to)| {
+                    let (a, b) = (p(*from), p(*to));
+                    [b[0] - a[0], b[1] - a[1]]
+                }))
+                .with_origins(f.moves.iter().map(|(from, _)| p(*from)))
+                .with_colors([rgb(ACTIVE)]),
+            )
+            .map_err(err("the moves"))?;
+        }
+        if let Some(l) = &f.lattice {
+            rec.log(
+                "world/lattice/rings",
+                &LineStrips2D::new(l.radii.iter().map(|r| circle(l.center, *r)))
+                    .with_colors([rgb(LATTICE)])
+                    .with_radii([radius * 0.06]),
+            )
+            .map_err(err("the lattice rings"))?;
+            let far = l.radii.last().copied().unwrap_or(1.0);
+            let near = l.radii.first().copied().unwrap_or(0.0);
+            rec.log(
+                "world/lattice/rays",
+                &LineStrips2D::new(l.angles.iter().map(|t| {
+                    vec![
+                        p([l.center[0] + near * t.cos(), l.center[1] + near * t.sin()]),
+                        p([l.center[0] + far * t.cos(), l.center[1] + far * t.sin()]),
+                    ]
+                }))
+                .with_colors([rgb(LATTICE)])
+                .with_radii([radius * 0.06]),
+            )
+            .map_err(err("the lattice rays"))?;
+            match l.cell {
+                Some(c) => rec.log(
+                    "world/lattice/cell",
+                    &Points2D::new([p(c)])
+                        .with_colors([rgb(LATTICE)])
+                        .with_radii([radius * 0.6])
+                        .with_labels([format!("new cell of {}", pair[0])]),
+                ),
+                None => rec.log("world/lattice/cell", &Points2D::new(Vec::<[f32; 2]>::new())),
+            }
+            .map_err(err("the active cell"))?;
+        }
+        Ok(())
+    }
+
+    fn log_series(&self, state: &WorldState, f: &Frame) -> Result<(), SinkError> {
+        let rec = &self.rec;
+        let err = |what: &str| sink_err(format!("logging {what} of round {}", f.round));
+        let scalar = |path: String, v: f64, what: &str| {
+            rec.log(path, &Scalars::single(v)).map_err(err(what))
+        };
+        if f.z.len() <= MAX_SERIES_FOLLOWERS {
+            for (i, z) in f.z.iter().enumerate() {
+                scalar(format!("z/radial/{}", i + 1), z[0] as f64, "z")?;
+                scalar(format!("z/angular/{}", i + 1), z[1] as f64, "z")?;
+            }
+        } else if !f.z.is_empty() {
+            let spread = |c: usize| {
+                let it = f.z.iter().map(|z| z[c]);
+                it.clone().max().unwrap_or(0) - it.min().unwrap_or(0)
+            };
+            scalar("z/radial_spread".into(), spread(0) as f64, "z")?;
+            scalar("z/angular_spread".into(), spread(1) as f64, "z")?;
+        }
+        scalar(
+            "contract/violations".into(),
+            f64::from(f.violations),
+            "violations",
+        )?;
+        scalar(
+            "contract/violations_total".into(),
+            f.violations_total as f64,
+            "violations",
+        )?;
+        if f.min_any.is_finite() {
+            scalar("distance/min_any".into(), f.min_any, "distances")?;
+            scalar(
+                "distance/min_consecutive".into(),
+                f.min_consecutive,
+                "distances",
+            )?;
+            scalar(
+                "distance/max_consecutive".into(),
+                f.max_consecutive,
+                "distances",
+            )?;
+        }
+        scalar("distance/d_min".into(), state.header().d_min, "d_min")?;
+        scalar("distance/d_max".into(), state.header().d_max, "d_max")?;
+        if f.round > 0 {
+            scalar("time/sim_dt_s".into(), f.sim_dt_s, "time")?;
+            if let Some(w) = f.wall_dt_s {
+                scalar("time/wall_dt_ms".into(), w * 1e3, "time")?;
+            }
+        }
+        Ok(())
+    }
+
+    fn set_time(&self, f: &Frame) {
+        self.rec.set_time_sequence("round", f.round as i64);
+        self.rec.set_duration_secs("sim_time", f.sim_time_s);
+    }
+}
+
+impl FrameSink for RerunSink {
+    fn start(&mut self, state: &WorldState, initial: &Frame) -> Result<(), SinkError> {
+        let h = state.header();
+        self.followers = h.followers;
+        let rec = &self.rec;
+        let err = |what: &str| sink_err(format!("logging {what}"));
+        let targets = state.targets();
+        let radius = (h.d_min * 0.25) as f32;
+        rec.log_static(
+            "world/targets",
+            &Points2D::new(targets.iter().map(|q| p(*q)))
+                .with_colors([rgb(TARGET)])
+                .with_radii([radius * 0.7])
+                .with_labels((0..targets.len()).map(|i| format!("{i}*"))),
+        )
+        .map_err(err("the targets"))?;
+        rec.log_static(
+            "world/targets/chain",
+            &LineStrips2D::new([targets.iter().map(|q| p(*q)).collect::<Vec<_>>()])
+                .with_colors([Color::from_unmultiplied_rgba(150, 150, 150, 90)])
+                .with_radii([radius * 0.1]),
+        )
+        .map_err(err("the target chain"))?;
+        let named = |path: String, name: String, color: Option<Color>| {
+            let mut s = SeriesLines::new().with_names([name]);
+            if let Some(c) = color {
+                s = s.with_colors([c]);
+            }
+            rec.log_static(path, &s).map_err(err("series styles"))
+        };
+        if h.followers <= MAX_SERIES_FOLLOWERS {
+            for i in 1..=h.followers {
+                named(format!("z/radial/{i}"), format!("z_r {i}"), None)?;
+                named(format!("z/angular/{i}"), format!("z_θ {i}"), None)?;
+            }
+        }
+        named(
+            "distance/min_any".into(),
+            "closest two agents".into(),
+            Some(rgb(ACTIVE)),
+        )?;
+        named(
+            "distance/min_consecutive".into(),
+            "min |y_i|".into(),
+            Some(rgb(FOLLOWER)),
+        )?;
+        named(
+            "distance/max_consecutive".into(),
+            "max |y_i|".into(),
+            Some(rgb(LEADER)),
+        )?;
+        named(
+            "distance/d_min".into(),
+            "d_min".into(),
+            Some(Color::from_rgb(0, 0, 0)),
+        )?;
+        named(
+            "distance/d_max".into(),
+            "d_max".into(),
+            Some(Color::from_rgb(90, 90, 90)),
+        )?;
+        named(
+            "contract/violations".into(),
+            "in this round".into(),
+            Some(rgb(ACTIVE)),
+        )?;
+        named(
+            "contract/violations_total".into(),
+            "so far".into(),
+            Some(rgb(LEADER)),
+        )?;
+        named("time/sim_dt_s".into(), "simulated s per round".into(), None)?;
+        named("time/wall_dt_ms".into(), "wall ms per round".into(), None)?;
+        rec.log_static(
+            "run",
+            &TextDocument::new(format!(
+                "# Run {}\n\nScenario `{}`, seed {}, {} followers, `{}` perception.\n\n\
+                 Log-polar quantizer a = {}, M = {}; safe set {} m < |y_i| < {} m.\n\n\
+                 Time lines: `round` (one step per gossip round, 0 = the initial state) and \
+                 `sim_time` (simulated seconds).",
+                h.run_id,
+                h.name,
+                h.seed,
+                h.followers,
+                h.perception,
+                h.step_radius,
+                h.sectors,
+                h.d_min,
+                h.d_max
+            ))
+            .with_media_type(rerun::MediaType::markdown()),
+        )
+        .map_err(err("the run description"))?;
+        self.set_time(initial);
+        self.log_world(state, initial)?;
+        self.log_series(state, initial)?;
+        self.log_events(&initial.events)
+    }
+
+    fn round(&mut self, state: &WorldState, frame: &Frame) -> Result<(), SinkError> {
+        self.set_time(frame);
+        self.log_world(state, frame)?;
+        self.log_series(state, frame)?;
+        self.log_events(&frame.events)
+    }
+
+    fn end(&mut self, _round: u64, events: &[Event]) -> Result<(), SinkError> {
+        self.log_events(events)?;
+        self.rec.flush_blocking().map_err(|e| SinkError {
+            what: "flushing the recording".into(),
+            source: Some(Box::new(e)),
+        })
+    }
+}
+
+/// Where a recording goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Target {
+    /// Serve over gRPC on `127.0.0.1:port` for `rerun --connect`.
+    Serve {
+        /// The port.
+        port: u16,
+    },
+    /// Start a Rerun viewer (the `rerun` command) and stream to it.
+    Spawn,
+    /// Write an `.rrd` file.
+    Save(std::path::PathBuf),
+}
+
+/// The URL a viewer connects to for [`Target::Serve`].
+pub fn connect_url(port: u16) -> String {
+    format!("rerun+http://127.0.0.1:{port}/proxy")
+}
+
+/// Opens a recording stream of run `run_id` (its recording id, so a replay and a live view of
+/// the same run are one recording) with the swarm blueprint.
+pub fn open(
+    target: &Target,
+    run_id: &str,
+    followers: usize,
+) -> Result<RecordingStream, rerun::RecordingStreamError> {
+    let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
+        .recording_id(run_id)
+        .recording_name(run_id)
+        .with_blueprint(blueprint(followers));
+    match target {
+        Target::Serve { port } => builder.serve_grpc_opts(
+            "127.0.0.1",
+            *port,
+            rerun::ServerOptions {
+                // The server keeps everything for viewers that connect late, up to this much;
+                // beyond it the oldest data is dropped (static data never is).
+                memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
+                ..Default::default()
+            },
+        ),
+        Target::Spawn => builder.spawn(),
+        Target::Save(path) => builder.save(path),
+    }
+}

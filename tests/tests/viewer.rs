@@ -1,0 +1,474 @@
+//! End-to-end tests of the Rerun viewer side: `swarm replay` and `swarm view` on real launched
+//! swarms (real `swarm` and `agent` processes), with the recordings read back by `swarm replay
+//! --inspect` (Rerun's own decoder). No viewer binary is needed: the recordings are `.rrd`
+//! files. Each test has its own temp dir and run id, and a watchdog.
+//!
+//! The benchmark (ignored by default; run it in release):
+//! `cargo test --release -p swarm-e2e --test viewer -- --ignored --nocapture`
+
+use serde_json::Value;
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+use swarm_e2e::{bin, unique_run_id};
+
+const WATCHDOG: Duration = Duration::from_secs(240);
+
+/// A line of `followers` followers inside the guarantees, `exact` perception.
+fn scenario(dir: &Path, followers: usize) -> std::path::PathBuf {
+    let text = format!(
+        r#"name = "viewer-e2e"
+seed = 5
+
+[swarm]
+followers = {followers}
+
+[quantizer]
+step_radius = 1.25
+sectors = 16
+omega = 0.6
+
+[safety]
+d_min = 2.0
+d_max = 20.0
+
+[formation]
+shape = "line"
+spacing_m = 5.0
+heading_deg = 180.0
+
+[initial]
+kind = "random"
+radial_spread = 3
+angular_spread = 3
+
+[perception]
+model = "exact"
+
+[run]
+max_rounds = 100000
+round_timeout_ms = 5000
+"#
+    );
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).expect("write scenario");
+    path
+}
+
+fn spawn(args: &[&str]) -> Child {
+    Command::new(bin("swarm"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start swarm")
+}
+
+/// Waits for `child` under the watchdog (a hang detector, not a speed assertion), reading its
+/// output as it comes (a full pipe would block it).
+fn wait(mut child: Child, what: &str) -> Output {
+    use std::io::Read;
+    let drain = |pipe: Option<Box<dyn Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut buf = Vec::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_end(&mut buf);
+            }
+            buf
+        })
+    };
+    let out = drain(
+        child
+            .stdout
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let err = drain(
+        child
+            .stderr
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let deadline = Instant::now() + WATCHDOG;
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("try_wait") {
+            break st;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            let stderr = err.join().unwrap_or_default();
+            panic!(
+                "watchdog: {what} still running after {WATCHDOG:?}; stderr:\n{}",
+                String::from_utf8_lossy(&stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Output {
+        status,
+        stdout: out.join().unwrap_or_default(),
+        stderr: err.join().unwrap_or_default(),
+    }
+}
+
+fn swarm(args: &[&str]) -> Output {
+    wait(spawn(args), &format!("swarm {args:?}"))
+}
+
+fn ok(out: &Output, what: &str) -> String {
+    assert!(
+        out.status.success(),
+        "{what} failed with {}:\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn launch_args<'a>(
+    scenario: &'a str,
+    out: &'a str,
+    run_id: &'a str,
+    rounds: &'a str,
+) -> Vec<&'a str> {
+    vec![
+        "launch", scenario, "--out", out, "--run-id", run_id, "--rounds", rounds, "--quiet",
+    ]
+}
+
+fn inspect(rrd: &Path) -> Value {
+    let out = swarm(&["replay", "--inspect", rrd.to_str().expect("utf-8")]);
+    serde_json::from_str(&ok(&out, "swarm replay --inspect")).expect("inspect prints JSON")
+}
+
+fn set(v: &Value) -> BTreeSet<i64> {
+    v.as_array()
+        .expect("a list")
+        .iter()
+        .map(|x| x.as_i64().expect("an integer"))
+        .collect()
+}
+
+/// Sends a signal with kill(1) (this test package has no signal library).
+fn signal(sig: &str, pid: u32) {
+    let st = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .expect("kill(1)");
+    assert!(st.success(), "kill {sig} {pid} failed");
+}
+
+fn lines(path: &Path) -> usize {
+    std::fs::read_to_string(path)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+}
+
+/// Checks a recording of a run of `followers` followers and `rounds` rounds: every entity of
+/// the world view, the series and the log, and exactly the time steps `0..=rounds`.
+fn assert_full_recording(rec: &Value, run_id: &str, followers: usize, rounds: i64) {
+    let steps: BTreeSet<i64> = (0..=rounds).collect();
+    assert_eq!(
+        set(&rec["rounds"]),
+        steps,
+        "one time step per round, plus round 0"
+    );
+    let recs: Vec<&str> = rec["recordings"]
+        .as_array()
+        .expect("recordings")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert_eq!(recs, vec![run_id], "the recording id is the run id");
+    assert!(
+        rec["blueprint_messages"].as_u64().expect("count") > 0,
+        "the recording carries its blueprint"
+    );
+    let e = &rec["entities"];
+    // Drawn at every step, including the initial state.
+    for name in [
+        "world/agents",
+        "world/trails",
+        "distance/d_min",
+        "contract/violations_total",
+    ] {
+        assert_eq!(set(&e[name]["rounds"]), steps, "{name} at every step");
+    }
+    let agents = &e["world/agents"];
+    assert_eq!(agents["rows"], rounds + 1, "one row of agents per step");
+    let comps: BTreeSet<&str> = agents["components"]
+        .as_array()
+        .expect("components")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    for c in ["Points2D:positions", "Points2D:labels", "Points2D:colors"] {
+        assert!(comps.contains(c), "world/agents has {c}: {comps:?}");
+    }
+    // Drawn at every round (not at the initial state).
+    let ran: BTreeSet<i64> = (1..=rounds).collect();
+    for name in [
+        "world/pair",
+        "world/moves",
+        "world/lattice/rings",
+        "world/lattice/rays",
+        "distance/min_any",
+        "distance/min_consecutive",
+        "time/sim_dt_s",
+    ] {
+        assert_eq!(set(&e[name]["rounds"]), ran, "{name} at every round");
+    }
+    for i in 1..=followers {
+        for c in ["radial", "angular"] {
+            let name = format!("z/{c}/{i}");
+            assert_eq!(set(&e[&name]["rounds"]), ran, "{name} at every round");
+        }
+    }
+    assert!(e["world/targets"]["static_rows"].as_u64().expect("rows") > 0);
+    assert!(e["run"]["static_rows"].as_u64().expect("rows") > 0);
+    // The log has at least the start and the end of the run.
+    assert!(e["events"]["rows"].as_u64().expect("rows") >= 2);
+}
+
+#[test]
+fn a_short_run_replayed_to_rrd_holds_every_entity_at_one_step_per_round() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = scenario(tmp.path(), 3);
+    let run_dir = tmp.path().join("run");
+    let run_id = unique_run_id("vw");
+    let (sc_s, out_s) = (
+        sc.to_str().expect("utf-8"),
+        run_dir.to_str().expect("utf-8"),
+    );
+    ok(
+        &swarm(&launch_args(sc_s, out_s, &run_id, "25")),
+        "swarm launch",
+    );
+    let rrd = tmp.path().join("replay.rrd");
+    let replay = ok(
+        &swarm(&["replay", out_s, "--save", rrd.to_str().expect("utf-8")]),
+        "swarm replay",
+    );
+    assert!(replay.contains("25 rounds"), "{replay}");
+    assert_full_recording(&inspect(&rrd), &run_id, 3, 25);
+}
+
+#[test]
+fn a_viewer_attached_in_the_middle_of_a_run_gets_the_state_so_far_and_the_rest() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = scenario(tmp.path(), 3);
+    let run_dir = tmp.path().join("run");
+    let run_id = unique_run_id("vm");
+    let (sc_s, out_s) = (
+        sc.to_str().expect("utf-8"),
+        run_dir.to_str().expect("utf-8"),
+    );
+    let total = 3000;
+    let launch = spawn(&launch_args(sc_s, out_s, &run_id, &total.to_string()));
+    // Attach once some rounds are recorded.
+    let jsonl = run_dir.join("rounds.jsonl");
+    let deadline = Instant::now() + WATCHDOG;
+    while lines(&jsonl) < 20 {
+        assert!(Instant::now() < deadline, "the run never got to round 20");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let rrd = tmp.path().join("mid.rrd");
+    let view = spawn(&["view", out_s, "--save", rrd.to_str().expect("utf-8")]);
+    let launched = wait(launch, "swarm launch");
+    ok(&launched, "swarm launch");
+    let viewed = ok(&wait(view, "swarm view"), "swarm view");
+    // The view says where it attached: after round 20, before the end, while running.
+    let at: i64 = viewed
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("attached to run {run_id} at round ")))
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no attach line in:\n{viewed}"));
+    assert!(
+        (20..total).contains(&at),
+        "attached at round {at}, expected mid-run: {viewed}"
+    );
+    assert!(viewed.contains("still going"), "{viewed}");
+    assert!(viewed.contains("run finished: rounds-done"), "{viewed}");
+    assert_full_recording(&inspect(&rrd), &run_id, 3, total);
+}
+
+#[test]
+fn a_stalled_then_killed_viewer_neither_slows_nor_stops_the_swarm() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = scenario(tmp.path(), 3);
+    let run_dir = tmp.path().join("run");
+    let run_id = unique_run_id("vk");
+    let (sc_s, out_s) = (
+        sc.to_str().expect("utf-8"),
+        run_dir.to_str().expect("utf-8"),
+    );
+    let total: usize = 400;
+    let rrd = tmp.path().join("stalled.rrd");
+    let view_arg = format!("--view={}", rrd.display());
+    let mut args = launch_args(sc_s, out_s, &run_id, "400");
+    args.push(&view_arg);
+    let launch = spawn(&args);
+    let jsonl = run_dir.join("rounds.jsonl");
+    let deadline = Instant::now() + WATCHDOG;
+    while lines(&jsonl) < 5 {
+        assert!(Instant::now() < deadline, "the run never got to round 5");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // The `swarm view` child of the launch: stall it (SIGSTOP) for the rest of the run.
+    let launch_pid = launch.id();
+    let view_pid = std::fs::read_dir("/proc")
+        .expect("/proc")
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .find(|pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let ppid = stat
+                .rsplit_once(')')
+                .and_then(|(_, r)| r.split_whitespace().nth(1))
+                .and_then(|p| p.parse::<u32>().ok());
+            ppid == Some(launch_pid) && cmd.split(|b| *b == 0).any(|a| a == b"view")
+        })
+        .expect("the launch's swarm view process");
+    signal("-STOP", view_pid);
+    // The swarm runs to its end while the viewer is stalled...
+    while lines(&run_dir.join("rounds.jsonl")) < total || !run_dir.join("summary.json").exists() {
+        assert!(
+            Instant::now() < deadline,
+            "the swarm stalled with its viewer"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // ...then the viewer is killed; the launch still ends well.
+    signal("-KILL", view_pid);
+    let out = ok(&wait(launch, "swarm launch"), "swarm launch");
+    assert!(out.contains("rounds-done"), "{out}");
+    let summary: Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary"),
+    )
+    .expect("json");
+    assert_eq!(summary["rounds"], total as u64);
+    assert_eq!(summary["outcome"], "rounds-done");
+}
+
+#[test]
+fn launch_with_view_records_the_run_from_its_start() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = scenario(tmp.path(), 4);
+    let run_dir = tmp.path().join("run");
+    let run_id = unique_run_id("vl");
+    let (sc_s, out_s) = (
+        sc.to_str().expect("utf-8"),
+        run_dir.to_str().expect("utf-8"),
+    );
+    let rrd = tmp.path().join("launch.rrd");
+    let view_arg = format!("--view={}", rrd.display());
+    let mut args = launch_args(sc_s, out_s, &run_id, "30");
+    args.push(&view_arg);
+    ok(&swarm(&args), "swarm launch --view");
+    assert_full_recording(&inspect(&rrd), &run_id, 4, 30);
+}
+
+#[test]
+fn view_without_a_running_swarm_says_so_and_replay_of_a_non_run_names_the_folder() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let runs = tmp.path().to_str().expect("utf-8");
+    let out = swarm(&["view", "--runs-dir", runs, "--save", "/dev/null"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no running swarm under"), "{err}");
+    let out = swarm(&["replay", runs, "--save", "/dev/null"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("not a run folder"), "{err}");
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Rounds per second of a launched swarm without a viewer, and with a `swarm view` following
+/// it from the start (recording to a file, and serving with nobody connected), interleaved,
+/// median of several repetitions. Prints the table; the target is a ratio within 10 %.
+#[test]
+#[ignore = "benchmark: run in release with --ignored --nocapture"]
+fn benchmark_rounds_per_second_with_a_viewer_attached() {
+    let reps: usize = std::env::var("VIEWER_BENCH_REPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    let rounds = std::env::var("VIEWER_BENCH_ROUNDS").unwrap_or_else(|_| "3000".into());
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = scenario(tmp.path(), 8);
+    let sc_s = sc.to_str().expect("utf-8");
+    let modes = ["none", "save", "serve"];
+    let mut rps: Vec<Vec<f64>> = vec![Vec::new(); modes.len()];
+    let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); modes.len()];
+    for rep in 0..reps {
+        let mut this = [0.0; 3];
+        for (m, mode) in modes.iter().enumerate() {
+            let dir = tmp.path().join(format!("{mode}-{rep}"));
+            let run_id = unique_run_id("vb");
+            let out_s = dir.to_str().expect("utf-8").to_owned();
+            let view = match *mode {
+                "save" => Some(format!(
+                    "--view={}",
+                    tmp.path().join(format!("b{rep}.rrd")).display()
+                )),
+                "serve" => Some(format!("--view={}", 19_800 + rep)),
+                _ => None,
+            };
+            let mut args = launch_args(sc_s, &out_s, &run_id, &rounds);
+            if let Some(v) = &view {
+                args.push(v);
+            }
+            ok(&swarm(&args), "swarm launch");
+            let s: Value = serde_json::from_str(
+                &std::fs::read_to_string(dir.join("summary.json")).expect("summary"),
+            )
+            .expect("json");
+            this[m] = s["rounds_per_second"].as_f64().expect("rounds_per_second");
+            rps[m].push(this[m]);
+        }
+        for m in 0..modes.len() {
+            ratios[m].push(this[m] / this[0]);
+        }
+    }
+    println!(
+        "\nrounds/s of a launched swarm (8 followers, exact perception, {rounds} rounds), {reps} interleaved repetitions"
+    );
+    println!(
+        "{:<34} {:>12} {:>24}",
+        "viewer", "median r/s", "median ratio to none"
+    );
+    let names = [
+        "none",
+        "swarm view --save (from start)",
+        "swarm view --port (no client)",
+    ];
+    for m in 0..modes.len() {
+        println!(
+            "{:<34} {:>12.0} {:>24.3}",
+            names[m],
+            median(rps[m].clone()),
+            median(ratios[m].clone())
+        );
+    }
+    println!(
+        "load average: {}",
+        std::fs::read_to_string("/proc/loadavg")
+            .unwrap_or_default()
+            .trim()
+    );
+}
