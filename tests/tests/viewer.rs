@@ -214,8 +214,8 @@ fn assert_full_recording(rec: &Value, run_id: &str, followers: usize, rounds: i6
     for name in [
         "world/pair",
         "world/moves",
-        "world/lattice/rings",
-        "world/lattice/rays",
+        "world/lattice",
+        "world/lattice/cell",
         "distance/min_any",
         "distance/min_consecutive",
         "time/sim_dt_s",
@@ -228,7 +228,12 @@ fn assert_full_recording(rec: &Value, run_id: &str, followers: usize, rounds: i6
             assert_eq!(set(&e[&name]["rounds"]), ran, "{name} at every round");
         }
     }
-    assert!(e["world/targets"]["static_rows"].as_u64().expect("rows") > 0);
+    for name in ["world/targets", "world/lattice/rings", "world/lattice/rays"] {
+        assert!(
+            e[name]["static_rows"].as_u64().expect("rows") > 0,
+            "{name} static"
+        );
+    }
     assert!(e["run"]["static_rows"].as_u64().expect("rows") > 0);
     // The log has at least the start and the end of the run.
     assert!(e["events"]["rows"].as_u64().expect("rows") >= 2);

@@ -50,9 +50,13 @@ pub struct ViewChild {
     child: Child,
 }
 
-/// Starts `swarm view RUN_DIR ...` (the same `swarm` binary) for the run in `out_dir`.
+/// Starts `nice -n 10 swarm view RUN_DIR ...` (the same `swarm` binary) for the run in
+/// `out_dir`.
 pub fn spawn_view(swarm: &Path, out_dir: &Path, mode: &ViewMode) -> std::io::Result<ViewChild> {
-    let child = Command::new(swarm)
+    // At a lower CPU priority (nice 10): the viewer takes the CPU the swarm leaves.
+    let child = Command::new("nice")
+        .args(["-n", "10"])
+        .arg(swarm)
         .arg("view")
         .arg(out_dir)
         .args(mode.args())

@@ -3,7 +3,7 @@
 //!
 //! Entities (the y axis is flipped so that north is up in Rerun's 2-D view):
 //! `world/agents` (labelled points), `world/targets` (static), `world/trails`, `world/pair`,
-//! `world/moves`, `world/lattice/{rings,rays,cell}`, `z/radial/<i>`, `z/angular/<i>`,
+//! `world/moves`, `world/lattice` (moved each round; `rings`, `rays` static, `cell`), `z/radial/<i>`, `z/angular/<i>`,
 //! `contract/{violations,violations_total}`, `distance/{min_any,min_consecutive,max_consecutive,d_min,d_max}`,
 //! `time/{sim_dt_s,wall_dt_ms}`, `events` (text log) and `run` (a text document).
 
@@ -94,12 +94,17 @@ pub fn blueprint(followers: usize) -> Blueprint {
 pub struct RerunSink {
     rec: RecordingStream,
     followers: usize,
+    lattice_logged: std::cell::Cell<bool>,
 }
 
 impl RerunSink {
     /// A sink writing to `rec`.
     pub fn new(rec: RecordingStream) -> Self {
-        Self { rec, followers: 0 }
+        Self {
+            rec,
+            followers: 0,
+            lattice_logged: std::cell::Cell::new(false),
+        }
     }
 
     /// The stream.
@@ -191,31 +196,43 @@ impl RerunSink {
             .map_err(err("the moves"))?;
         }
         if let Some(l) = &f.lattice {
-            rec.log(
-                "world/lattice/rings",
-                &LineStrips2D::new(l.radii.iter().map(|r| circle(l.center, *r)))
+            // The lattice is the same around every agent: drawn once (static, around the
+            // origin) and moved each round to the active follower's predecessor.
+            if !self.lattice_logged.get() {
+                self.lattice_logged.set(true);
+                let origin = [0.0, 0.0];
+                rec.log_static(
+                    "world/lattice/rings",
+                    &LineStrips2D::new(l.radii.iter().map(|r| circle(origin, *r)))
+                        .with_colors([rgb(LATTICE)])
+                        .with_radii([radius * 0.06]),
+                )
+                .map_err(err("the lattice rings"))?;
+                let far = l.radii.last().copied().unwrap_or(1.0);
+                let near = l.radii.first().copied().unwrap_or(0.0);
+                rec.log_static(
+                    "world/lattice/rays",
+                    &LineStrips2D::new(l.angles.iter().map(|t| {
+                        vec![
+                            p([near * t.cos(), near * t.sin()]),
+                            p([far * t.cos(), far * t.sin()]),
+                        ]
+                    }))
                     .with_colors([rgb(LATTICE)])
                     .with_radii([radius * 0.06]),
-            )
-            .map_err(err("the lattice rings"))?;
-            let far = l.radii.last().copied().unwrap_or(1.0);
-            let near = l.radii.first().copied().unwrap_or(0.0);
+                )
+                .map_err(err("the lattice rays"))?;
+            }
+            let c = p(l.center);
             rec.log(
-                "world/lattice/rays",
-                &LineStrips2D::new(l.angles.iter().map(|t| {
-                    vec![
-                        p([l.center[0] + near * t.cos(), l.center[1] + near * t.sin()]),
-                        p([l.center[0] + far * t.cos(), l.center[1] + far * t.sin()]),
-                    ]
-                }))
-                .with_colors([rgb(LATTICE)])
-                .with_radii([radius * 0.06]),
+                "world/lattice",
+                &rerun::Transform3D::from_translation([c[0], c[1], 0.0]),
             )
-            .map_err(err("the lattice rays"))?;
+            .map_err(err("the lattice position"))?;
             match l.cell {
-                Some(c) => rec.log(
+                Some(cell) => rec.log(
                     "world/lattice/cell",
-                    &Points2D::new([p(c)])
+                    &Points2D::new([p([cell[0] - l.center[0], cell[1] - l.center[1]])])
                         .with_colors([rgb(LATTICE)])
                         .with_radii([radius * 0.6])
                         .with_labels([format!("new cell of {}", pair[0])]),
