@@ -5,10 +5,6 @@ use std::process::ExitCode;
 /// The result of a subcommand: an exit code, or an error printed by `main` (exit code 2).
 pub type CommandResult = anyhow::Result<ExitCode>;
 
-/// Returned by commands that a later issue builds.
-pub(crate) fn not_built(name: &str) -> CommandResult {
-    anyhow::bail!("`swarm {name}` is not built yet")
-}
 /// `swarm bench`.
 pub mod bench;
 /// `swarm calibrate`.
