@@ -1,6 +1,7 @@
 //! Fig. 6: the inlier feature matches of one fixed relative position, for each environment
-//! (grid rows) and fog level (grid columns). Each tile shows the predecessor's frame (left) and
-//! the follower's (right) at half size, with a line per inlier correspondence.
+//! (grid rows) and fog level (grid columns). Each tile is vision's [`vision::draw_matches`] image
+//! (predecessor's frame left, follower's right, a line per inlier) at half size, or the two plain
+//! frames when the estimate failed.
 
 use super::plots::{PlotError, register_font};
 use plotters::coord::Shift;
@@ -15,10 +16,8 @@ pub struct MatchTile {
     pub env: String,
     /// Fog level.
     pub fog: f64,
-    /// Predecessor's frame.
-    pub pred: Image,
-    /// Follower's frame.
-    pub cur: Image,
+    /// Both frames side by side (with the matches drawn when there is an estimate).
+    pub composite: Image,
     /// The estimate's outcome.
     pub outcome: TileOutcome,
 }
@@ -26,14 +25,12 @@ pub struct MatchTile {
 /// The pipeline's outcome on a tile.
 #[derive(Debug, Clone)]
 pub enum TileOutcome {
-    /// An estimate: its matches, inliers, the inlier pairs (pixels) and the estimated distance.
+    /// An estimate: its matches, inliers and the estimated distance.
     Estimated {
         /// Matches after the ratio test.
         matches: usize,
         /// Model inliers.
         inliers: usize,
-        /// `[u_pred, v_pred, u_cur, v_cur]` in pixels.
-        pairs: Vec<[f32; 4]>,
         /// Estimated distance, metres.
         r_hat: f64,
     },
@@ -48,8 +45,6 @@ const SCALE: u32 = 2;
 const LABEL_H: u32 = 34;
 const GAP: u32 = 10;
 const HEADER_H: u32 = 56;
-/// At most this many inlier lines per tile (evenly chosen), so the picture stays legible.
-const MAX_LINES: usize = 120;
 
 fn blit_half(buf: &mut [u8], stride_w: u32, x0: u32, y0: u32, img: &Image) {
     let (w, h) = (img.width() / SCALE, img.height() / SCALE);
@@ -76,21 +71,6 @@ fn blit_half(buf: &mut [u8], stride_w: u32, x0: u32, y0: u32, img: &Image) {
     }
 }
 
-fn hue(i: usize) -> RGBColor {
-    let h = (i as f64 * 0.618_034) % 1.0 * 6.0;
-    let x = 1.0 - (h % 2.0 - 1.0).abs();
-    let (r, g, b) = match h as u32 {
-        0 => (1.0, x, 0.0),
-        1 => (x, 1.0, 0.0),
-        2 => (0.0, 1.0, x),
-        3 => (0.0, x, 1.0),
-        4 => (x, 0.0, 1.0),
-        _ => (1.0, 0.0, x),
-    };
-    let s = |v: f64| (55.0 + 200.0 * v) as u8;
-    RGBColor(s(r), s(g), s(b))
-}
-
 fn draw_overlay<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     tiles: &[MatchTile],
@@ -98,7 +78,6 @@ fn draw_overlay<DB: DrawingBackend>(
     fogs: &[f64],
     tile_w: u32,
     tile_h: u32,
-    half_w: u32,
 ) -> Result<(), String> {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.draw(&Text::new(
@@ -143,27 +122,6 @@ fn draw_overlay<DB: DrawingBackend>(
             let font = ("sans-serif", 17).into_font().color(&colour);
             root.draw(&Text::new(label, (x0 as i32 + 2, y0 as i32 + 8), font))
                 .map_err(e)?;
-            let top = (y0 + LABEL_H) as i32;
-            if let TileOutcome::Estimated { pairs, .. } = &t.outcome {
-                let step = pairs.len().div_ceil(MAX_LINES).max(1);
-                for (k, p) in pairs.iter().step_by(step).enumerate() {
-                    let a = (
-                        x0 as i32 + (p[0] / SCALE as f32) as i32,
-                        top + (p[1] / SCALE as f32) as i32,
-                    );
-                    let b = (
-                        (x0 + half_w) as i32 + (p[2] / SCALE as f32) as i32,
-                        top + (p[3] / SCALE as f32) as i32,
-                    );
-                    let c = hue(k);
-                    root.draw(&PathElement::new(vec![a, b], c.stroke_width(1)))
-                        .map_err(e)?;
-                    root.draw(&Circle::new(a, 3, c.stroke_width(2)))
-                        .map_err(e)?;
-                    root.draw(&Circle::new(b, 3, c.stroke_width(2)))
-                        .map_err(e)?;
-                }
-            }
         }
     }
     Ok(())
@@ -183,9 +141,8 @@ pub fn fig6(
             reason: "no tile".into(),
         });
     };
-    let half_w = first.pred.width() / SCALE;
-    let tile_w = 2 * half_w;
-    let tile_h = first.pred.height() / SCALE;
+    let tile_w = first.composite.width() / SCALE;
+    let tile_h = first.composite.height() / SCALE;
     let w = GAP + fogs.len() as u32 * (tile_w + GAP);
     let h = HEADER_H + envs.len() as u32 * (tile_h + LABEL_H + GAP);
     let mut buf = vec![255u8; (w * h * 3) as usize];
@@ -194,7 +151,7 @@ pub fn fig6(
             let Some(t) = tiles.iter().find(|t| &t.env == env && t.fog == *fog) else {
                 continue;
             };
-            if t.pred.width() / SCALE != half_w || t.cur.width() / SCALE != half_w {
+            if t.composite.width() / SCALE != tile_w || t.composite.height() / SCALE != tile_h {
                 return Err(PlotError::NoData {
                     figure: "Fig. 6",
                     reason: "tiles of different sizes".into(),
@@ -202,14 +159,13 @@ pub fn fig6(
             }
             let x0 = GAP + fi as u32 * (tile_w + GAP);
             let y0 = HEADER_H + ei as u32 * (tile_h + LABEL_H + GAP) + LABEL_H;
-            blit_half(&mut buf, w, x0, y0, &t.pred);
-            blit_half(&mut buf, w, x0 + half_w, y0, &t.cur);
+            blit_half(&mut buf, w, x0, y0, &t.composite);
         }
     }
     let path = base.with_extension("png");
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        draw_overlay(&root, tiles, envs, fogs, tile_w, tile_h, half_w)
+        draw_overlay(&root, tiles, envs, fogs, tile_w, tile_h)
             .and_then(|()| root.present().map_err(|x| x.to_string()))
             .map_err(|message| PlotError::Draw {
                 path: path.clone(),
@@ -225,4 +181,18 @@ pub fn fig6(
         message: x.to_string(),
     })?;
     Ok(path)
+}
+
+/// The two frames side by side (`a` left), for a tile without an estimate.
+pub fn side_by_side(a: &Image, b: &Image) -> Option<Image> {
+    if a.height() != b.height() {
+        return None;
+    }
+    let (wa, wb, h) = (a.width() as usize, b.width() as usize, a.height() as usize);
+    let mut data = Vec::with_capacity((wa + wb) * h * 3);
+    for y in 0..h {
+        data.extend_from_slice(&a.data()[y * wa * 3..(y + 1) * wa * 3]);
+        data.extend_from_slice(&b.data()[y * wb * 3..(y + 1) * wb * 3]);
+    }
+    Image::from_rgb((wa + wb) as u32, h as u32, data).ok()
 }

@@ -102,6 +102,17 @@ pub enum StudyError {
     /// A figure failed.
     #[error(transparent)]
     Plot(#[from] PlotError),
+    /// Vision could not draw the matches of a Fig. 6 tile.
+    #[error("cannot draw the matches of {env} at fog {fog}")]
+    Draw {
+        /// The environment.
+        env: String,
+        /// The fog level.
+        fog: f64,
+        /// The cause.
+        #[source]
+        source: vision::DrawError,
+    },
     /// A file or folder could not be written.
     #[error("cannot write {path}")]
     Io {
@@ -223,22 +234,37 @@ pub fn match_tiles(config: &StudyConfig) -> Result<Vec<MatchTile>, StudyError> {
         for fog in fig6_fogs(&config.fogs) {
             let group = Group::new(&renderer, &config.spec(fog))?;
             let (cur, est) = group.estimate_at(0, r * theta.cos(), r * theta.sin())?;
-            let outcome = match est {
-                Ok(e) => TileOutcome::Estimated {
-                    matches: e.diagnostics.matches,
-                    inliers: e.diagnostics.inliers,
-                    pairs: e.diagnostics.inlier_pairs.clone(),
-                    r_hat: e.r,
-                },
-                Err(e) => TileOutcome::Failed {
-                    reason: e.to_string(),
-                },
+            let pred = group.pred_frame();
+            let draw_err = |source| StudyError::Draw {
+                env: env.name().to_string(),
+                fog,
+                source,
+            };
+            let (composite, outcome) = match est {
+                Ok(e) => (
+                    vision::draw_matches(pred.view(), cur.view(), &e).map_err(draw_err)?,
+                    TileOutcome::Estimated {
+                        matches: e.diagnostics.matches,
+                        inliers: e.diagnostics.inliers,
+                        r_hat: e.r,
+                    },
+                ),
+                Err(e) => (
+                    matches::side_by_side(pred, &cur).ok_or(draw_err(
+                        vision::DrawError::Heights {
+                            pred: pred.height(),
+                            cur: cur.height(),
+                        },
+                    ))?,
+                    TileOutcome::Failed {
+                        reason: e.to_string(),
+                    },
+                ),
             };
             tiles.push(MatchTile {
                 env: env.name().to_string(),
                 fog,
-                pred: group.pred_frame().clone(),
-                cur,
+                composite,
                 outcome,
             });
         }
