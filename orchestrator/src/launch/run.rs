@@ -960,8 +960,31 @@ fn round_loop(
     end.at(converged_at)
 }
 
+/// The rounds loop. A failure that coincides with a Ctrl-C (an iceoryx2 send or wait cut short
+/// by the signal) is an interruption, not an error.
 #[allow(clippy::too_many_arguments)]
 fn rounds(
+    opts: &LaunchOptions,
+    ports: &Ports,
+    sup: &mut Supervisor,
+    world: &mut World,
+    log: &mut RoundLog,
+    interrupt: &AtomicBool,
+    logs: &Path,
+    converged_at: &mut Option<(u64, f64)>,
+) -> LoopEnd {
+    let end = rounds_loop(opts, ports, sup, world, log, interrupt, logs, converged_at);
+    if matches!(end.outcome, Outcome::Error) && interrupt.load(Ordering::SeqCst) {
+        return LoopEnd::new(
+            Outcome::Interrupted,
+            format!("interrupted ({})", end.message),
+        );
+    }
+    end
+}
+
+#[allow(clippy::too_many_arguments)]
+fn rounds_loop(
     opts: &LaunchOptions,
     ports: &Ports,
     sup: &mut Supervisor,
