@@ -974,6 +974,14 @@ fn rounds(
     converged_at: &mut Option<(u64, f64)>,
 ) -> LoopEnd {
     let end = rounds_loop(opts, ports, sup, world, log, interrupt, logs, converged_at);
+    if matches!(end.outcome, Outcome::Error) {
+        // The signal cuts the wait short (iceoryx2 reports `InterruptSignal`) before the
+        // Ctrl-C handler's thread has set the flag: give it a moment.
+        let deadline = Instant::now() + Duration::from_millis(250);
+        while !interrupt.load(Ordering::SeqCst) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
     if matches!(end.outcome, Outcome::Error) && interrupt.load(Ordering::SeqCst) {
         return LoopEnd::new(
             Outcome::Interrupted,
