@@ -974,15 +974,16 @@ fn rounds(
     converged_at: &mut Option<(u64, f64)>,
 ) -> LoopEnd {
     let end = rounds_loop(opts, ports, sup, world, log, interrupt, logs, converged_at);
-    if matches!(end.outcome, Outcome::Error) {
-        // The signal cuts the wait short (iceoryx2 reports `InterruptSignal`) before the
-        // Ctrl-C handler's thread has set the flag: give it a moment.
-        let deadline = Instant::now() + Duration::from_millis(250);
-        while !interrupt.load(Ordering::SeqCst) && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(5));
-        }
+    if !matches!(end.outcome, Outcome::Error) {
+        return end;
     }
-    if matches!(end.outcome, Outcome::Error) && interrupt.load(Ordering::SeqCst) {
+    // The signal cuts the wait short (iceoryx2 reports `InterruptSignal`) before the Ctrl-C
+    // handler's thread has set the flag: give it a moment.
+    let deadline = Instant::now() + Duration::from_millis(250);
+    while !interrupt.load(Ordering::SeqCst) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    if interrupt.load(Ordering::SeqCst) {
         return LoopEnd::new(
             Outcome::Interrupted,
             format!("interrupted ({})", end.message),
@@ -1037,13 +1038,6 @@ fn rounds_loop(
         let reports = match wait_reports(ports, sup, round, lo, timeout, interrupt, logs) {
             Ok(Wait::Got(r)) => r,
             Ok(Wait::End(e)) => return e,
-            // A Ctrl-C can interrupt the wait on the event itself.
-            Err(_) if interrupt.load(Ordering::Relaxed) => {
-                return LoopEnd::new(
-                    Outcome::Interrupted,
-                    format!("interrupted in round {round}"),
-                );
-            }
             Err(e) => {
                 return LoopEnd::new(
                     Outcome::Error,
