@@ -7,15 +7,9 @@
 //! positions, safety over the motion, convergence), records `rounds.jsonl` and `summary.json`
 //! ([`record`]), and stops the agents in stages ([`supervise`]).
 
-/// Chrome/Perfetto trace events (the same source file as `agent::chrome_trace`).
-#[path = "../../../agent/src/chrome_trace.rs"]
-pub mod chrome_trace;
-/// The run configuration shared with the agents (the same source file as `agent::config`).
-#[path = "../../../agent/src/config.rs"]
-pub mod config;
-/// Motion paths (the same source file as the agent's `agent::motion`, so both agree exactly).
-#[path = "../../../agent/src/motion.rs"]
-pub mod motion;
+/// The agents' own modules, re-exported so the orchestrator and the agents share one definition:
+/// the Chrome/Perfetto trace layer, the run configuration and the motion paths.
+pub use agent::{chrome_trace, config, motion};
 /// Recording: `rounds.jsonl` and `summary.json`.
 pub mod record;
 /// One launched run.
