@@ -6,10 +6,13 @@
 //! vertical walls), and then applies, in this order, the sun brightness, fog and sensor noise:
 //!
 //! - **fog**: Koschmieder's law on the optical path length `L` of the ray (metres),
-//!   `I = J · t + A · (1 - t)`, `t = exp(-β L)`, `β = 5 · fog` per metre, with the airlight
-//!   `A` a light grey scaled by the sun. At 12 m altitude `fog = 0.01` keeps ≈ 55 % of the
-//!   contrast, `0.03` ≈ 16 %, `0.05` ≈ 5 % (the paper's range: from no effect to almost no
-//!   matched features);
+//!   `I = J · t + A · (1 - t)`, `t = exp(-β L)`, with the airlight `A` a light grey scaled by
+//!   the sun. The fog level sets the visibility `V = 25 m · (0.05 / fog)²` and
+//!   `β = ln(50) / V ≈ 62.6 · fog²` per metre (see [`Weather::visibility_m`]). Straight down
+//!   from 12 m (`L` = 12 m at the image centre, ≈ 19 m in the corners) `fog = 0.01`
+//!   (V ≈ 625 m) keeps ≈ 93 % of the contrast, `0.02` (156 m) ≈ 74 %, `0.03` (69 m) ≈ 51 %,
+//!   `0.05` (25 m, dense fog) ≈ 15 % at the centre and 4 % in the corners: the paper's range
+//!   runs from no visible effect to almost no matched features;
 //! - **sun**: a brightness factor on the lit colour (1 = nominal daylight);
 //! - **noise**: zero-mean sensor noise with the given standard deviation in 8-bit levels,
 //!   independent per pixel and channel, deterministic for (seed, pose).
@@ -38,6 +41,13 @@ const TILE_N: usize = 256;
 const TILE_S: usize = TILE_N + 1;
 /// Tiles kept before the cache is emptied.
 const CACHE_TILES: usize = 160;
+
+/// The fog level the scale is anchored at (the top of the paper's range) ...
+const DENSE_FOG_LEVEL: f64 = 0.05;
+/// ... and its visibility, metres (dense fog: under 50 m).
+const DENSE_FOG_VISIBILITY_M: f64 = 25.0;
+/// `-ln(0.02)`: Koschmieder's visibility is where 2 % of the contrast is left.
+const KOSCHMIEDER_LN: f64 = 3.912_023_005_428_146;
 
 /// Unit vector towards the sun (west-south-west, 50° elevation).
 const SUN: [f64; 3] = [-0.5908, -0.2532, 0.766];
@@ -182,9 +192,21 @@ impl Weather {
         Ok(())
     }
 
-    /// The fog extinction coefficient β, per metre.
+    /// The meteorological visibility in metres (where Koschmieder's law leaves 2 % of the
+    /// contrast): `25 m · (0.05 / fog)²`, infinite when clear. Fog 0.05 is dense fog (25 m),
+    /// 0.03 thick fog (69 m), 0.02 fog (156 m), 0.01 light fog (625 m).
+    pub fn visibility_m(&self) -> f64 {
+        if self.fog > 0.0 {
+            DENSE_FOG_VISIBILITY_M * (DENSE_FOG_LEVEL / self.fog).powi(2)
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// The fog extinction coefficient β per metre, `ln(50) / visibility` (Koschmieder):
+    /// `β = 0.1565 · (fog / 0.05)²`, i.e. ≈ 62.6 · fog²; 0 when clear.
     pub fn extinction_per_m(&self) -> f64 {
-        2.5 * self.fog
+        KOSCHMIEDER_LN / DENSE_FOG_VISIBILITY_M * (self.fog / DENSE_FOG_LEVEL).powi(2)
     }
 }
 

@@ -1,48 +1,99 @@
-//! Fog degrades perception as in the paper: the failure rate rises with the fog level, from
-//! (almost) none when clear to most pairs at 0.05 (measured on these 10 pairs at HEAD:
-//! 0 %, 0 %, 20 %, 70 % at fog 0, 0.02, 0.035, 0.05; the issue's "almost no matched
-//! features at 0.05" would need a steeper fog scale).
+//! Fog degrades perception as in the paper, in every procedural environment: at 12 m altitude
+//! and separations of 2 to 10 m, fog 0.01 (visibility ≈ 625 m) barely changes anything, the
+//! failure rate never falls as the fog thickens over 0, 0.01, 0.02, 0.03, 0.05, and at 0.05
+//! (dense fog, visibility 25 m) almost no features match: at least 90 % of the pairs fail and
+//! the median inlier count (a failure counts as 0) is at most 10 % of the clear-weather one.
+//!
+//! Measured at HEAD on 20 pairs per environment (release sweep), failures / median inliers at
+//! fog 0, 0.01, 0.02, 0.03, 0.04, 0.05: neighborhood 0/429, 0/335, 0/230, 0/87, 8/21, 20/0;
+//! mountains 0/433, 0/416, 0/244, 8/35, 20/0, 20/0; karst 0/79, 0/58, 0/26, 17/0, 20/0, 20/0.
 
 mod common;
 
-use vision::{Environment, Pipeline, PipelineOptions, Weather};
+use vision::{Camera, Environment, Headings, Pipeline, PipelineOptions, Renderer, Weather};
+
+const FOGS: [f64; 5] = [0.0, 0.01, 0.02, 0.03, 0.05];
+const PAIRS: usize = 10;
+
+/// Per fog level: (failures, median inliers with a failure counted as 0).
+fn sweep(env: &Environment, seed: u64) -> Vec<(usize, usize)> {
+    let pairs = common::random_pairs(seed, PAIRS, 2.0, 10.0, 12.0);
+    let mut pipeline = Pipeline::new(&PipelineOptions::default()).expect("pipeline");
+    let camera = Camera::default();
+    let renderer = Renderer::new(env, seed).expect("renderer");
+    FOGS.iter()
+        .map(|&fog| {
+            let weather = Weather::with_fog(fog);
+            let mut inliers: Vec<usize> = pairs
+                .iter()
+                .map(|p| {
+                    let a = renderer.render(&camera, &p.pred, &weather).expect("render");
+                    let b = renderer.render(&camera, &p.cur, &weather).expect("render");
+                    let altitude = renderer.altitude_above_ground(&camera, &p.pred);
+                    let headings = Headings {
+                        pred_rad: p.pred.heading_rad,
+                        cur_rad: p.cur.heading_rad,
+                    };
+                    pipeline
+                        .estimate(a.view(), b.view(), &camera, altitude, headings)
+                        .map_or(0, |e| e.diagnostics.inliers)
+                })
+                .collect();
+            let failures = inliers.iter().filter(|&&n| n == 0).count();
+            inliers.sort_unstable();
+            (failures, inliers[inliers.len() / 2])
+        })
+        .collect()
+}
+
+fn check(env: Environment, seed: u64) {
+    let out = sweep(&env, seed);
+    for (fog, (failures, inliers)) in FOGS.iter().zip(&out) {
+        eprintln!("{env} fog {fog}: {failures}/{PAIRS} failed, median inliers {inliers}");
+    }
+    let (clear_failures, clear_inliers) = out[0];
+    assert!(
+        clear_failures <= 1,
+        "{env}: {clear_failures}/{PAIRS} pairs fail without fog"
+    );
+    let (light_failures, light_inliers) = out[1];
+    assert!(
+        light_failures <= clear_failures + 1 && 2 * light_inliers >= clear_inliers,
+        "{env}: fog 0.01 is more than a small effect: {light_failures} failures, \
+         median inliers {light_inliers} against {clear_inliers} when clear"
+    );
+    for (k, w) in out.windows(2).enumerate() {
+        assert!(
+            w[1].0 + 1 >= w[0].0,
+            "{env}: failures fell from {} at fog {} to {} at fog {}",
+            w[0].0,
+            FOGS[k],
+            w[1].0,
+            FOGS[k + 1]
+        );
+    }
+    let (dense_failures, dense_inliers) = out[FOGS.len() - 1];
+    assert!(
+        10 * dense_failures >= 9 * PAIRS,
+        "{env}: only {dense_failures}/{PAIRS} pairs fail at fog 0.05"
+    );
+    assert!(
+        10 * dense_inliers <= clear_inliers,
+        "{env}: median inliers {dense_inliers} at fog 0.05 exceed 10 % of {clear_inliers}"
+    );
+}
 
 #[test]
-fn the_failure_rate_rises_with_fog() {
-    let pairs = common::random_pairs(5, 10, 2.0, 10.0, 12.0);
-    let mut pipeline = Pipeline::new(&PipelineOptions::default()).expect("pipeline");
-    let mut rates = Vec::new();
-    for fog in [0.0, 0.02, 0.035, 0.05] {
-        let out = common::run(
-            &Environment::Neighborhood,
-            5,
-            &pairs,
-            &Weather::with_fog(fog),
-            &mut pipeline,
-        );
-        rates.push((fog, out.failures as f64 / pairs.len() as f64));
-    }
-    eprintln!("failure rate by fog: {rates:?}");
-    for w in rates.windows(2) {
-        assert!(
-            w[1].1 >= w[0].1,
-            "failure rate fell from {:?} to {:?}",
-            w[0],
-            w[1]
-        );
-    }
-    assert!(
-        rates[0].1 <= 0.1,
-        "clear weather fails too often: {:?}",
-        rates[0]
-    );
-    assert!(
-        rates[3].1 >= 0.5,
-        "fog 0.05 still succeeds too often: {:?}",
-        rates[3]
-    );
-    assert!(
-        rates[3].1 >= rates[0].1 + 0.4,
-        "fog barely changes the failure rate: {rates:?}"
-    );
+fn fog_takes_neighborhood_from_no_effect_to_almost_no_matches() {
+    check(Environment::Neighborhood, 5);
+}
+
+#[test]
+fn fog_takes_mountains_from_no_effect_to_almost_no_matches() {
+    check(Environment::Mountains, 6);
+}
+
+#[test]
+fn fog_takes_karst_from_no_effect_to_almost_no_matches() {
+    check(Environment::Karst, 7);
 }
