@@ -49,6 +49,8 @@ pub struct Camera {
     own: Vec<u8>,
     /// Estimates that failed in the pipeline (not dropouts).
     pub failures: u64,
+    /// The diagnostics (inlier matches included) of the last successful estimate.
+    last: Option<vision::Diagnostics>,
 }
 
 impl std::fmt::Debug for Camera {
@@ -77,6 +79,7 @@ impl Camera {
             pipeline,
             own: vec![0; spec.camera.rgb_len()],
             failures: 0,
+            last: None,
         })
     }
 
@@ -148,6 +151,7 @@ impl Camera {
         pred_altitude: f64,
         rng: &mut impl Rng,
     ) -> Result<Vec2, Miss> {
+        self.last = None;
         if self.dropout > 0.0 && rng.random::<f64>() < self.dropout {
             return Err(Miss::Dropout);
         }
@@ -166,7 +170,11 @@ impl Camera {
                         pred_altitude,
                         Headings::same(0.0),
                     )
-                    .map(|e| [e.dx, e.dy])
+                    .map(|e| {
+                        let xy = [e.dx, e.dy];
+                        self.last = Some(e.diagnostics);
+                        xy
+                    })
                     .map_err(|e| {
                         tracing::debug!(error = %e, "vision estimate failed");
                         Miss::Failed
@@ -178,5 +186,337 @@ impl Camera {
             self.failures += 1;
         }
         result
+    }
+
+    /// The diagnostics of the last call to [`Camera::estimate`] if it succeeded (the inlier
+    /// correspondences, the model chosen).
+    pub fn last_diagnostics(&self) -> Option<&vision::Diagnostics> {
+        self.last.as_ref()
+    }
+
+    /// Frame width and height in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.spec.camera.width, self.spec.camera.height)
+    }
+}
+
+/// One line of `frames.jsonl`: a recorded round of the active pair `(i, i+1)`, written by
+/// follower `i+1`, which estimated `ŷ` from agent `i`'s frame (`pred`) and its own (`cur`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrameRecord {
+    /// The round.
+    pub round: u64,
+    /// The active pair `(i, i+1)`.
+    pub pair: [u32; 2],
+    /// The agent that estimated (and wrote this record): `i+1`.
+    pub agent: u32,
+    /// The predecessor's frame, relative to the run folder (`frames/round-RRRRRR.pred.png`).
+    pub pred: String,
+    /// The agent's own frame, relative to the run folder.
+    pub cur: String,
+    /// Frame width, pixels.
+    pub width: u32,
+    /// Frame height, pixels.
+    pub height: u32,
+    /// The predecessor's altimeter reading (from its frame header), metres.
+    pub pred_altitude_m: f64,
+    /// The estimate `ŷ = q_{i+1} - q_i`, metres; `None` when it failed.
+    pub estimate: Option<[f64; 2]>,
+    /// Why there is no estimate (`dropout`, `the estimate failed`).
+    pub miss: Option<String>,
+    /// The true relative position (evaluation only), metres.
+    pub truth: [f64; 2],
+    /// The model the pipeline chose (`homography`, `essential`), when it succeeded.
+    pub model: Option<String>,
+    /// Inlier correspondences `[u_pred, v_pred, u_cur, v_cur]`, pixels.
+    pub matches: Vec<[f32; 4]>,
+    /// Milliseconds the round spent handing the frames over (copying them for the writer).
+    pub copy_ms: f64,
+    /// Milliseconds the background writer took to encode and write both PNGs.
+    pub write_ms: f64,
+}
+
+/// What the round hands to the writer: the record and the two frames' pixels.
+#[derive(Debug)]
+struct FrameJob {
+    record: FrameRecord,
+    pred: Vec<u8>,
+    cur: Vec<u8>,
+}
+
+/// Recording frames failed to start.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameRecorderError {
+    /// `dir/frames` could not be created.
+    #[error("cannot create the frame folder {path}")]
+    Folder {
+        /// The folder.
+        path: std::path::PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The writer thread could not be started.
+    #[error("cannot start the frame writer thread")]
+    Thread(#[source] std::io::Error),
+}
+
+/// Records the active pair's frames and matches without holding up the round: the round only
+/// copies the two frames into a bounded queue (a full queue drops the record, counted); a
+/// background thread encodes the PNGs (written to a temporary name and renamed, so a reader
+/// never sees half a file) and then appends the record to `frames.jsonl` with one write of a
+/// whole line, flushed (several agents append to the same file, each record by one write).
+#[derive(Debug)]
+pub struct FrameRecorder {
+    spec: crate::config::FrameRecording,
+    queue: Option<std::sync::mpsc::SyncSender<FrameJob>>,
+    writer: Option<std::thread::JoinHandle<u64>>,
+    /// Records dropped because the writer was still busy with earlier ones.
+    pub dropped: u64,
+}
+
+/// Records queued at most (each holds two frames).
+const FRAME_QUEUE: usize = 4;
+
+impl FrameRecorder {
+    /// Creates `spec.dir/frames` and starts the writer thread of agent `agent`.
+    pub fn start(
+        spec: &crate::config::FrameRecording,
+        agent: u32,
+    ) -> Result<Self, FrameRecorderError> {
+        let folder = spec.dir.join("frames");
+        std::fs::create_dir_all(&folder).map_err(|source| FrameRecorderError::Folder {
+            path: folder.clone(),
+            source,
+        })?;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<FrameJob>(FRAME_QUEUE);
+        let dir = spec.dir.clone();
+        let writer = std::thread::Builder::new()
+            .name(format!("frames-{agent}"))
+            .spawn(move || {
+                let mut failed = 0u64;
+                for job in rx {
+                    if let Err(e) = write_job(&dir, job) {
+                        failed += 1;
+                        tracing::warn!(agent, error = %e, "cannot record a frame pair");
+                    }
+                }
+                failed
+            })
+            .map_err(FrameRecorderError::Thread)?;
+        Ok(Self {
+            spec: spec.clone(),
+            queue: Some(tx),
+            writer: Some(writer),
+            dropped: 0,
+        })
+    }
+
+    /// Whether round `round` is recorded.
+    pub fn records(&self, round: u64) -> bool {
+        self.spec.records(round)
+    }
+
+    /// Hands a round's frames to the writer (copies them; never waits for the writer).
+    /// `record.pred`, `record.cur`, `record.copy_ms` and `record.write_ms` are filled in here
+    /// and by the writer.
+    pub fn submit(&mut self, mut record: FrameRecord, pred: &[u8], cur: &[u8]) {
+        let started = std::time::Instant::now();
+        let stem = format!("frames/round-{:06}", record.round);
+        record.pred = format!("{stem}.pred.png");
+        record.cur = format!("{stem}.cur.png");
+        let Some(queue) = &self.queue else {
+            return;
+        };
+        let (pred, cur) = (pred.to_vec(), cur.to_vec());
+        record.copy_ms = started.elapsed().as_secs_f64() * 1e3;
+        let job = FrameJob { record, pred, cur };
+        match queue.try_send(job) {
+            Ok(()) => {}
+            Err(std::sync::mpsc::TrySendError::Full(j)) => {
+                self.dropped += 1;
+                tracing::warn!(
+                    round = j.record.round,
+                    dropped = self.dropped,
+                    "frame writer busy: this round's frames are not recorded"
+                );
+            }
+            Err(std::sync::mpsc::TrySendError::Disconnected(j)) => {
+                self.dropped += 1;
+                tracing::warn!(round = j.record.round, "frame writer gone");
+            }
+        }
+    }
+
+    /// Waits for the writer to write everything queued; returns the records it failed to
+    /// write.
+    pub fn finish(&mut self) -> u64 {
+        self.queue = None;
+        match self.writer.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(failed)) => failed,
+            Some(Err(_)) => {
+                tracing::warn!("the frame writer thread panicked");
+                1
+            }
+            None => 0,
+        }
+    }
+}
+
+impl Drop for FrameRecorder {
+    fn drop(&mut self) {
+        let failed = self.finish();
+        if failed > 0 || self.dropped > 0 {
+            tracing::warn!(failed, dropped = self.dropped, "frame recording incomplete");
+        }
+    }
+}
+
+/// Why a frame pair could not be written.
+#[derive(Debug, thiserror::Error)]
+enum WriteError {
+    #[error("cannot encode {path}")]
+    Image {
+        path: std::path::PathBuf,
+        #[source]
+        source: vision::ImageError,
+    },
+    #[error("frame of {len} bytes is not {width}x{height} RGB")]
+    Size { len: usize, width: u32, height: u32 },
+    #[error("cannot write {path}")]
+    Io {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot serialise the record of round {round}")]
+    Json {
+        round: u64,
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+fn write_png(
+    dir: &std::path::Path,
+    rel: &str,
+    w: u32,
+    h: u32,
+    px: &[u8],
+) -> Result<(), WriteError> {
+    let path = dir.join(rel);
+    // The extension stays `.png` (OpenCV picks the encoder by it): `x.png` -> `x.tmp.png`.
+    let tmp = path.with_extension("tmp.png");
+    let view = ImageView::new(w, h, px).map_err(|_| WriteError::Size {
+        len: px.len(),
+        width: w,
+        height: h,
+    })?;
+    view.save(&tmp).map_err(|source| WriteError::Image {
+        path: tmp.clone(),
+        source,
+    })?;
+    std::fs::rename(&tmp, &path).map_err(|source| WriteError::Io { path, source })
+}
+
+fn write_job(dir: &std::path::Path, job: FrameJob) -> Result<(), WriteError> {
+    use std::io::Write;
+    let started = std::time::Instant::now();
+    let FrameJob {
+        mut record,
+        pred,
+        cur,
+    } = job;
+    let _s = tracing::info_span!("record_frames", round = record.round).entered();
+    let (w, h) = (record.width, record.height);
+    write_png(dir, &record.pred, w, h, &pred)?;
+    write_png(dir, &record.cur, w, h, &cur)?;
+    record.write_ms = started.elapsed().as_secs_f64() * 1e3;
+    let mut line = serde_json::to_vec(&record).map_err(|source| WriteError::Json {
+        round: record.round,
+        source,
+    })?;
+    line.push(b'\n');
+    let path = dir.join("frames.jsonl");
+    let io = |source| WriteError::Io {
+        path: path.clone(),
+        source,
+    };
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .map_err(io)?;
+    // One write of the whole line (O_APPEND): records of different agents never interleave.
+    f.write_all(&line).map_err(io)?;
+    f.flush().map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::FrameRecording;
+
+    fn record(round: u64) -> FrameRecord {
+        FrameRecord {
+            round,
+            pair: [1, 2],
+            agent: 2,
+            pred: String::new(),
+            cur: String::new(),
+            width: 4,
+            height: 3,
+            pred_altitude_m: 12.0,
+            estimate: Some([1.0, -2.0]),
+            miss: None,
+            truth: [1.1, -2.1],
+            model: Some("homography".into()),
+            matches: vec![[0.5, 1.0, 1.5, 2.0]],
+            copy_ms: 0.0,
+            write_ms: 0.0,
+        }
+    }
+
+    #[test]
+    fn recorded_rounds_are_the_multiples_of_every() {
+        let spec = FrameRecording {
+            dir: "x".into(),
+            every: 10,
+        };
+        let got: Vec<u64> = (0..=35).filter(|r| spec.records(*r)).collect();
+        assert_eq!(got, vec![10, 20, 30]);
+    }
+
+    #[test]
+    fn a_submitted_round_is_on_disk_as_two_pngs_and_one_line_after_finish() {
+        let dir = std::env::temp_dir().join(format!("agent-frames-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let spec = FrameRecording {
+            dir: dir.clone(),
+            every: 5,
+        };
+        let mut rec = FrameRecorder::start(&spec, 2).expect("start");
+        let pred: Vec<u8> = (0..36).map(|i| (i * 7) as u8).collect();
+        let cur = vec![200u8; 36];
+        rec.submit(record(5), &pred, &cur);
+        rec.submit(record(10), &cur, &pred);
+        assert_eq!(rec.finish(), 0);
+        let text = std::fs::read_to_string(dir.join("frames.jsonl")).expect("frames.jsonl");
+        let lines: Vec<FrameRecord> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("a record"))
+            .collect();
+        assert_eq!(
+            lines.iter().map(|r| r.round).collect::<Vec<_>>(),
+            vec![5, 10]
+        );
+        assert_eq!(lines[0].pred, "frames/round-000005.pred.png");
+        assert_eq!(lines[0].matches, vec![[0.5, 1.0, 1.5, 2.0]]);
+        assert!(lines[0].write_ms > 0.0);
+        let back = vision::Image::load(&dir.join(&lines[0].pred)).expect("decode the png");
+        assert_eq!((back.width(), back.height()), (4, 3));
+        assert_eq!(back.data(), &pred[..], "PNG is lossless");
+        assert!(!dir.join("frames/round-000005.pred.tmp.png").exists());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

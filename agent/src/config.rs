@@ -40,6 +40,29 @@ pub struct AgentConfig {
     pub altitude_m: f64,
     /// Deadlines of the agent's waits.
     pub waits: Waits,
+    /// Recording the active pair's camera frames and matches (`vision` perception only);
+    /// `None`: nothing is recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<FrameRecording>,
+}
+
+/// Where and how often the follower of the active pair records the two frames it estimated
+/// from and the inlier matches: every `every`-th round, `dir/frames/round-RRRRRR.{pred,cur}.png`
+/// and one line of `dir/frames.jsonl`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameRecording {
+    /// The run folder.
+    pub dir: std::path::PathBuf,
+    /// Record the rounds that are multiples of this (>= 1).
+    pub every: u64,
+}
+
+impl FrameRecording {
+    /// Whether round `round` (from 1) is recorded.
+    pub fn records(&self, round: u64) -> bool {
+        self.every > 0 && round > 0 && round.is_multiple_of(self.every)
+    }
 }
 
 /// What a mover's displacement `δ = value(new) - start` starts from.

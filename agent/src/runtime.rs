@@ -11,7 +11,7 @@
 //! If either of the pair has no estimate, both skip the move (and say so in the report).
 
 use crate::body::{Body, MoveError};
-use crate::camera::{Camera, CameraError};
+use crate::camera::{Camera, CameraError, FrameRecord, FrameRecorder, FrameRecorderError};
 use crate::config::{AgentConfig, Fault, ModelSpec, MoveFrom};
 use crate::motion::{Vec2, sub};
 use crate::perception::{Miss, NoiseModel, PerceptionBuildError};
@@ -93,6 +93,9 @@ pub enum AgentError {
     /// The body refused a move.
     #[error("body")]
     Move(#[from] MoveError),
+    /// Recording frames could not start.
+    #[error("frame recording")]
+    Frames(#[from] FrameRecorderError),
 }
 
 /// How the agent's run ended.
@@ -134,6 +137,8 @@ pub struct Agent {
     law: GossipLaw,
     perceiver: Perceiver,
     camera: Option<Camera>,
+    /// Records the active pair's frames every K rounds (`vision` with `frames` configured).
+    frames: Option<FrameRecorder>,
     cell: Option<Cell>,
     last_round: u64,
     swarm: Swarm,
@@ -210,6 +215,13 @@ impl Agent {
         };
         let run = RunId::new(&c.run_id).map_err(|e| AgentError::Config(e.to_string()))?;
         let id = opts.id;
+        // Only a follower with a predecessor estimates from frames, so only it records them.
+        let frames = match (&c.frames, &camera) {
+            (Some(spec), Some(_)) if id >= 1 && spec.every > 0 => {
+                Some(FrameRecorder::start(spec, id)?)
+            }
+            _ => None,
+        };
         let swarm = Swarm::open(&run, &names::agent_node_name(id))?;
         let commands = swarm.subscriber::<RoundCommand>(&command_topic(id)?)?;
         let frame_bytes = camera.as_ref().map_or(1, Camera::frame_bytes);
@@ -249,6 +261,7 @@ impl Agent {
             law,
             perceiver,
             camera,
+            frames,
             cell: None,
             last_round: 0,
             swarm,
@@ -559,11 +572,43 @@ impl Agent {
                         .camera
                         .as_mut()
                         .ok_or_else(|| AgentError::Config("vision without a camera".into()))?;
-                    if own_ok {
-                        camera.estimate(frame.pixels(), frame.header().altitude_m, &mut rng)
+                    let pred_altitude = frame.header().altitude_m;
+                    let estimate = if own_ok {
+                        camera.estimate(frame.pixels(), pred_altitude, &mut rng)
                     } else {
                         Err(Miss::Failed)
+                    };
+                    // The pair's follower records what it estimated from (every K rounds).
+                    if self.id == cmd.pair_hi
+                        && let Some(rec) = self.frames.as_mut()
+                        && rec.records(round)
+                    {
+                        let _s = tracing::info_span!("hand_over_frames", round).entered();
+                        let (width, height) = camera.size();
+                        let diag = estimate
+                            .is_ok()
+                            .then(|| camera.last_diagnostics())
+                            .flatten();
+                        let record = FrameRecord {
+                            round,
+                            pair: [cmd.pair_lo, cmd.pair_hi],
+                            agent: self.id,
+                            pred: String::new(),
+                            cur: String::new(),
+                            width,
+                            height,
+                            pred_altitude_m: pred_altitude,
+                            estimate: estimate.ok(),
+                            miss: estimate.err().map(|m| m.to_string()),
+                            truth,
+                            model: diag.map(|d| d.model.to_string()),
+                            matches: diag.map(|d| d.inlier_pairs.clone()).unwrap_or_default(),
+                            copy_ms: 0.0,
+                            write_ms: 0.0,
+                        };
+                        rec.submit(record, frame.pixels(), camera.own_frame());
                     }
+                    estimate
                 }
             };
             return Ok(Perceived {
@@ -604,9 +649,21 @@ impl Agent {
     /// Leaves the run: closes this agent's ports, then removes the resources of dead processes
     /// of the run (for example an orchestrator that was killed) and, if this was the last
     /// process of the run, the run's leftover files.
-    pub fn leave(self) {
+    pub fn leave(mut self) {
         let id = self.id;
         let run = self.swarm.run_id().clone();
+        // Write the frames still queued before this process ends.
+        if let Some(mut f) = self.frames.take() {
+            let failed = f.finish();
+            if failed > 0 || f.dropped > 0 {
+                tracing::warn!(
+                    agent = id,
+                    failed,
+                    dropped = f.dropped,
+                    "frames not recorded"
+                );
+            }
+        }
         drop(self);
         match broker_free_ipc::liveness::remove_dead_nodes(&run) {
             Ok(r) if !r.removed.is_empty() => {

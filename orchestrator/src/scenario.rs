@@ -200,6 +200,7 @@ struct RawMotion {
 struct RawRun {
     max_rounds: Option<i64>,
     round_timeout_ms: Option<i64>,
+    frames_every: Option<i64>,
 }
 
 // ---------------------------------------------------------------- validated form
@@ -443,7 +444,13 @@ pub struct Run {
     pub max_rounds: u64,
     /// Time limit of one round of a launched swarm, milliseconds.
     pub round_timeout_ms: u64,
+    /// With `vision` perception: every this many rounds the active pair's frames and inlier
+    /// matches are recorded into the run folder (`frames/`, `frames.jsonl`); 0 = never.
+    pub frames_every: u64,
 }
+
+/// The default of `run.frames_every`: every 10th round with `vision` perception, else never.
+pub const DEFAULT_FRAMES_EVERY_VISION: u64 = 10;
 
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq)]
@@ -928,6 +935,28 @@ impl Validator<'_> {
                 5_000,
                 1..=i64::MAX,
             )? as u64,
+            frames_every: {
+                let vision = perception.model == PerceptionModel::Vision;
+                let default = if vision {
+                    DEFAULT_FRAMES_EVERY_VISION as i64
+                } else {
+                    0
+                };
+                let k = self.int(
+                    "run.frames_every",
+                    raw.run.frames_every,
+                    default,
+                    0..=i64::MAX,
+                )?;
+                if k > 0 && !vision {
+                    return Err(self.err(
+                        "run.frames_every",
+                        k,
+                        "0 (camera frames are recorded only with perception.model = \"vision\")",
+                    ));
+                }
+                k as u64
+            },
         };
 
         Ok(Scenario {

@@ -56,6 +56,49 @@ round_timeout_ms = 5000
     path
 }
 
+/// Two followers with `vision` perception (rendered frames, the OpenCV pipeline), recording
+/// the active pair's frames every `every` rounds.
+fn vision_scenario(dir: &Path, every: u64) -> std::path::PathBuf {
+    let text = format!(
+        r#"name = "viewer-vision"
+seed = 11
+
+[swarm]
+followers = 2
+altitude_m = 12.0
+speed_mps = 5.0
+
+[quantizer]
+step_radius = 1.25
+sectors = 16
+omega = 0.6
+
+[safety]
+d_min = 2.0
+d_max = 20.0
+
+[formation]
+shape = "line"
+spacing_m = 5.0
+heading_deg = 180.0
+
+[perception]
+model = "vision"
+
+[environment]
+kind = "neighborhood"
+
+[run]
+max_rounds = 1000
+round_timeout_ms = 20000
+frames_every = {every}
+"#
+    );
+    let path = dir.join("vision.toml");
+    std::fs::write(&path, text).expect("write scenario");
+    path
+}
+
 fn spawn(args: &[&str]) -> Child {
     Command::new(bin("swarm"))
         .args(args)
@@ -218,7 +261,8 @@ fn assert_full_recording(rec: &Value, run_id: &str, followers: usize, rounds: i6
         "world/lattice/cell",
         "distance/min_any",
         "distance/min_consecutive",
-        "time/sim_dt_s",
+        "sim/dt_s",
+        "time/round_ms",
     ] {
         assert_eq!(set(&e[name]["rounds"]), ran, "{name} at every round");
     }
@@ -476,4 +520,169 @@ fn benchmark_rounds_per_second_with_a_viewer_attached() {
             .unwrap_or_default()
             .trim()
     );
+}
+
+/// Width and height from a PNG's IHDR chunk (after checking the signature).
+fn png_size(path: &Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        b.len() > 24 && b[..8] == *b"\x89PNG\r\n\x1a\n" && &b[12..16] == b"IHDR",
+        "{} is not a PNG",
+        path.display()
+    );
+    let be = |i: usize| u32::from_be_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    (be(16), be(20))
+}
+
+#[test]
+fn a_vision_run_records_the_pairs_frames_every_k_rounds_and_both_views_show_them() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = vision_scenario(tmp.path(), 4);
+    let run_dir = tmp.path().join("run");
+    let run_id = unique_run_id("vv");
+    let (sc_s, out_s) = (
+        sc.to_str().expect("utf-8"),
+        run_dir.to_str().expect("utf-8"),
+    );
+    // Followed live from the start by `swarm view` (the launch's `--view`)...
+    let live = tmp.path().join("live.rrd");
+    let view_arg = format!("--view={}", live.display());
+    let mut args = launch_args(sc_s, out_s, &run_id, "12");
+    args.push(&view_arg);
+    let launched = ok(&swarm(&args), "swarm launch --view");
+    assert!(
+        launched.contains("camera frames:        3 pairs"),
+        "{launched}"
+    );
+    // ...what the run folder holds: one record per 4th round, written by the pair's follower.
+    let rounds: Vec<Value> = std::fs::read_to_string(run_dir.join("rounds.jsonl"))
+        .expect("rounds.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json"))
+        .collect();
+    assert_eq!(rounds.len(), 12);
+    let frames: Vec<Value> = std::fs::read_to_string(run_dir.join("frames.jsonl"))
+        .expect("frames.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json"))
+        .collect();
+    let recorded: Vec<u64> = frames
+        .iter()
+        .map(|f| f["round"].as_u64().expect("round"))
+        .collect();
+    assert_eq!(recorded, vec![4, 8, 12]);
+    let mut estimated = 0;
+    for f in &frames {
+        let round = f["round"].as_u64().expect("round") as usize;
+        let r = &rounds[round - 1];
+        assert_eq!(f["pair"], r["pair"], "round {round}: the active pair");
+        let hi = r["pair"][1].as_u64().expect("hi");
+        assert_eq!(f["agent"], hi, "written by the pair's follower");
+        let (w, h) = (
+            f["width"].as_u64().expect("width") as u32,
+            f["height"].as_u64().expect("height") as u32,
+        );
+        for key in ["pred", "cur"] {
+            let file = run_dir.join(f[key].as_str().expect("a path"));
+            assert_eq!(png_size(&file), (w, h), "{}", file.display());
+        }
+        // The truth recorded with the frames is the monitor's true relative position.
+        let mover = r["movers"]
+            .as_array()
+            .expect("movers")
+            .iter()
+            .find(|m| m["agent"] == hi)
+            .expect("the follower's mover record");
+        for c in 0..2 {
+            let (a, b) = (
+                f["truth"][c].as_f64().expect("truth"),
+                mover["true_before"][c].as_f64().expect("true_before"),
+            );
+            assert!((a - b).abs() < 1e-6, "round {round}: truth {a} vs {b}");
+        }
+        let matches = f["matches"].as_array().expect("matches");
+        for m in matches {
+            let m: Vec<f64> = m
+                .as_array()
+                .expect("a match")
+                .iter()
+                .map(|x| x.as_f64().expect("px"))
+                .collect();
+            assert!(
+                m[0] >= 0.0 && m[0] <= f64::from(w) && m[1] >= 0.0 && m[1] <= f64::from(h),
+                "{m:?}"
+            );
+            assert!(
+                m[2] >= 0.0 && m[2] <= f64::from(w) && m[3] >= 0.0 && m[3] <= f64::from(h),
+                "{m:?}"
+            );
+        }
+        if let Some(e) = f["estimate"].as_array() {
+            estimated += 1;
+            assert!(
+                matches.len() >= 8,
+                "an estimate from {} inliers",
+                matches.len()
+            );
+            let err = (e[0].as_f64().expect("x") - f["truth"][0].as_f64().expect("x"))
+                .hypot(e[1].as_f64().expect("y") - f["truth"][1].as_f64().expect("y"));
+            assert!(
+                err < 1.0,
+                "round {round}: estimate {e:?} vs truth {}",
+                f["truth"]
+            );
+            // The same estimate as the round's report (which went through polar form).
+            for c in 0..2 {
+                let (a, b) = (
+                    e[c].as_f64().expect("estimate"),
+                    mover["perceived"][c].as_f64().expect("perceived"),
+                );
+                assert!((a - b).abs() < 1e-6, "round {round}: estimate {a} vs {b}");
+            }
+        } else {
+            assert!(f["miss"].is_string(), "{f}");
+        }
+        assert!(f["copy_ms"].as_f64().expect("copy_ms") >= 0.0);
+        assert!(f["write_ms"].as_f64().expect("write_ms") > 0.0);
+    }
+    assert!(
+        estimated > 0,
+        "no recorded round had an estimate: {frames:?}"
+    );
+    // Replayed after the fact: the same camera entities at the same rounds.
+    let replayed = tmp.path().join("replay.rrd");
+    ok(
+        &swarm(&["replay", out_s, "--save", replayed.to_str().expect("utf-8")]),
+        "swarm replay",
+    );
+    for rrd in [&live, &replayed] {
+        let rec = inspect(rrd);
+        let e = &rec["entities"];
+        let at: BTreeSet<i64> = [4, 8, 12].into();
+        for name in [
+            "camera/pred",
+            "camera/cur",
+            "camera/pred/matches",
+            "camera/cur/matches",
+            "camera/matches",
+            "camera/frames",
+        ] {
+            assert_eq!(set(&e[name]["rounds"]), at, "{}: {name}", rrd.display());
+        }
+        let comps: BTreeSet<&str> = e["camera/pred"]["components"]
+            .as_array()
+            .expect("components")
+            .iter()
+            .filter_map(Value::as_str)
+            .collect();
+        assert!(
+            comps.iter().any(|c| c.starts_with("EncodedImage:")),
+            "camera/pred is an image: {comps:?}"
+        );
+        assert_eq!(
+            set(&e["time/round_ms"]["rounds"]),
+            (1..=12).collect(),
+            "time per round at every round"
+        );
+    }
 }

@@ -54,6 +54,11 @@ pub struct LaunchArgs {
     #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "spawn",
           value_name = "spawn|PORT|FILE.rrd", value_parser = crate::viewer::hook::ViewMode::parse)]
     pub view: Option<crate::viewer::hook::ViewMode>,
+    /// With `vision` perception: record the active pair's two camera frames and inlier matches
+    /// every K-th round into the run folder (`frames/`, `frames.jsonl`); 0 = never
+    /// [default: the scenario's `run.frames_every`, itself 10 for `vision`].
+    #[arg(long, value_name = "K")]
+    pub frames_every: Option<u64>,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -70,7 +75,16 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 /// Runs `swarm launch`.
 pub fn run(args: &LaunchArgs) -> CommandResult {
-    let scenario = Scenario::load_or_default(args.scenario.as_deref())?;
+    let mut scenario = Scenario::load_or_default(args.scenario.as_deref())?;
+    if let Some(k) = args.frames_every {
+        anyhow::ensure!(
+            k == 0 || scenario.perception.model == crate::scenario::PerceptionModel::Vision,
+            "--frames-every {k}: camera frames are recorded only with perception.model = \"vision\" ({} has {:?})",
+            scenario.origin,
+            scenario.perception.model.name()
+        );
+        scenario.run.frames_every = k;
+    }
     let run_id = match &args.run_id {
         Some(r) => RunId::new(r).with_context(|| format!("--run-id {r:?}"))?,
         None => RunId::unique(&scenario.name),
@@ -200,6 +214,9 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     if !s.leftover_resources.is_empty() {
         outln!(o, "leftover resources:   {:?}", s.leftover_resources);
     }
+    if let Some(line) = frames_line(&out_dir) {
+        outln!(o, "camera frames:        {line}");
+    }
     outln!(o, "recorded:             {}", out_dir.display());
     if let Some(t) = &args.trace {
         outln!(o, "trace:                {}", t.display());
@@ -213,4 +230,25 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         eprintln!("swarm launch: {}", s.message);
     }
     Ok(ExitCode::from(s.outcome.exit_code()))
+}
+
+/// What `frames.jsonl` holds: the pairs recorded and what recording them cost (the round's
+/// hand-over, the background writer's encoding), medians.
+fn frames_line(out_dir: &std::path::Path) -> Option<String> {
+    let text = std::fs::read_to_string(out_dir.join("frames.jsonl")).ok()?;
+    let recs: Vec<serde_json::Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let median = |key: &str| {
+        let mut v: Vec<f64> = recs.iter().filter_map(|r| r[key].as_f64()).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    Some(format!(
+        "{} pairs recorded in frames.jsonl (in the round {:.2} ms to hand over, median; {:.1} ms to write both PNGs in the background)",
+        recs.len(),
+        median("copy_ms"),
+        median("write_ms")
+    ))
 }

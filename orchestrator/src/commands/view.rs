@@ -116,17 +116,18 @@ pub(crate) fn show(
     use std::sync::atomic::{AtomicBool, Ordering};
 
     // The header names the run (the recording id); in follow mode `drive` waits for it.
-    let (run_id, followers) = match RunHeader::read(dir) {
-        Ok(h) => (h.run_id, h.followers),
+    let (run_id, followers, vision) = match RunHeader::read(dir) {
+        Ok(h) => (h.run_id, h.followers, h.perception == "vision"),
         Err(_) if mode == crate::viewer::follow::Mode::Follow => (
             dir.file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "swarm".into()),
             0,
+            false,
         ),
         Err(e) => return Err(e).with_context(|| format!("run folder {}", dir.display())),
     };
-    let rec = open(target, &run_id, followers).with_context(|| match target {
+    let rec = open(target, &run_id, followers, vision).with_context(|| match target {
         Target::Serve { port } => format!("cannot serve on 127.0.0.1:{port} (port in use?)"),
         Target::Spawn => format!(
             "cannot start the Rerun viewer `rerun`: install it with {}",
@@ -170,8 +171,8 @@ pub(crate) fn show(
         Ending::Interrupted => "interrupted".to_owned(),
     };
     println!(
-        "shown: {} rounds of run {} ({ending})",
-        report.rounds, report.run_id
+        "shown: {} rounds of run {} ({ending}); {} recorded camera frame pairs",
+        report.rounds, report.run_id, report.camera_frames
     );
     if let Target::Serve { port } = target
         && !exit_at_end

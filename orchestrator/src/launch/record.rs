@@ -8,6 +8,7 @@ use serde::Serialize;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// Writing a record failed.
 #[derive(Debug, thiserror::Error)]
@@ -83,12 +84,28 @@ pub struct RoundRecord {
     pub converged: bool,
 }
 
-/// Writes `rounds.jsonl`, one flushed line per round.
+/// A line of `rounds.jsonl` as written: the round's record and its wall-clock times.
+#[derive(Debug, Serialize)]
+struct TimedLine<'a> {
+    #[serde(flatten)]
+    record: &'a RoundRecord,
+    /// Wall-clock seconds from the start of the first round to the end of this one (when the
+    /// line is written).
+    wall_time_s: f64,
+    /// Wall-clock milliseconds of this round: from the end of the previous round (the start of
+    /// the first) to the end of this one, so that the rounds' `round_ms` add up to
+    /// `wall_time_s`.
+    round_ms: f64,
+}
+
+/// Writes `rounds.jsonl`, one flushed line per round, with each round's wall-clock time.
 #[derive(Debug)]
 pub struct RoundLog {
     path: PathBuf,
     out: BufWriter<File>,
     lines: u64,
+    /// When the rounds started ([`RoundLog::start_clock`]) and when the last one ended.
+    clock: Option<(Instant, Instant)>,
 }
 
 impl RoundLog {
@@ -103,12 +120,28 @@ impl RoundLog {
             path,
             out: BufWriter::new(file),
             lines: 0,
+            clock: None,
         })
     }
 
-    /// Appends one round and flushes it to the file.
+    /// Starts the wall clock of the rounds (call right before the first round); without it the
+    /// clock starts at the first [`RoundLog::write`].
+    pub fn start_clock(&mut self) {
+        let now = Instant::now();
+        self.clock = Some((now, now));
+    }
+
+    /// Appends one round, with `wall_time_s` and `round_ms`, and flushes it to the file.
     pub fn write(&mut self, record: &RoundRecord) -> Result<(), RecordError> {
-        serde_json::to_writer(&mut self.out, record).map_err(|source| RecordError::Json {
+        let now = Instant::now();
+        let (start, last) = *self.clock.get_or_insert((now, now));
+        self.clock = Some((start, now));
+        let line = TimedLine {
+            record,
+            wall_time_s: (now - start).as_secs_f64(),
+            round_ms: (now - last).as_secs_f64() * 1e3,
+        };
+        serde_json::to_writer(&mut self.out, &line).map_err(|source| RecordError::Json {
             path: self.path.clone(),
             source,
         })?;
@@ -188,6 +221,40 @@ mod tests {
             assert_eq!(last["round"], k);
             assert_eq!(last["z"][1][1], -1);
         }
+    }
+
+    #[test]
+    fn each_round_carries_its_wall_time_and_the_round_times_add_up_to_it() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let mut log = RoundLog::create(dir.path()).expect("create");
+        log.start_clock();
+        for k in 1..=4 {
+            std::thread::sleep(std::time::Duration::from_millis(3));
+            log.write(&record(k)).expect("write");
+        }
+        let text = std::fs::read_to_string(log.path()).expect("read");
+        let lines: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("json"))
+            .collect();
+        let mut wall = 0.0;
+        let mut sum_ms = 0.0;
+        for l in &lines {
+            let (t, ms) = (
+                l["wall_time_s"].as_f64().expect("wall_time_s"),
+                l["round_ms"].as_f64().expect("round_ms"),
+            );
+            assert!(ms >= 3.0, "slept 3 ms before each round, got {ms}");
+            assert!(t > wall, "wall time increases");
+            wall = t;
+            sum_ms += ms;
+            // The record's own fields are still at the top level.
+            assert!(l["sim_time_s"].is_f64() && l["round"].is_u64());
+        }
+        assert!(
+            (sum_ms / 1e3 - wall).abs() < 1e-6,
+            "{sum_ms} ms vs {wall} s"
+        );
     }
 
     #[test]

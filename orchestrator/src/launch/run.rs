@@ -411,6 +411,8 @@ pub fn agent_config(
             peer_ms: (round_ms / 2).max(1),
             ..Waits::default()
         },
+        // Set by `launch` (it knows the run folder).
+        frames: None,
     })
 }
 
@@ -433,7 +435,8 @@ pub fn scenario_json(s: &Scenario) -> serde_json::Value {
                        "file": s.perception.file, "detector": s.perception.detector.name()},
         "environment": {"kind": s.environment.kind.name(), "fog": s.environment.fog},
         "motion": {"path": s.motion.name()},
-        "run": {"max_rounds": s.run.max_rounds, "round_timeout_ms": s.run.round_timeout_ms},
+        "run": {"max_rounds": s.run.max_rounds, "round_timeout_ms": s.run.round_timeout_ms,
+                "frames_every": s.run.frames_every},
     })
 }
 
@@ -502,7 +505,13 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_err(&logs))?;
     let n = followers_u32(s)?;
-    let config = agent_config(s, &opts.run_id, opts.move_from)?;
+    let mut config = agent_config(s, &opts.run_id, opts.move_from)?;
+    if s.run.frames_every > 0 && matches!(config.perception.model, ModelSpec::Vision(_)) {
+        config.frames = Some(super::config::FrameRecording {
+            dir: std::path::absolute(out).map_err(io_err(out))?,
+            every: s.run.frames_every,
+        });
+    }
     let config_path = out.join("agent-config.json");
     write_json_atomic(&config_path, &config)?;
     let trace_dir = out.join("trace");
@@ -579,6 +588,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
             Some(fail) => (fail, 0.0),
             None => {
                 let started = Instant::now();
+                log.start_clock();
                 let mut body = || {
                     round_loop(
                         opts, &ports, &mut sup, &mut world, &mut log, interrupt, &logs,

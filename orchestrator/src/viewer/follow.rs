@@ -3,6 +3,7 @@
 //! swarm never waits for a viewer: it only appends to `rounds.jsonl`, and the viewer is a
 //! separate process that reads the file.
 
+use super::frames::{FrameRec, FramesError, FramesReader};
 use super::header::{HEADER_FILE, HeaderError, RunHeader};
 use super::rounds::{RoundsError, RoundsReader};
 use super::state::{Event, Frame, Level, WorldState};
@@ -18,6 +19,12 @@ pub trait FrameSink {
     fn round(&mut self, state: &WorldState, frame: &Frame) -> Result<(), SinkError>;
     /// Called once at the end with the final events (outcome, a crash, a vanished swarm).
     fn end(&mut self, round: u64, events: &[Event]) -> Result<(), SinkError>;
+    /// Called for each recorded camera frame pair (`frames.jsonl` of a `vision` run; `dir` is
+    /// the run folder its files are in), at most once each, as soon as it is read.
+    fn camera(&mut self, dir: &Path, frames: &FrameRec) -> Result<(), SinkError> {
+        let _ = (dir, frames);
+        Ok(())
+    }
 }
 
 /// A sink failed (the viewer connection, the output file).
@@ -40,6 +47,9 @@ pub enum ViewError {
     /// `rounds.jsonl` is unreadable or malformed.
     #[error(transparent)]
     Rounds(#[from] RoundsError),
+    /// `frames.jsonl` is unreadable or malformed.
+    #[error(transparent)]
+    Frames(#[from] FramesError),
     /// The sink failed.
     #[error(transparent)]
     Sink(#[from] SinkError),
@@ -86,6 +96,8 @@ pub struct Report {
     pub rounds: u64,
     /// Whether the run was still going when the view attached.
     pub attached_live: bool,
+    /// Recorded camera frame pairs shown (`frames.jsonl`).
+    pub camera_frames: u64,
     /// How it ended.
     pub ending: Ending,
 }
@@ -174,11 +186,17 @@ pub fn drive(
             std::thread::sleep(Duration::from_millis(20));
         }
     }
+    let mut frames = FramesReader::new(dir);
+    let mut camera_frames = 0u64;
     let mut apply = |reader: &mut RoundsReader, state: &mut WorldState| -> Result<u64, ViewError> {
         let recs = reader.poll()?;
         for r in &recs {
             let frame = state.apply(r);
             sink.round(state, &frame)?;
+        }
+        for f in frames.poll()? {
+            sink.camera(dir, &f)?;
+            camera_frames += 1;
         }
         Ok(recs.len() as u64)
     };
@@ -188,6 +206,7 @@ pub fn drive(
         attached_at_round: state.round(),
         rounds: state.round(),
         attached_live: live,
+        camera_frames: 0,
         ending: Ending::Replayed,
     };
     on_attach(&report);
@@ -252,6 +271,7 @@ pub fn drive(
             }
         }
     }
+    report.camera_frames = camera_frames;
     sink.end(state.round(), &events)?;
     report.rounds = state.round();
     report.ending = ending;

@@ -8,7 +8,7 @@
 //! (the current state), then follows. When serving, Rerun's gRPC server keeps the recording
 //! for viewers that connect late, dropping the oldest data beyond its memory limit.
 //!
-//! The pure part ([`header`], [`rounds`], [`state`], [`follow`]) builds without Rerun; the
+//! The pure part ([`header`], [`rounds`], [`frames`], [`state`], [`follow`]) builds without Rerun; the
 //! Rerun part ([`rerun_sink`], [`rrd`]) needs the `rerun` cargo feature (on by default).
 //!
 //! ```
@@ -24,6 +24,8 @@
 
 /// Driving a sink from a run folder: replay, or follow a running swarm.
 pub mod follow;
+/// Reading `frames.jsonl`: the active pair's camera frames and matches of `vision` runs.
+pub mod frames;
 /// `view-header.json`: a run's static facts for a viewer.
 pub mod header;
 /// What `swarm launch` does for viewers (`--view`).

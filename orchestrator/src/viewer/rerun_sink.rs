@@ -5,9 +5,16 @@
 //! `world/agents` (labelled points), `world/targets` (static), `world/trails`, `world/pair`,
 //! `world/moves`, `world/lattice` (moved each round; `rings`, `rays` static, `cell`), `z/radial/<i>`, `z/angular/<i>`,
 //! `contract/{violations,violations_total}`, `distance/{min_any,min_consecutive,max_consecutive,d_min,d_max}`,
-//! `time/{sim_dt_s,wall_dt_ms}`, `events` (text log) and `run` (a text document).
+//! `time/round_ms` (wall-clock milliseconds per round, from `rounds.jsonl`'s `round_ms`),
+//! `sim/dt_s` (simulated seconds per round), `events` (text log) and `run` (a text document).
+//! With `vision` perception, every recorded round (`frames.jsonl`): `camera/pred` and
+//! `camera/cur` (the active pair's two frames side by side, `cur` moved right by a transform),
+//! `camera/pred/matches` and `camera/cur/matches` (the inlier points in each frame's pixels),
+//! `camera/matches` (a line per inlier from one frame to the other) and `camera/frames` (boxes
+//! labelled with the agents, the estimate, the truth and the error).
 
 use super::follow::{FrameSink, SinkError};
+use super::frames::FrameRec;
 use super::state::{Event, Frame, Level, MAX_SERIES_FOLLOWERS, WorldState};
 use rerun::blueprint::components::{PanelState, PlayState};
 use rerun::blueprint::{
@@ -15,9 +22,10 @@ use rerun::blueprint::{
     TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 use rerun::{
-    Arrows2D, Color, LineStrips2D, Points2D, RecordingStream, Scalars, SeriesLines, TextDocument,
-    TextLog,
+    Arrows2D, Boxes2D, Color, EncodedImage, LineStrips2D, Points2D, RecordingStream, Scalars,
+    SeriesLines, TextDocument, TextLog,
 };
+use std::path::Path;
 
 /// The application id of every recording of a swarm.
 pub const APPLICATION_ID: &str = "swarm";
@@ -53,9 +61,29 @@ fn circle(center: [f64; 2], r: f64) -> Vec<[f32; 2]> {
         .collect()
 }
 
-/// The first layout: the world on the left; `z`, distances, violations and time per round, and
-/// the events on the right.
-pub fn blueprint(followers: usize) -> Blueprint {
+/// Pixels between the two frames placed side by side.
+const FRAME_GAP_PX: f32 = 8.0;
+
+/// The hue circle in `n` steps (to tell the matches apart).
+fn hue(i: usize, n: usize) -> Color {
+    let h = i as f32 / n.max(1) as f32 * 6.0;
+    let x = 1.0 - ((h % 2.0) - 1.0).abs();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, x, 0.0),
+        1 => (x, 1.0, 0.0),
+        2 => (0.0, 1.0, x),
+        3 => (0.0, x, 1.0),
+        4 => (x, 0.0, 1.0),
+        _ => (1.0, 0.0, x),
+    };
+    let c = |v: f32| (v * 255.0).round() as u8;
+    Color::from_rgb(c(r), c(g), c(b))
+}
+
+/// The first layout: the world on the left (with `vision`, the active pair's camera frames
+/// and matches below it); `z`, distances, violations and time per round, and the events on
+/// the right.
+pub fn blueprint(followers: usize, vision: bool) -> Blueprint {
     let series = |name: &str, origin: &str| -> ContainerLike {
         TimeSeriesView::new(name).with_origin(origin).into()
     };
@@ -69,14 +97,23 @@ pub fn blueprint(followers: usize) -> Blueprint {
     }
     right.push(series("distances vs d_min, d_max (m)", "/distance"));
     right.push(series("contract violations", "/contract"));
-    right.push(series("time per round", "/time"));
+    right.push(series("time per round (wall ms)", "/time"));
     right.push(TextLogView::new("events").with_origin("/events").into());
-    Blueprint::new(
-        Horizontal::new([
-            Spatial2DView::new("world").with_origin("/world").into(),
-            Vertical::new(right).into(),
+    let world: ContainerLike = Spatial2DView::new("world").with_origin("/world").into();
+    let left: ContainerLike = if vision {
+        Vertical::new([
+            world,
+            Spatial2DView::new("camera frames of the active pair (predecessor | follower)")
+                .with_origin("/camera")
+                .into(),
         ])
-        .with_column_shares([0.55, 0.45]),
+        .with_row_shares([0.6, 0.4])
+        .into()
+    } else {
+        world
+    };
+    Blueprint::new(
+        Horizontal::new([left, Vertical::new(right).into()]).with_column_shares([0.55, 0.45]),
     )
     .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
     .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
@@ -289,9 +326,9 @@ impl RerunSink {
         scalar("distance/d_min".into(), state.header().d_min, "d_min")?;
         scalar("distance/d_max".into(), state.header().d_max, "d_max")?;
         if f.round > 0 {
-            scalar("time/sim_dt_s".into(), f.sim_dt_s, "time")?;
+            scalar("sim/dt_s".into(), f.sim_dt_s, "time")?;
             if let Some(w) = f.wall_dt_s {
-                scalar("time/wall_dt_ms".into(), w * 1e3, "time")?;
+                scalar("time/round_ms".into(), w * 1e3, "time")?;
             }
         }
         Ok(())
@@ -374,8 +411,12 @@ impl FrameSink for RerunSink {
             "so far".into(),
             Some(rgb(LEADER)),
         )?;
-        named("time/sim_dt_s".into(), "simulated s per round".into(), None)?;
-        named("time/wall_dt_ms".into(), "wall ms per round".into(), None)?;
+        named("sim/dt_s".into(), "simulated s per round".into(), None)?;
+        named(
+            "time/round_ms".into(),
+            "wall ms per round".into(),
+            Some(rgb(FOLLOWER)),
+        )?;
         rec.log_static(
             "run",
             &TextDocument::new(format!(
@@ -409,6 +450,101 @@ impl FrameSink for RerunSink {
         self.log_events(&frame.events)
     }
 
+    fn camera(&mut self, dir: &Path, f: &FrameRec) -> Result<(), SinkError> {
+        let rec = &self.rec;
+        let err = |what: &str| sink_err(format!("logging {what} of round {}", f.round));
+        rec.set_time_sequence("round", f.round as i64);
+        let [lo, hi] = f.pair;
+        let mut images = Vec::with_capacity(2);
+        for rel in [&f.pred, &f.cur] {
+            let path = dir.join(rel);
+            match std::fs::read(&path) {
+                Ok(bytes) => images.push(bytes),
+                Err(e) => {
+                    // A missing frame is shown as such; the rest of the run still is.
+                    return rec
+                        .log(
+                            "events",
+                            &TextLog::new(format!(
+                                "round {}: cannot read the camera frame {}: {e}",
+                                f.round,
+                                path.display()
+                            ))
+                            .with_level(rerun::TextLogLevel::WARN),
+                        )
+                        .map_err(err("a missing frame"));
+                }
+            }
+        }
+        let (w, h) = (f.width as f32, f.height as f32);
+        let dx = w + FRAME_GAP_PX;
+        let mut images = images.into_iter();
+        for (entity, bytes) in ["camera/pred", "camera/cur"].into_iter().zip(&mut images) {
+            rec.log(
+                entity,
+                &EncodedImage::from_file_contents(bytes).with_media_type(rerun::MediaType::png()),
+            )
+            .map_err(err("a camera frame"))?;
+        }
+        rec.log(
+            "camera/cur",
+            &rerun::Transform3D::from_translation([dx, 0.0, 0.0]),
+        )
+        .map_err(err("the frame placement"))?;
+        let n = f.matches.len();
+        let colors: Vec<Color> = (0..n).map(|i| hue(i, n)).collect();
+        rec.log(
+            "camera/pred/matches",
+            &Points2D::new(f.matches.iter().map(|m| [m[0], m[1]]))
+                .with_colors(colors.clone())
+                .with_radii([2.5]),
+        )
+        .map_err(err("the matched points"))?;
+        rec.log(
+            "camera/cur/matches",
+            &Points2D::new(f.matches.iter().map(|m| [m[2], m[3]]))
+                .with_colors(colors.clone())
+                .with_radii([2.5]),
+        )
+        .map_err(err("the matched points"))?;
+        rec.log(
+            "camera/matches",
+            &LineStrips2D::new(
+                f.matches
+                    .iter()
+                    .map(|m| vec![[m[0], m[1]], [m[2] + dx, m[3]]]),
+            )
+            .with_colors(colors)
+            .with_radii([0.6]),
+        )
+        .map_err(err("the match lines"))?;
+        let xy = |v: [f64; 2]| format!("({:.2}, {:.2}) m", v[0], v[1]);
+        let follower = match (f.estimate, f.error_m()) {
+            (Some(e), Some(err_m)) => format!(
+                "agent {hi} (follower): {n} inliers ({}), estimate {} vs true {}: error {err_m:.2} m",
+                f.model.as_deref().unwrap_or("?"),
+                xy(e),
+                xy(f.truth)
+            ),
+            _ => format!(
+                "agent {hi} (follower): no estimate ({}), true {}",
+                f.miss.as_deref().unwrap_or("failed"),
+                xy(f.truth)
+            ),
+        };
+        rec.log(
+            "camera/frames",
+            &Boxes2D::from_mins_and_sizes([[0.0, 0.0], [dx, 0.0]], [[w, h], [w, h]])
+                .with_labels([
+                    format!("round {}: agent {lo} (predecessor)", f.round),
+                    follower,
+                ])
+                .with_colors([rgb(LEADER), rgb(ACTIVE)]),
+        )
+        .map_err(err("the frame captions"))?;
+        Ok(())
+    }
+
     fn end(&mut self, _round: u64, events: &[Event]) -> Result<(), SinkError> {
         self.log_events(events)?;
         self.rec.flush_blocking().map_err(|e| SinkError {
@@ -438,16 +574,18 @@ pub fn connect_url(port: u16) -> String {
 }
 
 /// Opens a recording stream of run `run_id` (its recording id, so a replay and a live view of
-/// the same run are one recording) with the swarm blueprint.
+/// the same run are one recording) with the swarm blueprint (with the camera view when
+/// `vision`).
 pub fn open(
     target: &Target,
     run_id: &str,
     followers: usize,
+    vision: bool,
 ) -> Result<RecordingStream, rerun::RecordingStreamError> {
     let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
         .recording_id(run_id)
         .recording_name(run_id)
-        .with_blueprint(blueprint(followers));
+        .with_blueprint(blueprint(followers, vision));
     match target {
         Target::Serve { port } => builder.serve_grpc_opts(
             "127.0.0.1",

@@ -75,6 +75,9 @@ pub struct RoundRec {
     /// Wall-clock seconds since the first round started, if the runtime records it.
     #[serde(default, alias = "wall_time_s", alias = "wall_s")]
     pub wall_time: Option<f64>,
+    /// Wall-clock milliseconds of this round (from the end of the previous one), if recorded.
+    #[serde(default)]
+    pub round_ms: Option<f64>,
 }
 
 /// Reading `rounds.jsonl` failed.

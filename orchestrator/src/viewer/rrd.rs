@@ -154,7 +154,7 @@ mod tests {
             .collect();
         std::fs::write(dir.path().join("rounds.jsonl"), text).expect("rounds");
         let rrd = dir.path().join("t.rrd");
-        let rec = open(&Target::Save(rrd.clone()), "rrd-test", 3).expect("open");
+        let rec = open(&Target::Save(rrd.clone()), "rrd-test", 3, false).expect("open");
         let mut sink = RerunSink::new(rec);
         let stop = AtomicBool::new(false);
         let report = drive(dir.path(), &mut sink, Mode::Replay, &stop, |_| {}).expect("drive");

@@ -331,9 +331,11 @@ impl WorldState {
         }
         self.converged = r.converged;
         let sim_dt_s = r.sim_time_s - self.sim_time_s;
-        let wall_dt_s = match (r.wall_time, self.wall_time) {
-            (Some(now), Some(prev)) => Some(now - prev),
-            (Some(now), None) => Some(now),
+        // The recorded round time if there is one, else the difference of the wall times.
+        let wall_dt_s = match (r.round_ms, r.wall_time, self.wall_time) {
+            (Some(ms), _, _) if ms.is_finite() => Some(ms / 1e3),
+            (_, Some(now), Some(prev)) => Some(now - prev),
+            (_, Some(now), None) => Some(now),
             _ => None,
         };
         self.sim_time_s = r.sim_time_s;
@@ -414,6 +416,7 @@ mod tests {
             sim_time_s: k as f64,
             converged: false,
             wall_time: None,
+            round_ms: None,
         }
     }
 

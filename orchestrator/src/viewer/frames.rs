@@ -1,0 +1,239 @@
+//! Reading `frames.jsonl` as it grows: the camera frames of the active pair and their inlier
+//! matches, recorded every `run.frames_every` rounds by the pair's follower (`vision` runs).
+//!
+//! Each line names two PNG files of the run folder (`frames/round-RRRRRR.{pred,cur}.png`,
+//! renamed into place before the line is written) and carries the matches in pixels.
+
+use serde::Deserialize;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+/// The file name of the frame records inside a run folder.
+pub const FRAMES_FILE: &str = "frames.jsonl";
+
+/// One recorded round of the active pair (the fields of `agent::camera::FrameRecord` a viewer
+/// uses; unknown fields are ignored).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct FrameRec {
+    /// The round.
+    pub round: u64,
+    /// The active pair `(i, i+1)`.
+    pub pair: [u32; 2],
+    /// The predecessor's frame (agent `i`), relative to the run folder.
+    pub pred: PathBuf,
+    /// The follower's own frame (agent `i+1`), relative to the run folder.
+    pub cur: PathBuf,
+    /// Frame width, pixels.
+    pub width: u32,
+    /// Frame height, pixels.
+    pub height: u32,
+    /// The estimate `ŷ`, metres; `None` when it failed.
+    pub estimate: Option<[f64; 2]>,
+    /// Why there is no estimate.
+    #[serde(default)]
+    pub miss: Option<String>,
+    /// The true relative position, metres.
+    pub truth: [f64; 2],
+    /// The model the pipeline chose.
+    #[serde(default)]
+    pub model: Option<String>,
+    /// Inlier correspondences `[u_pred, v_pred, u_cur, v_cur]`, pixels.
+    pub matches: Vec<[f32; 4]>,
+    /// Milliseconds the round spent handing the frames to the writer.
+    #[serde(default)]
+    pub copy_ms: Option<f64>,
+    /// Milliseconds the writer took for both PNGs.
+    #[serde(default)]
+    pub write_ms: Option<f64>,
+}
+
+impl FrameRec {
+    /// The estimate's distance from the truth, metres.
+    pub fn error_m(&self) -> Option<f64> {
+        self.estimate
+            .map(|e| (e[0] - self.truth[0]).hypot(e[1] - self.truth[1]))
+    }
+}
+
+/// Reading `frames.jsonl` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum FramesError {
+    /// The file could not be read.
+    #[error("cannot read {path}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A complete line is not a frame record, or holds values a viewer cannot draw.
+    #[error("{path}:{line}: not a frame record: {reason}")]
+    Malformed {
+        /// The file.
+        path: PathBuf,
+        /// The line, from 1.
+        line: u64,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// Follows `frames.jsonl` (complete lines only; the file may not exist: a run without frames).
+#[derive(Debug)]
+pub struct FramesReader {
+    path: PathBuf,
+    offset: u64,
+    pending: Vec<u8>,
+    line: u64,
+}
+
+impl FramesReader {
+    /// A reader of `dir/frames.jsonl`.
+    pub fn new(dir: &Path) -> Self {
+        Self {
+            path: dir.join(FRAMES_FILE),
+            offset: 0,
+            pending: Vec::new(),
+            line: 0,
+        }
+    }
+
+    /// The complete new lines, parsed and checked.
+    pub fn poll(&mut self) -> Result<Vec<FrameRec>, FramesError> {
+        let io = |source| FramesError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        let mut file = match File::open(&self.path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(io(e)),
+        };
+        let len = file.metadata().map_err(io)?.len();
+        if len <= self.offset {
+            return Ok(Vec::new());
+        }
+        file.seek(SeekFrom::Start(self.offset)).map_err(io)?;
+        let mut buf = Vec::with_capacity((len - self.offset) as usize);
+        file.take(len - self.offset)
+            .read_to_end(&mut buf)
+            .map_err(io)?;
+        self.offset += buf.len() as u64;
+        self.pending.extend_from_slice(&buf);
+        let Some(last_nl) = self.pending.iter().rposition(|b| *b == b'\n') else {
+            return Ok(Vec::new());
+        };
+        let complete: Vec<u8> = self.pending.drain(..=last_nl).collect();
+        let mut out = Vec::new();
+        for raw in complete.split(|b| *b == b'\n') {
+            if raw.is_empty() {
+                continue;
+            }
+            self.line += 1;
+            let malformed = |reason: String| FramesError::Malformed {
+                path: self.path.clone(),
+                line: self.line,
+                reason,
+            };
+            let rec: FrameRec =
+                serde_json::from_slice(raw).map_err(|e| malformed(e.to_string()))?;
+            if let Some(reason) = check(&rec) {
+                return Err(malformed(reason));
+            }
+            out.push(rec);
+        }
+        Ok(out)
+    }
+}
+
+fn check(r: &FrameRec) -> Option<String> {
+    if r.width == 0 || r.height == 0 {
+        return Some(format!(
+            "width x height = {} x {}: expected a frame of at least one pixel",
+            r.width, r.height
+        ));
+    }
+    if r.pair[1] != r.pair[0] + 1 {
+        return Some(format!("pair = {:?}: expected (i, i+1)", r.pair));
+    }
+    for (name, p) in [("pred", &r.pred), ("cur", &r.cur)] {
+        if p.is_absolute() || p.components().any(|c| c == std::path::Component::ParentDir) {
+            return Some(format!(
+                "{name} = {}: expected a path inside the run folder",
+                p.display()
+            ));
+        }
+    }
+    let (w, h) = (r.width as f32, r.height as f32);
+    for (k, m) in r.matches.iter().enumerate() {
+        let inside = |u: f32, v: f32| {
+            u.is_finite() && v.is_finite() && u >= -1.0 && v >= -1.0 && u <= w + 1.0 && v <= h + 1.0
+        };
+        if !(inside(m[0], m[1]) && inside(m[2], m[3])) {
+            return Some(format!(
+                "matches[{k}] = {m:?}: expected pixel coordinates inside the {} x {} frames",
+                r.width, r.height
+            ));
+        }
+    }
+    let finite = |p: &[f64; 2]| p[0].is_finite() && p[1].is_finite();
+    if !finite(&r.truth) || r.estimate.is_some_and(|e| !finite(&e)) {
+        return Some("estimate or truth is not finite".into());
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    fn line(round: u64, matches: &str) -> String {
+        format!(
+            r#"{{"round":{round},"pair":[1,2],"agent":2,"pred":"frames/round-{round:06}.pred.png","cur":"frames/round-{round:06}.cur.png","width":640,"height":480,"pred_altitude_m":12.0,"estimate":[3.0,4.0],"miss":null,"truth":[3.0,4.5],"model":"homography","matches":{matches},"copy_ms":0.4,"write_ms":20.0}}"#
+        )
+    }
+
+    #[test]
+    fn complete_lines_are_read_as_they_arrive_and_a_missing_file_is_no_frames() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let mut r = FramesReader::new(dir.path());
+        assert!(r.poll().expect("no file").is_empty());
+        let mut f = File::create(dir.path().join(FRAMES_FILE)).expect("create");
+        let l = line(10, "[[1.0,2.0,3.0,4.0]]");
+        let (a, b) = l.split_at(30);
+        f.write_all(a.as_bytes()).expect("write");
+        assert!(r.poll().expect("partial").is_empty());
+        writeln!(f, "{b}").expect("write");
+        writeln!(f, "{}", line(20, "[]")).expect("write");
+        let got = r.poll().expect("two");
+        assert_eq!(
+            got.iter().map(|x| x.round).collect::<Vec<_>>(),
+            vec![10, 20]
+        );
+        assert_eq!(got[0].matches, vec![[1.0, 2.0, 3.0, 4.0]]);
+        assert!((got[0].error_m().expect("estimate") - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_match_outside_the_frame_is_an_error_naming_the_line_and_the_match() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::fs::write(
+            dir.path().join(FRAMES_FILE),
+            format!(
+                "{}\n{}\n",
+                line(10, "[]"),
+                line(20, "[[1.0,2.0,900.0,4.0]]")
+            ),
+        )
+        .expect("write");
+        let e = FramesReader::new(dir.path()).poll().expect_err("outside");
+        let t = e.to_string();
+        assert!(
+            t.contains("frames.jsonl:2") && t.contains("matches[0]"),
+            "{t}"
+        );
+    }
+}
