@@ -15,45 +15,19 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
-use swarm_e2e::{bin, run, summary, unique_run_id};
+use swarm_e2e::{
+    Scenario, median, run_launch, simulate_json, summary, trace_events, unique_run_id,
+};
 
 const WATCHDOG: Duration = Duration::from_secs(1800);
 
 fn scenario(followers: usize, model: &str) -> String {
-    format!(
-        r#"name = "bench-{followers}"
-seed = 5
-
-[swarm]
-followers = {followers}
-altitude_m = 12.0
-speed_mps = 5.0
-
-[quantizer]
-step_radius = 1.25
-sectors = 16
-omega = 0.6
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[perception]
-model = "{model}"
-
-[environment]
-kind = "neighborhood"
-
-[run]
-max_rounds = 100000000
-round_timeout_ms = 20000
-"#
-    )
+    Scenario::line(&format!("bench-{followers}"), 5, followers)
+        .perception(&format!("model = \"{model}\""))
+        .environment("neighborhood")
+        .max_rounds(100_000_000)
+        .round_timeout_ms(20_000)
+        .toml()
 }
 
 fn env(name: &str, default: u64) -> u64 {
@@ -63,36 +37,18 @@ fn env(name: &str, default: u64) -> u64 {
         .unwrap_or(default)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let m = v.len() / 2;
-    if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        (v[m - 1] + v[m]) / 2.0
-    }
-}
-
 fn launch(dir: &Path, scenario: &Path, rounds: u64, extra: &[&str]) -> Value {
     let out = dir.join(unique_run_id("o"));
-    let run_id = unique_run_id("bench");
-    let mut args = vec![
-        "launch".to_owned(),
-        scenario.display().to_string(),
-        "--rounds".into(),
-        rounds.to_string(),
-        "--out".into(),
-        out.display().to_string(),
-        "--run-id".into(),
-        run_id,
-        "--quiet".into(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let f = run(&bin("swarm"), &refs, WATCHDOG);
+    let rounds = rounds.to_string();
+    let mut args = vec!["--rounds", rounds.as_str()];
+    args.extend_from_slice(extra);
+    let f = run_launch(
+        Some(scenario),
+        &out,
+        &unique_run_id("bench"),
+        &args,
+        WATCHDOG,
+    );
     assert!(
         f.status.success(),
         "swarm launch failed:\n{}\n{}",
@@ -105,21 +61,7 @@ fn launch(dir: &Path, scenario: &Path, rounds: u64, extra: &[&str]) -> Value {
 }
 
 fn simulate(scenario: &Path) -> f64 {
-    let f = run(
-        &bin("swarm"),
-        &[
-            "simulate",
-            &scenario.display().to_string(),
-            "--trials",
-            "20000",
-            "--threads",
-            "1",
-            "--json",
-        ],
-        WATCHDOG,
-    );
-    assert!(f.status.success(), "swarm simulate failed: {}", f.stderr);
-    let v: Value = serde_json::from_str(&f.stdout).expect("simulate --json");
+    let v = simulate_json(scenario, &["--trials", "20000", "--threads", "1"], WATCHDOG);
     v["steps_per_second"].as_f64().expect("steps_per_second")
 }
 
@@ -176,8 +118,7 @@ fn vision_shares(dir: &Path, rounds: u64) {
         rounds,
         &["--trace", &trace.display().to_string()],
     );
-    let doc: Value = serde_json::from_slice(&std::fs::read(&trace).expect("trace")).expect("json");
-    let events = doc["traceEvents"].as_array().expect("events");
+    let events = trace_events(&trace);
     // Per round: the orchestrator's round span, and per agent the time spent rendering and
     // matching inside that round's interval. The round's critical path goes through the
     // slowest agent of each phase (the agents render and match in parallel).

@@ -3,45 +3,11 @@
 use std::collections::HashMap;
 use std::path::Path;
 use std::time::Duration;
-use swarm_e2e::{bin, run};
+use swarm_e2e::{Finished, bin, json_file, run};
 
-/// Splits one CSV line (fields may be quoted, `""` escapes a quote).
-fn split_csv(line: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match (c, quoted) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            ('"', _) => quoted = !quoted,
-            (',', false) => out.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
-}
-
+/// The rows of a CSV file written by `swarm bench`.
 fn read_csv(path: &Path) -> Vec<HashMap<String, String>> {
-    let text = std::fs::read_to_string(path)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header = split_csv(lines.next().expect("a header line"));
-    lines
-        .map(|l| {
-            let f = split_csv(l);
-            assert_eq!(
-                f.len(),
-                header.len(),
-                "row {l:?} has the wrong number of fields"
-            );
-            header.iter().cloned().zip(f).collect()
-        })
-        .collect()
+    swarm_e2e::read_csv(path).1
 }
 
 fn num(row: &HashMap<String, String>, key: &str) -> f64 {
@@ -58,32 +24,39 @@ fn theorem3(n: f64) -> f64 {
     delta * delta / 8.0 * n * (n * n - 1.0) * (n - 1.0) / 4.0
 }
 
-fn bench(out: &Path, extra: &[&str]) -> swarm_e2e::Finished {
+fn bench(out: &Path, extra: &[&str]) -> Finished {
     let out_s = out.display().to_string();
     let mut args = vec!["bench", "--out", &out_s, "--quiet"];
     args.extend_from_slice(extra);
     run(&bin("swarm"), &args, Duration::from_secs(600))
 }
 
+/// Runs `swarm bench` into `out`, which must succeed, and returns its output and the rows of
+/// its `bench.csv`.
+fn bench_rows(out: &Path, extra: &[&str]) -> (Finished, Vec<HashMap<String, String>>) {
+    let f = bench(out, extra);
+    assert!(f.status.success(), "stderr:\n{}", f.stderr);
+    let rows = read_csv(&out.join("bench.csv"));
+    (f, rows)
+}
+
+/// Small swarms inside the guarantees, seed 11.
+const SMALL_INSIDE: [&str; 8] = [
+    "--n",
+    "2,3,4",
+    "--trials",
+    "4000",
+    "--seed",
+    "11",
+    "--variant",
+    "inside",
+];
+
 #[test]
 fn small_swarms_agree_with_the_verifier_and_the_bound_column_is_theorem_3() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("b");
-    let f = bench(
-        &out,
-        &[
-            "--n",
-            "2,3,4",
-            "--trials",
-            "4000",
-            "--seed",
-            "11",
-            "--variant",
-            "inside",
-        ],
-    );
-    assert!(f.status.success(), "stderr:\n{}", f.stderr);
-    let rows = read_csv(&out.join("bench.csv"));
+    let (f, rows) = bench_rows(&out, &SMALL_INSIDE);
     assert_eq!(rows.len(), 3, "{rows:?}");
     for (row, n) in rows.iter().zip([2.0, 3.0, 4.0]) {
         assert_eq!(row["mode"], "simulate");
@@ -115,9 +88,7 @@ fn small_swarms_agree_with_the_verifier_and_the_bound_column_is_theorem_3() {
     // N = 2 by hand: E[T] = 72/49 (see bench::exact's unit test).
     assert!((num(&rows[0], "exact") - 72.0 / 49.0).abs() < 1e-9);
 
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).expect("bench.json"))
-            .expect("valid JSON");
+    let json = json_file(&out.join("bench.json"));
     assert_eq!(json["seed"], 11);
     assert_eq!(json["rows"].as_array().map(Vec::len), Some(3));
     assert_eq!(
@@ -137,21 +108,7 @@ fn small_swarms_agree_with_the_verifier_and_the_bound_column_is_theorem_3() {
 
     // The same seed reproduces every trial.
     let again = dir.path().join("again");
-    let g = bench(
-        &again,
-        &[
-            "--n",
-            "2,3,4",
-            "--trials",
-            "4000",
-            "--seed",
-            "11",
-            "--variant",
-            "inside",
-        ],
-    );
-    assert!(g.status.success(), "stderr:\n{}", g.stderr);
-    let rows2 = read_csv(&again.join("bench.csv"));
+    let (_, rows2) = bench_rows(&again, &SMALL_INSIDE);
     for (a, b) in rows.iter().zip(&rows2) {
         for key in ["mean", "median", "p95", "max", "exact"] {
             assert_eq!(a[key], b[key], "{key}");
@@ -163,7 +120,7 @@ fn small_swarms_agree_with_the_verifier_and_the_bound_column_is_theorem_3() {
 fn the_outside_variant_reports_trials_that_never_converge() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("b");
-    let f = bench(
+    let (_, rows) = bench_rows(
         &out,
         &[
             "--n",
@@ -176,8 +133,6 @@ fn the_outside_variant_reports_trials_that_never_converge() {
             "outside",
         ],
     );
-    assert!(f.status.success(), "stderr:\n{}", f.stderr);
-    let rows = read_csv(&out.join("bench.csv"));
     assert_eq!(rows.len(), 2);
     for row in &rows {
         assert_eq!(row["variant"], "outside");
@@ -197,7 +152,7 @@ fn the_outside_variant_reports_trials_that_never_converge() {
 fn launched_swarms_converge_at_the_round_the_z_system_predicts() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("b");
-    let f = bench(
+    let (_, rows) = bench_rows(
         &out,
         &[
             "--mode",
@@ -218,8 +173,6 @@ fn launched_swarms_converge_at_the_round_the_z_system_predicts() {
             &bin("agent").display().to_string(),
         ],
     );
-    assert!(f.status.success(), "stderr:\n{}", f.stderr);
-    let rows = read_csv(&out.join("bench.csv"));
     let launched: Vec<_> = rows.iter().filter(|r| r["mode"] == "launch").collect();
     assert_eq!(launched.len(), 2, "{rows:?}");
     for row in launched {

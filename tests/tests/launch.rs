@@ -2,132 +2,28 @@
 //! memory, each test with its own temp dir and run id, under a watchdog.
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use swarm_e2e::{
-    agent_pids, alive, bin, children, rounds, run, run_resources, start, summary, unique_run_id,
+    Launched, Sandbox, Scenario, agent_pids, alive, children, rounds, run_resources, seeded_rounds,
+    simulate_json, start_launch, summary, trace_events, wait_for_rounds,
 };
 
 const WATCHDOG: Duration = Duration::from_secs(240);
 
 /// A line of `followers` followers, 5 m apart, inside the guarantees, with `perception` lines.
-fn scenario(followers: usize, perception: &str, extra: &str) -> String {
-    format!(
-        r#"name = "e2e"
-seed = 11
-
-[swarm]
-followers = {followers}
-altitude_m = 12.0
-speed_mps = 5.0
-
-[quantizer]
-step_radius = 1.25
-sectors = 16
-omega = 0.6
-angle_update = "shortest-arc"
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[perception]
-{perception}
-
-[run]
-max_rounds = 20000
-round_timeout_ms = 5000
-{extra}
-"#
-    )
+fn scenario(followers: usize, perception: &str) -> Scenario {
+    Scenario::line("e2e", 11, followers).perception(perception)
 }
 
 /// The paper's angular counterexample (DESIGN.md §2): M = 8, ω = 0.6, z_θ = (1, 7).
-fn counterexample(update: &str, max_rounds: u64) -> String {
-    format!(
-        r#"name = "angular-counterexample"
-seed = 3
-
-[swarm]
-followers = 2
-
-[quantizer]
-step_radius = 1.25
-sectors = 8
-omega = 0.6
-angle_update = "{update}"
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[initial]
-kind = "explicit"
-z_radial = [0, 0]
-z_angular = [1, 7]
-
-[perception]
-model = "exact"
-
-[run]
-max_rounds = {max_rounds}
-round_timeout_ms = 5000
-"#
-    )
-}
-
-struct Launched {
-    dir: tempfile::TempDir,
-    run_id: String,
-    out: swarm_e2e::Finished,
-}
-
-impl Launched {
-    fn out_dir(&self) -> PathBuf {
-        self.dir.path().join("out")
-    }
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).expect("write scenario");
-    p
+fn counterexample(update: &str, max_rounds: u64) -> Scenario {
+    Scenario::angular_counterexample(update, max_rounds)
 }
 
 /// Runs `swarm launch` on `scenario` (None = embedded default) with extra arguments.
-fn launch(tag: &str, scenario: Option<&str>, extra: &[&str]) -> Launched {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let run_id = unique_run_id(tag);
-    let out = dir.path().join("out");
-    let mut args: Vec<String> = vec!["launch".into()];
-    if let Some(text) = scenario {
-        args.push(
-            write(dir.path(), "scenario.toml", text)
-                .display()
-                .to_string(),
-        );
-    }
-    args.extend([
-        "--out".into(),
-        out.display().to_string(),
-        "--run-id".into(),
-        run_id.clone(),
-        "--quiet".into(),
-    ]);
-    args.extend(extra.iter().map(|s| s.to_string()));
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    let out = run(&bin("swarm"), &refs, WATCHDOG);
-    Launched { dir, run_id, out }
+fn launch(tag: &str, scenario: Option<&Scenario>, extra: &[&str]) -> Launched {
+    let text = scenario.map(Scenario::toml);
+    Launched::run(tag, text.as_deref(), extra, WATCHDOG)
 }
 
 /// Every agent process is gone and the run left nothing in shared memory.
@@ -138,7 +34,7 @@ fn assert_clean(l: &Launched, s: &Value) {
         assert!(!alive(pid), "agent process {pid} survived the run");
     }
     assert_eq!(
-        run_resources(&l.run_id),
+        run_resources(l.run_id()),
         Vec::<String>::new(),
         "run resources left behind"
     );
@@ -146,7 +42,7 @@ fn assert_clean(l: &Launched, s: &Value) {
 }
 
 fn assert_converged_cleanly(l: &Launched) -> Value {
-    let s = summary(&l.out_dir());
+    let s = l.summary();
     assert!(
         l.out.status.success(),
         "exit {:?}\nstdout:\n{}\nstderr:\n{}",
@@ -164,7 +60,7 @@ fn assert_converged_cleanly(l: &Launched) -> Value {
     );
     let z = s["final_z"].as_array().expect("z");
     assert!(z.iter().all(|v| v[0] == 0 && v[1] == 0), "final z {z:?}");
-    let lines = rounds(&l.out_dir());
+    let lines = l.rounds();
     assert_eq!(lines.len() as u64, s["rounds"].as_u64().expect("rounds"));
     assert_eq!(
         lines.last().map(|r| r["converged"].clone()),
@@ -204,7 +100,7 @@ fn the_default_swarm_converges_with_contract_perception_and_leaves_nothing_behin
 
 #[test]
 fn exact_perception_converges_with_no_violations() {
-    let l = launch("exact", Some(&scenario(6, "model = \"exact\"", "")), &[]);
+    let l = launch("exact", Some(&scenario(6, "model = \"exact\"")), &[]);
     assert_converged_cleanly(&l);
 }
 
@@ -212,11 +108,7 @@ fn exact_perception_converges_with_no_violations() {
 fn contract_perception_with_log_polar_paths_converges_with_no_violations() {
     let l = launch(
         "lp",
-        Some(&scenario(
-            5,
-            "model = \"contract\"",
-            "[motion]\npath = \"log-polar\"\n",
-        )),
+        Some(&scenario(5, "model = \"contract\"").extra("[motion]\npath = \"log-polar\"\n")),
         &[],
     );
     let s = assert_converged_cleanly(&l);
@@ -227,15 +119,16 @@ fn contract_perception_with_log_polar_paths_converges_with_no_violations() {
 fn lognormal_perception_with_large_sigma_counts_violations_and_says_whether_it_converged() {
     let l = launch(
         "logn",
-        Some(&scenario(
-            4,
-            "model = \"lognormal\"\nsigma_r0 = 0.3\nsigma_r_slope = 0.0\nsigma_theta_deg = 10.0",
-            "",
-        )
-        .replace("max_rounds = 20000", "max_rounds = 400")),
+        Some(
+            &scenario(
+                4,
+                "model = \"lognormal\"\nsigma_r0 = 0.3\nsigma_r_slope = 0.0\nsigma_theta_deg = 10.0",
+            )
+            .max_rounds(400),
+        ),
         &[],
     );
-    let s = summary(&l.out_dir());
+    let s = l.summary();
     let outcome = s["outcome"].as_str().expect("outcome");
     assert!(
         outcome == "converged" || outcome == "not-converged",
@@ -248,7 +141,7 @@ fn lognormal_perception_with_large_sigma_counts_violations_and_says_whether_it_c
         .expect("violations");
     assert!(violations > 0, "{s:#}");
     // The per-round records add up to the total.
-    let lines = rounds(&l.out_dir());
+    let lines = l.rounds();
     let sum: u64 = lines
         .iter()
         .map(|r| r["contract_violations"].as_u64().expect("count"))
@@ -266,7 +159,7 @@ fn lognormal_perception_with_large_sigma_counts_violations_and_says_whether_it_c
 #[test]
 fn the_angular_counterexample_with_paper_updates_does_not_reach_the_target() {
     let l = launch("cexp", Some(&counterexample("paper", 300)), &[]);
-    let s = summary(&l.out_dir());
+    let s = l.summary();
     assert_eq!(s["outcome"], "not-converged", "{s:#}");
     assert_eq!(l.out.status.code(), Some(1));
     assert_eq!(s["rounds"], 300);
@@ -293,7 +186,7 @@ fn an_agent_crashing_after_round_k_ends_the_run_naming_it_with_k_rounds_recorded
         Some(&counterexample("paper", 1000)),
         &["--fault", "2:crash-after-round=5"],
     );
-    let s = summary(&l.out_dir());
+    let s = l.summary();
     assert_eq!(s["outcome"], "agent-crashed", "{s:#}");
     assert_eq!(s["failed_agent"], 2);
     assert_eq!(s["failed_status"], "exit status 3");
@@ -303,7 +196,7 @@ fn an_agent_crashing_after_round_k_ends_the_run_naming_it_with_k_rounds_recorded
         "stderr: {}",
         l.out.stderr
     );
-    assert_eq!(rounds(&l.out_dir()).len(), 5);
+    assert_eq!(l.rounds().len(), 5);
     assert_eq!(s["rounds"], 5);
     assert_clean(&l, &s);
 }
@@ -315,7 +208,7 @@ fn an_agent_killed_by_a_signal_is_reported_with_the_signal() {
         Some(&counterexample("paper", 1000)),
         &["--fault", "1:abort-after-round=2"],
     );
-    let s = summary(&l.out_dir());
+    let s = l.summary();
     assert_eq!(s["outcome"], "agent-crashed", "{s:#}");
     assert_eq!(s["failed_agent"], 1);
     assert!(
@@ -325,14 +218,13 @@ fn an_agent_killed_by_a_signal_is_reported_with_the_signal() {
             .contains("SIGABRT"),
         "{s:#}"
     );
-    assert_eq!(rounds(&l.out_dir()).len(), 2);
+    assert_eq!(l.rounds().len(), 2);
     assert_clean(&l, &s);
 }
 
 #[test]
 fn a_silent_agent_is_reported_as_hung_and_stopped() {
-    let text =
-        counterexample("paper", 1000).replace("round_timeout_ms = 5000", "round_timeout_ms = 800");
+    let text = counterexample("paper", 1000).round_timeout_ms(800);
     let l = launch(
         "hang",
         Some(&text),
@@ -343,11 +235,11 @@ fn a_silent_agent_is_reported_as_hung_and_stopped() {
             "500",
         ],
     );
-    let s = summary(&l.out_dir());
+    let s = l.summary();
     assert_eq!(s["outcome"], "agent-hung", "{s:#}");
     assert_eq!(s["failed_agent"], 2);
     assert!(s["message"].as_str().expect("message").contains("agent 2"));
-    assert_eq!(rounds(&l.out_dir()).len(), 3);
+    assert_eq!(l.rounds().len(), 3);
     assert_eq!(l.out.status.code(), Some(3));
     assert_clean(&l, &s);
 }
@@ -356,10 +248,10 @@ fn a_silent_agent_is_reported_as_hung_and_stopped() {
 fn an_agent_ignoring_the_stop_request_is_killed_in_the_last_stage() {
     let l = launch(
         "ign",
-        Some(&scenario(3, "model = \"exact\"", "")),
+        Some(&scenario(3, "model = \"exact\"")),
         &["--fault", "1:ignore-stop", "--stop-grace-ms", "1500"],
     );
-    let s = summary(&l.out_dir());
+    let s = l.summary();
     assert_eq!(s["outcome"], "converged", "{s:#}");
     let agents = s["agents"].as_array().expect("agents");
     let one = agents.iter().find(|a| a["agent"] == 1).expect("agent 1");
@@ -375,7 +267,7 @@ fn an_agent_ignoring_the_stop_request_is_killed_in_the_last_stage() {
 
 #[test]
 fn two_swarms_launched_at_the_same_time_finish_independently() {
-    let text = scenario(5, "model = \"contract\"", "");
+    let text = scenario(5, "model = \"contract\"");
     let (a, b) = std::thread::scope(|sc| {
         let a = sc.spawn(|| launch("twa", Some(&text), &[]));
         let b = sc.spawn(|| launch("twb", Some(&text), &[]));
@@ -386,32 +278,18 @@ fn two_swarms_launched_at_the_same_time_finish_independently() {
     assert_ne!(sa["run_id"], sb["run_id"]);
     // Same scenario and seed: the same rounds, although the processes ran concurrently.
     assert_eq!(sa["rounds"], sb["rounds"]);
-    assert_eq!(
-        rounds(&a.out_dir()),
-        rounds(&b.out_dir()).into_iter().collect::<Vec<_>>()
-    );
+    // (Wall-clock fields aside: they time the processes, not the swarm.)
+    assert_eq!(seeded_rounds(&a.out_dir()), seeded_rounds(&b.out_dir()));
 }
 
 #[test]
 fn ctrl_c_stops_the_swarm_in_stages_and_the_summary_says_interrupted() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let run_id = unique_run_id("int");
-    let out = dir.path().join("out");
-    let sc = write(dir.path(), "s.toml", &counterexample("paper", 100_000_000));
-    let child = start(
-        &bin("swarm"),
-        &[
-            "launch",
-            &sc.display().to_string(),
-            "--out",
-            &out.display().to_string(),
-            "--run-id",
-            &run_id,
-            "--quiet",
-        ],
-    );
+    let sb = Sandbox::new("int");
+    let out = sb.out_dir();
+    let sc = sb.write("s.toml", &counterexample("paper", 100_000_000).toml());
+    let child = start_launch(Some(&sc), &out, sb.run_id(), &[]);
     let pid = child.id();
-    wait_for_rounds(&out, 20);
+    wait_for_rounds(&out, 20, WATCHDOG);
     let status = std::process::Command::new("kill")
         .args(["-INT", &pid.to_string()])
         .status()
@@ -427,28 +305,16 @@ fn ctrl_c_stops_the_swarm_in_stages_and_the_summary_says_interrupted() {
     for pid in agent_pids(&s) {
         assert!(!alive(pid), "agent {pid} survived");
     }
-    assert_eq!(run_resources(&run_id), Vec::<String>::new());
+    assert_eq!(run_resources(sb.run_id()), Vec::<String>::new());
 }
 
 #[test]
 fn agents_exit_on_their_own_when_the_orchestrator_is_killed() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let run_id = unique_run_id("orph");
-    let out = dir.path().join("out");
-    let sc = write(dir.path(), "s.toml", &counterexample("paper", 100_000_000));
-    let mut child = start(
-        &bin("swarm"),
-        &[
-            "launch",
-            &sc.display().to_string(),
-            "--out",
-            &out.display().to_string(),
-            "--run-id",
-            &run_id,
-            "--quiet",
-        ],
-    );
-    wait_for_rounds(&out, 10);
+    let sb = Sandbox::new("orph");
+    let out = sb.out_dir();
+    let sc = sb.write("s.toml", &counterexample("paper", 100_000_000).toml());
+    let mut child = start_launch(Some(&sc), &out, sb.run_id(), &[]);
+    wait_for_rounds(&out, 10, WATCHDOG);
     let agents = children(child.id());
     assert_eq!(
         agents.len(),
@@ -471,10 +337,10 @@ fn agents_exit_on_their_own_when_the_orchestrator_is_killed() {
     assert!(rounds(&out).len() >= 10);
     // The last agent out removed the dead orchestrator's resources and the run's leftovers.
     let deadline = Instant::now() + Duration::from_secs(10);
-    while !run_resources(&run_id).is_empty() && Instant::now() < deadline {
+    while !run_resources(sb.run_id()).is_empty() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert_eq!(run_resources(&run_id), Vec::<String>::new());
+    assert_eq!(run_resources(sb.run_id()), Vec::<String>::new());
 }
 
 #[test]
@@ -483,12 +349,11 @@ fn the_trace_has_one_track_per_agent_with_the_round_phases() {
     let trace = dir.path().join("trace.json");
     let l = launch(
         "trace",
-        Some(&scenario(3, "model = \"exact\"", "")),
+        Some(&scenario(3, "model = \"exact\"")),
         &["--trace", &trace.display().to_string()],
     );
     assert_converged_cleanly(&l);
-    let doc: Value = serde_json::from_slice(&std::fs::read(&trace).expect("trace")).expect("json");
-    let events = doc["traceEvents"].as_array().expect("events");
+    let events = trace_events(&trace);
     let spans: Vec<&Value> = events.iter().filter(|e| e["ph"] == "X").collect();
     for phase in [
         "capture", "publish", "perceive", "exchange", "update", "move", "round",
@@ -511,30 +376,13 @@ fn the_trace_has_one_track_per_agent_with_the_round_phases() {
 
 #[test]
 fn a_bad_scenario_is_an_error_naming_the_key() {
-    let l = launch("bad", Some(&scenario(3, "model = \"telepathy\"", "")), &[]);
+    let l = launch("bad", Some(&scenario(3, "model = \"telepathy\"")), &[]);
     assert_eq!(l.out.status.code(), Some(2));
     assert!(
         l.out.stderr.contains("perception.model"),
         "{}",
         l.out.stderr
     );
-}
-
-fn wait_for_rounds(out: &Path, k: usize) {
-    let deadline = Instant::now() + WATCHDOG;
-    loop {
-        let n = std::fs::read_to_string(out.join("rounds.jsonl"))
-            .map(|t| t.lines().count())
-            .unwrap_or(0);
-        if n >= k {
-            return;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "watchdog: only {n} rounds recorded"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// An independent replica of the controller simulator's generator (Xoshiro256++ seeded through
@@ -611,25 +459,13 @@ mod replica {
 
 #[test]
 fn with_exact_perception_the_launched_swarm_goes_through_the_simulators_pairs_and_cells() {
-    let text = scenario(6, "model = \"exact\"", "");
+    let text = scenario(6, "model = \"exact\"");
     let l = launch("agree", Some(&text), &[]);
     let s = assert_converged_cleanly(&l);
-    let lines = rounds(&l.out_dir());
+    let lines = l.rounds();
     // The simulator's trial 0 with the same seed reaches the target in the same number of steps.
-    let sc = l.dir.path().join("scenario.toml");
-    let sim = run(
-        &bin("swarm"),
-        &[
-            "simulate",
-            &sc.display().to_string(),
-            "--trials",
-            "1",
-            "--json",
-        ],
-        WATCHDOG,
-    );
-    assert!(sim.status.success(), "{}", sim.stderr);
-    let v: Value = serde_json::from_str(&sim.stdout).expect("simulate --json");
+    let sc = l.sandbox.path().join("scenario.toml");
+    let v = simulate_json(&sc, &["--trials", "1"], WATCHDOG);
     assert_eq!(v["trials"][0]["outcome"], "target", "{v:#}");
     assert_eq!(
         v["trials"][0]["steps"], s["rounds"],
@@ -660,17 +496,13 @@ fn with_exact_perception_the_launched_swarm_goes_through_the_simulators_pairs_an
 fn vision_perception_estimates_from_rendered_frames_and_counts_failures_as_skips() {
     let l = launch(
         "vis",
-        Some(&scenario(
-            2,
-            "model = \"vision\"",
-            "[environment]\nkind = \"neighborhood\"\n",
-        )),
+        Some(&scenario(2, "model = \"vision\"").environment("neighborhood")),
         &["--rounds", "6"],
     );
-    let s = summary(&l.out_dir());
+    let s = l.summary();
     assert_eq!(s["outcome"], "rounds-done", "{s:#}\n{}", l.out.stderr);
     assert_eq!(s["rounds"], 6);
-    let lines = rounds(&l.out_dir());
+    let lines = l.rounds();
     assert_eq!(lines.len(), 6);
     let movers: Vec<&Value> = lines
         .iter()
