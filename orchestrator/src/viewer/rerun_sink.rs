@@ -64,6 +64,9 @@ fn circle(center: [f64; 2], r: f64) -> Vec<[f32; 2]> {
 /// Pixels between the two frames placed side by side.
 const FRAME_GAP_PX: f32 = 8.0;
 
+/// Lines drawn between matched points at most (about; every inlier is drawn as points).
+const MAX_MATCH_LINES: usize = 150;
+
 /// The hue circle in `n` steps (to tell the matches apart).
 fn hue(i: usize, n: usize) -> Color {
     let h = i as f32 / n.max(1) as f32 * 6.0;
@@ -507,14 +510,18 @@ impl FrameSink for RerunSink {
                 .with_radii([2.5]),
         )
         .map_err(err("the matched points"))?;
+        // Every inlier is a point; at most ~MAX_MATCH_LINES of them get a line, so the picture
+        // stays readable.
+        let step = (n / MAX_MATCH_LINES).max(1);
         rec.log(
             "camera/matches",
             &LineStrips2D::new(
                 f.matches
                     .iter()
+                    .step_by(step)
                     .map(|m| vec![[m[0], m[1]], [m[2] + dx, m[3]]]),
             )
-            .with_colors(colors)
+            .with_colors(colors.into_iter().step_by(step).collect::<Vec<_>>())
             .with_radii([0.6]),
         )
         .map_err(err("the match lines"))?;
