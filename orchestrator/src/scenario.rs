@@ -1427,6 +1427,23 @@ mod tests {
     }
 
     #[test]
+    fn camera_frames_are_recorded_every_tenth_round_of_vision_runs_only_by_default() {
+        assert_eq!(parse("").expect("valid").run.frames_every, 0);
+        let v = "[perception]\nmodel = \"vision\"\n";
+        assert_eq!(parse(v).expect("valid").run.frames_every, 10);
+        let k = parse(&format!("{v}[run]\nframes_every = 3\n")).expect("valid");
+        assert_eq!(k.run.frames_every, 3);
+        let e = parse("[run]\nframes_every = 5\n").expect_err("not vision");
+        assert!(
+            e.to_string()
+                .contains("run.frames_every = 5: expected 0 (camera frames are recorded only with perception.model = \"vision\")"),
+            "{e}"
+        );
+        let e = parse(&format!("{v}[run]\nframes_every = -1\n")).expect_err("negative");
+        assert!(e.to_string().contains("run.frames_every = -1"), "{e}");
+    }
+
+    #[test]
     fn an_empty_file_takes_every_default() {
         let s = parse("").expect("defaults are valid");
         assert_eq!(s.quantizer.sectors(), 16);

@@ -3,8 +3,8 @@
 //! --inspect` (Rerun's own decoder). No viewer binary is needed: the recordings are `.rrd`
 //! files. Each test has its own temp dir and run id, and a watchdog.
 //!
-//! The benchmark (ignored by default; run it in release):
-//! `cargo test --release -p swarm-e2e --test viewer -- --ignored --nocapture`
+//! The overhead benchmark is `tests/benches/viewer.rs` (`cargo bench -p swarm-e2e --bench
+//! viewer`).
 
 use serde_json::Value;
 use std::collections::BTreeSet;
@@ -435,91 +435,6 @@ fn view_without_a_running_swarm_says_so_and_replay_of_a_non_run_names_the_folder
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("not a run folder"), "{err}");
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
-
-/// Rounds per second of a launched swarm without a viewer, and with a `swarm view` following
-/// it from the start (recording to a file, and serving with nobody connected), interleaved,
-/// median of several repetitions. Prints the table; the target is a ratio within 10 %.
-#[test]
-#[ignore = "benchmark: run in release with --ignored --nocapture"]
-fn benchmark_rounds_per_second_with_a_viewer_attached() {
-    let reps: usize = std::env::var("VIEWER_BENCH_REPS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(5);
-    let rounds = std::env::var("VIEWER_BENCH_ROUNDS").unwrap_or_else(|_| "3000".into());
-    let tmp = tempfile::tempdir().expect("tempdir");
-    let sc = scenario(tmp.path(), 8);
-    let sc_s = sc.to_str().expect("utf-8");
-    let modes = ["none", "save", "serve"];
-    let mut rps: Vec<Vec<f64>> = vec![Vec::new(); modes.len()];
-    let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); modes.len()];
-    for rep in 0..reps {
-        let mut this = [0.0; 3];
-        for (m, mode) in modes.iter().enumerate() {
-            let dir = tmp.path().join(format!("{mode}-{rep}"));
-            let run_id = unique_run_id("vb");
-            let out_s = dir.to_str().expect("utf-8").to_owned();
-            let view = match *mode {
-                "save" => Some(format!(
-                    "--view={}",
-                    tmp.path().join(format!("b{rep}.rrd")).display()
-                )),
-                "serve" => Some(format!("--view={}", 19_800 + rep)),
-                _ => None,
-            };
-            let mut args = launch_args(sc_s, &out_s, &run_id, &rounds);
-            if let Some(v) = &view {
-                args.push(v);
-            }
-            ok(&swarm(&args), "swarm launch");
-            let s: Value = serde_json::from_str(
-                &std::fs::read_to_string(dir.join("summary.json")).expect("summary"),
-            )
-            .expect("json");
-            this[m] = s["rounds_per_second"].as_f64().expect("rounds_per_second");
-            rps[m].push(this[m]);
-        }
-        for m in 0..modes.len() {
-            ratios[m].push(this[m] / this[0]);
-        }
-    }
-    println!(
-        "\nrounds/s of a launched swarm (8 followers, exact perception, {rounds} rounds), {reps} interleaved repetitions"
-    );
-    println!(
-        "{:<34} {:>12} {:>24}",
-        "viewer", "median r/s", "median ratio to none"
-    );
-    let names = [
-        "none",
-        "swarm view --save (from start)",
-        "swarm view --port (no client)",
-    ];
-    for m in 0..modes.len() {
-        println!(
-            "{:<34} {:>12.0} {:>24.3}",
-            names[m],
-            median(rps[m].clone()),
-            median(ratios[m].clone())
-        );
-    }
-    println!(
-        "load average: {}",
-        std::fs::read_to_string("/proc/loadavg")
-            .unwrap_or_default()
-            .trim()
-    );
 }
 
 /// Width and height from a PNG's IHDR chunk (after checking the signature).
