@@ -22,7 +22,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use opencv::calib3d;
-use opencv::core::{self, DMatch, KeyPoint, Mat, Point2f, Ptr, Vector};
+use opencv::core::{self, DMatch, Mat, Point2f, Ptr, Vector};
 use opencv::features2d::{self, AKAZE, BFMatcher, FlannBasedMatcher, ORB, SIFT};
 use opencv::flann;
 use opencv::imgproc;
@@ -56,6 +56,12 @@ impl Detector {
     }
     fn binary(self) -> bool {
         !matches!(self, Detector::Sift)
+    }
+}
+
+impl fmt::Display for Detector {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -382,6 +388,16 @@ pub enum EstimateError {
         /// Why.
         reason: Degeneracy,
     },
+    /// Features given to [`Pipeline::estimate_with`] come from another detector.
+    #[error("the {frame} frame's features come from {features}, this pipeline uses {pipeline}")]
+    FeaturesMismatch {
+        /// Which frame.
+        frame: Frame,
+        /// The detector of the features.
+        features: Detector,
+        /// The pipeline's detector.
+        pipeline: Detector,
+    },
     /// An OpenCV call failed.
     #[error("OpenCV failed while {stage}")]
     OpenCv {
@@ -475,13 +491,79 @@ impl fmt::Debug for Pipeline {
     }
 }
 
-/// Features of one frame.
-struct Features {
-    keypoints: Vector<KeyPoint>,
+/// The features of one frame: keypoints, descriptors and the grey levels they came from.
+///
+/// Detected once by [`Pipeline::features`] and reusable by any number of
+/// [`Pipeline::estimate_with`] calls, from any thread (`Features` is `Send + Sync`) and with any
+/// pipeline of the same detector. [`Pipeline::estimate`] is exactly `features` on both frames
+/// followed by `estimate_with`, so a cached frame gives bit-identical estimates.
+///
+/// ```no_run
+/// use vision::pipeline::Features;
+/// use vision::{Camera, Environment, Headings, Pipeline, PipelineOptions, Pose, Renderer, Weather};
+///
+/// let renderer = Renderer::new(&Environment::Neighborhood, 7)?;
+/// let camera = Camera::default();
+/// let pred = renderer.render(&camera, &Pose::new(0.0, 0.0, 12.0, 0.0), &Weather::default())?;
+/// let mut pipeline = Pipeline::new(&PipelineOptions::default())?;
+/// // The predecessor's features once ...
+/// let pred_features: Features = pipeline.features(pred.view())?;
+/// for x in [2.0, 4.0, 6.0] {
+///     let cur = renderer.render(&camera, &Pose::new(x, 0.0, 12.0, 0.0), &Weather::default())?;
+///     // ... and only the current frame's per estimate.
+///     let cur_features = pipeline.features(cur.view())?;
+///     let est = pipeline.estimate_with(&pred_features, &cur_features, &camera, 12.0, Headings::same(0.0))?;
+///     println!("r = {:.2} m", est.r);
+/// }
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub struct Features {
+    /// Keypoint positions, pixels (OpenCV's `KeyPoint` is a C++ object; only `pt` is used).
+    points: Vec<Point2f>,
     descriptors: Mat,
     gray: Vec<u8>,
     width: i32,
     height: i32,
+    detector: Detector,
+}
+
+impl fmt::Debug for Features {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Features")
+            .field("keypoints", &self.points.len())
+            .field("descriptors", &self.descriptors.rows())
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .field("detector", &self.detector)
+            .finish()
+    }
+}
+
+impl Features {
+    /// Number of keypoints found.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether no keypoint was found.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Width of the frame, pixels.
+    pub fn width(&self) -> u32 {
+        self.width as u32
+    }
+
+    /// Height of the frame, pixels.
+    pub fn height(&self) -> u32 {
+        self.height as u32
+    }
+
+    /// The detector that found them (only a pipeline of the same detector can match them).
+    pub fn detector(&self) -> Detector {
+        self.detector
+    }
 }
 
 impl Pipeline {
@@ -555,7 +637,10 @@ impl Pipeline {
         &self.options
     }
 
-    fn features(&mut self, view: ImageView<'_>, frame: Frame) -> Result<Features, EstimateError> {
+    /// Detects the features of one frame (any size; [`Pipeline::estimate_with`] checks it
+    /// against the camera). Fails only when OpenCV does: a frame with too few features is
+    /// reported by `estimate_with`, which knows which frame it is.
+    pub fn features(&mut self, view: ImageView<'_>) -> Result<Features, EstimateError> {
         let gray = gray_like_opencv(view).map_err(cv("converting the frame to grey"))?;
         let mut keypoints = Vector::new();
         let mut descriptors = Mat::default();
@@ -573,21 +658,28 @@ impl Pipeline {
                 )
                 .map_err(cv("detecting features"))?;
         }
-        let needed = self.options.min_features.max(2);
-        if keypoints.len() < needed || descriptors.rows() < needed as i32 {
-            return Err(EstimateError::TooFewFeatures {
-                frame,
-                found: keypoints.len(),
-                needed,
-            });
-        }
+        let points = keypoints.iter().map(|k| k.pt()).collect();
         Ok(Features {
-            keypoints,
+            points,
             descriptors,
             gray,
             width: view.width() as i32,
             height: view.height() as i32,
+            detector: self.options.detector,
         })
+    }
+
+    /// `TooFewFeatures` unless a frame's features are enough to match.
+    fn check_features(&self, f: &Features, frame: Frame) -> Result<(), EstimateError> {
+        let needed = self.options.min_features.max(2);
+        if f.points.len() < needed || f.descriptors.rows() < needed as i32 {
+            return Err(EstimateError::TooFewFeatures {
+                frame,
+                found: f.points.len(),
+                needed,
+            });
+        }
+        Ok(())
     }
 
     /// Matches with Lowe's ratio test; returns (pred points, cur points).
@@ -617,22 +709,29 @@ impl Pipeline {
                 pair.get(1).map_err(cv("reading matches"))?,
             );
             if f64::from(m.distance) < self.options.ratio * f64::from(n.distance) {
-                let ka = a
-                    .keypoints
-                    .get(m.query_idx as usize)
-                    .map_err(cv("reading keypoints"))?;
-                let kb = b
-                    .keypoints
-                    .get(m.train_idx as usize)
-                    .map_err(cv("reading keypoints"))?;
-                p1.push(ka.pt());
-                p2.push(kb.pt());
+                let point = |f: &Features, idx: i32| {
+                    usize::try_from(idx)
+                        .ok()
+                        .and_then(|i| f.points.get(i).copied())
+                        .ok_or_else(|| {
+                            cv("reading keypoints")(opencv::Error::new(
+                                core::StsOutOfRange,
+                                format!("match index {idx} of {} keypoints", f.points.len()),
+                            ))
+                        })
+                };
+                p1.push(point(a, m.query_idx)?);
+                p2.push(point(b, m.train_idx)?);
             }
         }
         Ok((p1, p2))
     }
 
     /// Estimates the current drone's position relative to its predecessor (see the module docs).
+    ///
+    /// The same as [`Pipeline::features`] on both frames followed by
+    /// [`Pipeline::estimate_with`] (one code path), except that the current frame is not
+    /// searched when the predecessor's has too few features.
     pub fn estimate(
         &mut self,
         pred: ImageView<'_>,
@@ -641,48 +740,60 @@ impl Pipeline {
         altitude: f64,
         headings: Headings,
     ) -> Result<RelativeEstimate, EstimateError> {
-        camera.validate().map_err(|_| EstimateError::InvalidInput {
-            what: "camera field of view or resolution",
-            value: camera.hfov_deg,
-            expected: "a valid camera",
-        })?;
-        for (frame, view) in [(Frame::Pred, pred), (Frame::Cur, cur)] {
-            if view.width() != camera.width || view.height() != camera.height {
-                return Err(EstimateError::FrameSize {
+        validate_inputs(
+            camera,
+            [
+                (Frame::Pred, pred.width(), pred.height()),
+                (Frame::Cur, cur.width(), cur.height()),
+            ],
+            altitude,
+            headings,
+        )?;
+        let fa = self.features(pred)?;
+        self.check_features(&fa, Frame::Pred)?;
+        let fb = self.features(cur)?;
+        self.estimate_with(&fa, &fb, camera, altitude, headings)
+    }
+
+    /// Estimates the current drone's position relative to its predecessor from features
+    /// detected earlier by [`Pipeline::features`] (e.g. the predecessor's once for many current
+    /// frames). Gives exactly what [`Pipeline::estimate`] gives for the frames they came from.
+    ///
+    /// Errors: `FrameSize` when a frame is not the camera's size, `FeaturesMismatch` when the
+    /// features come from another detector, and every error of `estimate`.
+    pub fn estimate_with(
+        &mut self,
+        fa: &Features,
+        fb: &Features,
+        camera: &Camera,
+        altitude: f64,
+        headings: Headings,
+    ) -> Result<RelativeEstimate, EstimateError> {
+        validate_inputs(
+            camera,
+            [
+                (Frame::Pred, fa.width(), fa.height()),
+                (Frame::Cur, fb.width(), fb.height()),
+            ],
+            altitude,
+            headings,
+        )?;
+        for (frame, f) in [(Frame::Pred, fa), (Frame::Cur, fb)] {
+            if f.detector != self.options.detector {
+                return Err(EstimateError::FeaturesMismatch {
                     frame,
-                    width: view.width(),
-                    height: view.height(),
-                    expected_width: camera.width,
-                    expected_height: camera.height,
+                    features: f.detector,
+                    pipeline: self.options.detector,
                 });
             }
         }
-        if !(altitude.is_finite() && altitude > 0.0) {
-            return Err(EstimateError::InvalidInput {
-                what: "altitude",
-                value: altitude,
-                expected: "a positive number of metres",
-            });
-        }
-        for (what, value) in [
-            ("predecessor heading", headings.pred_rad),
-            ("current heading", headings.cur_rad),
-        ] {
-            if !value.is_finite() {
-                return Err(EstimateError::InvalidInput {
-                    what,
-                    value,
-                    expected: "a finite angle in radians",
-                });
-            }
-        }
-        let fa = self.features(pred, Frame::Pred)?;
-        let fb = self.features(cur, Frame::Cur)?;
-        let (mut p1, mut p2) = self.matches(&fa, &fb)?;
+        self.check_features(fa, Frame::Pred)?;
+        self.check_features(fb, Frame::Cur)?;
+        let (mut p1, mut p2) = self.matches(fa, fb)?;
         let needed = self.options.min_matches.max(8);
         if self.options.subpixel && p1.len() >= needed {
-            refine_subpixel(&fa, &mut p1)?;
-            refine_subpixel(&fb, &mut p2)?;
+            refine_subpixel(fa, &mut p1)?;
+            refine_subpixel(fb, &mut p2)?;
         }
         if p1.len() < needed {
             return Err(EstimateError::TooFewMatches {
@@ -696,9 +807,11 @@ impl Pipeline {
         let v2: Vector<Point2f> = p2.iter().copied().collect();
         let expected_yaw = wrap_pi(headings.cur_rad - headings.pred_rad);
 
-        let (model, score_ratio) = match self.options.model {
-            ModelChoice::Homography => (Model::Homography, None),
-            ModelChoice::Essential => (Model::Essential, None),
+        // `Auto` fits both models to choose; the chosen fit is then used as it is (OpenCV's
+        // RANSAC is seeded per call, so fitting again would give the same model).
+        let (model, score_ratio, fitted_h, fitted_e) = match self.options.model {
+            ModelChoice::Homography => (Model::Homography, None, None, None),
+            ModelChoice::Essential => (Model::Essential, None, None, None),
             ModelChoice::Auto => {
                 let h = fit_homography(&v1, &v2, self.options.homography_ransac_px)?;
                 let e = fit_essential(&v1, &v2, &k, self.options.essential_ransac_px)?;
@@ -719,17 +832,19 @@ impl Pipeline {
                 } else {
                     Model::Essential
                 };
-                (model, Some(ratio))
+                (model, Some(ratio), Some(h), Some(e))
             }
         };
         let solved = match model {
             Model::Homography => {
-                let h = fit_homography(&v1, &v2, self.options.homography_ransac_px)?.ok_or(
-                    EstimateError::Degenerate {
-                        model,
-                        reason: Degeneracy::NoModel,
-                    },
-                )?;
+                let h = match fitted_h {
+                    Some(h) => h,
+                    None => fit_homography(&v1, &v2, self.options.homography_ransac_px)?,
+                }
+                .ok_or(EstimateError::Degenerate {
+                    model,
+                    reason: Degeneracy::NoModel,
+                })?;
                 self.check_inliers(model, h.inliers.iter().filter(|&&b| b).count(), p1.len())?;
                 solve_homography(
                     &h,
@@ -743,12 +858,14 @@ impl Pipeline {
                 )?
             }
             Model::Essential => {
-                let e = fit_essential(&v1, &v2, &k, self.options.essential_ransac_px)?.ok_or(
-                    EstimateError::Degenerate {
-                        model,
-                        reason: Degeneracy::NoModel,
-                    },
-                )?;
+                let e = match fitted_e {
+                    Some(e) => e,
+                    None => fit_essential(&v1, &v2, &k, self.options.essential_ransac_px)?,
+                }
+                .ok_or(EstimateError::Degenerate {
+                    model,
+                    reason: Degeneracy::NoModel,
+                })?;
                 self.check_inliers(model, e.inliers.iter().filter(|&&b| b).count(), p1.len())?;
                 solve_essential(
                     &e,
@@ -805,8 +922,8 @@ impl Pipeline {
             r,
             theta: bearing(dx, dy),
             diagnostics: Diagnostics {
-                keypoints_pred: fa.keypoints.len(),
-                keypoints_cur: fb.keypoints.len(),
+                keypoints_pred: fa.points.len(),
+                keypoints_cur: fb.points.len(),
                 matches: p1.len(),
                 inliers: inlier_pairs.len(),
                 model,
@@ -836,6 +953,51 @@ impl Pipeline {
         }
         Ok(())
     }
+}
+
+/// Checks the camera, the frames' sizes against it, the altitude and the headings.
+fn validate_inputs(
+    camera: &Camera,
+    frames: [(Frame, u32, u32); 2],
+    altitude: f64,
+    headings: Headings,
+) -> Result<(), EstimateError> {
+    camera.validate().map_err(|_| EstimateError::InvalidInput {
+        what: "camera field of view or resolution",
+        value: camera.hfov_deg,
+        expected: "a valid camera",
+    })?;
+    for (frame, width, height) in frames {
+        if width != camera.width || height != camera.height {
+            return Err(EstimateError::FrameSize {
+                frame,
+                width,
+                height,
+                expected_width: camera.width,
+                expected_height: camera.height,
+            });
+        }
+    }
+    if !(altitude.is_finite() && altitude > 0.0) {
+        return Err(EstimateError::InvalidInput {
+            what: "altitude",
+            value: altitude,
+            expected: "a positive number of metres",
+        });
+    }
+    for (what, value) in [
+        ("predecessor heading", headings.pred_rad),
+        ("current heading", headings.cur_rad),
+    ] {
+        if !value.is_finite() {
+            return Err(EstimateError::InvalidInput {
+                what,
+                value,
+                expected: "a finite angle in radians",
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Grey levels exactly as OpenCV's `cvtColor(RGB2GRAY)` computes them (so results match

@@ -64,7 +64,8 @@ pub struct Row {
     /// Estimated north offset, metres.
     pub y_hat: Option<f64>,
     /// Why the estimate failed: `too_few_features`, `too_few_matches`, `too_few_inliers`,
-    /// `degenerate`, `opencv`, `invalid_input`, `frame_size` (empty on success).
+    /// `degenerate`, `opencv`, `invalid_input`, `frame_size`, `features_mismatch` (empty on
+    /// success).
     pub failure: Option<String>,
     /// The pipeline's error message (empty on success).
     pub failure_detail: Option<String>,

@@ -9,6 +9,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use std::cell::RefCell;
 use std::f64::consts::TAU;
 use std::time::Instant;
+use vision::pipeline::Features;
 use vision::{
     Camera, Environment, EstimateError, Headings, Image, Pipeline, PipelineOptions, Pose,
     RelativeEstimate, RenderError, Renderer, Weather,
@@ -84,6 +85,8 @@ pub struct Group<'a> {
     r_min: f64,
     r_max: f64,
     pred: Image,
+    /// The predecessor's features, detected once for the whole group.
+    pred_features: Features,
     pred_altitude: f64,
 }
 
@@ -111,7 +114,9 @@ pub struct GroupSpec {
 }
 
 impl<'a> Group<'a> {
-    /// Renders the predecessor's frame once; samples then render only the follower.
+    /// Renders the predecessor's frame and detects its features once; samples then render and
+    /// detect only the follower (`Pipeline::estimate_with`, bit-identical to
+    /// `Pipeline::estimate`).
     pub fn new(renderer: &'a Renderer, spec: &GroupSpec) -> Result<Group<'a>, SampleError> {
         if !(spec.r_min.is_finite()
             && spec.r_max.is_finite()
@@ -138,6 +143,10 @@ impl<'a> Group<'a> {
                 source: Box::new(source),
             })?;
         let pred_altitude = renderer.altitude_above_ground(&spec.camera, &pose);
+        let pred_features = with_pipeline(&spec.options, |p| {
+            p.features(pred.view())
+                .map_err(|e| SampleError::Pipeline(Box::new(e)))
+        })??;
         Ok(Group {
             renderer,
             env,
@@ -149,6 +158,7 @@ impl<'a> Group<'a> {
             r_min: spec.r_min,
             r_max: spec.r_max,
             pred,
+            pred_features,
             pred_altitude,
         })
     }
@@ -178,30 +188,16 @@ impl<'a> Group<'a> {
                 y,
                 source: Box::new(source),
             })?;
-        let est = PIPELINE.with(|cell| -> Result<_, SampleError> {
-            let mut slot = cell.borrow_mut();
-            let rebuild = !matches!(&*slot, Some((o, _)) if *o == self.options);
-            if rebuild {
-                let p =
-                    Pipeline::new(&self.options).map_err(|e| SampleError::Pipeline(Box::new(e)))?;
-                *slot = Some((self.options.clone(), p));
-            }
-            let Some((_, pipeline)) = slot.as_mut() else {
-                return Err(SampleError::Pipeline(Box::new(
-                    EstimateError::InvalidInput {
-                        what: "pipeline slot",
-                        value: 0.0,
-                        expected: "a built pipeline",
-                    },
-                )));
-            };
-            Ok(pipeline.estimate(
-                self.pred.view(),
-                cur.view(),
-                &self.camera,
-                self.pred_altitude,
-                Headings::same(0.0),
-            ))
+        let est = with_pipeline(&self.options, |p| {
+            p.features(cur.view()).and_then(|cur_features| {
+                p.estimate_with(
+                    &self.pred_features,
+                    &cur_features,
+                    &self.camera,
+                    self.pred_altitude,
+                    Headings::same(0.0),
+                )
+            })
         })?;
         Ok((cur, est))
     }
@@ -255,6 +251,27 @@ impl<'a> Group<'a> {
     }
 }
 
+/// Runs `f` with this thread's pipeline for `options` (built on first use, rebuilt when the
+/// options change): one OpenCV detector and matcher per worker thread.
+fn with_pipeline<T>(
+    options: &PipelineOptions,
+    f: impl FnOnce(&mut Pipeline) -> T,
+) -> Result<T, SampleError> {
+    PIPELINE.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        match &mut *slot {
+            Some((o, pipeline)) if o == options => Ok(f(pipeline)),
+            _ => {
+                let mut pipeline =
+                    Pipeline::new(options).map_err(|e| SampleError::Pipeline(Box::new(e)))?;
+                let out = f(&mut pipeline);
+                *slot = Some((options.clone(), pipeline));
+                Ok(out)
+            }
+        }
+    })
+}
+
 /// Builds the renderer of an environment.
 pub fn renderer(env: &Environment, seed: u64) -> Result<Renderer, SampleError> {
     Renderer::new(env, seed).map_err(|source| SampleError::Renderer {
@@ -272,6 +289,7 @@ pub fn failure_code(e: &EstimateError) -> &'static str {
         EstimateError::TooFewMatches { .. } => "too_few_matches",
         EstimateError::TooFewInliers { .. } => "too_few_inliers",
         EstimateError::Degenerate { .. } => "degenerate",
+        EstimateError::FeaturesMismatch { .. } => "features_mismatch",
         EstimateError::OpenCv { .. } => "opencv",
     }
 }
