@@ -68,44 +68,231 @@ fn err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
-/// Draws with `draw` into `<base>.png` and `<base>.svg`.
-macro_rules! png_and_svg {
-    ($base:expr, $size:expr, $draw:ident, $($arg:expr),*) => {{
-        let base: &Path = $base;
-        let mut written = Vec::new();
-        let png = base.with_extension("png");
-        {
-            let root = BitMapBackend::new(&png, $size).into_drawing_area();
-            $draw(&root, $($arg),*)
-                .and_then(|()| root.present().map_err(err))
-                .map_err(|message| PlotError::Draw { path: png.clone(), message })?;
+/// A figure that draws itself on any plotters backend.
+trait Figure {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult;
+}
+
+/// `base` with `.ext` appended (`with_extension` would eat a fog level's decimals).
+fn with_ext(base: &Path, ext: &str) -> PathBuf {
+    let mut name = base.as_os_str().to_owned();
+    name.push(".");
+    name.push(ext);
+    PathBuf::from(name)
+}
+
+/// Draws `fig` on `root` and writes it to `path`.
+fn present<DB: DrawingBackend, F: Figure>(
+    root: DrawingArea<DB, Shift>,
+    fig: &F,
+    path: &Path,
+) -> Result<(), PlotError> {
+    fig.draw(&root)
+        .and_then(|()| root.present().map_err(err))
+        .map_err(|message| PlotError::Draw {
+            path: path.to_path_buf(),
+            message,
+        })
+}
+
+/// Writes `fig` to `<base>.png` and `<base>.svg`.
+fn png_and_svg<F: Figure>(
+    base: &Path,
+    size: (u32, u32),
+    fig: &F,
+) -> Result<Vec<PathBuf>, PlotError> {
+    register_font()?;
+    let (png, svg) = (with_ext(base, "png"), with_ext(base, "svg"));
+    present(
+        BitMapBackend::new(&png, size).into_drawing_area(),
+        fig,
+        &png,
+    )?;
+    present(SVGBackend::new(&svg, size).into_drawing_area(), fig, &svg)?;
+    Ok(vec![png, svg])
+}
+
+/// Fills `root` white, writes a one-line header of `size` px and returns the area below it.
+fn with_header<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    text: &str,
+    size: u32,
+) -> Result<DrawingArea<DB, Shift>, String> {
+    root.fill(&WHITE).map_err(err)?;
+    let (top, body) = root.split_vertically(50);
+    top.draw(&Text::new(
+        text.to_string(),
+        (20, 14),
+        ("sans-serif", size).into_font(),
+    ))
+    .map_err(err)?;
+    Ok(body)
+}
+
+/// What every chart of these figures shares: caption, axis titles with units, tick format and
+/// one font size from which all the others follow.
+struct Axes<'a> {
+    caption: &'a str,
+    x_desc: &'a str,
+    y_desc: &'a str,
+    /// Axis-title size; the caption is 2 px larger, ticks and legend 2 px smaller.
+    font: u32,
+    x_ticks: &'a dyn Fn(&f64) -> String,
+    /// A log y axis gets fewer labels and no light grid lines.
+    log_y: bool,
+}
+
+type Chart<'a, DB, X, Y> = ChartContext<'a, DB, Cartesian2d<X, Y>>;
+
+/// Builds a chart on `area` with `axes`' look and draws its mesh.
+fn new_chart<'a, DB, X, Y>(
+    area: &'a DrawingArea<DB, Shift>,
+    axes: &Axes<'_>,
+    x: X,
+    y: Y,
+) -> Result<Chart<'a, DB, X, Y>, String>
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let f = axes.font;
+    let mut chart = ChartBuilder::on(area)
+        .caption(axes.caption, ("sans-serif", f + 2))
+        .margin(12)
+        .x_label_area_size(f * 5 / 2)
+        .y_label_area_size(f * 7 / 2)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(axes.x_desc)
+        .y_desc(axes.y_desc)
+        .label_style(("sans-serif", f - 2))
+        .axis_desc_style(("sans-serif", f))
+        .x_label_formatter(axes.x_ticks)
+        .y_label_formatter(&|v| fmt_tick(*v))
+        .x_labels(10)
+        .y_labels(if axes.log_y { 6 } else { 10 })
+        .max_light_lines(if axes.log_y { 0 } else { 2 })
+        .light_line_style(RGBColor(238, 238, 238))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
+/// The legend of a chart, upper left.
+fn legend<'a, DB, X, Y>(chart: &mut Chart<'a, DB, X, Y>, font: u32) -> DrawResult
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged,
+    Y: Ranged,
+{
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font(("sans-serif", font - 2))
+        .draw()
+        .map_err(err)
+}
+
+/// How a line is stroked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stroke {
+    colour: RGBColor,
+    width: u32,
+    dashed: bool,
+}
+
+impl Stroke {
+    const IDENTITY: Stroke = Stroke {
+        colour: BLACK,
+        width: 2,
+        dashed: false,
+    };
+
+    /// The paper's bound style: red, the first coverage solid, the second dashed.
+    fn bound(i: usize) -> Stroke {
+        Stroke {
+            colour: RED,
+            width: 2,
+            dashed: i > 0,
         }
-        written.push(png);
-        let svg = base.with_extension("svg");
-        {
-            let root = SVGBackend::new(&svg, $size).into_drawing_area();
-            $draw(&root, $($arg),*)
-                .and_then(|()| root.present().map_err(err))
-                .map_err(|message| PlotError::Draw { path: svg.clone(), message })?;
+    }
+
+    /// The 22 px legend sample of this stroke.
+    fn legend<DB: DrawingBackend>(self, x: i32, y: i32) -> DynElement<'static, DB, (i32, i32)> {
+        let style = self.colour.stroke_width(self.width);
+        let pts = vec![(x, y), (x + 22, y)];
+        if self.dashed {
+            DashedPathElement::new(pts, 6, 4, style).into_dyn()
+        } else {
+            PathElement::new(pts, style).into_dyn()
         }
-        written.push(svg);
-        Ok::<Vec<PathBuf>, PlotError>(written)
-    }};
+    }
+}
+
+/// Draws a polyline (with its legend entry when labelled).
+fn draw_line<'a, DB, X, Y>(
+    chart: &mut Chart<'a, DB, X, Y>,
+    points: Vec<(f64, f64)>,
+    stroke: Stroke,
+    label: Option<&str>,
+) -> DrawResult
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let style = stroke.colour.stroke_width(stroke.width);
+    let anno = if stroke.dashed {
+        chart
+            .draw_series(DashedLineSeries::new(points, 8 + stroke.width, 6, style))
+            .map_err(err)?
+    } else {
+        chart
+            .draw_series(LineSeries::new(points, style))
+            .map_err(err)?
+    };
+    if let Some(label) = label {
+        anno.label(label)
+            .legend(move |(x, y)| stroke.legend::<DB>(x, y));
+    }
+    Ok(())
+}
+
+/// Draws markers at `points`: filled circles, or triangles for a dashed series.
+fn draw_markers<DB, X, Y>(
+    chart: &mut Chart<'_, DB, X, Y>,
+    points: &[(f64, f64)],
+    stroke: Stroke,
+) -> DrawResult
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let fill = stroke.colour.filled();
+    if stroke.dashed {
+        chart
+            .draw_series(points.iter().map(|&p| TriangleMarker::new(p, 6, fill)))
+            .map_err(err)?;
+    } else {
+        chart
+            .draw_series(points.iter().map(|&p| Circle::new(p, 5, fill)))
+            .map_err(err)?;
+    }
+    Ok(())
 }
 
 /// A line drawn over a scatter panel.
 #[derive(Debug, Clone)]
 struct Line {
     points: Vec<(f64, f64)>,
-    kind: LineKind,
+    stroke: Stroke,
     label: Option<String>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum LineKind {
-    Identity,
-    Solid,
-    Dashed,
 }
 
 /// One scatter panel: samples, the identity line and the contract bounds.
@@ -172,28 +359,15 @@ where
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
-    let f = p.font;
-    let mut chart = ChartBuilder::on(area)
-        .caption(&p.title, ("sans-serif", f + 2))
-        .margin(12)
-        .x_label_area_size(f * 5 / 2)
-        .y_label_area_size(f * 7 / 2)
-        .build_cartesian_2d(x, y)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc(p.x_desc.as_str())
-        .y_desc(p.y_desc.as_str())
-        .label_style(("sans-serif", f - 2))
-        .axis_desc_style(("sans-serif", f))
-        .x_label_formatter(&|v| fmt_tick(*v))
-        .y_label_formatter(&|v| fmt_tick(*v))
-        .x_labels(10)
-        .y_labels(if p.log { 6 } else { 10 })
-        .max_light_lines(if p.log { 0 } else { 2 })
-        .light_line_style(RGBColor(238, 238, 238))
-        .draw()
-        .map_err(err)?;
+    let axes = Axes {
+        caption: &p.title,
+        x_desc: &p.x_desc,
+        y_desc: &p.y_desc,
+        font: p.font,
+        x_ticks: &|v| fmt_tick(*v),
+        log_y: p.log,
+    };
+    let mut chart = new_chart(area, &axes, x, y)?;
     let (xr, yr) = (p.x.clone(), p.y.clone());
     chart
         .draw_series(
@@ -213,53 +387,11 @@ where
             .copied()
             .filter(|(a, b)| (xr.start..=xr.end).contains(a) && (yr.start..=yr.end).contains(b))
             .collect();
-        if pts.len() < 2 {
-            continue;
-        }
-        let anno = match l.kind {
-            LineKind::Identity => chart
-                .draw_series(LineSeries::new(pts, BLACK.stroke_width(2)))
-                .map_err(err)?,
-            LineKind::Solid => chart
-                .draw_series(LineSeries::new(pts, RED.stroke_width(2)))
-                .map_err(err)?,
-            LineKind::Dashed => chart
-                .draw_series(DashedLineSeries::new(pts, 8, 6, RED.stroke_width(2)))
-                .map_err(err)?,
-        };
-        if let Some(label) = &l.label {
-            let kind = l.kind;
-            anno.label(label.as_str())
-                .legend(move |(x, y)| legend_line(kind, x, y));
+        if pts.len() >= 2 {
+            draw_line(&mut chart, pts, l.stroke, l.label.as_deref())?;
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .label_font(("sans-serif", f - 2))
-        .draw()
-        .map_err(err)?;
-    Ok(())
-}
-
-fn legend_line<DB: DrawingBackend>(
-    kind: LineKind,
-    x: i32,
-    y: i32,
-) -> DynElement<'static, DB, (i32, i32)> {
-    match kind {
-        LineKind::Identity => {
-            PathElement::new(vec![(x, y), (x + 22, y)], BLACK.stroke_width(2)).into_dyn()
-        }
-        LineKind::Solid => {
-            PathElement::new(vec![(x, y), (x + 22, y)], RED.stroke_width(2)).into_dyn()
-        }
-        LineKind::Dashed => {
-            DashedPathElement::new(vec![(x, y), (x + 22, y)], 6, 4, RED.stroke_width(2)).into_dyn()
-        }
-    }
+    legend(&mut chart, p.font)
 }
 
 /// `(a_99, a_90)` and `(θ_b,99, θ_b,90)` of a group, for its first two coverages.
@@ -268,14 +400,6 @@ fn bounds(g: &GroupSummary) -> Vec<(f64, f64, f64)> {
         .iter()
         .map(|c| (c.p, c.a_p, c.theta_b_p_rad))
         .collect()
-}
-
-fn kind_for(i: usize) -> LineKind {
-    if i == 0 {
-        LineKind::Solid
-    } else {
-        LineKind::Dashed
-    }
 }
 
 fn pct(p: f64) -> String {
@@ -291,7 +415,7 @@ fn pct(p: f64) -> String {
 fn radial_lines(g: &GroupSummary, xs: &[f64], labels: bool) -> Vec<Line> {
     let mut lines = vec![Line {
         points: xs.iter().map(|&r| (r, r)).collect(),
-        kind: LineKind::Identity,
+        stroke: Stroke::IDENTITY,
         label: labels.then(|| "no error".to_string()),
     }];
     for (i, (p, a, _)) in bounds(g).into_iter().enumerate().take(2) {
@@ -299,7 +423,7 @@ fn radial_lines(g: &GroupSummary, xs: &[f64], labels: bool) -> Vec<Line> {
         for (j, s) in [k, 1.0 / k].into_iter().enumerate() {
             lines.push(Line {
                 points: xs.iter().map(|&r| (r, r * s)).collect(),
-                kind: kind_for(i),
+                stroke: Stroke::bound(i),
                 label: (labels && j == 0).then(|| format!("{} bound (a = {a:.3})", pct(p))),
             });
         }
@@ -331,8 +455,13 @@ pub struct Fig4<'a> {
     pub r_range: (f64, f64),
 }
 
+impl Figure for Fig4<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        draw_fig4(root, self)
+    }
+}
+
 fn draw_fig4<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig4<'_>) -> DrawResult {
-    root.fill(&WHITE).map_err(err)?;
     let g = d.summary;
     let (r_min, r_max) = d.r_range;
     let est: Vec<&Row> = d.rows.iter().filter(|r| r.r_hat.is_some()).collect();
@@ -362,9 +491,7 @@ fn draw_fig4<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig4<'_>) ->
             String::new()
         }
     );
-    let (top, body) = root.split_vertically(50);
-    top.draw(&Text::new(header, (20, 14), ("sans-serif", 24).into_font()))
-        .map_err(err)?;
+    let body = with_header(root, &header, 24)?;
     let areas = body.split_evenly((2, 2));
     let xs_lin = grid(0.0, r_max * 1.02, 400, false);
     let xs_log = grid(r_min * 0.98, r_max * 1.02, 400, true);
@@ -401,12 +528,12 @@ fn draw_fig4<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig4<'_>) ->
     let ts = grid(0.0, TAU, 400, false);
     let mut tl = vec![Line {
         points: ts.iter().map(|&t| (t, t)).collect(),
-        kind: LineKind::Identity,
+        stroke: Stroke::IDENTITY,
         label: Some("no error".into()),
     }];
     let mut el = vec![Line {
         points: vec![(0.0, 0.0), (TAU, 0.0)],
-        kind: LineKind::Identity,
+        stroke: Stroke::IDENTITY,
         label: Some("no error".into()),
     }];
     for (i, (p, _, tb)) in bounds(g).into_iter().enumerate().take(2) {
@@ -415,12 +542,12 @@ fn draw_fig4<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig4<'_>) ->
                 (j == 0).then(|| format!("{} bound (θ_b = {:.2}°)", pct(p), tb.to_degrees()));
             tl.push(Line {
                 points: ts.iter().map(|&t| (t, t + s)).collect(),
-                kind: kind_for(i),
+                stroke: Stroke::bound(i),
                 label: label.clone(),
             });
             el.push(Line {
                 points: vec![(0.0, s), (TAU, s)],
-                kind: kind_for(i),
+                stroke: Stroke::bound(i),
                 label,
             });
         }
@@ -470,7 +597,6 @@ fn draw_fig4<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig4<'_>) ->
 
 /// Writes Fig. 4 of one group to `<base>.png` and `<base>.svg`.
 pub fn fig4(base: &Path, d: &Fig4<'_>) -> Result<Vec<PathBuf>, PlotError> {
-    register_font()?;
     if d.summary.contracts.is_empty() {
         return Err(PlotError::NoData {
             figure: "Fig. 4",
@@ -482,7 +608,7 @@ pub fn fig4(base: &Path, d: &Fig4<'_>) -> Result<Vec<PathBuf>, PlotError> {
             ),
         });
     }
-    png_and_svg!(base, (1600, 1250), draw_fig4, d)
+    png_and_svg(base, (1600, 1250), d)
 }
 
 /// The data of Fig. 7: for each environment (rows of the grid) and fog level (columns) the
@@ -499,15 +625,18 @@ pub struct Fig7<'a> {
     pub r_range: (f64, f64),
 }
 
+impl Figure for Fig7<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        draw_fig7(root, self)
+    }
+}
+
 fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) -> DrawResult {
-    root.fill(&WHITE).map_err(err)?;
-    let (top, body) = root.split_vertically(50);
-    top.draw(&Text::new(
+    let body = with_header(
+        root,
         "Fig. 7 — perceived against true distance per fog level: 99 % bound solid, 90 % dashed; failed estimates not drawn",
-        (20, 14),
-        ("sans-serif", 22).into_font(),
-    ))
-    .map_err(err)?;
+        22,
+    )?;
     let areas = body.split_evenly((d.envs.len(), d.fogs.len()));
     let (_, r_max) = d.r_range;
     let xs = grid(0.0, r_max * 1.02, 300, false);
@@ -557,7 +686,6 @@ fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) ->
 
 /// Writes Fig. 7 to `<base>.png` and `<base>.svg`.
 pub fn fig7(base: &Path, d: &Fig7<'_>) -> Result<Vec<PathBuf>, PlotError> {
-    register_font()?;
     if d.envs.is_empty() || d.fogs.is_empty() {
         return Err(PlotError::NoData {
             figure: "Fig. 7",
@@ -568,7 +696,7 @@ pub fn fig7(base: &Path, d: &Fig7<'_>) -> Result<Vec<PathBuf>, PlotError> {
         (d.fogs.len() as u32 * 460).max(900),
         d.envs.len() as u32 * 400 + 50,
     );
-    png_and_svg!(base, size, draw_fig7, d)
+    png_and_svg(base, size, d)
 }
 
 /// The data of Fig. 8: the summaries of every group.
@@ -580,12 +708,28 @@ pub struct Fig8<'a> {
     pub envs: Vec<String>,
 }
 
+impl Figure for Fig8<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        draw_fig8(root, self)
+    }
+}
+
+impl Fig8<'_> {
+    /// The groups of `env`, by increasing fog.
+    fn of_env(&self, env: &str) -> Vec<&GroupSummary> {
+        let mut gs: Vec<&GroupSummary> = self.groups.iter().filter(|g| g.env == env).collect();
+        gs.sort_by(|a, b| a.fog.total_cmp(&b.fog));
+        gs
+    }
+}
+
 fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) -> DrawResult {
+    const SIZE: u32 = 20;
     root.fill(&WHITE).map_err(err)?;
     let (left, right) = root.split_horizontally(root.dim_in_pixel().0 * 3 / 5);
-    let fogs: Vec<f64> = d.groups.iter().map(|g| g.fog).collect();
-    let fog_max = fogs.iter().copied().fold(0.0f64, f64::max);
+    let fog_max = d.groups.iter().map(|g| g.fog).fold(0.0f64, f64::max);
     let x_hi = if fog_max > 0.0 { fog_max * 1.05 } else { 1e-3 };
+    let fog_ticks = |v: &f64| format!("{v:.3}");
     let a_all: Vec<f64> = d
         .groups
         .iter()
@@ -599,31 +743,23 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
     } else {
         ((a_lo / 1.05).min(1.0), (a_hi * 1.5).max(a_lo * 1.2))
     };
-    let mut chart = ChartBuilder::on(&left)
-        .caption(
-            "Fig. 8 — inferred step radius a against fog",
-            ("sans-serif", 24),
-        )
-        .margin(15)
-        .x_label_area_size(55)
-        .y_label_area_size(80)
-        .build_cartesian_2d(0.0..x_hi, (a_lo..a_hi).log_scale())
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("fog level (vision Weather::fog)")
-        .y_desc("step radius a (log scale, dimensionless)")
-        .label_style(("sans-serif", 18))
-        .axis_desc_style(("sans-serif", 20))
-        .x_label_formatter(&|v| format!("{v:.3}"))
-        .y_label_formatter(&|v| fmt_tick(*v))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(err)?;
+    let axes = Axes {
+        caption: "Fig. 8 — inferred step radius a against fog",
+        x_desc: "fog level (vision Weather::fog)",
+        y_desc: "step radius a (log scale, dimensionless)",
+        font: SIZE,
+        x_ticks: &fog_ticks,
+        log_y: true,
+    };
+    let mut chart = new_chart(
+        &left,
+        &axes,
+        RangedCoordf64::from(0.0..x_hi),
+        LogCoord::<f64>::from((a_lo..a_hi).log_scale()),
+    )?;
     for (ei, env) in d.envs.iter().enumerate() {
         let colour = ENV_COLOURS[ei % ENV_COLOURS.len()];
-        let mut gs: Vec<&GroupSummary> = d.groups.iter().filter(|g| &g.env == env).collect();
-        gs.sort_by(|a, b| a.fog.total_cmp(&b.fog));
+        let gs = d.of_env(env);
         for ci in 0..2 {
             let pts: Vec<(f64, f64)> = gs
                 .iter()
@@ -632,109 +768,62 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
             let Some(p) = gs.iter().find_map(|g| g.contracts.get(ci).map(|c| c.p)) else {
                 continue;
             };
-            let label = format!("{env}, {}", pct(p));
-            if ci == 0 {
-                chart
-                    .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(3)))
-                    .map_err(err)?
-                    .label(label)
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(3))
-                    });
-                chart
-                    .draw_series(pts.iter().map(|&pt| Circle::new(pt, 5, colour.filled())))
-                    .map_err(err)?;
-            } else {
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        pts.clone(),
-                        10,
-                        6,
-                        colour.stroke_width(2),
-                    ))
-                    .map_err(err)?
-                    .label(label)
-                    .legend(move |(x, y)| {
-                        DashedPathElement::new(
-                            vec![(x, y), (x + 22, y)],
-                            6,
-                            4,
-                            colour.stroke_width(2),
-                        )
-                    });
-                chart
-                    .draw_series(
-                        pts.iter()
-                            .map(|&pt| TriangleMarker::new(pt, 6, colour.filled())),
-                    )
-                    .map_err(err)?;
-            }
+            let stroke = Stroke {
+                colour,
+                width: if ci == 0 { 3 } else { 2 },
+                dashed: ci > 0,
+            };
+            draw_line(
+                &mut chart,
+                pts.clone(),
+                stroke,
+                Some(&format!("{env}, {}", pct(p))),
+            )?;
+            draw_markers(&mut chart, &pts, stroke)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .label_font(("sans-serif", 17))
-        .draw()
-        .map_err(err)?;
+    legend(&mut chart, SIZE)?;
 
-    let mut chart = ChartBuilder::on(&right)
-        .caption("failed estimates (not in a)", ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(55)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..x_hi, 0.0..100.0)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("fog level")
-        .y_desc("failed estimates (%)")
-        .y_label_formatter(&|v| format!("{v:.0}"))
-        .label_style(("sans-serif", 18))
-        .axis_desc_style(("sans-serif", 20))
-        .x_label_formatter(&|v| format!("{v:.3}"))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(err)?;
+    let axes = Axes {
+        caption: "failed estimates (not in a)",
+        x_desc: "fog level (vision Weather::fog)",
+        y_desc: "failed estimates (%)",
+        font: SIZE,
+        x_ticks: &fog_ticks,
+        log_y: false,
+    };
+    let mut chart = new_chart(
+        &right,
+        &axes,
+        RangedCoordf64::from(0.0..x_hi),
+        RangedCoordf64::from(0.0..100.0),
+    )?;
     for (ei, env) in d.envs.iter().enumerate() {
-        let colour = ENV_COLOURS[ei % ENV_COLOURS.len()];
-        let mut gs: Vec<&GroupSummary> = d.groups.iter().filter(|g| &g.env == env).collect();
-        gs.sort_by(|a, b| a.fog.total_cmp(&b.fog));
-        let pts: Vec<(f64, f64)> = gs.iter().map(|g| (g.fog, g.failure_rate * 100.0)).collect();
-        chart
-            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(3)))
-            .map_err(err)?
-            .label(env.as_str())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 22, y)], colour.stroke_width(3))
-            });
-        chart
-            .draw_series(pts.iter().map(|&pt| Circle::new(pt, 5, colour.filled())))
-            .map_err(err)?;
+        let stroke = Stroke {
+            colour: ENV_COLOURS[ei % ENV_COLOURS.len()],
+            width: 3,
+            dashed: false,
+        };
+        let pts: Vec<(f64, f64)> = d
+            .of_env(env)
+            .iter()
+            .map(|g| (g.fog, g.failure_rate * 100.0))
+            .collect();
+        draw_line(&mut chart, pts.clone(), stroke, Some(env))?;
+        draw_markers(&mut chart, &pts, stroke)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .label_font(("sans-serif", 17))
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    legend(&mut chart, SIZE)
 }
 
 /// Writes Fig. 8 to `<base>.png` and `<base>.svg`.
 pub fn fig8(base: &Path, d: &Fig8<'_>) -> Result<Vec<PathBuf>, PlotError> {
-    register_font()?;
     if d.groups.iter().all(|g| g.contracts.is_empty()) {
         return Err(PlotError::NoData {
             figure: "Fig. 8",
             reason: "no group has an inferred contract".into(),
         });
     }
-    png_and_svg!(base, (1500, 650), draw_fig8, d)
+    png_and_svg(base, (1500, 650), d)
 }
 
 #[cfg(test)]
@@ -747,6 +836,14 @@ mod tests {
         assert_eq!(fmt_tick(20.0), "20");
         assert_eq!(fmt_tick(2.5), "2.5");
         assert_eq!(fmt_tick(0.126), "0.13");
+    }
+
+    #[test]
+    fn figure_files_keep_a_fog_level_with_decimals_in_their_name() {
+        assert_eq!(
+            with_ext(Path::new("/o/calib-fig4-karst-fog0.0125"), "png"),
+            PathBuf::from("/o/calib-fig4-karst-fog0.0125.png")
+        );
     }
 
     #[test]
