@@ -32,7 +32,7 @@ struct Peer {
 }
 
 impl Peer {
-    fn spawn(args: &[&str]) -> Self {
+    fn spawn<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Self {
         let mut child = Command::new(PEER)
             .args(args)
             .stdin(Stdio::piped())
@@ -56,6 +56,13 @@ impl Peer {
             stdin,
             lines,
         }
+    }
+
+    /// Spawns the peer and waits for its `ready` line.
+    fn ready<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Self {
+        let peer = Self::spawn(args);
+        peer.expect_line("ready");
+        peer
     }
 
     fn pid(&self) -> i32 {
@@ -118,6 +125,29 @@ fn run_id(tag: &str) -> RunId {
     RunId::unique(tag)
 }
 
+/// The arguments of `ipc-peer frames-pub` for agent 0 of `run`: `count` frames (0: until its
+/// stdin closes) of `width` x `height` pixels, then `extra` (`--format`, `--seed`, `--round`,
+/// `--interval-ms`, `--hold`).
+fn frames_pub(run: &RunId, width: u32, height: u32, count: u64, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = [
+        "frames-pub",
+        "--run",
+        run.as_str(),
+        "--agent",
+        "0",
+        "--width",
+        &width.to_string(),
+        "--height",
+        &height.to_string(),
+        "--count",
+        &count.to_string(),
+    ]
+    .map(str::to_owned)
+    .into();
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
 /// Removes the run's leftover segment when dropped (declare it before the run's `Swarm` and
 /// peers, so it is dropped after them).
 struct Tidy(RunId);
@@ -164,28 +194,15 @@ fn frames_cross_between_two_processes_bit_exact_for_several_sizes() {
         let _tidy = Tidy(run.clone());
         let swarm = Swarm::open(&run, "agent-1").expect("open");
         let sub = swarm.frame_subscriber(0).expect("subscriber");
-        let (w, h) = (width.to_string(), height.to_string());
-        let peer = Peer::spawn(&[
-            "frames-pub",
-            "--run",
-            run.as_str(),
-            "--agent",
-            "0",
-            "--width",
-            &w,
-            "--height",
-            &h,
-            "--format",
-            format,
-            "--count",
-            "2",
-            "--seed",
-            "42",
-            "--round",
-            "17",
-            "--hold",
-        ]);
-        peer.expect_line("ready");
+        let peer = Peer::ready(&frames_pub(
+            &run,
+            width,
+            height,
+            2,
+            &[
+                "--format", format, "--seed", "42", "--round", "17", "--hold",
+            ],
+        ));
         let mut sums = Vec::new();
         for expected_seq in 0..2u64 {
             let (seq, sent_sum) = peer.sent();
@@ -259,8 +276,7 @@ fn every_message_type_round_trips_between_two_processes() {
     let e_report = echo_sub::<Report>(&swarm, "report");
     let e_hello = echo_sub::<Hello>(&swarm, "hello");
     let e_exit = echo_sub::<Exiting>(&swarm, "exiting");
-    let mut peer = Peer::spawn(&["echo", "--run", run.as_str()]);
-    peer.expect_line("ready");
+    let mut peer = Peer::ready(&["echo", "--run", run.as_str()]);
 
     let commands = swarm.round_command_publisher().expect("pub");
     let cmd = RoundCommand {
@@ -352,42 +368,20 @@ fn two_concurrent_runs_are_isolated() {
     let sub_a = swarm_a.frame_subscriber(0).expect("sub a");
     let sub_b = swarm_b.frame_subscriber(0).expect("sub b");
     let reports_b = swarm_b.report_subscriber().expect("reports b");
-    let peer_a = Peer::spawn(&[
-        "frames-pub",
-        "--run",
-        run_a.as_str(),
-        "--agent",
-        "0",
-        "--width",
-        "320",
-        "--height",
-        "240",
-        "--count",
-        "2",
-        "--seed",
-        "1",
-        "--round",
-        "111",
-        "--hold",
-    ]);
-    let peer_b = Peer::spawn(&[
-        "frames-pub",
-        "--run",
-        run_b.as_str(),
-        "--agent",
-        "0",
-        "--width",
-        "320",
-        "--height",
-        "240",
-        "--count",
-        "2",
-        "--seed",
-        "2",
-        "--round",
-        "222",
-        "--hold",
-    ]);
+    let peer_a = Peer::spawn(&frames_pub(
+        &run_a,
+        320,
+        240,
+        2,
+        &["--seed", "1", "--round", "111", "--hold"],
+    ));
+    let peer_b = Peer::spawn(&frames_pub(
+        &run_b,
+        320,
+        240,
+        2,
+        &["--seed", "2", "--round", "222", "--hold"],
+    ));
     peer_a.expect_line("ready");
     peer_b.expect_line("ready");
     for (sub, peer, round) in [(&sub_a, &peer_a, 111), (&sub_b, &peer_b, 222)] {
@@ -440,25 +434,8 @@ fn a_publisher_killed_mid_stream_is_detected_cleaned_up_and_replaced() {
     let swarm = Swarm::open(&run, "orchestrator").expect("open");
     let sub = swarm.frame_subscriber(0).expect("sub");
     let before = run_files(&run);
-    let stream = [
-        "frames-pub",
-        "--run",
-        run.as_str(),
-        "--agent",
-        "0",
-        "--width",
-        "640",
-        "--height",
-        "480",
-        "--count",
-        "0",
-        "--interval-ms",
-        "5",
-        "--seed",
-        "3",
-    ];
-    let mut victim = Peer::spawn(&stream);
-    victim.expect_line("ready");
+    let stream = frames_pub(&run, 640, 480, 0, &["--interval-ms", "5", "--seed", "3"]);
+    let mut victim = Peer::ready(&stream);
     // mid-stream: a few frames have gone through
     for _ in 0..3 {
         assert!(sub.recv_timeout(PATIENCE).expect("recv").is_some());
@@ -536,24 +513,13 @@ fn a_late_subscriber_gets_the_next_frame_not_an_old_one_or_garbage() {
     let run = run_id("late");
     let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "agent-1").expect("open");
-    let peer = Peer::spawn(&[
-        "frames-pub",
-        "--run",
-        run.as_str(),
-        "--agent",
-        "0",
-        "--width",
-        "640",
-        "--height",
-        "480",
-        "--count",
-        "0",
-        "--interval-ms",
-        "5",
-        "--seed",
-        "9",
-    ]);
-    peer.expect_line("ready");
+    let peer = Peer::ready(&frames_pub(
+        &run,
+        640,
+        480,
+        0,
+        &["--interval-ms", "5", "--seed", "9"],
+    ));
     let mut sums = std::collections::HashMap::new();
     let mut last_before = 0;
     for _ in 0..5 {
@@ -591,7 +557,7 @@ fn malformed_and_truncated_frames_give_typed_errors() {
     let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "agent-1").expect("open");
     let sub = swarm.frame_subscriber(0).expect("sub");
-    let mut peer = Peer::spawn(&[
+    let mut peer = Peer::ready(&[
         "frames-bad",
         "--run",
         run.as_str(),
@@ -599,7 +565,6 @@ fn malformed_and_truncated_frames_give_typed_errors() {
         "0",
         "--hold",
     ]);
-    peer.expect_line("ready");
     let next_error = |peer: &mut Peer| {
         peer.say("next");
         match sub.recv_timeout(PATIENCE) {
@@ -650,22 +615,7 @@ fn an_invalid_run_id_is_a_typed_error() {
 fn a_killed_process_is_dead_to_iceoryx2_even_before_it_is_reaped() {
     let run = run_id("zombie");
     let _tidy = Tidy(run.clone());
-    let mut peer = Peer::spawn(&[
-        "frames-pub",
-        "--run",
-        run.as_str(),
-        "--agent",
-        "0",
-        "--width",
-        "8",
-        "--height",
-        "8",
-        "--count",
-        "0",
-        "--interval-ms",
-        "5",
-    ]);
-    peer.expect_line("ready");
+    let mut peer = Peer::ready(&frames_pub(&run, 8, 8, 0, &["--interval-ms", "5"]));
     let pid = peer.pid();
     let alive = liveness::list_nodes(&run).expect("list");
     assert!(
@@ -702,8 +652,7 @@ fn a_last_message_survives_its_senders_exit_once_the_receiver_has_polled() {
     let _tidy = Tidy(run.clone());
     let swarm = Swarm::open(&run, "orchestrator").expect("open");
     let hellos = swarm.hello_subscriber().expect("sub");
-    let mut peer = Peer::spawn(&["hello-and-exit", "--run", run.as_str(), "--agent", "5"]);
-    peer.expect_line("ready");
+    let mut peer = Peer::ready(&["hello-and-exit", "--run", run.as_str(), "--agent", "5"]);
     // connect to the peer's publisher while it is alive
     assert!(!hellos.has_pending().expect("poll"));
     let pid = peer.pid() as u32;

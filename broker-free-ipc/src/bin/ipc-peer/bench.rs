@@ -58,7 +58,7 @@ fn fill_uninit(buf: &mut [MaybeUninit<u8>], value: u8) -> &mut [u8] {
 }
 
 struct Params {
-    transport: String,
+    transport: Transport,
     run: RunId,
     size: usize,
     count: u64,
@@ -121,91 +121,344 @@ fn raw_service(
     Ok((pubsub, event))
 }
 
+/// The transports the benchmark compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Transport {
+    Wrapper,
+    Raw,
+    Uds,
+}
+
+impl std::str::FromStr for Transport {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "wrapper" => Ok(Self::Wrapper),
+            "raw" => Ok(Self::Raw),
+            "uds" => Ok(Self::Uds),
+            _ => Err("expected wrapper, raw or uds".to_owned()),
+        }
+    }
+}
+
+/// One transport's sending side, its ports open.
+trait Sender {
+    /// Fills a payload of the run's size with `seq as u8` (every byte, as a camera writes every
+    /// pixel), stamps it ([`stamp`]) and sends it.
+    fn send(&mut self, seq: u64) -> Result<(), BoxError>;
+}
+
+/// This crate's frame publisher: GRAY8 frames `size` pixels wide, one high.
+struct WrapperSender {
+    publisher: broker_free_ipc::FramePublisher,
+    geometry: FrameGeometry,
+    _swarm: Swarm,
+}
+
+impl WrapperSender {
+    fn open(p: &Params) -> Result<Self, BoxError> {
+        let swarm = Swarm::open(&p.run, "bench-sender")?;
+        let publisher = swarm.frame_publisher(0, p.size)?;
+        let geometry = FrameGeometry {
+            width: p.size as u32,
+            height: 1,
+            pixel_format: PixelFormat::GRAY8,
+        };
+        Ok(Self {
+            publisher,
+            geometry,
+            _swarm: swarm,
+        })
+    }
+}
+
+impl Sender for WrapperSender {
+    fn send(&mut self, seq: u64) -> Result<(), BoxError> {
+        let mut loan = self.publisher.loan(self.geometry)?;
+        let px = fill_uninit(loan.pixels_uninit_mut(), seq as u8);
+        stamp(px, seq);
+        // SAFETY: fill_uninit wrote every byte.
+        unsafe { loan.assume_init() };
+        loan.send()?;
+        Ok(())
+    }
+}
+
+/// iceoryx2 used directly: a `[u8]` publisher and an event notifier for the wake-up.
+struct RawSender {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    size: usize,
+    _services: RawServices,
+    _swarm: Swarm,
+}
+
+impl RawSender {
+    fn open(p: &Params) -> Result<Self, BoxError> {
+        let swarm = Swarm::open(&p.run, "bench-sender")?;
+        let (pubsub, event) = raw_service(swarm.node(), &p.run)?;
+        let publisher = pubsub
+            .publisher_builder()
+            .initial_max_slice_len(p.size)
+            .allocation_strategy(AllocationStrategy::Static)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| format!("raw publisher: {e:?}"))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| format!("raw notifier: {e:?}"))?;
+        Ok(Self {
+            publisher,
+            notifier,
+            size: p.size,
+            _services: (pubsub, event),
+            _swarm: swarm,
+        })
+    }
+}
+
+impl Sender for RawSender {
+    fn send(&mut self, seq: u64) -> Result<(), BoxError> {
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(self.size)
+            .map_err(|e| format!("raw loan: {e:?}"))?;
+        let px = fill_uninit(sample.payload_mut(), seq as u8);
+        stamp(px, seq);
+        // SAFETY: fill_uninit wrote every byte.
+        let sample = unsafe { sample.assume_init() };
+        sample.send().map_err(|e| format!("raw send: {e:?}"))?;
+        self.notifier
+            .notify()
+            .map_err(|e| format!("raw notify: {e:?}"))?;
+        Ok(())
+    }
+}
+
+/// A Unix stream socket: the payload is built in our buffer and `write`n (copied into the
+/// kernel).
+struct UdsSender {
+    stream: UnixStream,
+    buf: Vec<u8>,
+}
+
+impl UdsSender {
+    fn open(p: &Params) -> Result<Self, BoxError> {
+        let stream =
+            UnixStream::connect(&p.socket).map_err(|e| format!("connect {:?}: {e}", p.socket))?;
+        Ok(Self {
+            stream,
+            buf: vec![0u8; p.size],
+        })
+    }
+}
+
+impl Sender for UdsSender {
+    fn send(&mut self, seq: u64) -> Result<(), BoxError> {
+        self.buf.fill(seq as u8);
+        stamp(&mut self.buf, seq);
+        self.stream.write_all(&self.buf)?;
+        Ok(())
+    }
+}
+
+/// `bench-send`: opens the transport, prints `ready`, sends `warmup + count` payloads (paced
+/// to one per `--gap-us` if given), then stays until its stdin closes.
 pub(crate) fn send(args: &Args) -> Result<(), BoxError> {
     let p = Params::parse(args)?;
-    let total = p.warmup + p.count;
-    // pacing for latency runs: sleep (no CPU) until `gap` after the previous send started
-    let pace = |start: Instant| {
-        if let Some(left) = p.gap.checked_sub(start.elapsed()) {
-            std::thread::sleep(left);
-        }
-    };
-    match p.transport.as_str() {
-        "wrapper" => {
-            let swarm = Swarm::open(&p.run, "bench-sender")?;
-            let mut publisher = swarm.frame_publisher(0, p.size)?;
-            let g = FrameGeometry {
-                width: p.size as u32,
-                height: 1,
-                pixel_format: PixelFormat::GRAY8,
-            };
-            say("ready");
-            for seq in 0..total {
-                let t0 = Instant::now();
-                let mut loan = publisher.loan(g)?;
-                let px = fill_uninit(loan.pixels_uninit_mut(), seq as u8);
-                stamp(px, seq);
-                // SAFETY: fill_uninit wrote every byte.
-                unsafe { loan.assume_init() };
-                loan.send()?;
-                pace(t0);
-            }
-        }
-        "raw" => {
-            let swarm = Swarm::open(&p.run, "bench-sender")?;
-            let (pubsub, event) = raw_service(swarm.node(), &p.run)?;
-            let publisher = pubsub
-                .publisher_builder()
-                .initial_max_slice_len(p.size)
-                .allocation_strategy(AllocationStrategy::Static)
-                .max_loaned_samples(2)
-                .create()
-                .map_err(|e| format!("raw publisher: {e:?}"))?;
-            let notifier = event
-                .notifier_builder()
-                .create()
-                .map_err(|e| format!("raw notifier: {e:?}"))?;
-            say("ready");
-            for seq in 0..total {
-                let t0 = Instant::now();
-                let mut sample = publisher
-                    .loan_slice_uninit(p.size)
-                    .map_err(|e| format!("raw loan: {e:?}"))?;
-                let px = fill_uninit(sample.payload_mut(), seq as u8);
-                stamp(px, seq);
-                // SAFETY: fill_uninit wrote every byte.
-                let sample = unsafe { sample.assume_init() };
-                sample.send().map_err(|e| format!("raw send: {e:?}"))?;
-                notifier
-                    .notify()
-                    .map_err(|e| format!("raw notify: {e:?}"))?;
-                pace(t0);
-            }
-        }
-        "uds" => {
-            let mut stream = UnixStream::connect(&p.socket)
-                .map_err(|e| format!("connect {:?}: {e}", p.socket))?;
-            let mut buf = vec![0u8; p.size];
-            say("ready");
-            for seq in 0..total {
-                let t0 = Instant::now();
-                buf.fill(seq as u8);
-                stamp(&mut buf, seq);
-                stream.write_all(&buf)?;
-                pace(t0);
-            }
-        }
-        other => return Err(format!("--transport {other:?}: expected wrapper, raw or uds").into()),
+    match p.transport {
+        Transport::Wrapper => send_all(&p, WrapperSender::open(&p)?)?,
+        Transport::Raw => send_all(&p, RawSender::open(&p)?)?,
+        Transport::Uds => send_all(&p, UdsSender::open(&p)?)?,
     }
     // stay until the receiver is done (it closes our stdin)
     super::wait_for_stdin_eof();
     Ok(())
 }
 
-/// Receives `warmup + count` messages (or until 2 s of silence) and prints
-/// `result <received> <dropped> <elapsed_ns> <lat_ns,lat_ns,...>` for the measured ones.
+fn send_all<S: Sender>(p: &Params, mut sender: S) -> Result<(), BoxError> {
+    say("ready");
+    for seq in 0..p.warmup + p.count {
+        let t0 = Instant::now();
+        sender.send(seq)?;
+        // pacing for latency runs: sleep (no CPU) until `gap` after this send started
+        if let Some(left) = p.gap.checked_sub(t0.elapsed()) {
+            std::thread::sleep(left);
+        }
+    }
+    Ok(())
+}
+
+/// One transport's receiving side, its ports open.
+trait Receiver {
+    /// Waits (as `--wait` says) for the next payload and returns what `on_msg` says of it;
+    /// `None` when nothing came for `silence` (or the stream ended).
+    fn next<F: FnMut(&[u8]) -> bool>(
+        &mut self,
+        silence: Duration,
+        on_msg: &mut F,
+    ) -> Result<Option<bool>, BoxError>;
+}
+
+/// This crate's frame subscriber.
+struct WrapperReceiver {
+    sub: broker_free_ipc::FrameSubscriber,
+    mode: WaitMode,
+    _swarm: Swarm,
+}
+
+impl WrapperReceiver {
+    fn open(p: &Params) -> Result<Self, BoxError> {
+        let swarm = Swarm::open(&p.run, "bench-receiver")?;
+        let sub = swarm.frame_subscriber(0)?;
+        let mode = if p.busy {
+            WaitMode::BusyPoll
+        } else {
+            WaitMode::Event
+        };
+        Ok(Self {
+            sub,
+            mode,
+            _swarm: swarm,
+        })
+    }
+}
+
+impl Receiver for WrapperReceiver {
+    fn next<F: FnMut(&[u8]) -> bool>(
+        &mut self,
+        silence: Duration,
+        on_msg: &mut F,
+    ) -> Result<Option<bool>, BoxError> {
+        Ok(self
+            .sub
+            .recv(self.mode, silence)?
+            .map(|frame| on_msg(frame.pixels())))
+    }
+}
+
+/// iceoryx2 used directly: a `[u8]` subscriber and an event listener to sleep on.
+struct RawReceiver {
+    sub: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    busy: bool,
+    _services: RawServices,
+    _swarm: Swarm,
+}
+
+impl RawReceiver {
+    fn open(p: &Params) -> Result<Self, BoxError> {
+        let swarm = Swarm::open(&p.run, "bench-receiver")?;
+        let (pubsub, event) = raw_service(swarm.node(), &p.run)?;
+        let sub = pubsub
+            .subscriber_builder()
+            .buffer_size(2)
+            .create()
+            .map_err(|e| format!("raw subscriber: {e:?}"))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| format!("raw listener: {e:?}"))?;
+        Ok(Self {
+            sub,
+            listener,
+            busy: p.busy,
+            _services: (pubsub, event),
+            _swarm: swarm,
+        })
+    }
+}
+
+impl Receiver for RawReceiver {
+    fn next<F: FnMut(&[u8]) -> bool>(
+        &mut self,
+        silence: Duration,
+        on_msg: &mut F,
+    ) -> Result<Option<bool>, BoxError> {
+        let idle_since = Instant::now();
+        loop {
+            match self
+                .sub
+                .receive()
+                .map_err(|e| format!("raw receive: {e:?}"))?
+            {
+                Some(sample) => return Ok(Some(on_msg(sample.payload()))),
+                None if idle_since.elapsed() > silence => return Ok(None),
+                None if self.busy => std::hint::spin_loop(),
+                None => {
+                    self.listener
+                        .timed_wait(|_| {}, silence)
+                        .map_err(|e| format!("raw wait: {e:?}"))?;
+                }
+            }
+        }
+    }
+}
+
+/// A Unix stream socket: it listens at `--socket` (removed again when dropped) and accepts the
+/// sender's connection at its first receive; payloads are `read` into its own buffer.
+struct UdsReceiver {
+    listener: UnixListener,
+    stream: Option<UnixStream>,
+    buf: Vec<u8>,
+    socket: String,
+}
+
+impl UdsReceiver {
+    fn open(p: &Params) -> Result<Self, BoxError> {
+        let _ = std::fs::remove_file(&p.socket);
+        let listener =
+            UnixListener::bind(&p.socket).map_err(|e| format!("bind {:?}: {e}", p.socket))?;
+        Ok(Self {
+            listener,
+            stream: None,
+            buf: vec![0u8; p.size],
+            socket: p.socket.clone(),
+        })
+    }
+}
+
+impl Receiver for UdsReceiver {
+    fn next<F: FnMut(&[u8]) -> bool>(
+        &mut self,
+        silence: Duration,
+        on_msg: &mut F,
+    ) -> Result<Option<bool>, BoxError> {
+        let stream = match &mut self.stream {
+            Some(stream) => stream,
+            None => {
+                let (stream, _) = self.listener.accept()?;
+                stream.set_read_timeout(Some(silence))?;
+                self.stream.insert(stream)
+            }
+        };
+        Ok(match stream.read_exact(&mut self.buf) {
+            Ok(()) => Some(on_msg(&self.buf)),
+            Err(_) => None,
+        })
+    }
+}
+
+impl Drop for UdsReceiver {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.socket);
+    }
+}
+
+/// `bench-recv`: opens the transport, prints `ready`, receives `warmup + count` messages (or
+/// until 2 s of silence) and prints `result <received> <dropped> <elapsed_ns>
+/// <lat_ns,lat_ns,...>` for the measured ones.
 pub(crate) fn recv(args: &Args) -> Result<(), BoxError> {
     let p = Params::parse(args)?;
+    match p.transport {
+        Transport::Wrapper => receive_all(&p, WrapperReceiver::open(&p)?),
+        Transport::Raw => receive_all(&p, RawReceiver::open(&p)?),
+        Transport::Uds => receive_all(&p, UdsReceiver::open(&p)?),
+    }
+}
+
+fn receive_all<R: Receiver>(p: &Params, mut receiver: R) -> Result<(), BoxError> {
     let total = p.warmup + p.count;
     let silence = Duration::from_secs(2);
     let mut lat = Vec::with_capacity(p.count as usize);
@@ -213,7 +466,7 @@ pub(crate) fn recv(args: &Args) -> Result<(), BoxError> {
     let mut first_measured: Option<Instant> = None;
     let mut last_at = Instant::now();
     let mut received = 0u64;
-    let mut on_msg = |buf: &[u8], lat: &mut Vec<u64>| -> bool {
+    let mut on_msg = |buf: &[u8]| -> bool {
         let now = now_ns();
         let (t, seq) = read_stamp(buf);
         received += 1;
@@ -227,76 +480,13 @@ pub(crate) fn recv(args: &Args) -> Result<(), BoxError> {
         }
         seq + 1 >= total
     };
-    let mode = if p.busy {
-        WaitMode::BusyPoll
-    } else {
-        WaitMode::Event
-    };
-    match p.transport.as_str() {
-        "wrapper" => {
-            let swarm = Swarm::open(&p.run, "bench-receiver")?;
-            let sub = swarm.frame_subscriber(0)?;
-            say("ready");
-            while let Some(frame) = sub.recv(mode, silence)? {
-                if on_msg(frame.pixels(), &mut lat) {
-                    break;
-                }
-            }
+    say("ready");
+    while let Some(done) = receiver.next(silence, &mut on_msg)? {
+        if done {
+            break;
         }
-        "raw" => {
-            let swarm = Swarm::open(&p.run, "bench-receiver")?;
-            let (pubsub, event) = raw_service(swarm.node(), &p.run)?;
-            let sub = pubsub
-                .subscriber_builder()
-                .buffer_size(2)
-                .create()
-                .map_err(|e| format!("raw subscriber: {e:?}"))?;
-            let listener = event
-                .listener_builder()
-                .create()
-                .map_err(|e| format!("raw listener: {e:?}"))?;
-            say("ready");
-            let mut idle_since = Instant::now();
-            loop {
-                match sub.receive().map_err(|e| format!("raw receive: {e:?}"))? {
-                    Some(sample) => {
-                        idle_since = Instant::now();
-                        if on_msg(sample.payload(), &mut lat) {
-                            break;
-                        }
-                    }
-                    None => {
-                        if idle_since.elapsed() > silence {
-                            break;
-                        }
-                        if p.busy {
-                            std::hint::spin_loop();
-                        } else {
-                            listener
-                                .timed_wait(|_| {}, silence)
-                                .map_err(|e| format!("raw wait: {e:?}"))?;
-                        }
-                    }
-                }
-            }
-        }
-        "uds" => {
-            let _ = std::fs::remove_file(&p.socket);
-            let listener =
-                UnixListener::bind(&p.socket).map_err(|e| format!("bind {:?}: {e}", p.socket))?;
-            say("ready");
-            let (mut stream, _) = listener.accept()?;
-            stream.set_read_timeout(Some(silence))?;
-            let mut buf = vec![0u8; p.size];
-            while stream.read_exact(&mut buf).is_ok() {
-                if on_msg(&buf, &mut lat) {
-                    break;
-                }
-            }
-            let _ = std::fs::remove_file(&p.socket);
-        }
-        other => return Err(format!("--transport {other:?}: expected wrapper, raw or uds").into()),
     }
+    drop(receiver);
     let elapsed = first_measured
         .map(|f| last_at.duration_since(f).as_nanos() as u64)
         .unwrap_or(0);

@@ -199,74 +199,66 @@ fn frames_bad(args: &Args) -> Result<(), BoxError> {
         ..FrameHeader::default()
     };
     let small = vec![7u8; 1000];
-    // 1: truncated: the header promises 640x480x3, only 1000 bytes are in shared memory
-    if !next_line() {
-        return Ok(());
-    }
-    publisher.send_raw_for_fault_injection(
-        FrameHeader {
-            sequence: 1,
-            ..good
-        },
-        &small,
-    )?;
-    // 2: bad magic
-    if !next_line() {
-        return Ok(());
-    }
-    publisher.send_raw_for_fault_injection(
-        FrameHeader {
-            sequence: 2,
-            magic: 0xdead_beef,
-            width: 10,
-            height: 10,
-            payload_len: 300,
-            ..good
-        },
-        &small[..300],
-    )?;
-    // 3: payload_len disagrees with the geometry
-    if !next_line() {
-        return Ok(());
-    }
-    publisher.send_raw_for_fault_injection(
-        FrameHeader {
-            sequence: 3,
-            width: 10,
-            height: 10,
-            payload_len: 301,
-            ..good
-        },
-        &small[..300],
-    )?;
-    // 4: unknown pixel format
-    if !next_line() {
-        return Ok(());
-    }
-    publisher.send_raw_for_fault_injection(
-        FrameHeader {
-            sequence: 4,
-            width: 10,
-            height: 10,
-            payload_len: 300,
-            pixel_format: PixelFormat(77),
-            ..good
-        },
-        &small[..300],
-    )?;
-    // 5: a valid frame after the bad ones
+    let tiny = FrameHeader {
+        width: 10,
+        height: 10,
+        payload_len: 300,
+        ..good
+    };
     let mut pixels = vec![0u8; 640 * 480 * 3];
     fill_pattern(&mut pixels, 5, 5);
-    if !next_line() {
-        return Ok(());
+    // One frame per line read, in this order; the last one is valid.
+    let frames: [(FrameHeader, &[u8]); 5] = [
+        // 1: truncated: the header promises 640x480x3, only 1000 bytes are in shared memory
+        (
+            FrameHeader {
+                sequence: 1,
+                ..good
+            },
+            &small,
+        ),
+        // 2: bad magic
+        (
+            FrameHeader {
+                sequence: 2,
+                magic: 0xdead_beef,
+                ..tiny
+            },
+            &small[..300],
+        ),
+        // 3: payload_len disagrees with the geometry
+        (
+            FrameHeader {
+                sequence: 3,
+                payload_len: 301,
+                ..tiny
+            },
+            &small[..300],
+        ),
+        // 4: unknown pixel format
+        (
+            FrameHeader {
+                sequence: 4,
+                pixel_format: PixelFormat(77),
+                ..tiny
+            },
+            &small[..300],
+        ),
+        // 5: a valid frame after the bad ones
+        (
+            FrameHeader {
+                sequence: 5,
+                ..good
+            },
+            &pixels,
+        ),
+    ];
+    for (header, payload) in frames {
+        if !next_line() {
+            return Ok(());
+        }
+        publisher.send_raw_for_fault_injection(header, payload)?;
     }
-    publisher.send_raw_for_fault_injection(
-        FrameHeader {
-            sequence: 5,
-            ..good
-        },
-        &pixels,
-    )?;
     say(&format!("sent 5 {}", pixel_checksum(&pixels)));
     if args.hold() {
         wait_for_stdin_eof();
