@@ -1,25 +1,61 @@
-//! Rendering speed of a 640x480 frame per environment on one core (warm tile cache), median of
-//! 15 frames at poses moving 0.5 m per frame, against the targets (10 ms planar, 50 ms relief)
-//! and against a baseline measured in the same run: writing the same buffer with a constant.
+//! Rendering speed of a 640x480 frame per environment on one core (warm tile cache, fog 0.01,
+//! sensor noise on), against the targets (10 ms planar, 50 ms relief) and against a baseline
+//! measured in the same run: writing the same buffer with a constant.
 //!
-//! Run: `cargo bench -p vision --bench render`.
+//! Each run renders 15 frames at poses moving 0.5 m per frame; a run's figure is the median
+//! frame, and the table shows the median over 5 runs of both the wall-clock time and the CPU
+//! time of the rendering thread (from `/proc/thread-self/schedstat`, nanoseconds on a CPU).
+//! The machine may be shared: the targets are judged on the CPU time, and the load average
+//! is printed before and after.
+//!
+//! Run: `cargo bench -p vision --bench render [-- NAME...]` (only the environments named).
 
+use std::error::Error;
 use std::time::Instant;
 
 use vision::{Camera, Environment, Pose, Renderer, Weather};
 
 const FRAMES: usize = 15;
+const RUNS: usize = 5;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// CPU time of the calling thread, seconds.
+fn thread_cpu_s() -> Result<f64, Box<dyn Error>> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat")
+        .map_err(|e| format!("reading /proc/thread-self/schedstat: {e}"))?;
+    let ns: u64 = text
+        .split_whitespace()
+        .next()
+        .ok_or("/proc/thread-self/schedstat is empty")?
+        .parse()
+        .map_err(|e| format!("/proc/thread-self/schedstat `{}`: {e}", text.trim()))?;
+    Ok(ns as f64 * 1e-9)
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|e| format!("unknown ({e})"))
+}
+
+/// (wall, CPU) seconds of `f`.
+fn timed(f: impl FnOnce() -> Result<(), Box<dyn Error>>) -> Result<(f64, f64), Box<dyn Error>> {
+    let (t, c) = (Instant::now(), thread_cpu_s()?);
+    f()?;
+    let cpu = thread_cpu_s()? - c;
+    Ok((t.elapsed().as_secs_f64(), cpu))
+}
+
+fn main() -> Result<(), Box<dyn Error>> {
     let camera = Camera::default();
     let mut buf = vec![0u8; camera.rgb_len()];
+    let load_before = load_average();
     let baseline = median(
-        (0..FRAMES)
+        (0..FRAMES * RUNS)
             .map(|i| {
                 let t = Instant::now();
                 buf.fill(i as u8);
@@ -33,51 +69,61 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         metres_per_pixel: 0.08,
     };
     println!(
-        "{:<13} {:>8} {:>10} {:>9} {:>14}",
-        "environment", "median", "target", "vs target", "vs fill baseline"
+        "render {}x{}, median of {RUNS} runs of {FRAMES} frames; load average before: {load_before}",
+        camera.width, camera.height
     );
+    println!(
+        "{:<13} {:>9} {:>9} {:>8} {:>10} {:>10}",
+        "environment", "wall", "CPU", "target", "CPU/target", "CPU/fill"
+    );
+    let weather = Weather {
+        fog: 0.01,
+        ..Weather::default()
+    };
+    let pose = |i: usize| Pose::new(0.5 * i as f64, 0.0, 12.0, 0.3);
+    let only: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
     for (env, target_ms) in [
         (Environment::Neighborhood, 10.0),
         (aero, 10.0),
         (Environment::Mountains, 50.0),
         (Environment::Karst, 50.0),
     ] {
+        if !only.is_empty() && !only.iter().any(|n| n == env.name()) {
+            continue;
+        }
         let renderer = Renderer::new(&env, 7)?;
-        let weather = Weather {
-            fog: 0.01,
-            ..Weather::default()
-        };
         // Warm the tile cache over the path.
         for i in 0..FRAMES {
-            renderer.render_into(
-                &camera,
-                &Pose::new(0.5 * i as f64, 0.0, 12.0, 0.3),
-                &weather,
-                &mut buf,
-            )?;
+            renderer.render_into(&camera, &pose(i), &weather, &mut buf)?;
         }
-        let times: Vec<f64> = (0..FRAMES)
-            .map(|i| {
-                let t = Instant::now();
-                let r = renderer.render_into(
-                    &camera,
-                    &Pose::new(0.5 * i as f64, 0.0, 12.0, 0.3),
-                    &weather,
-                    &mut buf,
-                );
-                let dt = t.elapsed().as_secs_f64();
-                r.map(|()| dt)
-            })
-            .collect::<Result<_, _>>()?;
-        let m = median(times);
+        let (mut walls, mut cpus) = (Vec::new(), Vec::new());
+        for _ in 0..RUNS {
+            let (mut w, mut c) = (Vec::new(), Vec::new());
+            for i in 0..FRAMES {
+                let (wall, cpu) = timed(|| {
+                    renderer.render_into(&camera, &pose(i), &weather, &mut buf)?;
+                    Ok(())
+                })?;
+                w.push(wall);
+                c.push(cpu);
+            }
+            walls.push(median(w));
+            cpus.push(median(c));
+        }
+        let (wall, cpu) = (median(walls), median(cpus));
         println!(
-            "{:<13} {:>6.2}ms {:>8.0}ms {:>9.2} {:>14.0}x",
+            "{:<13} {:>7.2}ms {:>7.2}ms {:>6.0}ms {:>10.2} {:>9.0}x",
             env.name(),
-            1e3 * m,
+            1e3 * wall,
+            1e3 * cpu,
             target_ms,
-            1e3 * m / target_ms,
-            m / baseline
+            1e3 * cpu / target_ms,
+            cpu / baseline
         );
     }
+    println!("load average after: {}", load_average());
     Ok(())
 }

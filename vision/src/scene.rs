@@ -443,8 +443,14 @@ impl Renderer {
         let ctx = FrameCtx::new(camera, pose, weather, self.seed);
         match &self.kind {
             Kind::Photo { image, mpp } => {
-                let photo = PhotoSampler { image, mpp: *mpp };
-                render_planar(&ctx, out, |x, y| photo.sample(x, y));
+                let photo = PhotoSampler::new(image);
+                let (w, h) = (f64::from(image.width()), f64::from(image.height()));
+                let mut map =
+                    ctx.ground_affine(1.0 / mpp, w / 2.0 - 0.5, -1.0 / mpp, h / 2.0 - 0.5);
+                // The mirrored photo repeats every 2w x 2h pixels: keep the coordinates small.
+                map.x0 = map.x0.rem_euclid(2.0 * w);
+                map.y0 = map.y0.rem_euclid(2.0 * h);
+                render_planar(&ctx, out, map, |gx, gy| photo.sample(gx, gy));
             }
             _ => {
                 let (x0, y0, x1, y1) = ctx.footprint(z_lo, z_hi);
@@ -460,7 +466,15 @@ impl Renderer {
                         );
                         render_karst(&ctx, out, &view, &pillars);
                     }
-                    _ => render_planar(&ctx, out, |x, y| view.rgb(x, y)),
+                    _ => {
+                        let map = ctx.ground_affine(
+                            1.0 / TEXEL,
+                            -((view.tx0 * TILE_N as i64) as f64),
+                            1.0 / TEXEL,
+                            -((view.ty0 * TILE_N as i64) as f64),
+                        );
+                        render_planar(&ctx, out, map, |gx, gy| view.rgb_fixed(gx, gy));
+                    }
                 }
             }
         }
@@ -579,9 +593,6 @@ impl Renderer {
 struct FrameCtx {
     width: usize,
     height: usize,
-    focal: f64,
-    cx: f64,
-    cy: f64,
     px: f64,
     py: f64,
     alt: f64,
@@ -592,6 +603,12 @@ struct FrameCtx {
     airlight: [f32; 3],
     noise_scale: f32,
     noise_key: u64,
+    /// `s = (u - cx) / focal` per column.
+    cols: Vec<f64>,
+    /// `f = -(v - cy) / focal` per row.
+    rows: Vec<f64>,
+    /// `1 / focal`: the step of `s` from one column to the next.
+    inv_focal: f64,
 }
 
 impl FrameCtx {
@@ -605,12 +622,10 @@ impl FrameCtx {
                 ^ mix(
                     pose.y.to_bits() ^ mix(pose.altitude.to_bits() ^ pose.heading_rad.to_bits())
                 )));
+        let focal = camera.focal_px();
         FrameCtx {
             width: camera.width as usize,
             height: camera.height as usize,
-            focal: camera.focal_px(),
-            cx,
-            cy,
             px: pose.x,
             py: pose.y,
             alt: pose.altitude,
@@ -621,14 +636,20 @@ impl FrameCtx {
             airlight: [air * 0.97, air * 0.99, air],
             noise_scale: (weather.noise / 104.5) as f32,
             noise_key: key,
+            cols: (0..camera.width)
+                .map(|u| (f64::from(u) - cx) / focal)
+                .collect(),
+            rows: (0..camera.height)
+                .map(|v| -(f64::from(v) - cy) / focal)
+                .collect(),
+            inv_focal: 1.0 / focal,
         }
     }
 
     /// Horizontal offset per metre of descent of the ray through pixel (u, v).
     #[inline]
     fn ray(&self, u: usize, v: usize) -> (f64, f64) {
-        let s = (u as f64 - self.cx) / self.focal;
-        let f = -(v as f64 - self.cy) / self.focal;
+        let (s, f) = (self.cols[u], self.rows[v]);
         (
             f * self.fwd.0 + s * self.right.0,
             f * self.fwd.1 + s * self.right.1,
@@ -666,20 +687,101 @@ impl FrameCtx {
         } else {
             1.0
         };
+        self.shade_t(out, index, rgb, t);
+    }
+
+    /// Sun, fog of transmission `t`, sensor noise; writes the pixel.
+    #[inline]
+    fn shade_t(&self, out: &mut [u8], index: usize, rgb: [f32; 3], t: f32) {
+        self.shade_px(&mut out[index * 3..index * 3 + 3], index, rgb, t);
+    }
+
+    /// Sun, fog of transmission `t`, sensor noise (keyed by the pixel's `index`); writes the
+    /// three bytes `px`.
+    #[inline(always)]
+    fn shade_px(&self, px: &mut [u8], index: usize, rgb: [f32; 3], t: f32) {
         let bits = if self.noise_scale > 0.0 {
             mix(self.noise_key ^ index as u64)
         } else {
             0
         };
+        let k = self.sun * t;
         for c in 0..3 {
-            let mut v = rgb[c] * self.sun * t + self.airlight[c] * (1.0 - t);
+            let mut v = rgb[c] * k + self.airlight[c] * (1.0 - t);
             if self.noise_scale > 0.0 {
                 let a = ((bits >> (16 * c)) & 0xFF) as f32;
                 let b = ((bits >> (16 * c + 8)) & 0xFF) as f32;
                 v += (a - b) * self.noise_scale;
             }
-            out[index * 3 + c] = v.clamp(0.0, 255.0).round() as u8;
+            px[c] = round_u8(v);
         }
+    }
+
+    /// The affine map from the pixel's normalised coordinates `(f, s)` (forward, right; see
+    /// `ray`) to the grid coordinates `(X·kx + ox, Y·ky + oy)` of the ground point `(X, Y)`
+    /// of the plane `z = 0`.
+    fn ground_affine(&self, kx: f64, ox: f64, ky: f64, oy: f64) -> Affine {
+        Affine {
+            x0: self.px * kx + ox,
+            xf: self.alt * self.fwd.0 * kx,
+            xs: self.alt * self.right.0 * kx,
+            y0: self.py * ky + oy,
+            yf: self.alt * self.fwd.1 * ky,
+            ys: self.alt * self.right.1 * ky,
+        }
+    }
+}
+
+/// `v` clamped to 0..=255 and rounded to the nearest level (as `v.round()` except for values
+/// within half an ulp below a half level; one instruction instead of a libm call).
+#[inline(always)]
+fn round_u8(v: f32) -> u8 {
+    (v.clamp(0.0, 255.0) + 0.5) as u8
+}
+
+/// Grid coordinates as an affine function of a pixel's normalised coordinates:
+/// `g = (x0 + f·xf + s·xs, y0 + f·yf + s·ys)`.
+#[derive(Debug, Clone, Copy)]
+struct Affine {
+    x0: f64,
+    xf: f64,
+    xs: f64,
+    y0: f64,
+    yf: f64,
+    ys: f64,
+}
+
+/// Fog transmission over the plane `z = 0` as a function of `q = s² + f²` (the path length is
+/// `alt · √(1 + q)`, independent of the heading): tabulated once per frame and interpolated
+/// linearly (error below 1e-6, far under one 8-bit level).
+struct PlanarFog {
+    t: Vec<f32>,
+    inv_step: f64,
+}
+
+impl PlanarFog {
+    const N: usize = 1024;
+
+    fn new(ctx: &FrameCtx) -> PlanarFog {
+        let q_max = ctx.cols.iter().map(|s| s * s).fold(0.0, f64::max)
+            + ctx.rows.iter().map(|f| f * f).fold(0.0, f64::max);
+        let step = (q_max / Self::N as f64).max(1e-12);
+        let t = (0..=Self::N + 1)
+            .map(|i| (-ctx.beta * ctx.alt * (1.0 + i as f64 * step).sqrt()).exp() as f32)
+            .collect();
+        PlanarFog {
+            t,
+            inv_step: 1.0 / step,
+        }
+    }
+
+    #[inline]
+    fn at(&self, q: f64) -> f32 {
+        let x = q * self.inv_step;
+        let i = (x as usize).min(Self::N);
+        let frac = (x - i as f64) as f32;
+        let (a, b) = (self.t[i], self.t[i + 1]);
+        a + (b - a) * frac
     }
 }
 
@@ -720,6 +822,19 @@ impl TileView {
         bilinear_rgb(&t.rgb, i, j, fx, fy)
     }
 
+    /// Bilinear colour at fixed-point texel coordinates of the view (clamped to it).
+    #[inline(always)]
+    fn rgb_fixed(&self, gx: i64, gy: i64) -> [f32; 3] {
+        let max_x = ((self.nx * TILE_N) as i64) << 32;
+        let max_y = ((self.ny * TILE_N) as i64) << 32;
+        let (ix, fx) = split_fixed(gx.clamp(0, max_x - 1));
+        let (iy, fy) = split_fixed(gy.clamp(0, max_y - 1));
+        let (ix, iy) = (ix as usize, iy as usize);
+        let (tx, ty) = (ix / TILE_N, iy / TILE_N);
+        let tile = &self.tiles[ty * self.nx + tx];
+        bilinear_rgb(&tile.rgb, ix % TILE_N, iy % TILE_N, fx, fy)
+    }
+
     #[inline]
     fn top(&self, x: f64, y: f64) -> [f32; 3] {
         let (t, i, j, fx, fy) = self.locate(x, y);
@@ -750,13 +865,47 @@ fn bilinear_rgb(data: &[[u8; 3]], i: usize, j: usize, fx: f32, fy: f32) -> [f32;
     out
 }
 
-fn render_planar(ctx: &FrameCtx, out: &mut [u8], sample: impl Fn(f64, f64) -> [f32; 3]) {
-    for v in 0..ctx.height {
-        for u in 0..ctx.width {
-            let d = ctx.ray(u, v);
-            let rgb = sample(ctx.px + ctx.alt * d.0, ctx.py + ctx.alt * d.1);
-            let path = ctx.alt * (1.0 + d.0 * d.0 + d.1 * d.1).sqrt();
-            ctx.shade(out, v * ctx.width + u, rgb, path);
+/// Fixed-point grid coordinates: 32 integer and 32 fraction bits.
+const FIX: f64 = 4_294_967_296.0;
+
+/// `g` in fixed point (saturating far outside any grid; the samplers clamp or mirror).
+#[inline]
+fn to_fixed(g: f64) -> i64 {
+    (g * FIX) as i64
+}
+
+/// The integer part (floor) and the fraction of a fixed-point coordinate.
+#[inline(always)]
+fn split_fixed(g: i64) -> (i64, f32) {
+    (g >> 32, (g as u32) as f32 * (1.0 / FIX as f32))
+}
+
+/// The plane `z = 0`: the grid coordinates of the ground point are affine along a row, so they
+/// are stepped in fixed point; the fog transmission comes from a per-frame table.
+fn render_planar(
+    ctx: &FrameCtx,
+    out: &mut [u8],
+    map: Affine,
+    sample: impl Fn(i64, i64) -> [f32; 3],
+) {
+    let fog = (ctx.beta > 0.0).then(|| PlanarFog::new(ctx));
+    let (step_x, step_y) = (
+        to_fixed(map.xs * ctx.inv_focal),
+        to_fixed(map.ys * ctx.inv_focal),
+    );
+    let s0 = ctx.cols.first().copied().unwrap_or(0.0);
+    let rows = out.chunks_exact_mut(3 * ctx.width).zip(&ctx.rows);
+    for (v, (line, &f)) in rows.enumerate() {
+        let mut gx = to_fixed(map.x0 + f * map.xf + s0 * map.xs);
+        let mut gy = to_fixed(map.y0 + f * map.yf + s0 * map.ys);
+        let row = v * ctx.width;
+        let pixels = line.chunks_exact_mut(3).zip(&ctx.cols);
+        for (u, (px, &s)) in pixels.enumerate() {
+            let rgb = sample(gx, gy);
+            gx = gx.wrapping_add(step_x);
+            gy = gy.wrapping_add(step_y);
+            let t = fog.as_ref().map_or(1.0, |fog| fog.at(f * f + s * s));
+            ctx.shade_px(px, row + u, rgb, t);
         }
     }
 }
@@ -867,39 +1016,47 @@ fn render_karst(ctx: &FrameCtx, out: &mut [u8], view: &TileView, pillars: &[Pill
 }
 
 struct PhotoSampler<'a> {
-    image: &'a Image,
-    mpp: f64,
+    data: &'a [u8],
+    w: i64,
+    h: i64,
 }
 
-impl PhotoSampler<'_> {
-    /// Bilinear sample at world (x, y): photo centred on the origin, north up, mirrored outside.
-    #[inline]
-    fn sample(&self, x: f64, y: f64) -> [f32; 3] {
-        let (w, h) = (self.image.width() as i64, self.image.height() as i64);
-        let gx = x / self.mpp + w as f64 / 2.0 - 0.5;
-        let gy = h as f64 / 2.0 - y / self.mpp - 0.5;
-        let (fx0, fy0) = (gx.floor(), gy.floor());
-        let (fx, fy) = ((gx - fx0) as f32, (gy - fy0) as f32);
-        let data = self.image.data();
-        let at = |i: i64, j: i64| {
-            let (i, j) = (mirror(i, w), mirror(j, h));
-            let k = (j * w + i) as usize * 3;
-            [
-                f32::from(data[k]),
-                f32::from(data[k + 1]),
-                f32::from(data[k + 2]),
-            ]
+impl<'a> PhotoSampler<'a> {
+    fn new(image: &'a Image) -> PhotoSampler<'a> {
+        PhotoSampler {
+            data: image.data(),
+            w: i64::from(image.width()),
+            h: i64::from(image.height()),
+        }
+    }
+
+    /// Bilinear sample at fixed-point photo pixel coordinates `(gx, gy)` (pixel centres at
+    /// integers); mirrored outside the photo. The world point `(x, y)` lies at
+    /// `gx = x / mpp + w / 2 - 0.5`, `gy = h / 2 - y / mpp - 0.5` (centred, north up).
+    #[inline(always)]
+    fn sample(&self, gx: i64, gy: i64) -> [f32; 3] {
+        let ((i0, fx), (j0, fy)) = (split_fixed(gx), split_fixed(gy));
+        let (w, h) = (self.w, self.h);
+        let (ka, kb, kc, kd) = if i0 >= 0 && j0 >= 0 && i0 + 1 < w && j0 + 1 < h {
+            let k = (j0 * w + i0) as usize * 3;
+            let row = w as usize * 3;
+            (k, k + 3, k + row, k + row + 3)
+        } else {
+            let at = |i: i64, j: i64| (mirror(j, h) * w + mirror(i, w)) as usize * 3;
+            (
+                at(i0, j0),
+                at(i0 + 1, j0),
+                at(i0, j0 + 1),
+                at(i0 + 1, j0 + 1),
+            )
         };
-        let (a, b, c, d) = (
-            at(fx0 as i64, fy0 as i64),
-            at(fx0 as i64 + 1, fy0 as i64),
-            at(fx0 as i64, fy0 as i64 + 1),
-            at(fx0 as i64 + 1, fy0 as i64 + 1),
-        );
+        let d = self.data;
         let mut out = [0.0; 3];
         for ch in 0..3 {
-            let top = a[ch] + (b[ch] - a[ch]) * fx;
-            let bottom = c[ch] + (d[ch] - c[ch]) * fx;
+            let (a, b) = (f32::from(d[ka + ch]), f32::from(d[kb + ch]));
+            let (c, e) = (f32::from(d[kc + ch]), f32::from(d[kd + ch]));
+            let top = a + (b - a) * fx;
+            let bottom = c + (e - c) * fx;
             out[ch] = top + (bottom - top) * fy;
         }
         out
@@ -1363,6 +1520,121 @@ mod tests {
                 g * 1.25 < 1.0,
                 "slope {g} at ({x}, {y}) breaks the single-hit guarantee"
             );
+        }
+    }
+
+    /// The planar frame computed the direct way: one ray per pixel, world coordinates, the
+    /// exact fog transmission `exp(-β L)`.
+    fn planar_reference(r: &Renderer, cam: &Camera, pose: &Pose, weather: &Weather) -> Vec<u8> {
+        let ctx = FrameCtx::new(cam, pose, weather, r.seed);
+        let mut out = vec![0u8; cam.rgb_len()];
+        let (x0, y0, x1, y1) = ctx.footprint(0.0, 0.0);
+        let view = r.tile_view(x0, y0, x1, y1);
+        for v in 0..ctx.height {
+            for u in 0..ctx.width {
+                let d = ctx.ray(u, v);
+                let (x, y) = (ctx.px + ctx.alt * d.0, ctx.py + ctx.alt * d.1);
+                let rgb = match &r.kind {
+                    Kind::Photo { image, mpp } => {
+                        let (w, h) = (f64::from(image.width()), f64::from(image.height()));
+                        let (gx, gy) = (x / mpp + w / 2.0 - 0.5, h / 2.0 - y / mpp - 0.5);
+                        PhotoSampler::new(image).sample(to_fixed(gx), to_fixed(gy))
+                    }
+                    _ => view.rgb(x, y),
+                };
+                let path = ctx.alt * (1.0 + d.0 * d.0 + d.1 * d.1).sqrt();
+                ctx.shade(&mut out, v * ctx.width + u, rgb, path);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_fast_planar_renderer_matches_one_ray_per_pixel_within_one_level() {
+        let cam = Camera::new(160, 120, 90.0).expect("camera");
+        let photo = Environment::Image {
+            path: PathBuf::from("/usr/share/doc/opencv-doc/examples/data/aero1.jpg"),
+            metres_per_pixel: 0.08,
+        };
+        for env in [Environment::Neighborhood, photo] {
+            let r = Renderer::new(&env, 3).expect("renderer (aero1.jpg from opencv-doc)");
+            for (pose, fog) in [
+                (Pose::new(3.0, -4.0, 12.0, 0.3), 0.0),
+                (Pose::new(-70.0, 25.0, 9.0, -2.4), 0.02),
+                (Pose::new(140.0, 90.0, 30.0, 1.0), 0.05),
+            ] {
+                let weather = Weather::with_fog(fog);
+                let fast = r.render(&cam, &pose, &weather).expect("render");
+                let slow = planar_reference(&r, &cam, &pose, &weather);
+                let diff: Vec<u8> = fast
+                    .data()
+                    .iter()
+                    .zip(&slow)
+                    .map(|(a, b)| a.abs_diff(*b))
+                    .collect();
+                let max = diff.iter().copied().max().unwrap_or(0);
+                let off = diff.iter().filter(|&&d| d > 0).count();
+                assert!(
+                    max <= 1,
+                    "{env} {pose:?} fog {fog}: a value differs by {max}"
+                );
+                assert!(
+                    off * 1000 <= diff.len(),
+                    "{env} {pose:?} fog {fog}: {off} of {} values differ",
+                    diff.len()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_planar_fog_table_follows_koschmieders_law() {
+        let cam = Camera::default();
+        for (fog, alt) in [(0.01, 12.0), (0.05, 12.0), (0.03, 40.0), (1.0, 5.0)] {
+            let ctx = FrameCtx::new(
+                &cam,
+                &Pose::new(0.0, 0.0, alt, 0.7),
+                &Weather::with_fog(fog),
+                1,
+            );
+            let table = PlanarFog::new(&ctx);
+            for &f in ctx.rows.iter().step_by(7) {
+                for &s in ctx.cols.iter().step_by(11) {
+                    let q = f * f + s * s;
+                    let exact = (-ctx.beta * alt * (1.0 + q).sqrt()).exp();
+                    let t = f64::from(table.at(q));
+                    assert!((t - exact).abs() < 1e-5, "fog {fog} q {q}: {t} vs {exact}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rounding_to_a_level_agrees_with_round_and_clamps() {
+        for i in -400..=120_000 {
+            let v = i as f32 * 0.002_3 - 0.5;
+            let want = v.clamp(0.0, 255.0).round() as u8;
+            let got = round_u8(v);
+            assert!(got.abs_diff(want) <= 1, "{v}: {got} vs {want}");
+            let off_half = (v.fract().abs() - 0.5).abs() > 1e-4;
+            if off_half {
+                assert_eq!(got, want, "{v}");
+            }
+        }
+        assert_eq!(round_u8(f32::MAX), 255);
+        assert_eq!(round_u8(-1e9), 0);
+    }
+
+    #[test]
+    fn the_visibility_and_extinction_follow_the_documented_scale() {
+        assert!(Weather::with_fog(0.0).visibility_m().is_infinite());
+        assert_eq!(Weather::with_fog(0.0).extinction_per_m(), 0.0);
+        for (fog, v) in [(0.01, 625.0), (0.02, 156.25), (0.05, 25.0)] {
+            let w = Weather::with_fog(fog);
+            assert!((w.visibility_m() - v).abs() < 1e-9, "fog {fog}");
+            // Koschmieder: 2 % of the contrast is left at the visibility.
+            let t = (-w.extinction_per_m() * w.visibility_m()).exp();
+            assert!((t - 0.02).abs() < 1e-12, "fog {fog}: {t}");
         }
     }
 
