@@ -4,7 +4,7 @@
 //!
 //! Each run renders 15 frames at poses moving 0.5 m per frame; a run's figure is the median
 //! frame, and the table shows the median over 5 runs of both the wall-clock time and the CPU
-//! time of the rendering thread (from `/proc/thread-self/schedstat`, nanoseconds on a CPU).
+//! time of the rendering thread (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`).
 //! The machine may be shared: the targets are judged on the CPU time, and the load average
 //! is printed before and after.
 //!
@@ -12,6 +12,8 @@
 
 use std::error::Error;
 use std::time::Instant;
+
+use nix::time::{ClockId, clock_gettime};
 
 use vision::{Camera, Environment, Pose, Renderer, Weather};
 
@@ -23,17 +25,12 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// CPU time of the calling thread, seconds.
+/// CPU time of the calling thread, seconds (`CLOCK_THREAD_CPUTIME_ID`: exact to the
+/// nanosecond, unlike `/proc/thread-self/schedstat`, which advances in scheduler ticks).
 fn thread_cpu_s() -> Result<f64, Box<dyn Error>> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat")
-        .map_err(|e| format!("reading /proc/thread-self/schedstat: {e}"))?;
-    let ns: u64 = text
-        .split_whitespace()
-        .next()
-        .ok_or("/proc/thread-self/schedstat is empty")?
-        .parse()
-        .map_err(|e| format!("/proc/thread-self/schedstat `{}`: {e}", text.trim()))?;
-    Ok(ns as f64 * 1e-9)
+    let t = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID)
+        .map_err(|e| format!("clock_gettime(CLOCK_THREAD_CPUTIME_ID): {e}"))?;
+    Ok(t.tv_sec() as f64 + t.tv_nsec() as f64 * 1e-9)
 }
 
 fn load_average() -> String {

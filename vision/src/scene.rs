@@ -800,20 +800,20 @@ impl TileView {
     fn locate(&self, x: f64, y: f64) -> (&Tile, usize, usize, f32, f32) {
         let gx = x / TEXEL - (self.tx0 * TILE_N as i64) as f64;
         let gy = y / TEXEL - (self.ty0 * TILE_N as i64) as f64;
-        let max_x = (self.nx * TILE_N) as f64 - 1e-3;
-        let max_y = (self.ny * TILE_N) as f64 - 1e-3;
-        let gx = gx.clamp(0.0, max_x);
-        let gy = gy.clamp(0.0, max_y);
-        let (ix, iy) = (gx as usize, gy as usize);
+        self.locate_fixed(to_fixed(gx), to_fixed(gy))
+    }
+
+    /// The same for fixed-point texel coordinates of the view.
+    #[inline(always)]
+    fn locate_fixed(&self, gx: i64, gy: i64) -> (&Tile, usize, usize, f32, f32) {
+        let max_x = ((self.nx * TILE_N) as i64) << 32;
+        let max_y = ((self.ny * TILE_N) as i64) << 32;
+        let (ix, fx) = split_fixed(gx.clamp(0, max_x - 1));
+        let (iy, fy) = split_fixed(gy.clamp(0, max_y - 1));
+        let (ix, iy) = (ix as usize, iy as usize);
         let (tx, ty) = (ix / TILE_N, iy / TILE_N);
         let tile = &self.tiles[ty * self.nx + tx];
-        (
-            tile,
-            ix - tx * TILE_N,
-            iy - ty * TILE_N,
-            (gx - ix as f64) as f32,
-            (gy - iy as f64) as f32,
-        )
+        (tile, ix % TILE_N, iy % TILE_N, fx, fy)
     }
 
     #[inline]
