@@ -41,6 +41,9 @@ const TILE_N: usize = 256;
 const TILE_S: usize = TILE_N + 1;
 /// Tiles kept before the cache is emptied.
 const CACHE_TILES: usize = 160;
+/// Tiles one frame may need (about 200 MB of texels; at 640x480 and 90 degrees this allows an
+/// altitude of about 150 m). Higher cameras are refused instead of baking gigabytes.
+const MAX_FRAME_TILES: usize = 1024;
 
 /// The fog level the scale is anchored at (the top of the paper's range) ...
 const DENSE_FOG_LEVEL: f64 = 0.05;
@@ -254,6 +257,25 @@ pub enum RenderError {
         /// The rejected value.
         value: f64,
     },
+    /// The frame sees more ground than the renderer bakes for one frame (the camera is too high
+    /// or its field of view too wide for the baked texture's resolution).
+    #[error(
+        "camera at altitude {altitude} m sees a {width:.0} m x {height:.0} m footprint ({tiles} tiles of {side} m): at most {max} tiles are baked per frame; lower the altitude or the field of view"
+    )]
+    FootprintTooLarge {
+        /// Camera altitude.
+        altitude: f64,
+        /// Footprint east-west extent, metres.
+        width: f64,
+        /// Footprint north-south extent, metres.
+        height: f64,
+        /// Tiles the footprint needs.
+        tiles: usize,
+        /// Tile side, metres.
+        side: f64,
+        /// The limit.
+        max: usize,
+    },
     /// The camera is at or below the surface it should look down at.
     #[error("camera at altitude {altitude} m is not above the surface ({surface} m) at ({x}, {y})")]
     BelowSurface {
@@ -454,6 +476,20 @@ impl Renderer {
             }
             _ => {
                 let (x0, y0, x1, y1) = ctx.footprint(z_lo, z_hi);
+                let side = TILE_N as f64 * TEXEL;
+                let tiles = (((x1 / side).floor() - (x0 / side).floor() + 1.0)
+                    * ((y1 / side).floor() - (y0 / side).floor() + 1.0))
+                    as usize;
+                if tiles > MAX_FRAME_TILES {
+                    return Err(RenderError::FootprintTooLarge {
+                        altitude: pose.altitude,
+                        width: x1 - x0,
+                        height: y1 - y0,
+                        tiles,
+                        side,
+                        max: MAX_FRAME_TILES,
+                    });
+                }
                 let view = self.tile_view(x0, y0, x1, y1);
                 match self.kind {
                     Kind::Mountains => render_height_field(&ctx, out, &view, z_lo, z_hi),
@@ -1455,6 +1491,25 @@ mod tests {
                 .expect("render");
             assert_eq!(a, b, "{env}");
             assert_ne!(a, c, "{env}");
+        }
+    }
+
+    #[test]
+    fn a_camera_too_high_for_the_baked_texture_is_an_error_not_a_huge_bake() {
+        let camera = Camera::new(160, 120, 90.0).expect("camera");
+        for env in Environment::procedural() {
+            let renderer = Renderer::new(&env, 7).expect("renderer");
+            let high = Pose::new(0.0, 0.0, 2000.0, 0.0);
+            match renderer.render(&camera, &high, &Weather::default()) {
+                Err(RenderError::FootprintTooLarge { tiles, max, .. }) => assert!(tiles > max),
+                other => panic!("{env}: expected FootprintTooLarge, got {:?}", other.err()),
+            }
+            let usual = Pose::new(0.0, 0.0, 15.0, 0.0);
+            assert!(
+                renderer
+                    .render(&camera, &usual, &Weather::default())
+                    .is_ok()
+            );
         }
     }
 
