@@ -6,7 +6,6 @@ use super::data::Row;
 use super::infer::GroupSummary;
 use controller::wrap_pm_pi;
 use plotters::coord::Shift;
-use plotters::coord::combinators::LogCoord;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
 use plotters::element::{Circle, DashedPathElement, PathElement, TriangleMarker};
@@ -138,7 +137,8 @@ struct Axes<'a> {
     /// Axis-title size; the caption is 2 px larger, ticks and legend 2 px smaller.
     font: u32,
     x_ticks: &'a dyn Fn(&f64) -> String,
-    /// A log y axis gets fewer labels and no light grid lines.
+    y_ticks: &'a dyn Fn(&f64) -> String,
+    /// A log y axis (ticks from [`log_ticks`]) gets no light grid lines.
     log_y: bool,
 }
 
@@ -171,7 +171,7 @@ where
         .label_style(("sans-serif", f - 2))
         .axis_desc_style(("sans-serif", f))
         .x_label_formatter(axes.x_ticks)
-        .y_label_formatter(&|v| fmt_tick(*v))
+        .y_label_formatter(axes.y_ticks)
         .x_labels(10)
         .y_labels(if axes.log_y { 6 } else { 10 })
         .max_light_lines(if axes.log_y { 0 } else { 2 })
@@ -335,13 +335,66 @@ fn fmt_tick(v: f64) -> String {
     }
 }
 
+/// A log axis' tick label: up to three decimals, trailing zeros dropped; `1e4` style from 10⁴.
+fn fmt_log_tick(v: f64) -> String {
+    if v >= 1e4 {
+        format!("{v:.0e}")
+    } else if v >= 100.0 {
+        format!("{v:.0}")
+    } else {
+        let t = format!("{v:.3}");
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// Ticks of a log axis over `r`: the finest mantissa set (1; 1-2-5; 1-1.5-2-3-5-7; ...) that
+/// puts at most nine ticks in range, or round evenly spaced values when even that gives fewer
+/// than three (a range narrower than about a factor of two, e.g. `a` between 0.95 and 1.6).
+fn log_ticks(r: &Range<f64>) -> Vec<f64> {
+    const SETS: [&[f64]; 4] = [
+        &[1.0],
+        &[1.0, 2.0, 5.0],
+        &[1.0, 1.5, 2.0, 3.0, 5.0, 7.0],
+        &[1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0],
+    ];
+    let (lo, hi) = (r.start, r.end);
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
+        return Vec::new();
+    }
+    let (k0, k1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let in_range = |set: &[f64]| -> Vec<f64> {
+        (k0..=k1)
+            .flat_map(|k| set.iter().map(move |m| m * 10f64.powi(k)))
+            .filter(|v| (lo..=hi).contains(v))
+            .collect()
+    };
+    let mut best = in_range(SETS[0]);
+    for set in &SETS[1..] {
+        let t = in_range(set);
+        if t.len() > 9 {
+            break;
+        }
+        best = t;
+    }
+    if best.len() >= 3 {
+        return best;
+    }
+    let span = hi - lo;
+    let step = (-6..=6)
+        .flat_map(|k| [1.0, 2.0, 5.0].map(|m| m * 10f64.powi(k)))
+        .filter(|s| span / s <= 8.0)
+        .fold(f64::INFINITY, f64::min);
+    let (first, last) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
+    (first..=last).map(|i| i as f64 * step).collect()
+}
+
 fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> DrawResult {
     if p.log {
         draw_panel(
             area,
             p,
-            LogCoord::<f64>::from(p.x.clone().log_scale()),
-            LogCoord::<f64>::from(p.y.clone().log_scale()),
+            p.x.clone().log_scale().with_key_points(log_ticks(&p.x)),
+            p.y.clone().log_scale().with_key_points(log_ticks(&p.y)),
         )
     } else {
         draw_panel(
@@ -364,7 +417,16 @@ where
         x_desc: &p.x_desc,
         y_desc: &p.y_desc,
         font: p.font,
-        x_ticks: &|v| fmt_tick(*v),
+        x_ticks: if p.log {
+            &|v| fmt_log_tick(*v)
+        } else {
+            &|v| fmt_tick(*v)
+        },
+        y_ticks: if p.log {
+            &|v| fmt_log_tick(*v)
+        } else {
+            &|v| fmt_tick(*v)
+        },
         log_y: p.log,
     };
     let mut chart = new_chart(area, &axes, x, y)?;
@@ -749,13 +811,16 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
         y_desc: "step radius a (log scale, dimensionless)",
         font: SIZE,
         x_ticks: &fog_ticks,
+        y_ticks: &|v| fmt_log_tick(*v),
         log_y: true,
     };
     let mut chart = new_chart(
         &left,
         &axes,
         RangedCoordf64::from(0.0..x_hi),
-        LogCoord::<f64>::from((a_lo..a_hi).log_scale()),
+        (a_lo..a_hi)
+            .log_scale()
+            .with_key_points(log_ticks(&(a_lo..a_hi))),
     )?;
     for (ei, env) in d.envs.iter().enumerate() {
         let colour = ENV_COLOURS[ei % ENV_COLOURS.len()];
@@ -790,6 +855,7 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
         y_desc: "failed estimates (%)",
         font: SIZE,
         x_ticks: &fog_ticks,
+        y_ticks: &|v| format!("{v:.0}"),
         log_y: false,
     };
     let mut chart = new_chart(
@@ -836,6 +902,26 @@ mod tests {
         assert_eq!(fmt_tick(20.0), "20");
         assert_eq!(fmt_tick(2.5), "2.5");
         assert_eq!(fmt_tick(0.126), "0.13");
+        assert_eq!(fmt_log_tick(1.05), "1.05");
+        assert_eq!(fmt_log_tick(2.0), "2");
+        assert_eq!(fmt_log_tick(1e5), "1e5");
+    }
+
+    #[test]
+    fn log_axes_get_three_to_nine_round_ticks_whatever_their_span() {
+        for (lo, hi) in [
+            (0.67, 60.0),
+            (1.96, 20.4),
+            (0.95, 7.6),
+            (0.95, 1.6),
+            (0.9, 1.4e5),
+        ] {
+            let t = log_ticks(&(lo..hi));
+            assert!((3..=9).contains(&t.len()), "{lo}..{hi}: {t:?}");
+            assert!(t.iter().all(|v| (lo..=hi).contains(v)), "{lo}..{hi}: {t:?}");
+            assert!(t.windows(2).all(|w| w[0] < w[1]), "{lo}..{hi}: {t:?}");
+        }
+        assert!(log_ticks(&(0.0..1.0)).is_empty());
     }
 
     #[test]
