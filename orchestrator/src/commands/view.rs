@@ -24,6 +24,26 @@ pub struct ViewArgs {
     /// When serving, exit once the run ends instead of serving until Ctrl-C.
     #[arg(long)]
     pub exit_at_end: bool,
+    /// Keep the normal CPU priority. By default `swarm view` runs under SCHED_IDLE: it only
+    /// gets CPU time that nothing else on the machine wants, so it cannot slow the swarm down
+    /// (it lags behind instead, and catches up when the CPU is free).
+    #[arg(long)]
+    pub normal_priority: bool,
+}
+
+/// Moves this process (and the threads it starts later, which inherit it) to SCHED_IDLE.
+#[cfg(feature = "rerun")]
+fn lower_cpu_priority() {
+    let param = nix::libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_setscheduler on the calling thread (pid 0) with a valid, initialised
+    // parameter; it reads `param` only during the call.
+    let rc = unsafe { nix::libc::sched_setscheduler(0, nix::libc::SCHED_IDLE, &param) };
+    if rc != 0 {
+        tracing::warn!(
+            error = %std::io::Error::last_os_error(),
+            "cannot move swarm view to SCHED_IDLE; it keeps its priority"
+        );
+    }
 }
 
 /// The run folder named by `run` (a path or a run id), or the only running swarm.
@@ -83,6 +103,10 @@ pub fn run(_args: &ViewArgs) -> CommandResult {
 #[cfg(feature = "rerun")]
 pub fn run(args: &ViewArgs) -> CommandResult {
     use crate::viewer::rerun_sink::Target;
+    // Before the recording stream starts its threads, so that they inherit it.
+    if !args.normal_priority {
+        lower_cpu_priority();
+    }
     let dir = resolve_run(args.run.as_deref(), &args.runs_dir)?;
     let target = match (&args.save, args.spawn, args.port) {
         (Some(f), _, _) => Target::Save(f.clone()),
