@@ -8,8 +8,9 @@ use controller::wrap_pm_pi;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
-use plotters::element::{Circle, DashedPathElement, PathElement, TriangleMarker};
+use plotters::element::{Circle, Cross, DashedPathElement, PathElement, TriangleMarker};
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::f64::consts::{PI, TAU};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -431,16 +432,39 @@ where
     };
     let mut chart = new_chart(area, &axes, x, y)?;
     let (xr, yr) = (p.x.clone(), p.y.clone());
-    chart
-        .draw_series(
-            p.points
-                .iter()
-                .filter(|(a, b)| xr.contains(a) && yr.contains(b))
-                .map(|&pt| Circle::new(pt, 2, BLUE.mix(0.6).filled())),
-        )
-        .map_err(err)?
-        .label("samples")
-        .legend(|(x, y)| Circle::new((x + 10, y), 3, BLUE.filled()));
+    let shown: Vec<(f64, f64)> = p
+        .points
+        .iter()
+        .copied()
+        .filter(|(a, b)| xr.contains(a) && yr.contains(b))
+        .collect();
+    let mut labelled = p.lines.iter().any(|l| l.label.is_some());
+    if p.points.is_empty() {
+        // Say so rather than leave an empty panel (e.g. every estimate failed in fog).
+        let (w, h) = chart.plotting_area().dim_in_pixel();
+        let font = ("sans-serif", p.font + 2).into_font().color(&RED);
+        let style = font.pos(Pos::new(HPos::Center, VPos::Center));
+        chart
+            .plotting_area()
+            .strip_coord_spec()
+            .draw(&Text::new(
+                "no estimate",
+                (w as i32 / 2, h as i32 / 3),
+                style,
+            ))
+            .map_err(err)?;
+    } else {
+        chart
+            .draw_series(
+                shown
+                    .iter()
+                    .map(|&pt| Circle::new(pt, 2, BLUE.mix(0.6).filled())),
+            )
+            .map_err(err)?
+            .label("samples")
+            .legend(|(x, y)| Circle::new((x + 10, y), 3, BLUE.filled()));
+        labelled = true;
+    }
     for l in &p.lines {
         // Keep the part inside the panel (plotters would clamp the rest onto the border).
         let pts: Vec<(f64, f64)> = l
@@ -453,7 +477,10 @@ where
             draw_line(&mut chart, pts, l.stroke, l.label.as_deref())?;
         }
     }
-    legend(&mut chart, p.font)
+    if labelled {
+        legend(&mut chart, p.font)?;
+    }
+    Ok(())
 }
 
 /// `(a_99, a_90)` and `(θ_b,99, θ_b,90)` of a group, for its first two coverages.
@@ -845,6 +872,33 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
                 Some(&format!("{env}, {}", pct(p))),
             )?;
             draw_markers(&mut chart, &pts, stroke)?;
+        }
+    }
+    // Groups without any estimate have no `a`: a cross just above the axis says so (one
+    // height per environment, so coinciding groups stay visible).
+    let mut none_labelled = false;
+    for (ei, env) in d.envs.iter().enumerate() {
+        let colour = ENV_COLOURS[ei % ENV_COLOURS.len()];
+        let y_none = a_lo * (a_hi / a_lo).powf(0.03 + 0.05 * ei as f64);
+        let none: Vec<(f64, f64)> = d
+            .of_env(env)
+            .iter()
+            .filter(|g| g.contracts.is_empty())
+            .map(|g| (g.fog, y_none))
+            .collect();
+        if none.is_empty() {
+            continue;
+        }
+        let anno = chart
+            .draw_series(
+                none.iter()
+                    .map(|&p| Cross::new(p, 7, colour.stroke_width(3))),
+            )
+            .map_err(err)?;
+        if !none_labelled {
+            anno.label("no estimate at all (no a)")
+                .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK.stroke_width(2)));
+            none_labelled = true;
         }
     }
     legend(&mut chart, SIZE)?;
