@@ -37,7 +37,7 @@ pub use camera::{Camera, CameraError, Pose};
 pub use draw::{DrawError, draw_matches};
 pub use image::{Image, ImageError, ImageView};
 pub use pipeline::{
-    Degeneracy, Detector, Diagnostics, EstimateError, Frame, Headings, Matcher, Model, ModelChoice,
-    Pipeline, PipelineOptions, RelativeEstimate, bearing, estimate_relative, wrap_pi,
+    Degeneracy, Detector, Diagnostics, EstimateError, Features, Frame, Headings, Matcher, Model,
+    ModelChoice, Pipeline, PipelineOptions, RelativeEstimate, bearing, estimate_relative, wrap_pi,
 };
 pub use scene::{Environment, RenderError, Renderer, Weather};
