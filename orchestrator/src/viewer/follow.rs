@@ -25,6 +25,10 @@ pub trait FrameSink {
         let _ = (dir, frames);
         Ok(())
     }
+    /// Called after each batch of rounds read (a sink may buffer what it got until then).
+    fn flush(&mut self) -> Result<(), SinkError> {
+        Ok(())
+    }
 }
 
 /// A sink failed (the viewer connection, the output file).
@@ -198,6 +202,7 @@ pub fn drive(
             sink.camera(dir, &f)?;
             camera_frames += 1;
         }
+        sink.flush()?;
         Ok(recs.len() as u64)
     };
     apply(&mut reader, &mut state)?;

@@ -135,7 +135,22 @@ pub struct RerunSink {
     rec: RecordingStream,
     followers: usize,
     lattice_logged: std::cell::Cell<bool>,
+    /// Scalar series not sent yet, by entity: sent as columns (one chunk per entity per batch of
+    /// rounds, [`FrameSink::flush`]) instead of one row per log call, which costs the viewer
+    /// several times less CPU per round.
+    series: std::cell::RefCell<std::collections::BTreeMap<String, SeriesBuf>>,
 }
+
+/// One scalar series' rows waiting to be sent.
+#[derive(Debug, Default)]
+struct SeriesBuf {
+    rounds: Vec<i64>,
+    sim_time_s: Vec<f64>,
+    values: Vec<f64>,
+}
+
+/// Rows a series buffers at most before it is sent anyway.
+const SERIES_BATCH: usize = 4096;
 
 impl RerunSink {
     /// A sink writing to `rec`.
@@ -144,6 +159,7 @@ impl RerunSink {
             rec,
             followers: 0,
             lattice_logged: std::cell::Cell::new(false),
+            series: std::cell::RefCell::new(std::collections::BTreeMap::new()),
         }
     }
 
@@ -284,11 +300,48 @@ impl RerunSink {
         Ok(())
     }
 
+    /// Sends every buffered series as columns (`round` and `sim_time` time columns, one
+    /// scalar per row).
+    fn send_series(&self) -> Result<(), SinkError> {
+        let mut series = self.series.borrow_mut();
+        for (path, buf) in series.iter_mut() {
+            if buf.values.is_empty() {
+                continue;
+            }
+            let err = sink_err(format!("sending the series {path}"));
+            let columns = Scalars::new(std::mem::take(&mut buf.values))
+                .columns_of_unit_batches()
+                .map_err(|e| SinkError {
+                    what: format!("serialising the series {path}"),
+                    source: Some(Box::new(e)),
+                })?;
+            self.rec
+                .send_columns(
+                    path.as_str(),
+                    [
+                        rerun::TimeColumn::new_sequence("round", std::mem::take(&mut buf.rounds)),
+                        rerun::TimeColumn::new_duration_secs(
+                            "sim_time",
+                            std::mem::take(&mut buf.sim_time_s),
+                        ),
+                    ],
+                    columns,
+                )
+                .map_err(err)?;
+        }
+        Ok(())
+    }
+
     fn log_series(&self, state: &WorldState, f: &Frame) -> Result<(), SinkError> {
-        let rec = &self.rec;
-        let err = |what: &str| sink_err(format!("logging {what} of round {}", f.round));
-        let scalar = |path: String, v: f64, what: &str| {
-            rec.log(path, &Scalars::single(v)).map_err(err(what))
+        let mut full = false;
+        let mut scalar = |path: String, v: f64, _what: &str| -> Result<(), SinkError> {
+            let mut series = self.series.borrow_mut();
+            let buf = series.entry(path).or_default();
+            buf.rounds.push(f.round as i64);
+            buf.sim_time_s.push(f.sim_time_s);
+            buf.values.push(v);
+            full |= buf.values.len() >= SERIES_BATCH;
+            Ok(())
         };
         if f.z.len() <= MAX_SERIES_FOLLOWERS {
             for (i, z) in f.z.iter().enumerate() {
@@ -333,6 +386,9 @@ impl RerunSink {
             if let Some(w) = f.wall_dt_s {
                 scalar("time/round_ms".into(), w * 1e3, "time")?;
             }
+        }
+        if full {
+            self.send_series()?;
         }
         Ok(())
     }
@@ -552,7 +608,12 @@ impl FrameSink for RerunSink {
         Ok(())
     }
 
+    fn flush(&mut self) -> Result<(), SinkError> {
+        self.send_series()
+    }
+
     fn end(&mut self, _round: u64, events: &[Event]) -> Result<(), SinkError> {
+        self.send_series()?;
         self.log_events(events)?;
         self.rec.flush_blocking().map_err(|e| SinkError {
             what: "flushing the recording".into(),
