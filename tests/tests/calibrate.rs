@@ -29,49 +29,12 @@ const COLUMNS: [&str; 21] = [
     "millis",
 ];
 
-/// Splits one CSV line (RFC 4180 quoting, no embedded newlines).
-fn fields(line: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match (c, quoted) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            ('"', _) => quoted = !quoted,
-            (',', false) => out.push(std::mem::take(&mut cur)),
-            (c, _) => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
-}
-
-/// The rows of a calibration CSV as column -> value maps, after checking its header and that
-/// every line has every column.
+/// The rows of a calibration CSV as column -> value maps, after checking its header (the
+/// documented columns, restated here on purpose) and that every line has every column.
 fn read_csv(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
-    let text = std::fs::read_to_string(path)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header = fields(lines.next().expect("header line"));
+    let (header, rows) = swarm_e2e::read_csv(path);
     assert_eq!(header, COLUMNS, "header of {}", path.display());
-    lines
-        .enumerate()
-        .map(|(i, l)| {
-            let f = fields(l);
-            assert_eq!(
-                f.len(),
-                COLUMNS.len(),
-                "line {} of {}: {l}",
-                i + 2,
-                path.display()
-            );
-            COLUMNS.iter().map(|c| c.to_string()).zip(f).collect()
-        })
-        .collect()
+    rows
 }
 
 fn num(row: &std::collections::HashMap<String, String>, col: &str) -> f64 {
