@@ -11,7 +11,7 @@
 //! 2. `vision` perception, 2 followers: without frame recording and without a viewer, against
 //!    frames recorded every 10th round (`--frames-every 10`) followed by `swarm view --save`.
 //!
-//! Environment: `VIEWER_BENCH_REPS` (default 5), `VIEWER_BENCH_ROUNDS` (default 30000),
+//! Environment: `VIEWER_BENCH_REPS` (default 5), `VIEWER_BENCH_ROUNDS` (default 60000),
 //! `VIEWER_BENCH_VISION_ROUNDS` (default 40; 0 skips the vision table).
 
 use serde_json::Value;
@@ -219,7 +219,7 @@ fn table(title: &str, dir: &Path, scenario: &Path, rounds: u64, reps: usize, mod
 
 fn main() {
     let reps = env("VIEWER_BENCH_REPS", 5) as usize;
-    let rounds = env("VIEWER_BENCH_ROUNDS", 30_000);
+    let rounds = env("VIEWER_BENCH_ROUNDS", 60_000);
     let vision_rounds = env("VIEWER_BENCH_VISION_ROUNDS", 40);
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path();
