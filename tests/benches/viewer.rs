@@ -17,45 +17,17 @@
 use serde_json::Value;
 use std::path::Path;
 use std::time::Duration;
-use swarm_e2e::{bin, run, summary, unique_run_id};
+use swarm_e2e::{Scenario, bin, median, run, summary, unique_run_id};
 
 const WATCHDOG: Duration = Duration::from_secs(1800);
 
 fn scenario(followers: usize, model: &str) -> String {
-    format!(
-        r#"name = "viewer-bench-{followers}"
-seed = 5
-
-[swarm]
-followers = {followers}
-altitude_m = 12.0
-speed_mps = 5.0
-
-[quantizer]
-step_radius = 1.25
-sectors = 16
-omega = 0.6
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[perception]
-model = "{model}"
-
-[environment]
-kind = "neighborhood"
-
-[run]
-max_rounds = 100000000
-round_timeout_ms = 20000
-"#
-    )
+    Scenario::line(&format!("viewer-bench-{followers}"), 5, followers)
+        .perception(&format!("model = \"{model}\""))
+        .environment("neighborhood")
+        .max_rounds(100_000_000)
+        .round_timeout_ms(20_000)
+        .toml()
 }
 
 fn env(name: &str, default: u64) -> u64 {
@@ -63,19 +35,6 @@ fn env(name: &str, default: u64) -> u64 {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(default)
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
 }
 
 /// User + system CPU seconds of this process's waited-for children (and theirs), from

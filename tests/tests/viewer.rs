@@ -11,92 +11,31 @@ use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
-use swarm_e2e::{bin, unique_run_id};
+use swarm_e2e::{Scenario, bin, unique_run_id, write_file};
 
 const WATCHDOG: Duration = Duration::from_secs(240);
 
 /// A line of `followers` followers inside the guarantees, `exact` perception.
 fn scenario(dir: &Path, followers: usize) -> std::path::PathBuf {
-    let text = format!(
-        r#"name = "viewer-e2e"
-seed = 5
-
-[swarm]
-followers = {followers}
-
-[quantizer]
-step_radius = 1.25
-sectors = 16
-omega = 0.6
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[initial]
-kind = "random"
-radial_spread = 3
-angular_spread = 3
-
-[perception]
-model = "exact"
-
-[run]
-max_rounds = 100000
-round_timeout_ms = 5000
-"#
-    );
-    let path = dir.join("scenario.toml");
-    std::fs::write(&path, text).expect("write scenario");
-    path
+    let text = Scenario::line("viewer-e2e", 5, followers)
+        .initial("kind = \"random\"\nradial_spread = 3\nangular_spread = 3")
+        .perception("model = \"exact\"")
+        .max_rounds(100_000)
+        .toml();
+    write_file(dir, "scenario.toml", &text)
 }
 
 /// Two followers with `vision` perception (rendered frames, the OpenCV pipeline), recording
 /// the active pair's frames every `every` rounds.
 fn vision_scenario(dir: &Path, every: u64) -> std::path::PathBuf {
-    let text = format!(
-        r#"name = "viewer-vision"
-seed = 11
-
-[swarm]
-followers = 2
-altitude_m = 12.0
-speed_mps = 5.0
-
-[quantizer]
-step_radius = 1.25
-sectors = 16
-omega = 0.6
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[perception]
-model = "vision"
-
-[environment]
-kind = "neighborhood"
-
-[run]
-max_rounds = 1000
-round_timeout_ms = 20000
-frames_every = {every}
-"#
-    );
-    let path = dir.join("vision.toml");
-    std::fs::write(&path, text).expect("write scenario");
-    path
+    let text = Scenario::line("viewer-vision", 11, 2)
+        .perception("model = \"vision\"")
+        .environment("neighborhood")
+        .max_rounds(1000)
+        .round_timeout_ms(20_000)
+        .extra(&format!("frames_every = {every}"))
+        .toml();
+    write_file(dir, "vision.toml", &text)
 }
 
 fn spawn(args: &[&str]) -> Child {
