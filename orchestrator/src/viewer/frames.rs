@@ -4,9 +4,8 @@
 //! Each line names two PNG files of the run folder (`frames/round-RRRRRR.{pred,cur}.png`,
 //! renamed into place before the line is written) and carries the matches in pixels.
 
+use super::tail::{LineTail, TailError};
 use serde::Deserialize;
-use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 /// The file name of the frame records inside a run folder.
@@ -68,6 +67,18 @@ pub enum FramesError {
         #[source]
         source: std::io::Error,
     },
+    /// The file became shorter than what was already read.
+    #[error(
+        "{path} shrank from {read} to {len} bytes while being followed (a new run in the same folder?)"
+    )]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// Bytes read so far.
+        read: u64,
+        /// Its length now.
+        len: u64,
+    },
     /// A complete line is not a frame record, or holds values a viewer cannot draw.
     #[error("{path}:{line}: not a frame record: {reason}")]
     Malformed {
@@ -83,62 +94,41 @@ pub enum FramesError {
 /// Follows `frames.jsonl` (complete lines only; the file may not exist: a run without frames).
 #[derive(Debug)]
 pub struct FramesReader {
-    path: PathBuf,
-    offset: u64,
-    pending: Vec<u8>,
-    line: u64,
+    tail: LineTail,
 }
 
 impl FramesReader {
     /// A reader of `dir/frames.jsonl`.
     pub fn new(dir: &Path) -> Self {
         Self {
-            path: dir.join(FRAMES_FILE),
-            offset: 0,
-            pending: Vec::new(),
-            line: 0,
+            tail: LineTail::new(dir.join(FRAMES_FILE)),
         }
     }
 
     /// The complete new lines, parsed and checked.
     pub fn poll(&mut self) -> Result<Vec<FrameRec>, FramesError> {
-        let io = |source| FramesError::Io {
-            path: self.path.clone(),
-            source,
-        };
-        let mut file = match File::open(&self.path) {
-            Ok(f) => f,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-            Err(e) => return Err(io(e)),
-        };
-        let len = file.metadata().map_err(io)?.len();
-        if len <= self.offset {
-            return Ok(Vec::new());
-        }
-        file.seek(SeekFrom::Start(self.offset)).map_err(io)?;
-        let mut buf = Vec::with_capacity((len - self.offset) as usize);
-        file.take(len - self.offset)
-            .read_to_end(&mut buf)
-            .map_err(io)?;
-        self.offset += buf.len() as u64;
-        self.pending.extend_from_slice(&buf);
-        let Some(last_nl) = self.pending.iter().rposition(|b| *b == b'\n') else {
-            return Ok(Vec::new());
-        };
-        let complete: Vec<u8> = self.pending.drain(..=last_nl).collect();
+        let polled = self.tail.poll();
+        let path = || self.tail.path().to_path_buf();
+        let lines = polled.map_err(|e| match e {
+            TailError::Io(source) => FramesError::Io {
+                path: path(),
+                source,
+            },
+            TailError::Truncated { read, len } => FramesError::Truncated {
+                path: path(),
+                read,
+                len,
+            },
+        })?;
         let mut out = Vec::new();
-        for raw in complete.split(|b| *b == b'\n') {
-            if raw.is_empty() {
-                continue;
-            }
-            self.line += 1;
+        for (line, raw) in lines {
             let malformed = |reason: String| FramesError::Malformed {
-                path: self.path.clone(),
-                line: self.line,
+                path: path(),
+                line,
                 reason,
             };
             let rec: FrameRec =
-                serde_json::from_slice(raw).map_err(|e| malformed(e.to_string()))?;
+                serde_json::from_slice(&raw).map_err(|e| malformed(e.to_string()))?;
             if let Some(reason) = check(&rec) {
                 return Err(malformed(reason));
             }
@@ -188,6 +178,7 @@ fn check(r: &FrameRec) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs::File;
     use std::io::Write;
 
     fn line(round: u64, matches: &str) -> String {

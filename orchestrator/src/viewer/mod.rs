@@ -40,6 +40,8 @@ pub mod rounds;
 pub mod rrd;
 /// The picture of a run after each round.
 pub mod state;
+/// Following a growing JSON-lines file.
+pub mod tail;
 
 /// How to get the viewer when this binary was built without it.
 pub const NOT_BUILT: &str = "this swarm was built without the `rerun` feature; rebuild with it (it is on by default): cargo build -p orchestrator --features rerun";

@@ -1,9 +1,8 @@
 //! Reading `rounds.jsonl` as it grows: complete lines only, in order, with errors naming the
 //! file and the line.
 
+use super::tail::{LineTail, TailError};
 use serde::Deserialize;
-use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 /// A cell as recorded: `{k, s}`.
@@ -134,11 +133,7 @@ pub enum RoundsError {
 /// the last call; a partial last line is kept until its newline arrives.
 #[derive(Debug)]
 pub struct RoundsReader {
-    path: PathBuf,
-    file: Option<File>,
-    offset: u64,
-    pending: Vec<u8>,
-    line: u64,
+    tail: LineTail,
     next_round: u64,
 }
 
@@ -146,18 +141,14 @@ impl RoundsReader {
     /// A reader of `dir/rounds.jsonl` (the file may not exist yet).
     pub fn new(dir: &Path) -> Self {
         Self {
-            path: dir.join("rounds.jsonl"),
-            file: None,
-            offset: 0,
-            pending: Vec::new(),
-            line: 0,
+            tail: LineTail::new(dir.join("rounds.jsonl")),
             next_round: 1,
         }
     }
 
     /// The file followed.
     pub fn path(&self) -> &Path {
-        &self.path
+        self.tail.path()
     }
 
     /// Rounds returned so far.
@@ -167,71 +158,44 @@ impl RoundsReader {
 
     /// Bytes of an incomplete last line held back.
     pub fn pending_bytes(&self) -> usize {
-        self.pending.len()
+        self.tail.pending_bytes()
     }
 
     /// The complete new lines, parsed. Returns no rounds while the file does not exist.
     pub fn poll(&mut self) -> Result<Vec<RoundRec>, RoundsError> {
-        let io = |source| RoundsError::Io {
-            path: self.path.clone(),
-            source,
-        };
-        if self.file.is_none() {
-            match File::open(&self.path) {
-                Ok(f) => self.file = Some(f),
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-                Err(e) => return Err(io(e)),
-            }
-        }
-        let Some(file) = self.file.as_mut() else {
-            return Ok(Vec::new());
-        };
-        let len = file.metadata().map_err(io)?.len();
-        if len < self.offset {
-            return Err(RoundsError::Truncated {
-                path: self.path.clone(),
-                read: self.offset,
+        let polled = self.tail.poll();
+        let path = || self.tail.path().to_path_buf();
+        let lines = polled.map_err(|e| match e {
+            TailError::Io(source) => RoundsError::Io {
+                path: path(),
+                source,
+            },
+            TailError::Truncated { read, len } => RoundsError::Truncated {
+                path: path(),
+                read,
                 len,
-            });
-        }
-        if len == self.offset {
-            return Ok(Vec::new());
-        }
-        file.seek(SeekFrom::Start(self.offset)).map_err(io)?;
-        let mut buf = Vec::with_capacity((len - self.offset) as usize);
-        file.take(len - self.offset)
-            .read_to_end(&mut buf)
-            .map_err(io)?;
-        self.offset += buf.len() as u64;
-        self.pending.extend_from_slice(&buf);
-        let Some(last_nl) = self.pending.iter().rposition(|b| *b == b'\n') else {
-            return Ok(Vec::new());
-        };
-        let complete: Vec<u8> = self.pending.drain(..=last_nl).collect();
+            },
+        })?;
         let mut out = Vec::new();
-        for raw in complete.split(|b| *b == b'\n') {
-            if raw.is_empty() {
-                continue;
-            }
-            self.line += 1;
+        for (line, raw) in lines {
             let rec: RoundRec =
-                serde_json::from_slice(raw).map_err(|e| RoundsError::Malformed {
-                    path: self.path.clone(),
-                    line: self.line,
+                serde_json::from_slice(&raw).map_err(|e| RoundsError::Malformed {
+                    path: path(),
+                    line,
                     reason: e.to_string(),
                 })?;
             if rec.round != self.next_round {
                 return Err(RoundsError::OutOfOrder {
-                    path: self.path.clone(),
-                    line: self.line,
+                    path: path(),
+                    line,
                     found: rec.round,
                     expected: self.next_round,
                 });
             }
             if let Some(reason) = check(&rec) {
                 return Err(RoundsError::Malformed {
-                    path: self.path.clone(),
-                    line: self.line,
+                    path: path(),
+                    line,
                     reason,
                 });
             }
@@ -268,6 +232,7 @@ fn check(r: &RoundRec) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs::File;
     use std::io::Write;
 
     fn line(round: u64) -> String {
