@@ -58,27 +58,6 @@ impl FrameRec {
 /// Reading `frames.jsonl` failed.
 #[derive(Debug, thiserror::Error)]
 pub enum FramesError {
-    /// The file could not be read.
-    #[error("cannot read {path}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The file became shorter than what was already read.
-    #[error(
-        "{path} shrank from {read} to {len} bytes while being followed (a new run in the same folder?)"
-    )]
-    Truncated {
-        /// The file.
-        path: PathBuf,
-        /// Bytes read so far.
-        read: u64,
-        /// Its length now.
-        len: u64,
-    },
     /// A complete line is not a frame record, or holds values a viewer cannot draw.
     #[error("{path}:{line}: not a frame record: {reason}")]
     Malformed {
@@ -89,6 +68,9 @@ pub enum FramesError {
         /// What is wrong.
         reason: String,
     },
+    /// The file could not be followed.
+    #[error(transparent)]
+    Follow(#[from] TailError),
 }
 
 /// Follows `frames.jsonl` (complete lines only; the file may not exist: a run without frames).
@@ -107,19 +89,8 @@ impl FramesReader {
 
     /// The complete new lines, parsed and checked.
     pub fn poll(&mut self) -> Result<Vec<FrameRec>, FramesError> {
-        let polled = self.tail.poll();
+        let lines = self.tail.poll()?;
         let path = || self.tail.path().to_path_buf();
-        let lines = polled.map_err(|e| match e {
-            TailError::Io(source) => FramesError::Io {
-                path: path(),
-                source,
-            },
-            TailError::Truncated { read, len } => FramesError::Truncated {
-                path: path(),
-                read,
-                len,
-            },
-        })?;
         let mut out = Vec::new();
         for (line, raw) in lines {
             let malformed = |reason: String| FramesError::Malformed {

@@ -82,15 +82,6 @@ pub struct RoundRec {
 /// Reading `rounds.jsonl` failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RoundsError {
-    /// The file could not be opened or read.
-    #[error("cannot read {path}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
     /// A complete line is not a round record.
     #[error("{path}:{line}: not a round record: {reason}")]
     Malformed {
@@ -115,18 +106,9 @@ pub enum RoundsError {
         /// The round expected.
         expected: u64,
     },
-    /// The file became shorter than what was already read.
-    #[error(
-        "{path} shrank from {read} to {len} bytes while being followed (a new run in the same folder?)"
-    )]
-    Truncated {
-        /// The file.
-        path: PathBuf,
-        /// Bytes read so far.
-        read: u64,
-        /// Its length now.
-        len: u64,
-    },
+    /// The file could not be followed.
+    #[error(transparent)]
+    Follow(#[from] TailError),
 }
 
 /// Follows `rounds.jsonl`: each [`RoundsReader::poll`] returns the complete lines appended since
@@ -163,19 +145,8 @@ impl RoundsReader {
 
     /// The complete new lines, parsed. Returns no rounds while the file does not exist.
     pub fn poll(&mut self) -> Result<Vec<RoundRec>, RoundsError> {
-        let polled = self.tail.poll();
+        let lines = self.tail.poll()?;
         let path = || self.tail.path().to_path_buf();
-        let lines = polled.map_err(|e| match e {
-            TailError::Io(source) => RoundsError::Io {
-                path: path(),
-                source,
-            },
-            TailError::Truncated { read, len } => RoundsError::Truncated {
-                path: path(),
-                read,
-                len,
-            },
-        })?;
         let mut out = Vec::new();
         for (line, raw) in lines {
             let rec: RoundRec =

@@ -7,12 +7,24 @@ use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 /// Following the file failed.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum TailError {
     /// The file could not be opened or read.
-    Io(std::io::Error),
+    #[error("cannot read {path}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
     /// The file became shorter than what was already read.
+    #[error(
+        "{path} shrank from {read} to {len} bytes while being followed (a new run in the same folder?)"
+    )]
     Truncated {
+        /// The file.
+        path: PathBuf,
         /// Bytes read so far.
         read: u64,
         /// Its length now.
@@ -55,19 +67,24 @@ impl LineTail {
     /// The complete, non-empty lines appended since the last call, each with its line number
     /// (from 1). None while the file does not exist.
     pub fn poll(&mut self) -> Result<Vec<(u64, Vec<u8>)>, TailError> {
+        let io = |source| TailError::Io {
+            path: self.path.clone(),
+            source,
+        };
         if self.file.is_none() {
             match File::open(&self.path) {
                 Ok(f) => self.file = Some(f),
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-                Err(e) => return Err(TailError::Io(e)),
+                Err(e) => return Err(io(e)),
             }
         }
         let Some(file) = self.file.as_mut() else {
             return Ok(Vec::new());
         };
-        let len = file.metadata().map_err(TailError::Io)?.len();
+        let len = file.metadata().map_err(io)?.len();
         if len < self.offset {
             return Err(TailError::Truncated {
+                path: self.path.clone(),
                 read: self.offset,
                 len,
             });
@@ -75,12 +92,11 @@ impl LineTail {
         if len == self.offset {
             return Ok(Vec::new());
         }
-        file.seek(SeekFrom::Start(self.offset))
-            .map_err(TailError::Io)?;
+        file.seek(SeekFrom::Start(self.offset)).map_err(io)?;
         let mut buf = Vec::with_capacity((len - self.offset) as usize);
         file.take(len - self.offset)
             .read_to_end(&mut buf)
-            .map_err(TailError::Io)?;
+            .map_err(io)?;
         self.offset += buf.len() as u64;
         self.pending.extend_from_slice(&buf);
         let Some(last_nl) = self.pending.iter().rposition(|b| *b == b'\n') else {
@@ -133,7 +149,9 @@ mod tests {
         assert_eq!(tail.poll().expect("poll").len(), 2);
         std::fs::write(&path, "1\n").expect("rewrite");
         match tail.poll() {
-            Err(TailError::Truncated { read: 4, len: 2 }) => {}
+            Err(TailError::Truncated {
+                read: 4, len: 2, ..
+            }) => {}
             other => panic!("expected Truncated, got {other:?}"),
         }
     }
