@@ -62,8 +62,7 @@ pub fn draw_matches(
         .enumerate()
         .step_by(step)
     {
-        let hue = i as f64 / n as f64 * 6.0;
-        let (r, g, bl) = hue_rgb(hue);
+        let [r, g, bl] = match_color(i, n);
         let color = Scalar::new(bl, g, r, 0.0);
         let p = Point::new(m[0].round() as i32, m[1].round() as i32);
         let q = Point::new((m[2] + offset).round() as i32, m[3].round() as i32);
@@ -105,7 +104,11 @@ pub fn draw_matches(
     mat_to_image(&both).map_err(cv("converting the figure"))
 }
 
-fn hue_rgb(h: f64) -> (f64, f64, f64) {
+/// The colour of match `i` of `n`: `n` steps around the hue circle at full saturation, as
+/// `[r, g, b]` in `0.0..=255.0` (the colours [`draw_matches`] draws with, so that other views of
+/// the same matches can use the same ones).
+pub fn match_color(i: usize, n: usize) -> [f64; 3] {
+    let h = i as f64 / n.max(1) as f64 * 6.0;
     let x = 1.0 - ((h % 2.0) - 1.0).abs();
     let (r, g, b) = match h as u32 {
         0 => (1.0, x, 0.0),
@@ -115,5 +118,5 @@ fn hue_rgb(h: f64) -> (f64, f64, f64) {
         4 => (x, 0.0, 1.0),
         _ => (1.0, 0.0, x),
     };
-    (255.0 * r, 255.0 * g, 255.0 * b)
+    [255.0 * r, 255.0 * g, 255.0 * b]
 }

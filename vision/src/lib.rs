@@ -34,7 +34,7 @@ pub mod pipeline;
 pub mod scene;
 
 pub use camera::{Camera, CameraError, Pose};
-pub use draw::{DrawError, draw_matches};
+pub use draw::{DrawError, draw_matches, match_color};
 pub use image::{Image, ImageError, ImageView};
 pub use pipeline::{
     Degeneracy, Detector, Diagnostics, EstimateError, Features, Frame, Headings, Matcher, Model,

@@ -67,20 +67,10 @@ const FRAME_GAP_PX: f32 = 8.0;
 /// Lines drawn between matched points at most (about; every inlier is drawn as points).
 const MAX_MATCH_LINES: usize = 150;
 
-/// The hue circle in `n` steps (to tell the matches apart).
+/// Match `i` of `n` in the colour `swarm perceive --draw` gives it (the hue circle in `n` steps).
 fn hue(i: usize, n: usize) -> Color {
-    let h = i as f32 / n.max(1) as f32 * 6.0;
-    let x = 1.0 - ((h % 2.0) - 1.0).abs();
-    let (r, g, b) = match h as u32 {
-        0 => (1.0, x, 0.0),
-        1 => (x, 1.0, 0.0),
-        2 => (0.0, 1.0, x),
-        3 => (0.0, x, 1.0),
-        4 => (x, 0.0, 1.0),
-        _ => (1.0, 0.0, x),
-    };
-    let c = |v: f32| (v * 255.0).round() as u8;
-    Color::from_rgb(c(r), c(g), c(b))
+    let c = vision::match_color(i, n).map(|v| v.round() as u8);
+    Color::from_rgb(c[0], c[1], c[2])
 }
 
 /// The first layout: the world on the left (with `vision`, the active pair's camera frames
