@@ -286,6 +286,29 @@ fn a_viewer_attached_in_the_middle_of_a_run_gets_the_state_so_far_and_the_rest()
 }
 
 #[test]
+fn a_viewer_started_before_the_launch_waits_for_the_run_and_records_it_under_its_id() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = scenario(tmp.path(), 3);
+    let run_dir = tmp.path().join("run");
+    std::fs::create_dir(&run_dir).expect("empty run folder");
+    let run_id = unique_run_id("vb");
+    let (sc_s, out_s) = (
+        sc.to_str().expect("utf-8"),
+        run_dir.to_str().expect("utf-8"),
+    );
+    let rrd = tmp.path().join("before.rrd");
+    // The folder has no header yet: the viewer must wait for it, not open a recording named
+    // after the folder with a layout that knows nothing of the run.
+    let view = spawn(&["view", out_s, "--save", rrd.to_str().expect("utf-8")]);
+    std::thread::sleep(Duration::from_millis(300));
+    let launch = spawn(&launch_args(sc_s, out_s, &run_id, "25"));
+    ok(&wait(launch, "swarm launch"), "swarm launch");
+    let viewed = ok(&wait(view, "swarm view"), "swarm view");
+    assert!(viewed.contains("run finished: rounds-done"), "{viewed}");
+    assert_full_recording(&inspect(&rrd), &run_id, 3, 25);
+}
+
+#[test]
 fn a_stalled_then_killed_viewer_neither_slows_nor_stops_the_swarm() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let sc = scenario(tmp.path(), 3);

@@ -139,18 +139,27 @@ pub(crate) fn show(
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
 
-    // The header names the run (the recording id); in follow mode `drive` waits for it.
-    let (run_id, followers, vision) = match RunHeader::read(dir) {
-        Ok(h) => (h.run_id, h.followers, h.perception == "vision"),
-        Err(_) if mode == crate::viewer::follow::Mode::Follow => (
-            dir.file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "swarm".into()),
-            0,
-            false,
-        ),
-        Err(e) => return Err(e).with_context(|| format!("run folder {}", dir.display())),
-    };
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // Ignored when a handler is already installed (e.g. by the caller).
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
+    }
+    // The header names the run (the recording id) and says whether it has camera frames, which
+    // the first layout needs: a viewer started before the launch wrote it waits for it.
+    let header = match mode {
+        crate::viewer::follow::Mode::Follow => {
+            crate::viewer::follow::wait_for_header(dir, std::time::Duration::from_secs(30), &stop)
+                .map_err(anyhow::Error::from)
+        }
+        crate::viewer::follow::Mode::Replay => RunHeader::read(dir).map_err(anyhow::Error::from),
+    }
+    .with_context(|| format!("run folder {}", dir.display()))?;
+    let (run_id, followers, vision) = (
+        header.run_id.clone(),
+        header.followers,
+        header.perception == "vision",
+    );
     let rec = open(target, &run_id, followers, vision).with_context(|| match target {
         Target::Serve { port } => format!("cannot serve on 127.0.0.1:{port} (port in use?)"),
         Target::Spawn => format!(
@@ -166,12 +175,6 @@ pub(crate) fn show(
         ),
         Target::Spawn => eprintln!("swarm view: streaming run {run_id} to a Rerun viewer"),
         Target::Save(p) => eprintln!("swarm view: recording run {run_id} to {}", p.display()),
-    }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // Ignored when a handler is already installed (e.g. by the caller).
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
     }
     let mut sink = RerunSink::new(rec);
     let report = drive(dir, &mut sink, mode, &stop, |r| {

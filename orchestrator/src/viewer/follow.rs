@@ -283,7 +283,9 @@ pub fn drive(
     Ok(report)
 }
 
-fn wait_for_header(
+/// The run's header, waiting up to `timeout` for a launch that has not written it yet
+/// (`interrupt` gives up early).
+pub fn wait_for_header(
     dir: &Path,
     timeout: Duration,
     interrupt: &AtomicBool,
