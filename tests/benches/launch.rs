@@ -16,25 +16,13 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
 use swarm_e2e::{
-    Scenario, median, run_launch, simulate_json, summary, trace_events, unique_run_id,
+    Scenario, env_u64, median, run_launch, simulate_json, summary, trace_events, unique_run_id,
 };
 
 const WATCHDOG: Duration = Duration::from_secs(1800);
 
 fn scenario(followers: usize, model: &str) -> String {
-    Scenario::line(&format!("bench-{followers}"), 5, followers)
-        .perception(&format!("model = \"{model}\""))
-        .environment("neighborhood")
-        .max_rounds(100_000_000)
-        .round_timeout_ms(20_000)
-        .toml()
-}
-
-fn env(name: &str, default: u64) -> u64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
+    Scenario::endless(&format!("bench-{followers}"), followers, model).toml()
 }
 
 fn launch(dir: &Path, scenario: &Path, rounds: u64, extra: &[&str]) -> Value {
@@ -71,9 +59,9 @@ fn main() {
         println!("launch bench: run with `cargo bench -p swarm-e2e --bench launch`");
         return;
     }
-    let repeats = env("LAUNCH_BENCH_REPEATS", 3).max(1);
-    let rounds = env("LAUNCH_BENCH_ROUNDS", 20_000).max(1);
-    let vision_rounds = env("LAUNCH_BENCH_VISION_ROUNDS", 40);
+    let repeats = env_u64("LAUNCH_BENCH_REPEATS", 3).max(1);
+    let rounds = env_u64("LAUNCH_BENCH_ROUNDS", 20_000).max(1);
+    let vision_rounds = env_u64("LAUNCH_BENCH_VISION_ROUNDS", 40);
     let dir = tempfile::tempdir().expect("tempdir");
     println!("swarm launch (exact perception) vs swarm simulate, {repeats} runs each, medians\n");
     println!(

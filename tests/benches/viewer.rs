@@ -17,24 +17,12 @@
 use serde_json::Value;
 use std::path::Path;
 use std::time::Duration;
-use swarm_e2e::{Scenario, bin, median, run, summary, unique_run_id};
+use swarm_e2e::{Scenario, bin, env_u64, median, run, summary, unique_run_id};
 
 const WATCHDOG: Duration = Duration::from_secs(1800);
 
 fn scenario(followers: usize, model: &str) -> String {
-    Scenario::line(&format!("viewer-bench-{followers}"), 5, followers)
-        .perception(&format!("model = \"{model}\""))
-        .environment("neighborhood")
-        .max_rounds(100_000_000)
-        .round_timeout_ms(20_000)
-        .toml()
-}
-
-fn env(name: &str, default: u64) -> u64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(default)
+    Scenario::endless(&format!("viewer-bench-{followers}"), followers, model).toml()
 }
 
 /// User + system CPU seconds of this process's waited-for children (and theirs), from
@@ -177,9 +165,9 @@ fn table(title: &str, dir: &Path, scenario: &Path, rounds: u64, reps: usize, mod
 }
 
 fn main() {
-    let reps = env("VIEWER_BENCH_REPS", 5) as usize;
-    let rounds = env("VIEWER_BENCH_ROUNDS", 60_000);
-    let vision_rounds = env("VIEWER_BENCH_VISION_ROUNDS", 40);
+    let reps = env_u64("VIEWER_BENCH_REPS", 5) as usize;
+    let rounds = env_u64("VIEWER_BENCH_ROUNDS", 60_000);
+    let vision_rounds = env_u64("VIEWER_BENCH_VISION_ROUNDS", 40);
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path();
     let exact = dir.join("exact.toml");

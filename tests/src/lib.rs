@@ -262,6 +262,17 @@ pub fn agent_pids(summary: &Value) -> Vec<u32> {
         .collect()
 }
 
+/// A benchmark's whole-number setting from the environment variable `name`: `default` when it
+/// is unset; a value that is not a whole number stops the benchmark with a message naming it.
+pub fn env_u64(name: &str, default: u64) -> u64 {
+    match std::env::var(name) {
+        Err(_) => default,
+        Ok(v) => v.trim().parse().unwrap_or_else(|_| {
+            panic!("{name} = {v:?}: expected a whole number (default {default})")
+        }),
+    }
+}
+
 /// The median of `v` (the mean of the middle two for an even count); NaN for none.
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -354,6 +365,17 @@ impl Scenario {
             round_timeout_ms: 5000,
             extra: String::new(),
         }
+    }
+
+    /// A benchmark's scenario: `followers` followers in a line with `model` perception in the
+    /// neighborhood environment, with no practical round limit (the launch's `--rounds` ends
+    /// it) and a 20 s round timeout (vision rounds in a debug build are slow).
+    pub fn endless(name: &str, followers: usize, model: &str) -> Self {
+        Self::line(name, 5, followers)
+            .perception(&format!("model = \"{model}\""))
+            .environment("neighborhood")
+            .max_rounds(100_000_000)
+            .round_timeout_ms(20_000)
     }
 
     /// The paper's angular counterexample (DESIGN.md §2): 2 followers, M = 8, ω = 0.6,
