@@ -236,6 +236,14 @@ pub struct FrameRecord {
     pub write_ms: f64,
 }
 
+impl FrameRecord {
+    /// The estimate's distance from the truth, metres (`None` without an estimate).
+    pub fn error_m(&self) -> Option<f64> {
+        self.estimate
+            .map(|e| (e[0] - self.truth[0]).hypot(e[1] - self.truth[1]))
+    }
+}
+
 /// What the round hands to the writer: the record and the two frames' pixels.
 #[derive(Debug)]
 struct FrameJob {

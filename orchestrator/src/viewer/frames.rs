@@ -5,55 +5,13 @@
 //! renamed into place before the line is written) and carries the matches in pixels.
 
 use super::tail::{LineTail, TailError};
-use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// The file name of the frame records inside a run folder.
 pub const FRAMES_FILE: &str = "frames.jsonl";
 
-/// One recorded round of the active pair (the fields of `agent::camera::FrameRecord` a viewer
-/// uses; unknown fields are ignored).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct FrameRec {
-    /// The round.
-    pub round: u64,
-    /// The active pair `(i, i+1)`.
-    pub pair: [u32; 2],
-    /// The predecessor's frame (agent `i`), relative to the run folder.
-    pub pred: PathBuf,
-    /// The follower's own frame (agent `i+1`), relative to the run folder.
-    pub cur: PathBuf,
-    /// Frame width, pixels.
-    pub width: u32,
-    /// Frame height, pixels.
-    pub height: u32,
-    /// The estimate `ŷ`, metres; `None` when it failed.
-    pub estimate: Option<[f64; 2]>,
-    /// Why there is no estimate.
-    #[serde(default)]
-    pub miss: Option<String>,
-    /// The true relative position, metres.
-    pub truth: [f64; 2],
-    /// The model the pipeline chose.
-    #[serde(default)]
-    pub model: Option<String>,
-    /// Inlier correspondences `[u_pred, v_pred, u_cur, v_cur]`, pixels.
-    pub matches: Vec<[f32; 4]>,
-    /// Milliseconds the round spent handing the frames to the writer.
-    #[serde(default)]
-    pub copy_ms: Option<f64>,
-    /// Milliseconds the writer took for both PNGs.
-    #[serde(default)]
-    pub write_ms: Option<f64>,
-}
-
-impl FrameRec {
-    /// The estimate's distance from the truth, metres.
-    pub fn error_m(&self) -> Option<f64> {
-        self.estimate
-            .map(|e| (e[0] - self.truth[0]).hypot(e[1] - self.truth[1]))
-    }
-}
+/// One recorded round of the active pair: the record the agent writes, read back as it is.
+pub use agent::camera::FrameRecord as FrameRec;
 
 /// Reading `frames.jsonl` failed.
 #[derive(Debug, thiserror::Error)]
@@ -119,7 +77,7 @@ fn check(r: &FrameRec) -> Option<String> {
     if r.pair[1] != r.pair[0] + 1 {
         return Some(format!("pair = {:?}: expected (i, i+1)", r.pair));
     }
-    for (name, p) in [("pred", &r.pred), ("cur", &r.cur)] {
+    for (name, p) in [("pred", Path::new(&r.pred)), ("cur", Path::new(&r.cur))] {
         if p.is_absolute() || p.components().any(|c| c == std::path::Component::ParentDir) {
             return Some(format!(
                 "{name} = {}: expected a path inside the run folder",
