@@ -861,14 +861,8 @@ impl TileView {
     /// Bilinear colour at fixed-point texel coordinates of the view (clamped to it).
     #[inline(always)]
     fn rgb_fixed(&self, gx: i64, gy: i64) -> [f32; 3] {
-        let max_x = ((self.nx * TILE_N) as i64) << 32;
-        let max_y = ((self.ny * TILE_N) as i64) << 32;
-        let (ix, fx) = split_fixed(gx.clamp(0, max_x - 1));
-        let (iy, fy) = split_fixed(gy.clamp(0, max_y - 1));
-        let (ix, iy) = (ix as usize, iy as usize);
-        let (tx, ty) = (ix / TILE_N, iy / TILE_N);
-        let tile = &self.tiles[ty * self.nx + tx];
-        bilinear_rgb(&tile.rgb, ix % TILE_N, iy % TILE_N, fx, fy)
+        let (t, i, j, fx, fy) = self.locate_fixed(gx, gy);
+        bilinear_rgb(&t.rgb, i, j, fx, fy)
     }
 
     #[inline]
