@@ -1,0 +1,171 @@
+//! Golden seeded runs: every scenario in `tests/golden/*.toml` is launched with the real
+//! binaries, and its `rounds.jsonl` must match the `tests/golden/<name>.jsonl` recorded from the
+//! build before the architecture refactor: the same pairs, the same cells (perceived, true and
+//! new), the same contract verdicts, misses, skips, `z` and convergence, and the same true
+//! positions before and after each move (to 1e-9 m: the refactor may add the same
+//! displacements in another order).
+//!
+//! To record the files again (only when a change of behaviour is intended and said in the
+//! commit): `GOLDEN_RECORD=1 cargo test -p swarm-e2e --test golden`.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use swarm_e2e::{Sandbox, WALL_CLOCK_KEYS, run_launch, seeded_rounds};
+
+const WATCHDOG: Duration = Duration::from_secs(600);
+
+/// Floats (metres, seconds) may differ by this much, absolute plus relative.
+const TOLERANCE: f64 = 1e-9;
+
+fn golden_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("golden")
+}
+
+/// Compares `got` with `want` at `path`: integers, booleans, strings and nulls exactly, floats
+/// to [`TOLERANCE`]; every difference is pushed to `diffs`.
+fn compare(path: &str, got: &Value, want: &Value, diffs: &mut Vec<String>) {
+    match (got, want) {
+        (Value::Number(g), Value::Number(w)) if g.is_f64() || w.is_f64() => {
+            let (g, w) = (
+                g.as_f64().unwrap_or(f64::NAN),
+                w.as_f64().unwrap_or(f64::NAN),
+            );
+            if (g - w).abs() > TOLERANCE * (1.0 + w.abs()) || g.is_nan() != w.is_nan() {
+                diffs.push(format!("{path}: {g} != golden {w}"));
+            }
+        }
+        (Value::Object(g), Value::Object(w)) => {
+            for k in w.keys().chain(g.keys().filter(|k| !w.contains_key(*k))) {
+                if WALL_CLOCK_KEYS.contains(&k.as_str()) {
+                    continue;
+                }
+                match (g.get(k), w.get(k)) {
+                    (Some(a), Some(b)) => compare(&format!("{path}.{k}"), a, b, diffs),
+                    (None, Some(_)) => diffs.push(format!("{path}.{k}: missing")),
+                    (Some(_), None) => diffs.push(format!("{path}.{k}: not in the golden file")),
+                    (None, None) => {}
+                }
+            }
+        }
+        (Value::Array(g), Value::Array(w)) => {
+            if g.len() != w.len() {
+                diffs.push(format!("{path}: {} elements, golden {}", g.len(), w.len()));
+            }
+            for (i, (a, b)) in g.iter().zip(w).enumerate() {
+                compare(&format!("{path}[{i}]"), a, b, diffs);
+            }
+        }
+        (g, w) if g == w => {}
+        (g, w) => diffs.push(format!("{path}: {g} != golden {w}")),
+    }
+}
+
+/// Launches `tests/golden/<name>.toml` and checks (or, with `GOLDEN_RECORD=1`, records) its
+/// rounds.
+fn golden(name: &str) {
+    golden_with(name, name, &[]);
+}
+
+/// Launches `tests/golden/<scenario>.toml` with `extra` arguments and checks (or records) its
+/// rounds against `tests/golden/<name>.jsonl`.
+fn golden_with(name: &str, scenario: &str, extra: &[&str]) {
+    let dir = golden_dir();
+    let scenario = dir.join(format!("{scenario}.toml"));
+    let sandbox = Sandbox::new(&format!("golden-{name}"));
+    let out = sandbox.out_dir();
+    let f = run_launch(Some(&scenario), &out, sandbox.run_id(), extra, WATCHDOG);
+    assert!(
+        matches!(f.status.code(), Some(0 | 1)),
+        "{name}: swarm launch exited with {:?}\n{}",
+        f.status,
+        f.stderr
+    );
+    let got = seeded_rounds(&out);
+    assert!(!got.is_empty(), "{name}: no round recorded");
+    let file = dir.join(format!("{name}.jsonl"));
+    if std::env::var_os("GOLDEN_RECORD").is_some() {
+        let text: String = got.iter().map(|r| format!("{r}\n")).collect();
+        std::fs::write(&file, text).expect("write the golden file");
+        return;
+    }
+    let text = std::fs::read_to_string(&file)
+        .unwrap_or_else(|e| panic!("{}: {e} (record with GOLDEN_RECORD=1)", file.display()));
+    let want: Vec<Value> = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            serde_json::from_str(l).unwrap_or_else(|e| panic!("{}:{}: {e}", file.display(), i + 1))
+        })
+        .collect();
+    let mut diffs = Vec::new();
+    compare("rounds", &Value::from(got), &Value::from(want), &mut diffs);
+    assert!(
+        diffs.is_empty(),
+        "{name}: {} differences from {}, the first:\n{}",
+        diffs.len(),
+        file.display(),
+        diffs[..diffs.len().min(20)].join("\n")
+    );
+}
+
+#[test]
+fn exact_perception_records_the_golden_rounds() {
+    golden("exact");
+}
+
+#[test]
+fn contract_perception_records_the_golden_rounds() {
+    golden("contract");
+}
+
+#[test]
+fn lognormal_perception_records_the_golden_rounds() {
+    golden("lognormal");
+}
+
+#[test]
+fn moving_from_the_estimate_records_the_golden_rounds() {
+    golden_with(
+        "lognormal-move-from-estimate",
+        "lognormal",
+        &["--move-from", "estimate"],
+    );
+}
+
+#[test]
+fn dropout_records_the_golden_rounds() {
+    golden("dropout");
+}
+
+#[test]
+fn vision_perception_records_the_golden_rounds() {
+    golden("vision");
+}
+
+#[test]
+fn the_v_example_records_the_golden_rounds() {
+    golden("v");
+}
+
+#[test]
+fn the_circle_example_records_the_golden_rounds() {
+    golden("circle");
+}
+
+#[test]
+fn the_comparison_finds_a_moved_position_and_a_changed_cell() {
+    let want: Value = serde_json::json!([{"pair": [1, 2], "movers": [{"new_cell": {"k": 3, "s": 4},
+        "true_after": [1.0, 2.0]}], "wall_time_s": 1.0}]);
+    let mut same = Vec::new();
+    let mut timed = want.clone();
+    timed[0]["wall_time_s"] = Value::from(9.0);
+    compare("r", &timed, &want, &mut same);
+    assert_eq!(same, Vec::<String>::new());
+    let mut got = want.clone();
+    got[0]["movers"][0]["true_after"][1] = Value::from(2.0 + 1e-6);
+    got[0]["movers"][0]["new_cell"]["s"] = Value::from(5);
+    let mut diffs = Vec::new();
+    compare("r", &got, &want, &mut diffs);
+    assert_eq!(diffs.len(), 2, "{diffs:?}");
+}
