@@ -52,7 +52,7 @@ def angular_trapped(a, m, update):
 
 
 def lift_exists(a, m):
-    """A lift into a window narrower than M/2 with sum exactly 0 (DESIGN.md section 2)."""
+    """A lift into a window narrower than M/2 with sum exactly 0 (docs/model.md section 2)."""
     n = len(a)
     best = None
     for c in a:

@@ -71,7 +71,7 @@ impl fmt::Display for Omega {
 #[serde(rename_all = "kebab-case")]
 pub enum AngleUpdate {
     /// Exactly as the paper writes it: the difference is normalised to `[0, 2π)`.
-    /// It does not keep `Σ z_θ (mod M)`; see DESIGN.md §2.
+    /// It does not keep `Σ z_θ (mod M)`; see docs/model.md §2.
     Paper,
     /// The signed, shortest-arc difference in `[-π, π)` (the default).
     #[default]

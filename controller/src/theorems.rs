@@ -3,8 +3,8 @@
 //!
 //! `guaranteed` means: the z-system converges to the target with probability 1 and every cell
 //! it visits lies in the safe set. It requires the radial sum condition (Theorem 1), the sound
-//! angular condition (DESIGN.md §2; Theorem 1's angular condition is reported but flagged as
-//! insufficient), a safe target and `S_0` membership (Theorem 2).
+//! angular condition (docs/model.md §2; Theorem 1's angular condition is reported but flagged
+//! as insufficient), a safe target and `S_0` membership (Theorem 2).
 
 use crate::quantizer::{AngleUpdate, Cell, LogPolarQuantizer, Omega};
 use crate::zsystem::{ZState, lift_angular};
@@ -257,7 +257,7 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
     let t1a = sum_a.rem_euclid(mm) == 0;
     theorems.push(TheoremResult {
         id: "theorem1_angular_paper",
-        title: "Theorem 1 (angular, as stated): Σ z_θ ≡ 0 (mod M) — NOT sufficient (DESIGN.md §2)",
+        title: "Theorem 1 (angular, paper): Σ z_θ ≡ 0 (mod M) — NOT sufficient (docs/model.md §2)",
         holds: t1a,
         required: false,
         detail: format!(
@@ -313,7 +313,7 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
                 if t1a { " (Theorem 1's angular condition holds but is not sufficient)" } else { "" }
             ),
             AngleUpdate::Paper => format!(
-                "angle_update = \"paper\" with angular errors {:?}: the paper's update does not keep Σ z_θ (mod M), so Theorem 1's angular condition is not sufficient (DESIGN.md §2)",
+                "angle_update = \"paper\" with angular errors {:?}: the paper's update does not keep Σ z_θ (mod M), so Theorem 1's angular condition is not sufficient (docs/model.md §2)",
                 z.angular
             ),
         });

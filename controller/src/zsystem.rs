@@ -158,7 +158,7 @@ pub fn at_equilibrium(update: AngleUpdate, m: u32, state: &ZState) -> bool {
 }
 
 /// Lifts angular residues to integers lying in one window narrower than `M/2` with sum
-/// exactly 0, when such a lift exists (the sound angular condition of DESIGN.md §2).
+/// exactly 0, when such a lift exists (the sound angular condition of docs/model.md §2).
 pub fn lift_angular(z: &[u32], m: u32) -> Option<Vec<i64>> {
     if z.is_empty() {
         return Some(Vec::new());
@@ -209,7 +209,7 @@ mod tests {
 
     #[test]
     fn the_angular_counterexample_never_reaches_zero_under_paper() {
-        // DESIGN.md §2: M = 8, ω = 0.6, z = (1, 7): N = 2, only one pair, deterministic.
+        // docs/model.md §2: M = 8, ω = 0.6, z = (1, 7): N = 2, only one pair, deterministic.
         let sys = ZSystem::new(omega(0.6), AngleUpdate::Paper, 8);
         let mut s = ZState {
             radial: vec![0, 0],
