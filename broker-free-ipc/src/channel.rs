@@ -14,13 +14,19 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::{ZeroCopySend, ipc};
 
 use crate::names::Topic;
-use crate::swarm::Swarm;
+use crate::node::Node;
 
 /// A message type that can travel on a channel: fixed size, `#[repr(C)]`, no pointers.
 ///
 /// Implement it with an empty `impl Message for MyType {}` after
-/// `#[repr(C)] #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]`.
-pub trait Message: ZeroCopySend + Copy + Default + Debug + 'static {}
+/// `#[repr(C)] #[derive(Debug, Clone, Copy, ZeroCopySend)]`. Every process of a run must be
+/// built from the same definition: iceoryx2 checks the type's name, size and alignment when a
+/// topic is opened, not its field layout, and an enum read from shared memory must carry a
+/// discriminant its reader knows.
+pub trait Message: ZeroCopySend + Copy + Debug + 'static {}
+
+impl Message for u32 {}
+impl Message for u64 {}
 
 /// How a blocking receive waits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -32,13 +38,18 @@ pub enum WaitMode {
     BusyPoll,
 }
 
-/// Limits of a topic, fixed per topic kind so that every process opens it the same way.
+/// Limits of a topic. Every process of a run must open a topic with the same limits (iceoryx2
+/// refuses a service opened with other ones), so a protocol fixes them once per topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) struct Qos {
-    pub(crate) max_publishers: usize,
-    pub(crate) max_subscribers: usize,
-    pub(crate) max_nodes: usize,
-    pub(crate) buffer: usize,
+pub struct Qos {
+    /// Publishers the topic admits at once.
+    pub max_publishers: usize,
+    /// Subscribers the topic admits at once.
+    pub max_subscribers: usize,
+    /// Processes (nodes) that may open the topic at once.
+    pub max_nodes: usize,
+    /// Messages a subscriber buffers; the oldest is dropped when a new one arrives.
+    pub buffer: usize,
 }
 
 /// Opening a port (publisher or subscriber, frames or messages) failed.
@@ -215,7 +226,7 @@ impl Wake {
 }
 
 fn open_event(
-    swarm: &Swarm,
+    node: &Node,
     topic: &Topic,
     qos: Qos,
 ) -> Result<
@@ -225,10 +236,10 @@ fn open_event(
     ),
     PortOpenError,
 > {
-    let name = swarm.service_name(topic)?;
+    let name = node.service_name(topic)?;
     let service = name.as_str().to_owned();
-    let factory = swarm
-        .node()
+    let factory = node
+        .iceoryx_node()
         .service_builder(&name)
         .event()
         .max_notifiers(qos.max_publishers)
@@ -242,8 +253,8 @@ fn open_event(
     Ok((service, factory))
 }
 
-pub(crate) fn open_ring(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Ring, PortOpenError> {
-    let (service, factory) = open_event(swarm, topic, qos)?;
+pub(crate) fn open_ring(node: &Node, topic: &Topic, qos: Qos) -> Result<Ring, PortOpenError> {
+    let (service, factory) = open_event(node, topic, qos)?;
     let notifier =
         factory
             .notifier_builder()
@@ -255,8 +266,8 @@ pub(crate) fn open_ring(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Ring, 
     Ok(Ring { service, notifier })
 }
 
-pub(crate) fn open_wake(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Wake, PortOpenError> {
-    let (service, factory) = open_event(swarm, topic, qos)?;
+pub(crate) fn open_wake(node: &Node, topic: &Topic, qos: Qos) -> Result<Wake, PortOpenError> {
+    let (service, factory) = open_event(node, topic, qos)?;
     let listener =
         factory
             .listener_builder()
@@ -272,14 +283,14 @@ type PubSubFactory<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 
 fn open_pubsub<T: Message>(
-    swarm: &Swarm,
+    node: &Node,
     topic: &Topic,
     qos: Qos,
 ) -> Result<(String, PubSubFactory<T>), PortOpenError> {
-    let name = swarm.service_name(topic)?;
+    let name = node.service_name(topic)?;
     let service = name.as_str().to_owned();
-    let factory = swarm
-        .node()
+    let factory = node
+        .iceoryx_node()
         .service_builder(&name)
         .publish_subscribe::<T>()
         .max_publishers(qos.max_publishers)
@@ -306,8 +317,8 @@ pub struct Publisher<T: Message> {
 }
 
 impl<T: Message> Publisher<T> {
-    pub(crate) fn open(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Self, PortOpenError> {
-        let (service, factory) = open_pubsub::<T>(swarm, topic, qos)?;
+    pub(crate) fn open(node: &Node, topic: &Topic, qos: Qos) -> Result<Self, PortOpenError> {
+        let (service, factory) = open_pubsub::<T>(node, topic, qos)?;
         let publisher =
             factory
                 .publisher_builder()
@@ -316,7 +327,7 @@ impl<T: Message> Publisher<T> {
                     service: service.clone(),
                     source,
                 })?;
-        let ring = open_ring(swarm, topic, qos)?;
+        let ring = open_ring(node, topic, qos)?;
         tracing::debug!(service = %service, "publisher opened");
         Ok(Self {
             service,
@@ -362,8 +373,8 @@ pub struct Subscriber<T: Message> {
 }
 
 impl<T: Message> Subscriber<T> {
-    pub(crate) fn open(swarm: &Swarm, topic: &Topic, qos: Qos) -> Result<Self, PortOpenError> {
-        let (service, factory) = open_pubsub::<T>(swarm, topic, qos)?;
+    pub(crate) fn open(node: &Node, topic: &Topic, qos: Qos) -> Result<Self, PortOpenError> {
+        let (service, factory) = open_pubsub::<T>(node, topic, qos)?;
         let subscriber = factory
             .subscriber_builder()
             .buffer_size(qos.buffer)
@@ -372,7 +383,7 @@ impl<T: Message> Subscriber<T> {
                 service: service.clone(),
                 source,
             })?;
-        let wake = open_wake(swarm, topic, qos)?;
+        let wake = open_wake(node, topic, qos)?;
         tracing::debug!(service = %service, "subscriber opened");
         Ok(Self {
             service,

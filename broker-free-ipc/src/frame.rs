@@ -1,10 +1,10 @@
-//! Camera frames: zero-copy from the capturing agent to its readers.
+//! Camera frames: zero-copy from the capturing camera to its readers.
 //!
 //! A [`FramePublisher`] loans a buffer of `width * height * channels` bytes straight from
 //! shared memory; the camera writes the pixels into it ([`FrameLoan::pixels_mut`] or, without
 //! zero-filling first, [`FrameLoan::pixels_uninit_mut`]) and [`FrameLoan::send`] hands it over
 //! with a fixed-size [`FrameHeader`]. A [`FrameSubscriber`] reads the pixels in place through a
-//! borrowed [`Frame`]. The subscriber checks the header against the payload before it shows a
+//! borrowed [`ReceivedFrame`]. The subscriber checks the header against the payload before it shows a
 //! single byte: a malformed or truncated frame is a
 //! [`FrameReceiveError::Malformed`](crate::frame::FrameReceiveError::Malformed), never an
 //! out-of-bounds read.
@@ -20,8 +20,8 @@ use crate::channel::{
     PortOpenError, Qos, ReceiveError, Ring, SendError, WaitMode, Wake, open_ring, open_wake,
     wait_for,
 };
-use crate::names;
-use crate::swarm::Swarm;
+use crate::names::{self, Topic};
+use crate::node::Node;
 
 /// `"SWFR"`: the first field of every valid [`FrameHeader`].
 pub const FRAME_MAGIC: u32 = 0x5357_4652;
@@ -65,21 +65,6 @@ impl PixelFormat {
     }
 }
 
-/// EVALUATION ONLY: the simulator's true pose of the capturing agent. Recorded so results can be
-/// scored; perception and control must never read it.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-pub struct GroundTruthPose {
-    /// World x, metres.
-    pub x: f64,
-    /// World y, metres.
-    pub y: f64,
-    /// World z (altitude), metres.
-    pub z: f64,
-    /// Heading (yaw), radians.
-    pub heading: f64,
-}
-
 /// The fixed-size header sent with every frame.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
@@ -88,15 +73,15 @@ pub struct FrameHeader {
     pub magic: u32,
     /// Always [`FRAME_VERSION`] (set by the publisher).
     pub version: u32,
-    /// The capturing agent.
-    pub agent: u32,
+    /// The capturing camera.
+    pub camera: u32,
     /// Pixel layout.
     pub pixel_format: PixelFormat,
     /// Width in pixels.
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
-    /// The round the frame was captured in.
+    /// The publisher's tag of the capture (a swarm uses its round number).
     pub round: u64,
     /// Per-publisher sequence number, from 0 (set by the publisher).
     pub sequence: u64,
@@ -108,8 +93,6 @@ pub struct FrameHeader {
     pub altitude_m: f64,
     /// Heading from the IMU, radians.
     pub heading_rad: f64,
-    /// EVALUATION ONLY: the true pose (see [`GroundTruthPose`]).
-    pub ground_truth: GroundTruthPose,
 }
 
 /// The geometry of a frame: what the publisher promises and the subscriber checks.
@@ -182,16 +165,16 @@ impl FrameGeometry {
 #[derive(Debug, thiserror::Error)]
 pub enum FramePublisherOpenError {
     /// `max_frame_bytes` is zero.
-    #[error("frame publisher of agent {agent}: max_frame_bytes must be > 0")]
+    #[error("frame publisher of camera {camera}: max_frame_bytes must be > 0")]
     ZeroCapacity {
-        /// The agent.
-        agent: u32,
+        /// The camera.
+        camera: u32,
     },
     /// The ports could not be opened.
-    #[error("frame publisher of agent {agent}")]
+    #[error("frame publisher of camera {camera}")]
     Port {
-        /// The agent.
-        agent: u32,
+        /// The camera.
+        camera: u32,
         /// What failed.
         #[source]
         source: PortOpenError,
@@ -202,22 +185,22 @@ pub enum FramePublisherOpenError {
 #[derive(Debug, thiserror::Error)]
 pub enum FrameLoanError {
     /// The geometry is unusable.
-    #[error("agent {agent}: cannot loan a frame")]
+    #[error("camera {camera}: cannot loan a frame")]
     Geometry {
-        /// The agent.
-        agent: u32,
+        /// The camera.
+        camera: u32,
         /// Why.
         #[source]
         source: GeometryError,
     },
     /// The frame is larger than the publisher was opened for.
     #[error(
-        "agent {agent}: a {width}x{height} {format} frame needs {needed} bytes but the publisher \
+        "camera {camera}: a {width}x{height} {format} frame needs {needed} bytes but the publisher \
          was opened with max_frame_bytes = {max}"
     )]
     TooLarge {
-        /// The agent.
-        agent: u32,
+        /// The camera.
+        camera: u32,
         /// Width.
         width: u32,
         /// Height.
@@ -230,10 +213,10 @@ pub enum FrameLoanError {
         max: usize,
     },
     /// iceoryx2 could not loan (all buffers in flight).
-    #[error("agent {agent}: cannot loan a {bytes}-byte frame buffer ({source:?})")]
+    #[error("camera {camera}: cannot loan a {bytes}-byte frame buffer ({source:?})")]
     Loan {
-        /// The agent.
-        agent: u32,
+        /// The camera.
+        camera: u32,
         /// Bytes requested.
         bytes: usize,
         /// The iceoryx2 error.
@@ -247,18 +230,18 @@ pub enum FrameLoanError {
 pub enum FrameSendError {
     /// Neither [`FrameLoan::pixels_mut`], [`FrameLoan::copy_from_slice`] nor
     /// [`FrameLoan::assume_init`] was called: the buffer holds undefined bytes.
-    #[error("agent {agent}: frame {sequence} was sent without writing its pixels")]
+    #[error("camera {camera}: frame {sequence} was sent without writing its pixels")]
     NotInitialized {
-        /// The agent.
-        agent: u32,
+        /// The camera.
+        camera: u32,
         /// The sequence number.
         sequence: u64,
     },
     /// Delivering or waking failed.
-    #[error("agent {agent}: frame {sequence}")]
+    #[error("camera {camera}: frame {sequence}")]
     Send {
-        /// The agent.
-        agent: u32,
+        /// The camera.
+        camera: u32,
         /// The sequence number.
         sequence: u64,
         /// What failed.
@@ -325,12 +308,12 @@ pub enum MalformedFrame {
         /// In shared memory.
         actual: usize,
     },
-    /// The header's agent is not the agent this subscriber listens to.
-    #[error("frame claims agent {found}, this topic is agent {expected}'s")]
-    WrongAgent {
+    /// The header's camera is not the camera this subscriber listens to.
+    #[error("frame claims camera {found}, this topic is camera {expected}'s")]
+    WrongCamera {
         /// In the header.
         found: u32,
-        /// The topic's agent.
+        /// The topic's camera.
         expected: u32,
     },
 }
@@ -339,19 +322,19 @@ pub enum MalformedFrame {
 #[derive(Debug, thiserror::Error)]
 pub enum FrameReceiveError {
     /// iceoryx2 receive or wait failed.
-    #[error("frames of agent {agent}")]
+    #[error("frames of camera {camera}")]
     Receive {
-        /// The agent whose frames are read.
-        agent: u32,
+        /// The camera whose frames are read.
+        camera: u32,
         /// What failed.
         #[source]
         source: ReceiveError,
     },
     /// A frame arrived but is malformed; it was discarded.
-    #[error("frames of agent {agent}: rejected frame (sequence {sequence} per its header)")]
+    #[error("frames of camera {camera}: rejected frame (sequence {sequence} per its header)")]
     Malformed {
-        /// The agent whose frames are read.
-        agent: u32,
+        /// The camera whose frames are read.
+        camera: u32,
         /// The sequence number found in the header (may itself be garbage).
         sequence: u64,
         /// Why.
@@ -369,10 +352,10 @@ pub(crate) const FRAME_QOS: Qos = Qos {
 
 type FramePort = iceoryx2::port::publisher::Publisher<ipc::Service, [u8], FrameHeader>;
 
-/// Publishes the frames of one agent. At most one live publisher per agent and run.
+/// Publishes the frames of one camera. At most one live publisher per camera and run.
 #[derive(Debug)]
 pub struct FramePublisher {
-    agent: u32,
+    camera: u32,
     max_frame_bytes: usize,
     sequence: u64,
     publisher: FramePort,
@@ -381,16 +364,16 @@ pub struct FramePublisher {
 
 impl FramePublisher {
     pub(crate) fn open(
-        swarm: &Swarm,
-        agent: u32,
+        node: &Node,
+        topic: &Topic,
+        camera: u32,
         max_frame_bytes: usize,
     ) -> Result<Self, FramePublisherOpenError> {
         if max_frame_bytes == 0 {
-            return Err(FramePublisherOpenError::ZeroCapacity { agent });
+            return Err(FramePublisherOpenError::ZeroCapacity { camera });
         }
-        let port = |source| FramePublisherOpenError::Port { agent, source };
-        let topic = names::frames(agent);
-        let factory = open_frame_service(swarm, &topic).map_err(port)?;
+        let port = |source| FramePublisherOpenError::Port { camera, source };
+        let factory = open_frame_service(node, topic).map_err(port)?;
         let publisher = factory
             .publisher_builder()
             .initial_max_slice_len(max_frame_bytes)
@@ -399,14 +382,14 @@ impl FramePublisher {
             .create()
             .map_err(|source| {
                 port(PortOpenError::Publisher {
-                    service: names::service_name_string(swarm.run_id(), &topic),
+                    service: names::service_name_string(node.run_id(), topic),
                     source,
                 })
             })?;
-        let ring = open_ring(swarm, &topic, FRAME_QOS).map_err(port)?;
-        tracing::debug!(agent, max_frame_bytes, "frame publisher opened");
+        let ring = open_ring(node, topic, FRAME_QOS).map_err(port)?;
+        tracing::debug!(camera, max_frame_bytes, "frame publisher opened");
         Ok(Self {
-            agent,
+            camera,
             max_frame_bytes,
             sequence: 0,
             publisher,
@@ -414,9 +397,9 @@ impl FramePublisher {
         })
     }
 
-    /// The agent whose frames this publishes.
-    pub fn agent(&self) -> u32 {
-        self.agent
+    /// The camera whose frames this publishes.
+    pub fn camera(&self) -> u32 {
+        self.camera
     }
 
     /// The largest frame (bytes) this publisher can send.
@@ -432,12 +415,12 @@ impl FramePublisher {
         header: FrameHeader,
         payload: &[u8],
     ) -> Result<usize, FrameSendError> {
-        let (agent, sequence) = (self.agent, header.sequence);
+        let (camera, sequence) = (self.camera, header.sequence);
         let mut sample = self
             .publisher
             .loan_slice_uninit(payload.len())
             .map_err(|source| FrameSendError::Send {
-                agent,
+                camera,
                 sequence,
                 source: SendError::Loan {
                     service: self.ring.service.clone(),
@@ -447,7 +430,7 @@ impl FramePublisher {
         *sample.user_header_mut() = header;
         let sample = sample.write_from_slice(payload);
         sample.send().map_err(|source| FrameSendError::Send {
-            agent,
+            camera,
             sequence,
             source: SendError::Deliver {
                 service: self.ring.service.clone(),
@@ -457,7 +440,7 @@ impl FramePublisher {
         self.ring
             .ring()
             .map_err(|source| FrameSendError::Send {
-                agent,
+                camera,
                 sequence,
                 source,
             })
@@ -465,16 +448,16 @@ impl FramePublisher {
     }
 
     /// Loans a shared-memory buffer for one frame of `geometry`. The header is prefilled with
-    /// the geometry, the agent, the magic, the version, the payload length and the next sequence
+    /// the geometry, the camera, the magic, the version, the payload length and the next sequence
     /// number; set the rest through [`FrameLoan::header_mut`].
     pub fn loan(&mut self, geometry: FrameGeometry) -> Result<FrameLoan<'_>, FrameLoanError> {
-        let agent = self.agent;
+        let camera = self.camera;
         let bytes = geometry
             .byte_len()
-            .map_err(|source| FrameLoanError::Geometry { agent, source })?;
+            .map_err(|source| FrameLoanError::Geometry { camera, source })?;
         if bytes > self.max_frame_bytes {
             return Err(FrameLoanError::TooLarge {
-                agent,
+                camera,
                 width: geometry.width,
                 height: geometry.height,
                 format: geometry.pixel_format.name().unwrap_or("?"),
@@ -486,7 +469,7 @@ impl FramePublisher {
             self.publisher
                 .loan_slice_uninit(bytes)
                 .map_err(|source| FrameLoanError::Loan {
-                    agent,
+                    camera,
                     bytes,
                     source,
                 })?;
@@ -495,7 +478,7 @@ impl FramePublisher {
         *sample.user_header_mut() = FrameHeader {
             magic: FRAME_MAGIC,
             version: FRAME_VERSION,
-            agent,
+            camera,
             pixel_format: geometry.pixel_format,
             width: geometry.width,
             height: geometry.height,
@@ -507,7 +490,7 @@ impl FramePublisher {
             sample,
             ring: &self.ring,
             initialized: false,
-            agent,
+            camera,
             sequence,
         })
     }
@@ -518,14 +501,14 @@ pub struct FrameLoan<'p> {
     sample: SampleMutUninit<ipc::Service, [MaybeUninit<u8>], FrameHeader>,
     ring: &'p Ring,
     initialized: bool,
-    agent: u32,
+    camera: u32,
     sequence: u64,
 }
 
 impl std::fmt::Debug for FrameLoan<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("FrameLoan")
-            .field("agent", &self.agent)
+            .field("camera", &self.camera)
             .field("sequence", &self.sequence)
             .field("len", &self.len())
             .field("initialized", &self.initialized)
@@ -534,7 +517,7 @@ impl std::fmt::Debug for FrameLoan<'_> {
 }
 
 impl FrameLoan<'_> {
-    /// The header to be sent. The publisher's fields (magic, version, agent, geometry,
+    /// The header to be sent. The publisher's fields (magic, version, camera, geometry,
     /// payload_len, sequence) are prefilled; changing them makes the receiver reject the frame.
     pub fn header_mut(&mut self) -> &mut FrameHeader {
         self.sample.user_header_mut()
@@ -600,14 +583,14 @@ impl FrameLoan<'_> {
 
     /// Sends the frame to every current subscriber and wakes them; returns how many received it.
     pub fn send(self) -> Result<usize, FrameSendError> {
-        let (agent, sequence) = (self.agent, self.sequence);
+        let (camera, sequence) = (self.camera, self.sequence);
         if !self.initialized {
-            return Err(FrameSendError::NotInitialized { agent, sequence });
+            return Err(FrameSendError::NotInitialized { camera, sequence });
         }
         // SAFETY: `initialized` is only set once every byte was written.
         let sample = unsafe { self.sample.assume_init() };
         let delivered = sample.send().map_err(|source| FrameSendError::Send {
-            agent,
+            camera,
             sequence,
             source: SendError::Deliver {
                 service: self.ring.service.clone(),
@@ -615,18 +598,18 @@ impl FrameLoan<'_> {
             },
         })?;
         self.ring.ring().map_err(|source| FrameSendError::Send {
-            agent,
+            camera,
             sequence,
             source,
         })?;
-        tracing::trace!(agent, sequence, delivered, "frame sent");
+        tracing::trace!(camera, sequence, delivered, "frame sent");
         Ok(delivered)
     }
 }
 
 fn open_frame_service(
-    swarm: &Swarm,
-    topic: &names::Topic,
+    node: &Node,
+    topic: &Topic,
 ) -> Result<
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<
         ipc::Service,
@@ -635,10 +618,9 @@ fn open_frame_service(
     >,
     PortOpenError,
 > {
-    let name = swarm.service_name(topic)?;
+    let name = node.service_name(topic)?;
     let service = name.as_str().to_owned();
-    swarm
-        .node()
+    node.iceoryx_node()
         .service_builder(&name)
         .publish_subscribe::<[u8]>()
         .user_header::<FrameHeader>()
@@ -657,21 +639,21 @@ fn open_frame_service(
         })
 }
 
-/// Reads the frames of one agent.
+/// Reads the frames of one camera.
 #[derive(Debug)]
 pub struct FrameSubscriber {
-    agent: u32,
+    camera: u32,
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], FrameHeader>,
     wake: Wake,
 }
 
 /// A received, validated frame; the pixels stay in shared memory until it is dropped.
 #[derive(Debug)]
-pub struct Frame {
+pub struct ReceivedFrame {
     sample: Sample<ipc::Service, [u8], FrameHeader>,
 }
 
-impl Frame {
+impl ReceivedFrame {
     /// The header (validated against the payload).
     pub fn header(&self) -> &FrameHeader {
         self.sample.user_header()
@@ -703,11 +685,11 @@ pub fn pixel_checksum(bytes: &[u8]) -> u64 {
     h
 }
 
-/// Checks a header against the payload length it arrived with, and against the expected agent.
+/// Checks a header against the payload length it arrived with, and against the expected camera.
 pub fn validate(
     header: &FrameHeader,
     payload_len: usize,
-    expected_agent: u32,
+    expected_camera: u32,
 ) -> Result<(), MalformedFrame> {
     if header.magic != FRAME_MAGIC {
         return Err(MalformedFrame::BadMagic {
@@ -719,10 +701,10 @@ pub fn validate(
             found: header.version,
         });
     }
-    if header.agent != expected_agent {
-        return Err(MalformedFrame::WrongAgent {
-            found: header.agent,
-            expected: expected_agent,
+    if header.camera != expected_camera {
+        return Err(MalformedFrame::WrongCamera {
+            found: header.camera,
+            expected: expected_camera,
         });
     }
     let geometry = FrameGeometry {
@@ -756,41 +738,40 @@ pub fn validate(
 }
 
 impl FrameSubscriber {
-    pub(crate) fn open(swarm: &Swarm, agent: u32) -> Result<Self, PortOpenError> {
-        let topic = names::frames(agent);
-        let factory = open_frame_service(swarm, &topic)?;
+    pub(crate) fn open(node: &Node, topic: &Topic, camera: u32) -> Result<Self, PortOpenError> {
+        let factory = open_frame_service(node, topic)?;
         let subscriber = factory
             .subscriber_builder()
             .buffer_size(FRAME_QOS.buffer)
             .create()
             .map_err(|source| PortOpenError::Subscriber {
-                service: names::service_name_string(swarm.run_id(), &topic),
+                service: names::service_name_string(node.run_id(), topic),
                 source,
             })?;
-        let wake = open_wake(swarm, &topic, FRAME_QOS)?;
-        tracing::debug!(agent, "frame subscriber opened");
+        let wake = open_wake(node, topic, FRAME_QOS)?;
+        tracing::debug!(camera, "frame subscriber opened");
         Ok(Self {
-            agent,
+            camera,
             subscriber,
             wake,
         })
     }
 
-    /// The agent whose frames this reads.
-    pub fn agent(&self) -> u32 {
-        self.agent
+    /// The camera whose frames this reads.
+    pub fn camera(&self) -> u32 {
+        self.camera
     }
 
     /// The next frame if one is waiting, without blocking. A malformed frame is consumed and
     /// reported as [`FrameReceiveError::Malformed`]; the next call continues with the next frame.
-    pub fn try_recv(&self) -> Result<Option<Frame>, FrameReceiveError> {
-        let agent = self.agent;
+    pub fn try_recv(&self) -> Result<Option<ReceivedFrame>, FrameReceiveError> {
+        let camera = self.camera;
         let sample = match self.subscriber.receive() {
             Ok(Some(s)) => s,
             Ok(None) => return Ok(None),
             Err(source) => {
                 return Err(FrameReceiveError::Receive {
-                    agent,
+                    camera,
                     source: ReceiveError::Receive {
                         service: self.wake.service.clone(),
                         source,
@@ -799,12 +780,12 @@ impl FrameSubscriber {
             }
         };
         let header = *sample.user_header();
-        match validate(&header, sample.payload().len(), agent) {
-            Ok(()) => Ok(Some(Frame { sample })),
+        match validate(&header, sample.payload().len(), camera) {
+            Ok(()) => Ok(Some(ReceivedFrame { sample })),
             Err(reason) => {
-                tracing::warn!(agent, sequence = header.sequence, %reason, "malformed frame rejected");
+                tracing::warn!(camera, sequence = header.sequence, %reason, "malformed frame rejected");
                 Err(FrameReceiveError::Malformed {
-                    agent,
+                    camera,
                     sequence: header.sequence,
                     reason,
                 })
@@ -813,7 +794,10 @@ impl FrameSubscriber {
     }
 
     /// The next frame, sleeping on the topic's event at most `timeout`; `Ok(None)` on timeout.
-    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<Frame>, FrameReceiveError> {
+    pub fn recv_timeout(
+        &self,
+        timeout: Duration,
+    ) -> Result<Option<ReceivedFrame>, FrameReceiveError> {
         self.recv(WaitMode::Event, timeout)
     }
 
@@ -822,15 +806,15 @@ impl FrameSubscriber {
         &self,
         mode: WaitMode,
         timeout: Duration,
-    ) -> Result<Option<Frame>, FrameReceiveError> {
+    ) -> Result<Option<ReceivedFrame>, FrameReceiveError> {
         let deadline = Instant::now().checked_add(timeout);
-        let agent = self.agent;
+        let camera = self.camera;
         wait_for(
             &self.wake,
             mode,
             deadline,
             || self.try_recv(),
-            |source| FrameReceiveError::Receive { agent, source },
+            |source| FrameReceiveError::Receive { camera, source },
         )
     }
 
@@ -842,7 +826,7 @@ impl FrameSubscriber {
 
     /// The newest waiting frame, dropping older ones (malformed ones are skipped and logged);
     /// `Ok(None)` if none is waiting.
-    pub fn latest(&self) -> Result<Option<Frame>, FrameReceiveError> {
+    pub fn latest(&self) -> Result<Option<ReceivedFrame>, FrameReceiveError> {
         let mut newest = None;
         loop {
             match self.try_recv() {
@@ -878,7 +862,7 @@ mod tests {
         FrameHeader {
             magic: FRAME_MAGIC,
             version: FRAME_VERSION,
-            agent: 2,
+            camera: 2,
             pixel_format: f,
             width: w,
             height: h,
@@ -989,7 +973,7 @@ mod tests {
         ));
         assert!(matches!(
             validate(&header(4, 4, PixelFormat::GRAY8), 16, 3),
-            Err(MalformedFrame::WrongAgent {
+            Err(MalformedFrame::WrongCamera {
                 found: 2,
                 expected: 3
             })

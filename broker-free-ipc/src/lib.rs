@@ -1,29 +1,33 @@
-//! The wire of the swarm: camera frames and typed swarm messages between processes over
-//! iceoryx2 shared memory, with no broker and no daemon. Every service name derives from a
-//! run id, so two swarms on one machine never see each other.
+//! The transport of a swarm run: typed messages and zero-copy camera frames between the
+//! processes of one machine over iceoryx2 shared memory, with no broker and no daemon. It knows
+//! nothing of swarms: no agent, no round, no topic of its own. A protocol above it (the
+//! `swarm-protocol` crate) names the topics and their message types.
 //!
-//! - [`Swarm`]: one process's handle on one run ([`RunId`]); opening it removes the stale
-//!   resources of dead processes of the run. All names live in [`names`].
+//! - [`Node`]: one process's handle on one run ([`RunId`]); opening it removes the stale
+//!   resources of dead processes of the run. Every name in shared memory is made in [`names`]
+//!   from the run id, so two runs on one machine never see each other.
+//! - [`Transport`]: the seam a protocol is written against ([`Node`] implements it; a transport
+//!   between hosts implements it too): typed [`Publisher`] / [`Subscriber`] of plain
+//!   `#[repr(C)]` [`Message`]s on a [`Topic`], with the limits ([`Qos`]) the protocol fixes.
 //! - Frames ([`frame`]): [`FramePublisher`] loans a shared-memory buffer, the camera writes the
 //!   pixels into it, [`FrameLoan::send`] sends it with a [`FrameHeader`]; [`FrameSubscriber`]
 //!   reads the pixels in place and rejects malformed frames with a typed error.
-//! - Messages, by direction: [`orchestrator_to_agent`], [`agent_to_agent`],
-//!   [`agent_to_orchestrator`], carried by the generic [`Publisher`] / [`Subscriber`].
 //! - Waiting: `recv_timeout` sleeps on an iceoryx2 event (no CPU while idle),
 //!   [`WaitMode::BusyPoll`] spins; [`wait::wait_any`] waits on several subscribers.
 //! - Liveness ([`liveness`]): list a run's nodes, find dead ones, remove their resources.
 //!
 //! # Two processes
 //!
-//! The camera side (agent 0):
+//! The camera side:
 //!
 //! ```no_run
-//! use broker_free_ipc::{FrameGeometry, PixelFormat, RunId, Swarm};
+//! use broker_free_ipc::{FrameGeometry, Node, PixelFormat, RunId, Topic};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let run = RunId::new("demo-run")?;
-//! let swarm = Swarm::open(&run, "agent-0")?;
-//! let mut frames = swarm.frame_publisher(0, 640 * 480 * 3)?;
+//! let node = Node::open(&run, "camera-0")?;
+//! let topic = Topic::new("frames/camera-0")?;
+//! let mut frames = node.frame_publisher(&topic, 0, 640 * 480 * 3)?;
 //! let geometry = FrameGeometry { width: 640, height: 480, pixel_format: PixelFormat::RGB8 };
 //!
 //! let mut loan = frames.loan(geometry)?;
@@ -37,15 +41,15 @@
 //! # }
 //! ```
 //!
-//! The reading side (agent 1, another process):
+//! The reading side (another process):
 //!
 //! ```no_run
 //! use std::time::Duration;
-//! use broker_free_ipc::{RunId, Swarm};
+//! use broker_free_ipc::{Node, RunId, Topic};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! let swarm = Swarm::open(&RunId::new("demo-run")?, "agent-1")?;
-//! let frames = swarm.frame_subscriber(0)?;
+//! let node = Node::open(&RunId::new("demo-run")?, "reader")?;
+//! let frames = node.frame_subscriber(&Topic::new("frames/camera-0")?, 0)?;
 //! if let Some(frame) = frames.recv_timeout(Duration::from_secs(1))? {
 //!     let h = frame.header();
 //!     println!("round {} {}x{}: {} bytes", h.round, h.width, h.height, frame.pixels().len());
@@ -60,7 +64,7 @@
 //! - Connections are lazy: a subscriber connects to a publisher when it polls. Once connected, a
 //!   message survives its sender's exit; a message from a publisher that is gone before the
 //!   subscriber ever polled is lost. Create publishers at start-up and keep them.
-//! - Frames keep the newest two per subscriber; message topics buffer 64 (16 for gossip).
+//! - Frames keep the newest two per subscriber; a message topic buffers what its [`Qos`] says.
 //!
 //! # Liveness
 //!
@@ -78,11 +82,7 @@
 //! # }
 //! ```
 
-/// Messages between agents (gossip, displacements).
-pub mod agent_to_agent;
-/// Messages from the agents to the orchestrator (reports, hello, exiting).
-pub mod agent_to_orchestrator;
-/// Generic typed channels and receive modes.
+/// Typed message channels and receive modes.
 pub mod channel;
 /// Camera frames: header, publisher, subscriber, validation.
 pub mod frame;
@@ -90,17 +90,22 @@ pub mod frame;
 pub mod liveness;
 /// Every name in shared memory, derived from the run id.
 pub mod names;
-/// Messages from the orchestrator to the agents (round commands).
-pub mod orchestrator_to_agent;
-/// The per-process handle on a run.
-pub mod swarm;
+/// One process's node on a run.
+pub mod node;
+/// The seam a protocol is written against.
+pub mod transport;
 /// Waiting on several subscribers at once.
 pub mod wait;
 
-pub use channel::{Message, Publisher, Subscriber, WaitMode};
-pub use frame::{
-    Frame, FrameGeometry, FrameHeader, FrameLoan, FramePublisher, FrameSubscriber, GroundTruthPose,
-    PixelFormat,
+pub use channel::{
+    Message, PortOpenError, Publisher, Qos, ReceiveError, SendError, Subscriber, WaitMode,
 };
-pub use names::{RunId, RunIdError};
-pub use swarm::{MAX_AGENTS, Swarm, SwarmOpenError};
+pub use frame::{
+    FrameGeometry, FrameHeader, FrameLoan, FramePublisher, FrameSubscriber, PixelFormat,
+    ReceivedFrame,
+};
+/// The derive and trait every message type needs (`#[derive(ZeroCopySend)]`).
+pub use iceoryx2::prelude::ZeroCopySend;
+pub use names::{RunId, RunIdError, Topic};
+pub use node::{Node, NodeOpenError};
+pub use transport::{Receiver, Sender, Transport};

@@ -1,7 +1,7 @@
 //! Liveness: which processes of a run are alive, which died, and removal of the stale
 //! resources a dead process left behind (iceoryx2's dead-node view).
 //!
-//! These functions need no open [`Swarm`](crate::Swarm): the orchestrator can call them for a
+//! These functions need no open [`Node`](crate::Node): the orchestrator can call them for a
 //! run id after a child exited.
 
 use iceoryx2::config::Config;

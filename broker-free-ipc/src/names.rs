@@ -152,68 +152,35 @@ pub fn iceoryx_config(run: &RunId) -> Result<Config, NameError> {
     Ok(config)
 }
 
-/// A topic: the part of a service name after `swarm/<run>/`. Made only by the functions of this
-/// module, so that every process spells a topic the same way.
+/// A topic: the part of a service name after `swarm/<run>/`, e.g. `a2o/report`. A protocol
+/// names each of its topics once; this type only checks the spelling.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct Topic(String);
 
 impl Topic {
-    /// The topic path, e.g. `o2a/round-command`.
+    /// A topic path of `[A-Za-z0-9-/]`, not empty, not starting or ending with `/`.
+    pub fn new(path: &str) -> Result<Self, NameError> {
+        let ok = !path.is_empty()
+            && !path.starts_with('/')
+            && !path.ends_with('/')
+            && path
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '/');
+        if !ok {
+            return Err(NameError {
+                what: "topic",
+                value: path.to_owned(),
+                reason: "expected a path of [A-Za-z0-9-/], not empty, no leading or trailing '/'"
+                    .to_owned(),
+            });
+        }
+        Ok(Self(path.to_owned()))
+    }
+
+    /// The topic path.
     pub fn as_str(&self) -> &str {
         &self.0
     }
-
-    /// A custom topic for message types added later. `path` must be made of
-    /// `[A-Za-z0-9-/]`; it is prefixed with `x/` so it can never collide with the built-in topics.
-    pub fn custom(path: &str) -> Result<Self, NameError> {
-        if path.is_empty()
-            || !path
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '/')
-        {
-            return Err(NameError {
-                what: "custom topic",
-                value: path.to_owned(),
-                reason: "expected a non-empty path of [A-Za-z0-9-/]".to_owned(),
-            });
-        }
-        Ok(Self(format!("x/{path}")))
-    }
-}
-
-/// Frames captured by agent `agent` (published by it, read by its successor and viewers).
-pub fn frames(agent: u32) -> Topic {
-    Topic(format!("frames/agent-{agent}"))
-}
-
-/// Round commands, orchestrator to every agent (one broadcast service).
-pub fn round_commands() -> Topic {
-    Topic("o2a/round-command".to_owned())
-}
-
-/// Gossip sent by agent `sender` to its partner of the round.
-pub fn gossip_from(sender: u32) -> Topic {
-    Topic(format!("a2a/gossip/from-{sender}"))
-}
-
-/// Displacements, broadcast by the moving agents to every agent (one shared service).
-pub fn displacements() -> Topic {
-    Topic("a2a/displacement".to_owned())
-}
-
-/// Per-round reports, every agent to the orchestrator.
-pub fn reports() -> Topic {
-    Topic("a2o/report".to_owned())
-}
-
-/// Hello / ready announcements, every agent to the orchestrator.
-pub fn hellos() -> Topic {
-    Topic("a2o/hello".to_owned())
-}
-
-/// Exit announcements, every agent to the orchestrator.
-pub fn exits() -> Topic {
-    Topic("a2o/exiting".to_owned())
 }
 
 /// The full service name string of `topic` in run `run`: `swarm/<run>/<topic>`.
@@ -238,11 +205,6 @@ pub fn node_name(role: &str) -> Result<iceoryx2::prelude::NodeName, NameError> {
         value: role.to_owned(),
         reason: format!("{e:?}"),
     })
-}
-
-/// The node name of agent `agent`.
-pub fn agent_node_name(agent: u32) -> String {
-    format!("agent-{agent}")
 }
 
 #[cfg(test)]
@@ -307,15 +269,22 @@ mod tests {
     #[test]
     fn service_names_contain_the_run_and_the_topic() {
         let run = RunId::new("r1").expect("valid");
+        let topic = Topic::new("frames/camera-3").expect("valid");
         assert_eq!(
-            service_name_string(&run, &frames(3)),
-            "swarm/r1/frames/agent-3"
+            service_name_string(&run, &topic),
+            "swarm/r1/frames/camera-3"
         );
-        assert!(service_name(&run, &reports()).is_ok());
-        assert!(Topic::custom("bad topic").is_err());
+        assert!(service_name(&run, &topic).is_ok());
+    }
+
+    #[test]
+    fn topics_outside_the_alphabet_or_with_empty_parts_at_the_ends_are_refused() {
+        for bad in ["", "bad topic", "/a", "a/", "a_b", "ä"] {
+            assert!(Topic::new(bad).is_err(), "{bad:?}");
+        }
         assert_eq!(
-            Topic::custom("a2o/heartbeat").map(|t| t.as_str().to_owned()),
-            Ok("x/a2o/heartbeat".to_owned())
+            Topic::new("a2o/heartbeat").map(|t| t.as_str().to_owned()),
+            Ok("a2o/heartbeat".to_owned())
         );
     }
 }

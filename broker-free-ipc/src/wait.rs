@@ -2,11 +2,12 @@
 //!
 //! ```no_run
 //! # use std::time::Duration;
-//! # use broker_free_ipc::{Swarm, RunId, wait::wait_any};
+//! # use broker_free_ipc::{Node, Qos, RunId, Subscriber, Topic, wait::wait_any};
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! let swarm = Swarm::open(&RunId::new("demo")?, "agent-1")?;
-//! let commands = swarm.round_command_subscriber()?;
-//! let gossip = swarm.gossip_subscriber(2)?;
+//! let node = Node::open(&RunId::new("demo")?, "reader")?;
+//! let qos = Qos { max_publishers: 2, max_subscribers: 4, max_nodes: 6, buffer: 8 };
+//! let commands: Subscriber<u64> = node.subscriber(&Topic::new("commands")?, qos)?;
+//! let gossip: Subscriber<u64> = node.subscriber(&Topic::new("gossip")?, qos)?;
 //! let ready = wait_any(&[&commands, &gossip], Duration::from_millis(100))?;
 //! if ready.contains(&0) {
 //!     let _command = commands.try_recv()?;

@@ -1,0 +1,266 @@
+//! The run configuration every agent of a run reads (a JSON file written by the orchestrator),
+//! and the fault-injection flags of the agent's command line.
+//!
+//! The configuration holds no true pose: the orchestrator's world owns the true positions and
+//! sends each agent its own with every round command.
+
+use crate::motion::PathKind;
+use controller::{AngleUpdate, Cell};
+use serde::{Deserialize, Serialize};
+
+/// Everything an agent needs besides its id and initial position.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentConfig {
+    /// The run id: the IPC prefix of every resource of the run.
+    pub run_id: String,
+    /// Number of followers `N` (agents are `0..=N`).
+    pub followers: u32,
+    /// The run's seed; each agent derives its perception generator from it and its id.
+    pub seed: u64,
+    /// Quantizer step radius `a`.
+    pub step_radius: f64,
+    /// Quantizer sectors `M`.
+    pub sectors: u32,
+    /// Gossip weight `ω`.
+    pub omega: f64,
+    /// Angular update variant.
+    pub angle_update: AngleUpdate,
+    /// Target cells `Q(y_i*)` for `i = 1..=N` (element `i - 1`).
+    pub targets: Vec<Cell>,
+    /// The injected perception model.
+    pub perception: PerceptionSpec,
+    /// The motion path of a mover's relative position.
+    pub path: PathKind,
+    /// What the displacement is computed from.
+    pub move_from: MoveFrom,
+    /// Flight altitude, metres (the camera's height above the ground).
+    pub altitude_m: f64,
+    /// Deadlines of the agent's waits.
+    pub waits: Waits,
+    /// Recording the active pair's camera frames and matches (`vision` perception only);
+    /// `None`: nothing is recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<FrameRecording>,
+}
+
+/// Where and how often the follower of the active pair records the two frames it estimated
+/// from and the inlier matches: every `every`-th round, `dir/frames/round-RRRRRR.{pred,cur}.png`
+/// and one line of `dir/frames.jsonl`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameRecording {
+    /// The run folder.
+    pub dir: std::path::PathBuf,
+    /// Record the rounds that are multiples of this (>= 1).
+    pub every: u64,
+}
+
+impl FrameRecording {
+    /// Whether round `round` (from 1) is recorded.
+    pub fn records(&self, round: u64) -> bool {
+        self.every > 0 && round > 0 && round.is_multiple_of(self.every)
+    }
+}
+
+/// What a mover's displacement `δ = value(new) - start` starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum MoveFrom {
+    /// `start = Q(ŷ)`, the value of the perceived cell: the paper's model, in which the state
+    /// lives on the lattice `W` and is "unaffected by perception errors whenever the perception
+    /// contract holds". A body on the lattice stays on it exactly while the contract holds.
+    #[default]
+    Cell,
+    /// `start = ŷ`, the raw estimate (step 4 of one round read literally, docs/model.md §3): the perception
+    /// error becomes an actuation error `y' = value(new) + (y - ŷ)`, which can leave the new
+    /// cell even when the contract holds.
+    Estimate,
+}
+
+impl MoveFrom {
+    /// Parses `cell` or `estimate`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "cell" => Ok(Self::Cell),
+            "estimate" => Ok(Self::Estimate),
+            _ => Err(format!("{s:?}: expected cell or estimate")),
+        }
+    }
+
+    /// The spelling used by [`MoveFrom::parse`].
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cell => "cell",
+            Self::Estimate => "estimate",
+        }
+    }
+}
+
+/// Deadlines of an agent's blocking waits, milliseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Waits {
+    /// Waiting for the predecessor's frame or the partner's gossip within a round.
+    pub peer_ms: u64,
+    /// Without any command for this long the agent checks that its orchestrator is alive.
+    pub liveness_poll_ms: u64,
+    /// Without any command for this long the agent gives up and exits.
+    pub silence_ms: u64,
+}
+
+impl Default for Waits {
+    fn default() -> Self {
+        Self {
+            peer_ms: 5_000,
+            liveness_poll_ms: 250,
+            silence_ms: 60_000,
+        }
+    }
+}
+
+/// The perception model and its dropout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerceptionSpec {
+    /// The model.
+    pub model: ModelSpec,
+    /// Probability that an estimate is dropped, on top of the model.
+    pub dropout: f64,
+}
+
+/// A standard deviation growing linearly with the range: `base + per_metre · r`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigmaSpec {
+    /// At range 0.
+    pub base: f64,
+    /// Growth per metre of range.
+    pub per_metre: f64,
+}
+
+/// One recorded perception error: the true range, `ln(r̂ / r)` and `wrap(θ̂ - θ)`; `None` when
+/// the estimate failed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorSample {
+    /// True range, metres.
+    pub r: f64,
+    /// `ln(r̂ / r)`, `None` if the estimate failed.
+    pub ln_ratio: Option<f64>,
+    /// `wrap(θ̂ - θ)` in `[-π, π)`, `None` if the estimate failed.
+    pub dtheta: Option<f64>,
+}
+
+/// The perception models the orchestrator can inject.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ModelSpec {
+    /// The true relative position.
+    Exact,
+    /// Uniform inside the true cell (the perception contract always holds).
+    Contract,
+    /// `r̂ = r · exp(σ_r(r) n₁)`, `θ̂ = θ + σ_θ(r) n₂`, `n` standard normal.
+    Lognormal {
+        /// `σ_r(r)` of `ln r̂ - ln r`.
+        sigma_r: SigmaSpec,
+        /// `σ_θ(r)`, radians.
+        sigma_theta: SigmaSpec,
+    },
+    /// Errors resampled from a recorded data set (nearest samples in `ln r`).
+    Empirical {
+        /// The samples.
+        samples: Vec<ErrorSample>,
+    },
+    /// Frames rendered at the true poses and estimated by the vision pipeline.
+    Vision(VisionSpec),
+}
+
+/// The rendered world and the pipeline of the `vision` model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionSpec {
+    /// The environment the cameras look at.
+    pub environment: vision::Environment,
+    /// Seed of the procedural environment (every agent renders the same world).
+    pub seed: u64,
+    /// Fog, sun and sensor noise.
+    pub weather: vision::Weather,
+    /// The downward camera.
+    pub camera: vision::Camera,
+    /// The relative-pose pipeline's options (detector, matcher, thresholds).
+    pub pipeline: vision::PipelineOptions,
+}
+
+/// A fault the agent injects into itself (for the supervision tests). Rounds count from 1;
+/// "after round K" means: on the first command of a round later than `K`, so a run whose
+/// faulty agent takes part in every round records exactly `K` rounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Fault {
+    /// Exit with status 3 on the first command of a round after `K`, before doing anything.
+    CrashAfterRound(u64),
+    /// Abort (SIGABRT) on the first command of a round after `K`.
+    AbortAfterRound(u64),
+    /// Ignore the stop request (and SIGTERM) and keep waiting.
+    IgnoreStop,
+    /// From the first round after `K` on, receive commands but never answer (a hang).
+    SilentAfterRound(u64),
+}
+
+impl Fault {
+    /// Parses `crash-after-round=K`, `abort-after-round=K`, `ignore-stop`, `silent-after-round=K`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (name, value) = match s.split_once('=') {
+            Some((n, v)) => (n, Some(v)),
+            None => (s, None),
+        };
+        let round = || -> Result<u64, String> {
+            let v = value.ok_or_else(|| format!("fault {s:?}: expected {name}=ROUND"))?;
+            v.parse::<u64>()
+                .map_err(|e| format!("fault {s:?}: round {v:?} is not a number ({e})"))
+        };
+        match name {
+            "crash-after-round" => Ok(Self::CrashAfterRound(round()?)),
+            "abort-after-round" => Ok(Self::AbortAfterRound(round()?)),
+            "silent-after-round" => Ok(Self::SilentAfterRound(round()?)),
+            "ignore-stop" if value.is_none() => Ok(Self::IgnoreStop),
+            _ => Err(format!(
+                "fault {s:?}: expected crash-after-round=K, abort-after-round=K, silent-after-round=K or ignore-stop"
+            )),
+        }
+    }
+
+    /// The command-line spelling (inverse of [`Fault::parse`]).
+    pub fn to_arg(self) -> String {
+        match self {
+            Self::CrashAfterRound(k) => format!("crash-after-round={k}"),
+            Self::AbortAfterRound(k) => format!("abort-after-round={k}"),
+            Self::SilentAfterRound(k) => format!("silent-after-round={k}"),
+            Self::IgnoreStop => "ignore-stop".to_owned(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fault_flags_round_trip_through_their_spelling() {
+        for f in [
+            Fault::CrashAfterRound(4),
+            Fault::AbortAfterRound(2),
+            Fault::SilentAfterRound(9),
+            Fault::IgnoreStop,
+        ] {
+            assert_eq!(Fault::parse(&f.to_arg()), Ok(f));
+        }
+    }
+
+    #[test]
+    fn a_fault_without_its_round_is_an_error_naming_it() {
+        let e = Fault::parse("crash-after-round").expect_err("missing round");
+        assert!(e.contains("crash-after-round=ROUND"), "{e}");
+        assert!(Fault::parse("explode").is_err());
+    }
+}

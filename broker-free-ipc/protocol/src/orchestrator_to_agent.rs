@@ -1,0 +1,40 @@
+//! What the orchestrator tells an agent: take part in a round, or stop.
+
+use crate::wire::Maybe;
+use broker_free_ipc::{Message, ZeroCopySend};
+
+/// A command to one agent (each agent has its own command topic, so a round wakes only the
+/// agents it needs).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub enum Command {
+    /// Take part in one gossip round.
+    Round(RoundCommand),
+    /// Finish (write what is queued) and exit.
+    Stop,
+}
+
+impl Message for Command {}
+
+/// One round, as one of the agents `i-1`, `i`, `i+1` of the pair `(i, i+1)` receives it.
+///
+/// The orchestrator's world is the one owner of the true positions: the command carries the
+/// receiving agent's true position (where its camera renders from, for `vision`) and, for the
+/// two agents of the pair, their true relative position (what the truth-plus-error models
+/// perturb; reported beside the estimate for evaluation). The agent's control acts on its
+/// estimate only.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct RoundCommand {
+    /// The round number, from 1.
+    pub round: u64,
+    /// The seed of this round's perception generators (each agent mixes in its id).
+    pub seed: u64,
+    /// The active pair `(i, i+1)`.
+    pub pair: [u32; 2],
+    /// The receiving agent's true position, world metres.
+    pub position: [f64; 2],
+    /// The receiving agent's true relative position `y = q_k - q_{k-1}`, world metres: sent to
+    /// the two agents of the pair, none to the predecessor `i-1`.
+    pub truth: Maybe<[f64; 2]>,
+}

@@ -1,0 +1,83 @@
+//! The ports each process of a run opens, from the routes of [`crate::topics`]: the agent's and
+//! the orchestrator's. Generic over the [`Transport`], so a second transport (between hosts)
+//! carries the same protocol.
+
+use crate::agent_to_agent::GossipExchange;
+use crate::agent_to_orchestrator::{Hello, RoundReport};
+use crate::orchestrator_to_agent::Command;
+use crate::topics::{self, Route};
+use broker_free_ipc::{Message, Node, PortOpenError, Transport};
+
+fn publisher<X: Transport, T: Message>(
+    x: &X,
+    route: &Route<T>,
+) -> Result<X::Publisher<T>, PortOpenError> {
+    x.publisher(route.topic(), route.qos())
+}
+
+fn subscriber<X: Transport, T: Message>(
+    x: &X,
+    route: &Route<T>,
+) -> Result<X::Subscriber<T>, PortOpenError> {
+    x.subscriber(route.topic(), route.qos())
+}
+
+/// The message ports of agent `id` of a run of `followers` followers.
+pub struct AgentPorts<X: Transport = Node> {
+    /// Its commands.
+    pub commands: X::Subscriber<Command>,
+    /// Its gossip, read by its partner of the round.
+    pub gossip_out: X::Publisher<GossipExchange>,
+    /// The gossip of its predecessor (followers `2..=N`).
+    pub gossip_from_prev: Option<X::Subscriber<GossipExchange>>,
+    /// The gossip of its successor (followers `1..N`).
+    pub gossip_from_next: Option<X::Subscriber<GossipExchange>>,
+    /// Its round reports.
+    pub reports: X::Publisher<RoundReport>,
+    /// Its hello (kept open for the whole run: a subscriber loses the messages of a closed
+    /// publisher).
+    pub hello: X::Publisher<Hello>,
+}
+
+impl<X: Transport> AgentPorts<X> {
+    /// Opens the ports of agent `id`.
+    pub fn open(x: &X, id: u32, followers: u32) -> Result<Self, PortOpenError> {
+        let gossip_from = |k: u32| subscriber(x, &topics::gossip(k));
+        Ok(Self {
+            commands: subscriber(x, &topics::command(id))?,
+            gossip_out: publisher(x, &topics::gossip(id))?,
+            gossip_from_prev: (id >= 2).then(|| gossip_from(id - 1)).transpose()?,
+            gossip_from_next: (id >= 1 && id < followers)
+                .then(|| gossip_from(id + 1))
+                .transpose()?,
+            reports: publisher(x, &topics::reports())?,
+            hello: publisher(x, &topics::hellos())?,
+        })
+    }
+}
+
+/// The orchestrator's message ports for a run of `followers` followers.
+pub struct OrchestratorPorts<X: Transport = Node> {
+    /// One command publisher per agent `0..=N`.
+    pub commands: Vec<X::Publisher<Command>>,
+    /// Every mover's reports.
+    pub reports: X::Subscriber<RoundReport>,
+    /// Every agent's hello.
+    pub hellos: X::Subscriber<Hello>,
+}
+
+impl<X: Transport> OrchestratorPorts<X> {
+    /// Opens the ports; subscribers first, so no hello or report is sent before anyone listens.
+    pub fn open(x: &X, followers: u32) -> Result<Self, PortOpenError> {
+        let reports = subscriber(x, &topics::reports())?;
+        let hellos = subscriber(x, &topics::hellos())?;
+        let commands = (0..=followers)
+            .map(|id| publisher(x, &topics::command(id)))
+            .collect::<Result<_, _>>()?;
+        Ok(Self {
+            commands,
+            reports,
+            hellos,
+        })
+    }
+}

@@ -1,0 +1,47 @@
+//! The seeds of a run's generators, derived from the scenario's seed so that a seeded run is
+//! reproducible: one per round (carried by the round's commands) and one per agent and round
+//! (its perception generator).
+
+/// SplitMix64's finaliser: a bijective mixer of 64-bit values.
+pub fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    mix(z)
+}
+
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed carried by the commands of round `round` of a run seeded with `seed`.
+pub fn round_seed(seed: u64, round: u64) -> u64 {
+    mix(seed ^ round.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
+/// The seed of agent `agent`'s perception generator in the round whose commands carry
+/// `round_seed`.
+pub fn perception_seed(round_seed: u64, agent: u32) -> u64 {
+    splitmix64(round_seed ^ splitmix64(u64::from(agent).wrapping_add(0x5157_4152_4d21)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_differ_between_agents_and_rounds_and_repeat_for_the_same_inputs() {
+        let a = perception_seed(round_seed(7, 1), 1);
+        assert_ne!(a, perception_seed(round_seed(7, 1), 2));
+        assert_ne!(a, perception_seed(round_seed(7, 2), 1));
+        assert_eq!(a, perception_seed(round_seed(7, 1), 1));
+    }
+
+    #[test]
+    fn the_mixers_are_the_published_splitmix64() {
+        // SplitMix64 with state 0: the first output of the reference generator.
+        assert_eq!(splitmix64(0), 0xE220_A839_7B1D_CDAF);
+        // The round seed is the finaliser without the increment (as recorded runs used it).
+        assert_eq!(round_seed(0, 0), 0);
+    }
+}

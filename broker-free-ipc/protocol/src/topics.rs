@@ -1,0 +1,112 @@
+//! Every topic of a run and the one message type it carries, named here and nowhere else.
+//!
+//! A [`Route`] pairs a transport [`Topic`] with its message type and its limits, so a publisher
+//! and a subscriber of the same route can only disagree at compile time. Service names are
+//! `swarm/<run>/<path>`, the path read by direction: `o2a/` orchestrator to agent, `a2a/` agent
+//! to agent, `a2o/` agent to orchestrator.
+
+use crate::agent_to_agent::GossipExchange;
+use crate::agent_to_orchestrator::{Hello, RoundReport};
+use crate::orchestrator_to_agent::Command;
+use broker_free_ipc::{Message, Qos, Topic};
+use std::marker::PhantomData;
+
+/// The largest number of agents a run supports (leader included).
+pub const MAX_AGENTS: usize = 64;
+
+/// Processes besides the agents that may join a run (orchestrator, viewers, tools).
+const EXTRA_PROCESSES: usize = 4;
+
+/// Limits of a topic that every agent may publish to or read.
+const MANY_TO_MANY: Qos = Qos {
+    max_publishers: MAX_AGENTS + EXTRA_PROCESSES,
+    max_subscribers: MAX_AGENTS + EXTRA_PROCESSES,
+    max_nodes: MAX_AGENTS + EXTRA_PROCESSES,
+    buffer: 64,
+};
+
+/// Limits of a topic with one sender and a few readers (one agent's gossip or commands).
+const ONE_TO_FEW: Qos = Qos {
+    max_publishers: 2,
+    max_subscribers: 8,
+    max_nodes: 10,
+    buffer: 16,
+};
+
+/// A topic and the type of its messages.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Route<T: Message> {
+    topic: Topic,
+    qos: Qos,
+    message: PhantomData<fn() -> T>,
+}
+
+impl<T: Message> Route<T> {
+    fn new(path: String, qos: Qos) -> Self {
+        Self {
+            topic: Topic::new(&path).expect("topic paths made here are valid"),
+            qos,
+            message: PhantomData,
+        }
+    }
+
+    /// The transport topic.
+    pub fn topic(&self) -> &Topic {
+        &self.topic
+    }
+
+    /// The topic's limits (every process opens it with the same).
+    pub fn qos(&self) -> Qos {
+        self.qos
+    }
+}
+
+/// Orchestrator to agent `agent`: its commands.
+pub fn command(agent: u32) -> Route<Command> {
+    Route::new(format!("o2a/command/agent-{agent}"), ONE_TO_FEW)
+}
+
+/// Agent `sender` to its partner of the round: its gossip.
+pub fn gossip(sender: u32) -> Route<GossipExchange> {
+    Route::new(format!("a2a/gossip/from-{sender}"), ONE_TO_FEW)
+}
+
+/// Every mover to the orchestrator: the round reports.
+pub fn reports() -> Route<RoundReport> {
+    Route::new("a2o/report".to_owned(), MANY_TO_MANY)
+}
+
+/// Every agent to the orchestrator: ready.
+pub fn hellos() -> Route<Hello> {
+    Route::new("a2o/hello".to_owned(), MANY_TO_MANY)
+}
+
+/// The frames agent `agent` captures, read by its successor (and viewers).
+pub fn frames(agent: u32) -> Topic {
+    Topic::new(&format!("frames/agent-{agent}")).expect("topic paths made here are valid")
+}
+
+/// The iceoryx2 node name of agent `agent`.
+pub fn agent_node(agent: u32) -> String {
+    format!("agent-{agent}")
+}
+
+/// The node name of the orchestrator.
+pub const ORCHESTRATOR_NODE: &str = "orchestrator";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_agents_topics_are_distinct_and_valid() {
+        let mut seen = std::collections::HashSet::new();
+        for id in 0..MAX_AGENTS as u32 {
+            assert!(seen.insert(command(id).topic().as_str().to_owned()));
+            assert!(seen.insert(gossip(id).topic().as_str().to_owned()));
+            assert!(seen.insert(frames(id).as_str().to_owned()));
+        }
+        assert!(seen.insert(reports().topic().as_str().to_owned()));
+        assert!(seen.insert(hellos().topic().as_str().to_owned()));
+    }
+}

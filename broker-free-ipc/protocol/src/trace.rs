@@ -1,0 +1,255 @@
+//! A `tracing` layer that records every closed span as a Chrome/Perfetto "complete" event
+//! (`ph: "X"`), and the merge of several processes' event files into one trace.
+//!
+//! Timestamps are microseconds since the Unix epoch, so the files of different processes on one
+//! machine line up on one timeline. Each process writes its own file at exit
+//! ([`ChromeTrace::write`]); [`merge`] joins them, one track (`tid`) per process.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::{SystemTime, UNIX_EPOCH};
+use tracing::Subscriber;
+use tracing::field::{Field, Visit};
+use tracing::span::{Attributes, Id};
+use tracing_subscriber::Layer;
+use tracing_subscriber::layer::Context;
+use tracing_subscriber::registry::LookupSpan;
+
+/// The most events one process keeps (the rest are counted and dropped).
+pub const MAX_EVENTS: usize = 4_000_000;
+
+/// One span, as a Chrome trace event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraceEvent {
+    /// Span name (`capture`, `perceive`, ...).
+    pub name: String,
+    /// Always `"X"` (complete event) or `"M"` (metadata).
+    pub ph: String,
+    /// Start, microseconds since the Unix epoch.
+    pub ts: f64,
+    /// Duration, microseconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dur: Option<f64>,
+    /// Process id in the trace (one for the whole swarm).
+    pub pid: u32,
+    /// Track: 0 the orchestrator, `1 + id` agent `id`.
+    pub tid: u32,
+    /// The span's fields (agent, round, ...).
+    pub args: serde_json::Map<String, serde_json::Value>,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    events: Vec<TraceEvent>,
+    dropped: u64,
+}
+
+/// The recording layer and its buffer. Clone it to keep a handle for [`ChromeTrace::write`].
+#[derive(Debug, Clone)]
+pub struct ChromeTrace {
+    tid: u32,
+    shared: Arc<Mutex<Shared>>,
+}
+
+struct Timing {
+    fields: serde_json::Map<String, serde_json::Value>,
+    entered_us: Option<f64>,
+}
+
+struct FieldVisitor<'a>(&'a mut serde_json::Map<String, serde_json::Value>);
+
+impl Visit for FieldVisitor<'_> {
+    fn record_u64(&mut self, field: &Field, value: u64) {
+        self.0.insert(field.name().to_owned(), value.into());
+    }
+    fn record_i64(&mut self, field: &Field, value: i64) {
+        self.0.insert(field.name().to_owned(), value.into());
+    }
+    fn record_f64(&mut self, field: &Field, value: f64) {
+        self.0.insert(field.name().to_owned(), value.into());
+    }
+    fn record_bool(&mut self, field: &Field, value: bool) {
+        self.0.insert(field.name().to_owned(), value.into());
+    }
+    fn record_str(&mut self, field: &Field, value: &str) {
+        self.0.insert(field.name().to_owned(), value.into());
+    }
+    fn record_debug(&mut self, field: &Field, value: &dyn std::fmt::Debug) {
+        self.0
+            .insert(field.name().to_owned(), format!("{value:?}").into());
+    }
+}
+
+/// Microseconds since the Unix epoch.
+pub fn now_us() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64() * 1e6)
+        .unwrap_or(0.0)
+}
+
+impl ChromeTrace {
+    /// A recorder for the track `tid` (0 = orchestrator, `1 + id` = agent `id`).
+    pub fn new(tid: u32) -> Self {
+        Self {
+            tid,
+            shared: Arc::new(Mutex::new(Shared::default())),
+        }
+    }
+
+    /// Events recorded so far.
+    pub fn len(&self) -> usize {
+        self.shared.lock().map_or(0, |s| s.events.len())
+    }
+
+    /// Whether nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Writes the recorded events as a JSON array to `path`.
+    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        let shared = self
+            .shared
+            .lock()
+            .map_err(|_| std::io::Error::other("trace buffer poisoned"))?;
+        if shared.dropped > 0 {
+            tracing::warn!(dropped = shared.dropped, "trace events dropped");
+        }
+        let text = serde_json::to_vec(&shared.events).map_err(std::io::Error::other)?;
+        std::fs::write(path, text)
+    }
+}
+
+impl<S> Layer<S> for ChromeTrace
+where
+    S: Subscriber + for<'a> LookupSpan<'a>,
+{
+    fn on_new_span(&self, attrs: &Attributes<'_>, id: &Id, ctx: Context<'_, S>) {
+        let mut fields = serde_json::Map::new();
+        attrs.record(&mut FieldVisitor(&mut fields));
+        if let Some(span) = ctx.span(id) {
+            span.extensions_mut().insert(Timing {
+                fields,
+                entered_us: None,
+            });
+        }
+    }
+
+    fn on_enter(&self, id: &Id, ctx: Context<'_, S>) {
+        if let Some(span) = ctx.span(id)
+            && let Some(t) = span.extensions_mut().get_mut::<Timing>()
+        {
+            t.entered_us = Some(now_us());
+        }
+    }
+
+    fn on_exit(&self, id: &Id, ctx: Context<'_, S>) {
+        let end = now_us();
+        let Some(span) = ctx.span(id) else { return };
+        let mut ext = span.extensions_mut();
+        let Some(t) = ext.get_mut::<Timing>() else {
+            return;
+        };
+        let Some(start) = t.entered_us.take() else {
+            return;
+        };
+        let event = TraceEvent {
+            name: span.name().to_owned(),
+            ph: "X".to_owned(),
+            ts: start,
+            dur: Some(end - start),
+            pid: 1,
+            tid: self.tid,
+            args: t.fields.clone(),
+        };
+        if let Ok(mut s) = self.shared.lock() {
+            if s.events.len() < MAX_EVENTS {
+                s.events.push(event);
+            } else {
+                s.dropped += 1;
+            }
+        }
+    }
+}
+
+/// Merges per-process event files into one Chrome trace at `out`, naming the tracks
+/// (`names`: `(tid, name)`). Missing or unreadable inputs are skipped and returned.
+pub fn merge(
+    inputs: &[std::path::PathBuf],
+    names: &[(u32, String)],
+    out: &Path,
+) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let mut events: Vec<TraceEvent> = Vec::new();
+    let mut skipped = Vec::new();
+    for p in inputs {
+        match std::fs::read(p)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Vec<TraceEvent>>(&b).ok())
+        {
+            Some(mut e) => events.append(&mut e),
+            None => skipped.push(p.clone()),
+        }
+    }
+    events.sort_by(|a, b| a.ts.total_cmp(&b.ts));
+    let mut all: Vec<serde_json::Value> = Vec::with_capacity(events.len() + names.len() + 1);
+    all.push(serde_json::json!({
+        "name": "process_name", "ph": "M", "pid": 1, "tid": 0, "args": {"name": "swarm"}
+    }));
+    for (tid, name) in names {
+        all.push(serde_json::json!({
+            "name": "thread_name", "ph": "M", "pid": 1, "tid": tid, "args": {"name": name}
+        }));
+        all.push(serde_json::json!({
+            "name": "thread_sort_index", "ph": "M", "pid": 1, "tid": tid, "args": {"sort_index": tid}
+        }));
+    }
+    for e in events {
+        all.push(serde_json::to_value(e).map_err(std::io::Error::other)?);
+    }
+    let doc = serde_json::json!({ "traceEvents": all, "displayTimeUnit": "ms" });
+    std::fs::write(
+        out,
+        serde_json::to_vec(&doc).map_err(std::io::Error::other)?,
+    )?;
+    Ok(skipped)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tracing_subscriber::layer::SubscriberExt;
+
+    #[test]
+    fn closed_spans_become_complete_events_with_their_fields() {
+        let trace = ChromeTrace::new(3);
+        let subscriber = tracing_subscriber::registry().with(trace.clone());
+        tracing::subscriber::with_default(subscriber, || {
+            let _s = tracing::info_span!("perceive", agent = 2u32, round = 7u64).entered();
+        });
+        let dir = std::env::temp_dir().join(format!("chrome-trace-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let one = dir.join("a.json");
+        trace.write(&one).expect("write");
+        let out = dir.join("trace.json");
+        let skipped = merge(
+            &[one, dir.join("missing.json")],
+            &[(3, "agent 2".to_owned())],
+            &out,
+        )
+        .expect("merge");
+        assert_eq!(skipped.len(), 1);
+        let doc: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&out).expect("read")).expect("json");
+        let events = doc["traceEvents"].as_array().expect("array");
+        let x: Vec<_> = events.iter().filter(|e| e["ph"] == "X").collect();
+        assert_eq!(x.len(), 1);
+        assert_eq!(x[0]["name"], "perceive");
+        assert_eq!(x[0]["tid"], 3);
+        assert_eq!(x[0]["args"]["round"], 7);
+        assert!(x[0]["dur"].as_f64().expect("dur") >= 0.0);
+        assert!(events.iter().any(|e| e["args"]["name"] == "agent 2"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
