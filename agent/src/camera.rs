@@ -7,10 +7,11 @@
 //! it sees); the estimate uses that and the IMU headings (all 0: world-aligned), never the
 //! predecessor's true position.
 
-use crate::config::VisionSpec;
-use crate::motion::Vec2;
 use crate::perception::Miss;
 use broker_free_ipc::{FrameGeometry, PixelFormat};
+pub use swarm_protocol::records::FrameRecord;
+use swarm_protocol::config::{FrameRecording, VisionSpec};
+use swarm_protocol::motion::Vec2;
 use rand::Rng;
 use vision::{Headings, ImageView, Pipeline, Pose, Renderer};
 
@@ -40,29 +41,27 @@ pub enum CameraError {
 }
 
 /// The camera of one agent.
-pub struct Camera {
+pub struct OnboardCamera {
     spec: VisionSpec,
     altitude_m: f64,
     dropout: f64,
     renderer: Renderer,
     pipeline: Pipeline,
     own: Vec<u8>,
-    /// Estimates that failed in the pipeline (not dropouts).
-    pub failures: u64,
     /// The diagnostics (inlier matches included) of the last successful estimate.
     last: Option<vision::Diagnostics>,
 }
 
-impl std::fmt::Debug for Camera {
+impl std::fmt::Debug for OnboardCamera {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Camera")
+        f.debug_struct("OnboardCamera")
             .field("camera", &self.spec.camera)
             .field("environment", &self.spec.environment)
             .finish_non_exhaustive()
     }
 }
 
-impl Camera {
+impl OnboardCamera {
     /// A camera for `spec` flying at `altitude_m`, with a `dropout` probability.
     pub fn new(spec: &VisionSpec, altitude_m: f64, dropout: f64) -> Result<Self, CameraError> {
         if !(dropout.is_finite() && (0.0..=1.0).contains(&dropout)) {
@@ -78,7 +77,6 @@ impl Camera {
             renderer,
             pipeline,
             own: vec![0; spec.camera.rgb_len()],
-            failures: 0,
             last: None,
         })
     }
@@ -124,7 +122,7 @@ impl Camera {
             })
     }
 
-    /// This agent's own frame as last rendered by [`Camera::render_own`].
+    /// This agent's own frame as last rendered by [`OnboardCamera::render_own`].
     pub fn own_frame(&self) -> &[u8] {
         &self.own
     }
@@ -144,7 +142,7 @@ impl Camera {
     }
 
     /// Estimates `ŷ = q_self - q_pred` from the predecessor's frame (taken with altimeter
-    /// reading `pred_altitude`) and this agent's own frame (see [`Camera::render_own`]).
+    /// reading `pred_altitude`) and this agent's own frame (see [`OnboardCamera::render_own`]).
     pub fn estimate(
         &mut self,
         predecessor: &[u8],
@@ -156,7 +154,7 @@ impl Camera {
             return Err(Miss::Dropout);
         }
         let (w, h) = (self.spec.camera.width, self.spec.camera.height);
-        let result = match (
+        match (
             ImageView::new(w, h, predecessor),
             ImageView::new(w, h, &self.own),
         ) {
@@ -171,7 +169,7 @@ impl Camera {
                         Headings::same(0.0),
                     )
                     .map(|e| {
-                        let xy = [e.dx, e.dy];
+                        let xy = Vec2::new(e.dx, e.dy);
                         self.last = Some(e.diagnostics);
                         xy
                     })
@@ -181,14 +179,10 @@ impl Camera {
                     })
             }
             _ => Err(Miss::Failed),
-        };
-        if result == Err(Miss::Failed) {
-            self.failures += 1;
         }
-        result
     }
 
-    /// The diagnostics of the last call to [`Camera::estimate`] if it succeeded (the inlier
+    /// The diagnostics of the last call to [`OnboardCamera::estimate`] if it succeeded (the inlier
     /// correspondences, the model chosen).
     pub fn last_diagnostics(&self) -> Option<&vision::Diagnostics> {
         self.last.as_ref()
@@ -197,50 +191,6 @@ impl Camera {
     /// Frame width and height in pixels.
     pub fn size(&self) -> (u32, u32) {
         (self.spec.camera.width, self.spec.camera.height)
-    }
-}
-
-/// One line of `frames.jsonl`: a recorded round of the active pair `(i, i+1)`, written by
-/// follower `i+1`, which estimated `ŷ` from agent `i`'s frame (`pred`) and its own (`cur`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct FrameRecord {
-    /// The round.
-    pub round: u64,
-    /// The active pair `(i, i+1)`.
-    pub pair: [u32; 2],
-    /// The agent that estimated (and wrote this record): `i+1`.
-    pub agent: u32,
-    /// The predecessor's frame, relative to the run folder (`frames/round-RRRRRR.pred.png`).
-    pub pred: String,
-    /// The agent's own frame, relative to the run folder.
-    pub cur: String,
-    /// Frame width, pixels.
-    pub width: u32,
-    /// Frame height, pixels.
-    pub height: u32,
-    /// The predecessor's altimeter reading (from its frame header), metres.
-    pub pred_altitude_m: f64,
-    /// The estimate `ŷ = q_{i+1} - q_i`, metres; `None` when it failed.
-    pub estimate: Option<[f64; 2]>,
-    /// Why there is no estimate (`dropout`, `the estimate failed`).
-    pub miss: Option<String>,
-    /// The true relative position (evaluation only), metres.
-    pub truth: [f64; 2],
-    /// The model the pipeline chose (`homography`, `essential`), when it succeeded.
-    pub model: Option<String>,
-    /// Inlier correspondences `[u_pred, v_pred, u_cur, v_cur]`, pixels.
-    pub matches: Vec<[f32; 4]>,
-    /// Milliseconds the round spent handing the frames over (copying them for the writer).
-    pub copy_ms: f64,
-    /// Milliseconds the background writer took to encode and write both PNGs.
-    pub write_ms: f64,
-}
-
-impl FrameRecord {
-    /// The estimate's distance from the truth, metres (`None` without an estimate).
-    pub fn error_m(&self) -> Option<f64> {
-        self.estimate
-            .map(|e| (e[0] - self.truth[0]).hypot(e[1] - self.truth[1]))
     }
 }
 
@@ -276,7 +226,7 @@ pub enum FrameRecorderError {
 /// whole line, flushed (several agents append to the same file, each record by one write).
 #[derive(Debug)]
 pub struct FrameRecorder {
-    spec: crate::config::FrameRecording,
+    spec: FrameRecording,
     queue: Option<std::sync::mpsc::SyncSender<FrameJob>>,
     writer: Option<std::thread::JoinHandle<u64>>,
     /// Records dropped because the writer was still busy with earlier ones.
@@ -289,7 +239,7 @@ const FRAME_QUEUE: usize = 4;
 impl FrameRecorder {
     /// Creates `spec.dir/frames` and starts the writer thread of agent `agent`.
     pub fn start(
-        spec: &crate::config::FrameRecording,
+        spec: &FrameRecording,
         agent: u32,
     ) -> Result<Self, FrameRecorderError> {
         let folder = spec.dir.join("frames");
@@ -463,7 +413,6 @@ fn write_job(dir: &std::path::Path, job: FrameJob) -> Result<(), WriteError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::FrameRecording;
 
     fn record(round: u64) -> FrameRecord {
         FrameRecord {

@@ -1,23 +1,19 @@
-//! One drone of the swarm as a process: its body (true pose and kinematics), its camera,
-//! its perception, and its part in the gossip protocol.
+//! One drone of the swarm as a process (`agent`): its camera, its perception, and its part in
+//! the gossip protocol. The true positions are not the agent's: the orchestrator's world owns
+//! them and sends each agent its own with every round command.
 //!
 //! ```
-//! use agent::motion::PathKind;
-//! let mid = PathKind::Straight.point([0.0, 0.0], [2.0, 0.0], 0.5);
-//! assert_eq!(mid, [1.0, 0.0]);
+//! use agent::perception::Miss;
+//! assert_eq!(Miss::Dropout.to_string(), "dropout");
 //! ```
 
-/// The body: true position and kinematics.
-pub mod body;
-/// The camera of the `vision` model.
+/// The onboard camera of the `vision` model and the frame recorder.
 pub mod camera;
-/// Chrome/Perfetto trace events from `tracing` spans.
-pub mod chrome_trace;
-/// The run configuration (JSON, written by the orchestrator) and fault-injection flags.
-pub mod config;
-/// Motion paths shared by the agent's body and the orchestrator's safety monitor.
-pub mod motion;
-/// Truth-plus-error perception models.
+/// The agent's error type.
+pub mod error;
+/// What the agent perceives with: a truth-plus-error model or the vision pipeline.
 pub mod perception;
-/// The agent process: ports, round protocol, faults, liveness.
+/// The agent's part of one round.
+pub mod round;
+/// The agent process: start, serve, faults, liveness, leave.
 pub mod runtime;

@@ -1,13 +1,13 @@
 //! The `agent` binary: one drone process, started by the orchestrator (`swarm launch`).
 //!
-//! `agent --config RUN.json --id I --position X,Y [--fault F] [--trace-out FILE]`
-use agent::chrome_trace::ChromeTrace;
-use agent::config::{AgentConfig, Fault};
+//! `agent --config RUN.json --id I [--fault F] [--trace-out FILE]`
 use agent::runtime::{Agent, Exit, Options};
 use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use swarm_protocol::config::{AgentConfig, Fault};
+use swarm_protocol::trace::ChromeTrace;
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use tracing_subscriber::{EnvFilter, Layer};
@@ -22,9 +22,6 @@ struct Cli {
     /// This agent's id: 0 is the leader, 1..=N the followers.
     #[arg(long)]
     id: u32,
-    /// Initial true position `X,Y` in world metres.
-    #[arg(long, value_parser = parse_position, allow_hyphen_values = true)]
-    position: [f64; 2],
     /// Fault to inject: crash-after-round=K, abort-after-round=K, silent-after-round=K,
     /// ignore-stop.
     #[arg(long, value_parser = Fault::parse)]
@@ -32,20 +29,6 @@ struct Cli {
     /// Write this process's tracing spans (Chrome trace events) to FILE at exit.
     #[arg(long)]
     trace_out: Option<PathBuf>,
-}
-
-fn parse_position(s: &str) -> Result<[f64; 2], String> {
-    let (x, y) = s
-        .split_once(',')
-        .ok_or_else(|| format!("position {s:?}: expected X,Y"))?;
-    let num = |v: &str| {
-        v.trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|f| f.is_finite())
-            .ok_or_else(|| format!("position {s:?}: {v:?} is not a finite number"))
-    };
-    Ok([num(x)?, num(y)?])
 }
 
 fn main() -> ExitCode {
@@ -107,7 +90,6 @@ fn run(cli: &Cli) -> anyhow::Result<Exit> {
     let mut agent = Agent::start(Options {
         config,
         id: cli.id,
-        position: cli.position,
         fault: cli.fault,
     })
     .with_context(|| format!("agent {} cannot start", cli.id))?;

@@ -1,13 +1,24 @@
 //! Perception models that are defined as the truth plus an error: pure functions of the true
 //! relative position, their parameters and a seeded generator.
 //!
-//! The `vision` model is not here: it estimates from rendered frames (see [`crate::camera`]).
-//! Every model may fail (a `dropout`, or an empirical sample whose estimate failed); a failed
-//! estimate makes the gossip pair skip the round.
+//! [`Perception`] is what an agent perceives with: one of these models, or the `vision` model,
+//! which owns the agent's camera and its frame ports and estimates from rendered frames (see
+//! [`crate::camera`]). Every model may fail (a `dropout`, an empirical sample whose estimate
+//! failed, a vision failure); a failed estimate makes the gossip pair skip the round.
 
-use crate::config::{ErrorSample, ModelSpec, PerceptionSpec, SigmaSpec};
-use crate::motion::{Vec2, wrap_angle};
+use crate::camera::{FrameRecord, FrameRecorder, OnboardCamera};
+use crate::error::AgentError;
+use broker_free_ipc::frame::FrameReceiveError;
+use broker_free_ipc::{FramePublisher, FrameSubscriber, Node};
 use controller::{LogPolarQuantizer, Polar};
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use std::time::Instant;
+use swarm_protocol::agent_to_orchestrator::Miss as WireMiss;
+use swarm_protocol::config::{AgentConfig, ErrorSample, ModelSpec, PerceptionSpec, SigmaSpec};
+use swarm_protocol::motion::Vec2;
+use swarm_protocol::orchestrator_to_agent::RoundCommand;
+use swarm_protocol::{seeds, topics};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -23,6 +34,20 @@ pub enum Miss {
     /// The true relative position is at the origin or not finite: nothing to perceive.
     #[error("degenerate true relative position")]
     Degenerate,
+    /// The predecessor's frame did not arrive within the peer deadline.
+    #[error("the predecessor's frame did not arrive in time")]
+    FrameTimeout,
+}
+
+impl Miss {
+    /// As the round report says it.
+    pub fn wire(self) -> WireMiss {
+        match self {
+            Self::Dropout => WireMiss::Dropout,
+            Self::Failed | Self::Degenerate => WireMiss::Failed,
+            Self::FrameTimeout => WireMiss::FrameTimeout,
+        }
+    }
 }
 
 /// Building a truth-plus-error model failed.
@@ -154,7 +179,7 @@ impl NoiseModel {
         if self.dropout > 0.0 && rng.random::<f64>() < self.dropout {
             return Err(Miss::Dropout);
         }
-        let p = Polar::from_cartesian(truth[0], truth[1]);
+        let p = Polar::from_cartesian(truth.x, truth.y);
         if !(p.r.is_finite() && p.r > 0.0 && p.theta.is_finite()) {
             return Err(Miss::Degenerate);
         }
@@ -177,7 +202,7 @@ impl NoiseModel {
             }
         };
         let (x, y) = est.to_cartesian();
-        Ok([x, y])
+        Ok(Vec2::new(x, y))
     }
 
     /// A point drawn uniformly (in `ln r` and `θ`) strictly inside the cell of `p`.
@@ -221,20 +246,209 @@ fn nearest_sample<'a>(sorted: &'a [ErrorSample], r: f64, rng: &mut impl Rng) -> 
     &sorted[rng.random_range(lo..hi)]
 }
 
-/// An error sample from a true `(r, θ)` and an estimate `(r̂, θ̂)`, `None` estimate for a failure.
-pub fn error_sample(r: f64, theta: f64, estimate: Option<(f64, f64)>) -> ErrorSample {
-    match estimate {
-        Some((rh, th)) => ErrorSample {
-            r,
-            ln_ratio: Some((rh / r).ln()),
-            dtheta: Some(wrap_angle(th - theta)),
-        },
-        None => ErrorSample {
-            r,
-            ln_ratio: None,
-            dtheta: None,
-        },
+/// What an agent perceives with. The `vision` model owns the camera and the frame ports, so
+/// "vision without a camera" cannot be built.
+#[derive(Debug)]
+pub enum Perception {
+    /// A truth-plus-error model over the true relative position each round command carries.
+    Noise(NoiseModel),
+    /// Rendered frames through the vision pipeline.
+    Vision(Box<Vision>),
+}
+
+/// The `vision` model of one agent: its camera, the frames it publishes for its successor, its
+/// predecessor's frames and, for a follower, the recorder of the frames it estimates from.
+#[derive(Debug)]
+pub struct Vision {
+    camera: OnboardCamera,
+    frames_out: FramePublisher,
+    frames_in: Option<FrameSubscriber>,
+    recorder: Option<FrameRecorder>,
+}
+
+impl Perception {
+    /// The perception of agent `id` of the run configured by `config`; the `vision` model opens
+    /// its frame ports on `node`.
+    pub fn new(config: &AgentConfig, id: u32, node: &Node) -> Result<Self, AgentError> {
+        let quantizer = LogPolarQuantizer::new(config.step_radius, config.sectors)
+            .map_err(|e| AgentError::Config(e.to_string()))?;
+        let ModelSpec::Vision(spec) = &config.perception.model else {
+            return Ok(Self::Noise(NoiseModel::new(&config.perception, quantizer)?));
+        };
+        let camera = OnboardCamera::new(spec, config.altitude_m, config.perception.dropout)?;
+        let frames_out =
+            node.frame_publisher(&topics::frames(id), id, camera.frame_bytes())?;
+        let frames_in = match id {
+            0 => None,
+            _ => Some(node.frame_subscriber(&topics::frames(id - 1), id - 1)?),
+        };
+        // Only a follower estimates from frames, so only it records them.
+        let recorder = match &config.frames {
+            Some(spec) if id >= 1 && spec.every > 0 => Some(FrameRecorder::start(spec, id)?),
+            _ => None,
+        };
+        Ok(Self::Vision(Box::new(Vision {
+            camera,
+            frames_out,
+            frames_in,
+            recorder,
+        })))
     }
+
+    /// Agents `i-1` and `i` of the pair `(i, i+1)` capture a frame at their true position and
+    /// publish it for their successor (`vision` only). The lower agent `i` also perceives from its
+    /// own frame: it renders once into its own buffer and copies that into the loan; the result
+    /// says whether its own frame rendered (`None`: not rendered here).
+    pub fn capture(&mut self, id: u32, cmd: &RoundCommand) -> Result<Option<bool>, AgentError> {
+        let Self::Vision(v) = self else {
+            return Ok(None);
+        };
+        let lo = cmd.pair[0];
+        if id + 1 != lo && id != lo {
+            return Ok(None);
+        }
+        let position = Vec2::from(cmd.position);
+        let own = (id == lo).then(|| v.camera.render_own(position).is_ok());
+        let _s = tracing::info_span!("capture", agent = id, round = cmd.round).entered();
+        v.publish(id, cmd.round, position, own == Some(true))?;
+        Ok(own)
+    }
+
+    /// The estimate `ŷ` of agent `id` of the pair; `own_rendered` is what [`Perception::capture`]
+    /// returned. Waits for the predecessor's frame until `deadline` (`vision`).
+    pub fn perceive(
+        &mut self,
+        id: u32,
+        cmd: &RoundCommand,
+        truth: Vec2,
+        deadline: Instant,
+        own_rendered: Option<bool>,
+    ) -> Result<Result<Vec2, Miss>, AgentError> {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds::perception_seed(cmd.seed, id));
+        match self {
+            Self::Noise(model) => Ok(model.perceive(truth, &mut rng)),
+            Self::Vision(v) => v.perceive(id, cmd, truth, deadline, own_rendered, &mut rng),
+        }
+    }
+
+    /// Writes the frames still queued (call before the process ends).
+    pub fn finish(&mut self, id: u32) {
+        if let Self::Vision(v) = self
+            && let Some(mut f) = v.recorder.take()
+        {
+            let failed = f.finish();
+            if failed > 0 || f.dropped > 0 {
+                tracing::warn!(agent = id, failed, dropped = f.dropped, "frames not recorded");
+            }
+        }
+    }
+}
+
+impl Vision {
+    /// Publishes the frame at `position` (the copy of its own frame when `copy_own`).
+    fn publish(
+        &mut self,
+        id: u32,
+        round: u64,
+        position: Vec2,
+        copy_own: bool,
+    ) -> Result<(), AgentError> {
+        let mut loan = self.frames_out.loan(self.camera.geometry())?;
+        {
+            let h = loan.header_mut();
+            h.round = round;
+            h.altitude_m = self.camera.altimeter(position);
+            h.capture_time_ns = now_ns();
+        }
+        if copy_own {
+            loan.pixels_mut().copy_from_slice(self.camera.own_frame());
+        } else {
+            let _s = tracing::info_span!("render", agent = id, round).entered();
+            self.camera.render_into(position, loan.pixels_mut())?;
+        }
+        let _s = tracing::info_span!("publish", agent = id, round).entered();
+        loan.send()?;
+        Ok(())
+    }
+
+    fn perceive(
+        &mut self,
+        id: u32,
+        cmd: &RoundCommand,
+        truth: Vec2,
+        deadline: Instant,
+        own_rendered: Option<bool>,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Result<Result<Vec2, Miss>, AgentError> {
+        let round = cmd.round;
+        let Some(frames_in) = &self.frames_in else {
+            return Err(AgentError::Config("the leader has no predecessor".into()));
+        };
+        let own_ok = match own_rendered {
+            Some(ok) => ok,
+            None => match self.camera.render_own(Vec2::from(cmd.position)) {
+                Ok(()) => true,
+                Err(e) => {
+                    tracing::warn!(agent = id, round, error = %e, "cannot render the own frame");
+                    false
+                }
+            },
+        };
+        let frame = loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match frames_in.recv_timeout(left) {
+                Ok(Some(f)) if f.header().round == round => break f,
+                // A frame of an earlier round nobody consumed, or a malformed one.
+                Ok(Some(_)) | Err(FrameReceiveError::Malformed { .. }) => continue,
+                Ok(None) => return Ok(Err(Miss::FrameTimeout)),
+                Err(e) => return Err(e.into()),
+            }
+        };
+        let pred_altitude = frame.header().altitude_m;
+        let estimate = if own_ok {
+            self.camera.estimate(frame.pixels(), pred_altitude, rng)
+        } else {
+            Err(Miss::Failed)
+        };
+        // The pair's follower records what it estimated from (every K rounds).
+        if id == cmd.pair[1]
+            && let Some(rec) = self.recorder.as_mut()
+            && rec.records(round)
+        {
+            let _s = tracing::info_span!("hand_over_frames", round).entered();
+            let (width, height) = self.camera.size();
+            let diag = estimate
+                .is_ok()
+                .then(|| self.camera.last_diagnostics())
+                .flatten();
+            let record = FrameRecord {
+                round,
+                pair: cmd.pair,
+                agent: id,
+                pred: String::new(),
+                cur: String::new(),
+                width,
+                height,
+                pred_altitude_m: pred_altitude,
+                estimate: estimate.ok().map(Into::into),
+                miss: estimate.err().map(|m| m.to_string()),
+                truth: truth.into(),
+                model: diag.map(|d| d.model.to_string()),
+                matches: diag.map(|d| d.inlier_pairs.clone()).unwrap_or_default(),
+                copy_ms: 0.0,
+                write_ms: 0.0,
+            };
+            rec.submit(record, frame.pixels(), self.camera.own_frame());
+        }
+        Ok(estimate)
+    }
+}
+
+fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+        .unwrap_or(0)
 }
 
 #[cfg(test)]
@@ -256,7 +470,7 @@ mod tests {
     fn exact_perception_returns_the_truth() {
         let m = model(ModelSpec::Exact, 0.0);
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
-        assert_eq!(m.perceive([3.0, -4.0], &mut rng), Ok([3.0, -4.0]));
+        assert_eq!(m.perceive(Vec2::new(3.0, -4.0), &mut rng), Ok(Vec2::new(3.0, -4.0)));
     }
 
     #[test]
@@ -265,8 +479,8 @@ mod tests {
         let all = model(ModelSpec::Exact, 1.0);
         let none = model(ModelSpec::Contract, 0.0);
         for _ in 0..100 {
-            assert_eq!(all.perceive([5.0, 0.0], &mut rng), Err(Miss::Dropout));
-            assert!(none.perceive([5.0, 0.0], &mut rng).is_ok());
+            assert_eq!(all.perceive(Vec2::new(5.0, 0.0), &mut rng), Err(Miss::Dropout));
+            assert!(none.perceive(Vec2::new(5.0, 0.0), &mut rng).is_ok());
         }
     }
 
@@ -299,7 +513,7 @@ mod tests {
             0.0,
         );
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
-        let truth = [5.0, 1.0];
+        let truth = Vec2::new(5.0, 1.0);
         let cell = q().cell_of_cartesian(5.0, 1.0).expect("cell");
         let broken = (0..200)
             .filter(|_| {
@@ -313,8 +527,8 @@ mod tests {
     #[test]
     fn empirical_failures_are_misses_and_errors_are_applied_to_the_truth() {
         let samples = vec![
-            error_sample(5.0, 0.0, Some((5.5, 0.1))),
-            error_sample(50.0, 0.0, None),
+            ErrorSample::from_estimate(5.0, 0.0, Some((5.5, 0.1))),
+            ErrorSample::from_estimate(50.0, 0.0, None),
         ];
         let m = NoiseModel::new(
             &PerceptionSpec {
@@ -328,7 +542,7 @@ mod tests {
         // Both samples are among the 16 nearest: some draws fail, the others carry +10 %, +0.1 rad.
         let (mut ok, mut failed) = (0, 0);
         for _ in 0..200 {
-            match m.perceive([10.0, 0.0], &mut rng) {
+            match m.perceive(Vec2::new(10.0, 0.0), &mut rng) {
                 Ok(e) => {
                     let p = Polar::from_cartesian(e[0], e[1]);
                     assert!(
@@ -347,7 +561,7 @@ mod tests {
     #[test]
     fn the_nearest_window_holds_the_closest_samples() {
         let sorted: Vec<ErrorSample> = (1..=100)
-            .map(|i| error_sample(f64::from(i), 0.0, Some((f64::from(i), 0.0))))
+            .map(|i| ErrorSample::from_estimate(f64::from(i), 0.0, Some((f64::from(i), 0.0))))
             .collect();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
         for _ in 0..500 {
@@ -363,7 +577,7 @@ mod tests {
         ) {
             let m = model(ModelSpec::Contract, 0.0);
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-            let truth = [r * theta.cos(), r * theta.sin()];
+            let truth = Vec2::new(r * theta.cos(), r * theta.sin());
             let e = m.perceive(truth, &mut rng).expect("no dropout");
             prop_assert_eq!(q().cell_of_cartesian(e[0], e[1]).ok(), q().cell_of_cartesian(truth[0], truth[1]).ok());
         }
