@@ -3,11 +3,36 @@
 
 use std::time::Duration;
 
-use broker_free_ipc::agent_to_agent::GossipExchange;
 use broker_free_ipc::liveness::{self, Liveness};
-use broker_free_ipc::{FrameGeometry, PixelFormat, RunId, Swarm, WaitMode};
+use broker_free_ipc::{
+    FrameGeometry, Message, Node, PixelFormat, Qos, RunId, Topic, WaitMode, ZeroCopySend,
+};
 
-/// Removes the run's leftover segment when dropped (declare it before the run's `Swarm`s).
+/// The limits of the message topics of these tests.
+const QOS: Qos = Qos {
+    max_publishers: 2,
+    max_subscribers: 2,
+    max_nodes: 4,
+    buffer: 8,
+};
+
+/// A message of this test only (the transport knows no swarm message).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+struct Note {
+    round: u64,
+    sender: u32,
+    k: i32,
+    value: f64,
+}
+
+impl Message for Note {}
+
+fn topic(path: &str) -> Topic {
+    Topic::new(path).expect("valid topic")
+}
+
+/// Removes the run's leftover segment when dropped (declare it before the run's `Node`s).
 struct Tidy(RunId);
 
 impl Drop for Tidy {
@@ -20,10 +45,11 @@ impl Drop for Tidy {
 fn a_frame_and_a_message_cross_between_two_nodes_of_one_run() {
     let run = RunId::unique("inproc");
     let _tidy = Tidy(run.clone());
-    let a = Swarm::open(&run, "agent-0").expect("open a");
-    let b = Swarm::open(&run, "agent-1").expect("open b");
-    let sub = b.frame_subscriber(0).expect("sub");
-    let mut publisher = a.frame_publisher(0, 64 * 48 * 3).expect("pub");
+    let a = Node::open(&run, "node-a").expect("open a");
+    let b = Node::open(&run, "node-b").expect("open b");
+    let frames = topic("frames/camera-0");
+    let sub = b.frame_subscriber(&frames, 0).expect("sub");
+    let mut publisher = a.frame_publisher(&frames, 0, 64 * 48 * 3).expect("pub");
     let g = FrameGeometry {
         width: 64,
         height: 48,
@@ -39,7 +65,7 @@ fn a_frame_and_a_message_cross_between_two_nodes_of_one_run() {
         .recv_timeout(Duration::from_secs(5))
         .expect("recv")
         .expect("a frame within 5 s");
-    assert_eq!(frame.header().round, 5);
+    assert_eq!((frame.header().round, frame.header().camera), (5, 0));
     assert_eq!(frame.pixels().len(), 64 * 48 * 3);
     assert!(
         frame
@@ -49,15 +75,19 @@ fn a_frame_and_a_message_cross_between_two_nodes_of_one_run() {
             .all(|(i, p)| *p == (i % 253) as u8)
     );
 
-    let gp = a.gossip_publisher(0).expect("gossip pub");
-    let gs = b.gossip_subscriber(0).expect("gossip sub");
-    let msg = GossipExchange {
+    let gp = a
+        .publisher::<Note>(&topic("test/notes"), QOS)
+        .expect("note pub");
+    let gs = b
+        .subscriber::<Note>(&topic("test/notes"), QOS)
+        .expect("note sub");
+    let msg = Note {
         round: 9,
         sender: 0,
-        cell_k: -3,
-        ..GossipExchange::default()
+        k: -3,
+        value: 0.5,
     };
-    gp.send(&msg).expect("send gossip");
+    gp.send(&msg).expect("send note");
     assert_eq!(
         gs.recv(WaitMode::BusyPoll, Duration::from_secs(5))
             .expect("recv"),
@@ -71,7 +101,7 @@ fn a_frame_and_a_message_cross_between_two_nodes_of_one_run() {
     let nodes = a.nodes().expect("nodes");
     let mut names: Vec<_> = nodes.iter().map(|n| n.name.clone()).collect();
     names.sort();
-    assert_eq!(names, ["agent-0", "agent-1"]);
+    assert_eq!(names, ["node-a", "node-b"]);
     assert!(nodes.iter().all(|n| n.liveness == Liveness::Alive));
 }
 
@@ -79,8 +109,10 @@ fn a_frame_and_a_message_cross_between_two_nodes_of_one_run() {
 fn sending_an_unwritten_frame_is_an_error_and_too_large_a_frame_is_refused() {
     let run = RunId::unique("inproc");
     let _tidy = Tidy(run.clone());
-    let a = Swarm::open(&run, "agent-0").expect("open");
-    let mut publisher = a.frame_publisher(0, 100).expect("pub");
+    let a = Node::open(&run, "node-a").expect("open");
+    let mut publisher = a
+        .frame_publisher(&topic("frames/camera-0"), 0, 100)
+        .expect("pub");
     let small = FrameGeometry {
         width: 10,
         height: 10,
@@ -109,8 +141,10 @@ fn thread_cpu_ticks() -> u64 {
 fn an_idle_event_wait_uses_no_cpu_while_busy_polling_does() {
     let run = RunId::unique("idle");
     let _tidy = Tidy(run.clone());
-    let swarm = Swarm::open(&run, "agent-1").expect("open");
-    let sub = swarm.report_subscriber().expect("sub");
+    let node = Node::open(&run, "node-b").expect("open");
+    let sub = node
+        .subscriber::<u64>(&topic("test/idle"), QOS)
+        .expect("sub");
     let wait = Duration::from_millis(600);
 
     let t0 = thread_cpu_ticks();
@@ -131,25 +165,29 @@ fn an_idle_event_wait_uses_no_cpu_while_busy_polling_does() {
 
 #[test]
 fn wait_any_reports_which_subscriber_has_data_and_times_out_empty() {
-    use broker_free_ipc::agent_to_agent::Displacement;
     use broker_free_ipc::wait::wait_any;
     let run = RunId::unique("waitany");
     let _tidy = Tidy(run.clone());
-    let a = Swarm::open(&run, "agent-0").expect("open");
-    let b = Swarm::open(&run, "agent-1").expect("open");
-    let commands = b.round_command_subscriber().expect("sub");
-    let moves = b.displacement_subscriber().expect("sub");
+    let a = Node::open(&run, "node-a").expect("open");
+    let b = Node::open(&run, "node-b").expect("open");
+    let commands = b
+        .subscriber::<u32>(&topic("test/commands"), QOS)
+        .expect("sub");
+    let moves = b
+        .subscriber::<Note>(&topic("test/moves"), QOS)
+        .expect("sub");
     assert_eq!(
         wait_any(&[&commands, &moves], Duration::from_millis(50)).expect("wait"),
         Vec::<usize>::new()
     );
-    let d = Displacement {
+    let d = Note {
+        round: 1,
         sender: 0,
-        dx: 1.0,
-        ..Displacement::default()
+        k: 0,
+        value: 1.0,
     };
     // keep the publisher alive: a subscriber that never polled while it lived misses its data
-    let publisher = a.displacement_publisher().expect("pub");
+    let publisher = a.publisher::<Note>(&topic("test/moves"), QOS).expect("pub");
     publisher.send(&d).expect("send");
     assert_eq!(
         wait_any(&[&commands, &moves], Duration::from_secs(5)).expect("wait"),

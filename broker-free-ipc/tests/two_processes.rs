@@ -1,24 +1,20 @@
 //! Integration tests with real processes and real shared memory: the second process is this
 //! crate's `ipc-peer` helper binary. Each test uses its own run id, so they run in parallel.
 
-// Messages are built with `..Default::default()` even when every field is set today, so that
-// fields the runtime adds later do not break these tests.
-#![allow(clippy::needless_update)]
+#[path = "../src/bin/ipc-peer/messages.rs"]
+mod messages;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, HashMap};
 use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
-use broker_free_ipc::agent_to_agent::{Displacement, GossipExchange};
-use broker_free_ipc::agent_to_orchestrator::{ExitReason, Exiting, Hello, Report, ReportFlags};
 use broker_free_ipc::frame::{FrameReceiveError, GeometryError, MalformedFrame, pixel_checksum};
 use broker_free_ipc::liveness::{self, Liveness};
-use broker_free_ipc::names::Topic;
-use broker_free_ipc::orchestrator_to_agent::{CommandKind, PerceptionModelKind, RoundCommand};
-use broker_free_ipc::{Message, PixelFormat, RunId, Swarm};
+use broker_free_ipc::{FrameSubscriber, Message, Node, PixelFormat, Publisher, RunId, Subscriber};
+use messages::{CONTROL, COUNTERS, Control, PROBES, Probe, QOS, SHAPES, Shape};
 
 const PEER: &str = env!("CARGO_BIN_EXE_ipc-peer");
 /// Watchdog for every wait in these tests (generous: debug builds on a shared machine).
@@ -125,7 +121,7 @@ fn run_id(tag: &str) -> RunId {
     RunId::unique(tag)
 }
 
-/// The arguments of `ipc-peer frames-pub` for agent 0 of `run`: `count` frames (0: until its
+/// The arguments of `ipc-peer frames-pub` for camera 0 of `run`: `count` frames (0: until its
 /// stdin closes) of `width` x `height` pixels, then `extra` (`--format`, `--seed`, `--round`,
 /// `--interval-ms`, `--hold`).
 fn frames_pub(run: &RunId, width: u32, height: u32, count: u64, extra: &[&str]) -> Vec<String> {
@@ -133,7 +129,7 @@ fn frames_pub(run: &RunId, width: u32, height: u32, count: u64, extra: &[&str]) 
         "frames-pub",
         "--run",
         run.as_str(),
-        "--agent",
+        "--camera",
         "0",
         "--width",
         &width.to_string(),
@@ -148,7 +144,13 @@ fn frames_pub(run: &RunId, width: u32, height: u32, count: u64, extra: &[&str]) 
     args
 }
 
-/// Removes the run's leftover segment when dropped (declare it before the run's `Swarm` and
+/// Camera 0's frames, as the `ipc-peer` frame commands publish them.
+fn camera_0(node: &Node) -> FrameSubscriber {
+    node.frame_subscriber(&messages::frames(0), 0)
+        .expect("frame subscriber")
+}
+
+/// Removes the run's leftover segment when dropped (declare it before the run's `Node` and
 /// peers, so it is dropped after them).
 struct Tidy(RunId);
 
@@ -192,8 +194,8 @@ fn frames_cross_between_two_processes_bit_exact_for_several_sizes() {
     for (width, height, format, channels) in sizes {
         let run = run_id("frames");
         let _tidy = Tidy(run.clone());
-        let swarm = Swarm::open(&run, "agent-1").expect("open");
-        let sub = swarm.frame_subscriber(0).expect("subscriber");
+        let node = Node::open(&run, "reader").expect("open");
+        let sub = camera_0(&node);
         let peer = Peer::ready(&frames_pub(
             &run,
             width,
@@ -213,7 +215,7 @@ fn frames_cross_between_two_processes_bit_exact_for_several_sizes() {
                 .expect("a frame before the watchdog");
             let hd = frame.header();
             assert_eq!(
-                (hd.agent, hd.width, hd.height, hd.sequence, hd.round),
+                (hd.camera, hd.width, hd.height, hd.sequence, hd.round),
                 (0, width, height, expected_seq, 17)
             );
             assert_eq!(hd.pixel_format.channels(), Some(channels as u32));
@@ -239,12 +241,8 @@ fn frames_cross_between_two_processes_bit_exact_for_several_sizes() {
     }
 }
 
-/// Sends `msg` on `topic`, receives the echo from `x/echo/<name>`, and compares.
-fn round_trip<T: Message + PartialEq>(
-    publisher: &broker_free_ipc::Publisher<T>,
-    echo: &broker_free_ipc::Subscriber<T>,
-    msg: T,
-) {
+/// Sends `msg` to the echo peer and compares what comes back, every field.
+fn round_trip<T: Message + PartialEq>(publisher: &Publisher<T>, echo: &Subscriber<T>, msg: T) {
     assert_eq!(
         publisher.send(&msg).expect("send"),
         1,
@@ -259,103 +257,56 @@ fn round_trip<T: Message + PartialEq>(
     );
 }
 
-fn echo_sub<T: Message>(swarm: &Swarm, name: &str) -> broker_free_ipc::Subscriber<T> {
-    swarm
-        .subscriber(&Topic::custom(&format!("echo/{name}")).expect("topic"))
-        .expect("echo subscriber")
+/// A publisher on `path` and a subscriber on the echo peer's answer topic.
+fn echoed<T: Message>(node: &Node, path: &str) -> (Publisher<T>, Subscriber<T>) {
+    let back = node
+        .subscriber(&messages::echo(path), QOS)
+        .expect("echo subscriber");
+    let out = node
+        .publisher(&messages::topic(path), QOS)
+        .expect("publisher");
+    (out, back)
 }
 
 #[test]
-fn every_message_type_round_trips_between_two_processes() {
+fn every_kind_of_message_field_round_trips_between_two_processes() {
     let run = run_id("echo");
     let _tidy = Tidy(run.clone());
-    let swarm = Swarm::open(&run, "orchestrator").expect("open");
-    let e_cmd = echo_sub::<RoundCommand>(&swarm, "round-command");
-    let e_gossip = echo_sub::<GossipExchange>(&swarm, "gossip");
-    let e_disp = echo_sub::<Displacement>(&swarm, "displacement");
-    let e_report = echo_sub::<Report>(&swarm, "report");
-    let e_hello = echo_sub::<Hello>(&swarm, "hello");
-    let e_exit = echo_sub::<Exiting>(&swarm, "exiting");
+    let node = Node::open(&run, "tester").expect("open");
+    let (probes, e_probes) = echoed::<Probe>(&node, PROBES);
+    let (shapes, e_shapes) = echoed::<Shape>(&node, SHAPES);
+    let (counters, e_counters) = echoed::<u64>(&node, COUNTERS);
+    let (control, e_control) = echoed::<Control>(&node, CONTROL);
     let mut peer = Peer::ready(&["echo", "--run", run.as_str()]);
 
-    let commands = swarm.round_command_publisher().expect("pub");
-    let cmd = RoundCommand {
-        round: 12,
-        seed: 0xfeed_beef_1234,
-        pair_lo: 3,
-        pair_hi: 4,
-        kind: CommandKind::ROUND,
-        model: PerceptionModelKind::LOGNORMAL,
-        dropout: 0.125,
-        sigma_log_r: 0.01,
-        sigma_log_r_per_m: 0.002,
-        sigma_theta: 0.03,
-        ..RoundCommand::default()
-    };
-    round_trip(&commands, &e_cmd, cmd);
-
-    let g = GossipExchange {
-        round: 12,
-        sender: 1,
-        cell_k: -2,
-        cell_s: 15,
-        target_k: 7,
-        target_s: 1,
-        estimate_failed: 1,
-        ..GossipExchange::default()
-    };
-    round_trip(&swarm.gossip_publisher(1).expect("pub"), &e_gossip, g);
-
-    let d = Displacement {
-        round: 12,
-        sender: 3,
-        dx: -1.5,
-        dy: 1e-9,
-        ..Displacement::default()
-    };
-    round_trip(&swarm.displacement_publisher().expect("pub"), &e_disp, d);
-
-    let r = Report {
-        round: 12,
-        agent: 4,
-        flags: ReportFlags::MOVED.with(ReportFlags::ESTIMATE_FAILED),
-        perceived_r: 5.25,
-        perceived_theta: -0.5,
-        cell_k: 3,
-        cell_s: 9,
-        true_dx: 4.0,
-        true_dy: -3.0,
-        moved_dx: 0.75,
-        moved_dy: f64::MIN_POSITIVE,
-        ..Report::default()
-    };
-    round_trip(&swarm.report_publisher().expect("pub"), &e_report, r);
-
-    let hello = Hello {
-        agent: 4,
-        pid: 4242,
-        ready: 1,
-        ..Hello::default()
-    };
-    round_trip(&swarm.hello_publisher().expect("pub"), &e_hello, hello);
-
-    let ex = Exiting {
-        round: 99,
-        agent: 4,
-        reason: ExitReason::STOP_REQUESTED,
-        ..Exiting::default()
-    };
-    round_trip(&swarm.exiting_publisher().expect("pub"), &e_exit, ex);
-
-    let stop = RoundCommand {
-        kind: CommandKind::STOP,
-        ..RoundCommand::default()
-    };
-    round_trip(&commands, &e_cmd, stop);
+    let variants = [
+        Shape::Nothing,
+        Shape::Point([-1.5, 1e-9]),
+        Shape::Cell { k: -2, s: 15 },
+        Shape::Tagged(u64::MAX, i32::MIN),
+    ];
+    for (n, shape) in variants.into_iter().enumerate() {
+        let probe = Probe {
+            id: 0xdead_0000 + n as u32,
+            count: 0xfeed_beef_1234 << n,
+            offset: -7 - n as i32,
+            value: 0.125 * n as f64 - 3.0,
+            pair: [3, u32::MAX - n as u32],
+            point: [f64::MIN_POSITIVE, -0.5, 5.25e300],
+            shape,
+        };
+        round_trip(&probes, &e_probes, probe);
+        round_trip(&shapes, &e_shapes, shape);
+    }
+    for count in [0, 1, u64::MAX] {
+        round_trip(&counters, &e_counters, count);
+    }
+    round_trip(&control, &e_control, Control::Hello { peer: 4, pid: 4242 });
+    round_trip(&control, &e_control, Control::Stop);
     peer.stdin.take();
     assert!(
         peer.finish().success(),
-        "echo peer exits cleanly after STOP"
+        "echo peer exits cleanly after Stop"
     );
 }
 
@@ -363,11 +314,12 @@ fn every_message_type_round_trips_between_two_processes() {
 fn two_concurrent_runs_are_isolated() {
     let (run_a, run_b) = (run_id("iso-a"), run_id("iso-b"));
     let (_tidy_a, _tidy_b) = (Tidy(run_a.clone()), Tidy(run_b.clone()));
-    let swarm_a = Swarm::open(&run_a, "agent-1").expect("open a");
-    let swarm_b = Swarm::open(&run_b, "agent-1").expect("open b");
-    let sub_a = swarm_a.frame_subscriber(0).expect("sub a");
-    let sub_b = swarm_b.frame_subscriber(0).expect("sub b");
-    let reports_b = swarm_b.report_subscriber().expect("reports b");
+    let node_a = Node::open(&run_a, "reader").expect("open a");
+    let node_b = Node::open(&run_b, "reader").expect("open b");
+    let sub_a = camera_0(&node_a);
+    let sub_b = camera_0(&node_b);
+    let probes = messages::topic(PROBES);
+    let probes_b = node_b.subscriber::<Probe>(&probes, QOS).expect("probes b");
     let peer_a = Peer::spawn(&frames_pub(
         &run_a,
         320,
@@ -397,16 +349,21 @@ fn two_concurrent_runs_are_isolated() {
     assert!(sub_b.try_recv().expect("recv").is_none());
 
     // a message in run A is not seen in run B
-    let reports_a_pub = swarm_a.report_publisher().expect("pub a");
-    let reports_a = swarm_a.report_subscriber().expect("sub a");
-    let r = Report {
-        agent: 9,
-        ..Report::default()
+    let probes_a_pub = node_a.publisher::<Probe>(&probes, QOS).expect("pub a");
+    let probes_a = node_a.subscriber::<Probe>(&probes, QOS).expect("sub a");
+    let r = Probe {
+        id: 9,
+        count: 1,
+        offset: -1,
+        value: 2.5,
+        pair: [1, 2],
+        point: [0.0; 3],
+        shape: Shape::Cell { k: 1, s: 2 },
     };
-    reports_a_pub.send(&r).expect("send");
-    assert_eq!(reports_a.recv_timeout(PATIENCE).expect("recv a"), Some(r));
+    probes_a_pub.send(&r).expect("send");
+    assert_eq!(probes_a.recv_timeout(PATIENCE).expect("recv a"), Some(r));
     assert_eq!(
-        reports_b
+        probes_b
             .recv_timeout(Duration::from_millis(200))
             .expect("recv b"),
         None
@@ -431,11 +388,16 @@ fn two_concurrent_runs_are_isolated() {
 fn a_publisher_killed_mid_stream_is_detected_cleaned_up_and_replaced() {
     let run = run_id("kill");
     let _tidy = Tidy(run.clone());
-    let swarm = Swarm::open(&run, "orchestrator").expect("open");
-    let sub = swarm.frame_subscriber(0).expect("sub");
+    let node = Node::open(&run, "reader").expect("open");
+    let sub = camera_0(&node);
     let before = run_files(&run);
-    let stream = frames_pub(&run, 640, 480, 0, &["--interval-ms", "5", "--seed", "3"]);
-    let mut victim = Peer::ready(&stream);
+    let mut victim = Peer::ready(&frames_pub(
+        &run,
+        640,
+        480,
+        0,
+        &["--interval-ms", "5", "--seed", "3"],
+    ));
     // mid-stream: a few frames have gone through
     for _ in 0..3 {
         assert!(sub.recv_timeout(PATIENCE).expect("recv").is_some());
@@ -457,27 +419,52 @@ fn a_publisher_killed_mid_stream_is_detected_cleaned_up_and_replaced() {
     let dead = liveness::dead_nodes(&run).expect("list");
     assert!(
         dead.iter()
-            .any(|n| n.pid == Some(victim_pid) && n.name == "agent-0"),
-        "the killed agent is listed dead: {dead:?}"
+            .any(|n| n.pid == Some(victim_pid) && n.name == messages::camera_node(0)),
+        "the killed camera is listed dead: {dead:?}"
     );
 
-    // a new publisher for the same agent starts (only one publisher slot: it needs the
-    // cleanup) and works; it removed the dead node when it opened the run
-    let mut successor = Peer::spawn(&stream);
+    // a new publisher for the same camera starts (only one publisher slot: it needs the
+    // cleanup) and works; it removed the dead node when it opened the run. Another seed than
+    // the victim's, so a frame of the victim still queued never passes for one of its own.
+    let mut successor = Peer::spawn(&frames_pub(
+        &run,
+        640,
+        480,
+        0,
+        &["--interval-ms", "5", "--seed", "4"],
+    ));
     let ready = successor.expect_line("ready");
     assert!(ready.contains("removed_dead=1"), "{ready}");
-    // drain frames of the victim still queued, then the successor's frames must arrive intact
-    let mut got_new = 0;
+    // the successor's sequence restarts at 0
+    let (first, first_sum) = successor.sent();
+    assert_eq!(first, 0, "a new publisher starts at sequence 0");
+    let mut sums = HashMap::from([(first, first_sum)]);
+    // frames are matched to the successor's `sent` lines by sequence number; the at most two
+    // frames of the victim still queued (the subscriber buffers two) do not match, every other
+    // frame must be the successor's, intact
+    let (mut got_new, mut stale) = (0, 0);
     let deadline = Instant::now() + PATIENCE;
     while got_new < 3 {
         assert!(Instant::now() < deadline, "no frames from the successor");
-        let (seq, sum) = successor.sent();
-        let _ = seq;
-        if let Some(f) = sub.recv_timeout(PATIENCE).expect("recv") {
-            // successor frames restart at sequence 0 and carry correct pixels
-            if f.header().sequence <= 2 && pixel_checksum(f.pixels()) == sum {
-                got_new += 1;
+        let Some(f) = sub.recv_timeout(PATIENCE).expect("recv") else {
+            continue;
+        };
+        let seq = f.header().sequence;
+        let sum = loop {
+            if let Some(s) = sums.get(&seq) {
+                break *s;
             }
+            let (s, c) = successor.sent();
+            sums.insert(s, c);
+        };
+        if pixel_checksum(f.pixels()) == sum {
+            got_new += 1;
+        } else {
+            stale += 1;
+            assert!(
+                stale <= 2,
+                "frame {seq} is neither the successor's nor one of the victim's two queued ones"
+            );
         }
     }
 
@@ -503,7 +490,7 @@ fn a_publisher_killed_mid_stream_is_detected_cleaned_up_and_replaced() {
         "refuses while this process's node is alive"
     );
     drop(sub);
-    drop(swarm);
+    drop(node);
     assert!(liveness::remove_run_leftovers(&run).expect("housekeeping") >= 1);
     assert_eq!(run_files(&run), BTreeSet::new());
 }
@@ -512,7 +499,7 @@ fn a_publisher_killed_mid_stream_is_detected_cleaned_up_and_replaced() {
 fn a_late_subscriber_gets_the_next_frame_not_an_old_one_or_garbage() {
     let run = run_id("late");
     let _tidy = Tidy(run.clone());
-    let swarm = Swarm::open(&run, "agent-1").expect("open");
+    let node = Node::open(&run, "reader").expect("open");
     let peer = Peer::ready(&frames_pub(
         &run,
         640,
@@ -528,7 +515,9 @@ fn a_late_subscriber_gets_the_next_frame_not_an_old_one_or_garbage() {
         last_before = seq;
     }
     // frame `last_before` was certainly sent before this subscriber exists
-    let sub = swarm.frame_subscriber(0).expect("late subscriber");
+    let sub = node
+        .frame_subscriber(&messages::frames(0), 0)
+        .expect("late subscriber");
     let frame = sub.recv_timeout(PATIENCE).expect("recv").expect("a frame");
     let seq = frame.header().sequence;
     assert!(
@@ -555,13 +544,13 @@ fn a_late_subscriber_gets_the_next_frame_not_an_old_one_or_garbage() {
 fn malformed_and_truncated_frames_give_typed_errors() {
     let run = run_id("bad");
     let _tidy = Tidy(run.clone());
-    let swarm = Swarm::open(&run, "agent-1").expect("open");
-    let sub = swarm.frame_subscriber(0).expect("sub");
+    let node = Node::open(&run, "reader").expect("open");
+    let sub = camera_0(&node);
     let mut peer = Peer::ready(&[
         "frames-bad",
         "--run",
         run.as_str(),
-        "--agent",
+        "--camera",
         "0",
         "--hold",
     ]);
@@ -607,7 +596,7 @@ fn malformed_and_truncated_frames_give_typed_errors() {
 
 #[test]
 fn an_invalid_run_id_is_a_typed_error() {
-    let err = Swarm::open_str("bad run/id", "x").expect_err("must fail");
+    let err = Node::open_str("bad run/id", "x").expect_err("must fail");
     assert!(err.to_string().contains("run id"), "{err}");
 }
 
@@ -650,9 +639,11 @@ fn a_killed_process_is_dead_to_iceoryx2_even_before_it_is_reaped() {
 fn a_last_message_survives_its_senders_exit_once_the_receiver_has_polled() {
     let run = run_id("last");
     let _tidy = Tidy(run.clone());
-    let swarm = Swarm::open(&run, "orchestrator").expect("open");
-    let hellos = swarm.hello_subscriber().expect("sub");
-    let mut peer = Peer::ready(&["hello-and-exit", "--run", run.as_str(), "--agent", "5"]);
+    let node = Node::open(&run, "reader").expect("open");
+    let hellos = node
+        .subscriber::<Control>(&messages::topic(CONTROL), QOS)
+        .expect("sub");
+    let mut peer = Peer::ready(&["hello-and-exit", "--run", run.as_str(), "--peer", "5"]);
     // connect to the peer's publisher while it is alive
     assert!(!hellos.has_pending().expect("poll"));
     let pid = peer.pid() as u32;
@@ -660,5 +651,5 @@ fn a_last_message_survives_its_senders_exit_once_the_receiver_has_polled() {
     assert!(peer.finish().success());
     // the sender has exited; its message is still delivered
     let hello = hellos.recv_timeout(PATIENCE).expect("recv");
-    assert_eq!(hello.map(|h| (h.agent, h.pid, h.ready)), Some((5, pid, 1)));
+    assert_eq!(hello, Some(Control::Hello { peer: 5, pid }));
 }

@@ -16,8 +16,8 @@ use std::mem::MaybeUninit;
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::time::{Duration, Instant};
 
-use broker_free_ipc::names;
-use broker_free_ipc::{FrameGeometry, PixelFormat, RunId, Swarm, WaitMode};
+use broker_free_ipc::names::{self, Topic};
+use broker_free_ipc::{FrameGeometry, Node, PixelFormat, RunId, WaitMode};
 use iceoryx2::prelude::{AllocationStrategy, ipc};
 
 use super::{Args, BoxError, say};
@@ -87,6 +87,11 @@ impl Params {
     }
 }
 
+/// The topic of the `wrapper` transport's frames (camera 0).
+const FRAME_TOPIC: &str = "bench/frames";
+/// The service name of the `raw` transport.
+const RAW_TOPIC: &str = "bench/raw";
+
 type RawServices = (
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>,
     iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
@@ -97,7 +102,7 @@ fn raw_service(
     node: &iceoryx2::node::Node<ipc::Service>,
     run: &RunId,
 ) -> Result<RawServices, BoxError> {
-    let name = names::service_name(run, &names::Topic::custom("bench/raw")?)?;
+    let name = names::service_name(run, &Topic::new(RAW_TOPIC)?)?;
     let pubsub = node
         .service_builder(&name)
         .publish_subscribe::<[u8]>()
@@ -152,13 +157,13 @@ trait Sender {
 struct WrapperSender {
     publisher: broker_free_ipc::FramePublisher,
     geometry: FrameGeometry,
-    _swarm: Swarm,
+    _node: Node,
 }
 
 impl WrapperSender {
     fn open(p: &Params) -> Result<Self, BoxError> {
-        let swarm = Swarm::open(&p.run, "bench-sender")?;
-        let publisher = swarm.frame_publisher(0, p.size)?;
+        let node = Node::open(&p.run, "bench-sender")?;
+        let publisher = node.frame_publisher(&Topic::new(FRAME_TOPIC)?, 0, p.size)?;
         let geometry = FrameGeometry {
             width: p.size as u32,
             height: 1,
@@ -167,7 +172,7 @@ impl WrapperSender {
         Ok(Self {
             publisher,
             geometry,
-            _swarm: swarm,
+            _node: node,
         })
     }
 }
@@ -190,13 +195,13 @@ struct RawSender {
     notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
     size: usize,
     _services: RawServices,
-    _swarm: Swarm,
+    _node: Node,
 }
 
 impl RawSender {
     fn open(p: &Params) -> Result<Self, BoxError> {
-        let swarm = Swarm::open(&p.run, "bench-sender")?;
-        let (pubsub, event) = raw_service(swarm.node(), &p.run)?;
+        let node = Node::open(&p.run, "bench-sender")?;
+        let (pubsub, event) = raw_service(node.iceoryx_node(), &p.run)?;
         let publisher = pubsub
             .publisher_builder()
             .initial_max_slice_len(p.size)
@@ -213,7 +218,7 @@ impl RawSender {
             notifier,
             size: p.size,
             _services: (pubsub, event),
-            _swarm: swarm,
+            _node: node,
         })
     }
 }
@@ -305,13 +310,13 @@ trait Receiver {
 struct WrapperReceiver {
     sub: broker_free_ipc::FrameSubscriber,
     mode: WaitMode,
-    _swarm: Swarm,
+    _node: Node,
 }
 
 impl WrapperReceiver {
     fn open(p: &Params) -> Result<Self, BoxError> {
-        let swarm = Swarm::open(&p.run, "bench-receiver")?;
-        let sub = swarm.frame_subscriber(0)?;
+        let node = Node::open(&p.run, "bench-receiver")?;
+        let sub = node.frame_subscriber(&Topic::new(FRAME_TOPIC)?, 0)?;
         let mode = if p.busy {
             WaitMode::BusyPoll
         } else {
@@ -320,7 +325,7 @@ impl WrapperReceiver {
         Ok(Self {
             sub,
             mode,
-            _swarm: swarm,
+            _node: node,
         })
     }
 }
@@ -344,13 +349,13 @@ struct RawReceiver {
     listener: iceoryx2::port::listener::Listener<ipc::Service>,
     busy: bool,
     _services: RawServices,
-    _swarm: Swarm,
+    _node: Node,
 }
 
 impl RawReceiver {
     fn open(p: &Params) -> Result<Self, BoxError> {
-        let swarm = Swarm::open(&p.run, "bench-receiver")?;
-        let (pubsub, event) = raw_service(swarm.node(), &p.run)?;
+        let node = Node::open(&p.run, "bench-receiver")?;
+        let (pubsub, event) = raw_service(node.iceoryx_node(), &p.run)?;
         let sub = pubsub
             .subscriber_builder()
             .buffer_size(2)
@@ -365,7 +370,7 @@ impl RawReceiver {
             listener,
             busy: p.busy,
             _services: (pubsub, event),
-            _swarm: swarm,
+            _node: node,
         })
     }
 }

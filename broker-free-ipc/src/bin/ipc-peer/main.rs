@@ -1,36 +1,39 @@
 //! `ipc-peer`: the second process of the crate's integration tests (and a small manual tool).
 //!
 //! ```text
-//! ipc-peer frames-pub --run R --agent A --width W --height H --format rgb8
+//! ipc-peer frames-pub --run R --camera C --width W --height H --format rgb8
 //!                     [--count N (0 = forever)] [--interval-ms M] [--seed S] [--round K] [--hold]
-//! ipc-peer frames-bad --run R --agent A [--hold]
+//! ipc-peer frames-bad --run R --camera C [--hold]
 //! ipc-peer echo       --run R [--timeout-ms T]
-//! ipc-peer hello-and-exit --run R [--agent A]
+//! ipc-peer hello-and-exit --run R [--peer P]
 //! ipc-peer bench-recv|bench-send --transport wrapper|raw|uds --run R --size N --count M
 //!                     [--warmup W] [--gap-us G] [--wait event|busy] [--socket PATH]
 //! ```
+//! Frames go on `frames/camera-<C>`, sent by the node `camera-<C>`; the message topics and
+//! types are the transport's own test ones ([`messages`]), no swarm message.
 //! `frames-bad` sends one malformed frame (then a valid one) per line read from stdin.
 //! `frames-pub` prints `ready` and then `sent <sequence> <checksum>` per frame; with `--hold`
-//! it stays alive until its stdin closes. `echo` copies every message type it receives back on
-//! the `x/echo/<type>` topics, prints `ready` once its ports are open, and exits after echoing a
-//! `STOP` round command (or after `--timeout-ms`).
+//! it stays alive until its stdin closes. `echo` copies every message it receives back on the
+//! `test/echo/<name>` topics, prints `ready` once its ports are open, and exits after echoing a
+//! [`Control::Stop`](messages::Control::Stop) (or after `--timeout-ms`).
 
 use std::collections::HashMap;
 use std::io::{BufRead, Write};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use broker_free_ipc::agent_to_agent::{Displacement, GossipExchange};
-use broker_free_ipc::agent_to_orchestrator::{Exiting, Hello, Report};
 use broker_free_ipc::frame::{FRAME_MAGIC, FRAME_VERSION, pixel_checksum};
-use broker_free_ipc::names::{self, Topic};
-use broker_free_ipc::orchestrator_to_agent::{CommandKind, RoundCommand};
 use broker_free_ipc::wait::{Waitable, wait_any};
-use broker_free_ipc::{FrameGeometry, FrameHeader, Message, PixelFormat, RunId, Swarm};
+use broker_free_ipc::{FrameGeometry, FrameHeader, Message, Node, PixelFormat, RunId};
+
+use messages::{CONTROL, COUNTERS, Control, PROBES, Probe, QOS, SHAPES, Shape};
 
 mod bench;
+mod messages;
 
 type BoxError = Box<dyn std::error::Error>;
+
+const SUBCOMMANDS: &str = "frames-pub, frames-bad, echo, hello-and-exit, bench-send, bench-recv";
 
 struct Args {
     command: String,
@@ -43,7 +46,7 @@ impl Args {
         let mut it = std::env::args().skip(1);
         let command = it
             .next()
-            .ok_or("missing subcommand (frames-pub, frames-bad, echo)")?;
+            .ok_or(format!("missing subcommand ({SUBCOMMANDS})"))?;
         let (mut kv, mut flags) = (HashMap::new(), Vec::new());
         let rest: Vec<String> = it.collect();
         let mut i = 0;
@@ -123,7 +126,7 @@ fn wait_for_stdin_eof() {
 
 fn frames_pub(args: &Args) -> Result<(), BoxError> {
     let run = RunId::new(&args.get::<String>("run", None)?)?;
-    let agent: u32 = args.get("agent", None)?;
+    let camera: u32 = args.get("camera", None)?;
     let geometry = FrameGeometry {
         width: args.get("width", None)?,
         height: args.get("height", None)?,
@@ -133,12 +136,13 @@ fn frames_pub(args: &Args) -> Result<(), BoxError> {
     let interval = Duration::from_millis(args.get("interval-ms", Some(0))?);
     let seed: u64 = args.get("seed", Some(1))?;
     let round: u64 = args.get("round", Some(0))?;
-    let swarm = Swarm::open(&run, &names::agent_node_name(agent))?;
-    let mut publisher = swarm.frame_publisher(agent, geometry.byte_len()?)?;
+    let node = Node::open(&run, &messages::camera_node(camera))?;
+    let mut publisher =
+        node.frame_publisher(&messages::frames(camera), camera, geometry.byte_len()?)?;
     say(&format!(
         "ready pid={} removed_dead={}",
         std::process::id(),
-        swarm.cleaned_on_open().removed.len()
+        node.cleaned_on_open().removed.len()
     ));
     // forever mode (--count 0) ends cleanly when stdin closes
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -184,14 +188,14 @@ fn next_line() -> bool {
 
 fn frames_bad(args: &Args) -> Result<(), BoxError> {
     let run = RunId::new(&args.get::<String>("run", None)?)?;
-    let agent: u32 = args.get("agent", None)?;
-    let swarm = Swarm::open(&run, &names::agent_node_name(agent))?;
-    let mut publisher = swarm.frame_publisher(agent, 640 * 480 * 3)?;
+    let camera: u32 = args.get("camera", None)?;
+    let node = Node::open(&run, &messages::camera_node(camera))?;
+    let mut publisher = node.frame_publisher(&messages::frames(camera), camera, 640 * 480 * 3)?;
     say("ready");
     let good = FrameHeader {
         magic: FRAME_MAGIC,
         version: FRAME_VERSION,
-        agent,
+        camera,
         pixel_format: PixelFormat::RGB8,
         width: 640,
         height: 480,
@@ -266,17 +270,17 @@ fn frames_bad(args: &Args) -> Result<(), BoxError> {
     Ok(())
 }
 
-/// One echoed message type: subscriber on the normal topic, publisher on `x/echo/<name>`.
+/// One echoed topic: a subscriber on `path`, a publisher on [`messages::echo`]`(path)`.
 struct Echo<T: Message> {
     sub: broker_free_ipc::Subscriber<T>,
     back: broker_free_ipc::Publisher<T>,
 }
 
 impl<T: Message> Echo<T> {
-    fn new(swarm: &Swarm, topic: &Topic, name: &str) -> Result<Self, BoxError> {
+    fn new(node: &Node, path: &str) -> Result<Self, BoxError> {
         Ok(Self {
-            sub: swarm.subscriber::<T>(topic)?,
-            back: swarm.publisher::<T>(&Topic::custom(&format!("echo/{name}"))?)?,
+            sub: node.subscriber::<T>(&messages::topic(path), QOS)?,
+            back: node.publisher::<T>(&messages::echo(path), QOS)?,
         })
     }
 
@@ -294,60 +298,42 @@ impl<T: Message> Echo<T> {
 fn echo(args: &Args) -> Result<(), BoxError> {
     let run = RunId::new(&args.get::<String>("run", None)?)?;
     let timeout = Duration::from_millis(args.get("timeout-ms", Some(30_000))?);
-    let swarm = Swarm::open(&run, "echo")?;
-    let cmd = Echo::<RoundCommand>::new(&swarm, &names::round_commands(), "round-command")?;
-    let gossip_sub = swarm.gossip_subscriber(1)?;
-    let gossip = Echo::<GossipExchange> {
-        sub: gossip_sub,
-        back: swarm.publisher(&Topic::custom("echo/gossip")?)?,
-    };
-    let disp = Echo::<Displacement>::new(&swarm, &names::displacements(), "displacement")?;
-    let report = Echo::<Report>::new(&swarm, &names::reports(), "report")?;
-    let hello = Echo::<Hello>::new(&swarm, &names::hellos(), "hello")?;
-    let exiting = Echo::<Exiting>::new(&swarm, &names::exits(), "exiting")?;
+    let node = Node::open(&run, "echo")?;
+    let probes = Echo::<Probe>::new(&node, PROBES)?;
+    let shapes = Echo::<Shape>::new(&node, SHAPES)?;
+    let counters = Echo::<u64>::new(&node, COUNTERS)?;
+    let control = Echo::<Control>::new(&node, CONTROL)?;
     say("ready");
     let start = Instant::now();
     while start.elapsed() < timeout {
-        let sources: [&dyn Waitable; 6] = [
-            &cmd.sub,
-            &gossip.sub,
-            &disp.sub,
-            &report.sub,
-            &hello.sub,
-            &exiting.sub,
-        ];
+        let sources: [&dyn Waitable; 4] = [&probes.sub, &shapes.sub, &counters.sub, &control.sub];
         let _ready = wait_any(&sources, Duration::from_millis(200))?;
-        let commands = cmd.pump()?;
-        gossip.pump()?;
-        disp.pump()?;
-        report.pump()?;
-        hello.pump()?;
-        exiting.pump()?;
-        if commands.iter().any(|c| c.kind == CommandKind::STOP) {
+        probes.pump()?;
+        shapes.pump()?;
+        counters.pump()?;
+        if control.pump()?.contains(&Control::Stop) {
             return Ok(());
         }
     }
-    Err(format!("echo: no STOP command within {timeout:?}").into())
+    Err(format!("echo: no Stop within {timeout:?}").into())
 }
 
-/// Opens the hello publisher, prints `ready`, waits for a line on stdin, sends one `Hello` and
-/// exits at once (the last message of a process that ends right after sending).
+/// Opens the control publisher, prints `ready`, waits for a line on stdin, sends one
+/// [`Control::Hello`] and exits at once (the last message of a process that ends right after
+/// sending).
 fn hello_and_exit(args: &Args) -> Result<(), BoxError> {
     let run = RunId::new(&args.get::<String>("run", None)?)?;
-    let agent: u32 = args.get("agent", Some(1))?;
-    let swarm = Swarm::open(&run, &names::agent_node_name(agent))?;
-    let hellos = swarm.hello_publisher()?;
+    let peer: u32 = args.get("peer", Some(1))?;
+    let node = Node::open(&run, &format!("peer-{peer}"))?;
+    let control = node.publisher::<Control>(&messages::topic(CONTROL), QOS)?;
     say("ready");
     if !next_line() {
         return Ok(());
     }
-    let hello = Hello {
-        agent,
+    control.send(&Control::Hello {
+        peer,
         pid: std::process::id(),
-        ready: 1,
-        ..Hello::default()
-    };
-    hellos.send(&hello)?;
+    })?;
     Ok(())
 }
 
@@ -359,7 +345,7 @@ fn main() -> ExitCode {
         "hello-and-exit" => hello_and_exit(&args),
         "bench-send" => bench::send(&args),
         "bench-recv" => bench::recv(&args),
-        other => Err(format!("unknown subcommand {other:?} (frames-pub, frames-bad, echo)").into()),
+        other => Err(format!("unknown subcommand {other:?} ({SUBCOMMANDS})").into()),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,
