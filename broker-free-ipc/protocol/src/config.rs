@@ -156,7 +156,10 @@ impl ErrorSample {
     /// The sample of a true `(r, θ)` and an estimate `(r̂, θ̂)`; `None` for a failed estimate.
     pub fn from_estimate(r: f64, theta: f64, estimate: Option<(f64, f64)>) -> Self {
         let (ln_ratio, dtheta) = match estimate {
-            Some((rh, th)) => (Some((rh / r).ln()), Some(controller::wrap_pm_pi(th - theta))),
+            Some((rh, th)) => (
+                Some((rh / r).ln()),
+                Some(controller::wrap_pm_pi(th - theta)),
+            ),
             None => (None, None),
         };
         Self {

@@ -12,7 +12,7 @@ use super::instance::{Instance, Variant};
 use super::report::{Mode, Row, TrialRecord};
 use super::simulate::trial_seeds;
 use crate::launch::config::MoveFrom;
-use crate::launch::run::{LaunchError, LaunchOptions, Outcome, launch};
+use crate::launch::{LaunchError, LaunchOptions, RunOutcome, launch};
 use crate::launch::scheduler::Scheduler;
 use crate::scenario::{Initial, InitialKind, PerceptionModel};
 use broker_free_ipc::RunId;
@@ -160,8 +160,8 @@ pub fn launch_row(
             source: Box::new(source),
         })?;
         let outcome = match summary.outcome {
-            Outcome::Converged => "converged",
-            Outcome::NotConverged => "not-converged",
+            RunOutcome::Converged => "converged",
+            RunOutcome::NotConverged => "not-converged",
             other => {
                 return Err(LaunchRowError::Run {
                     followers: n,

@@ -170,11 +170,11 @@ pub fn run(args: &BenchArgs) -> CommandResult {
         if args.launch_trials == 0 {
             anyhow::bail!("--launch-trials 0: expected at least one trial");
         }
-        if args.launch_max_n > broker_free_ipc::MAX_AGENTS {
+        if args.launch_max_n > swarm_protocol::topics::MAX_AGENTS {
             anyhow::bail!(
                 "--launch-max-n {}: a launched swarm has at most {} followers",
                 args.launch_max_n,
-                broker_free_ipc::MAX_AGENTS
+                swarm_protocol::topics::MAX_AGENTS
             );
         }
         if !sizes.iter().any(|&n| n <= args.launch_max_n) {
@@ -360,7 +360,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     let elapsed = started.elapsed().as_secs_f64();
     let doc = json!({
         "seed": seed,
-        "scenario": crate::launch::run::scenario_json(s),
+        "scenario": crate::launch::scenario_json(s),
         "scenario_origin": source.origin(),
         "rule": {
             "formation": "the scenario re-read with swarm.followers = N (same shape, spacing, heading, quantizer, safety set); an explicit target list is repeated cyclically",

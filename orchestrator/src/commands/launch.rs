@@ -2,7 +2,7 @@
 
 use super::CommandResult;
 use crate::launch::config::{Fault, MoveFrom};
-use crate::launch::run::{LaunchOptions, Outcome, describe_endings, launch};
+use crate::launch::{LaunchOptions, RunOutcome, describe_endings, launch};
 use crate::scenario::Scenario;
 use anyhow::Context;
 use broker_free_ipc::RunId;
@@ -204,13 +204,6 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         m.worst_pair.1
     );
     outln!(o, "agents:               {}", describe_endings(&s.agents));
-    if !s.final_position_mismatches.is_empty() {
-        outln!(
-            o,
-            "position mismatches:  agents {:?}",
-            s.final_position_mismatches
-        );
-    }
     if !s.leftover_resources.is_empty() {
         outln!(o, "leftover resources:   {:?}", s.leftover_resources);
     }
@@ -226,7 +219,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         use std::io::Write as _;
         let _ = std::io::stdout().lock().write_all(o.as_bytes());
     }
-    if s.outcome == Outcome::AgentCrashed || s.outcome == Outcome::AgentHung {
+    if s.outcome == RunOutcome::AgentCrashed || s.outcome == RunOutcome::AgentHung {
         eprintln!("swarm launch: {}", s.message);
     }
     Ok(ExitCode::from(s.outcome.exit_code()))

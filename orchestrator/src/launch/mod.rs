@@ -1,16 +1,26 @@
-//! The launched swarm: spawning and supervising agent processes, the gossip scheduler,
-//! monitors and recording.
+//! The launched swarm: spawning and supervising agent processes, driving the rounds, the world
+//! that owns the true positions and checks every round, and recording.
 //!
-//! [`run::launch`] runs one swarm: it writes the agents' configuration, spawns `agent` processes
-//! `0..=N` (agent 0 is the leader), drives lock-step rounds (DESIGN.md §3) with pairs drawn by
-//! the [`scheduler`], checks every round in the [`world`] model (perception contract, eq. 4,
-//! positions, safety over the motion, convergence), records `rounds.jsonl` and `summary.json`
-//! ([`record`]), and stops the agents in stages ([`supervise`]).
+//! [`launch`] runs one swarm ([`run`]): it writes the agents' configuration ([`agents`]),
+//! spawns `agent` processes `0..=N` (agent 0 is the leader), drives lock-step rounds
+//! (docs/model.md §3) with pairs drawn by the [`scheduler`] ([`driver`]), checks and applies every
+//! round in the [`world`] (perception contract, eq. 4, the true positions, safety over the
+//! motion, convergence), records `rounds.jsonl` ([`record`]), stops the agents in stages
+//! ([`stop`], [`supervise`]) and writes `summary.json` ([`summary`]).
+//!
+//! Modules, each using only those listed before it: `supervise`, `scheduler`, `safety`,
+//! `record`, `world`, `options`, `agents`, `summary`, `driver`, `stop`, `run`.
 
-/// The agents' own modules, re-exported so the orchestrator and the agents share one definition:
-/// the Chrome/Perfetto trace layer, the run configuration and the motion paths.
-pub use agent::{chrome_trace, config, motion};
-/// Recording: `rounds.jsonl` and `summary.json`.
+/// The protocol's run configuration, motion paths and trace layer, as the agents read them.
+pub use swarm_protocol::{config, motion, trace};
+
+/// The agents' run configuration, built from the scenario.
+pub mod agents;
+/// The round driver.
+pub mod driver;
+/// What a launch is asked to do, and its errors.
+pub mod options;
+/// Recording: `rounds.jsonl`.
 pub mod record;
 /// One launched run.
 pub mod run;
@@ -18,7 +28,16 @@ pub mod run;
 pub mod safety;
 /// The gossip scheduler.
 pub mod scheduler;
+/// The staged stop and the removal of the run's resources.
+pub mod stop;
+/// How a run ended, and `summary.json`.
+pub mod summary;
 /// Spawning, watching and stopping agent processes.
 pub mod supervise;
-/// The world model and the monitors.
+/// The world: the true positions and the monitors.
 pub mod world;
+
+pub use agents::{agent_config, initial_relative_positions, read_empirical};
+pub use options::{LaunchError, LaunchOptions};
+pub use run::launch;
+pub use summary::{AgentEnd, RunOutcome, Summary, describe_endings, scenario_json};

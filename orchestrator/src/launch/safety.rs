@@ -10,7 +10,7 @@
 //! reported minimum is within ~1e-9 m of the exact one unless two separate local minima fall
 //! into one sampling interval of 1/128 of the round.
 
-use super::motion::{PathKind, Vec2, add, norm, sub};
+use super::motion::{PathKind, Vec2, norm};
 
 /// Samples per round for log-polar motion (see the module docs).
 pub const LOG_POLAR_SAMPLES: usize = 128;
@@ -50,12 +50,12 @@ pub struct Clearance {
 
 /// `min_{s in [0,1]} |r0 + s v|`, in closed form.
 pub fn min_distance_linear(r0: Vec2, v: Vec2) -> f64 {
-    let vv = v[0] * v[0] + v[1] * v[1];
+    let vv = v.norm_squared();
     if vv == 0.0 {
         return norm(r0);
     }
-    let s = (-(r0[0] * v[0] + r0[1] * v[1]) / vv).clamp(0.0, 1.0);
-    norm([r0[0] + s * v[0], r0[1] + s * v[1]])
+    let s = (-r0.dot(&v) / vv).clamp(0.0, 1.0);
+    norm(r0 + v * s)
 }
 
 /// Distances between the agents at `start` (positions of agents `0..=N`) over the motion of
@@ -64,16 +64,16 @@ pub fn clearance(start: &[Vec2], movers: &[MoverPath]) -> Clearance {
     let all_straight = movers.iter().all(|m| m.kind == PathKind::Straight);
     if all_straight {
         // Total displacement of every agent at s = 1; positions are linear in s.
-        let shift = cumulative(start.len(), movers, |m| sub(m.to, m.from));
+        let shift = cumulative(start.len(), movers, |m| m.to - m.from);
         let mut c = Clearance::empty();
         for b in 1..start.len() {
             for a in 0..b {
-                let r0 = sub(start[b], start[a]);
-                let v = sub(shift[b], shift[a]);
+                let r0 = start[b] - start[a];
+                let v = shift[b] - shift[a];
                 let dmin = min_distance_linear(r0, v);
                 if b == a + 1 {
                     // |r0 + s v| is convex in s: its maximum is at an end.
-                    let dmax = norm(r0).max(norm(add(r0, v)));
+                    let dmax = norm(r0).max(norm(r0 + v));
                     c.consecutive(dmin, dmax);
                 }
                 c.any(dmin, a, b);
@@ -108,12 +108,12 @@ impl Clearance {
 
 /// `D_k = Σ_{m <= k} f(m)` for every agent `k`.
 fn cumulative(n: usize, movers: &[MoverPath], f: impl Fn(&MoverPath) -> Vec2) -> Vec<Vec2> {
-    let mut out = vec![[0.0, 0.0]; n];
-    let mut acc = [0.0, 0.0];
+    let mut out = vec![Vec2::zeros(); n];
+    let mut acc = Vec2::zeros();
     let mut next = 0;
     for (k, slot) in out.iter_mut().enumerate() {
         while next < movers.len() && movers[next].agent <= k {
-            acc = add(acc, f(&movers[next]));
+            acc += f(&movers[next]);
             next += 1;
         }
         *slot = acc;
@@ -123,7 +123,7 @@ fn cumulative(n: usize, movers: &[MoverPath], f: impl Fn(&MoverPath) -> Vec2) ->
 
 fn positions_at(start: &[Vec2], movers: &[MoverPath], s: f64) -> Vec<Vec2> {
     let shift = cumulative(start.len(), movers, |m| m.displacement(s));
-    start.iter().zip(&shift).map(|(q, d)| add(*q, *d)).collect()
+    start.iter().zip(&shift).map(|(q, d)| q + d).collect()
 }
 
 fn sampled_clearance(start: &[Vec2], movers: &[MoverPath]) -> Clearance {
@@ -134,7 +134,7 @@ fn sampled_clearance(start: &[Vec2], movers: &[MoverPath]) -> Clearance {
     let mut c = Clearance::empty();
     for b in 1..n {
         for a in 0..b {
-            let dist = |p: &Vec<Vec2>| norm(sub(p[b], p[a]));
+            let dist = |p: &Vec<Vec2>| norm(p[b] - p[a]);
             let (mut jmin, mut dmin, mut dmax) = (0, f64::INFINITY, 0.0f64);
             for (j, p) in samples.iter().enumerate() {
                 let d = dist(p);
@@ -148,7 +148,7 @@ fn sampled_clearance(start: &[Vec2], movers: &[MoverPath]) -> Clearance {
             let hi = (jmin + 1).min(LOG_POLAR_SAMPLES) as f64 / LOG_POLAR_SAMPLES as f64;
             let refined = golden_min(lo, hi, |s| {
                 let p = positions_at(start, movers, s);
-                norm(sub(p[b], p[a]))
+                norm(p[b] - p[a])
             });
             let dmin = dmin.min(refined);
             if b == a + 1 {
@@ -189,11 +189,15 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    fn v(x: f64, y: f64) -> Vec2 {
+        Vec2::new(x, y)
+    }
+
     fn sampled_min(r0: Vec2, v: Vec2) -> f64 {
         (0..=10_000)
             .map(|j| {
                 let s = j as f64 / 10_000.0;
-                norm([r0[0] + s * v[0], r0[1] + s * v[1]])
+                norm(r0 + v * s)
             })
             .fold(f64::INFINITY, f64::min)
     }
@@ -201,7 +205,7 @@ mod tests {
     #[test]
     fn two_agents_crossing_head_on_meet_in_the_middle() {
         // a at (0,0) -> (10,0), b at (10,0) -> (0,0): they pass through each other at s = 0.5.
-        let d = min_distance_linear([10.0, 0.0], [-20.0, 0.0]);
+        let d = min_distance_linear(v(10.0, 0.0), v(-20.0, 0.0));
         assert!(d.abs() < 1e-12);
     }
 
@@ -209,19 +213,19 @@ mod tests {
     fn a_swap_inside_the_chain_is_caught_mid_motion_although_both_ends_are_safe() {
         // Agents 0, 1, 2 on a line 5 m apart. Agent 1 moves 10 m forward past agent 2, agent 2
         // (a mover too) moves back so that its own relative position is unchanged in the end.
-        let start = [[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]];
+        let start = [v(0.0, 0.0), v(5.0, 0.0), v(10.0, 0.0)];
         let movers = [
             MoverPath {
                 agent: 1,
                 kind: PathKind::Straight,
-                from: [5.0, 0.0],
-                to: [15.0, 0.0],
+                from: v(5.0, 0.0),
+                to: v(15.0, 0.0),
             },
             MoverPath {
                 agent: 2,
                 kind: PathKind::Straight,
-                from: [5.0, 0.0],
-                to: [-5.0, 0.0],
+                from: v(5.0, 0.0),
+                to: v(-5.0, 0.0),
             },
         ];
         let c = clearance(&start, &movers);
@@ -235,8 +239,8 @@ mod tests {
         fn closed_form_minimum_matches_dense_sampling(
             x in -20.0..20.0f64, y in -20.0..20.0f64, vx in -40.0..40.0f64, vy in -40.0..40.0f64,
         ) {
-            let exact = min_distance_linear([x, y], [vx, vy]);
-            let sampled = sampled_min([x, y], [vx, vy]);
+            let exact = min_distance_linear(v(x, y), v(vx, vy));
+            let sampled = sampled_min(v(x, y), v(vx, vy));
             prop_assert!(exact <= sampled + 1e-12);
             prop_assert!(sampled - exact < 1e-2 * (1.0 + vx.abs() + vy.abs()) / 1000.0 + 1e-9);
         }
@@ -246,11 +250,11 @@ mod tests {
             r1 in 2.5..15.0f64, t1 in -3.0..3.0f64, r2 in 2.5..15.0f64, t2 in -3.0..3.0f64,
             k1 in -2i32..=2, k2 in -2i32..=2,
         ) {
-            let y1 = [r1 * t1.cos(), r1 * t1.sin()];
-            let y2 = [r2 * t2.cos(), r2 * t2.sin()];
-            let start = [[0.0, 0.0], y1, add(y1, y2)];
-            let to1 = [y1[0] * 1.25f64.powi(k1), y1[1] * 1.25f64.powi(k1)];
-            let to2 = [-y2[1] * 1.25f64.powi(k2), y2[0] * 1.25f64.powi(k2)];
+            let y1 = v(r1 * t1.cos(), r1 * t1.sin());
+            let y2 = v(r2 * t2.cos(), r2 * t2.sin());
+            let start = [v(0.0, 0.0), y1, y1 + y2];
+            let to1 = y1 * 1.25f64.powi(k1);
+            let to2 = v(-y2.y, y2.x) * 1.25f64.powi(k2);
             let movers = [
                 MoverPath { agent: 1, kind: PathKind::LogPolar, from: y1, to: to1 },
                 MoverPath { agent: 2, kind: PathKind::LogPolar, from: y2, to: to2 },
@@ -260,7 +264,7 @@ mod tests {
             for j in 0..=20_000 {
                 let p = positions_at(&start, &movers, j as f64 / 20_000.0);
                 for (a, b) in [(0, 1), (1, 2), (0, 2)] {
-                    fine = fine.min(norm(sub(p[b], p[a])));
+                    fine = fine.min(norm(p[b] - p[a]));
                 }
             }
             prop_assert!(c.min_any <= fine + 1e-9, "{} > {}", c.min_any, fine);
@@ -272,9 +276,9 @@ mod tests {
             dx in -5.0..5.0f64, dy in -5.0..5.0f64,
         ) {
             // Only agent 1 moves; agents 2 and 3 follow rigidly, so the 2-3 distance is fixed.
-            let movers = [MoverPath { agent: 1, kind: PathKind::Straight, from: [5.0, 0.0], to: [5.0 + dx, dy] }];
-            let shift = cumulative(4, &movers, |m| sub(m.to, m.from));
-            prop_assert_eq!(shift[0], [0.0, 0.0]);
+            let movers = [MoverPath { agent: 1, kind: PathKind::Straight, from: v(5.0, 0.0), to: v(5.0 + dx, dy) }];
+            let shift = cumulative(4, &movers, |m| m.to - m.from);
+            prop_assert_eq!(shift[0], Vec2::zeros());
             prop_assert_eq!(shift[2], shift[3]);
             prop_assert_eq!(shift[1], shift[2]);
         }

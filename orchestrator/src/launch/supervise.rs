@@ -118,11 +118,6 @@ impl Supervisor {
         Ok(pid)
     }
 
-    /// Process ids of the agents, by agent id.
-    pub fn pids(&self) -> Vec<(u32, u32)> {
-        self.agents.iter().map(|a| (a.id, a.child.id())).collect()
-    }
-
     /// Agents that have exited since the last call (reaped without blocking).
     pub fn poll_exits(&mut self) -> Vec<(u32, ExitStatus)> {
         let mut out = Vec::new();
@@ -144,8 +139,8 @@ impl Supervisor {
     }
 
     /// Stops every agent still running: `ask()` (the stop request), wait up to `grace`; SIGTERM,
-    /// wait up to `grace`; SIGKILL and wait. Returns how each agent ended.
-    pub fn stop(&mut self, ask: impl FnOnce(), grace: Duration) -> Vec<(u32, Ending)> {
+    /// wait up to `grace`; SIGKILL and wait. Returns how each agent (id, process id) ended.
+    pub fn stop(&mut self, ask: impl FnOnce(), grace: Duration) -> Vec<(u32, u32, Ending)> {
         self.poll_exits();
         if self.agents.iter().any(|a| a.ending.is_none()) {
             ask();
@@ -170,7 +165,7 @@ impl Supervisor {
         }
         self.agents
             .iter()
-            .filter_map(|a| a.ending.map(|e| (a.id, e)))
+            .filter_map(|a| a.ending.map(|e| (a.id, a.child.id(), e)))
             .collect()
     }
 
@@ -258,7 +253,8 @@ mod tests {
         let mut asked = false;
         let endings = s.stop(|| asked = true, Duration::from_millis(300));
         assert!(asked);
-        let by_id = |id| endings.iter().find(|(i, _)| *i == id).map(|(_, e)| *e);
+        let by_id = |id| endings.iter().find(|(i, _, _)| *i == id).map(|(_, _, e)| *e);
+        assert!(endings.iter().all(|(_, pid, _)| *pid > 0), "{endings:?}");
         assert!(matches!(by_id(1), Some(Ending::Killed(_))), "{endings:?}");
         assert!(
             matches!(by_id(2), Some(Ending::Terminated(_))),

@@ -1,25 +1,19 @@
 //! The orchestrator's model of the world during a launched run, and its monitors.
 //!
-//! The world holds every agent's true position (the simulator's ground truth) and every
-//! follower's controller cell. After each round it checks what the two movers reported against
-//! it: the perception contract `Q(ŷ) == Q(y)` for every estimate, that each agent applied eq. 4
-//! to the exchanged cells, that the bodies are where the motion puts them, safety over the whole
-//! motion (not only at its ends), and convergence.
+//! The world is the one owner of the true positions (a simulator): every round command carries
+//! the receiving agent's true position from here, and after the round the world moves the true
+//! positions by the displacements the two movers report (every agent behind a mover follows
+//! it). It also holds every follower's controller cell and checks each round: the perception
+//! contract `Q(ŷ) == Q(y)` for every estimate, that each mover applied eq. 4 to the exchanged
+//! cells (recomputed here independently), safety over the whole motion (not only at its ends),
+//! and convergence.
 
-use super::motion::{PathKind, Vec2, add, norm, sampled_length, sub};
+use super::motion::{PathKind, Vec2, norm, sampled_length};
 use super::record::{MoverRecord, RoundRecord};
 use super::safety::{Clearance, MoverPath, clearance};
-use broker_free_ipc::agent_to_orchestrator::{Report, ReportFlags};
-use controller::{AngleUpdate, Cell, GossipLaw, Polar};
-
-/// Positions (metres) reported by an agent may differ from the world's by this much (plus a
-/// relative 1e-9: the agent and the world add the same displacements in different orders).
-pub const POSITION_TOLERANCE_M: f64 = 1e-6;
-
-/// Whether a reported position matches the world's.
-pub fn same_position(world: Vec2, reported: Vec2) -> bool {
-    norm(sub(world, reported)) <= POSITION_TOLERANCE_M + 1e-9 * norm(world)
-}
+use controller::{AngleUpdate, Cell, GossipLaw};
+use swarm_protocol::agent_to_orchestrator::{Action, Estimate, Miss, RoundReport, Stay};
+use swarm_protocol::orchestrator_to_agent::RoundCommand;
 
 /// What a round's reports disagree with.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -33,22 +27,6 @@ pub enum WorldError {
         expected: [u32; 2],
         /// The reporting agent.
         agent: u32,
-    },
-    /// An agent's body is not where the motion puts it.
-    #[error("round {round}: agent {agent} reports position ({x}, {y}), the world has ({wx}, {wy})")]
-    Position {
-        /// The round.
-        round: u64,
-        /// The agent.
-        agent: u32,
-        /// Reported x.
-        x: f64,
-        /// Reported y.
-        y: f64,
-        /// World x.
-        wx: f64,
-        /// World y.
-        wy: f64,
     },
     /// An agent computed another cell than eq. 4 gives for the exchanged cells.
     #[error("round {round}: agent {agent} moved to cell {got}, eq. 4 gives {expected}")]
@@ -89,7 +67,6 @@ pub struct Totals {
 #[derive(Debug, Clone)]
 pub struct World {
     q: Vec<Vec2>,
-    pending: Vec<Vec2>,
     cells: Vec<Cell>,
     targets: Vec<Cell>,
     law: GossipLaw,
@@ -118,13 +95,11 @@ impl World {
         let mut q = vec![leader];
         for yi in y {
             let last = q[q.len() - 1];
-            q.push(add(last, *yi));
+            q.push(last + yi);
         }
-        let n = q.len();
         let start = clearance(&q, &[]);
         Self {
             q,
-            pending: vec![[0.0, 0.0]; n],
             cells,
             targets,
             law,
@@ -155,7 +130,7 @@ impl World {
 
     /// True relative position `y_i = q_i - q_{i-1}` (`i >= 1`).
     pub fn y(&self, i: usize) -> Vec2 {
-        sub(self.q[i], self.q[i - 1])
+        self.q[i] - self.q[i - 1]
     }
 
     /// The controller cells, followers `1..=N`.
@@ -171,11 +146,6 @@ impl World {
     /// The monitors' totals.
     pub fn totals(&self) -> &Totals {
         &self.totals
-    }
-
-    /// The follow displacement agent `k` has not been told yet; resets it.
-    pub fn take_follow(&mut self, k: usize) -> Vec2 {
-        std::mem::replace(&mut self.pending[k], [0.0, 0.0])
     }
 
     /// `z_i` per follower: radial index error and angular index error (shortest arc).
@@ -217,16 +187,30 @@ impl World {
         self.cells == self.targets
             && (1..=self.followers()).all(|i| {
                 let y = self.y(i);
-                self.law.quantizer.cell_of_cartesian(y[0], y[1]).ok() == Some(self.targets[i - 1])
+                self.law.quantizer.cell_of_cartesian(y.x, y.y).ok() == Some(self.targets[i - 1])
             })
     }
 
-    /// Applies the reports of round `round` of the pair `(lo, lo + 1)` and returns its record.
+    /// The command of round `round` (pair `(lo, lo + 1)`, perception seed `seed`) for agent `k`:
+    /// its true position, and for the two agents of the pair their true relative position.
+    pub fn command(&self, round: u64, seed: u64, lo: u32, k: u32) -> RoundCommand {
+        let in_pair = k == lo || k == lo + 1;
+        RoundCommand {
+            round,
+            seed,
+            pair: [lo, lo + 1],
+            position: self.q[k as usize].into(),
+            truth: in_pair.then(|| self.y(k as usize).into()).into(),
+        }
+    }
+
+    /// Applies the reports of round `round` of the pair `(lo, lo + 1)`: checks them, moves the
+    /// true positions, and returns the round's record.
     pub fn apply(
         &mut self,
         round: u64,
         lo: usize,
-        reports: [&Report; 2],
+        reports: [&RoundReport; 2],
     ) -> Result<RoundRecord, WorldError> {
         let hi = lo + 1;
         let pair = [lo as u32, hi as u32];
@@ -244,26 +228,20 @@ impl World {
         let mut movers = Vec::new();
         let mut records = Vec::new();
         let mut violations = 0u32;
-        let estimate_of = |r: &Report| -> Option<Vec2> {
-            let ok = !r.flags.contains(ReportFlags::ESTIMATE_FAILED)
-                && r.perceived_r.is_finite()
-                && r.perceived_theta.is_finite();
-            ok.then(|| {
-                let (x, y) = Polar::new(r.perceived_r, r.perceived_theta).to_cartesian();
-                [x, y]
-            })
-        };
+        let estimates: Vec<Option<Vec2>> = reports
+            .iter()
+            .map(|r| r.estimate.value().map(Vec2::from))
+            .collect();
         let perceived_cells: Vec<Option<Cell>> = reports
             .iter()
-            .map(|r| {
-                estimate_of(r).map(|_| Cell::new(r.cell_k, u32::try_from(r.cell_s).unwrap_or(0)))
-            })
+            .zip(&estimates)
+            .map(|(r, e)| e.and(r.cell.cell()))
             .collect();
         for (idx, r) in reports.iter().enumerate() {
             let m = pair[idx] as usize;
             let truth = self.y(m);
-            let estimate = estimate_of(r);
-            let true_cell = q.cell_of_cartesian(truth[0], truth[1]).ok();
+            let estimate = estimates[idx];
+            let true_cell = q.cell_of_cartesian(truth.x, truth.y).ok();
             let perceived_cell = perceived_cells[idx];
             let contract_ok = perceived_cell.map(|c| Some(c) == true_cell);
             if perceived_cell.is_some() {
@@ -272,42 +250,38 @@ impl World {
             if contract_ok == Some(false) {
                 violations += 1;
             }
-            let moved = r.flags.contains(ReportFlags::MOVED);
-            let displacement = if moved {
-                [r.moved_dx, r.moved_dy]
-            } else {
-                [0.0, 0.0]
-            };
-            let new_cell = if moved {
-                let got = Cell::new(r.new_cell_k, u32::try_from(r.new_cell_s).unwrap_or(0));
-                let other = 1 - idx;
-                if let (Some(mine), Some(theirs)) = (perceived_cell, perceived_cells[other]) {
-                    let expected = self.law.one(
-                        mine,
-                        theirs,
-                        self.targets[m - 1],
-                        self.targets[pair[other] as usize - 1],
-                    );
-                    if expected != got {
-                        return Err(WorldError::Law {
-                            round,
-                            agent: m as u32,
-                            got,
-                            expected,
+            let (new_cell, displacement) = match r.action {
+                Action::Moved { to, by } => {
+                    let got = Cell::from(to);
+                    let other = 1 - idx;
+                    if let (Some(mine), Some(theirs)) = (perceived_cell, perceived_cells[other]) {
+                        let expected = self.law.one(
+                            mine,
+                            theirs,
+                            self.targets[m - 1],
+                            self.targets[pair[other] as usize - 1],
+                        );
+                        if expected != got {
+                            return Err(WorldError::Law {
+                                round,
+                                agent: m as u32,
+                                got,
+                                expected,
+                            });
+                        }
+                    }
+                    let by = Vec2::from(by);
+                    if let Some(e) = estimate {
+                        movers.push(MoverPath {
+                            agent: m,
+                            kind: self.path,
+                            from: e,
+                            to: e + by,
                         });
                     }
+                    (got, by)
                 }
-                if let Some(e) = estimate {
-                    movers.push(MoverPath {
-                        agent: m,
-                        kind: self.path,
-                        from: e,
-                        to: add(e, displacement),
-                    });
-                }
-                got
-            } else {
-                self.cells[m - 1]
+                Action::Stayed(_) => (self.cells[m - 1], Vec2::zeros()),
             };
             records.push(MoverRecord {
                 agent: m as u32,
@@ -319,40 +293,24 @@ impl World {
                 new_cell,
                 displacement,
                 true_after: truth, // filled in below
-                miss: (!moved).then(|| miss_reason(r.flags)).flatten(),
+                miss: miss_reason(r),
             });
         }
         let skipped = movers.len() < 2;
         let c = clearance(&start, &movers);
         // Move the world: agent k goes by the sum of the displacements of the movers <= k.
-        let mut acc = [0.0, 0.0];
+        let mut acc = Vec2::zeros();
         let mut next = 0;
-        let mut own = vec![[0.0, 0.0]; self.q.len()];
         for k in 0..self.q.len() {
             while next < movers.len() && movers[next].agent <= k {
-                let d = sub(movers[next].to, movers[next].from);
-                own[movers[next].agent] = d;
-                acc = add(acc, d);
+                acc += movers[next].to - movers[next].from;
                 next += 1;
             }
-            self.q[k] = add(self.q[k], acc);
-            // The movers applied their own displacement; the rest is followed lazily.
-            self.pending[k] = add(self.pending[k], sub(acc, own[k]));
+            self.q[k] += acc;
         }
         for (idx, r) in reports.iter().enumerate() {
             let m = pair[idx] as usize;
-            let expect = sub(self.q[m], self.pending[m]);
-            if !same_position(expect, [r.position_x, r.position_y]) {
-                return Err(WorldError::Position {
-                    round,
-                    agent: m as u32,
-                    x: r.position_x,
-                    y: r.position_y,
-                    wx: expect[0],
-                    wy: expect[1],
-                });
-            }
-            if r.flags.contains(ReportFlags::MOVED) {
+            if let Action::Moved { .. } = r.action {
                 self.cells[m - 1] = records[idx].new_cell;
             }
             records[idx].true_after = self.y(m);
@@ -400,7 +358,7 @@ impl World {
                 norm(
                     ahead
                         .iter()
-                        .fold([0.0, 0.0], |a, m| add(a, sub(m.to, m.from))),
+                        .fold(Vec2::zeros(), |a, m| a + (m.to - m.from)),
                 )
             } else if ahead.len() == 1 {
                 m.kind.length(m.from, m.to)
@@ -408,7 +366,7 @@ impl World {
                 sampled_length(256, |s| {
                     ahead
                         .iter()
-                        .fold([0.0, 0.0], |a, m| add(a, m.displacement(s)))
+                        .fold(Vec2::zeros(), |a, m| a + m.displacement(s))
                 })
             };
             longest = longest.max(len);
@@ -417,22 +375,26 @@ impl World {
     }
 }
 
-fn miss_reason(flags: ReportFlags) -> Option<String> {
-    if flags.contains(ReportFlags::FRAME_TIMEOUT) {
-        Some("frame-timeout".into())
-    } else if flags.contains(ReportFlags::GOSSIP_TIMEOUT) {
-        Some("gossip-timeout".into())
-    } else if flags.contains(ReportFlags::ESTIMATE_FAILED) {
-        Some("estimate-failed".into())
-    } else {
-        Some("partner-estimate-failed".into())
-    }
+/// Why a mover did not move, as `rounds.jsonl` has always spelled it (`None` for a mover that
+/// moved).
+fn miss_reason(r: &RoundReport) -> Option<String> {
+    let Action::Stayed(stay) = r.action else {
+        return None;
+    };
+    let reason = match (r.estimate, stay) {
+        (Estimate::Missed(Miss::FrameTimeout), _) => "frame-timeout",
+        (_, Stay::GossipTimeout) => "gossip-timeout",
+        (Estimate::Missed(_), _) | (_, Stay::NoEstimate) => "estimate-failed",
+        (_, Stay::PartnerHasNoEstimate) => "partner-estimate-failed",
+    };
+    Some(reason.to_owned())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use controller::{LogPolarQuantizer, Omega};
+    use swarm_protocol::agent_to_orchestrator::Action;
 
     fn law() -> GossipLaw {
         GossipLaw::new(
@@ -442,34 +404,28 @@ mod tests {
         )
     }
 
-    /// What an exact-perception agent would report after its move.
-    fn report(w: &World, m: usize, partner: usize, pos_before: Vec2) -> Report {
+    fn value(c: Cell) -> Vec2 {
+        let (x, y) = law().quantizer.cartesian(c);
+        Vec2::new(x, y)
+    }
+
+    /// What an exact-perception agent `m` would report after its move with `partner`.
+    fn report(w: &World, m: usize, partner: usize) -> RoundReport {
         let q = law().quantizer;
         let y = w.y(m);
-        let mine = q.cell_of_cartesian(y[0], y[1]).expect("cell");
+        let mine = q.cell_of_cartesian(y.x, y.y).expect("cell");
         let yp = w.y(partner);
-        let theirs = q.cell_of_cartesian(yp[0], yp[1]).expect("cell");
+        let theirs = q.cell_of_cartesian(yp.x, yp.y).expect("cell");
         let new = law().one(mine, theirs, w.targets[m - 1], w.targets[partner - 1]);
-        let (x, yv) = q.cartesian(new);
-        let d = sub([x, yv], y);
-        let p = Polar::from_cartesian(y[0], y[1]);
-        Report {
+        RoundReport {
             round: 1,
             agent: m as u32,
-            flags: ReportFlags::MOVED,
-            perceived_r: p.r,
-            perceived_theta: p.theta,
-            cell_k: mine.k,
-            cell_s: mine.s as i32,
-            true_dx: y[0],
-            true_dy: y[1],
-            moved_dx: d[0],
-            moved_dy: d[1],
-            new_cell_k: new.k,
-            new_cell_s: new.s as i32,
-            position_x: pos_before[0] + d[0],
-            position_y: pos_before[1] + d[1],
-            ..Default::default()
+            estimate: Estimate::Seen(y.into()),
+            cell: Some(mine).into(),
+            action: Action::Moved {
+                to: new.into(),
+                by: (value(new) - y).into(),
+            },
         }
     }
 
@@ -481,15 +437,9 @@ mod tests {
             Cell::new(target.k - 1, 0),
             target,
         ];
-        let y: Vec<Vec2> = start
-            .iter()
-            .map(|c| {
-                let (x, y) = q.cartesian(*c);
-                [x, y]
-            })
-            .collect();
+        let y: Vec<Vec2> = start.iter().map(|c| value(*c)).collect();
         World::new(
-            [0.0, 0.0],
+            Vec2::zeros(),
             &y,
             start.to_vec(),
             vec![target; 3],
@@ -503,31 +453,46 @@ mod tests {
     #[test]
     fn an_exact_round_converges_the_pair_and_agents_behind_follow() {
         let mut w = world();
-        let (p1, p2, p3) = (w.position(1), w.position(2), w.position(3));
+        let (p1, p3) = (w.position(1), w.position(3));
         let y3 = w.y(3);
-        let r1 = report(&w, 1, 2, p1);
-        // Agent 2's body applies only its own displacement; agent 1's comes with its next command.
-        let r2 = report(&w, 2, 1, p2);
+        let (r1, r2) = (report(&w, 1, 2), report(&w, 2, 1));
+        let Action::Moved { by: d1, .. } = r1.action else {
+            panic!("moved")
+        };
+        let Action::Moved { by: d2, .. } = r2.action else {
+            panic!("moved")
+        };
         let rec = w.apply(1, 1, [&r1, &r2]).expect("consistent");
         assert!(!rec.skipped && rec.safe, "{rec:?}");
         assert_eq!(rec.contract_violations, 0);
         assert_eq!(w.cells(), &w.targets[..]);
         assert!(w.converged());
-        // Agent 3 did not move relative to agent 2.
-        assert!(norm(sub(w.y(3), y3)) < 1e-12);
-        let follow3 = w.take_follow(3);
-        assert!(norm(sub(add(p3, follow3), w.position(3))) < 1e-12);
-        assert!(norm(w.take_follow(1)) == 0.0);
+        // Agent 1 moved by its displacement; agent 3 followed both movers rigidly.
+        assert!(norm(w.position(1) - (p1 + Vec2::from(d1))) < 1e-12);
+        assert!(norm(w.y(3) - y3) < 1e-12);
+        assert!(norm(w.position(3) - (p3 + Vec2::from(d1) + Vec2::from(d2))) < 1e-12);
         assert!(w.sim_time_s() > 0.0);
+    }
+
+    #[test]
+    fn the_command_carries_the_true_position_and_the_truth_only_to_the_pair() {
+        let w = world();
+        let c = w.command(4, 99, 2, 1);
+        assert_eq!((c.round, c.seed, c.pair), (4, 99, [2, 3]));
+        assert_eq!(Vec2::from(c.position), w.position(1));
+        assert_eq!(c.truth.get(), None);
+        let c = w.command(4, 99, 2, 3);
+        assert_eq!(c.truth.get().map(Vec2::from), Some(w.y(3)));
     }
 
     #[test]
     fn a_wrong_cell_is_caught_as_a_violation_of_eq_4() {
         let mut w = world();
-        let (p1, p2) = (w.position(1), w.position(2));
-        let r1 = report(&w, 1, 2, p1);
-        let mut r2 = report(&w, 2, 1, p2);
-        r2.new_cell_k += 1;
+        let r1 = report(&w, 1, 2);
+        let mut r2 = report(&w, 2, 1);
+        if let Action::Moved { to, .. } = &mut r2.action {
+            to.k += 1;
+        }
         let e = w.apply(1, 1, [&r1, &r2]).expect_err("eq. 4 violated");
         assert!(matches!(e, WorldError::Law { agent: 2, .. }), "{e}");
     }
@@ -535,24 +500,39 @@ mod tests {
     #[test]
     fn an_estimate_in_another_cell_counts_as_a_contract_violation() {
         let mut w = world();
-        let (p1, p2) = (w.position(1), w.position(2));
-        let mut r1 = report(&w, 1, 2, p1);
-        let r2 = report(&w, 2, 1, p2);
-        // Agent 1 claims an estimate and cell one step further out but did not move.
-        r1.perceived_r *= 1.25;
-        r1.cell_k += 1;
-        r1.flags = ReportFlags::NONE;
-        r1.moved_dx = 0.0;
-        r1.moved_dy = 0.0;
-        r1.position_x = p1[0];
-        r1.position_y = p1[1];
-        let mut r2 = r2;
-        r2.flags = ReportFlags::NONE;
-        r2.position_x = p2[0];
-        r2.position_y = p2[1];
+        let before = (w.position(1), w.position(2));
+        let mut r1 = report(&w, 1, 2);
+        let mut r2 = report(&w, 2, 1);
+        // Agent 1 claims an estimate and cell one step further out; neither moved.
+        let y1 = w.y(1);
+        r1.estimate = Estimate::Seen((y1 * 1.25).into());
+        if let Some(c) = r1.cell.cell() {
+            r1.cell = Some(Cell::new(c.k + 1, c.s)).into();
+        }
+        r1.action = Action::Stayed(Stay::PartnerHasNoEstimate);
+        r2.action = Action::Stayed(Stay::PartnerHasNoEstimate);
         let rec = w.apply(1, 1, [&r1, &r2]).expect("consistent");
         assert_eq!(rec.contract_violations, 1);
         assert!(rec.skipped);
         assert_eq!(w.totals().skipped_rounds, 1);
+        assert_eq!((w.position(1), w.position(2)), before, "nobody moved");
+        assert_eq!(rec.movers[0].miss.as_deref(), Some("partner-estimate-failed"));
+    }
+
+    #[test]
+    fn the_miss_reasons_keep_their_recorded_spelling_and_priority() {
+        let mut r = report(&world(), 1, 2);
+        r.estimate = Estimate::Missed(Miss::FrameTimeout);
+        r.action = Action::Stayed(Stay::GossipTimeout);
+        assert_eq!(miss_reason(&r).as_deref(), Some("frame-timeout"));
+        r.estimate = Estimate::Missed(Miss::Dropout);
+        assert_eq!(miss_reason(&r).as_deref(), Some("gossip-timeout"));
+        r.action = Action::Stayed(Stay::NoEstimate);
+        assert_eq!(miss_reason(&r).as_deref(), Some("estimate-failed"));
+        r.estimate = Estimate::Seen([1.0, 0.0]);
+        r.action = Action::Stayed(Stay::PartnerHasNoEstimate);
+        assert_eq!(miss_reason(&r).as_deref(), Some("partner-estimate-failed"));
+        r.action = Action::Moved { to: Cell::new(0, 0).into(), by: [0.0, 0.0] };
+        assert_eq!(miss_reason(&r), None);
     }
 }

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 pub const FRAMES_FILE: &str = "frames.jsonl";
 
 /// One recorded round of the active pair: the record the agent writes, read back as it is.
-pub use agent::camera::FrameRecord as FrameRec;
+pub use swarm_protocol::records::FrameRecord as FrameRec;
 
 /// Reading `frames.jsonl` failed.
 #[derive(Debug, thiserror::Error)]

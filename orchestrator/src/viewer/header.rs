@@ -100,7 +100,10 @@ impl RunHeader {
                     [x, y]
                 })
                 .collect(),
-            initial_relative: crate::launch::run::initial_relative_positions(scenario),
+            initial_relative: crate::launch::initial_relative_positions(scenario)
+                .into_iter()
+                .map(Into::into)
+                .collect(),
         }
     }
 

@@ -1,0 +1,329 @@
+//! The orchestrator's round driver: one lock-step round after another (docs/model.md §3), from
+//! the agents' hellos to the end of the run. [`RoundDriver`] holds the round's context; each
+//! round draws the pair ([`Scheduler`]), sends the three commands with the world's true
+//! positions, waits for the pair's reports while watching for crashes, hangs and Ctrl-C, lets
+//! the [`World`] check and apply them, and records the round.
+
+use super::options::LaunchOptions;
+use super::record::RoundLog;
+use super::scheduler::Scheduler;
+use super::summary::RunOutcome;
+use super::supervise::{Supervisor, describe_status};
+use super::world::{World, WorldError};
+use broker_free_ipc::{ReceiveError, SendError};
+use std::io::IsTerminal;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use swarm_protocol::agent_to_orchestrator::RoundReport;
+use swarm_protocol::orchestrator_to_agent::Command;
+use swarm_protocol::ports::OrchestratorPorts;
+use swarm_protocol::seeds::round_seed;
+
+/// How the rounds ended.
+#[derive(Debug)]
+pub struct LoopEnd {
+    pub(super) outcome: RunOutcome,
+    pub(super) message: String,
+    pub(super) failed_agent: Option<u32>,
+    pub(super) failed_status: Option<String>,
+    /// Round and simulated seconds at the first convergence.
+    pub(super) converged_at: Option<(u64, f64)>,
+}
+
+impl LoopEnd {
+    pub(super) fn new(outcome: RunOutcome, message: impl Into<String>) -> Self {
+        Self {
+            outcome,
+            message: message.into(),
+            failed_agent: None,
+            failed_status: None,
+            converged_at: None,
+        }
+    }
+}
+
+/// The context of every round of one run.
+pub struct RoundDriver<'a> {
+    pub(super) opts: &'a LaunchOptions,
+    pub(super) ports: &'a OrchestratorPorts,
+    pub(super) sup: &'a mut Supervisor,
+    pub(super) world: &'a mut World,
+    pub(super) log: &'a mut RoundLog,
+    pub(super) interrupt: &'a AtomicBool,
+    /// The agents' log folder (a crash message quotes the end of the agent's log).
+    pub(super) logs: &'a Path,
+}
+
+/// What waiting for the pair's reports gave.
+enum Wait {
+    Got([RoundReport; 2]),
+    End(LoopEnd),
+}
+
+impl RoundDriver<'_> {
+    /// Waits until every agent `0..=N` said hello; `Some` when the start failed.
+    pub(super) fn wait_for_hellos(&mut self) -> Option<LoopEnd> {
+        let timeout = self.opts.startup_timeout;
+        let deadline = Instant::now() + timeout;
+        let mut ready = vec![false; self.world.followers() + 1];
+        while ready.iter().any(|r| !r) {
+            if self.interrupt.load(Ordering::Relaxed) {
+                return Some(LoopEnd::new(
+                    RunOutcome::Interrupted,
+                    "interrupted during start-up",
+                ));
+            }
+            if let Some((id, status)) = self.sup.poll_exits().first() {
+                let mut e = crashed(*id, *status, 0, self.logs);
+                e.outcome = RunOutcome::StartupFailed;
+                e.message = format!(
+                    "agent {id} exited during start-up with {}{}",
+                    describe_status(*status),
+                    log_tail(self.logs, *id)
+                );
+                return Some(e);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                let missing: Vec<usize> = (0..ready.len()).filter(|i| !ready[*i]).collect();
+                return Some(LoopEnd::new(
+                    RunOutcome::StartupFailed,
+                    format!("agents {missing:?} did not start within {timeout:?}"),
+                ));
+            }
+            match self
+                .ports
+                .hellos
+                .recv_timeout(left.min(Duration::from_millis(50)))
+            {
+                Ok(Some(h)) if (h.agent as usize) < ready.len() => ready[h.agent as usize] = true,
+                Ok(_) => {}
+                Err(_) if self.interrupt.load(Ordering::Relaxed) => {
+                    return Some(LoopEnd::new(
+                        RunOutcome::Interrupted,
+                        "interrupted during start-up",
+                    ));
+                }
+                Err(e) => {
+                    return Some(LoopEnd::new(
+                        RunOutcome::Error,
+                        format!("receiving hellos failed: {e}"),
+                    ));
+                }
+            }
+        }
+        None
+    }
+
+    /// Runs the rounds to the end. A failure that coincides with a Ctrl-C (an iceoryx2 send or
+    /// wait cut short by the signal) is an interruption, not an error.
+    pub(super) fn run(&mut self) -> LoopEnd {
+        let mut converged_at = None;
+        let mut end = self.rounds(&mut converged_at);
+        end.converged_at = end.converged_at.or(converged_at);
+        if !matches!(end.outcome, RunOutcome::Error) {
+            return end;
+        }
+        // The signal cuts the wait short (iceoryx2 reports `InterruptSignal`) before the Ctrl-C
+        // handler's thread has set the flag: give it a moment.
+        let deadline = Instant::now() + Duration::from_millis(250);
+        while !self.interrupt.load(Ordering::SeqCst) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if self.interrupt.load(Ordering::SeqCst) {
+            let mut e = LoopEnd::new(
+                RunOutcome::Interrupted,
+                format!("interrupted ({})", end.message),
+            );
+            e.converged_at = end.converged_at;
+            return e;
+        }
+        end
+    }
+
+    fn rounds(&mut self, converged_at: &mut Option<(u64, f64)>) -> LoopEnd {
+        let s = &self.opts.scenario;
+        let n = self.world.followers() as u32;
+        let mut scheduler = Scheduler::new(s.seed, n);
+        let timeout = Duration::from_millis(s.run.round_timeout_ms.max(1));
+        let budget = self.opts.rounds.unwrap_or(s.run.max_rounds);
+        let live = self.opts.live && std::io::stderr().is_terminal();
+        let mut last_live = Instant::now();
+        if self.world.converged() && self.opts.rounds.is_none() {
+            *converged_at = Some((0, 0.0));
+            return LoopEnd::new(
+                RunOutcome::Converged,
+                "converged: the initial state is the target",
+            );
+        }
+        for round in 1..=budget {
+            if self.interrupt.load(Ordering::Relaxed) {
+                return LoopEnd::new(
+                    RunOutcome::Interrupted,
+                    format!("interrupted before round {round}"),
+                );
+            }
+            let lo = scheduler.next_pair();
+            let span = tracing::info_span!("round", round, lo).entered();
+            if let Err(e) = self.send_round(round, round_seed(s.seed, round), lo) {
+                if let Some((id, status)) = self.sup.poll_exits().first() {
+                    return crashed(*id, *status, round, self.logs);
+                }
+                return LoopEnd::new(
+                    RunOutcome::Error,
+                    format!("round {round}: sending failed: {e}"),
+                );
+            }
+            let reports = match self.wait_reports(round, lo, timeout) {
+                Ok(Wait::Got(r)) => r,
+                Ok(Wait::End(e)) => return e,
+                Err(e) => {
+                    return LoopEnd::new(
+                        RunOutcome::Error,
+                        format!("round {round}: receiving failed: {e}"),
+                    );
+                }
+            };
+            let record = {
+                let _m = tracing::info_span!("monitor", round).entered();
+                match self.world.apply(round, lo as usize, [&reports[0], &reports[1]]) {
+                    Ok(r) => r,
+                    Err(e @ (WorldError::Law { .. } | WorldError::UnexpectedReport { .. })) => {
+                        return LoopEnd::new(RunOutcome::Error, format!("monitor: {e}"));
+                    }
+                }
+            };
+            drop(span);
+            if let Err(e) = self.log.write(&record) {
+                return LoopEnd::new(RunOutcome::Error, format!("recording failed: {e}"));
+            }
+            if live && last_live.elapsed() >= Duration::from_millis(100) {
+                last_live = Instant::now();
+                live_line(round, self.world);
+            }
+            if record.converged && converged_at.is_none() {
+                *converged_at = Some((round, self.world.sim_time_s()));
+                if self.opts.rounds.is_none() {
+                    if live {
+                        live_line(round, self.world);
+                    }
+                    return LoopEnd::new(
+                        RunOutcome::Converged,
+                        format!("converged after {round} rounds"),
+                    );
+                }
+            }
+        }
+        if live {
+            live_line(budget, self.world);
+        }
+        match self.opts.rounds {
+            Some(r) => LoopEnd::new(RunOutcome::RoundsDone, format!("ran {r} rounds")),
+            None => LoopEnd::new(
+                RunOutcome::NotConverged,
+                format!("did not converge within {budget} rounds (run.max_rounds)"),
+            ),
+        }
+    }
+
+    /// Sends round `round` of the pair `(lo, lo + 1)` to agents `lo - 1`, `lo`, `lo + 1`.
+    fn send_round(&self, round: u64, seed: u64, lo: u32) -> Result<(), SendError> {
+        for k in [lo - 1, lo, lo + 1] {
+            let cmd = self.world.command(round, seed, lo, k);
+            self.ports.commands[k as usize].send(&Command::Round(cmd))?;
+        }
+        Ok(())
+    }
+
+    /// Waits for the reports of `lo` and `lo + 1` for `round`, watching for exits and Ctrl-C.
+    fn wait_reports(
+        &mut self,
+        round: u64,
+        lo: u32,
+        timeout: Duration,
+    ) -> Result<Wait, ReceiveError> {
+        let deadline = Instant::now() + timeout;
+        let mut got: [Option<RoundReport>; 2] = [None, None];
+        // Slices short enough to notice a crashed agent or Ctrl-C promptly; a report ends the
+        // wait at once, so the slices cost nothing when all is well.
+        let slice = Duration::from_millis(100);
+        loop {
+            if let [Some(a), Some(b)] = got {
+                return Ok(Wait::Got([a, b]));
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                let missing: Vec<u32> = (0..2)
+                    .filter(|k| got[*k].is_none())
+                    .map(|k| lo + k as u32)
+                    .collect();
+                let mut e = LoopEnd::new(
+                    RunOutcome::AgentHung,
+                    format!(
+                        "agent {} did not report round {round} within {} ms (still running: hung)",
+                        missing[0],
+                        timeout.as_millis()
+                    ),
+                );
+                e.failed_agent = missing.first().copied();
+                return Ok(Wait::End(e));
+            }
+            match self.ports.reports.recv_timeout(left.min(slice))? {
+                Some(r) if r.round == round && (r.agent == lo || r.agent == lo + 1) => {
+                    got[(r.agent - lo) as usize] = Some(r);
+                    continue;
+                }
+                Some(_) => continue,
+                None => {}
+            }
+            if let Some((id, status)) = self.sup.poll_exits().first() {
+                return Ok(Wait::End(crashed(*id, *status, round, self.logs)));
+            }
+            if self.interrupt.load(Ordering::Relaxed) {
+                return Ok(Wait::End(LoopEnd::new(
+                    RunOutcome::Interrupted,
+                    format!("interrupted in round {round}"),
+                )));
+            }
+        }
+    }
+}
+
+/// The last lines of an agent's log, for error messages.
+fn log_tail(logs: &Path, id: u32) -> String {
+    let text = std::fs::read_to_string(logs.join(format!("agent-{id}.log"))).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    let tail = lines[lines.len().saturating_sub(3)..].join(" | ");
+    if tail.is_empty() {
+        String::new()
+    } else {
+        format!(" (its log: {tail})")
+    }
+}
+
+fn crashed(id: u32, status: std::process::ExitStatus, round: u64, logs: &Path) -> LoopEnd {
+    let st = describe_status(status);
+    LoopEnd {
+        outcome: RunOutcome::AgentCrashed,
+        message: format!(
+            "agent {id} exited during round {round} with {st}{}",
+            log_tail(logs, id)
+        ),
+        failed_agent: Some(id),
+        failed_status: Some(st),
+        converged_at: None,
+    }
+}
+
+fn live_line(round: u64, world: &World) {
+    let t = world.totals();
+    eprint!(
+        "\r\x1b[2Kround {round:>8}  z-spread {:>3}  contract violations {:>5}  safety violations {:>4}  skipped {:>5}  sim {:>8.1} s",
+        world.z_spread(),
+        t.contract_violations,
+        t.safety_violations,
+        t.skipped_rounds,
+        world.sim_time_s()
+    );
+}

@@ -1,0 +1,134 @@
+//! How a launched run ended: its outcome, what became of every agent process, and
+//! `summary.json`.
+
+use super::world::Totals;
+use crate::scenario::Scenario;
+use serde::Serialize;
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunOutcome {
+    /// Reached the target: controller cells equal the target and every true `y_i` is in its
+    /// target cell.
+    Converged,
+    /// Ran the requested number of rounds (`--rounds`).
+    RoundsDone,
+    /// `run.max_rounds` rounds without converging.
+    NotConverged,
+    /// Interrupted (Ctrl-C / SIGTERM).
+    Interrupted,
+    /// An agent exited during the run.
+    AgentCrashed,
+    /// An agent did not report within the round deadline.
+    AgentHung,
+    /// The agents did not all start.
+    StartupFailed,
+    /// A monitor found the agents inconsistent with the world, or IPC failed.
+    Error,
+}
+
+impl RunOutcome {
+    /// The exit code of `swarm launch` for this outcome.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            RunOutcome::Converged | RunOutcome::RoundsDone => 0,
+            RunOutcome::NotConverged => 1,
+            RunOutcome::Error => 2,
+            RunOutcome::AgentCrashed | RunOutcome::AgentHung | RunOutcome::StartupFailed => 3,
+            RunOutcome::Interrupted => 130,
+        }
+    }
+}
+
+/// The end of one agent process.
+#[derive(Debug, Clone, Serialize)]
+pub struct AgentEnd {
+    /// The agent.
+    pub agent: u32,
+    /// Its process id.
+    pub pid: u32,
+    /// `exited`, `terminated` (SIGTERM) or `killed` (SIGKILL).
+    pub stage: String,
+    /// `exit status 0`, `killed by signal 9 (SIGKILL)`, ...
+    pub status: String,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The run id.
+    pub run_id: String,
+    /// The outcome.
+    pub outcome: RunOutcome,
+    /// What happened, in words (names the agent and its exit status on a failure).
+    pub message: String,
+    /// The agent that failed, if any.
+    pub failed_agent: Option<u32>,
+    /// Its exit status, if it exited.
+    pub failed_status: Option<String>,
+    /// Rounds completed and recorded.
+    pub rounds: u64,
+    /// The first round after which the run had converged.
+    pub converged_at_round: Option<u64>,
+    /// Simulated seconds at convergence.
+    pub sim_seconds_to_convergence: Option<f64>,
+    /// Simulated seconds at the end.
+    pub sim_seconds: f64,
+    /// Wall-clock seconds of the rounds (start-up and stop excluded).
+    pub wall_seconds: f64,
+    /// Rounds per wall-clock second.
+    pub rounds_per_second: f64,
+    /// Monitor totals: estimates, contract violations, skipped rounds, safety.
+    pub monitors: Totals,
+    /// `z` at the end.
+    pub final_z: Vec<[i64; 2]>,
+    /// Every agent process and how it ended.
+    pub agents: Vec<AgentEnd>,
+    /// Shared-memory files of the run still present after the stop.
+    pub leftover_resources: Vec<String>,
+    /// The scheduler's seed (the scenario's seed).
+    pub seed: u64,
+    /// The scenario as run.
+    pub scenario: serde_json::Value,
+    /// Versions.
+    pub versions: serde_json::Value,
+}
+
+/// The scenario as run, for `summary.json`.
+pub fn scenario_json(s: &Scenario) -> serde_json::Value {
+    serde_json::json!({
+        "name": s.name,
+        "origin": s.origin,
+        "seed": s.seed,
+        "swarm": {"followers": s.swarm.followers, "altitude_m": s.swarm.altitude_m, "speed_mps": s.swarm.speed_mps},
+        "quantizer": {"step_radius": s.quantizer.step_radius(), "sectors": s.quantizer.sectors(),
+                      "omega": s.omega.get(), "angle_update": s.angle_update.name()},
+        "safety": {"d_min": s.safety.d_min, "d_max": s.safety.d_max},
+        "formation": {"shape": s.formation.shape.name(), "spacing_m": s.formation.spacing_m,
+                      "heading_deg": s.formation.heading_deg, "target_cells": s.target_cells()},
+        "initial": {"kind": s.initial.kind.name(), "cells": s.initial.cells},
+        "perception": {"model": s.perception.model.name(), "dropout": s.perception.dropout,
+                       "sigma_r0": s.perception.sigma_r0, "sigma_r_slope": s.perception.sigma_r_slope,
+                       "sigma_theta_deg": s.perception.sigma_theta_deg,
+                       "file": s.perception.file, "detector": s.perception.detector.name()},
+        "environment": {"kind": s.environment.kind.name(), "fog": s.environment.fog},
+        "motion": {"path": s.motion.name()},
+        "run": {"max_rounds": s.run.max_rounds, "round_timeout_ms": s.run.round_timeout_ms,
+                "frames_every": s.run.frames_every},
+    })
+}
+
+/// What the supervisor did to each agent, as text (for the final report).
+pub fn describe_endings(agents: &[AgentEnd]) -> String {
+    let abnormal: Vec<String> = agents
+        .iter()
+        .filter(|a| a.stage != "exited" || a.status != "exit status 0")
+        .map(|a| format!("agent {} {} ({})", a.agent, a.stage, a.status))
+        .collect();
+    if abnormal.is_empty() {
+        format!("all {} agents exited cleanly", agents.len())
+    } else {
+        abnormal.join(", ")
+    }
+}
