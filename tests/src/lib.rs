@@ -378,7 +378,7 @@ impl Scenario {
             .round_timeout_ms(20_000)
     }
 
-    /// The paper's angular counterexample (DESIGN.md §2): 2 followers, M = 8, ω = 0.6,
+    /// The paper's angular counterexample (docs/model.md §2): 2 followers, M = 8, ω = 0.6,
     /// `z_θ = (1, 7)`, exact perception, with `update` (`paper` or `shortest-arc`) angle updates.
     pub fn angular_counterexample(update: &str, max_rounds: u64) -> Self {
         Self::line("angular-counterexample", 3, 2)

@@ -15,7 +15,7 @@ fn scenario(followers: usize, perception: &str) -> Scenario {
     Scenario::line("e2e", 11, followers).perception(perception)
 }
 
-/// The paper's angular counterexample (DESIGN.md §2): M = 8, ω = 0.6, z_θ = (1, 7).
+/// The paper's angular counterexample (docs/model.md §2): M = 8, ω = 0.6, z_θ = (1, 7).
 fn counterexample(update: &str, max_rounds: u64) -> Scenario {
     Scenario::angular_counterexample(update, max_rounds)
 }
