@@ -114,15 +114,10 @@ pub struct BenchArgs {
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 fn parse_perception(s: &str) -> anyhow::Result<PerceptionModel> {
-    Ok(match s {
-        "exact" => PerceptionModel::Exact,
-        "contract" => PerceptionModel::Contract,
-        "lognormal" => PerceptionModel::Lognormal,
-        "empirical" => PerceptionModel::Empirical,
-        "vision" => PerceptionModel::Vision,
-        _ => anyhow::bail!(
+    PerceptionModel::from_name(s).ok_or_else(|| {
+        anyhow::anyhow!(
             "--perception {s:?}: expected exact, contract, lognormal, empirical or vision"
-        ),
+        )
     })
 }
 

@@ -5,12 +5,12 @@ use super::config::{
     AgentConfig, ErrorSample, Fault, ModelSpec, MoveFrom, PerceptionSpec, SigmaSpec, VisionSpec,
     Waits,
 };
-use super::motion::{PathKind, Vec2};
+use super::motion::Vec2;
 use super::record::{RecordError, RoundLog, write_json_atomic};
 use super::scheduler::Scheduler;
 use super::supervise::{SpawnError, Supervisor, describe_status};
 use super::world::{Totals, World, WorldError};
-use crate::scenario::{Detector, EnvironmentKind, MotionPath, PerceptionModel, Scenario};
+use crate::scenario::{PerceptionModel, Scenario};
 use broker_free_ipc::agent_to_orchestrator::{Exiting, Hello, Report};
 use broker_free_ipc::channel::{PortOpenError, ReceiveError, SendError};
 use broker_free_ipc::names::{NameError, Topic};
@@ -354,33 +354,14 @@ pub fn agent_config(
             }
         }
         PerceptionModel::Vision => ModelSpec::Vision(VisionSpec {
-            environment: match s.environment.kind {
-                EnvironmentKind::Neighborhood => vision::Environment::Neighborhood,
-                EnvironmentKind::Mountains => vision::Environment::Mountains,
-                EnvironmentKind::Karst => vision::Environment::Karst,
-                EnvironmentKind::Image => vision::Environment::Image {
-                    path: s
-                        .environment
-                        .image
-                        .clone()
-                        .ok_or_else(|| LaunchError::Scenario {
-                            origin: s.origin.clone(),
-                            reason: "environment.image: the image environment needs a file".into(),
-                        })?,
-                    metres_per_pixel: s.environment.metres_per_pixel,
-                },
-            },
+            environment: s.environment.kind.clone(),
             seed: s.seed,
             weather: vision::Weather {
                 fog: s.environment.fog,
                 ..vision::Weather::default()
             },
             camera: vision::Camera::default(),
-            pipeline: vision::PipelineOptions::with_detector(match s.perception.detector {
-                Detector::Orb => vision::Detector::Orb,
-                Detector::Sift => vision::Detector::Sift,
-                Detector::Akaze => vision::Detector::Akaze,
-            }),
+            pipeline: vision::PipelineOptions::with_detector(s.perception.detector),
         }),
     };
     let round_ms = s.run.round_timeout_ms.max(1);
@@ -397,10 +378,7 @@ pub fn agent_config(
             model,
             dropout: p.dropout,
         },
-        path: match s.motion {
-            MotionPath::Straight => PathKind::Straight,
-            MotionPath::LogPolar => PathKind::LogPolar,
-        },
+        path: s.motion,
         move_from,
         max_speed_mps: s.swarm.speed_mps,
         altitude_m: s.swarm.altitude_m,
@@ -434,7 +412,7 @@ pub fn scenario_json(s: &Scenario) -> serde_json::Value {
                        "sigma_theta_deg": s.perception.sigma_theta_deg,
                        "file": s.perception.file, "detector": s.perception.detector.name()},
         "environment": {"kind": s.environment.kind.name(), "fog": s.environment.fog},
-        "motion": {"path": s.motion.name()},
+        "motion": {"path": s.motion},
         "run": {"max_rounds": s.run.max_rounds, "round_timeout_ms": s.run.round_timeout_ms,
                 "frames_every": s.run.frames_every},
     })

@@ -1,0 +1,436 @@
+//! Raw form → validated [`Scenario`], one function per section. Sections are read in file
+//! order, so the first error reported is the first bad key a reader meets.
+
+use super::formation::formation;
+use super::initial::initial;
+use super::keys::Keys;
+use super::raw::{
+    RawEnvironment, RawMotion, RawPerception, RawQuantizer, RawRun, RawSafety, RawScenario,
+    RawSwarm,
+};
+use super::{
+    DEFAULT_FRAMES_EVERY_VISION, EnvironmentSection, Perception, PerceptionModel, Run, Safety,
+    Scenario, ScenarioError, SwarmSection,
+};
+use crate::launch::motion::PathKind;
+use controller::{AngleUpdate, LogPolarQuantizer, Omega};
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+
+/// Validates `raw`; relative paths are resolved against `base_dir`, and a scenario without
+/// `name` is named after the file's `stem`.
+pub(super) fn scenario(
+    keys: &Keys<'_>,
+    raw: RawScenario,
+    base_dir: PathBuf,
+    stem: Option<&OsStr>,
+) -> Result<Scenario, ScenarioError> {
+    let name = name(keys, raw.name, stem)?;
+    let seed = raw.seed.unwrap_or(0);
+    let swarm = swarm(keys, raw.swarm)?;
+    let (quantizer, omega, angle_update) = quantizer(keys, raw.quantizer)?;
+    let safety = safety(keys, raw.safety)?;
+    let formation = formation(keys, raw.formation, &quantizer, swarm.followers)?;
+    let initial = initial(keys, raw.initial, &quantizer, &formation, safety, seed)?;
+    let perception = perception(keys, raw.perception, &base_dir)?;
+    let environment = environment(keys, raw.environment, &base_dir)?;
+    let motion = motion(keys, raw.motion)?;
+    let run = run(keys, raw.run, perception.model)?;
+    Ok(Scenario {
+        origin: keys.origin.to_string(),
+        base_dir,
+        name,
+        seed,
+        swarm,
+        quantizer,
+        omega,
+        angle_update,
+        safety,
+        formation,
+        initial,
+        perception,
+        environment,
+        motion,
+        run,
+    })
+}
+
+fn name(
+    keys: &Keys<'_>,
+    name: Option<String>,
+    stem: Option<&OsStr>,
+) -> Result<String, ScenarioError> {
+    match name {
+        Some(n) if n.trim().is_empty() => Err(keys.err("name", "\"\"", "a non-empty string")),
+        Some(n) => Ok(n),
+        None => Ok(stem
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "default".to_string())),
+    }
+}
+
+fn swarm(keys: &Keys<'_>, s: RawSwarm) -> Result<SwarmSection, ScenarioError> {
+    let followers = keys.int(
+        "swarm.followers",
+        s.followers,
+        8,
+        2..=Scenario::MAX_FOLLOWERS as i64,
+    )? as usize;
+    Ok(SwarmSection {
+        followers,
+        altitude_m: keys.num(
+            "swarm.altitude_m",
+            s.altitude_m,
+            12.0,
+            |x| x > 0.0,
+            "a number > 0 (metres)",
+        )?,
+        speed_mps: keys.num(
+            "swarm.speed_mps",
+            s.speed_mps,
+            5.0,
+            |x| x > 0.0,
+            "a number > 0 (metres per second)",
+        )?,
+    })
+}
+
+fn quantizer(
+    keys: &Keys<'_>,
+    q: RawQuantizer,
+) -> Result<(LogPolarQuantizer, Omega, AngleUpdate), ScenarioError> {
+    let a = keys.num(
+        "quantizer.step_radius",
+        q.step_radius,
+        1.25,
+        |x| x > 1.0,
+        "a number > 1",
+    )?;
+    let m = keys.int(
+        "quantizer.sectors",
+        q.sectors,
+        16,
+        2..=i64::from(LogPolarQuantizer::MAX_SECTORS),
+    )? as u32;
+    let quantizer = LogPolarQuantizer::new(a, m)
+        .map_err(|e| keys.err("quantizer", format!("a={a}, M={m}"), &e.to_string()))?;
+    const OMEGA_RANGE: &str = "a number in the open interval (0.5, 0.75)";
+    let w = keys.num(
+        "quantizer.omega",
+        q.omega,
+        0.6,
+        |x| x > 0.5 && x < 0.75,
+        OMEGA_RANGE,
+    )?;
+    let omega = Omega::new(w).map_err(|_| keys.err("quantizer.omega", w, OMEGA_RANGE))?;
+    let angle_update = keys.named(
+        "quantizer.angle_update",
+        q.angle_update.as_deref(),
+        AngleUpdate::ShortestArc,
+        &[AngleUpdate::Paper, AngleUpdate::ShortestArc],
+    )?;
+    Ok((quantizer, omega, angle_update))
+}
+
+fn safety(keys: &Keys<'_>, s: RawSafety) -> Result<Safety, ScenarioError> {
+    let d_min = keys.num(
+        "safety.d_min",
+        s.d_min,
+        2.0,
+        |x| x > 0.0,
+        "a number > 0 (metres)",
+    )?;
+    let d_max = keys.num(
+        "safety.d_max",
+        s.d_max,
+        20.0,
+        |x| x > d_min,
+        &format!("a number > safety.d_min = {d_min} (metres)"),
+    )?;
+    Ok(Safety { d_min, d_max })
+}
+
+/// `path` (already resolved against the scenario's folder), which must name an existing file.
+fn require_file(
+    keys: &Keys<'_>,
+    key: &str,
+    path: Option<&Path>,
+    missing: &str,
+    not_a_file: &str,
+) -> Result<PathBuf, ScenarioError> {
+    match path {
+        None => Err(keys.err(key, "(missing)", missing)),
+        Some(f) if !f.is_file() => Err(keys.err(key, format!("\"{}\"", f.display()), not_a_file)),
+        Some(f) => Ok(f.to_path_buf()),
+    }
+}
+
+fn perception(
+    keys: &Keys<'_>,
+    p: RawPerception,
+    base_dir: &Path,
+) -> Result<Perception, ScenarioError> {
+    let model = keys.choice(
+        "perception.model",
+        p.model.as_deref(),
+        PerceptionModel::Contract,
+        &PerceptionModel::ALL,
+        PerceptionModel::name,
+    )?;
+    let file = p.file.map(|f| base_dir.join(f));
+    if model == PerceptionModel::Empirical {
+        require_file(
+            keys,
+            "perception.file",
+            file.as_deref(),
+            "a calibration CSV path when perception.model = \"empirical\"",
+            "an existing CSV file (relative to the scenario file)",
+        )?;
+    }
+    Ok(Perception {
+        model,
+        dropout: keys.num(
+            "perception.dropout",
+            p.dropout,
+            0.0,
+            |x| (0.0..=1.0).contains(&x),
+            "a probability in [0, 1]",
+        )?,
+        sigma_r0: keys.num(
+            "perception.sigma_r0",
+            p.sigma_r0,
+            0.02,
+            |x| x >= 0.0,
+            "a number >= 0 (sigma of ln r)",
+        )?,
+        sigma_r_slope: keys.num(
+            "perception.sigma_r_slope",
+            p.sigma_r_slope,
+            0.005,
+            |x| x >= 0.0,
+            "a number >= 0 (per metre)",
+        )?,
+        sigma_theta_deg: keys.num(
+            "perception.sigma_theta_deg",
+            p.sigma_theta_deg,
+            1.0,
+            |x| x >= 0.0,
+            "a number >= 0 (degrees)",
+        )?,
+        file,
+        detector: keys.named(
+            "perception.detector",
+            p.detector.as_deref(),
+            vision::Detector::Orb,
+            &[
+                vision::Detector::Orb,
+                vision::Detector::Sift,
+                vision::Detector::Akaze,
+            ],
+        )?,
+    })
+}
+
+/// The `kind` of a ground textured from a photo; [`vision::Environment`]'s `FromStr` knows
+/// only the procedural kinds, since this one needs a file and a resolution.
+const IMAGE_KIND: &str = "image";
+
+/// The ground `environment.kind` names, before its resolution is read.
+enum Ground {
+    Procedural(vision::Environment),
+    Image(PathBuf),
+}
+
+fn environment(
+    keys: &Keys<'_>,
+    e: RawEnvironment,
+    base_dir: &Path,
+) -> Result<EnvironmentSection, ScenarioError> {
+    let kind = e
+        .kind
+        .as_deref()
+        .unwrap_or(vision::Environment::Neighborhood.name());
+    let ground = if kind == IMAGE_KIND {
+        let image = e.image.map(|f| base_dir.join(f));
+        Ground::Image(require_file(
+            keys,
+            "environment.image",
+            image.as_deref(),
+            "an image path when environment.kind = \"image\"",
+            "an existing image file (relative to the scenario file)",
+        )?)
+    } else {
+        Ground::Procedural(kind.parse().map_err(|_| {
+            let accepted = vision::Environment::procedural()
+                .into_iter()
+                .map(|k| k.name().to_string())
+                .chain([IMAGE_KIND.to_string()]);
+            keys.unknown("environment.kind", kind, accepted)
+        })?)
+    };
+    let fog = keys.num(
+        "environment.fog",
+        e.fog,
+        0.0,
+        |x| x >= 0.0,
+        "a number >= 0 (per metre; 0..0.05 typical)",
+    )?;
+    let metres_per_pixel = keys.num(
+        "environment.metres_per_pixel",
+        e.metres_per_pixel,
+        0.1,
+        |x| x > 0.0,
+        "a number > 0 (metres per pixel)",
+    )?;
+    let kind = match ground {
+        Ground::Procedural(kind) => kind,
+        Ground::Image(path) => vision::Environment::Image {
+            path,
+            metres_per_pixel,
+        },
+    };
+    Ok(EnvironmentSection { kind, fog })
+}
+
+fn motion(keys: &Keys<'_>, m: RawMotion) -> Result<PathKind, ScenarioError> {
+    keys.named(
+        "motion.path",
+        m.path.as_deref(),
+        PathKind::Straight,
+        &[PathKind::Straight, PathKind::LogPolar],
+    )
+}
+
+fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, ScenarioError> {
+    let vision = model == PerceptionModel::Vision;
+    let default_frames = if vision {
+        DEFAULT_FRAMES_EVERY_VISION as i64
+    } else {
+        0
+    };
+    let max_rounds = keys.int("run.max_rounds", r.max_rounds, 100_000, 1..=i64::MAX)? as u64;
+    let round_timeout_ms = keys.int(
+        "run.round_timeout_ms",
+        r.round_timeout_ms,
+        5_000,
+        1..=i64::MAX,
+    )? as u64;
+    let frames_every = keys.int(
+        "run.frames_every",
+        r.frames_every,
+        default_frames,
+        0..=i64::MAX,
+    )?;
+    if frames_every > 0 && !vision {
+        return Err(keys.err(
+            "run.frames_every",
+            frames_every,
+            "0 (camera frames are recorded only with perception.model = \"vision\")",
+        ));
+    }
+    Ok(Run {
+        max_rounds,
+        round_timeout_ms,
+        frames_every: frames_every as u64,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::launch::motion::PathKind;
+    use crate::scenario::{Scenario, ScenarioError};
+
+    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+        Scenario::from_toml_str(text, "x.toml")
+    }
+
+    #[test]
+    fn camera_frames_are_recorded_every_tenth_round_of_vision_runs_only_by_default() {
+        assert_eq!(parse("").expect("valid").run.frames_every, 0);
+        let v = "[perception]\nmodel = \"vision\"\n";
+        assert_eq!(parse(v).expect("valid").run.frames_every, 10);
+        let k = parse(&format!("{v}[run]\nframes_every = 3\n")).expect("valid");
+        assert_eq!(k.run.frames_every, 3);
+        let e = parse("[run]\nframes_every = 5\n").expect_err("not vision");
+        assert!(
+            e.to_string()
+                .contains("run.frames_every = 5: expected 0 (camera frames are recorded only with perception.model = \"vision\")"),
+            "{e}"
+        );
+        let e = parse(&format!("{v}[run]\nframes_every = -1\n")).expect_err("negative");
+        assert!(e.to_string().contains("run.frames_every = -1"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_step_radius_names_the_file_the_key_the_value_and_the_expectation() {
+        let e = parse("[quantizer]\nstep_radius = 0.9\n").expect_err("invalid");
+        assert_eq!(
+            e.to_string(),
+            "x.toml: key quantizer.step_radius = 0.9: expected a number > 1"
+        );
+    }
+
+    #[test]
+    fn library_kinds_are_read_by_their_own_spelling() {
+        let s = parse(
+            "[quantizer]\nangle_update = \"paper\"\n[perception]\ndetector = \"akaze\"\n[environment]\nkind = \"karst\"\n[motion]\npath = \"log-polar\"\n",
+        )
+        .expect("valid");
+        assert_eq!(s.angle_update, controller::AngleUpdate::Paper);
+        assert_eq!(s.perception.detector, vision::Detector::Akaze);
+        assert_eq!(s.environment.kind, vision::Environment::Karst);
+        assert_eq!(s.motion, PathKind::LogPolar);
+    }
+
+    #[test]
+    fn an_unknown_kind_lists_the_accepted_spellings() {
+        for (text, message) in [
+            (
+                "[perception]\ndetector = \"ORB\"\n",
+                "x.toml: key perception.detector = \"ORB\": expected one of \"orb\", \"sift\", \"akaze\"",
+            ),
+            (
+                "[environment]\nkind = \"desert\"\n",
+                "x.toml: key environment.kind = \"desert\": expected one of \"neighborhood\", \"mountains\", \"karst\", \"image\"",
+            ),
+            (
+                "[motion]\npath = \"logpolar\"\n",
+                "x.toml: key motion.path = \"logpolar\": expected one of \"straight\", \"log-polar\"",
+            ),
+            (
+                "[quantizer]\nangle_update = \"short\"\n",
+                "x.toml: key quantizer.angle_update = \"short\": expected one of \"paper\", \"shortest-arc\"",
+            ),
+            (
+                "[perception]\nmodel = \"magic\"\n",
+                "x.toml: key perception.model = \"magic\": expected one of \"exact\", \"contract\", \"lognormal\", \"empirical\", \"vision\"",
+            ),
+        ] {
+            assert_eq!(parse(text).expect_err(text).to_string(), message);
+        }
+    }
+
+    #[test]
+    fn an_image_ground_needs_an_existing_file_and_carries_its_resolution() {
+        let e = parse("[environment]\nkind = \"image\"\n").expect_err("no image");
+        assert_eq!(
+            e.to_string(),
+            "x.toml: key environment.image = (missing): expected an image path when environment.kind = \"image\""
+        );
+        let dir = tempfile::tempdir().expect("tempdir");
+        let photo = dir.path().join("ground.png");
+        std::fs::write(&photo, b"not read here").expect("write");
+        let s = parse(&format!(
+            "[environment]\nkind = \"image\"\nimage = {:?}\nmetres_per_pixel = 0.25\n",
+            photo.display().to_string()
+        ))
+        .expect("valid");
+        assert_eq!(
+            s.environment.kind,
+            vision::Environment::Image {
+                path: photo,
+                metres_per_pixel: 0.25
+            }
+        );
+    }
+}
