@@ -102,9 +102,12 @@ pub struct CheckReport {
     pub i_d_max: i64,
     /// The open interval `(lo, hi)` every radial error must lie in for `S_0` (Theorem 2).
     pub s0_interval: (i64, i64),
-    /// Initial radial index errors.
+    /// Initial radial index errors (not serialized: a report is written beside the scenario it
+    /// checks, whose initial state gives them).
+    #[serde(skip_serializing)]
     pub z_radial: Vec<i64>,
-    /// Initial angular index errors (mod M).
+    /// Initial angular index errors (mod M; not serialized, like `z_radial`).
+    #[serde(skip_serializing)]
     pub z_angular: Vec<u32>,
     /// The lift of the angular errors used by the sound condition, if it exists.
     pub z_angular_lifted: Option<Vec<i64>>,

@@ -355,7 +355,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     let elapsed = started.elapsed().as_secs_f64();
     let doc = json!({
         "seed": seed,
-        "scenario": crate::launch::run::scenario_json(s),
+        "scenario": crate::launch::run::summary_scenario_json(s),
         "scenario_origin": source.origin(),
         "rule": {
             "formation": "the scenario re-read with swarm.followers = N (same shape, spacing, heading, quantizer, safety set); an explicit target list is repeated cyclically",

@@ -25,8 +25,11 @@ pub fn run(args: &CheckArgs) -> CommandResult {
     let scenario = load(args.scenario.as_deref())?;
     let report = check_scenario(&scenario);
     if args.json {
-        let mut v = scenario_json(&scenario);
-        merge(&mut v, check_json(&report));
+        let mut v = check_scenario_json(&scenario);
+        merge(
+            &mut v,
+            check_json(&report).context("encoding the report as JSON")?,
+        );
         println!(
             "{}",
             serde_json::to_string_pretty(&v).context("encoding the report as JSON")?
@@ -77,8 +80,10 @@ fn polar_json(p: controller::Polar) -> Value {
     json!({ "r": p.r, "theta_deg": p.theta.to_degrees() })
 }
 
-/// The `scenario` part shared by the three commands' JSON.
-pub(crate) fn scenario_json(s: &Scenario) -> Value {
+/// The scenario keys of `swarm check`, `verify` and `simulate --json`: `scenario` (flat),
+/// `targets`, `initial`, `z_radial`, `z_angular`. `summary.json` nests its `scenario` by
+/// section instead: [`crate::launch::run::summary_scenario_json`].
+pub(crate) fn check_scenario_json(s: &Scenario) -> Value {
     json!({
         "scenario": {
             "name": s.name,
@@ -107,30 +112,8 @@ pub(crate) fn scenario_json(s: &Scenario) -> Value {
     })
 }
 
-fn check_json(r: &CheckReport) -> Value {
-    json!({
-        "verdict": r.verdict.name(),
-        "reasons": r.reasons,
-        "theorems": r.theorems.iter().map(|t| json!({
-            "id": t.id,
-            "title": t.title,
-            "holds": t.holds,
-            "required": t.required,
-            "detail": t.detail,
-        })).collect::<Vec<_>>(),
-        "theorem3": {
-            "delta": r.theorem3.delta,
-            "radial_span": r.theorem3.radial_span,
-            "angular_span": r.theorem3.angular_span,
-            "followers": r.theorem3.followers,
-            "bound_steps": r.theorem3.bound_steps,
-            "applies": r.theorem3.applies,
-        },
-        "i_d_min": r.i_d_min,
-        "i_d_max": r.i_d_max,
-        "s0_interval": [r.s0_interval.0, r.s0_interval.1],
-        "z_angular_lifted": r.z_angular_lifted,
-    })
+fn check_json(r: &CheckReport) -> serde_json::Result<Value> {
+    serde_json::to_value(r)
 }
 
 /// The readable scenario header shared by the three commands.
@@ -237,8 +220,8 @@ mod tests {
     #[test]
     fn the_json_carries_the_documented_fields() -> anyhow::Result<()> {
         let s = Scenario::default_embedded()?;
-        let mut v = scenario_json(&s);
-        merge(&mut v, check_json(&check_scenario(&s)));
+        let mut v = check_scenario_json(&s);
+        merge(&mut v, check_json(&check_scenario(&s))?);
         for key in [
             "verdict", "reasons", "theorems", "theorem3", "targets", "scenario", "z_radial",
         ] {
@@ -250,6 +233,47 @@ mod tests {
                 .is_some_and(|b| b > 0.0)
         );
         assert_eq!(v["verdict"], "guaranteed");
+        Ok(())
+    }
+
+    #[test]
+    fn the_check_report_is_written_with_the_documented_keys_only() -> anyhow::Result<()> {
+        let s = Scenario::default_embedded()?;
+        let v = check_json(&check_scenario(&s))?;
+        let keys = |v: &Value| -> Vec<String> {
+            v.as_object()
+                .map(|o| o.keys().cloned().collect())
+                .unwrap_or_default()
+        };
+        assert_eq!(
+            keys(&v),
+            [
+                "i_d_max",
+                "i_d_min",
+                "reasons",
+                "s0_interval",
+                "theorem3",
+                "theorems",
+                "verdict",
+                "z_angular_lifted"
+            ]
+        );
+        assert_eq!(
+            keys(&v["theorem3"]),
+            [
+                "angular_span",
+                "applies",
+                "bound_steps",
+                "delta",
+                "followers",
+                "radial_span"
+            ]
+        );
+        assert_eq!(
+            keys(&v["theorems"][0]),
+            ["detail", "holds", "id", "required", "title"]
+        );
+        assert_eq!(v["s0_interval"].as_array().map(Vec::len), Some(2));
         Ok(())
     }
 }

@@ -4,7 +4,7 @@
 //! Exit code 0 after a run (whatever the outcomes), 2 on bad input.
 
 use super::CommandResult;
-use super::check::{load, merge, scenario_json, scenario_text};
+use super::check::{check_scenario_json, load, merge, scenario_text};
 use anyhow::Context;
 use controller::simulate::{SimulationReport, Simulator};
 use controller::zsystem::{ZState, ZSystem};
@@ -86,7 +86,7 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
         "simulation done"
     );
     if args.json {
-        let mut v = scenario_json(&s);
+        let mut v = check_scenario_json(&s);
         merge(&mut v, report_json(&report, elapsed, sps, threads));
         merge(
             &mut v,

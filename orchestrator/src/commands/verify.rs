@@ -6,7 +6,7 @@
 //! `guaranteed` fails.
 
 use super::CommandResult;
-use super::check::{check_scenario, load, merge, scenario_json, scenario_text};
+use super::check::{check_scenario, check_scenario_json, load, merge, scenario_text};
 use anyhow::Context;
 use controller::verify::{DEFAULT_MAX_STATES, VerifyProblem, VerifyReport, verify};
 use controller::zsystem::{ZState, ZSystem};
@@ -54,7 +54,7 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
     let elapsed = started.elapsed().as_secs_f64();
     let check = check_scenario(&s);
     if args.json {
-        let mut v = scenario_json(&s);
+        let mut v = check_scenario_json(&s);
         merge(&mut v, report_json(&report, elapsed));
         merge(
             &mut v,
@@ -134,7 +134,7 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
     }
     let initial_states = report.per_initial.len();
     if args.json {
-        let mut v = scenario_json(s);
+        let mut v = check_scenario_json(s);
         merge(
             &mut v,
             json!({

@@ -394,8 +394,9 @@ pub fn agent_config(
     })
 }
 
-/// The scenario as run, for `summary.json`.
-pub fn scenario_json(s: &Scenario) -> serde_json::Value {
+/// The scenario as run, nested by section, for `summary.json` and the bench report (the flat
+/// keys of `swarm check --json` are `commands::check::check_scenario_json`).
+pub fn summary_scenario_json(s: &Scenario) -> serde_json::Value {
     serde_json::json!({
         "name": s.name,
         "origin": s.origin,
@@ -694,7 +695,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         agents,
         leftover_resources,
         seed: s.seed,
-        scenario: scenario_json(s),
+        scenario: summary_scenario_json(s),
         versions: serde_json::json!({
             "swarm": env!("CARGO_PKG_VERSION"),
             "iceoryx2": "0.10",
