@@ -6,5 +6,6 @@ pub mod bench;
 pub mod calibrate;
 pub mod commands;
 pub mod launch;
+pub mod plot;
 pub mod scenario;
 pub mod viewer;

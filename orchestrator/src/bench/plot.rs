@@ -4,40 +4,10 @@
 use super::instance::Variant;
 use super::report::{Mode, Row, SeriesFit};
 use super::stats::n3_log_n;
+use crate::plot::{PlotError, register_font};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
-
-/// The font shipped with the orchestrator.
-const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-
-/// Why the plot could not be drawn.
-#[derive(Debug, thiserror::Error)]
-pub enum PlotError {
-    /// The shipped font was rejected.
-    #[error("the shipped font orchestrator/assets/DejaVuSans.ttf could not be registered")]
-    Font,
-    /// Nothing to plot.
-    #[error("no row has a positive mean: nothing to plot")]
-    Empty,
-    /// The drawing backend failed.
-    #[error("{path}: drawing failed: {message}")]
-    Draw {
-        /// The file.
-        path: PathBuf,
-        /// The backend's message.
-        message: String,
-    },
-}
-
-fn register_font() -> Result<(), PlotError> {
-    static DONE: OnceLock<bool> = OnceLock::new();
-    let ok = *DONE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
-    });
-    if ok { Ok(()) } else { Err(PlotError::Font) }
-}
+use std::path::Path;
 
 /// Draws `bench.png` and `bench.svg` (same content) at `png` and `svg`.
 pub fn plot(
@@ -47,6 +17,12 @@ pub fn plot(
     rows: &[Row],
     fits: &[SeriesFit],
 ) -> Result<(), PlotError> {
+    if !rows.iter().any(|r| r.stats.mean > 0.0) {
+        return Err(PlotError::NoData {
+            figure: "the bench plot",
+            reason: "no row has a positive mean".into(),
+        });
+    }
     register_font()?;
     {
         let root = BitMapBackend::new(png, (1400, 900)).into_drawing_area();
@@ -101,9 +77,6 @@ fn draw<DB: DrawingBackend>(
     let e = |x: &dyn std::fmt::Display| x.to_string();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let plotted: Vec<&Row> = rows.iter().filter(|r| r.stats.mean > 0.0).collect();
-    if plotted.is_empty() {
-        return Err(PlotError::Empty.to_string());
-    }
     let n_min = plotted.iter().map(|r| r.n).min().unwrap_or(2) as f64;
     let n_max = plotted.iter().map(|r| r.n).max().unwrap_or(4) as f64;
     let mut y_min = f64::INFINITY;

@@ -3,7 +3,7 @@
 //! (predecessor's frame left, follower's right, a line per inlier) at half size, or the two plain
 //! frames when the estimate failed.
 
-use super::plots::{PlotError, register_font};
+use crate::plot::{PlotError, register_font};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};

@@ -4,6 +4,7 @@
 
 use super::data::Row;
 use super::infer::GroupSummary;
+use crate::plot::{PlotError, register_font};
 use controller::wrap_pm_pi;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
@@ -14,10 +15,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::f64::consts::{PI, TAU};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
-/// The shipped font, registered as `sans-serif` for the bitmap backend.
-const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// matplotlib's blue, the paper's sample colour.
 pub const BLUE: RGBColor = RGBColor(31, 119, 180);
 /// matplotlib's red, the paper's bound colour.
@@ -28,39 +26,6 @@ const ENV_COLOURS: [RGBColor; 4] = [
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
 ];
-
-/// Drawing a figure failed.
-#[derive(Debug, thiserror::Error)]
-pub enum PlotError {
-    /// The shipped font could not be registered.
-    #[error("the shipped font orchestrator/assets/DejaVuSans.ttf is not a valid font")]
-    Font,
-    /// Drawing or writing a file failed.
-    #[error("cannot draw {path}: {message}")]
-    Draw {
-        /// The file.
-        path: PathBuf,
-        /// What plotters said.
-        message: String,
-    },
-    /// There is nothing to draw.
-    #[error("cannot draw {figure}: {reason}")]
-    NoData {
-        /// The figure.
-        figure: &'static str,
-        /// Why.
-        reason: String,
-    },
-}
-
-/// Registers the shipped font once (plotters' `ab_glyph` backend has no system fonts).
-pub fn register_font() -> Result<(), PlotError> {
-    static DONE: OnceLock<bool> = OnceLock::new();
-    let ok = *DONE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
-    });
-    if ok { Ok(()) } else { Err(PlotError::Font) }
-}
 
 type DrawResult = Result<(), String>;
 
@@ -984,10 +949,5 @@ mod tests {
             with_ext(Path::new("/o/calib-fig4-karst-fog0.0125"), "png"),
             PathBuf::from("/o/calib-fig4-karst-fog0.0125.png")
         );
-    }
-
-    #[test]
-    fn the_shipped_font_registers() {
-        register_font().expect("font");
     }
 }

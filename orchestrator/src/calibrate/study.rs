@@ -4,8 +4,9 @@
 use super::data::{self, ReadCsvError, Row, RowWriter, WriteCsvError};
 use super::infer::{self, GroupSummary, SafetySpec};
 use super::matches::{self, MatchTile, TileOutcome};
-use super::plots::{self, PlotError};
+use super::plots;
 use super::sample::{self, Group, GroupSpec, SampleError};
+use crate::plot::PlotError;
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde::Serialize;
