@@ -4,7 +4,7 @@
 use super::motion::Vec2;
 use super::safety::Clearance;
 use controller::Cell;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -34,7 +34,7 @@ pub enum RecordError {
 }
 
 /// What one mover of a round perceived, decided and did.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MoverRecord {
     /// The agent (1..=N).
     pub agent: u32,
@@ -59,7 +59,7 @@ pub struct MoverRecord {
 }
 
 /// One line of `rounds.jsonl`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoundRecord {
     /// The round, from 1.
     pub round: u64,

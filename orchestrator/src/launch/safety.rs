@@ -36,7 +36,7 @@ impl MoverPath {
 }
 
 /// Distances over one round's motion.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Clearance {
     /// Smallest `|q_k - q_{k-1}|` over the motion, any `k`.
     pub min_consecutive: f64,

@@ -2,78 +2,20 @@
 //! file and the line.
 
 use super::tail::{LineTail, TailError};
+use crate::launch::record::RoundRecord;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-/// A cell as recorded: `{k, s}`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-pub struct CellRec {
-    /// Radial index.
-    pub k: i64,
-    /// Angular index.
-    pub s: i64,
-}
-
-/// One mover of a recorded round (the fields of `launch::record::MoverRecord` a viewer uses).
+/// One line of `rounds.jsonl` as read: the writer's own [`RoundRecord`] and the wall-clock
+/// times it adds to each line. Unknown fields are ignored, so the writer may add some.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct MoverRec {
-    /// The agent (1..=N).
-    pub agent: u32,
-    /// Its estimate `ŷ`; `None` when perception failed.
-    pub perceived: Option<[f64; 2]>,
-    /// Whether `Q(ŷ) == Q(y)`; `None` without an estimate.
-    pub contract_ok: Option<bool>,
-    /// The true relative position before the move.
-    pub true_before: [f64; 2],
-    /// The commanded displacement.
-    pub displacement: [f64; 2],
-    /// The true relative position after the move.
-    pub true_after: [f64; 2],
-    /// The controller cell after the round.
-    pub new_cell: CellRec,
-    /// Why there was no estimate.
-    pub miss: Option<String>,
-}
-
-/// Distances over a round's motion.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-pub struct ClearanceRec {
-    /// Smallest `|y_i|` over the motion.
-    pub min_consecutive: f64,
-    /// Largest `|y_i|` over the motion.
-    pub max_consecutive: f64,
-    /// Smallest distance of any two agents over the motion.
-    pub min_any: f64,
-    /// The two agents of `min_any`.
-    pub min_any_pair: (usize, usize),
-}
-
-/// One line of `rounds.jsonl` (unknown fields are ignored, so the runtime may add some).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct RoundRec {
-    /// The round, from 1.
-    pub round: u64,
-    /// The gossip pair `(i, i+1)`.
-    pub pair: [u32; 2],
-    /// The pair did not move.
-    pub skipped: bool,
-    /// The two movers.
-    pub movers: Vec<MoverRec>,
-    /// Contract violations in this round.
-    pub contract_violations: u32,
-    /// Distances over this round's motion.
-    pub clearance: ClearanceRec,
-    /// The round stayed in the safe set.
-    pub safe: bool,
-    /// `z` per follower, radial and angular.
-    pub z: Vec<[i64; 2]>,
-    /// Simulated time at the end of the round, seconds.
-    pub sim_time_s: f64,
-    /// Converged after this round.
-    pub converged: bool,
-    /// Wall-clock seconds since the first round started, if the runtime records it.
-    #[serde(default, alias = "wall_time_s", alias = "wall_s")]
-    pub wall_time: Option<f64>,
+pub struct RoundLine {
+    /// The round as the launch recorded it.
+    #[serde(flatten)]
+    pub record: RoundRecord,
+    /// Wall-clock seconds since the first round started, if the writer recorded it.
+    #[serde(default, alias = "wall_time", alias = "wall_s")]
+    pub wall_time_s: Option<f64>,
     /// Wall-clock milliseconds of this round (from the end of the previous one), if recorded.
     #[serde(default)]
     pub round_ms: Option<f64>,
@@ -144,26 +86,26 @@ impl RoundsReader {
     }
 
     /// The complete new lines, parsed. Returns no rounds while the file does not exist.
-    pub fn poll(&mut self) -> Result<Vec<RoundRec>, RoundsError> {
+    pub fn poll(&mut self) -> Result<Vec<RoundLine>, RoundsError> {
         let lines = self.tail.poll()?;
         let path = || self.tail.path().to_path_buf();
         let mut out = Vec::new();
         for (line, raw) in lines {
-            let rec: RoundRec =
+            let rec: RoundLine =
                 serde_json::from_slice(&raw).map_err(|e| RoundsError::Malformed {
                     path: path(),
                     line,
                     reason: e.to_string(),
                 })?;
-            if rec.round != self.next_round {
+            if rec.record.round != self.next_round {
                 return Err(RoundsError::OutOfOrder {
                     path: path(),
                     line,
-                    found: rec.round,
+                    found: rec.record.round,
                     expected: self.next_round,
                 });
             }
-            if let Some(reason) = check(&rec) {
+            if let Some(reason) = check(&rec.record) {
                 return Err(RoundsError::Malformed {
                     path: path(),
                     line,
@@ -178,7 +120,7 @@ impl RoundsReader {
 }
 
 /// Values a viewer cannot draw: non-finite numbers, a pair that is not `(i, i+1)`.
-fn check(r: &RoundRec) -> Option<String> {
+fn check(r: &RoundRecord) -> Option<String> {
     if r.pair[1] != r.pair[0] + 1 || r.pair[0] == 0 {
         return Some(format!(
             "pair = {:?}: expected (i, i+1) with i >= 1",
@@ -235,8 +177,11 @@ mod tests {
         writeln!(f, "{tail}").expect("write");
         writeln!(f, "{}", line(2)).expect("write");
         let got = reader.poll().expect("two lines");
-        assert_eq!(got.iter().map(|r| r.round).collect::<Vec<_>>(), vec![1, 2]);
-        assert_eq!(got[0].movers[0].true_after, [1.5, 2.0]);
+        assert_eq!(
+            got.iter().map(|r| r.record.round).collect::<Vec<_>>(),
+            vec![1, 2]
+        );
+        assert_eq!(got[0].record.movers[0].true_after, [1.5, 2.0]);
         assert_eq!(reader.rounds_read(), 2);
     }
 
@@ -263,5 +208,37 @@ mod tests {
         .expect("write");
         let e = RoundsReader::new(dir.path()).poll().expect_err("gap");
         assert!(e.to_string().contains("expected round 2"), "{e}");
+    }
+
+    #[test]
+    fn the_viewer_reads_back_what_the_launch_writes_with_its_wall_clock() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let record: RoundRecord = serde_json::from_str(&line(1)).expect("a record");
+        let mut log = crate::launch::record::RoundLog::create(dir.path()).expect("create");
+        log.start_clock();
+        log.write(&record).expect("write");
+        let got = RoundsReader::new(dir.path()).poll().expect("one line");
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].record, record);
+        assert!(got[0].wall_time_s.is_some_and(|t| t >= 0.0));
+        assert!(got[0].round_ms.is_some_and(|ms| ms >= 0.0));
+    }
+
+    #[test]
+    fn the_wall_clock_of_a_line_is_read_when_present_and_absent_otherwise() {
+        let timed = line(1).replacen('{', r#"{"wall_time_s":0.25,"round_ms":250.0,"#, 1);
+        let untimed = line(2);
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::fs::write(
+            dir.path().join("rounds.jsonl"),
+            format!("{timed}\n{untimed}\n"),
+        )
+        .expect("write");
+        let got = RoundsReader::new(dir.path()).poll().expect("two lines");
+        assert_eq!(
+            (got[0].wall_time_s, got[0].round_ms),
+            (Some(0.25), Some(250.0))
+        );
+        assert_eq!((got[1].wall_time_s, got[1].round_ms), (None, None));
     }
 }

@@ -4,7 +4,7 @@
 //! and no viewer, so it is tested without one.
 
 use super::header::RunHeader;
-use super::rounds::RoundRec;
+use super::rounds::RoundLine;
 use std::collections::VecDeque;
 
 /// Positions kept per agent for its trail.
@@ -208,7 +208,8 @@ impl WorldState {
     }
 
     /// Applies one recorded round and returns what to draw.
-    pub fn apply(&mut self, r: &RoundRec) -> Frame {
+    pub fn apply(&mut self, line: &RoundLine) -> Frame {
+        let r = &line.record;
         let n = self.relative.len();
         let before = self.positions();
         let mut events = Vec::new();
@@ -332,14 +333,14 @@ impl WorldState {
         self.converged = r.converged;
         let sim_dt_s = r.sim_time_s - self.sim_time_s;
         // The recorded round time if there is one, else the difference of the wall times.
-        let wall_dt_s = match (r.round_ms, r.wall_time, self.wall_time) {
+        let wall_dt_s = match (line.round_ms, line.wall_time_s, self.wall_time) {
             (Some(ms), _, _) if ms.is_finite() => Some(ms / 1e3),
             (_, Some(now), Some(prev)) => Some(now - prev),
             (_, Some(now), None) => Some(now),
             _ => None,
         };
         self.sim_time_s = r.sim_time_s;
-        self.wall_time = r.wall_time;
+        self.wall_time = line.wall_time_s;
         self.round = r.round;
         Frame {
             round: r.round,
@@ -363,8 +364,10 @@ impl WorldState {
 
 #[cfg(test)]
 mod tests {
-    use super::super::rounds::{CellRec, ClearanceRec, MoverRec};
     use super::*;
+    use crate::launch::record::{MoverRecord, RoundRecord};
+    use crate::launch::safety::Clearance;
+    use controller::Cell;
     use proptest::prelude::*;
 
     fn header(n: usize) -> RunHeader {
@@ -385,27 +388,29 @@ mod tests {
         }
     }
 
-    fn mover(agent: u32, before: [f64; 2], after: [f64; 2], ok: bool) -> MoverRec {
-        MoverRec {
+    fn mover(agent: u32, before: [f64; 2], after: [f64; 2], ok: bool) -> MoverRecord {
+        MoverRecord {
             agent,
             perceived: Some(before),
+            perceived_cell: Some(Cell::new(7, 0)),
+            true_cell: Some(Cell::new(7, 0)),
             contract_ok: Some(ok),
             true_before: before,
             displacement: [after[0] - before[0], after[1] - before[1]],
             true_after: after,
-            new_cell: CellRec { k: 7, s: 0 },
+            new_cell: Cell::new(7, 0),
             miss: None,
         }
     }
 
-    fn round(k: u64, lo: u32, movers: Vec<MoverRec>, violations: u32) -> RoundRec {
-        RoundRec {
+    fn round(k: u64, lo: u32, movers: Vec<MoverRecord>, violations: u32) -> RoundLine {
+        let record = RoundRecord {
             round: k,
             pair: [lo, lo + 1],
             skipped: false,
             movers,
             contract_violations: violations,
-            clearance: ClearanceRec {
+            clearance: Clearance {
                 min_consecutive: 3.0,
                 max_consecutive: 6.0,
                 min_any: 3.0,
@@ -415,7 +420,10 @@ mod tests {
             z: vec![[0, 0]; 3],
             sim_time_s: k as f64,
             converged: false,
-            wall_time: None,
+        };
+        RoundLine {
+            record,
+            wall_time_s: None,
             round_ms: None,
         }
     }
