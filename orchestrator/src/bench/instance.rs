@@ -11,7 +11,7 @@
 //! `w = min(-lo, hi) - 1` is the largest `w` with `[-w, w]` inside `S_0`. The radial errors are
 //! i.i.d. uniform on the integers of `[-w, w]` conditioned on `Σ z_r = 0` (Theorem 1); the
 //! angular errors are lifted integers i.i.d. uniform on `[-v, v]`, `v = ceil(M/4) - 1`,
-//! conditioned on sum 0, taken mod `M` (the sound angular condition of DESIGN.md §2: a lift in
+//! conditioned on sum 0, taken mod `M` (the sound angular condition of docs/model.md §2: a lift in
 //! a window narrower than `M/2` with sum 0). With `angle_update = "paper"` the angular errors
 //! are 0 (the only angular state known to be safe for that update). The conditioning is exact:
 //! draw `N - 1` values, set the last to minus their sum, and start again unless it lies in the

@@ -12,9 +12,9 @@ use vision::Image;
 /// What one tile shows.
 #[derive(Debug, Clone)]
 pub struct MatchTile {
-    /// Environment.
+    /// The environment's name.
     pub env: String,
-    /// Fog level.
+    /// Fog density per metre.
     pub fog: f64,
     /// Both frames side by side (with the matches drawn when there is an estimate).
     pub composite: Image,
@@ -29,12 +29,12 @@ pub enum TileOutcome {
     Estimated {
         /// Matches after the ratio test.
         matches: usize,
-        /// Model inliers.
+        /// Matches consistent with the fitted two-view model.
         inliers: usize,
         /// Estimated distance, metres.
         r_hat: f64,
     },
-    /// The estimate failed.
+    /// No estimate.
     Failed {
         /// The pipeline's message.
         reason: String,

@@ -21,7 +21,7 @@ pub struct StudyConfig {
     /// Environments (grid rows of the figures).
     #[serde(serialize_with = "env_names")]
     pub envs: Vec<Environment>,
-    /// Fog levels.
+    /// Fog densities per metre (grid columns of the figures).
     pub fogs: Vec<f64>,
     /// Samples of the first group (first environment, first fog level).
     pub samples: u64,
@@ -39,12 +39,12 @@ pub struct StudyConfig {
     pub coverages: Vec<f64>,
     /// Safe set and target for Remark 1.
     pub safety: SafetySpec,
-    /// Camera.
+    /// The downward camera of both drones.
     #[serde(skip)]
     pub camera: Camera,
-    /// Pipeline options.
+    /// Detector, matcher and model of the vision pipeline.
     pub options: PipelineOptions,
-    /// Output folder.
+    /// Folder of the CSVs, the figures and `summary.json`.
     pub out: PathBuf,
 }
 
@@ -106,33 +106,33 @@ pub enum StudyError {
     /// Vision could not draw the matches of a Fig. 6 tile.
     #[error("cannot draw the matches of {env} at fog {fog}")]
     Draw {
-        /// The environment.
+        /// The tile's environment.
         env: String,
-        /// The fog level.
+        /// The tile's fog density.
         fog: f64,
-        /// The cause.
+        /// What vision could not draw.
         #[source]
         source: vision::DrawError,
     },
     /// A file or folder could not be written.
     #[error("cannot write {path}")]
     Io {
-        /// The path.
+        /// The file or folder.
         path: PathBuf,
-        /// The cause.
+        /// Why the system refused.
         #[source]
         source: std::io::Error,
     },
     /// A worker panicked while holding the CSV writer.
     #[error("the CSV writer of {path} was poisoned by a panicking worker")]
     Poisoned {
-        /// The file.
+        /// The CSV being written.
         path: PathBuf,
     },
     /// A CSV holds rows of another group or seed.
     #[error("{path}, line {line}: row is for {found}, expected {expected}")]
     ForeignRow {
-        /// The file.
+        /// The CSV read.
         path: PathBuf,
         /// 1-based line.
         line: usize,
@@ -146,9 +146,9 @@ pub enum StudyError {
 /// How one group's sampling went.
 #[derive(Debug, Clone, Serialize)]
 pub struct GroupRun {
-    /// Environment.
+    /// The group's environment.
     pub env: String,
-    /// Fog level.
+    /// The group's fog density.
     pub fog: f64,
     /// Rows written.
     pub rows: u64,
@@ -276,9 +276,9 @@ pub fn match_tiles(config: &StudyConfig) -> Result<Vec<MatchTile>, StudyError> {
 /// One group's result in `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct GroupReport {
-    /// The CSV.
+    /// The group's samples.
     pub csv: PathBuf,
-    /// The inference.
+    /// The contracts inferred from them.
     #[serde(flatten)]
     pub summary: GroupSummary,
     /// How its sampling went (absent when only re-plotted).
@@ -288,7 +288,7 @@ pub struct GroupReport {
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct StudyReport {
-    /// The configuration.
+    /// What was sampled and how.
     pub config: StudyConfig,
     /// One entry per group, environments then fog levels in order.
     pub groups: Vec<GroupReport>,

@@ -34,7 +34,7 @@ pub struct LaunchArgs {
     #[arg(long = "fault", value_parser = parse_fault)]
     pub faults: Vec<(u32, Fault)>,
     /// What a mover's displacement starts from: `cell` (the value of its perceived cell, the
-    /// paper's model) or `estimate` (its raw estimate ŷ, DESIGN.md §3 step 4 read literally).
+    /// paper's model) or `estimate` (its raw estimate ŷ, docs/model.md §3 step 4 read literally).
     #[arg(long, default_value = "cell", value_parser = MoveFrom::parse)]
     pub move_from: MoveFrom,
     /// No live line.

@@ -27,11 +27,11 @@ pub enum RoundsError {
     /// A complete line is not a round record.
     #[error("{path}:{line}: not a round record: {reason}")]
     Malformed {
-        /// The file.
+        /// The `rounds.jsonl` read.
         path: PathBuf,
         /// The line, from 1.
         line: u64,
-        /// What is wrong.
+        /// The parser's message, or the value a viewer cannot draw.
         reason: String,
     },
     /// Rounds are not consecutive from 1.
@@ -39,13 +39,13 @@ pub enum RoundsError {
         "{path}:{line}: round {found}, expected round {expected} (rounds are consecutive from 1)"
     )]
     OutOfOrder {
-        /// The file.
+        /// The `rounds.jsonl` read.
         path: PathBuf,
-        /// The line.
+        /// The line, from 1.
         line: u64,
-        /// The round found.
+        /// The line's `round`.
         found: u64,
-        /// The round expected.
+        /// One more than the last round read.
         expected: u64,
     },
     /// The file could not be followed.
@@ -70,7 +70,7 @@ impl RoundsReader {
         }
     }
 
-    /// The file followed.
+    /// The `rounds.jsonl` followed.
     pub fn path(&self) -> &Path {
         self.tail.path()
     }
