@@ -114,15 +114,10 @@ pub struct BenchArgs {
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 fn parse_perception(s: &str) -> anyhow::Result<PerceptionModel> {
-    Ok(match s {
-        "exact" => PerceptionModel::Exact,
-        "contract" => PerceptionModel::Contract,
-        "lognormal" => PerceptionModel::Lognormal,
-        "empirical" => PerceptionModel::Empirical,
-        "vision" => PerceptionModel::Vision,
-        _ => anyhow::bail!(
+    PerceptionModel::from_name(s).ok_or_else(|| {
+        anyhow::anyhow!(
             "--perception {s:?}: expected exact, contract, lognormal, empirical or vision"
-        ),
+        )
     })
 }
 
@@ -360,7 +355,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     let elapsed = started.elapsed().as_secs_f64();
     let doc = json!({
         "seed": seed,
-        "scenario": crate::launch::scenario_json(s),
+        "scenario": crate::launch::summary_scenario_json(s),
         "scenario_origin": source.origin(),
         "rule": {
             "formation": "the scenario re-read with swarm.followers = N (same shape, spacing, heading, quantizer, safety set); an explicit target list is repeated cyclically",

@@ -6,8 +6,8 @@ use super::options::LaunchError;
 use super::config::{
     AgentConfig, ErrorSample, ModelSpec, MoveFrom, PerceptionSpec, SigmaSpec, VisionSpec, Waits,
 };
-use super::motion::{PathKind, Vec2};
-use crate::scenario::{Detector, EnvironmentKind, MotionPath, PerceptionModel, Scenario};
+use super::motion::Vec2;
+use crate::scenario::{PerceptionModel, Scenario};
 use broker_free_ipc::RunId;
 use std::path::Path;
 
@@ -151,33 +151,14 @@ pub fn agent_config(
             }
         }
         PerceptionModel::Vision => ModelSpec::Vision(VisionSpec {
-            environment: match s.environment.kind {
-                EnvironmentKind::Neighborhood => vision::Environment::Neighborhood,
-                EnvironmentKind::Mountains => vision::Environment::Mountains,
-                EnvironmentKind::Karst => vision::Environment::Karst,
-                EnvironmentKind::Image => vision::Environment::Image {
-                    path: s
-                        .environment
-                        .image
-                        .clone()
-                        .ok_or_else(|| LaunchError::Scenario {
-                            origin: s.origin.clone(),
-                            reason: "environment.image: the image environment needs a file".into(),
-                        })?,
-                    metres_per_pixel: s.environment.metres_per_pixel,
-                },
-            },
+            environment: s.environment.kind.clone(),
             seed: s.seed,
             weather: vision::Weather {
                 fog: s.environment.fog,
                 ..vision::Weather::default()
             },
             camera: vision::Camera::default(),
-            pipeline: vision::PipelineOptions::with_detector(match s.perception.detector {
-                Detector::Orb => vision::Detector::Orb,
-                Detector::Sift => vision::Detector::Sift,
-                Detector::Akaze => vision::Detector::Akaze,
-            }),
+            pipeline: vision::PipelineOptions::with_detector(s.perception.detector),
         }),
     };
     let round_ms = s.run.round_timeout_ms.max(1);
@@ -194,10 +175,7 @@ pub fn agent_config(
             model,
             dropout: p.dropout,
         },
-        path: match s.motion {
-            MotionPath::Straight => PathKind::Straight,
-            MotionPath::LogPolar => PathKind::LogPolar,
-        },
+        path: s.motion,
         move_from,
         altitude_m: s.swarm.altitude_m,
         // Agents give up on a silent peer after half the round deadline, so their own report

@@ -40,4 +40,4 @@ pub mod world;
 pub use agents::{agent_config, initial_relative_positions, read_empirical};
 pub use options::{LaunchError, LaunchOptions};
 pub use run::launch;
-pub use summary::{AgentEnd, RunOutcome, Summary, describe_endings, scenario_json};
+pub use summary::{AgentEnd, RunOutcome, Summary, describe_endings, summary_scenario_json};

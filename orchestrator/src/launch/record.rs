@@ -1,10 +1,9 @@
 //! Recording a launched run: `rounds.jsonl` (one JSON object per round, flushed as it is
 //! written) and `summary.json` (written at the end, also after an interruption or a failure).
 
-use super::motion::Vec2;
 use super::safety::Clearance;
 use controller::Cell;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -33,17 +32,20 @@ pub enum RecordError {
     },
 }
 
+/// A point or vector in the plane as the file has it: `[x, y]`, world metres.
+pub type Xy = [f64; 2];
+
 /// What one mover of a round perceived, decided and did.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MoverRecord {
     /// The agent (1..=N).
     pub agent: u32,
     /// Its estimate `ŷ` (cartesian, metres); `None` when its perception failed.
-    pub perceived: Option<Vec2>,
+    pub perceived: Option<Xy>,
     /// `Q(ŷ)`; `None` when its perception failed.
     pub perceived_cell: Option<Cell>,
     /// The true relative position `y` before the move.
-    pub true_before: Vec2,
+    pub true_before: Xy,
     /// `Q(y)` before the move (the cell the perception contract compares with).
     pub true_cell: Option<Cell>,
     /// Whether `Q(ŷ) == Q(y)`; `None` when there was no estimate.
@@ -51,15 +53,15 @@ pub struct MoverRecord {
     /// The cell the controller moved to (its controller cell after the round).
     pub new_cell: Cell,
     /// The commanded displacement `value(new) - ŷ` (zero when the pair skipped).
-    pub displacement: Vec2,
+    pub displacement: Xy,
     /// The true relative position after the move.
-    pub true_after: Vec2,
+    pub true_after: Xy,
     /// Why there was no estimate (`dropout`, `failed`, ...).
     pub miss: Option<String>,
 }
 
 /// One line of `rounds.jsonl`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoundRecord {
     /// The round, from 1.
     pub round: u64,

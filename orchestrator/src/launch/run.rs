@@ -8,7 +8,7 @@ use super::motion::Vec2;
 use super::options::{LaunchError, LaunchOptions};
 use super::record::{RoundLog, write_json_atomic};
 use super::stop::{clean_up_run, leftovers, stop_agents};
-use super::summary::{Summary, scenario_json};
+use super::summary::{Summary, summary_scenario_json};
 use super::supervise::Supervisor;
 use super::world::World;
 use broker_free_ipc::Node;
@@ -164,7 +164,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         agents,
         leftover_resources,
         seed: s.seed,
-        scenario: scenario_json(s),
+        scenario: summary_scenario_json(s),
         versions: serde_json::json!({
             "swarm": env!("CARGO_PKG_VERSION"),
             "iceoryx2": "0.10",

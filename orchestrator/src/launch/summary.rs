@@ -95,8 +95,9 @@ pub struct Summary {
     pub versions: serde_json::Value,
 }
 
-/// The scenario as run, for `summary.json`.
-pub fn scenario_json(s: &Scenario) -> serde_json::Value {
+/// The scenario as run, nested by section, for `summary.json` and the bench report (the flat
+/// keys of `swarm check --json` are `commands::check::check_scenario_json`).
+pub fn summary_scenario_json(s: &Scenario) -> serde_json::Value {
     serde_json::json!({
         "name": s.name,
         "origin": s.origin,
@@ -113,7 +114,7 @@ pub fn scenario_json(s: &Scenario) -> serde_json::Value {
                        "sigma_theta_deg": s.perception.sigma_theta_deg,
                        "file": s.perception.file, "detector": s.perception.detector.name()},
         "environment": {"kind": s.environment.kind.name(), "fog": s.environment.fog},
-        "motion": {"path": s.motion.name()},
+        "motion": {"path": s.motion},
         "run": {"max_rounds": s.run.max_rounds, "round_timeout_ms": s.run.round_timeout_ms,
                 "frames_every": s.run.frames_every},
     })

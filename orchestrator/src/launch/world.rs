@@ -285,14 +285,14 @@ impl World {
             };
             records.push(MoverRecord {
                 agent: m as u32,
-                perceived: estimate,
+                perceived: estimate.map(Into::into),
                 perceived_cell,
-                true_before: truth,
+                true_before: truth.into(),
                 true_cell,
                 contract_ok,
                 new_cell,
-                displacement,
-                true_after: truth, // filled in below
+                displacement: displacement.into(),
+                true_after: truth.into(), // filled in below
                 miss: miss_reason(r),
             });
         }
@@ -313,7 +313,7 @@ impl World {
             if let Action::Moved { .. } = r.action {
                 self.cells[m - 1] = records[idx].new_cell;
             }
-            records[idx].true_after = self.y(m);
+            records[idx].true_after = self.y(m).into();
         }
         // Common timing: the round lasts as long as the longest path at the speed limit.
         let longest = self.longest_path(&movers);
