@@ -1,0 +1,168 @@
+//! Why an estimate failed. Uses only [`super::options`] (the model and detector named in
+//! the errors).
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use super::options::{Detector, Model};
+
+/// Which of the two frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Frame {
+    /// The predecessor's frame.
+    Pred,
+    /// The current drone's frame.
+    Cur,
+}
+
+impl fmt::Display for Frame {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Frame::Pred => "predecessor",
+            Frame::Cur => "current",
+        })
+    }
+}
+
+/// Why the geometry gave no usable estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "reason")]
+pub enum Degeneracy {
+    /// OpenCV returned no model (all samples degenerate).
+    NoModel,
+    /// No decomposition has the ground in front of the camera with a near-vertical normal.
+    NoPhysicalSolution,
+    /// The estimated rotation contradicts the headings.
+    RotationDisagrees {
+        /// Estimated relative yaw, radians.
+        estimated_rad: f64,
+        /// The headings' relative yaw, radians.
+        expected_rad: f64,
+    },
+    /// The triangulated ground points do not determine a depth on the optical axis.
+    NoGroundDepth,
+    /// The translation is (numerically) zero, so no direction is defined.
+    NoTranslation,
+    /// A result was not finite.
+    NotFinite,
+}
+
+impl fmt::Display for Degeneracy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Degeneracy::NoModel => f.write_str("RANSAC found no model"),
+            Degeneracy::NoPhysicalSolution => {
+                f.write_str("no decomposition puts the ground plane in front of the camera")
+            }
+            Degeneracy::RotationDisagrees {
+                estimated_rad,
+                expected_rad,
+            } => write!(
+                f,
+                "estimated relative yaw {:.1}° contradicts the headings' {:.1}°",
+                estimated_rad.to_degrees(),
+                expected_rad.to_degrees()
+            ),
+            Degeneracy::NoGroundDepth => {
+                f.write_str("the triangulated points give no ground depth")
+            }
+            Degeneracy::NoTranslation => {
+                f.write_str("the translation is zero, so its direction is undefined")
+            }
+            Degeneracy::NotFinite => f.write_str("the estimate is not finite"),
+        }
+    }
+}
+
+/// Why `estimate_relative` gave no estimate. Never a NaN, never a silent zero.
+#[derive(Debug, thiserror::Error)]
+pub enum EstimateError {
+    /// A frame's size differs from the camera's resolution.
+    #[error("{frame} frame is {width}x{height}, the camera is {expected_width}x{expected_height}")]
+    FrameSize {
+        /// Which frame.
+        frame: Frame,
+        /// Its width.
+        width: u32,
+        /// Its height.
+        height: u32,
+        /// The camera's width.
+        expected_width: u32,
+        /// The camera's height.
+        expected_height: u32,
+    },
+    /// A numeric input is invalid.
+    #[error("{what} = {value} is invalid: expected {expected}")]
+    InvalidInput {
+        /// The input.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+        /// What was expected.
+        expected: &'static str,
+    },
+    /// Too few features in a frame.
+    #[error("too few features in the {frame} frame: {found} found, {needed} needed")]
+    TooFewFeatures {
+        /// Which frame.
+        frame: Frame,
+        /// Found.
+        found: usize,
+        /// Needed.
+        needed: usize,
+    },
+    /// Too few matches survive the ratio test.
+    #[error("too few matches: {found} after the ratio test, {needed} needed")]
+    TooFewMatches {
+        /// Found.
+        found: usize,
+        /// Needed.
+        needed: usize,
+    },
+    /// Too few inliers of the chosen model.
+    #[error("too few {model} inliers: {found} of {matches} matches, {needed} needed")]
+    TooFewInliers {
+        /// The model.
+        model: Model,
+        /// Inliers.
+        found: usize,
+        /// Matches.
+        matches: usize,
+        /// Needed.
+        needed: usize,
+    },
+    /// The geometry is degenerate.
+    #[error("degenerate {model} geometry: {reason}")]
+    Degenerate {
+        /// The model.
+        model: Model,
+        /// Why.
+        reason: Degeneracy,
+    },
+    /// Features given to [`super::Pipeline::estimate_with`] come from another detector.
+    #[error("the {frame} frame's features come from {features}, this pipeline uses {pipeline}")]
+    FeaturesMismatch {
+        /// Which frame.
+        frame: Frame,
+        /// The detector of the features.
+        features: Detector,
+        /// The pipeline's detector.
+        pipeline: Detector,
+    },
+    /// An OpenCV call failed.
+    #[error("OpenCV failed while {stage}")]
+    OpenCv {
+        /// What was being done.
+        stage: &'static str,
+        /// OpenCV's error.
+        #[source]
+        source: opencv::Error,
+    },
+}
+
+/// Maps an OpenCV error to [`EstimateError::OpenCv`] naming the stage that failed.
+pub(super) fn cv(stage: &'static str) -> impl FnOnce(opencv::Error) -> EstimateError {
+    move |source| EstimateError::OpenCv { stage, source }
+}
