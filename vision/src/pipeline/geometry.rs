@@ -3,8 +3,7 @@
 //! the ground-plane fit that gives the metric scale. Uses [`super::options`] and
 //! [`super::error`] only.
 
-use std::f64::consts::{PI, TAU};
-
+use controller::wrap_pm_pi;
 use opencv::calib3d;
 use opencv::core::{self, Mat, Point2f, Vector};
 use opencv::prelude::*;
@@ -139,7 +138,7 @@ pub(super) fn solve_homography(
             continue;
         }
         let yaw = r[1][0].atan2(r[0][0]);
-        let cost = (1.0 - n[2]) + 0.1 * wrap_pi(yaw - expected_yaw).abs();
+        let cost = (1.0 - n[2]) + 0.1 * wrap_pm_pi(yaw - expected_yaw).abs();
         let d = altitude * n[2];
         let tm = [t[0] * d, t[1] * d, t[2] * d];
         let centre = neg_rt_t(&r, &tm);
@@ -548,11 +547,6 @@ fn neg_rt_t(r: &[[f64; 3]; 3], t: &[f64; 3]) -> [f64; 3] {
         *cj = -(r[0][j] * t[0] + r[1][j] * t[1] + r[2][j] * t[2]);
     }
     c
-}
-
-/// Wraps an angle to `[-π, π)`.
-pub fn wrap_pi(a: f64) -> f64 {
-    (a + PI).rem_euclid(TAU) - PI
 }
 
 #[cfg(test)]

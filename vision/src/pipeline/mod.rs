@@ -16,7 +16,6 @@
 //! The result is the position of the **current** drone relative to its **predecessor**:
 //! `(dx, dy) = q_cur - q_pred` in world axes (x east, y north), `r = |(dx, dy)|` and
 //! `θ = atan2(dy, dx)` normalised to **`[0, 2π)`** (east = 0, north = π/2).
-
 //!
 //! Module layers, each using only those before it: `options` (what the caller chooses),
 //! `error`, `score` (ORB-SLAM's model scores), `geometry` (the two-view models and the ground
@@ -27,7 +26,6 @@ mod geometry;
 mod options;
 mod score;
 
-use std::f64::consts::TAU;
 use std::fmt;
 
 use opencv::core::{self, DMatch, Mat, Point2f, Ptr, Vector};
@@ -37,8 +35,9 @@ use opencv::imgproc;
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
+/// Wraps an angle to `[-π, π)` (the controller's own function, so both agree at the edges).
+pub use controller::wrap_pm_pi as wrap_pi;
 pub use error::{Degeneracy, EstimateError, Frame};
-pub use geometry::wrap_pi;
 pub use options::{
     Detector, Headings, Matcher, Model, ModelChoice, ParseOptionError, PipelineOptions,
 };
@@ -91,9 +90,7 @@ pub struct RelativeEstimate {
 
 /// `atan2(dy, dx)` normalised to `[0, 2π)`.
 pub fn bearing(dx: f64, dy: f64) -> f64 {
-    let t = dy.atan2(dx);
-    let t = if t < 0.0 { t + TAU } else { t };
-    if t >= TAU { 0.0 } else { t }
+    controller::wrap_0_2pi(dy.atan2(dx))
 }
 
 /// Estimates the current drone's position relative to its predecessor from their frames.
@@ -672,7 +669,7 @@ fn refine_subpixel(f: &Features, points: &mut [Point2f]) -> Result<(), EstimateE
 
 #[cfg(test)]
 mod tests {
-    use std::f64::consts::PI;
+    use std::f64::consts::{PI, TAU};
 
     use super::*;
 
