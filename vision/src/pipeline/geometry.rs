@@ -1,40 +1,56 @@
 //! Two-view geometry: fitting the homography and the essential matrix with OpenCV, choosing
-//! and scaling their decompositions, refining the translation when the rotation is known, and
-//! the ground-plane fit that gives the metric scale. Uses [`super::options`] and
-//! [`super::error`] only.
+//! and scaling their decompositions, and re-estimating the translation when the rotation is
+//! known from the headings. OpenCV's matrices become `nalgebra` ones here, once, as they are
+//! read. Uses [`super::options`], [`super::error`] and [`super::plane`].
 
-use controller::wrap_pm_pi;
+use nalgebra::{Matrix3, Rotation2, Rotation3, SymmetricEigen, Vector3};
 use opencv::calib3d;
 use opencv::core::{self, Mat, Point2f, Vector};
 use opencv::prelude::*;
 
 use super::error::{Degeneracy, EstimateError, cv};
 use super::options::Model;
+use super::plane::ground_depth_on_axis;
 
 /// The headings' camera rotation and the intrinsics, when the rotation is taken as known.
-pub(super) type KnownRotation = Option<([[f64; 3]; 3], [[f64; 3]; 3])>;
+pub(super) type KnownRotation = Option<(Rotation3<f64>, Matrix3<f64>)>;
 
 /// A fitted model with its RANSAC inlier mask.
 pub(super) struct Fit {
-    pub(super) matrix: [[f64; 3]; 3],
+    pub(super) matrix: Matrix3<f64>,
+    /// The same matrix as OpenCV returned it, for the decomposition.
     mat: Mat,
     pub(super) inliers: Vec<bool>,
 }
 
 /// The solved pose: camera-2 centre in camera-1 coordinates (metres), relative yaw, inliers.
 pub(super) struct Solved {
-    pub(super) centre: [f64; 3],
+    pub(super) centre: Vector3<f64>,
     pub(super) yaw: f64,
-    pub(super) matrix: [[f64; 3]; 3],
+    pub(super) matrix: Matrix3<f64>,
     pub(super) inliers: Vec<bool>,
 }
 
-fn mat3(m: &Mat, row0: i32) -> Result<[[f64; 3]; 3], opencv::Error> {
-    let mut out = [[0.0; 3]; 3];
-    for (r, row) in out.iter_mut().enumerate() {
-        for (c, v) in row.iter_mut().enumerate() {
-            *v = *m.at_2d::<f64>(row0 + r as i32, c as i32)?;
+/// A 3×3 `CV_64F` matrix of OpenCV as an `nalgebra` matrix.
+fn matrix3(m: &Mat) -> Result<Matrix3<f64>, opencv::Error> {
+    let mut out = Matrix3::zeros();
+    for r in 0..3 {
+        for c in 0..3 {
+            out[(r, c)] = *m.at_2d::<f64>(r as i32, c as i32)?;
         }
+    }
+    Ok(out)
+}
+
+/// A 3-vector of OpenCV (`CV_64F`, a row or a column) as an `nalgebra` vector.
+fn vector3(m: &Mat) -> Result<Vector3<f64>, opencv::Error> {
+    let mut out = Vector3::zeros();
+    for i in 0..m.total().min(3) {
+        out[i] = if m.rows() >= 3 {
+            *m.at_2d::<f64>(i as i32, 0)?
+        } else {
+            *m.at_2d::<f64>(0, i as i32)?
+        };
     }
     Ok(out)
 }
@@ -48,6 +64,16 @@ fn mask_vec(mask: &Mat, n: usize) -> Result<Vec<bool>, opencv::Error> {
     Ok(out)
 }
 
+/// The yaw of a camera rotation (the angle of its first column in the image plane).
+fn yaw_of(r: &Matrix3<f64>) -> f64 {
+    r[(1, 0)].atan2(r[(0, 0)])
+}
+
+/// `-Rᵀ t`: the second camera's centre in the first camera's frame, for `X₂ = R X₁ + t`.
+fn centre(r: &Matrix3<f64>, t: &Vector3<f64>) -> Vector3<f64> {
+    -r.tr_mul(t)
+}
+
 pub(super) fn fit_homography(
     p1: &Vector<Point2f>,
     p2: &Vector<Point2f>,
@@ -59,8 +85,8 @@ pub(super) fn fit_homography(
     if h.empty() || h.rows() != 3 {
         return Ok(None);
     }
-    let matrix = mat3(&h, 0).map_err(cv("reading the homography"))?;
-    if matrix.iter().flatten().any(|v| !v.is_finite()) {
+    let matrix = matrix3(&h).map_err(cv("reading the homography"))?;
+    if matrix.iter().any(|v| !v.is_finite()) {
         return Ok(None);
     }
     let inliers = mask_vec(&mask, p1.len()).map_err(cv("reading the homography mask"))?;
@@ -100,8 +126,8 @@ pub(super) fn fit_essential(
     } else {
         e
     };
-    let matrix = mat3(&e3, 0).map_err(cv("reading the essential matrix"))?;
-    if matrix.iter().flatten().any(|v| !v.is_finite()) {
+    let matrix = matrix3(&e3).map_err(cv("reading the essential matrix"))?;
+    if matrix.iter().any(|v| !v.is_finite()) {
         return Ok(None);
     }
     let inliers = mask_vec(&mask, p1.len()).map_err(cv("reading the essential mask"))?;
@@ -114,7 +140,7 @@ pub(super) fn fit_essential(
 
 pub(super) fn solve_homography(
     h: &Fit,
-    (p1, p2): (&Vector<Point2f>, &Vector<Point2f>),
+    (p1, p2): (&[Point2f], &[Point2f]),
     k: &Mat,
     altitude: f64,
     expected_yaw: f64,
@@ -127,27 +153,27 @@ pub(super) fn solve_homography(
     calib3d::decompose_homography_mat(&h.mat, k, &mut rs, &mut ts, &mut ns)
         .map_err(cv("decomposing the homography"))?;
     // Best: normal closest to the camera axis, then rotation closest to the headings.
-    let mut best: Option<(f64, [f64; 3], Solved)> = None;
+    let mut best: Option<(f64, Vector3<f64>, Solved)> = None;
     for i in 0..rs.len() {
-        let r = mat3(&rs.get(i).map_err(cv("reading rotations"))?, 0)
+        let r = matrix3(&rs.get(i).map_err(cv("reading rotations"))?)
             .map_err(cv("reading rotations"))?;
-        let t = vec3(&ts.get(i).map_err(cv("reading translations"))?)
+        let t = vector3(&ts.get(i).map_err(cv("reading translations"))?)
             .map_err(cv("reading translations"))?;
-        let n = vec3(&ns.get(i).map_err(cv("reading normals"))?).map_err(cv("reading normals"))?;
-        if n[2] <= 0.5 {
+        let n =
+            vector3(&ns.get(i).map_err(cv("reading normals"))?).map_err(cv("reading normals"))?;
+        if n.z <= 0.5 {
             continue;
         }
-        let yaw = r[1][0].atan2(r[0][0]);
-        let cost = (1.0 - n[2]) + 0.1 * wrap_pm_pi(yaw - expected_yaw).abs();
-        let d = altitude * n[2];
-        let tm = [t[0] * d, t[1] * d, t[2] * d];
-        let centre = neg_rt_t(&r, &tm);
+        let yaw = yaw_of(&r);
+        let cost = (1.0 - n.z) + 0.1 * controller::wrap_pm_pi(yaw - expected_yaw).abs();
+        // The plane is at depth `altitude` along its normal: `d = altitude · n_z`.
+        let d = altitude * n.z;
         if best.as_ref().is_none_or(|(c, _, _)| cost < *c) {
             best = Some((
                 cost,
                 t,
                 Solved {
-                    centre,
+                    centre: centre(&r, &(t * d)),
                     yaw,
                     matrix: h.matrix,
                     inliers: h.inliers.clone(),
@@ -164,17 +190,17 @@ pub(super) fn solve_homography(
             refine_translation(&r_imu, &t_hint, p1, p2, &solved.inliers, &kk)
         && let Some(z0) = ground_depth_on_axis(&xyz)
     {
-        let scale = altitude / z0;
-        let tm = [t_ref[0] * scale, t_ref[1] * scale, t_ref[2] * scale];
-        solved.centre = neg_rt_t(&r_imu, &tm);
+        solved.centre = centre(r_imu.matrix(), &(t_ref * (altitude / z0)));
     }
     Ok(solved)
 }
 
+#[allow(clippy::too_many_arguments)] // the two point lists, then what the solution needs
 pub(super) fn solve_essential(
     e: &Fit,
-    p1: &Vector<Point2f>,
-    p2: &Vector<Point2f>,
+    v1: &Vector<Point2f>,
+    v2: &Vector<Point2f>,
+    (p1, p2): (&[Point2f], &[Point2f]),
     k: &Mat,
     altitude: f64,
     min_inliers: usize,
@@ -188,8 +214,8 @@ pub(super) fn solve_essential(
     let mut points = Mat::default();
     let good = calib3d::recover_pose_triangulated(
         &e.mat,
-        p1,
-        p2,
+        v1,
+        v2,
         k,
         &mut r,
         &mut t,
@@ -206,10 +232,10 @@ pub(super) fn solve_essential(
             needed: min_inliers.max(5),
         });
     }
-    let r = mat3(&r, 0).map_err(cv("reading the rotation"))?;
-    let t = vec3(&t).map_err(cv("reading the translation"))?;
+    let r = matrix3(&r).map_err(cv("reading the rotation"))?;
+    let t = vector3(&t).map_err(cv("reading the translation"))?;
     let inliers = mask_vec(&mask, p1.len()).map_err(cv("reading the pose mask"))?;
-    let yaw = r[1][0].atan2(r[0][0]);
+    let yaw = yaw_of(&r);
     if let Some((r_imu, kk)) = known_rotation {
         // The rotation is known from the headings: re-estimate only the translation direction
         // (2 degrees of freedom instead of 5) and triangulate with it.
@@ -218,10 +244,8 @@ pub(super) fn solve_essential(
                 model,
                 reason: Degeneracy::NoGroundDepth,
             })?;
-            let scale = altitude / z0;
-            let tm = [t_ref[0] * scale, t_ref[1] * scale, t_ref[2] * scale];
             return Ok(Solved {
-                centre: neg_rt_t(&r_imu, &tm),
+                centre: centre(r_imu.matrix(), &(t_ref * (altitude / z0))),
                 yaw,
                 matrix: e.matrix,
                 inliers,
@@ -238,12 +262,12 @@ pub(super) fn solve_essential(
         if w.abs() < 1e-12 {
             continue;
         }
-        let p = [
+        let p = Vector3::new(
             points_at(&points, 0, i)? / w,
             points_at(&points, 1, i)? / w,
             points_at(&points, 2, i)? / w,
-        ];
-        if p.iter().all(|v| v.is_finite()) && p[2] > 0.0 {
+        );
+        if p.iter().all(|v| v.is_finite()) && p.z > 0.0 {
             xyz.push(p);
         }
     }
@@ -251,10 +275,8 @@ pub(super) fn solve_essential(
         model,
         reason: Degeneracy::NoGroundDepth,
     })?;
-    let scale = altitude / z0;
-    let tm = [t[0] * scale, t[1] * scale, t[2] * scale];
     Ok(Solved {
-        centre: neg_rt_t(&r, &tm),
+        centre: centre(&r, &(t * (altitude / z0))),
         yaw,
         matrix: e.matrix,
         inliers,
@@ -263,66 +285,17 @@ pub(super) fn solve_essential(
 
 /// The camera rotation of a relative yaw `yaw` (camera z points down, so a counter-clockwise
 /// turn seen from above is a rotation by `yaw` about camera z): `X₂ = R X₁ + t`.
-pub(super) fn rotation_z(yaw: f64) -> [[f64; 3]; 3] {
-    let (s, c) = yaw.sin_cos();
-    [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+pub(super) fn rotation_z(yaw: f64) -> Rotation3<f64> {
+    Rotation3::from_matrix_unchecked(Rotation2::new(yaw).to_homogeneous())
 }
 
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn mat_vec(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
-    [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
-}
-
-/// The unit eigenvector of the smallest eigenvalue of a symmetric 3×3 matrix (cyclic Jacobi).
-#[allow(clippy::needless_range_loop)] // index arithmetic mirrors the textbook rotation
-fn smallest_eigenvector(mut a: [[f64; 3]; 3]) -> Option<[f64; 3]> {
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _ in 0..50 {
-        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-        if off < 1e-15 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q].abs() < 1e-300 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = if theta == 0.0 { 1.0 } else { t };
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            for k in 0..3 {
-                let (akp, akq) = (a[k][p], a[k][q]);
-                a[k][p] = c * akp - s * akq;
-                a[k][q] = s * akp + c * akq;
-            }
-            for k in 0..3 {
-                let (apk, aqk) = (a[p][k], a[q][k]);
-                a[p][k] = c * apk - s * aqk;
-                a[q][k] = s * apk + c * aqk;
-            }
-            for row in v.iter_mut() {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
-    let i = (0..3).min_by(|&x, &y| a[x][x].total_cmp(&a[y][y]))?;
-    let e = [v[0][i], v[1][i], v[2][i]];
-    let n = dot(e, e).sqrt();
-    (n > 0.0 && n.is_finite()).then(|| [e[0] / n, e[1] / n, e[2] / n])
+/// The unit eigenvector of the smallest eigenvalue of a symmetric 3×3 matrix.
+fn smallest_eigenvector(m: Matrix3<f64>) -> Option<Vector3<f64>> {
+    let eigen = SymmetricEigen::try_new(m, f64::EPSILON, 1000)?;
+    let i = eigen.eigenvalues.argmin().0;
+    let e = eigen.eigenvectors.column(i).into_owned();
+    let n = e.norm();
+    (n > 0.0 && n.is_finite()).then(|| e / n)
 }
 
 /// With the rotation `r` known, the epipolar constraint `t · (R x₁ × x₂) = 0` is linear in `t`:
@@ -331,57 +304,53 @@ fn smallest_eigenvector(mut a: [[f64; 3]; 3]) -> Option<[f64; 3]> {
 /// `t_hint` (recoverPose's cheirality-checked translation). Returns the unit translation and
 /// the inliers triangulated in the first camera's frame.
 fn refine_translation(
-    r: &[[f64; 3]; 3],
-    t_hint: &[f64; 3],
-    p1: &Vector<Point2f>,
-    p2: &Vector<Point2f>,
+    r: &Rotation3<f64>,
+    t_hint: &Vector3<f64>,
+    p1: &[Point2f],
+    p2: &[Point2f],
     inliers: &[bool],
-    k: &[[f64; 3]; 3],
-) -> Option<([f64; 3], Vec<[f64; 3]>)> {
-    let (f, cx, cy) = (k[0][0], k[0][2], k[1][2]);
-    let norm = |p: Point2f| [(f64::from(p.x) - cx) / f, (f64::from(p.y) - cy) / f, 1.0];
+    k: &Matrix3<f64>,
+) -> Option<(Vector3<f64>, Vec<Vector3<f64>>)> {
+    let (f, cx, cy) = (k[(0, 0)], k[(0, 2)], k[(1, 2)]);
+    let norm = |p: Point2f| Vector3::new((f64::from(p.x) - cx) / f, (f64::from(p.y) - cy) / f, 1.0);
     let mut pairs = Vec::new();
     for (i, &inl) in inliers.iter().enumerate() {
         if inl {
-            let (a, b) = (p1.get(i).ok()?, p2.get(i).ok()?);
+            let (a, b) = (*p1.get(i)?, *p2.get(i)?);
             let x1 = norm(a);
-            pairs.push((x1, mat_vec(r, x1), norm(b)));
+            pairs.push((x1, r * x1, norm(b)));
         }
     }
     if pairs.len() < 8 {
         return None;
     }
-    let rows: Vec<[f64; 3]> = pairs
+    let rows: Vec<Vector3<f64>> = pairs
         .iter()
         .map(|(_, a, b)| {
-            let n = cross(*a, *b);
-            let l = dot(n, n).sqrt().max(1e-12);
-            [n[0] / l, n[1] / l, n[2] / l]
+            let n = a.cross(b);
+            n / n.norm().max(1e-12)
         })
         .collect();
     let solve = |keep: &[bool]| {
-        let mut m = [[0.0; 3]; 3];
-        for (row, _) in rows.iter().zip(keep).filter(|(_, k)| **k) {
-            for i in 0..3 {
-                for j in 0..3 {
-                    m[i][j] += row[i] * row[j];
-                }
-            }
-        }
+        let m = rows
+            .iter()
+            .zip(keep)
+            .filter(|(_, k)| **k)
+            .fold(Matrix3::zeros(), |m, (row, _)| m + row * row.transpose());
         smallest_eigenvector(m)
     };
     let mut t = solve(&vec![true; rows.len()])?;
-    let mut res: Vec<f64> = rows.iter().map(|row| dot(*row, t).abs()).collect();
+    let mut res: Vec<f64> = rows.iter().map(|row| row.dot(&t).abs()).collect();
     let mut sorted = res.clone();
     sorted.sort_by(f64::total_cmp);
     let limit = 3.0 * sorted[sorted.len() / 2].max(1e-9);
     let keep: Vec<bool> = res.iter().map(|&e| e <= limit).collect();
     if keep.iter().filter(|k| **k).count() >= 8 {
         t = solve(&keep)?;
-        res = rows.iter().map(|row| dot(*row, t).abs()).collect();
+        res = rows.iter().map(|row| row.dot(&t).abs()).collect();
     }
-    if dot(t, *t_hint) < 0.0 {
-        t = [-t[0], -t[1], -t[2]];
+    if t.dot(t_hint) < 0.0 {
+        t = -t;
     }
     // Triangulate: Z₁ a - Z₂ b = -t (least squares in Z₁, Z₂).
     let mut xyz = Vec::new();
@@ -389,8 +358,8 @@ fn refine_translation(
         if *e > limit {
             continue;
         }
-        let (aa, ab, bb) = (dot(*a, *a), dot(*a, *b), dot(*b, *b));
-        let (at, bt) = (dot(*a, t), dot(*b, t));
+        let (aa, ab, bb) = (a.dot(a), a.dot(b), b.dot(b));
+        let (at, bt) = (a.dot(&t), b.dot(&t));
         let det = aa * bb - ab * ab;
         if det.abs() < 1e-12 {
             continue;
@@ -398,7 +367,7 @@ fn refine_translation(
         let z1 = (-at * bb + ab * bt) / det;
         let z2 = (aa * bt - ab * at) / det;
         if z1 > 0.0 && z2 > 0.0 && z1.is_finite() {
-            xyz.push([x1[0] * z1, x1[1] * z1, z1]);
+            xyz.push(x1 * z1);
         }
     }
     Some((t, xyz))
@@ -417,153 +386,4 @@ fn points_at(points: &Mat, row: i32, col: usize) -> Result<f64, EstimateError> {
             .map_err(cv("reading triangulated points"))?
     };
     Ok(v)
-}
-
-/// Depth on the optical axis of the ground, from triangulated points (camera-1 frame).
-///
-/// Up to three planes `z = a + b x + c y` are extracted one after the other by RANSAC (inliers
-/// within 5 % of the depth; 300 samples from a fixed-seed generator, so the result is
-/// deterministic) and refined by least squares; each must hold at least 20 % of the points.
-/// The ground is the **deepest** of them on the optical axis (`a`): raised structures (pillar
-/// tops, roofs) are nearer to the camera than the ground around them.
-fn ground_depth_on_axis(points: &[[f64; 3]]) -> Option<f64> {
-    use rand::{Rng, SeedableRng};
-    let n = points.len();
-    if n < 5 {
-        return None;
-    }
-    let min_support = (n / 5).max(5);
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(0x5EED ^ n as u64);
-    let mut remaining: Vec<usize> = (0..n).collect();
-    let mut best_depth: Option<f64> = None;
-    let is_inlier = |c: &[f64; 3], p: &[f64; 3]| {
-        (p[2] - (c[0] + c[1] * p[0] + c[2] * p[1])).abs() < 0.05 * p[2]
-    };
-    for _ in 0..3 {
-        if remaining.len() < min_support {
-            break;
-        }
-        let mut best: Option<([f64; 3], usize)> = None;
-        for _ in 0..300 {
-            let i = remaining[rng.random_range(0..remaining.len())];
-            let j = remaining[rng.random_range(0..remaining.len())];
-            let k = remaining[rng.random_range(0..remaining.len())];
-            if i == j || j == k || i == k {
-                continue;
-            }
-            let Some(c) = fit_plane(&[&points[i], &points[j], &points[k]]) else {
-                continue;
-            };
-            let count = remaining
-                .iter()
-                .filter(|&&m| is_inlier(&c, &points[m]))
-                .count();
-            if best.is_none_or(|(_, b)| count > b) {
-                best = Some((c, count));
-            }
-        }
-        let Some((mut c, _)) = best else { break };
-        for _ in 0..2 {
-            let sel: Vec<&[f64; 3]> = remaining
-                .iter()
-                .map(|&m| &points[m])
-                .filter(|p| is_inlier(&c, p))
-                .collect();
-            if sel.len() < 3 {
-                break;
-            }
-            match fit_plane(&sel) {
-                Some(refined) => c = refined,
-                None => break,
-            }
-        }
-        let (inl, rest): (Vec<usize>, Vec<usize>) =
-            remaining.iter().partition(|&&m| is_inlier(&c, &points[m]));
-        if inl.len() < min_support {
-            break;
-        }
-        if c[0].is_finite() && c[0] > 0.0 && best_depth.is_none_or(|d| c[0] > d) {
-            best_depth = Some(c[0]);
-        }
-        remaining = rest;
-    }
-    best_depth
-}
-
-/// Least squares `z = a + b x + c y` via the 3x3 normal equations.
-fn fit_plane(points: &[&[f64; 3]]) -> Option<[f64; 3]> {
-    let mut m = [[0.0; 3]; 3];
-    let mut rhs = [0.0; 3];
-    for p in points {
-        let row = [1.0, p[0], p[1]];
-        for i in 0..3 {
-            for j in 0..3 {
-                m[i][j] += row[i] * row[j];
-            }
-            rhs[i] += row[i] * p[2];
-        }
-    }
-    solve3(m, rhs)
-}
-
-fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |m: &[[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(&m);
-    if d.abs() < 1e-12 {
-        return None;
-    }
-    let mut out = [0.0; 3];
-    for (k, o) in out.iter_mut().enumerate() {
-        let mut mk = m;
-        for i in 0..3 {
-            mk[i][k] = b[i];
-        }
-        *o = det(&mk) / d;
-    }
-    Some(out)
-}
-
-fn vec3(m: &Mat) -> Result<[f64; 3], opencv::Error> {
-    let total = m.total();
-    let mut out = [0.0; 3];
-    for (i, v) in out.iter_mut().enumerate().take(total.min(3)) {
-        *v = if m.rows() >= 3 {
-            *m.at_2d::<f64>(i as i32, 0)?
-        } else {
-            *m.at_2d::<f64>(0, i as i32)?
-        };
-    }
-    Ok(out)
-}
-
-/// `-Rᵀ t`: the second camera's centre in the first camera's frame.
-fn neg_rt_t(r: &[[f64; 3]; 3], t: &[f64; 3]) -> [f64; 3] {
-    let mut c = [0.0; 3];
-    for (j, cj) in c.iter_mut().enumerate() {
-        *cj = -(r[0][j] * t[0] + r[1][j] * t[1] + r[2][j] * t[2]);
-    }
-    c
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_ground_depth_fit_ignores_a_minority_of_raised_points() {
-        let mut pts = Vec::new();
-        for i in 0..60 {
-            let (x, y) = (f64::from(i % 10) - 4.5, f64::from(i / 10) - 3.0);
-            pts.push([x, y, 6.0 + 0.05 * x]);
-        }
-        for i in 0..8 {
-            pts.push([f64::from(i) * 0.3, 0.5, 3.0]);
-        }
-        let z0 = ground_depth_on_axis(&pts).expect("a depth");
-        assert!((z0 - 6.0).abs() < 1e-6, "depth {z0}");
-    }
 }

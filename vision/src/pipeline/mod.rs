@@ -24,10 +24,12 @@
 mod error;
 mod geometry;
 mod options;
+mod plane;
 mod score;
 
 use std::fmt;
 
+use nalgebra::{Matrix3, Rotation2, Vector2};
 use opencv::core::{self, DMatch, Mat, Point2f, Ptr, Vector};
 use opencv::features2d::{self, AKAZE, BFMatcher, FlannBasedMatcher, ORB, SIFT};
 use opencv::flann;
@@ -436,6 +438,7 @@ impl Pipeline {
         }
         let k = Mat::from_slice_2d(&camera.intrinsics())
             .map_err(cv("building the intrinsic matrix"))?;
+        let kk = Matrix3::from_row_slice(camera.intrinsics().as_flattened());
         let v1: Vector<Point2f> = p1.iter().copied().collect();
         let v2: Vector<Point2f> = p2.iter().copied().collect();
         let expected_yaw = wrap_pi(headings.cur_rad - headings.pred_rad);
@@ -448,7 +451,6 @@ impl Pipeline {
             ModelChoice::Auto => {
                 let h = fit_homography(&v1, &v2, self.options.homography_ransac_px)?;
                 let e = fit_essential(&v1, &v2, &k, self.options.essential_ransac_px)?;
-                let kk = camera.intrinsics();
                 let s_h = h
                     .as_ref()
                     .map_or(0.0, |h| score_homography(&h.matrix, &p1, &p2));
@@ -481,13 +483,13 @@ impl Pipeline {
                 self.check_inliers(model, h.inliers.iter().filter(|&&b| b).count(), p1.len())?;
                 solve_homography(
                     &h,
-                    (&v1, &v2),
+                    (&p1, &p2),
                     &k,
                     altitude,
                     expected_yaw,
                     self.options
                         .known_rotation
-                        .then(|| (rotation_z(expected_yaw), camera.intrinsics())),
+                        .then(|| (rotation_z(expected_yaw), kk)),
                 )?
             }
             Model::Essential => {
@@ -504,12 +506,13 @@ impl Pipeline {
                     &e,
                     &v1,
                     &v2,
+                    (&p1, &p2),
                     &k,
                     altitude,
                     self.options.min_inliers,
                     self.options
                         .known_rotation
-                        .then(|| (rotation_z(expected_yaw), camera.intrinsics())),
+                        .then(|| (rotation_z(expected_yaw), kk)),
                 )?
             }
         };
@@ -523,13 +526,14 @@ impl Pipeline {
                 },
             });
         }
-        // Camera-1 frame: x right, y back, z down. Body: forward = -y, right = x.
-        let (f, s) = (-solved.centre[1], solved.centre[0]);
-        let (sn, cs) = headings.pred_rad.sin_cos();
-        let dx = f * cs + s * sn;
-        let dy = f * sn - s * cs;
+        // Camera-1 frame: x right, y back, z down. Body: forward = -y, right = x, so the body
+        // offset is (forward, left) = (-y, -x), and the predecessor's heading turns it into
+        // world axes.
+        let body = Vector2::new(-solved.centre.y, -solved.centre.x);
+        let world = Rotation2::new(headings.pred_rad) * body;
+        let (dx, dy) = (world.x, world.y);
         let r = dx.hypot(dy);
-        if !(dx.is_finite() && dy.is_finite() && solved.centre[2].is_finite()) {
+        if !(dx.is_finite() && dy.is_finite() && solved.centre.z.is_finite()) {
             return Err(EstimateError::Degenerate {
                 model,
                 reason: Degeneracy::NotFinite,
@@ -560,10 +564,11 @@ impl Pipeline {
                 matches: p1.len(),
                 inliers: inlier_pairs.len(),
                 model,
-                matrix: solved.matrix,
+                // nalgebra gives columns: the transpose's are the rows.
+                matrix: solved.matrix.transpose().into(),
                 homography_score_ratio: score_ratio,
                 rotation_rad: solved.yaw,
-                dz: -solved.centre[2],
+                dz: -solved.centre.z,
                 inlier_pairs,
             },
         })
