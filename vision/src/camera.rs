@@ -36,7 +36,7 @@ pub enum CameraError {
     Pose {
         /// The offending field (`x`, `y`, `altitude`, `heading_rad`).
         field: &'static str,
-        /// Its value.
+        /// The rejected value.
         value: f64,
         /// What was expected.
         expected: &'static str,
@@ -69,7 +69,7 @@ impl Default for Camera {
 }
 
 impl Camera {
-    /// A validated camera.
+    /// A camera, checked by [`Camera::validate`].
     pub fn new(width: u32, height: u32, hfov_deg: f64) -> Result<Camera, CameraError> {
         let camera = Camera {
             width,

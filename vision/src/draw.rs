@@ -20,9 +20,9 @@ pub enum DrawError {
     /// An OpenCV call failed.
     #[error("OpenCV failed while {stage}")]
     OpenCv {
-        /// What was being done.
+        /// What was being done, e.g. `placing the frames side by side`.
         stage: &'static str,
-        /// OpenCV's error.
+        /// OpenCV's error, with its code and message.
         #[source]
         source: opencv::Error,
     },

@@ -15,35 +15,35 @@ pub enum ImageError {
         "RGB buffer of {len} bytes does not hold a {width}x{height} image (expected {expected})"
     )]
     BufferSize {
-        /// Image width.
+        /// The image's width, pixels.
         width: u32,
-        /// Image height.
+        /// The image's height, pixels.
         height: u32,
-        /// Bytes given.
+        /// Length of the buffer given, bytes.
         len: usize,
-        /// Bytes expected.
+        /// `width · height · 3`, bytes.
         expected: usize,
     },
     /// The file could not be decoded (missing, unreadable, or not an image).
     #[error("cannot read image {}: the file is missing or not an image OpenCV can decode", path.display())]
     Unreadable {
-        /// The file.
+        /// The file that was to be read.
         path: PathBuf,
     },
     /// The file could not be written.
     #[error("cannot write image {}: OpenCV refused (unknown extension or unwritable folder)", path.display())]
     Unwritable {
-        /// The file.
+        /// The file that was to be written.
         path: PathBuf,
     },
     /// An OpenCV call failed.
     #[error("OpenCV failed while {stage} for {}", path.display())]
     OpenCv {
-        /// What was being done.
+        /// What was being done, e.g. `encoding the image`.
         stage: &'static str,
-        /// The file concerned.
+        /// The file read or written.
         path: PathBuf,
-        /// OpenCV's error.
+        /// OpenCV's error, with its code and message.
         #[source]
         source: opencv::Error,
     },
@@ -83,7 +83,7 @@ impl<'a> ImageView<'a> {
     pub fn height(&self) -> u32 {
         self.height
     }
-    /// The RGB bytes.
+    /// The pixels, row-major, three bytes (R, G, B) each.
     pub fn data(&self) -> &'a [u8] {
         self.data
     }
@@ -105,7 +105,7 @@ impl<'a> ImageView<'a> {
             })
             .collect()
     }
-    /// An owned copy.
+    /// Copies the pixels into an image of its own.
     pub fn to_image(&self) -> Image {
         Image {
             width: self.width,
@@ -146,7 +146,7 @@ pub struct Image {
 }
 
 impl Image {
-    /// A black image.
+    /// An image of the given size, all black.
     pub fn new(width: u32, height: u32) -> Image {
         Image {
             width,
@@ -163,7 +163,7 @@ impl Image {
             data,
         })
     }
-    /// A borrowed view.
+    /// A view of the pixels, without copying them (what the pipeline takes).
     pub fn view(&self) -> ImageView<'_> {
         ImageView {
             width: self.width,
@@ -179,11 +179,11 @@ impl Image {
     pub fn height(&self) -> u32 {
         self.height
     }
-    /// The RGB bytes.
+    /// The pixels, row-major, three bytes (R, G, B) each.
     pub fn data(&self) -> &[u8] {
         &self.data
     }
-    /// The RGB bytes, mutable.
+    /// The pixels, for writing (e.g. by `Renderer::render_into`).
     pub fn data_mut(&mut self) -> &mut [u8] {
         &mut self.data
     }

@@ -1,6 +1,7 @@
 //! Vision for the swarm: a downward pinhole camera, a renderer of environments
 //! (`neighborhood`, `mountains`, `karst`, `image`) with fog and light, and the OpenCV pipeline
-//! that estimates the relative position of a drone with respect to its predecessor.
+//! that estimates the relative position of a drone with respect to its predecessor. "The paper"
+//! in these docs is *Assuring Safety of Vision-Based Swarm Formation Control*.
 //!
 //! Conventions (see [`camera`]): world `x` east, `y` north, heading counter-clockwise from east;
 //! the result of the pipeline is `q_cur - q_pred` in world axes with `θ ∈ [0, 2π)`.

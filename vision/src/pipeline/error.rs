@@ -11,7 +11,7 @@ use super::options::{Detector, Model};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Frame {
-    /// The predecessor's frame.
+    /// The frame of the drone ahead, the reference of the estimate.
     Pred,
     /// The current drone's frame.
     Cur,
@@ -82,23 +82,23 @@ pub enum EstimateError {
     /// A frame's size differs from the camera's resolution.
     #[error("{frame} frame is {width}x{height}, the camera is {expected_width}x{expected_height}")]
     FrameSize {
-        /// Which frame.
+        /// The frame whose size is wrong.
         frame: Frame,
-        /// Its width.
+        /// The frame's width, pixels.
         width: u32,
-        /// Its height.
+        /// The frame's height, pixels.
         height: u32,
-        /// The camera's width.
+        /// The width the camera renders, pixels.
         expected_width: u32,
-        /// The camera's height.
+        /// The height the camera renders, pixels.
         expected_height: u32,
     },
     /// A numeric input is invalid.
     #[error("{what} = {value} is invalid: expected {expected}")]
     InvalidInput {
-        /// The input.
+        /// The input's name as a person reads it (`altitude`, `ratio`, ...).
         what: &'static str,
-        /// Its value.
+        /// The rejected value.
         value: f64,
         /// What was expected.
         expected: &'static str,
@@ -106,57 +106,57 @@ pub enum EstimateError {
     /// Too few features in a frame.
     #[error("too few features in the {frame} frame: {found} found, {needed} needed")]
     TooFewFeatures {
-        /// Which frame.
+        /// The frame short of features.
         frame: Frame,
-        /// Found.
+        /// Keypoints the detector found in it.
         found: usize,
-        /// Needed.
+        /// Fewest keypoints accepted (`min_features`, at least 2).
         needed: usize,
     },
     /// Too few matches survive the ratio test.
     #[error("too few matches: {found} after the ratio test, {needed} needed")]
     TooFewMatches {
-        /// Found.
+        /// Matches that passed Lowe's ratio test.
         found: usize,
-        /// Needed.
+        /// Fewest matches accepted (`min_matches`, at least 8).
         needed: usize,
     },
     /// Too few inliers of the chosen model.
     #[error("too few {model} inliers: {found} of {matches} matches, {needed} needed")]
     TooFewInliers {
-        /// The model.
+        /// The model whose inliers were counted.
         model: Model,
-        /// Inliers.
+        /// Matches consistent with the model.
         found: usize,
-        /// Matches.
+        /// Matches the model was fitted to.
         matches: usize,
-        /// Needed.
+        /// Fewest inliers accepted (`min_inliers`, at least 5).
         needed: usize,
     },
     /// The geometry is degenerate.
     #[error("degenerate {model} geometry: {reason}")]
     Degenerate {
-        /// The model.
+        /// The model that was being solved.
         model: Model,
-        /// Why.
+        /// What made its geometry unusable.
         reason: Degeneracy,
     },
     /// Features given to [`super::Pipeline::estimate_with`] come from another detector.
     #[error("the {frame} frame's features come from {features}, this pipeline uses {pipeline}")]
     FeaturesMismatch {
-        /// Which frame.
+        /// The frame whose features are foreign.
         frame: Frame,
         /// The detector of the features.
         features: Detector,
-        /// The pipeline's detector.
+        /// The detector this pipeline was built with.
         pipeline: Detector,
     },
     /// An OpenCV call failed.
     #[error("OpenCV failed while {stage}")]
     OpenCv {
-        /// What was being done.
+        /// What was being done, e.g. `fitting the homography`.
         stage: &'static str,
-        /// OpenCV's error.
+        /// OpenCV's error, with its code and message.
         #[source]
         source: opencv::Error,
     },

@@ -18,8 +18,9 @@
 //! `θ = atan2(dy, dx)` normalised to **`[0, 2π)`** (east = 0, north = π/2).
 //!
 //! Module layers, each using only those before it: `options` (what the caller chooses),
-//! `error`, `score` (ORB-SLAM's model scores), `geometry` (the two-view models and the ground
-//! plane), and this module (the [`Pipeline`] itself).
+//! `error`, `score` (ORB-SLAM's model scores), `plane` (the ground plane fitted to
+//! triangulated points), `geometry` (the two-view models and their decompositions), and this
+//! module (the [`Pipeline`] itself).
 
 mod error;
 mod geometry;
@@ -61,7 +62,7 @@ pub struct Diagnostics {
     pub matches: usize,
     /// Inliers of the chosen model.
     pub inliers: usize,
-    /// The chosen model.
+    /// The model the estimate came from (chosen by the score ratio under `Auto`).
     pub model: Model,
     /// The estimated matrix (homography or essential), row-major.
     pub matrix: [[f64; 3]; 3],
@@ -267,7 +268,7 @@ impl Pipeline {
         })
     }
 
-    /// The options.
+    /// The options it was built with.
     pub fn options(&self) -> &PipelineOptions {
         &self.options
     }

@@ -118,7 +118,7 @@ impl FromStr for ModelChoice {
 pub enum Model {
     /// Plane-induced homography.
     Homography,
-    /// Essential matrix.
+    /// Essential matrix, scaled by the ground plane fitted to the triangulated points.
     Essential,
 }
 
@@ -135,11 +135,11 @@ impl fmt::Display for Model {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("unknown {option} `{given}`: expected {expected}")]
 pub struct ParseOptionError {
-    /// The option.
+    /// The option's name (`detector`, `matcher`, `model`).
     pub option: &'static str,
-    /// What was given.
+    /// The string that was not recognised.
     pub given: String,
-    /// What is accepted.
+    /// The accepted names, as a person reads them.
     pub expected: &'static str,
 }
 
@@ -147,11 +147,11 @@ pub struct ParseOptionError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PipelineOptions {
-    /// Feature detector.
+    /// Finds the keypoints and describes them.
     pub detector: Detector,
-    /// Matcher.
+    /// Pairs the descriptors of the two frames.
     pub matcher: Matcher,
-    /// Model.
+    /// The two-view model fitted to the matches, or `Auto` to choose per pair.
     pub model: ModelChoice,
     /// At most this many features per image.
     pub max_features: u32,
@@ -214,9 +214,10 @@ impl PipelineOptions {
 /// from their IMUs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Headings {
-    /// Predecessor's heading.
+    /// The predecessor's heading: it turns the estimate into world axes.
     pub pred_rad: f64,
-    /// Current drone's heading.
+    /// The current drone's heading: with `pred_rad`, the relative yaw the estimated rotation
+    /// is checked against.
     pub cur_rad: f64,
 }
 

@@ -23,7 +23,7 @@ pub enum Environment {
     /// A ground plane textured from an orthophoto (north up, centred on the world origin,
     /// mirrored beyond its edges).
     Image {
-        /// The photo file.
+        /// The photo (any format OpenCV reads: PNG, JPEG, ...).
         path: PathBuf,
         /// Ground size of one photo pixel, metres.
         metres_per_pixel: f64,

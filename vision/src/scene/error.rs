@@ -18,9 +18,9 @@ pub enum RenderError {
     /// A weather field is out of range.
     #[error("weather `{field}` = {value} is out of range: expected {min}..={max}")]
     Weather {
-        /// The field.
+        /// The field's name (`fog`, `sun`, `noise`).
         field: &'static str,
-        /// Its value.
+        /// The rejected value.
         value: f64,
         /// Smallest valid value.
         min: f64,
@@ -30,13 +30,13 @@ pub enum RenderError {
     /// The output buffer does not fit the camera.
     #[error("output buffer has {len} bytes, a {width}x{height} RGB frame needs {expected}")]
     BufferSize {
-        /// Camera width.
+        /// The camera's width, pixels.
         width: u32,
-        /// Camera height.
+        /// The camera's height, pixels.
         height: u32,
-        /// Bytes given.
+        /// Length of the buffer given, bytes.
         len: usize,
-        /// Bytes needed.
+        /// Length of one RGB8 frame of the camera, bytes.
         expected: usize,
     },
     /// The orthophoto of an `image` environment could not be read.
@@ -45,7 +45,7 @@ pub enum RenderError {
     /// `metres_per_pixel` of an `image` environment is not a positive finite number.
     #[error("image environment {}: metres_per_pixel = {value} is invalid: expected a positive number", path.display())]
     MetresPerPixel {
-        /// The photo.
+        /// The orthophoto's file.
         path: PathBuf,
         /// The rejected value.
         value: f64,
@@ -56,7 +56,7 @@ pub enum RenderError {
         "camera at altitude {altitude} m sees a {width:.0} m x {height:.0} m footprint ({tiles} tiles of {side} m): at most {max} tiles are baked per frame; lower the altitude or the field of view"
     )]
     FootprintTooLarge {
-        /// Camera altitude.
+        /// The camera's altitude above the datum, metres.
         altitude: f64,
         /// Footprint east-west extent, metres.
         width: f64,
@@ -66,17 +66,17 @@ pub enum RenderError {
         tiles: usize,
         /// Tile side, metres.
         side: f64,
-        /// The limit.
+        /// Most tiles baked for one frame.
         max: usize,
     },
     /// The camera is at or below the surface it should look down at.
     #[error("camera at altitude {altitude} m is not above the surface ({surface} m) at ({x}, {y})")]
     BelowSurface {
-        /// East.
+        /// The camera's east coordinate, metres.
         x: f64,
-        /// North.
+        /// The camera's north coordinate, metres.
         y: f64,
-        /// Camera altitude.
+        /// The camera's altitude above the datum, metres.
         altitude: f64,
         /// Highest surface under the camera.
         surface: f64,

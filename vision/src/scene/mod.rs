@@ -107,12 +107,12 @@ impl Renderer {
         })
     }
 
-    /// The environment rendered.
+    /// The environment it renders.
     pub fn environment(&self) -> &Environment {
         &self.environment
     }
 
-    /// The seed.
+    /// The seed that fixes the layout and the sensor noise.
     pub fn seed(&self) -> u64 {
         self.seed
     }
