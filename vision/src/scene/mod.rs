@@ -50,6 +50,7 @@ use textures::{
 };
 use tiles::{MAX_FRAME_TILES, TEXEL, TILE_N, TILE_S, Tile, TileCache, TileView};
 
+/// The surface a renderer draws: its [`Environment`] with the orthophoto loaded.
 enum Kind {
     Neighborhood,
     Mountains,
