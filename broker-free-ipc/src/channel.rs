@@ -64,56 +64,57 @@ pub enum PortOpenError {
          a process of the same run may use an incompatible type or limits for this topic"
     )]
     Service {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) that could not be opened.
         service: String,
-        /// The payload type.
+        /// `std::any::type_name` of `T`, to compare with what the other processes were built
+        /// with.
         type_name: &'static str,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 refused to open or create the service (e.g. other limits or type).
         #[source]
         source: iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError,
     },
     /// The event service (wake-ups) could not be opened or created.
     #[error("cannot open or create the event service {service:?} ({source:?})")]
     Event {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) whose event service failed.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 refused to open or create the event service.
         #[source]
         source: iceoryx2::service::builder::event::EventOpenOrCreateError,
     },
     /// The publisher could not be created (e.g. another live publisher holds the only slot).
     #[error("cannot create a publisher on {service:?} ({source:?})")]
     Publisher {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) the publisher was for.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 refused to create the publisher.
         #[source]
         source: iceoryx2::port::publisher::PublisherCreateError,
     },
     /// The subscriber could not be created (e.g. too many subscribers on the topic).
     #[error("cannot create a subscriber on {service:?} ({source:?})")]
     Subscriber {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) the subscriber was for.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 refused to create the subscriber.
         #[source]
         source: iceoryx2::port::subscriber::SubscriberCreateError,
     },
-    /// The notifier could not be created.
+    /// The notifier, a publisher's wake-up side, could not be created.
     #[error("cannot create a notifier on {service:?} ({source:?})")]
     Notifier {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) the notifier was for.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 refused to create the notifier.
         #[source]
         source: iceoryx2::port::notifier::NotifierCreateError,
     },
-    /// The listener could not be created.
+    /// The listener, a subscriber's wake-up side, could not be created.
     #[error("cannot create a listener on {service:?} ({source:?})")]
     Listener {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) the listener was for.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 refused to create the listener.
         #[source]
         source: iceoryx2::port::listener::ListenerCreateError,
     },
@@ -125,27 +126,28 @@ pub enum SendError {
     /// No sample could be loaned (all samples in flight).
     #[error("cannot loan a sample on {service:?} ({source:?})")]
     Loan {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) the message was for.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 could not loan a sample.
         #[source]
         source: iceoryx2::port::LoanError,
     },
-    /// The sample could not be delivered.
+    /// A sample was loaned and written but iceoryx2 could not deliver it.
     #[error("cannot deliver a sample on {service:?} ({source:?})")]
     Deliver {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) the message was for.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 could not deliver the sample.
         #[source]
         source: iceoryx2::port::SendError,
     },
-    /// The data went out but the receivers could not be woken up.
+    /// The data went out but the receivers could not be woken up: a receiver sleeping on the
+    /// event sees it only at its deadline or on the next notification.
     #[error("sent on {service:?} but the wake-up notification failed ({source:?})")]
     Notify {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) whose receivers were not woken.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 could not send the wake-up notification.
         #[source]
         source: iceoryx2::port::notifier::NotifierNotifyError,
     },
@@ -157,18 +159,18 @@ pub enum ReceiveError {
     /// iceoryx2 could not receive.
     #[error("cannot receive on {service:?} ({source:?})")]
     Receive {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) being received from.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 could not take a sample (or connect to a publisher).
         #[source]
         source: iceoryx2::port::ReceiveError,
     },
     /// Sleeping on the topic's event failed (e.g. interrupted by a signal).
     #[error("waiting for data on {service:?} failed ({source:?})")]
     Wait {
-        /// The service name.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) being waited on.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2's listener could not wait.
         #[source]
         source: iceoryx2::port::listener::ListenerWaitError,
     },
@@ -358,7 +360,7 @@ impl<T: Message> Publisher<T> {
         Ok(delivered)
     }
 
-    /// The iceoryx2 service name of this topic.
+    /// The full iceoryx2 service name, `swarm/<run>/<topic>`, as quoted in this port's errors.
     pub fn service(&self) -> &str {
         &self.service
     }
@@ -416,7 +418,7 @@ impl<T: Message> Subscriber<T> {
         wait_for(&self.wake, mode, deadline, || self.try_recv(), |e| e)
     }
 
-    /// The iceoryx2 service name of this topic.
+    /// The full iceoryx2 service name, `swarm/<run>/<topic>`, as quoted in this port's errors.
     pub fn service(&self) -> &str {
         &self.service
     }

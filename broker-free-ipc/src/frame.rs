@@ -73,13 +73,14 @@ pub struct FrameHeader {
     pub magic: u32,
     /// Always [`FRAME_VERSION`] (set by the publisher).
     pub version: u32,
-    /// The capturing camera.
+    /// Id of the camera that captured the frame (set by the publisher; a subscriber rejects a
+    /// frame whose id is not its topic's camera).
     pub camera: u32,
-    /// Pixel layout.
+    /// Pixel layout (set by the publisher from the loan's geometry).
     pub pixel_format: PixelFormat,
-    /// Width in pixels.
+    /// Width in pixels (set by the publisher from the loan's geometry).
     pub width: u32,
-    /// Height in pixels.
+    /// Height in pixels (set by the publisher from the loan's geometry).
     pub height: u32,
     /// The publisher's tag of the capture (a swarm uses its round number).
     pub round: u64,
@@ -112,23 +113,23 @@ pub enum GeometryError {
     /// Width or height is zero.
     #[error("frame size {width}x{height} is empty")]
     Empty {
-        /// Width.
+        /// Width in pixels as given (zero if it is the empty side).
         width: u32,
-        /// Height.
+        /// Height in pixels as given (zero if it is the empty side).
         height: u32,
     },
-    /// The pixel format code is unknown.
+    /// The pixel format code is not one of the [`PixelFormat`] constants.
     #[error("unknown pixel format code {code}")]
     UnknownFormat {
-        /// The code.
+        /// The raw [`PixelFormat`] code as given.
         code: u32,
     },
-    /// The byte size does not fit in memory.
+    /// `width * height * channels` overflows `usize`.
     #[error("frame size {width}x{height}x{channels} overflows")]
     Overflow {
-        /// Width.
+        /// Width in pixels as given.
         width: u32,
-        /// Height.
+        /// Height in pixels as given.
         height: u32,
         /// Bytes per pixel.
         channels: u32,
@@ -167,15 +168,15 @@ pub enum FramePublisherOpenError {
     /// `max_frame_bytes` is zero.
     #[error("frame publisher of camera {camera}: max_frame_bytes must be > 0")]
     ZeroCapacity {
-        /// The camera.
+        /// The camera the publisher was to send frames of.
         camera: u32,
     },
-    /// The ports could not be opened.
+    /// The frame service, the publisher or its notifier could not be opened.
     #[error("frame publisher of camera {camera}")]
     Port {
-        /// The camera.
+        /// The camera the publisher was to send frames of.
         camera: u32,
-        /// What failed.
+        /// Which port iceoryx2 refused, and why.
         #[source]
         source: PortOpenError,
     },
@@ -184,42 +185,42 @@ pub enum FramePublisherOpenError {
 /// Loaning a frame buffer failed.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameLoanError {
-    /// The geometry is unusable.
+    /// The requested geometry is unusable; nothing was loaned.
     #[error("camera {camera}: cannot loan a frame")]
     Geometry {
-        /// The camera.
+        /// The publisher's camera.
         camera: u32,
-        /// Why.
+        /// What is wrong with the geometry.
         #[source]
         source: GeometryError,
     },
-    /// The frame is larger than the publisher was opened for.
+    /// The frame needs more bytes than the `max_frame_bytes` the publisher was opened with.
     #[error(
         "camera {camera}: a {width}x{height} {format} frame needs {needed} bytes but the publisher \
          was opened with max_frame_bytes = {max}"
     )]
     TooLarge {
-        /// The camera.
+        /// The publisher's camera.
         camera: u32,
-        /// Width.
+        /// Requested width in pixels.
         width: u32,
-        /// Height.
+        /// Requested height in pixels.
         height: u32,
-        /// Format name.
+        /// [`PixelFormat::name`] of the requested format (`?` if unknown).
         format: &'static str,
-        /// Bytes needed.
+        /// `width * height * channels` of the requested frame.
         needed: usize,
-        /// Bytes available.
+        /// The `max_frame_bytes` the publisher was opened with.
         max: usize,
     },
     /// iceoryx2 could not loan (all buffers in flight).
     #[error("camera {camera}: cannot loan a {bytes}-byte frame buffer ({source:?})")]
     Loan {
-        /// The camera.
+        /// The publisher's camera.
         camera: u32,
-        /// Bytes requested.
+        /// Size of the buffer asked for (the frame's pixel bytes).
         bytes: usize,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 could not loan the buffer.
         #[source]
         source: iceoryx2::port::LoanError,
     },
@@ -232,19 +233,19 @@ pub enum FrameSendError {
     /// [`FrameLoan::assume_init`] was called: the buffer holds undefined bytes.
     #[error("camera {camera}: frame {sequence} was sent without writing its pixels")]
     NotInitialized {
-        /// The camera.
+        /// The publisher's camera.
         camera: u32,
-        /// The sequence number.
+        /// The header's sequence number of the frame that was not sent.
         sequence: u64,
     },
     /// Delivering or waking failed.
     #[error("camera {camera}: frame {sequence}")]
     Send {
-        /// The camera.
+        /// The publisher's camera.
         camera: u32,
-        /// The sequence number.
+        /// The header's sequence number of the frame.
         sequence: u64,
-        /// What failed.
+        /// Whether delivery or the wake-up failed, and why.
         #[source]
         source: SendError,
     },
@@ -254,9 +255,9 @@ pub enum FrameSendError {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("pixel source has {got} bytes, the frame needs exactly {expected}")]
 pub struct PixelLenError {
-    /// Bytes given.
+    /// Length of the slice given to [`FrameLoan::copy_from_slice`].
     pub got: usize,
-    /// Bytes expected.
+    /// The loan's [`FrameLoan::len`]: `width * height * channels` of its geometry.
     pub expected: usize,
 }
 
@@ -266,13 +267,13 @@ pub enum MalformedFrame {
     /// The magic number is wrong (not a frame of this crate, or corrupted).
     #[error("bad magic {found:#010x}, expected {FRAME_MAGIC:#010x}")]
     BadMagic {
-        /// The value found.
+        /// The header's `magic` as received.
         found: u32,
     },
     /// The header version is not [`FRAME_VERSION`].
     #[error("header version {found}, expected {FRAME_VERSION}")]
     BadVersion {
-        /// The value found.
+        /// The header's `version` as received.
         found: u32,
     },
     /// The header's geometry is unusable.
@@ -283,16 +284,16 @@ pub enum MalformedFrame {
     DeclaredLenMismatch {
         /// `payload_len` in the header.
         declared: u64,
-        /// From the geometry.
+        /// `width * height * channels` of the header's geometry.
         expected: usize,
-        /// Width.
+        /// The header's width in pixels.
         width: u32,
-        /// Height.
+        /// The header's height in pixels.
         height: u32,
-        /// Format name.
+        /// [`PixelFormat::name`] of the header's format.
         format: &'static str,
     },
-    /// The payload is shorter than the header promises.
+    /// The payload is shorter than the header promises (reading it would overrun).
     #[error("truncated: header promises {expected} bytes, payload has {actual}")]
     Truncated {
         /// From the header.
@@ -300,7 +301,7 @@ pub enum MalformedFrame {
         /// In shared memory.
         actual: usize,
     },
-    /// The payload is longer than the header promises.
+    /// The payload is longer than the header promises (the header or payload is corrupt).
     #[error("oversized: header promises {expected} bytes, payload has {actual}")]
     Oversized {
         /// From the header.
@@ -324,20 +325,20 @@ pub enum FrameReceiveError {
     /// iceoryx2 receive or wait failed.
     #[error("frames of camera {camera}")]
     Receive {
-        /// The camera whose frames are read.
+        /// The subscriber's camera (the one it was opened for).
         camera: u32,
-        /// What failed.
+        /// Whether taking a sample or sleeping on the event failed, and why.
         #[source]
         source: ReceiveError,
     },
     /// A frame arrived but is malformed; it was discarded.
     #[error("frames of camera {camera}: rejected frame (sequence {sequence} per its header)")]
     Malformed {
-        /// The camera whose frames are read.
+        /// The subscriber's camera (the one it was opened for).
         camera: u32,
         /// The sequence number found in the header (may itself be garbage).
         sequence: u64,
-        /// Why.
+        /// Which check of the header against the payload failed.
         #[source]
         reason: MalformedFrame,
     },
@@ -397,7 +398,7 @@ impl FramePublisher {
         })
     }
 
-    /// The camera whose frames this publishes.
+    /// The camera id this publisher writes into every header it sends.
     pub fn camera(&self) -> u32 {
         self.camera
     }
@@ -523,7 +524,8 @@ impl FrameLoan<'_> {
         self.sample.user_header_mut()
     }
 
-    /// The header as it stands.
+    /// The header that will be sent: the prefilled fields plus any set through
+    /// [`FrameLoan::header_mut`].
     pub fn header(&self) -> &FrameHeader {
         self.sample.user_header()
     }
@@ -757,7 +759,7 @@ impl FrameSubscriber {
         })
     }
 
-    /// The camera whose frames this reads.
+    /// The camera this subscriber was opened for; frames claiming another are rejected.
     pub fn camera(&self) -> u32 {
         self.camera
     }

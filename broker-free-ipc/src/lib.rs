@@ -92,7 +92,8 @@ pub mod liveness;
 pub mod names;
 /// One process's node on a run.
 pub mod node;
-/// The seam a protocol is written against.
+/// The [`Transport`] trait a protocol opens its ports through, so it can run on [`Node`] or a
+/// test double.
 pub mod transport;
 /// Waiting on several subscribers at once.
 pub mod wait;

@@ -36,7 +36,7 @@ pub struct NodeInfo {
     pub liveness: Liveness,
 }
 
-/// The outcome of a cleanup.
+/// What a removal of dead nodes did: every dead node found is in exactly one of the two lists.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct CleanupReport {
     /// Dead nodes whose resources were removed.
@@ -54,9 +54,9 @@ pub enum LivenessError {
     /// iceoryx2 could not list the nodes.
     #[error("cannot list the nodes of run {run} ({source:?})")]
     List {
-        /// The run.
+        /// The run whose nodes were to be listed.
         run: RunId,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 could not list them.
         #[source]
         source: iceoryx2::node::NodeListFailure,
     },
@@ -171,19 +171,19 @@ pub enum LeftoverError {
         "run {run} still has {nodes} node(s) ({names}); leftovers are only removed once every process has exited"
     )]
     StillInUse {
-        /// The run.
+        /// The run whose leftovers were to be removed.
         run: RunId,
-        /// How many nodes.
+        /// How many nodes of the run, alive or dead, are still registered.
         nodes: usize,
-        /// Their names.
+        /// Their node names, comma-separated, for the message.
         names: String,
     },
     /// A file could not be removed.
     #[error("cannot remove {path}")]
     Remove {
-        /// The file.
+        /// The run's `/dev/shm` node-counter segment that could not be removed.
         path: std::path::PathBuf,
-        /// The OS error.
+        /// Why the OS refused to remove it.
         #[source]
         source: std::io::Error,
     },

@@ -18,13 +18,13 @@ pub struct RunId(String);
 /// Why a string is not a valid [`RunId`].
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum RunIdError {
-    /// The run id is empty.
+    /// The run id is the empty string; it needs at least one character.
     #[error("run id is empty; expected 1 to {MAX_RUN_ID_LEN} characters of [A-Za-z0-9-]")]
     Empty,
     /// The run id is longer than [`MAX_RUN_ID_LEN`].
     #[error("run id {value:?} is {len} bytes long; at most {MAX_RUN_ID_LEN} are allowed")]
     TooLong {
-        /// The rejected value.
+        /// The value as given, so the message can quote it.
         value: String,
         /// Its length in bytes.
         len: usize,
@@ -34,17 +34,17 @@ pub enum RunIdError {
         "run id {value:?} contains {bad:?} at byte {position}; only ASCII letters, digits and '-' are allowed"
     )]
     InvalidCharacter {
-        /// The rejected value.
+        /// The value as given, so the message can quote it.
         value: String,
-        /// The first offending character.
+        /// The first character outside `[A-Za-z0-9-]` (a `_` would break prefix isolation).
         bad: char,
-        /// Its byte offset.
+        /// Byte offset of `bad` in `value`.
         position: usize,
     },
     /// The run id starts with `-` (it would look like a command-line flag).
     #[error("run id {value:?} starts with '-'")]
     LeadingDash {
-        /// The rejected value.
+        /// The value as given, so the message can quote it.
         value: String,
     },
 }
@@ -100,7 +100,7 @@ impl RunId {
         Self(format!("{clean}-{}-{nanos:x}-{n}", std::process::id()))
     }
 
-    /// The run id as a string.
+    /// The run id as validated, the `<run>` in `swarm/<run>/...` and in `sw_<run>_`.
     pub fn as_str(&self) -> &str {
         &self.0
     }
@@ -128,11 +128,12 @@ impl std::str::FromStr for RunId {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{what} {value:?} is not a valid iceoryx2 name ({reason})")]
 pub struct NameError {
-    /// Which kind of name.
+    /// Which kind of name was being made: `topic`, `service name`, `node name` or `iceoryx2
+    /// prefix`.
     pub what: &'static str,
-    /// The rejected name.
+    /// The name as built or given, so the message can quote it.
     pub value: String,
-    /// What iceoryx2 said.
+    /// iceoryx2's error, debug-formatted (or this crate's rule, for a topic).
     pub reason: String,
 }
 
@@ -177,7 +178,7 @@ impl Topic {
         Ok(Self(path.to_owned()))
     }
 
-    /// The topic path.
+    /// The topic path as validated, without the `swarm/<run>/` a service name adds.
     pub fn as_str(&self) -> &str {
         &self.0
     }

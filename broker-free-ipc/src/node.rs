@@ -13,7 +13,7 @@ use crate::transport::{Receiver, Sender, Transport};
 /// Opening a [`Node`] failed.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeOpenError {
-    /// The run id is invalid.
+    /// The run id given to [`Node::open_str`] is invalid.
     #[error("invalid run id")]
     RunId(#[from] names::RunIdError),
     /// A derived name is invalid (e.g. the node name is too long).
@@ -26,7 +26,7 @@ pub enum NodeOpenError {
         run: RunId,
         /// The node name asked for.
         node: String,
-        /// What iceoryx2 reported.
+        /// Why iceoryx2 refused to create the node.
         #[source]
         source: iceoryx2::node::NodeCreationFailure,
     },
@@ -35,7 +35,7 @@ pub enum NodeOpenError {
     Cleanup {
         /// The run whose dead nodes were to be removed.
         run: RunId,
-        /// What failed.
+        /// Why the run's nodes could not be listed; nothing was removed.
         #[source]
         source: LivenessError,
     },
@@ -92,12 +92,12 @@ impl Node {
         Self::open(&RunId::new(run)?, role)
     }
 
-    /// The run id.
+    /// The run this node belongs to (every resource it opens carries its prefix).
     pub fn run_id(&self) -> &RunId {
         &self.run
     }
 
-    /// This process's node name.
+    /// This process's node name, as given to [`Node::open`] (e.g. `agent-3`).
     pub fn role(&self) -> &str {
         &self.role
     }

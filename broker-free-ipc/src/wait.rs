@@ -38,7 +38,7 @@ pub enum WaitError {
     Pending {
         /// Index of the source in the slice.
         index: usize,
-        /// What failed.
+        /// Why iceoryx2 could not tell whether it has data.
         #[source]
         source: ReceiveError,
     },
@@ -48,15 +48,15 @@ pub enum WaitError {
     /// A source could not be attached.
     #[error("cannot attach source {index} ({service}) to the WaitSet ({source:?})")]
     Attach {
-        /// Index of the source.
+        /// Index of the source in the slice given to [`wait_any`].
         index: usize,
-        /// Its service.
+        /// The iceoryx2 service (`swarm/<run>/<topic>`) of that source.
         service: String,
-        /// The iceoryx2 error.
+        /// Why iceoryx2 refused to attach the source's listener to the WaitSet.
         #[source]
         source: iceoryx2::waitset::WaitSetAttachmentError,
     },
-    /// Waiting failed.
+    /// The WaitSet's wait itself failed (e.g. interrupted by a signal).
     #[error("WaitSet wait failed ({0:?})")]
     Run(#[source] iceoryx2::waitset::WaitSetRunError),
     /// No sources were given.

@@ -8,9 +8,9 @@ use broker_free_ipc::{Message, ZeroCopySend};
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 pub struct GossipExchange {
-    /// The round this exchange belongs to.
+    /// The round number (from 1) this exchange belongs to; a receiver skips other rounds'.
     pub round: u64,
-    /// The sending agent.
+    /// Id of the sending agent, `i` or `i+1` of the active pair.
     pub sender: u32,
     /// `Q(ŷ_sender)`, or none: without both estimates neither agent moves.
     pub cell: MaybeCell,

@@ -7,7 +7,8 @@ use broker_free_ipc::{Message, ZeroCopySend};
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 pub enum Miss {
-    /// The injected dropout removed the estimate.
+    /// The injected dropout (probability `dropout` of the run's perception) removed the
+    /// estimate.
     Dropout,
     /// The perception failed: no consistent estimate, an estimate whose cell is undefined, or
     /// a frame that could not be rendered.
@@ -32,7 +33,7 @@ pub enum Stay {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 pub enum Estimate {
-    /// The estimate.
+    /// The estimated `ŷ`, world metres.
     Seen([f64; 2]),
     /// Why there is none.
     Missed(Miss),
@@ -55,9 +56,9 @@ pub enum Action {
     /// Moved to the cell `to` (eq. 4) by the displacement `by` (world metres) computed from its
     /// belief: `value(to) - start`, `start` being `Q(ŷ)` or `ŷ` (the run's `move_from`).
     Moved {
-        /// The new controller cell.
+        /// The controller cell `Q(y)` moved to, as eq. 4 gave it.
         to: WireCell,
-        /// The commanded displacement.
+        /// The displacement `value(to) - start` applied, world metres.
         by: [f64; 2],
     },
     /// Did not move.
@@ -68,9 +69,9 @@ pub enum Action {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 pub struct RoundReport {
-    /// The round reported on.
+    /// The number (from 1) of the command's round this reports on.
     pub round: u64,
-    /// The reporting agent.
+    /// Id of the reporting mover, `i` or `i+1` of the active pair.
     pub agent: u32,
     /// Its estimate, or why there is none.
     pub estimate: Estimate,
@@ -86,9 +87,9 @@ impl Message for RoundReport {}
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 pub struct Hello {
-    /// The agent.
+    /// Id of the agent that is ready (its `--id`).
     pub agent: u32,
-    /// Its process id.
+    /// Its OS process id (`std::process::id()` in the agent).
     pub pid: u32,
 }
 

@@ -28,7 +28,7 @@ pub struct AgentConfig {
     pub angle_update: AngleUpdate,
     /// Target cells `Q(y_i*)` for `i = 1..=N` (element `i - 1`).
     pub targets: Vec<Cell>,
-    /// The injected perception model.
+    /// How an agent's estimate is produced from the truth its commands carry (or from frames).
     pub perception: PerceptionSpec,
     /// The motion path of a mover's relative position.
     pub path: PathKind,
@@ -50,7 +50,7 @@ pub struct AgentConfig {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FrameRecording {
-    /// The run folder.
+    /// The run folder; frames go to `dir/frames/`, their index to `dir/frames.jsonl`.
     pub dir: std::path::PathBuf,
     /// Record the rounds that are multiples of this (>= 1).
     pub every: u64,
@@ -119,11 +119,11 @@ impl Default for Waits {
     }
 }
 
-/// The perception model and its dropout.
+/// How estimates are produced: a model and, on top of it, a random dropout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PerceptionSpec {
-    /// The model.
+    /// Which error model turns the truth (or the frames) into an estimate.
     pub model: ModelSpec,
     /// Probability that an estimate is dropped, on top of the model.
     pub dropout: f64,
@@ -170,11 +170,11 @@ impl ErrorSample {
     }
 }
 
-/// The perception models the orchestrator can inject.
+/// The perception models the orchestrator can inject (JSON: tagged by `kind`, kebab-case).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum ModelSpec {
-    /// The true relative position.
+    /// The estimate is the true relative position, without error.
     Exact,
     /// Uniform inside the true cell (the perception contract always holds).
     Contract,
@@ -187,7 +187,7 @@ pub enum ModelSpec {
     },
     /// Errors resampled from a recorded data set (nearest samples in `ln r`).
     Empirical {
-        /// The samples.
+        /// The recorded errors to draw from (an agent refuses an empty set at start).
         samples: Vec<ErrorSample>,
     },
     /// Frames rendered at the true poses and estimated by the vision pipeline.
@@ -198,13 +198,13 @@ pub enum ModelSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VisionSpec {
-    /// The environment the cameras look at.
+    /// The procedural ground the downward cameras see.
     pub environment: vision::Environment,
     /// Seed of the procedural environment (every agent renders the same world).
     pub seed: u64,
     /// Fog, sun and sensor noise.
     pub weather: vision::Weather,
-    /// The downward camera.
+    /// Resolution and field of view of every agent's downward camera.
     pub camera: vision::Camera,
     /// The relative-pose pipeline's options (detector, matcher, thresholds).
     pub pipeline: vision::PipelineOptions,

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 /// the inlier matches.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameRecord {
-    /// The round.
+    /// The round number (from 1), a multiple of the recording's `every`.
     pub round: u64,
     /// The active pair `(i, i+1)`.
     pub pair: [u32; 2],

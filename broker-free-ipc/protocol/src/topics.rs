@@ -50,7 +50,7 @@ impl<T: Message> Route<T> {
         }
     }
 
-    /// The transport topic.
+    /// The topic path (without `swarm/<run>/`) a [`broker_free_ipc::Transport`] opens.
     pub fn topic(&self) -> &Topic {
         &self.topic
     }
@@ -91,7 +91,7 @@ pub fn agent_node(agent: u32) -> String {
     format!("agent-{agent}")
 }
 
-/// The node name of the orchestrator.
+/// The iceoryx2 node name the orchestrator opens the run as.
 pub const ORCHESTRATOR_NODE: &str = "orchestrator";
 
 #[cfg(test)]

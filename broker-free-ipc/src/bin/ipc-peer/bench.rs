@@ -126,7 +126,8 @@ fn raw_service(
     Ok((pubsub, event))
 }
 
-/// The transports the benchmark compares.
+/// Which transport a benchmark run measures (`--transport wrapper|raw|uds`): this crate's
+/// ports, bare iceoryx2 ports, or a Unix socket as the non-shared-memory baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Transport {
     Wrapper,
