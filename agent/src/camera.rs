@@ -9,13 +9,13 @@
 
 use crate::perception::Miss;
 use broker_free_ipc::{FrameGeometry, PixelFormat};
-pub use swarm_protocol::records::FrameRecord;
+use rand::Rng;
 use swarm_protocol::config::{FrameRecording, VisionSpec};
 use swarm_protocol::motion::Vec2;
-use rand::Rng;
+pub use swarm_protocol::records::FrameRecord;
 use vision::{Headings, ImageView, Pipeline, Pose, Renderer};
 
-/// The camera could not be set up or render.
+/// The `vision` camera could not be built from the run's [`VisionSpec`], or could not render.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
     /// The renderer could not be built (e.g. an unreadable ground image).
@@ -27,11 +27,11 @@ pub enum CameraError {
     /// Rendering a frame failed (e.g. the camera is below the terrain).
     #[error("cannot render the frame at ({x}, {y})")]
     Render {
-        /// Position x.
+        /// World x of the camera position that could not be rendered, metres.
         x: f64,
-        /// Position y.
+        /// World y of the camera position that could not be rendered, metres.
         y: f64,
-        /// The renderer's error.
+        /// Why the renderer failed there.
         #[source]
         source: vision::RenderError,
     },
@@ -40,7 +40,9 @@ pub enum CameraError {
     Dropout(f64),
 }
 
-/// The camera of one agent.
+/// An agent's simulated downward camera for the `vision` model: it renders the agent's frame at
+/// its true position and the run's altitude, and estimates the relative pose from the
+/// predecessor's frame.
 pub struct OnboardCamera {
     spec: VisionSpec,
     altitude_m: f64,
@@ -208,13 +210,13 @@ pub enum FrameRecorderError {
     /// `dir/frames` could not be created.
     #[error("cannot create the frame folder {path}")]
     Folder {
-        /// The folder.
+        /// `dir/frames` of the run's [`FrameRecording`].
         path: std::path::PathBuf,
-        /// The I/O error.
+        /// Why the OS could not create it.
         #[source]
         source: std::io::Error,
     },
-    /// The writer thread could not be started.
+    /// The OS refused to spawn the background PNG writer thread.
     #[error("cannot start the frame writer thread")]
     Thread(#[source] std::io::Error),
 }
@@ -238,10 +240,7 @@ const FRAME_QUEUE: usize = 4;
 
 impl FrameRecorder {
     /// Creates `spec.dir/frames` and starts the writer thread of agent `agent`.
-    pub fn start(
-        spec: &FrameRecording,
-        agent: u32,
-    ) -> Result<Self, FrameRecorderError> {
+    pub fn start(spec: &FrameRecording, agent: u32) -> Result<Self, FrameRecorderError> {
         let folder = spec.dir.join("frames");
         std::fs::create_dir_all(&folder).map_err(|source| FrameRecorderError::Folder {
             path: folder.clone(),

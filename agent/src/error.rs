@@ -7,16 +7,16 @@ use broker_free_ipc::frame::{
 };
 use broker_free_ipc::{NodeOpenError, PortOpenError, ReceiveError, SendError};
 
-/// The agent failed.
+/// Why an agent stopped with an error (the binary prints the chain and exits with status 2).
 #[derive(Debug, thiserror::Error)]
 pub enum AgentError {
     /// The configuration is inconsistent (names the key and the value).
     #[error("configuration: {0}")]
     Config(String),
-    /// The perception model is invalid.
+    /// The run's perception model has an invalid parameter.
     #[error("perception model")]
     Perception(#[from] PerceptionBuildError),
-    /// The camera could not be set up or could not render.
+    /// The `vision` camera could not be built or could not render a frame.
     #[error("camera")]
     Camera(#[from] CameraError),
     /// Joining the run failed.
@@ -25,7 +25,7 @@ pub enum AgentError {
     /// A message port could not be opened.
     #[error("cannot open a port")]
     Port(#[from] PortOpenError),
-    /// The frame publisher could not be opened.
+    /// The publisher of this agent's own camera frames could not be opened.
     #[error("cannot open the frame publisher")]
     FramePort(#[from] FramePublisherOpenError),
     /// Sending a message failed.
@@ -46,7 +46,7 @@ pub enum AgentError {
     /// The commanded displacement is not finite (a move no drone can fly).
     #[error("round {round}: displacement ({dx}, {dy}) is not finite")]
     Move {
-        /// The round of the move.
+        /// The round (from 1) whose displacement was not finite; the agent did not move.
         round: u64,
         /// Its x component, metres.
         dx: f64,

@@ -11,7 +11,9 @@ use crate::error::AgentError;
 use broker_free_ipc::frame::FrameReceiveError;
 use broker_free_ipc::{FramePublisher, FrameSubscriber, Node};
 use controller::{LogPolarQuantizer, Polar};
+use rand::Rng;
 use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::time::Instant;
 use swarm_protocol::agent_to_orchestrator::Miss as WireMiss;
@@ -19,13 +21,11 @@ use swarm_protocol::config::{AgentConfig, ErrorSample, ModelSpec, PerceptionSpec
 use swarm_protocol::motion::Vec2;
 use swarm_protocol::orchestrator_to_agent::RoundCommand;
 use swarm_protocol::{seeds, topics};
-use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 /// Why there is no estimate this round.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum Miss {
-    /// The dropout draw removed this estimate.
+    /// The dropout draw (probability `perception.dropout`) removed this estimate.
     #[error("dropout")]
     Dropout,
     /// The model's estimate failed (an empirical sample without an estimate, a vision failure).
@@ -56,18 +56,19 @@ pub enum PerceptionBuildError {
     /// The dropout probability is not in `[0, 1]`.
     #[error("perception.dropout = {value}: expected a probability in [0, 1]")]
     Dropout {
-        /// The rejected value.
+        /// `perception.dropout` as given, so the message can quote it.
         value: f64,
     },
     /// A standard deviation parameter is negative or not finite.
     #[error("perception.{key} = {value}: expected a finite number >= 0")]
     Sigma {
-        /// The parameter.
+        /// Which parameter, named as in the configuration (`sigma_log_r`, `sigma_theta_per_m`,
+        /// ...).
         key: &'static str,
-        /// The rejected value.
+        /// The value as given, so the message can quote it.
         value: f64,
     },
-    /// The empirical data set has no usable row.
+    /// The empirical data set is empty: there is nothing to resample.
     #[error("empirical perception: the data set has no samples")]
     EmptySamples,
     /// An empirical sample is not finite or has `r <= 0`.
@@ -75,7 +76,7 @@ pub enum PerceptionBuildError {
     BadSample {
         /// Its index in the data set.
         index: usize,
-        /// The sample.
+        /// The sample as given, so the message can quote it.
         sample: ErrorSample,
     },
     /// `vision` has no truth-plus-error form.
@@ -276,8 +277,7 @@ impl Perception {
             return Ok(Self::Noise(NoiseModel::new(&config.perception, quantizer)?));
         };
         let camera = OnboardCamera::new(spec, config.altitude_m, config.perception.dropout)?;
-        let frames_out =
-            node.frame_publisher(&topics::frames(id), id, camera.frame_bytes())?;
+        let frames_out = node.frame_publisher(&topics::frames(id), id, camera.frame_bytes())?;
         let frames_in = match id {
             0 => None,
             _ => Some(node.frame_subscriber(&topics::frames(id - 1), id - 1)?),
@@ -338,7 +338,12 @@ impl Perception {
         {
             let failed = f.finish();
             if failed > 0 || f.dropped > 0 {
-                tracing::warn!(agent = id, failed, dropped = f.dropped, "frames not recorded");
+                tracing::warn!(
+                    agent = id,
+                    failed,
+                    dropped = f.dropped,
+                    "frames not recorded"
+                );
             }
         }
     }
@@ -470,7 +475,10 @@ mod tests {
     fn exact_perception_returns_the_truth() {
         let m = model(ModelSpec::Exact, 0.0);
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
-        assert_eq!(m.perceive(Vec2::new(3.0, -4.0), &mut rng), Ok(Vec2::new(3.0, -4.0)));
+        assert_eq!(
+            m.perceive(Vec2::new(3.0, -4.0), &mut rng),
+            Ok(Vec2::new(3.0, -4.0))
+        );
     }
 
     #[test]
@@ -479,7 +487,10 @@ mod tests {
         let all = model(ModelSpec::Exact, 1.0);
         let none = model(ModelSpec::Contract, 0.0);
         for _ in 0..100 {
-            assert_eq!(all.perceive(Vec2::new(5.0, 0.0), &mut rng), Err(Miss::Dropout));
+            assert_eq!(
+                all.perceive(Vec2::new(5.0, 0.0), &mut rng),
+                Err(Miss::Dropout)
+            );
             assert!(none.perceive(Vec2::new(5.0, 0.0), &mut rng).is_ok());
         }
     }

@@ -14,7 +14,7 @@ use swarm_protocol::topics;
 /// How the agent's run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Exit {
-    /// The orchestrator asked it to stop.
+    /// It received [`Command::Stop`] (the binary exits with status 0).
     Stopped,
     /// Its orchestrator (parent process) is gone.
     OrchestratorGone,
@@ -25,7 +25,7 @@ pub enum Exit {
 /// How the agent was started (its command line).
 #[derive(Debug, Clone)]
 pub struct Options {
-    /// The run configuration.
+    /// The run configuration, read from the `--config` JSON `swarm launch` wrote.
     pub config: AgentConfig,
     /// This agent's id (0 = leader).
     pub id: u32,
