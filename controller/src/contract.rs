@@ -32,7 +32,7 @@ pub struct Unusable {
     pub non_finite: usize,
     /// `r <= 0` or `r̂ <= 0`.
     pub non_positive_radius: usize,
-    /// The estimator returned no estimate.
+    /// The estimate is `None`: the estimator failed on that sample.
     pub failed_estimate: usize,
 }
 
@@ -90,13 +90,13 @@ pub enum ContractError {
     /// `p` outside `(0, 1]`.
     #[error("coverage p = {p}: expected a number in (0, 1]")]
     Coverage {
-        /// The rejected value.
+        /// The coverage as given, so the message can quote it.
         p: f64,
     },
     /// No usable sample.
     #[error("no usable sample among {total} ({unusable:?})")]
     NoSamples {
-        /// All samples.
+        /// Number of samples given, every one unusable.
         total: usize,
         /// Why they were unusable.
         unusable: Unusable,
@@ -106,7 +106,8 @@ pub enum ContractError {
 /// The inferred contract for one coverage `p`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Contract {
-    /// The coverage asked for.
+    /// The coverage this contract was inferred for, in `(0, 1]`: the fraction of usable
+    /// samples its PCs must cover.
     pub p: f64,
     /// `a_p`: the smallest step radius whose radial PC covers at least `p` of the samples.
     pub a_p: f64,

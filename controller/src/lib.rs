@@ -24,7 +24,8 @@ pub mod gossip;
 pub mod quantizer;
 /// The fast seeded parallel simulator of the z-system.
 pub mod simulate;
-/// The theorem checks and their single verdict.
+/// The paper's theorems checked on one scenario, ending in a single `guaranteed` or
+/// `not-guaranteed` verdict.
 pub mod theorems;
 /// The exact verifier for small swarms (reachable states, absorbing Markov chain).
 pub mod verify;

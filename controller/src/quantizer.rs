@@ -33,7 +33,7 @@ pub struct Omega(f64);
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("omega = {value}: expected a number in the open interval (0.5, 0.75)")]
 pub struct OmegaError {
-    /// The rejected value.
+    /// `ω` as given, so the message can quote it.
     pub value: f64,
 }
 
@@ -206,13 +206,13 @@ pub enum QuantizerError {
     /// The step radius is not a finite number `> 1`.
     #[error("step radius a = {a}: expected a finite number > 1")]
     StepRadius {
-        /// The rejected value.
+        /// The step radius `a` as given, so the message can quote it.
         a: f64,
     },
     /// Fewer than two sectors, or too many.
     #[error("sectors M = {m}: expected an integer in 2..={max}", max = LogPolarQuantizer::MAX_SECTORS)]
     Sectors {
-        /// The rejected value.
+        /// The number of sectors `M` as given, so the message can quote it.
         m: u32,
     },
 }
@@ -223,19 +223,19 @@ pub enum QuantizeError {
     /// `r` is not finite or not `> 0`.
     #[error("radius r = {r}: expected a finite number > 0")]
     Radius {
-        /// The rejected radius.
+        /// The radius as given (for a cartesian value, its `hypot`), metres.
         r: f64,
     },
     /// `θ` is not finite.
     #[error("angle theta = {theta}: expected a finite number")]
     Angle {
-        /// The rejected angle.
+        /// The angle as given, radians.
         theta: f64,
     },
     /// The radial index does not fit in `i32`.
     #[error("radius r = {r}: its index log_a r = {index} is out of range")]
     IndexRange {
-        /// The radius.
+        /// The radius as given, metres.
         r: f64,
         /// `log_a r`.
         index: f64,
@@ -243,9 +243,9 @@ pub enum QuantizeError {
     /// An angular index outside `0..M`.
     #[error("cell {cell}: angular index must be in 0..{m}")]
     Sector {
-        /// The cell.
+        /// The cell as given, with its out-of-range angular index `s`.
         cell: Cell,
-        /// The number of sectors.
+        /// This quantizer's number of sectors `M`.
         m: u32,
     },
 }
@@ -269,7 +269,7 @@ pub struct LogPolarQuantizer {
 }
 
 impl LogPolarQuantizer {
-    /// The largest number of sectors accepted.
+    /// The largest number of sectors `M` that [`LogPolarQuantizer::new`] accepts (2^16).
     pub const MAX_SECTORS: u32 = 1 << 16;
 
     /// Validates `a > 1` (finite) and `2 <= m <= MAX_SECTORS`.
@@ -374,7 +374,8 @@ impl LogPolarQuantizer {
         wrap_0_2pi(theta_i + omega.get() * d)
     }
 
-    /// The cell of a polar value.
+    /// The cell `Q(y)` of a polar value: `k = round(log_a r)`, `s = round(θ / θ_b) mod M`
+    /// (halves away from zero).
     pub fn cell(&self, y: Polar) -> Result<Cell, QuantizeError> {
         Ok(Cell {
             k: self.radial_index(y.r)?,

@@ -28,7 +28,7 @@ pub enum Outcome {
     Target,
     /// A closed set of states that never reaches the target.
     Equilibrium,
-    /// The step budget ran out first.
+    /// The step budget (`max_steps`) ran out before the target or an equilibrium.
     Budget,
 }
 
@@ -46,7 +46,7 @@ impl Outcome {
 /// One trial's result.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Trial {
-    /// Trial index.
+    /// Trial index, from 0; with the report's seed it fixes the trial's generator.
     pub trial: usize,
     /// The seed of its generator (`trial_seed(seed, trial)`).
     pub seed: u64,
@@ -59,7 +59,8 @@ pub struct Trial {
 /// All trials and their statistics.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SimulationReport {
-    /// The one seed every trial derives from.
+    /// The one seed every trial's generator derives from (`trial_seed(seed, trial)`), so a
+    /// report is reproducible.
     pub seed: u64,
     /// Step budget per trial.
     pub max_steps: u64,

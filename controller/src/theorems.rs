@@ -13,11 +13,12 @@ use serde::Serialize;
 /// What the checks look at.
 #[derive(Debug, Clone)]
 pub struct CheckInput<'a> {
-    /// The quantizer.
+    /// The scenario's quantizer: `a` and `M` fix the lattice the targets must lie on.
     pub quantizer: LogPolarQuantizer,
     /// `ω`.
     pub omega: Omega,
-    /// The angular update.
+    /// How the angular mean normalises the difference; with `paper` the sound angular check
+    /// holds only for all-zero angular errors.
     pub update: AngleUpdate,
     /// Minimum safe distance, metres.
     pub d_min: f64,
@@ -32,7 +33,7 @@ pub struct CheckInput<'a> {
     pub snap_displacements_m: &'a [f64],
 }
 
-/// The final verdict.
+/// The single verdict of a [`CheckReport`]: `guaranteed` only if every required check holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Verdict {
@@ -79,7 +80,7 @@ pub struct Theorem3 {
     pub angular_span: i64,
     /// Number of followers `N`.
     pub followers: usize,
-    /// The bound on the expected number of gossip steps.
+    /// `Δ²/8 · N(N²-1)(N-1)/4`, the bound on the expected number of gossip steps.
     pub bound_steps: f64,
     /// Whether the bound applies (the verdict is `guaranteed`).
     pub applies: bool,
@@ -114,7 +115,7 @@ pub struct CheckReport {
 }
 
 impl CheckReport {
-    /// The result with this id.
+    /// The check with this [`TheoremResult::id`], `None` for an unknown id.
     pub fn get(&self, id: &str) -> Option<&TheoremResult> {
         self.theorems.iter().find(|t| t.id == id)
     }

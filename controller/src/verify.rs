@@ -17,7 +17,7 @@ use crate::zsystem::{ZState, ZSystem};
 use serde::Serialize;
 use std::collections::HashMap;
 
-/// The default limit on the number of explored states.
+/// The [`VerifyProblem::max_states`] that `swarm verify` uses unless `--max-states` is given.
 pub const DEFAULT_MAX_STATES: usize = 1_000_000;
 
 /// What to verify.
@@ -42,14 +42,14 @@ pub struct VerifyProblem<'a> {
 /// Why verification could not be done.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VerifyError {
-    /// The reachable state space exceeds the limit.
+    /// The reachable state space exceeds [`VerifyProblem::max_states`].
     #[error(
         "the reachable state space exceeds the limit of {limit} states ({followers} followers, {explored} explored so far); the exact verifier is for small swarms: use `swarm simulate`, or fewer followers / smaller errors"
     )]
     TooManyStates {
-        /// The limit.
+        /// The problem's `max_states`.
         limit: usize,
-        /// Followers.
+        /// Number of followers `N` of the problem.
         followers: usize,
         /// States explored when the limit was hit.
         explored: usize,
@@ -59,36 +59,36 @@ pub enum VerifyError {
         "{followers} followers with radial errors spanning {radial_span} and {sectors} sectors need {bits} bits per state; the exact verifier handles at most 128"
     )]
     TooWide {
-        /// Followers.
+        /// Number of followers `N`; each adds its radial and angular bits to a state.
         followers: usize,
         /// Largest minus smallest radial error.
         radial_span: i64,
-        /// Sectors.
+        /// Number of sectors `M`, which fixes the angular bits per follower.
         sectors: u32,
-        /// Bits needed.
+        /// Bits one packed state would need, over all followers.
         bits: u32,
     },
     /// Inconsistent input.
     #[error("verifier input: {0}")]
     Input(String),
-    /// The iterative solver did not reach its tolerance.
+    /// The iterative solver of the expected steps did not reach its tolerance.
     #[error(
         "the linear solver did not converge on a component of {size} states (relative change {change:e} after {sweeps} sweeps)"
     )]
     Solver {
-        /// Component size.
+        /// Number of states in the strongly connected component being solved.
         size: usize,
-        /// Last relative change.
+        /// Relative change of the last sweep, still above the tolerance.
         change: f64,
-        /// Sweeps done.
+        /// Sweeps done before giving up.
         sweeps: usize,
     },
 }
 
-/// The verdict for one initial state.
+/// The verdict for one initial state of [`VerifyProblem::initial`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InitialVerdict {
-    /// The initial state.
+    /// The initial index errors this verdict is for, as given.
     pub state: ZState,
     /// Converges to the target with probability 1.
     pub converges: bool,
@@ -114,7 +114,7 @@ pub struct VerifyReport {
     pub expected_steps: Option<f64>,
     /// Largest expected steps over the initial states (`None` if any is infinite).
     pub max_expected_steps: Option<f64>,
-    /// The target state is reachable at all.
+    /// The all-zero state is among the states reachable from the initial states.
     pub target_reachable: bool,
     /// Reachable states from which the target cannot be reached.
     pub stuck_states: usize,

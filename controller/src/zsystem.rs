@@ -66,7 +66,7 @@ impl ZState {
 pub struct ZSystem {
     /// `ω`.
     pub omega: Omega,
-    /// The angular update.
+    /// How the angular mean normalises the difference (the paper's or the shortest arc).
     pub update: AngleUpdate,
     /// The number of sectors `M`.
     pub sectors: u32,
