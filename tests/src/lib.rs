@@ -62,11 +62,11 @@ pub fn unique_run_id(tag: &str) -> String {
 /// What a finished process left: its status and output.
 #[derive(Debug)]
 pub struct Finished {
-    /// Exit status.
+    /// How the process exited on its own (a watchdog kill panics instead of returning).
     pub status: ExitStatus,
-    /// Standard output.
+    /// Everything it wrote to stdout, lossily decoded as UTF-8.
     pub stdout: String,
-    /// Standard error.
+    /// Everything it wrote to stderr, lossily decoded as UTF-8.
     pub stderr: String,
 }
 
@@ -594,12 +594,13 @@ impl Launched {
         Self { sandbox, out }
     }
 
-    /// The run folder.
+    /// The run folder the launch wrote (`out` in the sandbox), where `summary.json` and
+    /// `rounds.jsonl` are.
     pub fn out_dir(&self) -> PathBuf {
         self.sandbox.out_dir()
     }
 
-    /// The run id.
+    /// The run id the launch ran under (the sandbox's, unique per test).
     pub fn run_id(&self) -> &str {
         self.sandbox.run_id()
     }

@@ -43,7 +43,8 @@ impl LoopEnd {
     }
 }
 
-/// The context of every round of one run.
+/// What every round of one run needs (options, ports, supervisor, world, log), borrowed from
+/// the launch for as long as the rounds go on.
 pub struct RoundDriver<'a> {
     pub(super) opts: &'a LaunchOptions,
     pub(super) ports: &'a OrchestratorPorts,
@@ -187,7 +188,10 @@ impl RoundDriver<'_> {
             };
             let record = {
                 let _m = tracing::info_span!("monitor", round).entered();
-                match self.world.apply(round, lo as usize, [&reports[0], &reports[1]]) {
+                match self
+                    .world
+                    .apply(round, lo as usize, [&reports[0], &reports[1]])
+                {
                     Ok(r) => r,
                     Err(e @ (WorldError::Law { .. } | WorldError::UnexpectedReport { .. })) => {
                         return LoopEnd::new(RunOutcome::Error, format!("monitor: {e}"));

@@ -16,7 +16,7 @@ pub use swarm_protocol::{config, motion, trace};
 
 /// The agents' run configuration, built from the scenario.
 pub mod agents;
-/// The round driver.
+/// One round after another: command the pair, wait for its reports, check and record them.
 pub mod driver;
 /// What a launch is asked to do, and its errors.
 pub mod options;
@@ -26,7 +26,7 @@ pub mod record;
 pub mod run;
 /// Distances between agents over a round's motion.
 pub mod safety;
-/// The gossip scheduler.
+/// Which pair `(i, i+1)` gossips in each round, drawn from the scenario's seed.
 pub mod scheduler;
 /// The staged stop and the removal of the run's resources.
 pub mod stop;

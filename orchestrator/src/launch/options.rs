@@ -11,13 +11,13 @@ use std::time::Duration;
 /// How to launch a run.
 #[derive(Debug, Clone)]
 pub struct LaunchOptions {
-    /// The validated scenario.
+    /// The scenario to run, already validated; the agents' configuration is built from it.
     pub scenario: Scenario,
     /// The run id (IPC prefix).
     pub run_id: RunId,
     /// Folder for `rounds.jsonl`, `summary.json`, the agents' configuration and logs.
     pub out_dir: PathBuf,
-    /// The `agent` binary.
+    /// The `agent` binary to spawn for every agent (`--agent-bin`, else the one beside `swarm`).
     pub agent_bin: PathBuf,
     /// Write a merged Chrome trace of all processes here.
     pub trace: Option<PathBuf>,
@@ -39,29 +39,30 @@ pub struct LaunchOptions {
 /// Launching failed before any round could run, or the recording failed.
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
-    /// The output folder could not be created or written.
+    /// A file of the run folder (or the folder itself) could not be created or written.
     #[error("cannot write {path}")]
     Io {
-        /// The path.
+        /// The file or folder being written.
         path: PathBuf,
-        /// The error.
+        /// Why the OS refused.
         #[source]
         source: std::io::Error,
     },
-    /// The scenario cannot be launched as it is.
+    /// The scenario is valid but cannot be launched as it is (e.g. more followers than the IPC
+    /// limits admit, an empirical model without its data file).
     #[error("scenario {origin}: {reason}")]
     Scenario {
-        /// Where it came from.
+        /// Where the scenario came from (its file, or the embedded default).
         origin: String,
-        /// What is wrong.
+        /// What is wrong, naming the scenario key.
         reason: String,
     },
-    /// The empirical data set could not be read.
+    /// The empirical perception data set (a CSV) could not be read or parsed.
     #[error("{path}: {reason}")]
     Empirical {
-        /// The file.
+        /// The CSV file named by the scenario.
         path: PathBuf,
-        /// What is wrong.
+        /// What is wrong with it (unreadable, a missing column, a bad row).
         reason: String,
     },
     /// Joining the run failed.
@@ -69,24 +70,23 @@ pub enum LaunchError {
     Open {
         /// The run that could not be joined.
         run: String,
-        /// Why.
+        /// Why the orchestrator's node could not be opened.
         #[source]
         source: Box<NodeOpenError>,
     },
     /// A port could not be opened.
     #[error("cannot open a port of run {run}")]
     Port {
-        /// The run.
+        /// The run whose orchestrator port could not be opened.
         run: String,
-        /// The error.
+        /// Which port iceoryx2 refused, and why.
         #[source]
         source: Box<PortOpenError>,
     },
     /// An agent could not be started.
     #[error(transparent)]
     Spawn(#[from] SpawnError),
-    /// Recording failed.
+    /// Writing `rounds.jsonl` or a JSON file of the run folder (e.g. `summary.json`) failed.
     #[error(transparent)]
     Record(#[from] RecordError),
 }
-

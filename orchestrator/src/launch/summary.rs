@@ -22,7 +22,7 @@ pub enum RunOutcome {
     AgentCrashed,
     /// An agent did not report within the round deadline.
     AgentHung,
-    /// The agents did not all start.
+    /// Not every agent said hello within the start-up timeout.
     StartupFailed,
     /// A monitor found the agents inconsistent with the world, or IPC failed.
     Error,
@@ -41,10 +41,10 @@ impl RunOutcome {
     }
 }
 
-/// The end of one agent process.
+/// How one agent process ended, as `summary.json` lists it.
 #[derive(Debug, Clone, Serialize)]
 pub struct AgentEnd {
-    /// The agent.
+    /// The agent's id (0 = leader).
     pub agent: u32,
     /// Its process id.
     pub pid: u32,
@@ -57,9 +57,9 @@ pub struct AgentEnd {
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
-    /// The run id.
+    /// The run id the run's resources carried (`--run-id` or a generated one).
     pub run_id: String,
-    /// The outcome.
+    /// How the run ended; it fixes the exit code of `swarm launch`.
     pub outcome: RunOutcome,
     /// What happened, in words (names the agent and its exit status on a failure).
     pub message: String,
@@ -69,7 +69,7 @@ pub struct Summary {
     pub failed_status: Option<String>,
     /// Rounds completed and recorded.
     pub rounds: u64,
-    /// The first round after which the run had converged.
+    /// The round (from 1) after which the run first counted as converged; `None` if never.
     pub converged_at_round: Option<u64>,
     /// Simulated seconds at convergence.
     pub sim_seconds_to_convergence: Option<f64>,
@@ -89,9 +89,9 @@ pub struct Summary {
     pub leftover_resources: Vec<String>,
     /// The scheduler's seed (the scenario's seed).
     pub seed: u64,
-    /// The scenario as run.
+    /// The scenario as run, nested by section ([`summary_scenario_json`]).
     pub scenario: serde_json::Value,
-    /// Versions.
+    /// Versions of `swarm`, iceoryx2 and the Rust edition that made this summary.
     pub versions: serde_json::Value,
 }
 

@@ -11,14 +11,14 @@ use std::time::{Duration, Instant};
 /// Spawning an agent failed.
 #[derive(Debug, thiserror::Error)]
 pub enum SpawnError {
-    /// The agent binary could not be started.
+    /// The OS could not start the agent binary (e.g. missing or not executable).
     #[error("cannot start agent {id} ({program})")]
     Start {
-        /// The agent.
+        /// Id of the agent that was to be started.
         id: u32,
-        /// The program.
+        /// The agent binary as given (`--agent-bin` or the one next to `swarm`).
         program: PathBuf,
-        /// The OS error.
+        /// Why the OS could not spawn it.
         #[source]
         source: std::io::Error,
     },
@@ -36,7 +36,7 @@ pub enum Ending {
 }
 
 impl Ending {
-    /// The exit status.
+    /// The process's exit status, whichever stage it ended at.
     pub fn status(self) -> ExitStatus {
         match self {
             Self::Exited(s) | Self::Terminated(s) | Self::Killed(s) => s,
@@ -73,7 +73,8 @@ struct Supervised {
     ending: Option<Ending>,
 }
 
-/// The agent processes of one run.
+/// The agent processes of one run: it spawns them, notices exits and stops them in stages;
+/// every child it spawned is waited for.
 #[derive(Debug, Default)]
 pub struct Supervisor {
     agents: Vec<Supervised>,
@@ -253,7 +254,12 @@ mod tests {
         let mut asked = false;
         let endings = s.stop(|| asked = true, Duration::from_millis(300));
         assert!(asked);
-        let by_id = |id| endings.iter().find(|(i, _, _)| *i == id).map(|(_, _, e)| *e);
+        let by_id = |id| {
+            endings
+                .iter()
+                .find(|(i, _, _)| *i == id)
+                .map(|(_, _, e)| *e)
+        };
         assert!(endings.iter().all(|(_, pid, _)| *pid > 0), "{endings:?}");
         assert!(matches!(by_id(1), Some(Ending::Killed(_))), "{endings:?}");
         assert!(

@@ -21,21 +21,21 @@ pub enum WorldError {
     /// A report is for another agent than expected.
     #[error("round {round}: expected reports of agents {expected:?}, got one of agent {agent}")]
     UnexpectedReport {
-        /// The round.
+        /// The round (from 1) being checked.
         round: u64,
-        /// The pair.
+        /// The round's active pair `(i, i+1)`, whose reports were expected.
         expected: [u32; 2],
-        /// The reporting agent.
+        /// The agent id the report carried.
         agent: u32,
     },
     /// An agent computed another cell than eq. 4 gives for the exchanged cells.
     #[error("round {round}: agent {agent} moved to cell {got}, eq. 4 gives {expected}")]
     Law {
-        /// The round.
+        /// The round (from 1) being checked.
         round: u64,
-        /// The agent.
+        /// The mover whose reported cell disagrees.
         agent: u32,
-        /// Its new cell.
+        /// The cell it reported moving to.
         got: Cell,
         /// Eq. 4's cell.
         expected: Cell,
@@ -63,7 +63,7 @@ pub struct Totals {
     pub worst_pair: (usize, usize),
 }
 
-/// The world of one launched run.
+/// The true positions, controller cells and monitor totals of one launched run.
 #[derive(Debug, Clone)]
 pub struct World {
     q: Vec<Vec2>,
@@ -355,11 +355,7 @@ impl World {
         for (j, m) in movers.iter().enumerate() {
             let ahead = &movers[..=j];
             let len = if self.path == PathKind::Straight {
-                norm(
-                    ahead
-                        .iter()
-                        .fold(Vec2::zeros(), |a, m| a + (m.to - m.from)),
-                )
+                norm(ahead.iter().fold(Vec2::zeros(), |a, m| a + (m.to - m.from)))
             } else if ahead.len() == 1 {
                 m.kind.length(m.from, m.to)
             } else {
@@ -516,7 +512,10 @@ mod tests {
         assert!(rec.skipped);
         assert_eq!(w.totals().skipped_rounds, 1);
         assert_eq!((w.position(1), w.position(2)), before, "nobody moved");
-        assert_eq!(rec.movers[0].miss.as_deref(), Some("partner-estimate-failed"));
+        assert_eq!(
+            rec.movers[0].miss.as_deref(),
+            Some("partner-estimate-failed")
+        );
     }
 
     #[test]
@@ -532,7 +531,10 @@ mod tests {
         r.estimate = Estimate::Seen([1.0, 0.0]);
         r.action = Action::Stayed(Stay::PartnerHasNoEstimate);
         assert_eq!(miss_reason(&r).as_deref(), Some("partner-estimate-failed"));
-        r.action = Action::Moved { to: Cell::new(0, 0).into(), by: [0.0, 0.0] };
+        r.action = Action::Moved {
+            to: Cell::new(0, 0).into(),
+            by: [0.0, 0.0],
+        };
         assert_eq!(miss_reason(&r), None);
     }
 }
