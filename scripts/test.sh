@@ -6,3 +6,5 @@ cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 cargo build --workspace --bins --locked
 cargo test --workspace --locked
+# No import circle between the modules of any crate (docs/ARCHITECTURE.md).
+python3 scripts/module-cycles.py

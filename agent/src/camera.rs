@@ -7,7 +7,7 @@
 //! it sees); the estimate uses that and the IMU headings (all 0: world-aligned), never the
 //! predecessor's true position.
 
-use crate::perception::Miss;
+use crate::noise::Miss;
 use broker_free_ipc::{FrameGeometry, PixelFormat};
 use rand::Rng;
 use swarm_protocol::config::{FrameRecording, VisionSpec};

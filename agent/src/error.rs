@@ -1,7 +1,7 @@
 //! The agent's one error type: everything that ends an agent process with an error.
 
 use crate::camera::{CameraError, FrameRecorderError};
-use crate::perception::PerceptionBuildError;
+use crate::noise::PerceptionBuildError;
 use broker_free_ipc::frame::{
     FrameLoanError, FramePublisherOpenError, FrameReceiveError, FrameSendError,
 };

@@ -2,8 +2,11 @@
 //! the gossip protocol. The true positions are not the agent's: the orchestrator's world owns
 //! them and sends each agent its own with every round command.
 //!
+//! Modules, each using only those listed before it: `noise`, `camera`, `error`, `perception`,
+//! `round`, `runtime`.
+//!
 //! ```
-//! use agent::perception::Miss;
+//! use agent::noise::Miss;
 //! assert_eq!(Miss::Dropout.to_string(), "dropout");
 //! ```
 
@@ -11,6 +14,8 @@
 pub mod camera;
 /// The agent's error type.
 pub mod error;
+/// Truth-plus-error perception models, and why a perception has no estimate.
+pub mod noise;
 /// What the agent perceives with: a truth-plus-error model or the vision pipeline.
 pub mod perception;
 /// The agent's part of one round.

@@ -79,7 +79,9 @@ impl Participant {
         }
         let partner = if id == lo { hi } else { lo };
         let truth = cmd.truth.get().map(Vec2::from).ok_or_else(|| {
-            AgentError::Config(format!("round {round}: agent {id} of the pair got no truth"))
+            AgentError::Config(format!(
+                "round {round}: agent {id} of the pair got no truth"
+            ))
         })?;
         let deadline = Instant::now() + self.peer_wait;
         let perceived = {
@@ -127,7 +129,7 @@ impl Participant {
             (_, Some((e, _))) => Estimate::Seen(e.into()),
             (Err(miss), None) => Estimate::Missed(miss.wire()),
             // An estimate whose cell is undefined (at the origin, not finite).
-            (Ok(_), None) => Estimate::Missed(crate::perception::Miss::Failed.wire()),
+            (Ok(_), None) => Estimate::Missed(crate::noise::Miss::Failed.wire()),
         };
         self.ports.reports.send(&RoundReport {
             round,

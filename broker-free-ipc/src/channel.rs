@@ -13,8 +13,10 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::{ZeroCopySend, ipc};
 
-use crate::names::Topic;
-use crate::node::Node;
+use crate::names::{self, RunId, Topic};
+
+/// The iceoryx2 node a port is opened on.
+pub(crate) type IoxNode = iceoryx2::node::Node<ipc::Service>;
 
 /// A message type that can travel on a channel: fixed size, `#[repr(C)]`, no pointers.
 ///
@@ -228,7 +230,8 @@ impl Wake {
 }
 
 fn open_event(
-    node: &Node,
+    node: &IoxNode,
+    run: &RunId,
     topic: &Topic,
     qos: Qos,
 ) -> Result<
@@ -238,10 +241,9 @@ fn open_event(
     ),
     PortOpenError,
 > {
-    let name = node.service_name(topic)?;
+    let name = names::service_name(run, topic)?;
     let service = name.as_str().to_owned();
     let factory = node
-        .iceoryx_node()
         .service_builder(&name)
         .event()
         .max_notifiers(qos.max_publishers)
@@ -255,8 +257,13 @@ fn open_event(
     Ok((service, factory))
 }
 
-pub(crate) fn open_ring(node: &Node, topic: &Topic, qos: Qos) -> Result<Ring, PortOpenError> {
-    let (service, factory) = open_event(node, topic, qos)?;
+pub(crate) fn open_ring(
+    node: &IoxNode,
+    run: &RunId,
+    topic: &Topic,
+    qos: Qos,
+) -> Result<Ring, PortOpenError> {
+    let (service, factory) = open_event(node, run, topic, qos)?;
     let notifier =
         factory
             .notifier_builder()
@@ -268,8 +275,13 @@ pub(crate) fn open_ring(node: &Node, topic: &Topic, qos: Qos) -> Result<Ring, Po
     Ok(Ring { service, notifier })
 }
 
-pub(crate) fn open_wake(node: &Node, topic: &Topic, qos: Qos) -> Result<Wake, PortOpenError> {
-    let (service, factory) = open_event(node, topic, qos)?;
+pub(crate) fn open_wake(
+    node: &IoxNode,
+    run: &RunId,
+    topic: &Topic,
+    qos: Qos,
+) -> Result<Wake, PortOpenError> {
+    let (service, factory) = open_event(node, run, topic, qos)?;
     let listener =
         factory
             .listener_builder()
@@ -285,14 +297,14 @@ type PubSubFactory<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 
 fn open_pubsub<T: Message>(
-    node: &Node,
+    node: &IoxNode,
+    run: &RunId,
     topic: &Topic,
     qos: Qos,
 ) -> Result<(String, PubSubFactory<T>), PortOpenError> {
-    let name = node.service_name(topic)?;
+    let name = names::service_name(run, topic)?;
     let service = name.as_str().to_owned();
     let factory = node
-        .iceoryx_node()
         .service_builder(&name)
         .publish_subscribe::<T>()
         .max_publishers(qos.max_publishers)
@@ -319,8 +331,13 @@ pub struct Publisher<T: Message> {
 }
 
 impl<T: Message> Publisher<T> {
-    pub(crate) fn open(node: &Node, topic: &Topic, qos: Qos) -> Result<Self, PortOpenError> {
-        let (service, factory) = open_pubsub::<T>(node, topic, qos)?;
+    pub(crate) fn open(
+        node: &IoxNode,
+        run: &RunId,
+        topic: &Topic,
+        qos: Qos,
+    ) -> Result<Self, PortOpenError> {
+        let (service, factory) = open_pubsub::<T>(node, run, topic, qos)?;
         let publisher =
             factory
                 .publisher_builder()
@@ -329,7 +346,7 @@ impl<T: Message> Publisher<T> {
                     service: service.clone(),
                     source,
                 })?;
-        let ring = open_ring(node, topic, qos)?;
+        let ring = open_ring(node, run, topic, qos)?;
         tracing::debug!(service = %service, "publisher opened");
         Ok(Self {
             service,
@@ -375,8 +392,13 @@ pub struct Subscriber<T: Message> {
 }
 
 impl<T: Message> Subscriber<T> {
-    pub(crate) fn open(node: &Node, topic: &Topic, qos: Qos) -> Result<Self, PortOpenError> {
-        let (service, factory) = open_pubsub::<T>(node, topic, qos)?;
+    pub(crate) fn open(
+        node: &IoxNode,
+        run: &RunId,
+        topic: &Topic,
+        qos: Qos,
+    ) -> Result<Self, PortOpenError> {
+        let (service, factory) = open_pubsub::<T>(node, run, topic, qos)?;
         let subscriber = factory
             .subscriber_builder()
             .buffer_size(qos.buffer)
@@ -385,7 +407,7 @@ impl<T: Message> Subscriber<T> {
                 service: service.clone(),
                 source,
             })?;
-        let wake = open_wake(node, topic, qos)?;
+        let wake = open_wake(node, run, topic, qos)?;
         tracing::debug!(service = %service, "subscriber opened");
         Ok(Self {
             service,
@@ -429,22 +451,17 @@ impl<T: Message> Subscriber<T> {
     /// publisher this subscriber had already seen survives the publisher's exit. Poll once after
     /// the peers announced themselves (every receive call polls too).
     pub fn has_pending(&self) -> Result<bool, ReceiveError> {
-        crate::wait::Waitable::has_pending(self)
-    }
-}
-
-impl<T: Message> crate::wait::Waitable for Subscriber<T> {
-    fn wake(&self) -> &Wake {
-        &self.wake
-    }
-
-    fn has_pending(&self) -> Result<bool, ReceiveError> {
         self.subscriber
             .has_samples()
             .map_err(|source| ReceiveError::Receive {
                 service: self.service.clone(),
                 source: iceoryx2::port::ReceiveError::ConnectionFailure(source),
             })
+    }
+
+    /// The topic's wake-up side (what [`crate::wait::wait_any`] sleeps on).
+    pub(crate) fn wake(&self) -> &Wake {
+        &self.wake
     }
 }
 

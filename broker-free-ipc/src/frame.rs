@@ -17,11 +17,10 @@ use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 
 use crate::channel::{
-    PortOpenError, Qos, ReceiveError, Ring, SendError, WaitMode, Wake, open_ring, open_wake,
-    wait_for,
+    IoxNode, PortOpenError, Qos, ReceiveError, Ring, SendError, WaitMode, Wake, open_ring,
+    open_wake, wait_for,
 };
-use crate::names::{self, Topic};
-use crate::node::Node;
+use crate::names::{self, RunId, Topic};
 
 /// `"SWFR"`: the first field of every valid [`FrameHeader`].
 pub const FRAME_MAGIC: u32 = 0x5357_4652;
@@ -365,7 +364,8 @@ pub struct FramePublisher {
 
 impl FramePublisher {
     pub(crate) fn open(
-        node: &Node,
+        node: &IoxNode,
+        run: &RunId,
         topic: &Topic,
         camera: u32,
         max_frame_bytes: usize,
@@ -374,7 +374,7 @@ impl FramePublisher {
             return Err(FramePublisherOpenError::ZeroCapacity { camera });
         }
         let port = |source| FramePublisherOpenError::Port { camera, source };
-        let factory = open_frame_service(node, topic).map_err(port)?;
+        let factory = open_frame_service(node, run, topic).map_err(port)?;
         let publisher = factory
             .publisher_builder()
             .initial_max_slice_len(max_frame_bytes)
@@ -383,11 +383,11 @@ impl FramePublisher {
             .create()
             .map_err(|source| {
                 port(PortOpenError::Publisher {
-                    service: names::service_name_string(node.run_id(), topic),
+                    service: names::service_name_string(run, topic),
                     source,
                 })
             })?;
-        let ring = open_ring(node, topic, FRAME_QOS).map_err(port)?;
+        let ring = open_ring(node, run, topic, FRAME_QOS).map_err(port)?;
         tracing::debug!(camera, max_frame_bytes, "frame publisher opened");
         Ok(Self {
             camera,
@@ -610,7 +610,8 @@ impl FrameLoan<'_> {
 }
 
 fn open_frame_service(
-    node: &Node,
+    node: &IoxNode,
+    run: &RunId,
     topic: &Topic,
 ) -> Result<
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<
@@ -620,10 +621,9 @@ fn open_frame_service(
     >,
     PortOpenError,
 > {
-    let name = node.service_name(topic)?;
+    let name = names::service_name(run, topic)?;
     let service = name.as_str().to_owned();
-    node.iceoryx_node()
-        .service_builder(&name)
+    node.service_builder(&name)
         .publish_subscribe::<[u8]>()
         .user_header::<FrameHeader>()
         .max_publishers(FRAME_QOS.max_publishers)
@@ -740,17 +740,22 @@ pub fn validate(
 }
 
 impl FrameSubscriber {
-    pub(crate) fn open(node: &Node, topic: &Topic, camera: u32) -> Result<Self, PortOpenError> {
-        let factory = open_frame_service(node, topic)?;
+    pub(crate) fn open(
+        node: &IoxNode,
+        run: &RunId,
+        topic: &Topic,
+        camera: u32,
+    ) -> Result<Self, PortOpenError> {
+        let factory = open_frame_service(node, run, topic)?;
         let subscriber = factory
             .subscriber_builder()
             .buffer_size(FRAME_QOS.buffer)
             .create()
             .map_err(|source| PortOpenError::Subscriber {
-                service: names::service_name_string(node.run_id(), topic),
+                service: names::service_name_string(run, topic),
                 source,
             })?;
-        let wake = open_wake(node, topic, FRAME_QOS)?;
+        let wake = open_wake(node, run, topic, FRAME_QOS)?;
         tracing::debug!(camera, "frame subscriber opened");
         Ok(Self {
             camera,
@@ -823,7 +828,17 @@ impl FrameSubscriber {
     /// Connects to the topic's current publisher and tells whether a frame is waiting (see
     /// [`crate::Subscriber::has_pending`] on lazy connections).
     pub fn has_pending(&self) -> Result<bool, ReceiveError> {
-        crate::wait::Waitable::has_pending(self)
+        self.subscriber
+            .has_samples()
+            .map_err(|source| ReceiveError::Receive {
+                service: self.wake.service.clone(),
+                source: iceoryx2::port::ReceiveError::ConnectionFailure(source),
+            })
+    }
+
+    /// The topic's wake-up side (what [`crate::wait::wait_any`] sleeps on).
+    pub(crate) fn wake(&self) -> &Wake {
+        &self.wake
     }
 
     /// The newest waiting frame, dropping older ones (malformed ones are skipped and logged);
@@ -838,21 +853,6 @@ impl FrameSubscriber {
                 Err(e) => return Err(e),
             }
         }
-    }
-}
-
-impl crate::wait::Waitable for FrameSubscriber {
-    fn wake(&self) -> &Wake {
-        &self.wake
-    }
-
-    fn has_pending(&self) -> Result<bool, ReceiveError> {
-        self.subscriber
-            .has_samples()
-            .map_err(|source| ReceiveError::Receive {
-                service: self.wake.service.clone(),
-                source: iceoryx2::port::ReceiveError::ConnectionFailure(source),
-            })
     }
 }
 

@@ -1,7 +1,7 @@
 //! [`Node`]: one process's iceoryx2 node on one run, and the factory of its ports.
 
 use iceoryx2::config::Config;
-use iceoryx2::prelude::{ServiceName, SignalHandlingMode, ipc};
+use iceoryx2::prelude::{SignalHandlingMode, ipc};
 use std::time::Duration;
 
 use crate::channel::{Message, PortOpenError, Publisher, Qos, ReceiveError, SendError, Subscriber};
@@ -117,10 +117,6 @@ impl Node {
         &self.node
     }
 
-    pub(crate) fn service_name(&self, topic: &Topic) -> Result<ServiceName, NameError> {
-        names::service_name(&self.run, topic)
-    }
-
     /// A publisher of camera `camera`'s frames on `topic`, for frames of at most
     /// `max_frame_bytes`.
     pub fn frame_publisher(
@@ -129,7 +125,7 @@ impl Node {
         camera: u32,
         max_frame_bytes: usize,
     ) -> Result<FramePublisher, FramePublisherOpenError> {
-        FramePublisher::open(self, topic, camera, max_frame_bytes)
+        FramePublisher::open(&self.node, &self.run, topic, camera, max_frame_bytes)
     }
 
     /// A subscriber to camera `camera`'s frames on `topic`.
@@ -138,7 +134,7 @@ impl Node {
         topic: &Topic,
         camera: u32,
     ) -> Result<FrameSubscriber, PortOpenError> {
-        FrameSubscriber::open(self, topic, camera)
+        FrameSubscriber::open(&self.node, &self.run, topic, camera)
     }
 
     /// A publisher of `T` on `topic` with the limits `qos` (every process must open a topic
@@ -148,7 +144,7 @@ impl Node {
         topic: &Topic,
         qos: Qos,
     ) -> Result<Publisher<T>, PortOpenError> {
-        Publisher::open(self, topic, qos)
+        Publisher::open(&self.node, &self.run, topic, qos)
     }
 
     /// A subscriber of `T` on `topic` (see [`Node::publisher`]).
@@ -157,7 +153,7 @@ impl Node {
         topic: &Topic,
         qos: Qos,
     ) -> Result<Subscriber<T>, PortOpenError> {
-        Subscriber::open(self, topic, qos)
+        Subscriber::open(&self.node, &self.run, topic, qos)
     }
 
     /// Every node of this run (this process's included), alive or dead.

@@ -20,7 +20,8 @@ use std::time::Duration;
 
 use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder, ipc};
 
-use crate::channel::{ReceiveError, Wake};
+use crate::channel::{Message, ReceiveError, Subscriber, Wake};
+use crate::frame::FrameSubscriber;
 
 /// Something [`wait_any`] can wait on: a message or frame subscriber.
 pub trait Waitable {
@@ -62,6 +63,26 @@ pub enum WaitError {
     /// No sources were given.
     #[error("wait_any needs at least one source")]
     NoSources,
+}
+
+impl<T: Message> Waitable for Subscriber<T> {
+    fn wake(&self) -> &Wake {
+        Subscriber::wake(self)
+    }
+
+    fn has_pending(&self) -> Result<bool, ReceiveError> {
+        Subscriber::has_pending(self)
+    }
+}
+
+impl Waitable for FrameSubscriber {
+    fn wake(&self) -> &Wake {
+        FrameSubscriber::wake(self)
+    }
+
+    fn has_pending(&self) -> Result<bool, ReceiveError> {
+        FrameSubscriber::has_pending(self)
+    }
 }
 
 /// Waits until at least one of `sources` has data, or `timeout` passes. Returns the indices of

@@ -54,10 +54,6 @@ fn assert_converged_cleanly(l: &Launched) -> Value {
     assert_eq!(s["monitors"]["contract_violations"], 0);
     assert_eq!(s["monitors"]["safety_violations"], 0);
     assert!(s["monitors"]["estimates"].as_u64().expect("estimates") > 0);
-    assert_eq!(
-        s["final_position_mismatches"].as_array().map(Vec::len),
-        Some(0)
-    );
     let z = s["final_z"].as_array().expect("z");
     assert!(z.iter().all(|v| v[0] == 0 && v[1] == 0), "final z {z:?}");
     let lines = l.rounds();

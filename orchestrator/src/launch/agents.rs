@@ -2,11 +2,11 @@
 //! (`agent-config.json`), built from the scenario, and the inputs it needs (the initial
 //! relative positions, an empirical perception data set).
 
-use super::options::LaunchError;
 use super::config::{
     AgentConfig, ErrorSample, ModelSpec, MoveFrom, PerceptionSpec, SigmaSpec, VisionSpec, Waits,
 };
 use super::motion::Vec2;
+use super::options::LaunchError;
 use crate::scenario::{PerceptionModel, Scenario};
 use broker_free_ipc::RunId;
 use std::path::Path;
@@ -189,4 +189,3 @@ pub fn agent_config(
         frames: None,
     })
 }
-

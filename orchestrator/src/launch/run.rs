@@ -51,11 +51,12 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         std::fs::create_dir_all(&trace_dir).map_err(io_err(&trace_dir))?;
     }
     let run = opts.run_id.as_str().to_owned();
-    let node =
-        Node::open(&opts.run_id, topics::ORCHESTRATOR_NODE).map_err(|source| LaunchError::Open {
+    let node = Node::open(&opts.run_id, topics::ORCHESTRATOR_NODE).map_err(|source| {
+        LaunchError::Open {
             run: run.clone(),
             source: Box::new(source),
-        })?;
+        }
+    })?;
     let ports = OrchestratorPorts::open(&node, n).map_err(|source| LaunchError::Port {
         run: run.clone(),
         source: Box::new(source),

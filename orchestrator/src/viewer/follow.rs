@@ -169,6 +169,9 @@ pub fn drive(
     mut on_attach: impl FnMut(&Report),
 ) -> Result<Report, ViewError> {
     let header_path = dir.join(HEADER_FILE);
+    // A viewer that had to wait for the header follows the run from its start, however soon the
+    // run ends: it must not take a short run that ended while it set up for a replay.
+    let waited_for_header = mode == Mode::Follow && !header_path.exists();
     let header = match mode {
         Mode::Replay => RunHeader::read(dir)?,
         Mode::Follow => wait_for_header(dir, Duration::from_secs(30), interrupt)?,
@@ -179,7 +182,7 @@ pub fn drive(
     let initial = state.initial_frame();
     sink.start(&state, &initial)?;
     let run_id = state.header().run_id.clone();
-    let live = mode == Mode::Follow && is_running(dir);
+    let live = mode == Mode::Follow && (waited_for_header || is_running(dir));
     // A following viewer may start before the run truncates a `rounds.jsonl` left by an earlier
     // run in the same folder: wait until the file is this run's.
     if live {
