@@ -6,8 +6,9 @@ A, ... so that neither always runs on a warmer or quieter machine), it measures
 
 - `swarm simulate --threads 1` on the 32-follower chain (`benchmarks/chain-32.toml`): gossip
   steps per CPU-second of the process;
-- `swarm launch` of a 16-follower line with `contract` perception for `--rounds` rounds (real
-  agent processes over shared memory): rounds per wall-clock second from `summary.json`;
+- `swarm launch` of `examples/line.toml` with 16 followers (`contract` perception) for `--rounds`
+  rounds (real agent processes over shared memory): rounds per wall-clock second from
+  `summary.json`;
 
 and prints the medians, the ratio B/A of the medians and the size of each build's `swarm` and
 `agent` binaries. A build is a folder holding `swarm` and `agent` (e.g. `target/release`).
@@ -25,35 +26,14 @@ import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
-LINE_16 = """name = "compare-line-16"
-seed = 5
 
-[swarm]
-followers = 16
-altitude_m = 12.0
-speed_mps = 5.0
-
-[quantizer]
-step_radius = 1.25
-sectors = 16
-omega = 0.6
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[perception]
-model = "contract"
-
-[run]
-max_rounds = 100000000
-round_timeout_ms = 20000
-"""
+def line_16():
+    """`examples/line.toml` with 16 followers (perception `contract` is the scenario default)."""
+    with open(os.path.join(HERE, "..", "examples", "line.toml")) as f:
+        text = f.read()
+    if "followers = 8" not in text:
+        sys.exit("examples/line.toml no longer has `followers = 8`; update compare-builds.py")
+    return text.replace("followers = 8", "followers = 16")
 
 
 def simulate(build, seed, trials):
@@ -71,7 +51,7 @@ def launch(build, rounds, tag):
     with tempfile.TemporaryDirectory() as d:
         scenario = os.path.join(d, "line-16.toml")
         with open(scenario, "w") as f:
-            f.write(LINE_16)
+            f.write(line_16())
         out_dir = os.path.join(d, "out")
         run_id = f"cmp-{tag}-{os.getpid()}"
         p = subprocess.run(

@@ -124,6 +124,8 @@ impl Agent {
                     if self.injected_fault(cmd.round) {
                         continue;
                     }
+                    let _s = tracing::info_span!("command", agent = self.id, round = cmd.round)
+                        .entered();
                     self.participant.round(&cmd)?;
                 }
                 Command::Stop if self.fault == Some(Fault::IgnoreStop) => {

@@ -351,10 +351,15 @@ fn the_trace_has_one_track_per_agent_with_the_round_phases() {
     assert_converged_cleanly(&l);
     let events = trace_events(&trace);
     let spans: Vec<&Value> = events.iter().filter(|e| e["ph"] == "X").collect();
-    for phase in [
-        "capture", "publish", "perceive", "exchange", "update", "move", "round",
-    ] {
+    for phase in ["command", "perceive", "exchange", "update", "move", "round"] {
         assert!(spans.iter().any(|e| e["name"] == phase), "no {phase} span");
+    }
+    // A truth-plus-error model perceives the truth its command carries: no frame is captured.
+    for phase in ["capture", "render", "publish"] {
+        assert!(
+            !spans.iter().any(|e| e["name"] == phase),
+            "a {phase} span with exact perception"
+        );
     }
     // Agent spans carry the agent id and the round, on the agent's own track.
     for e in spans.iter().filter(|e| e["name"] == "perceive") {

@@ -10,7 +10,7 @@ use super::record::{RoundLog, write_json_atomic};
 use super::stop::{clean_up_run, leftovers, stop_agents};
 use super::summary::{Summary, summary_scenario_json};
 use super::supervise::Supervisor;
-use super::world::World;
+use super::world::{Flight, World};
 use broker_free_ipc::Node;
 use std::io::IsTerminal;
 use std::path::Path;
@@ -68,9 +68,12 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         s.initial_cells(),
         s.target_cells(),
         s.law(),
-        (s.safety.d_min, s.safety.d_max),
-        config.path,
-        s.swarm.speed_mps,
+        Flight {
+            d_min: s.safety.d_min,
+            d_max: s.safety.d_max,
+            path: config.path,
+            max_speed: s.swarm.speed_mps,
+        },
     );
     let mut log = RoundLog::create(out)?;
     let mut sup = Supervisor::new();

@@ -78,20 +78,38 @@ pub struct World {
     totals: Totals,
 }
 
+/// How the drones of a world may fly: the safe set `d_min < |y_i| < d_max` the monitors check,
+/// the path a mover's relative position travels, and the speed that times every round.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Flight {
+    /// The smallest safe distance, metres.
+    pub d_min: f64,
+    /// The largest safe distance between consecutive agents, metres.
+    pub d_max: f64,
+    /// The path of a mover's relative position.
+    pub path: PathKind,
+    /// The speed of every drone, metres per second: a round lasts its longest path over it.
+    pub max_speed: f64,
+}
+
 impl World {
     /// A world with the leader at `leader` and followers at the relative positions `y`
-    /// (element `i - 1` is `y_i`), controller cells `Q(y_i)`, and the target cells.
-    #[allow(clippy::too_many_arguments)]
+    /// (element `i - 1` is `y_i`), controller cells `Q(y_i)`, the target cells, the gossip law
+    /// the monitor recomputes, and how the drones fly.
     pub fn new(
         leader: Vec2,
         y: &[Vec2],
         cells: Vec<Cell>,
         targets: Vec<Cell>,
         law: GossipLaw,
-        (d_min, d_max): (f64, f64),
-        path: PathKind,
-        max_speed: f64,
+        flight: Flight,
     ) -> Self {
+        let Flight {
+            d_min,
+            d_max,
+            path,
+            max_speed,
+        } = flight;
         let mut q = vec![leader];
         for yi in y {
             let last = q[q.len() - 1];
@@ -440,9 +458,12 @@ mod tests {
             start.to_vec(),
             vec![target; 3],
             law(),
-            (2.0, 20.0),
-            PathKind::Straight,
-            5.0,
+            Flight {
+                d_min: 2.0,
+                d_max: 20.0,
+                path: PathKind::Straight,
+                max_speed: 5.0,
+            },
         )
     }
 
