@@ -131,7 +131,7 @@ pub(crate) fn show(
     mode: crate::viewer::follow::Mode,
     exit_at_end: bool,
 ) -> CommandResult {
-    use crate::viewer::follow::{Ending, drive};
+    use crate::viewer::follow::{Ending, Mode, drive};
     use crate::viewer::header::RunHeader;
     use crate::viewer::rerun_sink::{RerunSink, Target, connect_url, open};
     use anyhow::Context;
@@ -147,12 +147,18 @@ pub(crate) fn show(
     }
     // The header names the run (the recording id) and says whether it has camera frames, which
     // the first layout needs: a viewer started before the launch wrote it waits for it.
+    let mode = match mode {
+        Mode::Follow if !dir.join(crate::viewer::header::HEADER_FILE).exists() => {
+            Mode::FollowFromStart
+        }
+        m => m,
+    };
     let header = match mode {
-        crate::viewer::follow::Mode::Follow => {
+        Mode::Follow | Mode::FollowFromStart => {
             crate::viewer::follow::wait_for_header(dir, std::time::Duration::from_secs(30), &stop)
                 .map_err(anyhow::Error::from)
         }
-        crate::viewer::follow::Mode::Replay => RunHeader::read(dir).map_err(anyhow::Error::from),
+        Mode::Replay => RunHeader::read(dir).map_err(anyhow::Error::from),
     }
     .with_context(|| format!("run folder {}", dir.display()))?;
     let (run_id, followers, vision) = (

@@ -74,6 +74,9 @@ pub enum Mode {
     Replay,
     /// Read what is recorded, then follow new rounds until the run ends.
     Follow,
+    /// [`Mode::Follow`] for a viewer that was there before the run wrote its header: it follows
+    /// the run to its end however soon that comes, never taking it for a finished run to replay.
+    FollowFromStart,
 }
 
 /// How a view ended.
@@ -169,12 +172,17 @@ pub fn drive(
     mut on_attach: impl FnMut(&Report),
 ) -> Result<Report, ViewError> {
     let header_path = dir.join(HEADER_FILE);
-    // A viewer that had to wait for the header follows the run from its start, however soon the
+    // A viewer that has to wait for the header follows the run from its start, however soon the
     // run ends: it must not take a short run that ended while it set up for a replay.
-    let waited_for_header = mode == Mode::Follow && !header_path.exists();
+    let mode = match mode {
+        Mode::Follow if !header_path.exists() => Mode::FollowFromStart,
+        m => m,
+    };
     let header = match mode {
         Mode::Replay => RunHeader::read(dir)?,
-        Mode::Follow => wait_for_header(dir, Duration::from_secs(30), interrupt)?,
+        Mode::Follow | Mode::FollowFromStart => {
+            wait_for_header(dir, Duration::from_secs(30), interrupt)?
+        }
     };
     let header_time = mtime(&header_path);
     let mut reader = RoundsReader::new(dir);
@@ -182,7 +190,11 @@ pub fn drive(
     let initial = state.initial_frame();
     sink.start(&state, &initial)?;
     let run_id = state.header().run_id.clone();
-    let live = mode == Mode::Follow && (waited_for_header || is_running(dir));
+    let live = match mode {
+        Mode::Replay => false,
+        Mode::Follow => is_running(dir),
+        Mode::FollowFromStart => true,
+    };
     // A following viewer may start before the run truncates a `rounds.jsonl` left by an earlier
     // run in the same folder: wait until the file is this run's.
     if live {
