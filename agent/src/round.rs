@@ -24,7 +24,8 @@ use swarm_protocol::motion::{PathKind, Vec2};
 use swarm_protocol::orchestrator_to_agent::RoundCommand;
 use swarm_protocol::ports::AgentPorts;
 
-/// One agent's part in the gossip protocol: its controller state, its perception and its ports.
+/// One agent's part in the gossip protocol: the gossip law and the targets, its perception and
+/// its ports. It keeps no cell between rounds: each round starts from what it perceives.
 pub struct Participant {
     id: u32,
     law: GossipLaw,
@@ -33,8 +34,6 @@ pub struct Participant {
     move_from: MoveFrom,
     peer_wait: Duration,
     perception: Perception,
-    /// Its controller cell, once it has moved.
-    cell: Option<Cell>,
     /// Its ports on the run.
     pub ports: AgentPorts,
 }
@@ -43,7 +42,6 @@ impl std::fmt::Debug for Participant {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Participant")
             .field("id", &self.id)
-            .field("cell", &self.cell)
             .finish_non_exhaustive()
     }
 }
@@ -64,7 +62,6 @@ impl Participant {
             move_from: config.move_from,
             peer_wait: Duration::from_millis(config.waits.peer_ms),
             perception,
-            cell: None,
             ports,
         })
     }
@@ -117,7 +114,6 @@ impl Participant {
                     };
                     let _s = tracing::info_span!("move", agent = id, round).entered();
                     let by = self.displacement(round, mine, estimate, new)?;
-                    self.cell = Some(new);
                     Action::Moved {
                         to: new.into(),
                         by: by.into(),
