@@ -8,7 +8,7 @@ use controller::verify::{VerifyError, VerifyProblem, verify};
 use controller::{AngleUpdate, ZState};
 use serde::Serialize;
 
-/// The exact expectation of one instance.
+/// The verifier's exact `E[T]` of one instance under the `inside` distribution.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Exact {
     /// `E[T]` over the `inside` distribution, gossip steps.
@@ -35,7 +35,7 @@ pub enum ExactError {
         angular: u128,
         /// Their product.
         states: u128,
-        /// The limit.
+        /// Most initial states allowed (`--exact-max-states`).
         limit: usize,
     },
     /// The verifier refused or failed.
@@ -54,7 +54,7 @@ pub enum ExactError {
     Infinite {
         /// `N`.
         followers: usize,
-        /// The state.
+        /// The first initial state whose expected steps the verifier reports as infinite.
         state: ZState,
     },
 }

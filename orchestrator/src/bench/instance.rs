@@ -65,7 +65,7 @@ pub enum ScaleError {
     /// The base scenario's text could not be rewritten.
     #[error("{origin}: cannot build a scenario with {followers} followers: {reason}")]
     Rule {
-        /// The base scenario.
+        /// Where the base scenario came from: its path, or the embedded default's name.
         origin: String,
         /// The requested `N`.
         followers: usize,
@@ -77,7 +77,7 @@ pub enum ScaleError {
         "{origin} with {followers} followers: no initial state inside Theorems 1 and 2 can be drawn: {reason}"
     )]
     NoInside {
-        /// The base scenario.
+        /// Where the base scenario came from: its path, or the embedded default's name.
         origin: String,
         /// `N`.
         followers: usize,

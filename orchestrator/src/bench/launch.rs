@@ -70,11 +70,11 @@ pub enum LaunchRowError {
         trial: usize,
         /// Trial seed.
         seed: u64,
-        /// The outcome.
+        /// The run's outcome as written in `summary.json` (e.g. `agent-crashed`).
         outcome: String,
         /// The runtime's message.
         message: String,
-        /// The recording folder.
+        /// The trial's recording folder (`n{N}-{variant}-t{trial}`), kept for inspection.
         dir: String,
     },
 }

@@ -338,27 +338,27 @@ pub enum OutputError {
     /// Writing the CSV failed.
     #[error("{path}: cannot write the CSV")]
     Csv {
-        /// The file.
+        /// The CSV file being written (`bench.csv` in the output folder).
         path: PathBuf,
-        /// The error.
+        /// Why creating it or writing a record failed.
         #[source]
         source: csv::Error,
     },
     /// Writing a file failed.
     #[error("{path}: cannot write")]
     Io {
-        /// The file.
+        /// The file being written: `bench.csv` when flushing it failed, or the JSON file.
         path: PathBuf,
-        /// The error.
+        /// Why the flush or the write failed.
         #[source]
         source: std::io::Error,
     },
     /// Encoding JSON failed.
     #[error("{path}: cannot encode the JSON")]
     Json {
-        /// The file.
+        /// The JSON file that was to be written (`bench.json`).
         path: PathBuf,
-        /// The error.
+        /// Why serializing the value to pretty JSON failed (nothing was written).
         #[source]
         source: serde_json::Error,
     },

@@ -45,7 +45,8 @@ pub enum SimulateRowError {
     },
 }
 
-/// The trial seeds of a row.
+/// The `trials` seeds of row `(n, variant)`, derived from [`row_seed`]; simulated and launched
+/// rows use the same ones.
 pub fn trial_seeds(seed: u64, n: usize, variant: Variant, trials: usize) -> Vec<u64> {
     let rs = row_seed(seed, n, variant);
     (0..trials).map(|t| trial_seed(rs, t)).collect()

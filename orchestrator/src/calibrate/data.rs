@@ -103,29 +103,29 @@ pub enum WriteCsvError {
     /// The file could not be created.
     #[error("cannot create {path}")]
     Create {
-        /// The file.
+        /// The samples CSV that [`RowWriter::create`] was to create or truncate.
         path: PathBuf,
-        /// The cause.
+        /// Why the system refused to create it.
         #[source]
         source: std::io::Error,
     },
     /// A row could not be encoded.
     #[error("cannot encode row {index} for {path}")]
     Encode {
-        /// The file.
+        /// The samples CSV the row was for.
         path: PathBuf,
         /// The row's index.
         index: u64,
-        /// The cause.
+        /// Why the CSV encoder rejected the row (nothing of it was written).
         #[source]
         source: csv::Error,
     },
     /// Writing to the file failed.
     #[error("cannot write to {path}")]
     Write {
-        /// The file.
+        /// The samples CSV being written.
         path: PathBuf,
-        /// The cause.
+        /// Why writing the header or a row's line failed (the file may end in a partial line).
         #[source]
         source: std::io::Error,
     },
@@ -182,7 +182,7 @@ impl RowWriter {
         self.rows
     }
 
-    /// The file.
+    /// The path given to [`RowWriter::create`].
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -202,43 +202,43 @@ pub enum ReadCsvError {
     /// The file could not be opened.
     #[error("cannot read {path}")]
     Open {
-        /// The file.
+        /// The calibration CSV that was to be read.
         path: PathBuf,
-        /// The cause.
+        /// Why opening it or reading its header line failed.
         #[source]
         source: csv::Error,
     },
     /// The header is not the calibration header.
     #[error("{path}: header {found:?} is not the calibration header {expected:?}")]
     Header {
-        /// The file.
+        /// The calibration CSV whose first line is wrong.
         path: PathBuf,
-        /// The header found.
+        /// The column names on its first line, in order.
         found: Vec<String>,
-        /// The expected columns.
+        /// The calibration columns, [`COLUMNS`].
         expected: Vec<&'static str>,
     },
     /// A line could not be decoded.
     #[error("{path}, line {line}")]
     Row {
-        /// The file.
+        /// The calibration CSV being read.
         path: PathBuf,
         /// 1-based line number.
         line: u64,
-        /// The cause.
+        /// Why the line does not decode as a [`Row`] (wrong column count, not a number, …).
         #[source]
         source: csv::Error,
     },
     /// A value is outside its domain.
     #[error("{path}, line {line}, column {column} = {value}: expected {expected}")]
     Value {
-        /// The file.
+        /// The calibration CSV being read.
         path: PathBuf,
         /// 1-based line number.
         line: u64,
-        /// The column.
+        /// The column that holds the value (`r`, `theta`, `fog`, `r_hat` or `failure`).
         column: &'static str,
-        /// The rejected value.
+        /// The rejected value as parsed (`NaN` for an empty `r_hat`, empty for `failure`).
         value: String,
         /// What was expected.
         expected: &'static str,

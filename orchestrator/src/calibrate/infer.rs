@@ -24,9 +24,9 @@ pub struct SafetySpec {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{key} = {value}: expected {expected}")]
 pub struct SafetySpecError {
-    /// The option.
+    /// The command-line option at fault (`--d-min`, `--d-max` or `--target`).
     pub key: &'static str,
-    /// Its value.
+    /// The value given to it, metres.
     pub value: f64,
     /// What was expected.
     pub expected: &'static str,

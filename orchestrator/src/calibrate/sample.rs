@@ -29,9 +29,9 @@ pub enum SampleError {
     /// The renderer could not be built.
     #[error("cannot build the {env} renderer")]
     Renderer {
-        /// The environment.
+        /// The environment's name (`neighborhood`, `mountains`, `karst`, `image`).
         env: String,
-        /// The cause.
+        /// Why [`Renderer::new`] refused it (e.g. an `image` orthophoto cannot be read).
         #[source]
         source: Box<RenderError>,
     },
@@ -40,19 +40,19 @@ pub enum SampleError {
         "cannot render the {which} frame of sample {index} in {env} at fog {fog} (x = {x} m, y = {y} m)"
     )]
     Render {
-        /// Which drone.
+        /// Which drone's frame: `predecessor` or `follower`.
         which: &'static str,
-        /// The sample.
+        /// The sample's index in its group (0 for the predecessor's frame, rendered once).
         index: u64,
-        /// The environment.
+        /// The group's environment name.
         env: String,
-        /// The fog level.
+        /// The group's fog level.
         fog: f64,
         /// East position, metres.
         x: f64,
         /// North position, metres.
         y: f64,
-        /// The cause.
+        /// Why the renderer refused the frame.
         #[source]
         source: Box<RenderError>,
     },
@@ -94,7 +94,7 @@ thread_local! {
     static PIPELINE: RefCell<Option<(PipelineOptions, Pipeline)>> = const { RefCell::new(None) };
 }
 
-/// The settings of a group.
+/// What one (environment, fog) group is sampled with; the study builds one per fog level.
 #[derive(Debug, Clone)]
 pub struct GroupSpec {
     /// Camera of both drones.

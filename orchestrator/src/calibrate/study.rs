@@ -88,7 +88,7 @@ pub fn csv_path(out: &Path, env: &str, fog: f64) -> PathBuf {
     out.join(format!("samples-{env}-fog{fog}.csv"))
 }
 
-/// The study failed.
+/// Why the study stopped: a group could not be sampled, or an output could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {
     /// Sampling failed.
@@ -117,9 +117,9 @@ pub enum StudyError {
     /// A file or folder could not be written.
     #[error("cannot write {path}")]
     Io {
-        /// The file or folder.
+        /// The output folder that could not be created, or `summary.json`.
         path: PathBuf,
-        /// Why the system refused.
+        /// Why creating, encoding or writing it failed.
         #[source]
         source: std::io::Error,
     },
@@ -276,7 +276,7 @@ pub fn match_tiles(config: &StudyConfig) -> Result<Vec<MatchTile>, StudyError> {
 /// One group's result in `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct GroupReport {
-    /// The group's samples.
+    /// The group's samples CSV, `samples-{env}-fog{fog}.csv` in the output folder.
     pub csv: PathBuf,
     /// The contracts inferred from them.
     #[serde(flatten)]

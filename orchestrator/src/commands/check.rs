@@ -49,7 +49,8 @@ pub(crate) fn load(path: Option<&std::path::Path>) -> anyhow::Result<Scenario> {
     Ok(Scenario::load_or_default(path)?)
 }
 
-/// The theorem checks of a scenario.
+/// The theorem checks (Theorems 1 and 2, the safe target) on the scenario's snapped targets
+/// and initial cells: what `swarm check` prints and `verify`/`simulate` include.
 pub fn check_scenario(s: &Scenario) -> CheckReport {
     let targets = s.target_cells();
     let displacements: Vec<f64> = s
@@ -116,7 +117,8 @@ fn check_json(r: &CheckReport) -> serde_json::Result<Value> {
     serde_json::to_value(r)
 }
 
-/// The readable scenario header shared by the three commands.
+/// The readable scenario header (name, quantizer, safe band, targets, initial cells) that
+/// `check`, `verify` and `simulate` print before their results.
 pub(crate) fn scenario_text(s: &Scenario) -> String {
     use std::fmt::Write;
     let q = &s.quantizer;
