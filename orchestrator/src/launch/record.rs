@@ -15,18 +15,18 @@ pub enum RecordError {
     /// A file could not be created or written.
     #[error("cannot write {path}")]
     Io {
-        /// The file.
+        /// The file being written: `rounds.jsonl`, or a JSON file (also when its temp file failed).
         path: PathBuf,
-        /// The I/O error.
+        /// Why creating, writing, flushing or renaming it failed.
         #[source]
         source: std::io::Error,
     },
     /// A record could not be serialised.
     #[error("cannot serialise a record for {path}")]
     Json {
-        /// The file.
+        /// The file the record was for.
         path: PathBuf,
-        /// The serde error.
+        /// Why the value did not serialise to JSON (nothing was written).
         #[source]
         source: serde_json::Error,
     },
@@ -69,7 +69,7 @@ pub struct RoundRecord {
     pub pair: [u32; 2],
     /// True when the pair did not move (a perception failure of either).
     pub skipped: bool,
-    /// The two movers.
+    /// One record per agent of `pair`, in that order, also when the round skipped.
     pub movers: Vec<MoverRecord>,
     /// Contract violations in this round (estimates with `Q(ŷ) != Q(y)`).
     pub contract_violations: u32,

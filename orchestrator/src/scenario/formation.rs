@@ -6,7 +6,7 @@ use super::raw::RawFormation;
 use controller::{Cell, LogPolarQuantizer, Polar};
 use std::f64::consts::PI;
 
-/// The formation shape.
+/// How `[formation]` places the targets: `shape` in the scenario file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Shape {
     /// All followers in a straight line.
@@ -39,7 +39,7 @@ impl Shape {
 pub struct SnappedTarget {
     /// The value given (or derived from the shape); for targets given as cells, the cell value.
     pub given: Polar,
-    /// The lattice cell.
+    /// The lattice cell `Q(given)`, or the cell as given: the controller's target `y*`.
     pub cell: Cell,
     /// The cell's value.
     pub snapped: Polar,

@@ -34,7 +34,7 @@ pub enum ScenarioError {
     /// The file could not be read.
     #[error("{path}: cannot read the scenario file")]
     Read {
-        /// The scenario file.
+        /// The scenario file as given on the command line.
         path: PathBuf,
         /// Why the system refused (missing, no permission, not UTF-8).
         #[source]
@@ -268,7 +268,7 @@ impl Scenario {
         validate::scenario(&keys::Keys { origin }, raw, base_dir, stem)
     }
 
-    /// The gossip law of this scenario.
+    /// The controller's law for this scenario: its quantizer, `ω` and angle update.
     pub fn law(&self) -> GossipLaw {
         GossipLaw::new(self.quantizer, self.omega, self.angle_update)
     }

@@ -35,9 +35,9 @@ pub trait FrameSink {
 #[derive(Debug, thiserror::Error)]
 #[error("{what}")]
 pub struct SinkError {
-    /// What failed.
+    /// The operation that failed, as the message shows it (`flushing the recording`).
     pub what: String,
-    /// The cause.
+    /// The error underneath (Rerun's, serde's), if there is one.
     #[source]
     pub source: Option<Box<dyn std::error::Error + Send + Sync>>,
 }
@@ -54,15 +54,15 @@ pub enum ViewError {
     /// `frames.jsonl` is unreadable or malformed.
     #[error(transparent)]
     Frames(#[from] FramesError),
-    /// The sink failed.
+    /// The sink (the Rerun recording, a test's list) refused a frame or a flush.
     #[error(transparent)]
     Sink(#[from] SinkError),
     /// The run folder never got a header.
     #[error("{dir}: no {HEADER_FILE} appeared within {waited:?}: is a swarm being launched there?")]
     NoHeader {
-        /// The folder.
+        /// The run folder given to the viewer.
         dir: PathBuf,
-        /// How long it waited.
+        /// How long it waited: the whole timeout, or less when interrupted.
         waited: Duration,
     },
 }
@@ -95,7 +95,7 @@ pub enum Ending {
 /// What a view did.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Report {
-    /// The run.
+    /// The run id, from the run's header.
     pub run_id: String,
     /// Rounds recorded when the view attached (the state it started from).
     pub attached_at_round: u64,

@@ -19,14 +19,14 @@ pub enum FramesError {
     /// A complete line is not a frame record, or holds values a viewer cannot draw.
     #[error("{path}:{line}: not a frame record: {reason}")]
     Malformed {
-        /// The file.
+        /// The run's `frames.jsonl`.
         path: PathBuf,
         /// The line, from 1.
         line: u64,
         /// What is wrong.
         reason: String,
     },
-    /// The file could not be followed.
+    /// `frames.jsonl` could not be opened or read, or it shrank.
     #[error(transparent)]
     Follow(#[from] TailError),
 }

@@ -13,7 +13,7 @@ pub const HEADER_FILE: &str = "view-header.json";
 /// A run's static facts for a viewer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunHeader {
-    /// The run id.
+    /// The launch's run id (its IPC prefix); the viewer also uses it as the recording id.
     pub run_id: String,
     /// The scenario's name.
     pub name: String,
@@ -51,22 +51,22 @@ pub enum HeaderError {
         "{dir} has neither {HEADER_FILE} (written by `swarm launch` at its start) nor summary.json: not a run folder"
     )]
     NotARun {
-        /// The folder.
+        /// The folder given as the run folder.
         dir: PathBuf,
     },
     /// A file could not be read.
     #[error("cannot read {path}")]
     Read {
-        /// The file.
+        /// The file being read: `view-header.json`, or `summary.json` when there is no header.
         path: PathBuf,
-        /// The I/O error.
+        /// Why reading it failed.
         #[source]
         source: std::io::Error,
     },
     /// A file is not what it should be.
     #[error("{path}: {reason}")]
     Invalid {
-        /// The file.
+        /// The header or summary file whose content is wrong.
         path: PathBuf,
         /// What is wrong, naming the key.
         reason: String,

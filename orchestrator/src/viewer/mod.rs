@@ -38,7 +38,7 @@ pub mod rounds;
 /// Reading `.rrd` recordings back.
 #[cfg(feature = "rerun")]
 pub mod rrd;
-/// The picture of a run after each round.
+/// The world rebuilt from the header and the rounds: positions, trails, events, per round.
 pub mod state;
 /// Following a growing JSON-lines file.
 pub mod tail;

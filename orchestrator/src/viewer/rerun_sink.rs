@@ -617,7 +617,7 @@ impl FrameSink for RerunSink {
 pub enum Target {
     /// Serve over gRPC on `127.0.0.1:port` for `rerun --connect`.
     Serve {
-        /// The port.
+        /// The local TCP port (`swarm view --port`, 9876 by default).
         port: u16,
     },
     /// Start a Rerun viewer (the `rerun` command) and stream to it.

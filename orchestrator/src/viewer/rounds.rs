@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 /// times it adds to each line. Unknown fields are ignored, so the writer may add some.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct RoundLine {
-    /// The round as the launch recorded it.
+    /// The record as `swarm launch` wrote it (the line's other fields, flattened).
     #[serde(flatten)]
     pub record: RoundRecord,
     /// Wall-clock seconds since the first round started, if the writer recorded it.
@@ -48,7 +48,7 @@ pub enum RoundsError {
         /// One more than the last round read.
         expected: u64,
     },
-    /// The file could not be followed.
+    /// `rounds.jsonl` could not be opened or read, or it shrank.
     #[error(transparent)]
     Follow(#[from] TailError),
 }

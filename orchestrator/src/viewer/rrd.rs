@@ -25,7 +25,7 @@ pub struct EntityContents {
 pub struct RrdContents {
     /// Recording ids of the data stores (not blueprints).
     pub recordings: BTreeSet<String>,
-    /// Application ids.
+    /// Application ids of the data stores (`swarm` for the viewer's recordings).
     pub applications: BTreeSet<String>,
     /// Messages of blueprint stores (the layout sent with the recording).
     pub blueprint_messages: u64,
@@ -33,7 +33,7 @@ pub struct RrdContents {
     pub entities: BTreeMap<String, EntityContents>,
     /// Every distinct `round` time step of the recording.
     pub rounds: BTreeSet<i64>,
-    /// The timelines used.
+    /// Names of every timeline any chunk has (`round`, `sim_time`, …).
     pub timelines: BTreeSet<String>,
 }
 
@@ -43,16 +43,16 @@ pub enum InspectError {
     /// The file could not be opened.
     #[error("cannot open {path}")]
     Open {
-        /// The file.
+        /// The `.rrd` file given to [`inspect`].
         path: PathBuf,
-        /// The I/O error.
+        /// Why the system would not open it.
         #[source]
         source: std::io::Error,
     },
     /// The file is not a valid recording.
     #[error("{path}: not a valid Rerun recording (message {message}): {reason}")]
     Decode {
-        /// The file.
+        /// The `.rrd` file given to [`inspect`].
         path: PathBuf,
         /// The message that failed, from 1.
         message: u64,

@@ -19,7 +19,7 @@ const POSITION_TOLERANCE_M: f64 = 1e-6;
 /// The severity of an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Level {
-    /// Progress.
+    /// Routine progress: the run's start, convergence, a good ending, the viewer stopping.
     Info,
     /// Something to look at (a contract violation, a skipped round).
     Warn,
@@ -30,9 +30,9 @@ pub enum Level {
 /// One line of the event log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Event {
-    /// Severity.
+    /// The Rerun text-log level it is logged at (`INFO`, `WARN`, `ERROR`).
     pub level: Level,
-    /// What happened.
+    /// The log line, e.g. `round 12: converged (simulated 3.0 s)`.
     pub text: String,
 }
 
@@ -84,7 +84,7 @@ pub struct Frame {
     pub events: Vec<Event>,
 }
 
-/// The rebuilt world of a run.
+/// The world of a run as rebuilt from its header and its rounds, one round at a time.
 #[derive(Debug, Clone)]
 pub struct WorldState {
     header: RunHeader,

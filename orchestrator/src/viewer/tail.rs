@@ -12,9 +12,9 @@ pub enum TailError {
     /// The file could not be opened or read.
     #[error("cannot read {path}")]
     Io {
-        /// The file.
+        /// The followed file (`rounds.jsonl` or `frames.jsonl` of the run folder).
         path: PathBuf,
-        /// The I/O error.
+        /// Why opening, seeking or reading it failed (a file that does not exist yet is no error).
         #[source]
         source: std::io::Error,
     },
@@ -23,16 +23,16 @@ pub enum TailError {
         "{path} shrank from {read} to {len} bytes while being followed (a new run in the same folder?)"
     )]
     Truncated {
-        /// The file.
+        /// The followed file.
         path: PathBuf,
         /// Bytes read so far.
         read: u64,
-        /// Its length now.
+        /// The file's length when the shrink was seen, bytes.
         len: u64,
     },
 }
 
-/// The reading position in one file.
+/// How far one followed file has been read: byte offset, held-back partial line, line count.
 #[derive(Debug)]
 pub struct LineTail {
     path: PathBuf,
@@ -54,7 +54,7 @@ impl LineTail {
         }
     }
 
-    /// The file followed.
+    /// The path given to [`LineTail::new`].
     pub fn path(&self) -> &Path {
         &self.path
     }
