@@ -20,9 +20,9 @@ pub enum CameraError {
     /// Width or height is zero or too large for OpenCV (more than 16384 pixels).
     #[error("camera resolution {width}x{height} is invalid: expected 1..=16384 pixels per side")]
     Resolution {
-        /// The rejected width.
+        /// The width asked for, pixels (it, the height or both are out of range).
         width: u32,
-        /// The rejected height.
+        /// The height asked for, pixels.
         height: u32,
     },
     /// The horizontal field of view is not inside (0°, 170°).

@@ -43,7 +43,7 @@ pub enum ExactError {
     Verify {
         /// `N`.
         followers: usize,
-        /// Its error.
+        /// Why the verifier gave up (state space over its limit, solver tolerance not reached, …).
         #[source]
         source: VerifyError,
     },

@@ -103,13 +103,13 @@ pub struct ContractSummary {
 /// Everything inferred from one (environment, fog) group.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GroupSummary {
-    /// Environment.
+    /// The group's environment name, as in the `env` column.
     pub env: String,
-    /// Fog level.
+    /// The group's fog level, as in the `fog` column.
     pub fog: f64,
     /// Seeds found in the rows.
     pub seeds: Vec<u64>,
-    /// Rows.
+    /// Rows in the group's CSV, estimated or not.
     pub samples: usize,
     /// Rows with an estimate.
     pub estimated: usize,

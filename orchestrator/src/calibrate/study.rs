@@ -132,7 +132,7 @@ pub enum StudyError {
     /// A CSV holds rows of another group or seed.
     #[error("{path}, line {line}: row is for {found}, expected {expected}")]
     ForeignRow {
-        /// The CSV read.
+        /// The group's samples CSV read back.
         path: PathBuf,
         /// 1-based line.
         line: usize,

@@ -133,7 +133,7 @@ pub enum EstimateError {
         /// Fewest inliers accepted (`min_inliers`, at least 5).
         needed: usize,
     },
-    /// The geometry is degenerate.
+    /// The matches admit no usable solution of the model (see [`Degeneracy`]).
     #[error("degenerate {model} geometry: {reason}")]
     Degenerate {
         /// The model that was being solved.
@@ -146,7 +146,7 @@ pub enum EstimateError {
     FeaturesMismatch {
         /// The frame whose features are foreign.
         frame: Frame,
-        /// The detector of the features.
+        /// The detector that found the features given for that frame.
         features: Detector,
         /// The detector this pipeline was built with.
         pipeline: Detector,

@@ -9,10 +9,10 @@ use crate::image::ImageError;
 /// Why a frame could not be rendered or a renderer built.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
-    /// The camera is invalid.
+    /// The camera failed [`Camera::validate`](crate::Camera::validate) (resolution, field of view).
     #[error("invalid camera")]
     Camera(#[source] CameraError),
-    /// The pose is invalid.
+    /// The pose failed [`Pose::validate`](crate::Pose::validate) (not finite, altitude ≤ 0).
     #[error("invalid pose")]
     Pose(#[source] CameraError),
     /// A weather field is out of range.
