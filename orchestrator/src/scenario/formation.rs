@@ -215,12 +215,9 @@ fn shape_offsets(
 
 #[cfg(test)]
 mod tests {
-    use crate::scenario::{Scenario, ScenarioError};
     use controller::Cell;
 
-    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
-        Scenario::from_toml_str(text, "x.toml")
-    }
+    use crate::scenario::parse_test_scenario as parse;
 
     #[test]
     fn polar_targets_are_snapped_and_cells_are_taken_as_given() {

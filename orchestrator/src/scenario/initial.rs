@@ -314,11 +314,8 @@ fn draw_balanced(
 
 #[cfg(test)]
 mod tests {
-    use crate::scenario::{Scenario, ScenarioError};
 
-    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
-        Scenario::from_toml_str(text, "x.toml")
-    }
+    use crate::scenario::parse_test_scenario as parse;
 
     #[test]
     fn the_random_initial_state_is_reproducible_from_the_seed() {

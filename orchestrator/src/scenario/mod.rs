@@ -342,13 +342,17 @@ fn key_at(text: &str, pos: usize) -> Option<String> {
     }
 }
 
+/// Parses `text` as the scenario file `x.toml` (the tests of this module and its children).
+#[cfg(test)]
+pub(crate) fn parse_test_scenario(text: &str) -> Result<Scenario, ScenarioError> {
+    Scenario::from_toml_str(text, "x.toml")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
-        Scenario::from_toml_str(text, "x.toml")
-    }
+    use crate::scenario::parse_test_scenario as parse;
 
     #[test]
     fn the_embedded_default_has_eight_followers_and_contract_perception() {

@@ -338,11 +338,8 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
 #[cfg(test)]
 mod tests {
     use crate::launch::motion::PathKind;
-    use crate::scenario::{Scenario, ScenarioError};
 
-    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
-        Scenario::from_toml_str(text, "x.toml")
-    }
+    use crate::scenario::parse_test_scenario as parse;
 
     #[test]
     fn camera_frames_are_recorded_every_tenth_round_of_vision_runs_only_by_default() {
