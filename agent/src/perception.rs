@@ -38,11 +38,15 @@ pub struct Vision {
 }
 
 impl Perception {
-    /// The perception of agent `id` of the run configured by `config`; the `vision` model opens
-    /// its frame ports on `node`.
-    pub fn new(config: &AgentConfig, id: u32, node: &Node) -> Result<Self, AgentError> {
-        let quantizer = LogPolarQuantizer::new(config.step_radius, config.sectors)
-            .map_err(|e| AgentError::Config(e.to_string()))?;
+    /// The perception of agent `id` of the run configured by `config` (`quantizer` is the run's,
+    /// which the `contract` model draws inside); the `vision` model opens its frame ports on
+    /// `node`.
+    pub fn new(
+        config: &AgentConfig,
+        quantizer: LogPolarQuantizer,
+        id: u32,
+        node: &Node,
+    ) -> Result<Self, AgentError> {
         let ModelSpec::Vision(spec) = &config.perception.model else {
             return Ok(Self::Noise(NoiseModel::new(&config.perception, quantizer)?));
         };

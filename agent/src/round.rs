@@ -52,7 +52,7 @@ impl Participant {
         let quantizer = LogPolarQuantizer::new(config.step_radius, config.sectors)
             .map_err(|e| AgentError::Config(e.to_string()))?;
         let omega = Omega::new(config.omega).map_err(|e| AgentError::Config(e.to_string()))?;
-        let perception = Perception::new(config, id, node)?;
+        let perception = Perception::new(config, quantizer, id, node)?;
         let ports = AgentPorts::open(node, id, config.followers)?;
         Ok(Self {
             id,
