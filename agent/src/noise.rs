@@ -1,6 +1,6 @@
 //! Perception models that are defined as the truth plus an error: pure functions of the true
 //! relative position, their parameters and a seeded generator (`exact`, `contract`,
-//! `lognormal`, `empirical`, each with a `dropout`), and [`Miss`], why a perception has no
+//! `lognormal`, `empirical`, each with a `dropout`), and [`Miss`](crate::noise::Miss), why a perception has no
 //! estimate. A failed estimate makes the gossip pair skip the round.
 
 use controller::{LogPolarQuantizer, Polar};

@@ -1,4 +1,4 @@
-//! [`Perception`]: what an agent perceives with, either a truth-plus-error model
+//! [`Perception`](crate::perception::Perception): what an agent perceives with, either a truth-plus-error model
 //! ([`crate::noise`]) over the truth its round command carries, or the `vision` model, which
 //! owns the agent's camera ([`crate::camera`]) and its frame ports and estimates from rendered
 //! frames.

@@ -2,10 +2,10 @@
 //! only agents `i-1`, `i` and `i+1`, each through its own command topic:
 //!
 //! 1. `i-1` and `i` capture a frame at the true position the command gives and publish it for
-//!    their successor (`vision` only; [`Perception::capture`]);
-//! 2. `i` and `i+1` perceive `ŷ` ([`Perception::perceive`]) and quantize it, `Q(ŷ)`;
-//! 3. they swap `Q(ŷ)` and their target cells ([`GossipExchange`]);
-//! 4. each applies eq. 4 ([`GossipLaw::one`]) and computes its displacement
+//!    their successor (`vision` only; [`Perception::capture`](crate::perception::Perception::capture));
+//! 2. `i` and `i+1` perceive `ŷ` ([`Perception::perceive`](crate::perception::Perception::perceive)) and quantize it, `Q(ŷ)`;
+//! 3. they swap `Q(ŷ)` and their target cells ([`GossipExchange`](swarm_protocol::agent_to_agent::GossipExchange));
+//! 4. each applies eq. 4 ([`GossipLaw::one`](controller::GossipLaw::one)) and computes its displacement
 //!    `δ = value(new) - start` along the run's path, `start` being `Q(ŷ)` or `ŷ`;
 //! 5. each reports its estimate, its cell and what it did; the orchestrator's world moves the
 //!    true positions.

@@ -1,5 +1,5 @@
 //! The ports each process of a run opens, from the routes of [`crate::topics`]: the agent's and
-//! the orchestrator's. Generic over the [`Transport`], so a second transport (between hosts)
+//! the orchestrator's. Generic over the [`Transport`](broker_free_ipc::Transport), so a second transport (between hosts)
 //! carries the same protocol.
 
 use crate::agent_to_agent::GossipExchange;

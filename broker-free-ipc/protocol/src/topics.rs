@@ -1,6 +1,6 @@
 //! Every topic of a run and the one message type it carries, named here and nowhere else.
 //!
-//! A [`Route`] pairs a transport [`Topic`] with its message type and its limits, so a publisher
+//! A [`Route`](crate::topics::Route) pairs a transport [`Topic`](broker_free_ipc::Topic) with its message type and its limits, so a publisher
 //! and a subscriber of the same route can only disagree at compile time. Service names are
 //! `swarm/<run>/<path>`, the path read by direction: `o2a/` orchestrator to agent, `a2a/` agent
 //! to agent, `a2o/` agent to orchestrator.

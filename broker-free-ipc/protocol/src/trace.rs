@@ -3,7 +3,7 @@
 //!
 //! Timestamps are microseconds since the Unix epoch, so the files of different processes on one
 //! machine line up on one timeline. Each process writes its own file at exit
-//! ([`ChromeTrace::write`]); [`merge`] joins them, one track (`tid`) per process.
+//! ([`ChromeTrace::write`](crate::trace::ChromeTrace::write)); [`merge`](crate::trace::merge) joins them, one track (`tid`) per process.
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;

@@ -47,7 +47,7 @@ pub enum FrameLoanError {
         width: u32,
         /// Requested height in pixels.
         height: u32,
-        /// [`PixelFormat::name`] of the requested format (`?` if unknown).
+        /// [`PixelFormat::name`](super::PixelFormat::name) of the requested format (`?` if unknown).
         format: &'static str,
         /// `width * height * channels` of the requested frame.
         needed: usize,
@@ -70,8 +70,8 @@ pub enum FrameLoanError {
 /// Sending a loaned frame failed.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameSendError {
-    /// Neither [`FrameLoan::pixels_mut`], [`FrameLoan::copy_from_slice`] nor
-    /// [`FrameLoan::assume_init`] was called: the buffer holds undefined bytes.
+    /// Neither [`FrameLoan::pixels_mut`](super::FrameLoan::pixels_mut), [`FrameLoan::copy_from_slice`](super::FrameLoan::copy_from_slice) nor
+    /// [`FrameLoan::assume_init`](super::FrameLoan::assume_init) was called: the buffer holds undefined bytes.
     #[error("camera {camera}: frame {sequence} was sent without writing its pixels")]
     NotInitialized {
         /// The publisher's camera.
@@ -96,9 +96,9 @@ pub enum FrameSendError {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("pixel source has {got} bytes, the frame needs exactly {expected}")]
 pub struct PixelLenError {
-    /// Length of the slice given to [`FrameLoan::copy_from_slice`].
+    /// Length of the slice given to [`FrameLoan::copy_from_slice`](super::FrameLoan::copy_from_slice).
     pub got: usize,
-    /// The loan's [`FrameLoan::len`]: `width * height * channels` of its geometry.
+    /// The loan's [`FrameLoan::len`](super::FrameLoan::len): `width * height * channels` of its geometry.
     pub expected: usize,
 }
 
@@ -131,7 +131,7 @@ pub enum MalformedFrame {
         width: u32,
         /// The header's height in pixels.
         height: u32,
-        /// [`PixelFormat::name`] of the header's format.
+        /// [`PixelFormat::name`](super::PixelFormat::name) of the header's format.
         format: &'static str,
     },
     /// The payload is shorter than the header promises (reading it would overrun).

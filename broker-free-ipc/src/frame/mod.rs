@@ -9,9 +9,9 @@
 //! [`FrameReceiveError::Malformed`](crate::frame::FrameReceiveError::Malformed), never an
 //! out-of-bounds read.
 //!
-//! The header, the geometry and the checks are here; [`error`] holds the errors, the
+//! The header, the geometry and the checks are here; [`error`](crate::frame::error) holds the errors, the
 //! publisher and its loans are in `publish`, the subscriber in `subscribe` (both use this
-//! module and [`error`], not each other).
+//! module and [`error`](crate::frame::error), not each other).
 
 use iceoryx2::prelude::{ZeroCopySend, ipc};
 

@@ -1,6 +1,6 @@
 //! The exact expected number of steps of the `inside` distribution, by the controller's
 //! verifier: the initial state is uniform over the zero-sum tuples of the radial window times
-//! the zero-sum tuples of the angular window (see [`super::instance`]), so
+//! the zero-sum tuples of the angular window (see [`super::instance`](crate::bench::instance)), so
 //! `E[T] = mean over those initial states of the verifier's exact `E[T | z]`.
 
 use super::instance::Instance;

@@ -2,7 +2,7 @@
 //! [`crate::launch::run::launch`], one run per trial, on the same trial seeds and initial
 //! states as the `simulate` rows.
 //!
-//! A launched run's pairs come from its own scheduler ([`Scheduler`], seeded by the trial
+//! A launched run's pairs come from its own scheduler ([`Scheduler`](crate::launch::scheduler::Scheduler), seeded by the trial
 //! seed), not from the simulator's stream, so the two modes agree in distribution, not trial by
 //! trial. To check the launched swarm trial by trial, each trial is also *replayed*: the
 //! z-system driven by the same scheduler's pair sequence. Whenever the perception contract holds

@@ -1,6 +1,6 @@
 //! The sampler: the predecessor hovers at the origin, the follower at a seeded uniform point of
 //! the annulus `r_min..r_max`; both frames are rendered and the OpenCV pipeline estimates the
-//! relative position. One [`Row`] per sample.
+//! relative position. One [`Row`](crate::calibrate::data::Row) per sample.
 
 use super::data::Row;
 use controller::trial_seed;

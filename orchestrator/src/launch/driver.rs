@@ -1,8 +1,8 @@
 //! The orchestrator's round driver: one lock-step round after another (docs/model.md §3), from
-//! the agents' hellos to the end of the run. [`RoundDriver`] holds the round's context; each
-//! round draws the pair ([`Scheduler`]), sends the three commands with the world's true
+//! the agents' hellos to the end of the run. [`RoundDriver`](crate::launch::driver::RoundDriver) holds the round's context; each
+//! round draws the pair ([`Scheduler`](crate::launch::scheduler::Scheduler)), sends the three commands with the world's true
 //! positions, waits for the pair's reports while watching for crashes, hangs and Ctrl-C, lets
-//! the [`World`] check and apply them, and records the round.
+//! the [`World`](crate::launch::world::World) check and apply them, and records the round.
 
 use super::options::LaunchOptions;
 use super::record::RoundLog;

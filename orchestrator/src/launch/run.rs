@@ -1,5 +1,5 @@
 //! One launched run: write the agents' configuration, spawn them, drive the rounds, stop the
-//! agents, write `summary.json`. The rounds are [`super::driver`]; the stop [`super::stop`].
+//! agents, write `summary.json`. The rounds are [`super::driver`](crate::launch::driver); the stop [`super::stop`](crate::launch::stop).
 
 use super::agents::{agent_config, followers_u32, initial_relative_positions};
 use super::config::ModelSpec;

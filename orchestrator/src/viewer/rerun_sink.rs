@@ -1,4 +1,4 @@
-//! The Rerun side: a [`FrameSink`] that logs each round at time `round` (and `sim_time`), the
+//! The Rerun side: a [`FrameSink`](crate::viewer::follow::FrameSink) that logs each round at time `round` (and `sim_time`), the
 //! blueprint of the first layout, and the opening of a recording stream (serve, spawn, save).
 //!
 //! Entities (the y axis is flipped so that north is up in Rerun's 2-D view):

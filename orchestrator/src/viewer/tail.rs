@@ -1,4 +1,4 @@
-//! Following a growing JSON-lines file: each [`LineTail::poll`] returns the complete lines
+//! Following a growing JSON-lines file: each [`LineTail::poll`](crate::viewer::tail::LineTail::poll) returns the complete lines
 //! appended since the last call, with their line numbers; an incomplete last line is held back
 //! until its newline arrives. `rounds.jsonl` and `frames.jsonl` are both read this way.
 
