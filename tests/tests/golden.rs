@@ -175,6 +175,11 @@ fn moving_from_the_estimate_records_the_golden_rounds() {
 }
 
 #[test]
+fn stopping_at_the_first_unsafe_round_changes_nothing_inside_the_guarantees() {
+    golden_with("contract", "contract-stop", &[], EXACT);
+}
+
+#[test]
 fn dropout_records_the_golden_rounds() {
     golden("dropout");
 }

@@ -162,6 +162,10 @@ pub fn launch_row(
         let outcome = match summary.outcome {
             RunOutcome::Converged => "converged",
             RunOutcome::NotConverged => "not-converged",
+            // Ended by the run's own guards: counted as such, not an error of the bench.
+            RunOutcome::Unsafe => "unsafe",
+            RunOutcome::Held => "held",
+            RunOutcome::Diverged => "diverged",
             other => {
                 return Err(LaunchRowError::Run {
                     followers: n,

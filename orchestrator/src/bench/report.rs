@@ -33,7 +33,8 @@ pub struct TrialRecord {
     pub trial: usize,
     /// Its seed (initial state and pair choices derive from it).
     pub seed: u64,
-    /// `target`, `equilibrium` or `budget` (launch: `converged`, `not-converged`, ...).
+    /// `target`, `equilibrium` or `budget` (launch: `converged`, `not-converged`, `unsafe`,
+    /// `held`, `diverged`).
     pub outcome: &'static str,
     /// Gossip steps (rounds) to the end of the trial.
     pub steps: u64,

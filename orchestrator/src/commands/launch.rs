@@ -180,6 +180,25 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         s.wall_seconds,
         s.sim_seconds
     );
+    if let Some(e) = &s.event {
+        let distance = e
+            .distance_m
+            .map_or(String::new(), |d| format!(", {d:.3} m"));
+        outln!(
+            o,
+            "ended at round:       {} (pair {:?}): {}{distance}",
+            e.round,
+            e.pair,
+            e.bound
+        );
+    }
+    if m.refused_moves > 0 {
+        outln!(
+            o,
+            "refused moves:        {} (longer than safety.geofence_m)",
+            m.refused_moves
+        );
+    }
     if let Some(r) = s.converged_at_round {
         outln!(
             o,

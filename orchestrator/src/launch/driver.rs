@@ -6,10 +6,12 @@
 
 use super::options::LaunchOptions;
 use super::record::RoundLog;
+use super::record::RoundRecord;
 use super::scheduler::Scheduler;
-use super::summary::RunOutcome;
+use super::summary::{EndEvent, RunOutcome};
 use super::supervise::{Supervisor, describe_status};
 use super::world::{World, WorldError};
+use crate::scenario::OnUnsafe;
 use broker_free_ipc::{ReceiveError, SendError};
 use std::io::IsTerminal;
 use std::path::Path;
@@ -29,6 +31,8 @@ pub struct LoopEnd {
     pub(super) failed_status: Option<String>,
     /// Round and simulated seconds at the first convergence.
     pub(super) converged_at: Option<(u64, f64)>,
+    /// The round that ended the run as `unsafe`, `held` or `diverged`.
+    pub(super) event: Option<EndEvent>,
 }
 
 impl LoopEnd {
@@ -39,7 +43,13 @@ impl LoopEnd {
             failed_agent: None,
             failed_status: None,
             converged_at: None,
+            event: None,
         }
+    }
+
+    fn with_event(mut self, event: EndEvent) -> Self {
+        self.event = Some(event);
+        self
     }
 }
 
@@ -151,6 +161,7 @@ impl RoundDriver<'_> {
         let budget = self.opts.rounds.unwrap_or(s.run.max_rounds);
         let live = self.opts.live && std::io::stderr().is_terminal();
         let mut last_live = Instant::now();
+        let mut failed_streak = 0u64;
         if self.world.converged() && self.opts.rounds.is_none() {
             *converged_at = Some((0, 0.0));
             return LoopEnd::new(
@@ -202,6 +213,13 @@ impl RoundDriver<'_> {
             if let Err(e) = self.log.write(&record) {
                 return LoopEnd::new(RunOutcome::Error, format!("recording failed: {e}"));
             }
+            if let Some(end) = self.guard(&record, &mut failed_streak) {
+                if live {
+                    live_line(round, self.world);
+                    eprint!("  {}", end.message);
+                }
+                return end;
+            }
             if live && last_live.elapsed() >= Duration::from_millis(100) {
                 last_live = Instant::now();
                 live_line(round, self.world);
@@ -229,6 +247,71 @@ impl RoundDriver<'_> {
                 format!("did not converge within {budget} rounds (run.max_rounds)"),
             ),
         }
+    }
+
+    /// The end of the run that `record` calls for, if any: its first round outside the safe set
+    /// under `run.on_unsafe = "stop" | "hold"`, a relative distance beyond the geofence, or
+    /// `run.max_failed_rounds` rounds in a row without a successful estimate (counted in
+    /// `failed_streak`).
+    fn guard(&self, record: &RoundRecord, failed_streak: &mut u64) -> Option<LoopEnd> {
+        let s = &self.opts.scenario;
+        let (round, pair, c) = (record.round, record.pair, &record.clearance);
+        let event = |bound, distance_m| EndEvent {
+            round,
+            pair,
+            bound,
+            distance_m,
+        };
+        if !record.safe && s.run.on_unsafe != OnUnsafe::Continue {
+            let (bound, d) = if c.min_consecutive <= s.safety.d_min {
+                ("d_min", c.min_consecutive)
+            } else if c.max_consecutive >= s.safety.d_max {
+                ("d_max", c.max_consecutive)
+            } else {
+                ("d_min", c.min_any)
+            };
+            let (outcome, what) = match s.run.on_unsafe {
+                OnUnsafe::Hold => (RunOutcome::Held, "every drone holds its position"),
+                _ => (RunOutcome::Unsafe, "stopped (run.on_unsafe = \"stop\")"),
+            };
+            let message = format!(
+                "round {round} (pair {pair:?}) left the safe set: {d:.3} m against {bound} = {}; {what}",
+                if bound == "d_max" {
+                    s.safety.d_max
+                } else {
+                    s.safety.d_min
+                }
+            );
+            return Some(LoopEnd::new(outcome, message).with_event(event(bound, Some(d))));
+        }
+        if c.max_consecutive > s.safety.geofence_m {
+            let message = format!(
+                "diverged in round {round} (pair {pair:?}): two consecutive agents {:.3} m apart, \
+                 beyond the geofence of {} m (safety.geofence_m)",
+                c.max_consecutive, s.safety.geofence_m
+            );
+            return Some(
+                LoopEnd::new(RunOutcome::Diverged, message)
+                    .with_event(event("geofence_m", Some(c.max_consecutive))),
+            );
+        }
+        if record.movers.iter().all(|m| m.perceived.is_none()) {
+            *failed_streak += 1;
+        } else {
+            *failed_streak = 0;
+        }
+        if *failed_streak >= s.run.max_failed_rounds {
+            let message = format!(
+                "diverged in round {round}: no estimate succeeded for {} rounds in a row \
+                 (run.max_failed_rounds)",
+                *failed_streak
+            );
+            return Some(
+                LoopEnd::new(RunOutcome::Diverged, message)
+                    .with_event(event("max_failed_rounds", None)),
+            );
+        }
+        None
     }
 
     /// Sends round `round` of the pair `(lo, lo + 1)` to agents `lo - 1`, `lo`, `lo + 1`.
@@ -317,6 +400,7 @@ fn crashed(id: u32, status: std::process::ExitStatus, round: u64, logs: &Path) -
         failed_agent: Some(id),
         failed_status: Some(st),
         converged_at: None,
+        event: None,
     }
 }
 

@@ -73,6 +73,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
             d_max: s.safety.d_max,
             path: config.path,
             max_speed: s.swarm.speed_mps,
+            geofence_m: s.safety.geofence_m,
         },
     );
     let mut log = RoundLog::create(out)?;
@@ -153,6 +154,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         message: end.message,
         failed_agent: end.failed_agent,
         failed_status: end.failed_status,
+        event: end.event,
         rounds,
         converged_at_round: end.converged_at.map(|c| c.0),
         sim_seconds_to_convergence: end.converged_at.map(|c| c.1),

@@ -26,6 +26,14 @@ pub enum RunOutcome {
     StartupFailed,
     /// A monitor found the agents inconsistent with the world, or IPC failed.
     Error,
+    /// Stopped at the first round outside the safe set (`run.on_unsafe = "stop"`).
+    Unsafe,
+    /// Every drone held its position from the first round outside the safe set
+    /// (`run.on_unsafe = "hold"`).
+    Held,
+    /// Two consecutive agents got farther apart than the geofence, or no estimate succeeded for
+    /// `run.max_failed_rounds` rounds in a row.
+    Diverged,
 }
 
 impl RunOutcome {
@@ -33,12 +41,30 @@ impl RunOutcome {
     pub fn exit_code(self) -> u8 {
         match self {
             RunOutcome::Converged | RunOutcome::RoundsDone => 0,
-            RunOutcome::NotConverged => 1,
+            RunOutcome::NotConverged
+            | RunOutcome::Unsafe
+            | RunOutcome::Held
+            | RunOutcome::Diverged => 1,
             RunOutcome::Error => 2,
             RunOutcome::AgentCrashed | RunOutcome::AgentHung | RunOutcome::StartupFailed => 3,
             RunOutcome::Interrupted => 130,
         }
     }
+}
+
+/// The round that ended a run as `unsafe`, `held` or `diverged`, as `summary.json` gives it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EndEvent {
+    /// The round, from 1.
+    pub round: u64,
+    /// Its gossip pair `(i, i+1)`.
+    pub pair: [u32; 2],
+    /// The bound that was crossed: `d_min`, `d_max` (the safe set), `geofence_m` or
+    /// `max_failed_rounds`.
+    pub bound: &'static str,
+    /// The distance over the round's motion that crossed it, metres (`None` for
+    /// `max_failed_rounds`).
+    pub distance_m: Option<f64>,
 }
 
 /// How one agent process ended, as `summary.json` lists it.
@@ -67,6 +93,8 @@ pub struct Summary {
     pub failed_agent: Option<u32>,
     /// Its exit status, if it exited.
     pub failed_status: Option<String>,
+    /// The round that ended the run as `unsafe`, `held` or `diverged`, and why.
+    pub event: Option<EndEvent>,
     /// Rounds completed and recorded.
     pub rounds: u64,
     /// The round (from 1) after which the run first counted as converged; `None` if never.
@@ -105,7 +133,8 @@ pub fn summary_scenario_json(s: &Scenario) -> serde_json::Value {
         "swarm": {"followers": s.swarm.followers, "altitude_m": s.swarm.altitude_m, "speed_mps": s.swarm.speed_mps},
         "quantizer": {"step_radius": s.quantizer.step_radius(), "sectors": s.quantizer.sectors(),
                       "omega": s.omega.get(), "angle_update": s.angle_update.name()},
-        "safety": {"d_min": s.safety.d_min, "d_max": s.safety.d_max},
+        "safety": {"d_min": s.safety.d_min, "d_max": s.safety.d_max,
+                   "geofence_m": s.safety.geofence_m},
         "formation": {"shape": s.formation.shape.name(), "spacing_m": s.formation.spacing_m,
                       "heading_deg": s.formation.heading_deg, "target_cells": s.target_cells()},
         "initial": {"kind": s.initial.kind.name(), "cells": s.initial.cells},
@@ -116,7 +145,8 @@ pub fn summary_scenario_json(s: &Scenario) -> serde_json::Value {
         "environment": {"kind": s.environment.kind.name(), "fog": s.environment.fog},
         "motion": {"path": s.motion},
         "run": {"max_rounds": s.run.max_rounds, "round_timeout_ms": s.run.round_timeout_ms,
-                "frames_every": s.run.frames_every},
+                "frames_every": s.run.frames_every, "on_unsafe": s.run.on_unsafe,
+                "max_failed_rounds": s.run.max_failed_rounds},
     })
 }
 

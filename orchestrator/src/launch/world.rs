@@ -61,6 +61,8 @@ pub struct Totals {
     pub worst_min_any_m: f64,
     /// The two agents at `worst_min_any_m`.
     pub worst_pair: (usize, usize),
+    /// Commanded moves longer than the geofence, refused and not flown.
+    pub refused_moves: u64,
 }
 
 /// The true positions, controller cells and monitor totals of one launched run.
@@ -74,6 +76,7 @@ pub struct World {
     d_max: f64,
     path: PathKind,
     max_speed: f64,
+    geofence_m: f64,
     sim_time_s: f64,
     totals: Totals,
 }
@@ -90,6 +93,8 @@ pub struct Flight {
     pub path: PathKind,
     /// The speed of every drone, metres per second: a round lasts its longest path over it.
     pub max_speed: f64,
+    /// A commanded move longer than this (metres) is refused and counted, not flown.
+    pub geofence_m: f64,
 }
 
 impl World {
@@ -109,6 +114,7 @@ impl World {
             d_max,
             path,
             max_speed,
+            geofence_m,
         } = flight;
         let mut q = vec![leader];
         for yi in y {
@@ -125,6 +131,7 @@ impl World {
             d_max,
             path,
             max_speed,
+            geofence_m,
             sim_time_s: 0.0,
             totals: Totals {
                 worst_min_consecutive_m: start.min_consecutive,
@@ -246,6 +253,7 @@ impl World {
         let mut movers = Vec::new();
         let mut records = Vec::new();
         let mut violations = 0u32;
+        let mut refused = [false; 2];
         let estimates: Vec<Option<Vec2>> = reports
             .iter()
             .map(|r| r.estimate.value().map(Vec2::from))
@@ -289,15 +297,22 @@ impl World {
                         }
                     }
                     let by = Vec2::from(by);
-                    if let Some(e) = estimate {
-                        movers.push(MoverPath {
-                            agent: m,
-                            kind: self.path,
-                            from: e,
-                            to: e + by,
-                        });
+                    if norm(by) > self.geofence_m {
+                        // No drone flies such a move: the mover stays where it is, in its cell.
+                        self.totals.refused_moves += 1;
+                        refused[idx] = true;
+                        (self.cells[m - 1], by)
+                    } else {
+                        if let Some(e) = estimate {
+                            movers.push(MoverPath {
+                                agent: m,
+                                kind: self.path,
+                                from: e,
+                                to: e + by,
+                            });
+                        }
+                        (got, by)
                     }
-                    (got, by)
                 }
                 Action::Stayed(_) => (self.cells[m - 1], Vec2::zeros()),
             };
@@ -311,7 +326,11 @@ impl World {
                 new_cell,
                 displacement: displacement.into(),
                 true_after: truth.into(), // filled in below
-                miss: miss_reason(r),
+                miss: if refused[idx] {
+                    Some("move-refused".to_owned())
+                } else {
+                    miss_reason(r)
+                },
             });
         }
         let skipped = movers.len() < 2;
@@ -328,7 +347,9 @@ impl World {
         }
         for (idx, r) in reports.iter().enumerate() {
             let m = pair[idx] as usize;
-            if let Action::Moved { .. } = r.action {
+            if let Action::Moved { .. } = r.action
+                && !refused[idx]
+            {
                 self.cells[m - 1] = records[idx].new_cell;
             }
             records[idx].true_after = self.y(m).into();
@@ -463,6 +484,7 @@ mod tests {
                 d_max: 20.0,
                 path: PathKind::Straight,
                 max_speed: 5.0,
+                geofence_m: 200.0,
             },
         )
     }

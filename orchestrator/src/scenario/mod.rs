@@ -84,6 +84,23 @@ pub struct Safety {
     pub d_min: f64,
     /// Maximum distance (communication / sight range), metres.
     pub d_max: f64,
+    /// A launched run ends as `diverged` when two consecutive agents get farther apart than
+    /// this, and a commanded move longer than this is refused, not flown (metres; default
+    /// `10 · d_max`).
+    pub geofence_m: f64,
+}
+
+/// What a launched run does at its first round outside the safe set (`[run] on_unsafe`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnUnsafe {
+    /// Go on: studies of unsafe settings need the whole run (the default).
+    Continue,
+    /// End the run there, as `unsafe`.
+    Stop,
+    /// Every drone keeps its position from there on (an emergency hold): the run ends as
+    /// `held`.
+    Hold,
 }
 
 /// How the followers perceive their predecessor: the kind of the agents' `ModelSpec`
@@ -170,7 +187,18 @@ pub struct Run {
     /// With `vision` perception: every this many rounds the active pair's frames and inlier
     /// matches are recorded into the run folder (`frames/`, `frames.jsonl`); 0 = never.
     pub frames_every: u64,
+    /// What a launched run does at its first unsafe round.
+    pub on_unsafe: OnUnsafe,
+    /// A launched run ends as `diverged` after this many rounds in a row without a single
+    /// successful estimate.
+    pub max_failed_rounds: u64,
 }
+
+/// The default of `run.max_failed_rounds`.
+pub const DEFAULT_MAX_FAILED_ROUNDS: u64 = 1_000;
+
+/// The default geofence, as a multiple of `safety.d_max`.
+pub const DEFAULT_GEOFENCE_PER_D_MAX: f64 = 10.0;
 
 /// The default of `run.frames_every`: every 10th round with `vision` perception, else never.
 pub const DEFAULT_FRAMES_EVERY_VISION: u64 = 10;

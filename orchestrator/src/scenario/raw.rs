@@ -77,6 +77,7 @@ pub(super) struct RawQuantizer {
 pub(super) struct RawSafety {
     pub(super) d_min: Option<Num>,
     pub(super) d_max: Option<Num>,
+    pub(super) geofence_m: Option<Num>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -160,4 +161,6 @@ pub(super) struct RawRun {
     pub(super) max_rounds: Option<i64>,
     pub(super) round_timeout_ms: Option<i64>,
     pub(super) frames_every: Option<i64>,
+    pub(super) on_unsafe: Option<String>,
+    pub(super) max_failed_rounds: Option<i64>,
 }

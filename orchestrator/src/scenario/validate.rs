@@ -9,8 +9,9 @@ use super::raw::{
     RawSwarm,
 };
 use super::{
-    DEFAULT_FRAMES_EVERY_VISION, EnvironmentSection, Perception, PerceptionModel, Run, Safety,
-    Scenario, ScenarioError, SwarmSection,
+    DEFAULT_FRAMES_EVERY_VISION, DEFAULT_GEOFENCE_PER_D_MAX, DEFAULT_MAX_FAILED_ROUNDS,
+    EnvironmentSection, OnUnsafe, Perception, PerceptionModel, Run, Safety, Scenario,
+    ScenarioError, SwarmSection,
 };
 use crate::launch::motion::PathKind;
 use controller::{AngleUpdate, LogPolarQuantizer, Omega};
@@ -147,7 +148,18 @@ fn safety(keys: &Keys<'_>, s: RawSafety) -> Result<Safety, ScenarioError> {
         |x| x > d_min,
         &format!("a number > safety.d_min = {d_min} (metres)"),
     )?;
-    Ok(Safety { d_min, d_max })
+    let geofence_m = keys.num(
+        "safety.geofence_m",
+        s.geofence_m,
+        DEFAULT_GEOFENCE_PER_D_MAX * d_max,
+        |x| x > d_max,
+        &format!("a number > safety.d_max = {d_max} (metres)"),
+    )?;
+    Ok(Safety {
+        d_min,
+        d_max,
+        geofence_m,
+    })
 }
 
 /// `path` (already resolved against the scenario's folder), which must name an existing file.
@@ -321,6 +333,18 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
         default_frames,
         0..=i64::MAX,
     )?;
+    let on_unsafe = keys.named(
+        "run.on_unsafe",
+        r.on_unsafe.as_deref(),
+        OnUnsafe::Continue,
+        &[OnUnsafe::Continue, OnUnsafe::Stop, OnUnsafe::Hold],
+    )?;
+    let max_failed_rounds = keys.int(
+        "run.max_failed_rounds",
+        r.max_failed_rounds,
+        DEFAULT_MAX_FAILED_ROUNDS as i64,
+        1..=i64::MAX,
+    )? as u64;
     if frames_every > 0 && !vision {
         return Err(keys.err(
             "run.frames_every",
@@ -332,6 +356,8 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
         max_rounds,
         round_timeout_ms,
         frames_every: frames_every as u64,
+        on_unsafe,
+        max_failed_rounds,
     })
 }
 
@@ -340,6 +366,24 @@ mod tests {
     use crate::launch::motion::PathKind;
 
     use crate::scenario::parse_test_scenario as parse;
+
+    #[test]
+    fn the_guards_default_to_going_on_and_reject_bad_values_by_key() {
+        let s = parse("").expect("valid");
+        assert_eq!(s.run.on_unsafe, crate::scenario::OnUnsafe::Continue);
+        assert_eq!(s.run.max_failed_rounds, 1_000);
+        assert_eq!(s.safety.geofence_m, 10.0 * s.safety.d_max);
+        let s = parse("[run]\non_unsafe = \"hold\"\n").expect("valid");
+        assert_eq!(s.run.on_unsafe, crate::scenario::OnUnsafe::Hold);
+        for (text, key) in [
+            ("[run]\non_unsafe = \"panic\"\n", "run.on_unsafe"),
+            ("[run]\nmax_failed_rounds = 0\n", "run.max_failed_rounds"),
+            ("[safety]\ngeofence_m = 15.0\n", "safety.geofence_m"),
+        ] {
+            let e = parse(text).expect_err(text).to_string();
+            assert!(e.contains(key), "{e}");
+        }
+    }
 
     #[test]
     fn camera_frames_are_recorded_every_tenth_round_of_vision_runs_only_by_default() {

@@ -150,7 +150,7 @@ fn end_events(summary: &serde_json::Value) -> (String, Vec<Event>) {
     let message = summary["message"].as_str().unwrap_or("").to_owned();
     let level = match outcome.as_str() {
         "converged" | "rounds-done" => Level::Info,
-        "not-converged" | "interrupted" => Level::Warn,
+        "not-converged" | "interrupted" | "unsafe" | "held" | "diverged" => Level::Warn,
         _ => Level::Error,
     };
     let mut text = format!("run ended: {outcome}: {message}");
