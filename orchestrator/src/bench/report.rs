@@ -69,6 +69,9 @@ pub struct Row {
     pub frac_equilibrium: f64,
     /// Fraction not converged within the budget.
     pub frac_budget: f64,
+    /// Launched trials the run's own guards ended: `unsafe`, `held` or `diverged` (0 for
+    /// simulated rows).
+    pub frac_guard_ended: f64,
     /// Fraction of drawn initial states the theorem checks call `guaranteed`.
     pub frac_guaranteed: f64,
     /// Theorem 3's bound on `E[T]` for this instance.
@@ -142,6 +145,7 @@ impl Row {
             frac_target: frac(&|r| r.outcome == "target" || r.outcome == "converged"),
             frac_equilibrium: frac(&|r| r.outcome == "equilibrium"),
             frac_budget: frac(&|r| r.outcome == "budget" || r.outcome == "not-converged"),
+            frac_guard_ended: frac(&|r| matches!(r.outcome, "unsafe" | "held" | "diverged")),
             frac_guaranteed,
             bound: inst.theorem3.bound_steps,
             delta: inst.theorem3.delta,
@@ -242,7 +246,7 @@ pub fn fits(rows: &[Row]) -> Vec<SeriesFit> {
 }
 
 /// The CSV header.
-pub const CSV_HEADER: [&str; 32] = [
+pub const CSV_HEADER: [&str; 33] = [
     "mode",
     "variant",
     "n",
@@ -257,6 +261,7 @@ pub const CSV_HEADER: [&str; 32] = [
     "frac_target",
     "frac_equilibrium",
     "frac_not_converged_budget",
+    "frac_guard_ended",
     "frac_guaranteed",
     "bound_theorem3",
     "delta",
@@ -306,6 +311,7 @@ pub fn write_csv(path: &Path, rows: &[Row]) -> Result<(), OutputError> {
             r.frac_target.to_string(),
             r.frac_equilibrium.to_string(),
             r.frac_budget.to_string(),
+            r.frac_guard_ended.to_string(),
             r.frac_guaranteed.to_string(),
             r.bound.to_string(),
             r.delta.to_string(),
