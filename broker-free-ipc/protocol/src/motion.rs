@@ -12,11 +12,6 @@ use serde::{Deserialize, Serialize};
 /// A point or vector in the plane, world-aligned axes, metres.
 pub type Vec2 = nalgebra::Vector2<f64>;
 
-/// `[x, y]` as a [`Vec2`].
-pub fn vec2(p: [f64; 2]) -> Vec2 {
-    Vec2::new(p[0], p[1])
-}
-
 /// Radii below this are treated as the origin: no log-polar path through them is defined and
 /// the straight path is used instead.
 const MIN_LOG_POLAR_RADIUS: f64 = 1e-9;

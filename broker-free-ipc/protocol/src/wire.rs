@@ -47,11 +47,6 @@ impl<T: ZeroCopySend + Copy> Maybe<T> {
             Self::Some(v) => Some(v),
         }
     }
-
-    /// Whether there is a value.
-    pub fn is_some(self) -> bool {
-        matches!(self, Self::Some(_))
-    }
 }
 
 impl<T: ZeroCopySend + Copy> From<Option<T>> for Maybe<T> {
