@@ -529,16 +529,39 @@ fn vision_perception_estimates_from_rendered_frames_and_counts_failures_as_skips
             assert_eq!(r["skipped"], true, "{r:#}");
         }
     }
-    // The OpenCV pipeline on real rendered pixels finds the predecessor: its estimates land
-    // within a metre of the truth (the spacing is 5 m), and the contract is checked for each.
-    assert!(!estimated.is_empty(), "no estimate at all: {s:#}");
+    // The OpenCV pipeline on real rendered pixels finds the predecessor in every frame of
+    // this clear scene: its estimates land within a metre of the truth (the spacing is 5 m),
+    // and the contract verdict of each is the one recomputed here from the recorded true and
+    // perceived positions with the scenario's quantizer (a = 1.25, M = 16).
+    assert_eq!(estimated.len(), movers.len(), "estimates missing: {s:#}");
+    let cell = |p: &Value| {
+        let (x, y) = (p[0].as_f64().expect("x"), p[1].as_f64().expect("y"));
+        let k = (x.hypot(y).ln() / 1.25f64.ln()).round() as i64;
+        let th = y.atan2(x).rem_euclid(std::f64::consts::TAU);
+        let s = (th / (std::f64::consts::TAU / 16.0)).round() as i64;
+        (k, s.rem_euclid(16))
+    };
+    let mut kept = 0;
     for m in &estimated {
         let (p, t) = (&m["perceived"], &m["true_before"]);
         let err = (p[0].as_f64().expect("x") - t[0].as_f64().expect("x"))
             .hypot(p[1].as_f64().expect("y") - t[1].as_f64().expect("y"));
         assert!(err < 1.0, "estimate {p} vs truth {t}");
-        assert!(m["contract_ok"].is_boolean());
+        let ok = cell(p) == cell(t);
+        assert_eq!(m["contract_ok"].as_bool(), Some(ok), "{m:#}");
+        kept += usize::from(ok);
     }
+    // Centimetre errors in cells half a metre wide: at most one estimate (of a truth that
+    // happens to lie near a cell edge) may leave its cell.
+    assert!(
+        kept + 1 >= estimated.len(),
+        "{kept} of {} kept",
+        estimated.len()
+    );
+    assert_eq!(
+        s["monitors"]["contract_violations"].as_u64(),
+        Some((estimated.len() - kept) as u64)
+    );
     assert_eq!(
         s["monitors"]["estimates"].as_u64(),
         Some(estimated.len() as u64)

@@ -419,7 +419,11 @@ fn assert_contract_monitor_agrees(l: &Launched, a: f64, m: u32) -> (u64, u64) {
     }
     let mon = &s["monitors"];
     assert_eq!(mon["estimates"].as_u64(), Some(estimates), "{mon:#}");
-    assert_eq!(mon["contract_violations"].as_u64(), Some(violations), "{mon:#}");
+    assert_eq!(
+        mon["contract_violations"].as_u64(),
+        Some(violations),
+        "{mon:#}"
+    );
     (estimates, violations)
 }
 
