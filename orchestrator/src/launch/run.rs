@@ -96,7 +96,14 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
             ));
         }
         let log_path = logs.join(format!("agent-{id}.log"));
-        sup.spawn(id, &opts.agent_bin, &args, Some(&log_path))?;
+        if let Err(e) = sup.spawn(id, &opts.agent_bin, &args, Some(&log_path)) {
+            // The agents started so far, and the run's resources, must not outlive the error.
+            let _ = stop_agents(&ports, &mut sup, opts.stop_grace);
+            drop(ports);
+            drop(node);
+            clean_up_run(&opts.run_id);
+            return Err(e.into());
+        }
     }
     let mut driver = RoundDriver {
         opts,
