@@ -239,7 +239,10 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         use std::io::Write as _;
         let _ = std::io::stdout().lock().write_all(o.as_bytes());
     }
-    if s.outcome == RunOutcome::AgentCrashed || s.outcome == RunOutcome::AgentHung {
+    if matches!(
+        s.outcome,
+        RunOutcome::AgentCrashed | RunOutcome::AgentHung | RunOutcome::StartupFailed
+    ) {
         eprintln!("swarm launch: {}", s.message);
     }
     Ok(ExitCode::from(s.outcome.exit_code()))
