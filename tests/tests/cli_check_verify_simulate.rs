@@ -261,3 +261,138 @@ fn verify_over_a_box_finds_no_guaranteed_state_that_fails() {
             .is_some_and(|c| c < 7 * 7 * 8 * 8)
     );
 }
+
+/// A line scenario of three followers (`a = 1.25`, `M = 16`) with `d_min`, the spacing and
+/// explicit radial index errors `z_r` (angular errors 0), written to a temp dir.
+fn theorem_scenario(dir: &Path, d_min: f64, spacing: f64, z_r: [i64; 3]) -> String {
+    let text = format!(
+        "name = \"theorems\"\nseed = 1\n[swarm]\nfollowers = 3\n[quantizer]\nstep_radius = 1.25\n\
+         sectors = 16\nomega = 0.6\n[safety]\nd_min = {d_min}\nd_max = 20.0\n[formation]\n\
+         shape = \"line\"\nspacing_m = {spacing}\nheading_deg = 180.0\n[initial]\n\
+         kind = \"explicit\"\nz_radial = {z_r:?}\nz_angular = [0, 0, 0]\n"
+    );
+    let p = dir.join(format!("s-{d_min}-{spacing}-{}.toml", z_r[0]));
+    std::fs::write(&p, text).expect("write scenario");
+    p.display().to_string()
+}
+
+fn theorem<'a>(v: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
+    v["theorems"]
+        .as_array()
+        .and_then(|t| t.iter().find(|t| t["id"] == id))
+        .unwrap_or_else(|| panic!("no check {id}: {v:#}"))
+}
+
+/// `round(log_1.25 r)`, the radial index, computed here.
+fn radial_index(r: f64) -> i64 {
+    (r.ln() / 1.25f64.ln()).round() as i64
+}
+
+#[test]
+fn targets_outside_the_safe_set_are_refused_by_check_naming_the_followers_and_bounds() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // 2 m snaps to 1.25^3 = 1.95 m < d_min; 22 m to 1.25^14 = 22.7 m > d_max; 5 m to 4.77 m.
+    for (spacing, safe) in [(2.0, false), (22.0, false), (5.0, true)] {
+        let p = theorem_scenario(dir.path(), 2.0, spacing, [0, 0, 0]);
+        let out = swarm(&["check", "--json", &p]);
+        let v = json(&out);
+        let t = theorem(&v, "target_safe");
+        assert_eq!(t["holds"], safe, "spacing {spacing}: {t}");
+        assert_eq!(t["required"], true);
+        let reason = "the target is not in the safe set: followers [1, 2, 3] have target radii outside (2, 20) m";
+        let reasons: Vec<&str> = v["reasons"]
+            .as_array()
+            .expect("reasons")
+            .iter()
+            .filter_map(|r| r.as_str())
+            .collect();
+        assert_eq!(reasons.contains(&reason), !safe, "{reasons:?}");
+        let want = if safe { "guaranteed" } else { "not-guaranteed" };
+        assert_eq!(v["verdict"], want, "spacing {spacing}: {reasons:?}");
+        assert_eq!(out.status.code(), Some(if safe { 0 } else { 1 }));
+    }
+    // The bound is open: a target radius exactly at d_min (1.25^4 = 2.44140625 m, exact in
+    // binary) is outside the safe set, one a centimetre above d_min inside.
+    for (d_min, safe) in [(2.44140625, false), (2.43, true)] {
+        let p = theorem_scenario(dir.path(), d_min, 2.44140625, [0, 0, 0]);
+        let v = json(&swarm(&["check", "--json", &p]));
+        assert_eq!(theorem(&v, "target_safe")["holds"], safe, "d_min {d_min}");
+    }
+    // The text report says it too.
+    let p = theorem_scenario(dir.path(), 2.0, 2.0, [0, 0, 0]);
+    let out = swarm(&["check", &p]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("[FAIL] target y* in the safe set"),
+        "{text}"
+    );
+    assert!(text.contains("targets of followers [1, 2, 3] lie outside the safe set"));
+}
+
+#[test]
+fn initial_radial_errors_at_the_open_ends_of_s0_are_refused_and_just_inside_accepted() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // S_0 = (I(d_min) - I(r*), I(d_max) - I(r*)) for the common target 5 m -> 1.25^7.
+    let target = radial_index(5.0);
+    let (lo, hi) = (radial_index(2.0) - target, radial_index(20.0) - target);
+    assert_eq!((lo, hi), (-4, 6), "the scenario's S_0");
+    let cases = [
+        ([lo, 2, -lo - 2], false),
+        ([lo + 1, 2, -lo - 3], true),
+        ([hi, -3, 3 - hi], false),
+        ([hi - 1, -3, 4 - hi], true),
+    ];
+    for (z, inside) in cases {
+        assert_eq!(z.iter().sum::<i64>(), 0, "{z:?}: Theorem 1 holds");
+        let p = theorem_scenario(dir.path(), 2.0, 5.0, z);
+        let out = swarm(&["check", "--json", &p]);
+        let v = json(&out);
+        assert_eq!(v["s0_interval"], serde_json::json!([lo, hi]));
+        let t = theorem(&v, "theorem2_s0");
+        assert_eq!(t["holds"], inside, "z_r = {z:?}: {t}");
+        let verdict = if inside { "guaranteed" } else { "not-guaranteed" };
+        assert_eq!(v["verdict"], verdict, "z_r = {z:?}: {:#}", v["reasons"]);
+        assert_eq!(out.status.code(), Some(if inside { 0 } else { 1 }));
+        if !inside {
+            let reason = format!(
+                "Theorem 2 fails: radial errors of followers [1] lie outside S_0 = ({lo}, {hi})"
+            );
+            assert_eq!(v["reasons"], serde_json::json!([reason]), "z_r = {z:?}");
+        }
+    }
+}
+
+#[test]
+fn random_initial_states_are_drawn_strictly_inside_a_narrow_s0() {
+    // d_min = 3.3 m, d_max = 7.5 m around targets at 1.25^7 = 4.77 m: S_0 = (-2, 2), so only
+    // -1, 0, 1 are allowed; a wide spread would draw its ends if the open bounds were not kept.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let target = radial_index(5.0);
+    let (lo, hi) = (radial_index(3.3) - target, radial_index(7.5) - target);
+    assert_eq!((lo, hi), (-2, 2));
+    let mut seen = std::collections::BTreeSet::new();
+    for seed in 0..12 {
+        let text = format!(
+            "name = \"s0\"\nseed = {seed}\n[swarm]\nfollowers = 4\n[quantizer]\nstep_radius = 1.25\n\
+             sectors = 16\nomega = 0.6\n[safety]\nd_min = 3.3\nd_max = 7.5\n[formation]\n\
+             shape = \"line\"\nspacing_m = 5.0\nheading_deg = 180.0\n[initial]\n\
+             kind = \"random\"\nradial_spread = 6\n"
+        );
+        let p = dir.path().join(format!("r{seed}.toml"));
+        std::fs::write(&p, text).expect("write");
+        let v = json(&swarm(&["check", "--json", &p.display().to_string()]));
+        for (c, t) in v["initial"]
+            .as_array()
+            .expect("initial")
+            .iter()
+            .zip(v["targets"].as_array().expect("targets"))
+        {
+            let z = c["k"].as_i64().expect("k") - t["cell"]["k"].as_i64().expect("k");
+            assert!(lo < z && z < hi, "seed {seed}: z_r = {z} outside ({lo}, {hi})");
+            seen.insert(z);
+        }
+        assert_eq!(theorem(&v, "theorem2_s0")["holds"], true, "seed {seed}");
+    }
+    // The draws are not all at 0: the check above is not vacuous.
+    assert!(seen.len() >= 2, "{seen:?}");
+}
