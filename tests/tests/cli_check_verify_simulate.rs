@@ -322,10 +322,7 @@ fn targets_outside_the_safe_set_are_refused_by_check_naming_the_followers_and_bo
     let p = theorem_scenario(dir.path(), 2.0, 2.0, [0, 0, 0]);
     let out = swarm(&["check", &p]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        text.contains("[FAIL] target y* in the safe set"),
-        "{text}"
-    );
+    assert!(text.contains("[FAIL] target y* in the safe set"), "{text}");
     assert!(text.contains("targets of followers [1, 2, 3] lie outside the safe set"));
 }
 
@@ -350,7 +347,11 @@ fn initial_radial_errors_at_the_open_ends_of_s0_are_refused_and_just_inside_acce
         assert_eq!(v["s0_interval"], serde_json::json!([lo, hi]));
         let t = theorem(&v, "theorem2_s0");
         assert_eq!(t["holds"], inside, "z_r = {z:?}: {t}");
-        let verdict = if inside { "guaranteed" } else { "not-guaranteed" };
+        let verdict = if inside {
+            "guaranteed"
+        } else {
+            "not-guaranteed"
+        };
         assert_eq!(v["verdict"], verdict, "z_r = {z:?}: {:#}", v["reasons"]);
         assert_eq!(out.status.code(), Some(if inside { 0 } else { 1 }));
         if !inside {
@@ -388,7 +389,10 @@ fn random_initial_states_are_drawn_strictly_inside_a_narrow_s0() {
             .zip(v["targets"].as_array().expect("targets"))
         {
             let z = c["k"].as_i64().expect("k") - t["cell"]["k"].as_i64().expect("k");
-            assert!(lo < z && z < hi, "seed {seed}: z_r = {z} outside ({lo}, {hi})");
+            assert!(
+                lo < z && z < hi,
+                "seed {seed}: z_r = {z} outside ({lo}, {hi})"
+            );
             seen.insert(z);
         }
         assert_eq!(theorem(&v, "theorem2_s0")["holds"], true, "seed {seed}");

@@ -497,7 +497,13 @@ fn with_exact_perception_the_launched_swarm_goes_through_the_simulators_pairs_an
 fn vision_perception_estimates_from_rendered_frames_and_counts_failures_as_skips() {
     let l = launch(
         "vis",
-        Some(&scenario(2, "model = \"vision\"").environment("neighborhood")),
+        // A generous round timeout (the frame wait is half of it): on a loaded machine a debug
+        // build's vision round must not miss its frame for want of time.
+        Some(
+            &scenario(2, "model = \"vision\"")
+                .environment("neighborhood")
+                .round_timeout_ms(20_000),
+        ),
         &["--rounds", "6"],
     );
     let s = l.summary();
@@ -533,7 +539,16 @@ fn vision_perception_estimates_from_rendered_frames_and_counts_failures_as_skips
     // this clear scene: its estimates land within a metre of the truth (the spacing is 5 m),
     // and the contract verdict of each is the one recomputed here from the recorded true and
     // perceived positions with the scenario's quantizer (a = 1.25, M = 16).
-    assert_eq!(estimated.len(), movers.len(), "estimates missing: {s:#}");
+    let misses: Vec<&Value> = movers
+        .iter()
+        .map(|m| &m["miss"])
+        .filter(|m| !m.is_null())
+        .collect();
+    assert_eq!(
+        estimated.len(),
+        movers.len(),
+        "estimates missing: {misses:?}\n{s:#}"
+    );
     let cell = |p: &Value| {
         let (x, y) = (p[0].as_f64().expect("x"), p[1].as_f64().expect("y"));
         let k = (x.hypot(y).ln() / 1.25f64.ln()).round() as i64;
