@@ -39,6 +39,7 @@ pub use draw::{DrawError, draw_matches, match_color};
 pub use image::{Image, ImageError, ImageView};
 pub use pipeline::{
     Degeneracy, Detector, Diagnostics, EstimateError, Features, Frame, Headings, Matcher, Model,
-    ModelChoice, Pipeline, PipelineOptions, RelativeEstimate, bearing, estimate_relative, wrap_pi,
+    ModelChoice, Pipeline, PipelineOptions, Rejected, Rejection, RelativeEstimate, bearing,
+    estimate_relative, wrap_pi,
 };
 pub use scene::{Environment, RenderError, Renderer, Weather};

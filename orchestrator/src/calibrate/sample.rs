@@ -289,6 +289,7 @@ pub fn failure_code(e: &EstimateError) -> &'static str {
         EstimateError::TooFewMatches { .. } => "too_few_matches",
         EstimateError::TooFewInliers { .. } => "too_few_inliers",
         EstimateError::Degenerate { .. } => "degenerate",
+        EstimateError::BothModelsRejected { .. } => "both_models_rejected",
         EstimateError::FeaturesMismatch { .. } => "features_mismatch",
         EstimateError::OpenCv { .. } => "opencv",
     }

@@ -76,6 +76,83 @@ impl fmt::Display for Degeneracy {
     }
 }
 
+/// Why a model's solution was rejected: the model-specific failures after which `Auto` tries
+/// the other model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "check")]
+pub enum Rejection {
+    /// Too few matches are inliers of the model.
+    TooFewInliers {
+        /// Matches consistent with the model.
+        found: usize,
+        /// Matches the model was fitted to.
+        matches: usize,
+        /// Fewest inliers accepted.
+        needed: usize,
+    },
+    /// The model's geometry gave no usable solution.
+    Degenerate(Degeneracy),
+}
+
+impl fmt::Display for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Rejection::TooFewInliers {
+                found,
+                matches,
+                needed,
+            } => write!(
+                f,
+                "too few inliers: {found} of {matches} matches, {needed} needed"
+            ),
+            Rejection::Degenerate(reason) => write!(f, "degenerate geometry: {reason}"),
+        }
+    }
+}
+
+/// A model that was solved and rejected, and why.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Rejected {
+    /// The model that was rejected.
+    pub model: Model,
+    /// The check it failed.
+    #[serde(flatten)]
+    pub reason: Rejection,
+}
+
+impl fmt::Display for Rejected {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} rejected ({})", self.model, self.reason)
+    }
+}
+
+impl Rejected {
+    /// The rejection an error stands for, when it is one of a model's own checks (too few
+    /// inliers, degenerate geometry); `None` for every other error (bad input, OpenCV, ...).
+    pub fn of(e: &EstimateError) -> Option<Rejected> {
+        match *e {
+            EstimateError::TooFewInliers {
+                model,
+                found,
+                matches,
+                needed,
+            } => Some(Rejected {
+                model,
+                reason: Rejection::TooFewInliers {
+                    found,
+                    matches,
+                    needed,
+                },
+            }),
+            EstimateError::Degenerate { model, reason } => Some(Rejected {
+                model,
+                reason: Rejection::Degenerate(reason),
+            }),
+            _ => None,
+        }
+    }
+}
+
 /// Why `estimate_relative` gave no estimate. Never a NaN, never a silent zero.
 #[derive(Debug, thiserror::Error)]
 pub enum EstimateError {
@@ -141,6 +218,14 @@ pub enum EstimateError {
         /// What made its geometry unusable.
         reason: Degeneracy,
     },
+    /// `Auto`: the model chosen by the score ratio was rejected, and so was the other one.
+    #[error("no model gave an estimate: {first}, then {second}")]
+    BothModelsRejected {
+        /// The model chosen first, and why it was rejected.
+        first: Rejected,
+        /// The other model, tried next, and why it was rejected too.
+        second: Rejected,
+    },
     /// Features given to [`super::Pipeline::estimate_with`] come from another detector.
     #[error("the {frame} frame's features come from {features}, this pipeline uses {pipeline}")]
     FeaturesMismatch {
@@ -165,4 +250,59 @@ pub enum EstimateError {
 /// Maps an OpenCV error to [`EstimateError::OpenCv`] naming the stage that failed.
 pub(super) fn cv(stage: &'static str) -> impl FnOnce(opencv::Error) -> EstimateError {
     move |source| EstimateError::OpenCv { stage, source }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rejection_serialises_as_its_model_check_and_reason_and_reads_back() {
+        let r = Rejected {
+            model: Model::Essential,
+            reason: Rejection::Degenerate(Degeneracy::RotationDisagrees {
+                estimated_rad: 0.25,
+                expected_rad: 0.5,
+            }),
+        };
+        let json = serde_json::to_value(r).expect("serialise");
+        assert_eq!(
+            json,
+            serde_json::json!({"model": "essential", "check": "degenerate",
+                "reason": "rotation_disagrees", "estimated_rad": 0.25, "expected_rad": 0.5})
+        );
+        assert_eq!(serde_json::from_value::<Rejected>(json).expect("read"), r);
+        let few = Rejected {
+            model: Model::Homography,
+            reason: Rejection::TooFewInliers {
+                found: 3,
+                matches: 40,
+                needed: 8,
+            },
+        };
+        let json = serde_json::to_string(&few).expect("serialise");
+        assert_eq!(
+            json,
+            r#"{"model":"homography","check":"too_few_inliers","found":3,"matches":40,"needed":8}"#
+        );
+        assert_eq!(serde_json::from_str::<Rejected>(&json).expect("read"), few);
+    }
+
+    #[test]
+    fn only_a_model_s_own_checks_count_as_its_rejection() {
+        let e = EstimateError::TooFewMatches {
+            found: 3,
+            needed: 8,
+        };
+        assert_eq!(Rejected::of(&e), None);
+        let e = EstimateError::Degenerate {
+            model: Model::Homography,
+            reason: Degeneracy::NoPhysicalSolution,
+        };
+        assert_eq!(
+            Rejected::of(&e).map(|r| r.model),
+            Some(Model::Homography),
+            "{e}"
+        );
+    }
 }

@@ -40,7 +40,7 @@ use serde::{Deserialize, Serialize};
 
 /// Wraps an angle to `[-π, π)` (the controller's own function, so both agree at the edges).
 pub use controller::wrap_pm_pi as wrap_pi;
-pub use error::{Degeneracy, EstimateError, Frame};
+pub use error::{Degeneracy, EstimateError, Frame, Rejected, Rejection};
 pub use options::{
     Detector, Headings, Matcher, Model, ModelChoice, ParseOptionError, PipelineOptions,
 };
@@ -68,6 +68,10 @@ pub struct Diagnostics {
     pub matrix: [[f64; 3]; 3],
     /// ORB-SLAM's `R_H = S_H / (S_H + S_F)` when both models were fitted (`Auto`).
     pub homography_score_ratio: Option<f64>,
+    /// `Auto` only: the model the score ratio chose first, when its solution was rejected and
+    /// the estimate comes from the other model (`model`); `None` when no fallback happened.
+    #[serde(default)]
+    pub rejected: Option<Rejected>,
     /// Estimated relative yaw of the current camera (radians, counter-clockwise).
     pub rotation_rad: f64,
     /// Vertical component of the translation (metres, positive = current drone higher).
@@ -125,6 +129,21 @@ impl fmt::Debug for Pipeline {
             .field("options", &self.options)
             .finish()
     }
+}
+
+/// The fits `Auto` made to choose (`None` for a model fitted only when it is solved).
+struct Fits {
+    homography: Option<Option<geometry::Fit>>,
+    essential: Option<Option<geometry::Fit>>,
+}
+
+/// The matched points, as OpenCV vectors and as slices.
+#[derive(Clone, Copy)]
+struct Points<'a> {
+    v1: &'a Vector<Point2f>,
+    v2: &'a Vector<Point2f>,
+    p1: &'a [Point2f],
+    p2: &'a [Point2f],
 }
 
 /// The features of one frame: keypoints, descriptors and the grey levels they came from.
@@ -442,7 +461,6 @@ impl Pipeline {
         let kk = Matrix3::from_row_slice(camera.intrinsics().as_flattened());
         let v1: Vector<Point2f> = p1.iter().copied().collect();
         let v2: Vector<Point2f> = p2.iter().copied().collect();
-        let expected_yaw = wrap_pi(headings.cur_rad - headings.pred_rad);
 
         // `Auto` fits both models to choose; the chosen fit is then used as it is (OpenCV's
         // RANSAC is seeded per call, so fitting again would give the same model).
@@ -471,81 +489,43 @@ impl Pipeline {
                 (model, Some(ratio), Some(h), Some(e))
             }
         };
-        let solved = match model {
-            Model::Homography => {
-                let h = match fitted_h {
-                    Some(h) => h,
-                    None => fit_homography(&v1, &v2, self.options.homography_ransac_px)?,
-                }
-                .ok_or(EstimateError::Degenerate {
-                    model,
-                    reason: Degeneracy::NoModel,
-                })?;
-                self.check_inliers(model, h.inliers.iter().filter(|&&b| b).count(), p1.len())?;
-                solve_homography(
-                    &h,
-                    (&p1, &p2),
-                    &k,
-                    altitude,
-                    expected_yaw,
-                    self.options
-                        .known_rotation
-                        .then(|| (rotation_z(expected_yaw), kk)),
-                )?
-            }
-            Model::Essential => {
-                let e = match fitted_e {
-                    Some(e) => e,
-                    None => fit_essential(&v1, &v2, &k, self.options.essential_ransac_px)?,
-                }
-                .ok_or(EstimateError::Degenerate {
-                    model,
-                    reason: Degeneracy::NoModel,
-                })?;
-                self.check_inliers(model, e.inliers.iter().filter(|&&b| b).count(), p1.len())?;
-                solve_essential(
-                    &e,
-                    &v1,
-                    &v2,
-                    (&p1, &p2),
-                    &k,
-                    altitude,
-                    self.options.min_inliers,
-                    self.options
-                        .known_rotation
-                        .then(|| (rotation_z(expected_yaw), kk)),
-                )?
-            }
+        let fits = Fits {
+            homography: fitted_h,
+            essential: fitted_e,
         };
-        let yaw_err = wrap_pi(solved.yaw - expected_yaw).abs();
-        if yaw_err > self.options.max_rotation_error_rad {
-            return Err(EstimateError::Degenerate {
-                model,
-                reason: Degeneracy::RotationDisagrees {
-                    estimated_rad: solved.yaw,
-                    expected_rad: expected_yaw,
-                },
-            });
-        }
-        // Camera-1 frame: x right, y back, z down. Body: forward = -y, right = x, so the body
-        // offset is (forward, left) = (-y, -x), and the predecessor's heading turns it into
-        // world axes.
-        let body = Vector2::new(-solved.centre.y, -solved.centre.x);
-        let world = Rotation2::new(headings.pred_rad) * body;
-        let (dx, dy) = (world.x, world.y);
+        let points = Points {
+            v1: &v1,
+            v2: &v2,
+            p1: &p1,
+            p2: &p2,
+        };
+        let camera_k = (&k, kk);
+        // `Auto`: the model the score ratio chose first; when its solution fails one of its own
+        // checks (too few inliers, degenerate geometry, a rotation contradicting the headings),
+        // the other model, already fitted, is solved before giving up.
+        let first = self.solve_model(model, &fits, points, camera_k, altitude, headings);
+        let (model, (solved, dx, dy), rejected) = match first {
+            Ok(accepted) => (model, accepted, None),
+            Err(e) => match (self.options.model, Rejected::of(&e)) {
+                (ModelChoice::Auto, Some(first)) => {
+                    let other = model.other();
+                    match self.solve_model(other, &fits, points, camera_k, altitude, headings) {
+                        Ok(accepted) => {
+                            tracing::debug!(first = %first, used = %other, "model fell back");
+                            (other, accepted, Some(first))
+                        }
+                        Err(e2) => {
+                            return Err(match Rejected::of(&e2) {
+                                Some(second) => EstimateError::BothModelsRejected { first, second },
+                                None => e2,
+                            });
+                        }
+                    }
+                }
+                _ => return Err(e),
+            },
+        };
         let r = dx.hypot(dy);
-        if !(dx.is_finite() && dy.is_finite() && solved.centre.z.is_finite()) {
-            return Err(EstimateError::Degenerate {
-                model,
-                reason: Degeneracy::NotFinite,
-            });
-        }
-        if r < 1e-6 {
-            return Err(EstimateError::Degenerate {
-                model,
-                reason: Degeneracy::NoTranslation,
-            });
-        }
         let inlier_pairs: Vec<[f32; 4]> = p1
             .iter()
             .zip(&p2)
@@ -568,11 +548,111 @@ impl Pipeline {
                 // nalgebra gives columns: the transpose's are the rows.
                 matrix: solved.matrix.transpose().into(),
                 homography_score_ratio: score_ratio,
+                rejected,
                 rotation_rad: solved.yaw,
                 dz: -solved.centre.z,
                 inlier_pairs,
             },
         })
+    }
+
+    /// Solves one model from its fit (fitted here unless `Auto` fitted it already) and applies
+    /// its checks: enough inliers, a physical decomposition, a rotation agreeing with the
+    /// headings, a finite non-zero translation. Returns the solution and `(dx, dy)` in world
+    /// axes.
+    fn solve_model(
+        &self,
+        model: Model,
+        fits: &Fits,
+        pts: Points<'_>,
+        (k, kk): (&Mat, Matrix3<f64>),
+        altitude: f64,
+        headings: Headings,
+    ) -> Result<(geometry::Solved, f64, f64), EstimateError> {
+        let expected_yaw = wrap_pi(headings.cur_rad - headings.pred_rad);
+        let known = self
+            .options
+            .known_rotation
+            .then(|| (rotation_z(expected_yaw), kk));
+        let no_model = EstimateError::Degenerate {
+            model,
+            reason: Degeneracy::NoModel,
+        };
+        let solved = match model {
+            Model::Homography => {
+                let fitted;
+                let h = match &fits.homography {
+                    Some(h) => h.as_ref(),
+                    None => {
+                        fitted = fit_homography(pts.v1, pts.v2, self.options.homography_ransac_px)?;
+                        fitted.as_ref()
+                    }
+                }
+                .ok_or(no_model)?;
+                self.check_inliers(
+                    model,
+                    h.inliers.iter().filter(|&&b| b).count(),
+                    pts.p1.len(),
+                )?;
+                solve_homography(h, (pts.p1, pts.p2), k, altitude, expected_yaw, known)?
+            }
+            Model::Essential => {
+                let fitted;
+                let e = match &fits.essential {
+                    Some(e) => e.as_ref(),
+                    None => {
+                        fitted =
+                            fit_essential(pts.v1, pts.v2, k, self.options.essential_ransac_px)?;
+                        fitted.as_ref()
+                    }
+                }
+                .ok_or(no_model)?;
+                self.check_inliers(
+                    model,
+                    e.inliers.iter().filter(|&&b| b).count(),
+                    pts.p1.len(),
+                )?;
+                solve_essential(
+                    e,
+                    pts.v1,
+                    pts.v2,
+                    (pts.p1, pts.p2),
+                    k,
+                    altitude,
+                    self.options.min_inliers,
+                    known,
+                )?
+            }
+        };
+        let yaw_err = wrap_pi(solved.yaw - expected_yaw).abs();
+        if yaw_err > self.options.max_rotation_error_rad {
+            return Err(EstimateError::Degenerate {
+                model,
+                reason: Degeneracy::RotationDisagrees {
+                    estimated_rad: solved.yaw,
+                    expected_rad: expected_yaw,
+                },
+            });
+        }
+        // Camera-1 frame: x right, y back, z down. Body: forward = -y, right = x, so the body
+        // offset is (forward, left) = (-y, -x), and the predecessor's heading turns it into
+        // world axes.
+        let body = Vector2::new(-solved.centre.y, -solved.centre.x);
+        let world = Rotation2::new(headings.pred_rad) * body;
+        let (dx, dy) = (world.x, world.y);
+        if !(dx.is_finite() && dy.is_finite() && solved.centre.z.is_finite()) {
+            return Err(EstimateError::Degenerate {
+                model,
+                reason: Degeneracy::NotFinite,
+            });
+        }
+        if dx.hypot(dy) < 1e-6 {
+            return Err(EstimateError::Degenerate {
+                model,
+                reason: Degeneracy::NoTranslation,
+            });
+        }
+        Ok((solved, dx, dy))
     }
 
     fn check_inliers(

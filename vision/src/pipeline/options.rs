@@ -122,6 +122,16 @@ pub enum Model {
     Essential,
 }
 
+impl Model {
+    /// The other model (the one `Auto` falls back to).
+    pub fn other(self) -> Model {
+        match self {
+            Model::Homography => Model::Essential,
+            Model::Essential => Model::Homography,
+        }
+    }
+}
+
 impl fmt::Display for Model {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
