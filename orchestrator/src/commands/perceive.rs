@@ -34,6 +34,10 @@ pub struct PerceiveArgs {
     /// Model: auto, homography or essential.
     #[arg(long, default_value = "auto")]
     pub model: String,
+    /// Solve the camera rotation from the frames instead of fixing it to the headings' level
+    /// turn (for photographs whose cameras are not level; the headings still check its yaw).
+    #[arg(long)]
+    pub free_rotation: bool,
     /// Horizontal field of view of the camera, degrees.
     #[arg(long, default_value_t = 90.0)]
     pub hfov: f64,
@@ -67,6 +71,7 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
         detector: args.detector.parse().context("--detector")?,
         matcher: args.matcher.parse().context("--matcher")?,
         model: args.model.parse().context("--model")?,
+        known_rotation: !args.free_rotation,
         ..PipelineOptions::default()
     };
     let headings = Headings {
@@ -95,6 +100,9 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
         let mut value = serde_json::to_value(&estimate).context("serialising the estimate")?;
         if let Some(obj) = value.get_mut("diagnostics").and_then(|v| v.as_object_mut()) {
             obj.remove("inlier_pairs");
+            // `rejected` says which model was tried first and why it failed; `fallback` says
+            // whether that happened, for readers that only want to know.
+            obj.insert("fallback".into(), d.rejected.is_some().into());
         }
         println!(
             "{}",
@@ -120,6 +128,9 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
                 .map_or("-".to_string(), |r| format!("{r:.3}")),
             d.rotation_rad.to_degrees()
         );
+        if let Some(rejected) = &d.rejected {
+            println!("fallback: {rejected}, so the {} was used", d.model);
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
