@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 use swarm_e2e::{bin, finish, run, start};
 
-const COLUMNS: [&str; 21] = [
+const COLUMNS: [&str; 22] = [
     "index",
     "env",
     "fog",
@@ -27,6 +27,7 @@ const COLUMNS: [&str; 21] = [
     "inliers",
     "model",
     "millis",
+    "fallback",
 ];
 
 /// The rows of a calibration CSV as column -> value maps, after checking its header (the
@@ -112,11 +113,18 @@ fn calibrate_writes_a_row_per_sample_and_infers_the_contract_from_them() {
                 Some(rh) => {
                     assert!(rh > 0.0 && r["failure"].is_empty(), "{r:?}");
                     assert!(opt(r, "theta_hat").is_some() && opt(r, "inliers").is_some());
+                    assert!(
+                        r["fallback"] == "true" || r["fallback"] == "false",
+                        "an estimate says whether its model fell back: {r:?}"
+                    );
                 }
-                None => assert!(
-                    !r["failure"].is_empty() && !r["failure_detail"].is_empty(),
-                    "a failed row names its reason: {r:?}"
-                ),
+                None => {
+                    assert!(
+                        !r["failure"].is_empty() && !r["failure_detail"].is_empty(),
+                        "a failed row names its reason: {r:?}"
+                    );
+                    assert!(r["fallback"].is_empty(), "no estimate, no fallback: {r:?}");
+                }
             }
         }
     }
@@ -134,6 +142,19 @@ fn calibrate_writes_a_row_per_sample_and_infers_the_contract_from_them() {
     let g0 = &s["groups"][0];
     let failed = clear.iter().filter(|r| r["r_hat"].is_empty()).count();
     assert_eq!(g0["samples"], 6);
+    let fallbacks = clear.iter().filter(|r| r["fallback"] == "true").count();
+    assert_eq!(
+        g0["fallbacks"].as_u64(),
+        Some(fallbacks as u64),
+        "summary.json counts the CSV's fallbacks"
+    );
+    let estimated = clear.len() - clear.iter().filter(|r| r["r_hat"].is_empty()).count();
+    let line = format!("model fallbacks: {fallbacks} of {estimated} estimates");
+    assert!(
+        done.stdout.contains(&line),
+        "the report counts the fallbacks ({line}):\n{}",
+        done.stdout
+    );
     assert_eq!(g0["failed"].as_u64(), Some(failed as u64));
     assert_eq!(
         g0["unusable"]["failed_estimate"].as_u64(),

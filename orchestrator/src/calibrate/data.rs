@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 /// The CSV columns, in order. `r`, `theta`, `r_hat`, `theta_hat` are what the runtime's
 /// `empirical` perception model reads (an empty `r_hat` is a failed estimate).
-pub const COLUMNS: [&str; 21] = [
+pub const COLUMNS: [&str; 22] = [
     "index",
     "env",
     "fog",
@@ -30,6 +30,7 @@ pub const COLUMNS: [&str; 21] = [
     "inliers",
     "model",
     "millis",
+    "fallback",
 ];
 
 /// One calibration sample: the true relative position, the estimate or why it failed, and the
@@ -81,6 +82,10 @@ pub struct Row {
     pub model: Option<String>,
     /// Wall time of this sample (render and estimate), milliseconds.
     pub millis: f64,
+    /// Whether the model chosen first (`model = auto`) was rejected and the estimate comes from
+    /// the other one, `model` (empty when the estimate failed). Appended last so that readers of
+    /// the earlier columns keep working.
+    pub fallback: Option<bool>,
 }
 
 impl Row {
@@ -340,6 +345,7 @@ mod tests {
             inliers: ok.then_some(250),
             model: ok.then(|| "homography".to_string()),
             millis: 12.5,
+            fallback: ok.then_some(index.is_multiple_of(2)),
         }
     }
 

@@ -119,6 +119,9 @@ pub struct GroupSummary {
     pub failure_rate: f64,
     /// Failed estimates by reason (the `failure` column).
     pub failures: BTreeMap<String, usize>,
+    /// Estimates whose first model was rejected, so the other model gave them (the `fallback`
+    /// column).
+    pub fallbacks: usize,
     /// The controller's count of unusable samples by cause.
     pub unusable: Unusable,
     /// Median wall time of a sample, milliseconds.
@@ -198,6 +201,7 @@ pub fn summarize(
             failed as f64 / rows.len() as f64
         },
         failures,
+        fallbacks: rows.iter().filter(|r| r.fallback == Some(true)).count(),
         unusable: errors.unusable,
         median_millis,
         median_abs_log_error: contract::quantile(&errors.radial, 0.5),
@@ -276,6 +280,7 @@ mod tests {
             inliers: None,
             model: None,
             millis: f64::from(i as u32),
+            fallback: ratio.map(|_| i.is_multiple_of(10)),
         }
     }
 
@@ -293,6 +298,8 @@ mod tests {
         let s = summarize("karst", 0.0, &rows, &[0.99, 0.90], &safety());
         assert_eq!((s.samples, s.estimated, s.failed), (120, 100, 20));
         assert_eq!(s.failures.get("too_few_matches"), Some(&20));
+        // Every tenth estimate fell back; a failed row (no estimate) is no fallback.
+        assert_eq!(s.fallbacks, 10);
         assert_eq!(s.unusable.failed_estimate, 20);
         let a99 = s.contracts[0].a_p;
         let a90 = s.contracts[1].a_p;

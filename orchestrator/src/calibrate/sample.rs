@@ -230,6 +230,7 @@ impl<'a> Group<'a> {
             inliers: None,
             model: None,
             millis: 0.0,
+            fallback: None,
         };
         match est {
             Ok(e) => {
@@ -243,6 +244,7 @@ impl<'a> Group<'a> {
                 row.matches = Some(d.matches as u64);
                 row.inliers = Some(d.inliers as u64);
                 row.model = Some(d.model.to_string().to_lowercase());
+                row.fallback = Some(d.rejected.is_some());
             }
             Err(e) => fill_failure(&mut row, &e),
         }

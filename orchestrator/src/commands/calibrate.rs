@@ -187,6 +187,12 @@ fn print_report(report: &StudyReport) {
                 }
             );
         }
+        if s.estimated > 0 {
+            println!(
+                "{:<13} {:>7} model fallbacks: {} of {} estimates (the first model rejected, the other used)",
+                "", "", s.fallbacks, s.estimated
+            );
+        }
         if !s.failures.is_empty() {
             let f: Vec<String> = s.failures.iter().map(|(k, v)| format!("{k} {v}")).collect();
             println!("{:<13} {:>7} failed estimates: {}", "", "", f.join(", "));
