@@ -58,6 +58,28 @@ impl Omega {
         // |ω·d| < |d|, so the result fits in i64.
         round_half_away(self.0 * d as f64) as i64
     }
+
+    /// Whether `ω · d`, computed as [`Omega::round_times`] computes it (one `f64` product),
+    /// is exactly a half-integer: a tie, which [`round_half_away`] sends away from zero.
+    ///
+    /// ```
+    /// use controller::Omega;
+    /// assert!(Omega::new(0.625)?.is_tie(4)); // 2.5
+    /// assert!(!Omega::new(0.6)?.is_tie(5)); // 3.0
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    #[inline]
+    pub fn is_tie(self, d: i64) -> bool {
+        let x = self.0 * d as f64;
+        (x - x.trunc()).abs() == 0.5
+    }
+
+    /// The smallest difference `d` in `1..=max_d` whose step `ω · d` is a tie
+    /// ([`Omega::is_tie`]), `None` if there is none. `ω = 0.625` has ties at `d = 4, 12, …`;
+    /// `ω = 0.6` has none at any `d`.
+    pub fn first_tie(self, max_d: i64) -> Option<i64> {
+        (1..=max_d).find(|&d| self.is_tie(d))
+    }
 }
 
 impl fmt::Display for Omega {
