@@ -57,7 +57,8 @@ impl Verdict {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TheoremResult {
     /// Stable id: `targets_on_lattice`, `target_safe`, `theorem1_radial`,
-    /// `theorem1_angular_paper`, `angular_sound`, `theorem2_s0`, `remark1_nonempty`.
+    /// `theorem1_angular_paper`, `angular_sound`, `theorem2_s0`, `remark1_nonempty`,
+    /// `omega_ties`.
     pub id: &'static str,
     /// Human title.
     pub title: &'static str,
@@ -69,21 +70,62 @@ pub struct TheoremResult {
     pub detail: String,
 }
 
-/// Theorem 3: `E[T] <= Δ²/8 · N(N²-1)(N-1)/4` gossip steps.
+/// Theorem 3, the expected number of gossip steps to converge, in two forms.
+///
+/// Write `B(Δ) = Δ²/8 · N(N²-1)(N-1)/4` (Kashyap, Başar and Srikant's bound for quantized
+/// averaging on a chain whose values span at most `Δ`). The paper bounds each coordinate's
+/// convergence time by `B` of that coordinate's span and states `E[T] <= B(max(Δ_r, Δ_θ))`
+/// ([`Theorem3::bound_steps`]). That is not proven for the swarm: the swarm has converged only
+/// when both coordinates have, `T = max(T_r, T_θ)`, and `E[max(T_r, T_θ)]` can exceed
+/// `max(E[T_r], E[T_θ])`. What is proven is
+/// `E[T] = E[max(T_r, T_θ)] <= E[T_r + T_θ] = E[T_r] + E[T_θ] <= B(Δ_r) + B(Δ_θ)`
+/// ([`Theorem3::proven_bound_steps`]). The per-coordinate bounds hold under the shared schedule:
+/// both coordinates move in the same gossip steps, but each coordinate's offsets evolve by
+/// eq. 5 from their own values and the drawn pair alone, and the pairs are drawn independently
+/// of the state, so each coordinate by itself is the quantized averaging chain the per-coordinate
+/// bound is about (docs/model.md §1, Theorem 3).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Theorem3 {
-    /// `Δ = max(I(d_max) - I(d_min), M - 1)`.
+    /// `Δ = max(I(d_max) - I(d_min), M - 1)`, the paper's single span.
     pub delta: i64,
-    /// `I(d_max) - I(d_min)`.
+    /// `Δ_r = I(d_max) - I(d_min)`.
     pub radial_span: i64,
-    /// `M - 1`.
+    /// `Δ_θ = M - 1`.
     pub angular_span: i64,
     /// Number of followers `N`.
     pub followers: usize,
-    /// `Δ²/8 · N(N²-1)(N-1)/4`, the bound on the expected number of gossip steps.
+    /// The paper's statement `B(Δ) = Δ²/8 · N(N²-1)(N-1)/4` with `Δ = max(Δ_r, Δ_θ)`: it bounds
+    /// each coordinate's expected convergence time, NOT proven for the swarm (both coordinates).
     pub bound_steps: f64,
-    /// Whether the bound applies (the verdict is `guaranteed`).
+    /// `B(Δ_r)`: the bound on `E[T_r]`, the radial offsets' expected convergence time.
+    pub radial_bound_steps: f64,
+    /// `B(Δ_θ)`: the bound on `E[T_θ]`, the angular offsets' expected convergence time.
+    pub angular_bound_steps: f64,
+    /// `B(Δ_r) + B(Δ_θ)`: the proven bound on the swarm's expected number of gossip steps
+    /// `E[max(T_r, T_θ)]`.
+    pub proven_bound_steps: f64,
+    /// Whether the bounds apply (the verdict is `guaranteed`).
     pub applies: bool,
+}
+
+impl Theorem3 {
+    /// Theorem 3 for spans `Δ_r`, `Δ_θ` and `n` followers (`applies` false).
+    pub fn new(radial_span: i64, angular_span: i64, n: usize) -> Self {
+        let delta = radial_span.max(angular_span);
+        let radial_bound_steps = theorem3_bound(radial_span, n);
+        let angular_bound_steps = theorem3_bound(angular_span, n);
+        Self {
+            delta,
+            radial_span,
+            angular_span,
+            followers: n,
+            bound_steps: theorem3_bound(delta, n),
+            radial_bound_steps,
+            angular_bound_steps,
+            proven_bound_steps: radial_bound_steps + angular_bound_steps,
+            applies: false,
+        }
+    }
 }
 
 /// All checks and the verdict.
@@ -121,7 +163,7 @@ impl CheckReport {
     }
 }
 
-/// Theorem 3's bound for `n` followers and span `delta`.
+/// `B(Δ) = Δ²/8 · N(N²-1)(N-1)/4` for `n` followers and span `delta` (see [`Theorem3`]).
 pub fn theorem3_bound(delta: i64, n: usize) -> f64 {
     let d = delta as f64;
     let n = n as f64;
@@ -149,15 +191,7 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
         .unwrap_or(i64::MAX / 4);
     let radial_span = i_d_max - i_d_min;
     let angular_span = i64::from(m) - 1;
-    let delta = radial_span.max(angular_span);
-    let mut theorem3 = Theorem3 {
-        delta,
-        radial_span,
-        angular_span,
-        followers: n,
-        bound_steps: theorem3_bound(delta, n),
-        applies: false,
-    };
+    let mut theorem3 = Theorem3::new(radial_span, angular_span, n);
 
     if n != input.initial.len() || n < 2 {
         reasons.push(format!(
@@ -385,13 +419,35 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
         ));
     }
 
+    // Ties of ω (information: the runtime's rule handles them, docs/model.md §1).
+    let max_d = radial_span.max(i64::from(m)).clamp(1, 1 << 16);
+    let tie = input.omega.first_tie(max_d);
+    theorems.push(TheoremResult {
+        id: "omega_ties",
+        title: "ω gives no ties (ω·d never a half-integer for a difference d this scenario can have)",
+        holds: tie.is_none(),
+        required: false,
+        detail: match tie {
+            None => format!(
+                "ω = {} · d is never a half-integer for d in 1..={max_d}",
+                input.omega
+            ),
+            Some(d) => format!(
+                "ω = {w} has ties: ω · {d} = {} is a half-integer (d in 1..={max_d} = max(I(d_max) - I(d_min), M)); every step is rounded from the agent's own cell, halves away from zero (round(±{}) = ±{}), which keeps Σ z; eq. 4 read as rounding the new position would differ there (docs/model.md §1)",
+                input.omega.get() * d as f64,
+                input.omega.get() * d as f64,
+                input.omega.round_times(d),
+                w = input.omega,
+            ),
+        },
+    });
+
     let verdict = if reasons.is_empty() {
         Verdict::Guaranteed
     } else {
         Verdict::NotGuaranteed
     };
     theorem3.applies = verdict == Verdict::Guaranteed;
-    let _ = input.omega;
     CheckReport {
         verdict,
         reasons,
@@ -440,6 +496,46 @@ mod tests {
         // Δ = max(I(20) - I(2), 15) = max(13 - 3, 15) = 15.
         assert_eq!(r.theorem3.delta, 15);
         assert!((r.theorem3.bound_steps - 225.0 / 8.0 * (3.0 * 8.0 * 2.0) / 4.0).abs() < 1e-9);
+        Ok(())
+    }
+
+    #[test]
+    fn the_proven_theorem3_bound_is_the_sum_of_the_two_coordinates_bounds()
+    -> Result<(), crate::QuantizerError> {
+        let q = LogPolarQuantizer::new(1.25, 16)?;
+        let t = [Cell::new(7, 0); 3];
+        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &t));
+        let t3 = &r.theorem3;
+        // Δ_r = 10, Δ_θ = 15, N = 3: N(N²-1)(N-1)/4 = 12.
+        assert_eq!((t3.radial_span, t3.angular_span), (10, 15));
+        assert!((t3.radial_bound_steps - 100.0 / 8.0 * 12.0).abs() < 1e-9);
+        assert!((t3.angular_bound_steps - 225.0 / 8.0 * 12.0).abs() < 1e-9);
+        assert!((t3.proven_bound_steps - 325.0 / 8.0 * 12.0).abs() < 1e-9);
+        assert!(t3.proven_bound_steps > t3.bound_steps);
+        Ok(())
+    }
+
+    #[test]
+    fn an_omega_with_ties_is_mentioned_and_one_without_is_not()
+    -> Result<(), Box<dyn std::error::Error>> {
+        let q = LogPolarQuantizer::new(1.25, 16)?;
+        let t = [Cell::new(7, 0); 2];
+        let mut i = input(q, AngleUpdate::ShortestArc, &t, &t);
+        let r = check(&i);
+        assert!(
+            r.get("omega_ties").is_some_and(|t| t.holds),
+            "ω = 0.6 has no ties"
+        );
+        i.omega = Omega::new(0.625)?;
+        let r = check(&i);
+        let ties = r.get("omega_ties").ok_or("no omega_ties check")?;
+        assert!(!ties.holds && !ties.required);
+        assert!(ties.detail.contains("ω · 4 = 2.5"), "{}", ties.detail);
+        assert_eq!(
+            r.verdict,
+            Verdict::Guaranteed,
+            "ties do not change the verdict"
+        );
         Ok(())
     }
 

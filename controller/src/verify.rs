@@ -733,8 +733,21 @@ mod tests {
         Ok(())
     }
 
+    /// What [`no_guaranteed_state_fails`] found in one box.
+    struct BoxFindings {
+        guaranteed: usize,
+        /// Guaranteed states with a non-zero radial and a non-zero angular offset.
+        both_active: usize,
+        /// Guaranteed states whose exact `E[T]` exceeds the paper's `B(max(Δ_r, Δ_θ))`.
+        above_paper_bound: usize,
+        /// Largest `E[T] / (B(Δ_r) + B(Δ_θ))` over the guaranteed states.
+        worst_ratio: f64,
+    }
+
     /// Runs the verifier over every state of a box and checks that every state the theorem
-    /// checks call `guaranteed` converges almost surely and stays safe.
+    /// checks call `guaranteed` converges almost surely, stays safe, and needs in expectation
+    /// at most the proven Theorem 3 bound `B(Δ_r) + B(Δ_θ)` gossip steps to reach the target in
+    /// both coordinates (the verifier's absorbing state is `z = 0` in both).
     fn no_guaranteed_state_fails(
         n: usize,
         m: u32,
@@ -743,7 +756,7 @@ mod tests {
         k_target: i32,
         d_min: f64,
         d_max: f64,
-    ) -> Result<usize, Box<dyn std::error::Error>> {
+    ) -> Result<BoxFindings, Box<dyn std::error::Error>> {
         let q = LogPolarQuantizer::new(1.25, m)?;
         let targets: Vec<Cell> = (0..n)
             .map(|i| Cell::new(k_target + i as i32 % 2, (i as u32 * 3) % m))
@@ -753,7 +766,12 @@ mod tests {
         p.d_min = d_min;
         p.d_max = d_max;
         let report = verify(&p)?;
-        let mut guaranteed = 0;
+        let mut found = BoxFindings {
+            guaranteed: 0,
+            both_active: 0,
+            above_paper_bound: 0,
+            worst_ratio: 0.0,
+        };
         for v in &report.per_initial {
             let cells = v.state.to_cells(&q, &targets);
             let c = check(&CheckInput {
@@ -767,29 +785,38 @@ mod tests {
                 snap_displacements_m: &[],
             });
             if c.verdict == Verdict::Guaranteed {
-                guaranteed += 1;
+                found.guaranteed += 1;
                 assert!(
                     v.converges,
                     "guaranteed but does not converge: {:?}",
                     v.state
                 );
                 assert!(v.safe, "guaranteed but unsafe: {:?}", v.state);
+                let e = v.expected_steps.ok_or("guaranteed, finite E[T] expected")?;
+                let t3 = &c.theorem3;
                 assert!(
-                    v.expected_steps
-                        .is_some_and(|e| e <= c.theorem3.bound_steps + 1e-9),
-                    "expected steps {:?} above Theorem 3's bound {}",
-                    v.expected_steps,
-                    c.theorem3.bound_steps
+                    e <= t3.proven_bound_steps + 1e-9,
+                    "state {:?}: exact E[T] {e} above the proven Theorem 3 bound B(Δ_r) + B(Δ_θ) = {} + {} = {}",
+                    v.state,
+                    t3.radial_bound_steps,
+                    t3.angular_bound_steps,
+                    t3.proven_bound_steps
                 );
+                found.both_active += usize::from(
+                    v.state.radial.iter().any(|&r| r != 0)
+                        && v.state.angular.iter().any(|&a| a != 0),
+                );
+                found.above_paper_bound += usize::from(e > t3.bound_steps + 1e-9);
+                found.worst_ratio = found.worst_ratio.max(e / t3.proven_bound_steps);
             }
         }
         // Some states must be unsafe or stuck, else the box tests nothing.
         assert!(report.unsafe_states > 0 || report.stuck_states > 0);
-        Ok(guaranteed)
+        Ok(found)
     }
 
     #[test]
-    fn no_guaranteed_state_of_small_boxes_fails_to_converge_or_to_stay_safe()
+    fn no_guaranteed_state_of_small_boxes_fails_to_converge_to_stay_safe_or_to_meet_theorem3()
     -> Result<(), Box<dyn std::error::Error>> {
         // I(2) = 3, I(20) = 13 for a = 1.25; targets at k = 5, 6 put the box edges outside S_0.
         for (n, m, update) in [
@@ -800,8 +827,26 @@ mod tests {
             (4, 4, AngleUpdate::ShortestArc),
             (4, 3, AngleUpdate::Paper),
         ] {
-            let g = no_guaranteed_state_fails(n, m, 3, update, 5, 2.0, 20.0)?;
-            assert!(g > 0, "no guaranteed state in the box n={n} m={m} {update}");
+            let f = no_guaranteed_state_fails(n, m, 3, update, 5, 2.0, 20.0)?;
+            assert!(
+                f.guaranteed > 0,
+                "no guaranteed state in the box n={n} m={m} {update}"
+            );
+            // Under shortest-arc with M > 4 (a lift window of 2 fits below M/2) the box holds
+            // guaranteed states moving in both coordinates.
+            if update == AngleUpdate::ShortestArc && m > 4 {
+                assert!(
+                    f.both_active > 0,
+                    "n={n} m={m}: no state with both coordinates active"
+                );
+            }
+            // The paper's single-span bound is not proven for the swarm, but on these boxes it is
+            // never exceeded either (the boxes are far from the worst case): recorded, not assumed.
+            assert_eq!(f.above_paper_bound, 0, "n={n} m={m} {update}");
+            eprintln!(
+                "n={n} M={m} {update}: {} guaranteed ({} both coordinates active), E[T] at most {:.4} of B(Δ_r) + B(Δ_θ), {} above the paper's B(max)",
+                f.guaranteed, f.both_active, f.worst_ratio, f.above_paper_bound
+            );
         }
         Ok(())
     }

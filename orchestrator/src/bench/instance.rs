@@ -226,14 +226,7 @@ impl Instance {
             radial_window: 0,
             angular_window: 0,
             outside_radial_window: 0,
-            theorem3: Theorem3 {
-                delta: 0,
-                radial_span: 0,
-                angular_span: 0,
-                followers: n,
-                bound_steps: 0.0,
-                applies: false,
-            },
+            theorem3: Theorem3::new(0, 0, n),
             scenario,
         };
         let at_target = inst.check(&zero);
