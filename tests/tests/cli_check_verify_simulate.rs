@@ -261,3 +261,115 @@ fn verify_over_a_box_finds_no_guaranteed_state_that_fails() {
             .is_some_and(|c| c < 7 * 7 * 8 * 8)
     );
 }
+
+/// Three followers, `M = 8`, shortest-arc: the box holds guaranteed states that move in both
+/// coordinates, so Theorem 3 is held against the time to converge in both.
+const BOTH_COORDINATES: &str = r#"name = "box-both-coordinates"
+seed = 2
+
+[swarm]
+followers = 3
+
+[quantizer]
+step_radius = 1.25
+sectors = 8
+omega = 0.6
+angle_update = "shortest-arc"
+
+[safety]
+d_min = 2.0
+d_max = 20.0
+
+[formation]
+shape = "explicit"
+targets = [{ k = 7, s = 0 }, { k = 7, s = 0 }, { k = 7, s = 0 }]
+
+[initial]
+kind = "explicit"
+z_radial = [1, -1, 0]
+z_angular = [0, 1, 7]
+"#;
+
+#[test]
+fn verify_over_a_box_holds_every_guaranteed_state_to_the_proven_theorem3_bound() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = broken(dir.path(), "both.toml", BOTH_COORDINATES);
+    let out = swarm(&["verify", "--json", "--box", "3", &path]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let v = json(&out);
+    let b = &v["box"];
+    assert_eq!(b["initial_states"], 7 * 7 * 7 * 8 * 8 * 8);
+    assert!(
+        b["guaranteed_both_coordinates_active"]
+            .as_u64()
+            .is_some_and(|g| g > 0),
+        "{b}"
+    );
+    // B(Δ) = Δ²/8 · N(N²-1)(N-1)/4 with N = 3 (factor 12): Δ_r = I(20) - I(2) = 10, Δ_θ = 7.
+    let proven = b["theorem3_proven_bound_steps"]
+        .as_f64()
+        .expect("proven bound");
+    assert!(
+        (proven - (100.0 + 49.0) / 8.0 * 12.0).abs() < 1e-9,
+        "{proven}"
+    );
+    assert!((b["theorem3_bound_steps"].as_f64().unwrap_or(0.0) - 100.0 / 8.0 * 12.0).abs() < 1e-9);
+    let worst = b["max_expected_steps_guaranteed"]
+        .as_f64()
+        .expect("finite E[T]");
+    assert!(worst > 0.0 && worst <= proven, "{worst} vs {proven}");
+    assert_eq!(b["above_proven_bound"], 0);
+    assert_eq!(b["guaranteed_failing"], 0);
+    // The paper's single-span bound is not proven, and on this box it is not exceeded either.
+    assert_eq!(b["above_paper_bound"], 0);
+
+    // The single-state report says the exact E[T] is within the proven bound.
+    let out = swarm(&["verify", &path]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("is within the proven bound"), "{text}");
+    assert!(text.contains("not proven for the swarm"), "{text}");
+}
+
+#[test]
+fn check_says_in_the_verdict_line_when_snapping_moved_a_target_far_and_mentions_ties() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    // a = 2 (radii 1, 2, 4, 8, ...): targets at 8 m are lattice points; follower 2's at 5.6 m
+    // snaps to 4 m, a move of 1.6 m, 29 % of its distance. ω = 0.625 = 5/8 has ties at d = 4.
+    let text = BOTH_COORDINATES
+        .replace("step_radius = 1.25", "step_radius = 2.0")
+        .replace("omega = 0.6", "omega = 0.625")
+        .replace(
+            "targets = [{ k = 7, s = 0 }, { k = 7, s = 0 }, { k = 7, s = 0 }]",
+            "targets = [{ r = 8.0, theta_deg = 0.0 }, { r = 5.6, theta_deg = 0.0 }, { r = 8.0, theta_deg = 0.0 }]",
+        )
+        .replace("d_min = 2.0", "d_min = 1.0")
+        .replace("d_max = 20.0", "d_max = 40.0")
+        .replace("z_radial = [1, -1, 0]", "z_radial = [0, 0, 0]");
+    let path = broken(dir.path(), "snap.toml", &text);
+    let out = swarm(&["check", &path]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let verdict = stdout
+        .lines()
+        .find(|l| l.starts_with("verdict"))
+        .unwrap_or_else(|| panic!("no verdict line: {stdout}{}", stderr(&out)));
+    assert!(
+        verdict.contains("follower 2") && verdict.contains("more than 10 %"),
+        "{verdict}"
+    );
+    assert!(!verdict.contains("follower 1"), "{verdict}");
+    assert!(
+        stdout.contains("ω = 0.625 has ties: ω · 4 = 2.5"),
+        "{stdout}"
+    );
+    let v = json(&swarm(&["check", "--json", &path]));
+    let large = v["large_snaps"].as_array().expect("large_snaps");
+    assert_eq!(large.len(), 1, "{large:?}");
+    assert_eq!(large[0]["follower"], 2);
+    assert!(large[0]["fraction"].as_f64().is_some_and(|f| f > 0.1));
+    let ties = v["theorems"]
+        .as_array()
+        .and_then(|t| t.iter().find(|t| t["id"] == "omega_ties"))
+        .expect("omega_ties");
+    assert_eq!(ties["holds"], false);
+}

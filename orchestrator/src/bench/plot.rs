@@ -1,4 +1,4 @@
-//! The log-log plot (PNG and SVG): measured steps against N, Theorem 3's bound, the exact
+//! The log-log plot (PNG and SVG): measured steps against N, Theorem 3's bounds, the exact
 //! values, a `c · N³ ln N` reference, with the fitted slopes in the legend.
 
 use super::instance::Variant;
@@ -86,6 +86,7 @@ fn draw<DB: DrawingBackend>(
             r.stats.mean,
             r.stats.p95,
             r.bound,
+            r.bound_proven,
             r.exact.unwrap_or(r.stats.mean),
         ] {
             if v > 0.0 && v.is_finite() {
@@ -125,29 +126,50 @@ fn draw<DB: DrawingBackend>(
     let red = RGBColor(214, 39, 40);
     let grey = RGBColor(110, 110, 110);
 
-    // Theorem 3's bound (over every N with an inside row).
-    let mut bound_pts: Vec<(f64, f64)> = plotted
+    // Theorem 3 (over every N with an inside row): the bound proven for the swarm,
+    // B(Δ_r) + B(Δ_θ), solid; the paper's B(max(Δ_r, Δ_θ)), which bounds each coordinate's time
+    // but is not proven for both together, dashed.
+    let mut inside: Vec<&&Row> = plotted
         .iter()
         .filter(|r| r.variant == Variant::Inside)
-        .map(|r| (r.n as f64, r.bound))
         .collect();
-    bound_pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-    bound_pts.dedup_by(|a, b| a.0 == b.0);
-    if !bound_pts.is_empty() {
+    inside.sort_by_key(|r| r.n);
+    inside.dedup_by_key(|r| r.n);
+    if let Some(first) = inside.first() {
         let slope = fits
             .iter()
             .find(|f| f.variant == Variant::Inside)
             .and_then(|f| f.bound)
             .map(|b| format!(", slope {:.2}", b.slope))
             .unwrap_or_default();
+        let proven: Vec<(f64, f64)> = inside
+            .iter()
+            .map(|r| (r.n as f64, r.bound_proven))
+            .collect();
+        let paper: Vec<(f64, f64)> = inside.iter().map(|r| (r.n as f64, r.bound)).collect();
         chart
-            .draw_series(LineSeries::new(bound_pts.clone(), red.stroke_width(3)))
+            .draw_series(LineSeries::new(proven, red.stroke_width(3)))
             .map_err(|x| e(&x))?
             .label(format!(
-                "Theorem 3 bound Δ²/8 · N(N²−1)(N−1)/4, Δ = {}{slope}",
-                plotted.first().map_or(0, |r| r.delta)
+                "Theorem 3, proven for the swarm: E[T] ≤ E[T_r] + E[T_θ] ≤ B(Δ_r) + B(Δ_θ), Δ_r = {}, Δ_θ = {}{slope}",
+                first.radial_span, first.angular_span
             ))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], red.stroke_width(3)));
+        chart
+            .draw_series(DashedLineSeries::new(paper, 10, 7, red.stroke_width(2)))
+            .map_err(|x| e(&x))?
+            .label(format!(
+                "paper's B(Δ) = Δ²/8 · N(N²−1)(N−1)/4, Δ = max = {}: per coordinate, not proven for both",
+                first.delta
+            ))
+            .legend(move |(x, y)| {
+                plotters::element::DashedPathElement::new(
+                    vec![(x, y), (x + 30, y)],
+                    6,
+                    4,
+                    red.stroke_width(2),
+                )
+            });
     }
 
     let styles = [

@@ -74,10 +74,17 @@ pub struct Row {
     pub frac_guard_ended: f64,
     /// Fraction of drawn initial states the theorem checks call `guaranteed`.
     pub frac_guaranteed: f64,
-    /// Theorem 3's bound on `E[T]` for this instance.
+    /// Theorem 3's bound as the paper states it, `B(max(Δ_r, Δ_θ))`: it bounds each
+    /// coordinate's expected convergence time, not proven for the swarm (both coordinates).
     pub bound: f64,
-    /// `Δ` of Theorem 3.
+    /// The bound proven for the swarm, `B(Δ_r) + B(Δ_θ)` (`controller::theorems::Theorem3`).
+    pub bound_proven: f64,
+    /// `Δ` of Theorem 3 (the paper's single span, `max(Δ_r, Δ_θ)`).
     pub delta: i64,
+    /// `Δ_r = I(d_max) - I(d_min)`.
+    pub radial_span: i64,
+    /// `Δ_θ = M - 1`.
+    pub angular_span: i64,
     /// Whether the bound applies to the row's initial states (every one guaranteed).
     pub bound_applies: bool,
     /// `bound / mean`: how loose Theorem 3 is.
@@ -148,7 +155,10 @@ impl Row {
             frac_guard_ended: frac(&|r| matches!(r.outcome, "unsafe" | "held" | "diverged")),
             frac_guaranteed,
             bound: inst.theorem3.bound_steps,
+            bound_proven: inst.theorem3.proven_bound_steps,
             delta: inst.theorem3.delta,
+            radial_span: inst.theorem3.radial_span,
+            angular_span: inst.theorem3.angular_span,
             bound_applies: frac_guaranteed == 1.0,
             bound_over_mean: inst.theorem3.bound_steps / stats.mean,
             exact: None,
@@ -246,7 +256,7 @@ pub fn fits(rows: &[Row]) -> Vec<SeriesFit> {
 }
 
 /// The CSV header.
-pub const CSV_HEADER: [&str; 33] = [
+pub const CSV_HEADER: [&str; 34] = [
     "mode",
     "variant",
     "n",
@@ -264,6 +274,7 @@ pub const CSV_HEADER: [&str; 33] = [
     "frac_guard_ended",
     "frac_guaranteed",
     "bound_theorem3",
+    "bound_proven",
     "delta",
     "bound_applies",
     "bound_over_mean",
@@ -314,6 +325,7 @@ pub fn write_csv(path: &Path, rows: &[Row]) -> Result<(), OutputError> {
             r.frac_guard_ended.to_string(),
             r.frac_guaranteed.to_string(),
             r.bound.to_string(),
+            r.bound_proven.to_string(),
             r.delta.to_string(),
             r.bound_applies.to_string(),
             r.bound_over_mean.to_string(),
@@ -404,18 +416,18 @@ pub fn table_text(rows: &[Row], fits: &[SeriesFit]) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "| mode | variant | N | trials | mean | median | p95 | max | not conv. | Theorem 3 bound | bound/mean | exact E[T] | z | mean/(N³lnN) | wall/round |"
+        "| mode | variant | N | trials | mean | median | p95 | max | not conv. | paper's bound | proven bound | bound/mean | exact E[T] | z | mean/(N³lnN) | wall/round |"
     );
     let _ = writeln!(
         o,
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     for r in rows {
         let s = &r.stats;
         let not_conv = 1.0 - r.frac_target;
         let _ = writeln!(
             o,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {}{} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {}{} | {}{} | {} | {} | {} | {} | {} |",
             r.mode.name(),
             r.variant.name(),
             r.n,
@@ -435,6 +447,8 @@ pub fn table_text(rows: &[Row], fits: &[SeriesFit]) -> String {
                 )
             },
             sig(r.bound),
+            if r.bound_applies { "" } else { " (n/a)" },
+            sig(r.bound_proven),
             if r.bound_applies { "" } else { " (n/a)" },
             sig(r.bound_over_mean),
             r.exact.map(sig).unwrap_or_else(|| "-".into()),

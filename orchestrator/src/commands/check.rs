@@ -24,11 +24,21 @@ pub struct CheckArgs {
 pub fn run(args: &CheckArgs) -> CommandResult {
     let scenario = load(args.scenario.as_deref())?;
     let report = check_scenario(&scenario);
+    let large = large_snaps(&scenario);
     if args.json {
         let mut v = check_scenario_json(&scenario);
         merge(
             &mut v,
             check_json(&report).context("encoding the report as JSON")?,
+        );
+        merge(
+            &mut v,
+            json!({ "large_snaps": large.iter().map(|l| json!({
+                "follower": l.follower,
+                "displacement_m": l.displacement_m,
+                "distance_m": l.distance_m,
+                "fraction": l.fraction(),
+            })).collect::<Vec<_>>() }),
         );
         println!(
             "{}",
@@ -36,7 +46,7 @@ pub fn run(args: &CheckArgs) -> CommandResult {
         );
     } else {
         print!("{}", scenario_text(&scenario));
-        print!("{}", check_text(&report));
+        print!("{}", check_text(&report, &large));
     }
     Ok(match report.verdict {
         Verdict::Guaranteed => ExitCode::SUCCESS,
@@ -69,6 +79,44 @@ pub fn check_scenario(s: &Scenario) -> CheckReport {
         initial: &s.initial.cells,
         snap_displacements_m: &displacements,
     })
+}
+
+/// Snapping moves a target by more than this fraction of its distance: `check` says so in its
+/// verdict line.
+pub const LARGE_SNAP_FRACTION: f64 = 0.10;
+
+/// A target that snapping to the lattice moved by more than [`LARGE_SNAP_FRACTION`] of its
+/// distance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LargeSnap {
+    /// Follower number (1-based).
+    pub follower: usize,
+    /// How far the target moved, metres.
+    pub displacement_m: f64,
+    /// The target's distance as given, metres.
+    pub distance_m: f64,
+}
+
+impl LargeSnap {
+    /// `displacement_m / distance_m`.
+    pub fn fraction(&self) -> f64 {
+        self.displacement_m / self.distance_m
+    }
+}
+
+/// The targets of `s` that snapping moved by more than [`LARGE_SNAP_FRACTION`] of their distance.
+pub fn large_snaps(s: &Scenario) -> Vec<LargeSnap> {
+    s.formation
+        .targets
+        .iter()
+        .enumerate()
+        .map(|(i, t)| LargeSnap {
+            follower: i + 1,
+            displacement_m: t.displacement_m,
+            distance_m: t.given.r,
+        })
+        .filter(|l| l.displacement_m > LARGE_SNAP_FRACTION * l.distance_m)
+        .collect()
 }
 
 pub(crate) fn merge(into: &mut Value, from: Value) {
@@ -173,7 +221,39 @@ pub(crate) fn scenario_text(s: &Scenario) -> String {
     o
 }
 
-fn check_text(r: &CheckReport) -> String {
+/// The Theorem 3 lines of `check` (and `verify`): each coordinate's bound, the bound proven for
+/// the swarm, and the paper's single-span bound, saying which is which.
+pub(crate) fn theorem3_text(t3: &controller::theorems::Theorem3) -> String {
+    use std::fmt::Write;
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "Theorem 3  B(Δ) = Δ²/8 · N(N²-1)(N-1)/4 gossip steps, N = {}; per coordinate: E[T_r] <= B(Δ_r = I(d_max) - I(d_min) = {}) = {:.1}, E[T_θ] <= B(Δ_θ = M - 1 = {}) = {:.1}",
+        t3.followers,
+        t3.radial_span,
+        t3.radial_bound_steps,
+        t3.angular_span,
+        t3.angular_bound_steps
+    );
+    let _ = writeln!(
+        o,
+        "           swarm (both coordinates): E[T] = E[max(T_r, T_θ)] <= E[T_r] + E[T_θ] <= {:.1} gossip steps (proven){}",
+        t3.proven_bound_steps,
+        if t3.applies {
+            ""
+        } else {
+            " (does not apply: not guaranteed)"
+        }
+    );
+    let _ = writeln!(
+        o,
+        "           the paper's B(max(Δ_r, Δ_θ)) = B({}) = {:.1} bounds each coordinate, not both together: not proven for the swarm",
+        t3.delta, t3.bound_steps
+    );
+    o
+}
+
+fn check_text(r: &CheckReport, large: &[LargeSnap]) -> String {
     use std::fmt::Write;
     let mut o = String::new();
     let _ = writeln!(o, "checks");
@@ -186,21 +266,32 @@ fn check_text(r: &CheckReport) -> String {
         let _ = writeln!(o, "  [{mark}] {}", t.title);
         let _ = writeln!(o, "         {}", t.detail);
     }
-    let t3 = &r.theorem3;
-    let _ = writeln!(
-        o,
-        "Theorem 3  Δ = max(I(d_max) - I(d_min), M - 1) = max({}, {}) = {}; E[T] <= Δ²/8 · N(N²-1)(N-1)/4 = {:.1} gossip steps{}",
-        t3.radial_span,
-        t3.angular_span,
-        t3.delta,
-        t3.bound_steps,
-        if t3.applies {
-            ""
-        } else {
-            " (does not apply: not guaranteed)"
-        }
-    );
-    let _ = writeln!(o, "verdict    {}", r.verdict.name());
+    o.push_str(&theorem3_text(&r.theorem3));
+    let snaps = if large.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " for the snapped targets: snapping moved {} by more than {:.0} % of the distance ({})",
+            if large.len() == 1 {
+                "one target".to_string()
+            } else {
+                format!("{} targets", large.len())
+            },
+            100.0 * LARGE_SNAP_FRACTION,
+            large
+                .iter()
+                .map(|l| format!(
+                    "follower {}: {:.3} m of {:.3} m, {:.0} %",
+                    l.follower,
+                    l.displacement_m,
+                    l.distance_m,
+                    100.0 * l.fraction()
+                ))
+                .collect::<Vec<_>>()
+                .join("; ")
+        )
+    };
+    let _ = writeln!(o, "verdict    {}{snaps}", r.verdict.name());
     for reason in &r.reasons {
         let _ = writeln!(o, "  - {reason}");
     }
@@ -263,11 +354,14 @@ mod tests {
         assert_eq!(
             keys(&v["theorem3"]),
             [
+                "angular_bound_steps",
                 "angular_span",
                 "applies",
                 "bound_steps",
                 "delta",
                 "followers",
+                "proven_bound_steps",
+                "radial_bound_steps",
                 "radial_span"
             ]
         );

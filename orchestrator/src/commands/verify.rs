@@ -3,10 +3,13 @@
 //!
 //! Exit code 0 when it converges almost surely and stays safe, 1 otherwise, 2 on bad input or
 //! a state space over the limit. With `--box R`: exit code 0 when no state that `check` calls
-//! `guaranteed` fails.
+//! `guaranteed` fails to converge, to stay safe, or to reach the target in both coordinates
+//! within Theorem 3's proven bound `B(Δ_r) + B(Δ_θ)` expected steps.
 
 use super::CommandResult;
-use super::check::{check_scenario, check_scenario_json, load, merge, scenario_text};
+use super::check::{
+    check_scenario, check_scenario_json, load, merge, scenario_text, theorem3_text,
+};
 use anyhow::Context;
 use controller::verify::{DEFAULT_MAX_STATES, VerifyProblem, VerifyReport, verify};
 use controller::zsystem::{ZState, ZSystem};
@@ -58,7 +61,12 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
         merge(&mut v, report_json(&report, elapsed));
         merge(
             &mut v,
-            json!({ "check_verdict": check.verdict.name(), "theorem3_bound_steps": check.theorem3.bound_steps }),
+            json!({
+                "check_verdict": check.verdict.name(),
+                "theorem3_bound_steps": check.theorem3.bound_steps,
+                "theorem3_proven_bound_steps": check.theorem3.proven_bound_steps,
+                "within_proven_bound": report.expected_steps.map(|e| e <= check.theorem3.proven_bound_steps),
+            }),
         );
         println!(
             "{}",
@@ -67,11 +75,19 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
     } else {
         print!("{}", scenario_text(&s));
         print!("{}", report_text(&report, elapsed));
-        println!(
-            "check      verdict {} ; Theorem 3 bound {:.1} steps",
-            check.verdict.name(),
-            check.theorem3.bound_steps
-        );
+        println!("check      verdict {}", check.verdict.name());
+        print!("{}", theorem3_text(&check.theorem3));
+        if let Some(e) = report.expected_steps {
+            println!(
+                "           exact E[T] {e:.6} is {} the proven bound {:.1}",
+                if e <= check.theorem3.proven_bound_steps {
+                    "within"
+                } else {
+                    "ABOVE"
+                },
+                check.theorem3.proven_bound_steps
+            );
+        }
     }
     Ok(if report.converges && report.safe {
         ExitCode::SUCCESS
@@ -110,6 +126,12 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
     let elapsed = started.elapsed().as_secs_f64();
     let (mut guaranteed, mut failing, mut converging, mut safe) = (0usize, 0usize, 0usize, 0usize);
     let mut first_failing = None;
+    // Theorem 3 on the guaranteed states: the exact E[T] (to z = 0 in both coordinates) against
+    // the proven B(Δ_r) + B(Δ_θ) and the paper's B(max(Δ_r, Δ_θ)).
+    let (mut both_active, mut above_proven, mut above_paper) = (0usize, 0usize, 0usize);
+    let (mut first_above_proven, mut first_above_paper) = (None, None);
+    let mut worst: Option<(f64, ZState)> = None;
+    let mut theorem3 = None;
     for v in &report.per_initial {
         converging += usize::from(v.converges);
         safe += usize::from(v.safe);
@@ -126,7 +148,25 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
         });
         if c.verdict == controller::theorems::Verdict::Guaranteed {
             guaranteed += 1;
-            if !(v.converges && v.safe) {
+            both_active += usize::from(
+                v.state.radial.iter().any(|&r| r != 0) && v.state.angular.iter().any(|&a| a != 0),
+            );
+            let e = v.expected_steps.unwrap_or(f64::INFINITY);
+            let t3 = &c.theorem3;
+            let over_proven = e > t3.proven_bound_steps;
+            if over_proven {
+                above_proven += 1;
+                first_above_proven.get_or_insert_with(|| v.state.clone());
+            }
+            if e > t3.bound_steps {
+                above_paper += 1;
+                first_above_paper.get_or_insert_with(|| v.state.clone());
+            }
+            if worst.as_ref().is_none_or(|(w, _)| e > *w) {
+                worst = Some((e, v.state.clone()));
+            }
+            theorem3.get_or_insert_with(|| c.theorem3.clone());
+            if !(v.converges && v.safe) || over_proven {
                 failing += 1;
                 first_failing.get_or_insert_with(|| v.state.clone());
             }
@@ -146,6 +186,15 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
                     "guaranteed": guaranteed,
                     "guaranteed_failing": failing,
                     "example_guaranteed_failing": first_failing,
+                    "guaranteed_both_coordinates_active": both_active,
+                    "max_expected_steps_guaranteed": worst.as_ref().map(|(e, _)| *e),
+                    "example_max_expected_steps": worst.as_ref().map(|(_, s)| s),
+                    "theorem3_proven_bound_steps": theorem3.as_ref().map(|t| t.proven_bound_steps),
+                    "theorem3_bound_steps": theorem3.as_ref().map(|t| t.bound_steps),
+                    "above_proven_bound": above_proven,
+                    "example_above_proven_bound": first_above_proven,
+                    "above_paper_bound": above_paper,
+                    "example_above_paper_bound": first_above_paper,
                 },
                 "states": report.states,
                 "transitions": report.transitions,
@@ -166,12 +215,30 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
             "converge   {converging} of {initial_states} almost surely; safe {safe} of {initial_states}"
         );
         println!(
-            "check      {guaranteed} called guaranteed; {failing} of them fail to converge or to stay safe{}",
+            "check      {guaranteed} called guaranteed ({both_active} with both coordinates away from the target); {failing} of them fail to converge, to stay safe or to meet Theorem 3's proven bound{}",
             first_failing
                 .as_ref()
                 .map(|f| format!(" (e.g. z_r = {:?}, z_θ = {:?})", f.radial, f.angular))
                 .unwrap_or_default()
         );
+        if let (Some(t3), Some((e, w))) = (&theorem3, &worst) {
+            println!(
+                "Theorem 3  exact E[T] to the target in both coordinates, guaranteed states: at most {e:.3} (z_r = {:?}, z_θ = {:?})",
+                w.radial, w.angular
+            );
+            println!(
+                "           proven B(Δ_r) + B(Δ_θ) = {:.1}: {above_proven} states above it",
+                t3.proven_bound_steps
+            );
+            println!(
+                "           paper's B(max(Δ_r, Δ_θ)) = {:.1} (not proven for the swarm): {above_paper} states above it{}",
+                t3.bound_steps,
+                first_above_paper
+                    .as_ref()
+                    .map(|f| format!(" (e.g. z_r = {:?}, z_θ = {:?})", f.radial, f.angular))
+                    .unwrap_or_else(|| " on this box".into())
+            );
+        }
     }
     Ok(if failing == 0 {
         ExitCode::SUCCESS
