@@ -703,6 +703,43 @@ mod tests {
     }
 
     #[test]
+    fn the_swarm_takes_longer_than_either_coordinate_alone()
+    -> Result<(), Box<dyn std::error::Error>> {
+        // Radial (1, -1, 0) alone and angular (0, 1, 7) ≡ (0, 1, -1) alone both need E = 3
+        // steps (the hand computation above); together the swarm needs E[max(T_r, T_θ)], which
+        // is more than max(E[T_r], E[T_θ]) = 3: why Theorem 3 needs the sum of the two bounds.
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        let t = [Cell::new(7, 0); 3];
+        let state = |radial: Vec<i64>, angular: Vec<u32>| ZState { radial, angular };
+        let r = verify(&problem(
+            &t,
+            q,
+            AngleUpdate::ShortestArc,
+            vec![
+                state(vec![1, -1, 0], vec![0, 0, 0]),
+                state(vec![0, 0, 0], vec![0, 1, 7]),
+                state(vec![1, -1, 0], vec![0, 1, 7]),
+            ],
+        ))?;
+        let e: Vec<f64> = r
+            .per_initial
+            .iter()
+            .map(|v| v.expected_steps.unwrap_or(f64::NAN))
+            .collect();
+        assert!(
+            (e[0] - 3.0).abs() < 1e-9 && (e[1] - 3.0).abs() < 1e-9,
+            "{e:?}"
+        );
+        assert!(e[2] > e[0].max(e[1]) + 0.5, "{e:?}");
+        assert!(e[2] <= e[0] + e[1] + 1e-9, "{e:?}");
+        eprintln!(
+            "E[T_r] = {}, E[T_θ] = {}, E[max(T_r, T_θ)] = {}",
+            e[0], e[1], e[2]
+        );
+        Ok(())
+    }
+
+    #[test]
     fn the_angular_counterexample_does_not_converge_under_paper()
     -> Result<(), Box<dyn std::error::Error>> {
         let q = LogPolarQuantizer::new(1.25, 8)?;
