@@ -24,6 +24,14 @@ fn theorem3(n: f64) -> f64 {
     delta * delta / 8.0 * n * (n * n - 1.0) * (n - 1.0) / 4.0
 }
 
+/// The bound proven for the swarm on the same scenario: `B(Δ_r) + B(Δ_θ)`, Δ_r = I(20) - I(2)
+/// = 10, Δ_θ = M - 1 = 15.
+fn theorem3_proven(n: f64) -> f64 {
+    let index = |r: f64| (r.ln() / 1.25f64.ln()).round();
+    let dr = index(20.0) - index(2.0);
+    (dr * dr + 15.0 * 15.0) / 8.0 * n * (n * n - 1.0) * (n - 1.0) / 4.0
+}
+
 fn bench(out: &Path, extra: &[&str]) -> Finished {
     let out_s = out.display().to_string();
     let mut args = vec!["bench", "--out", &out_s, "--quiet"];
@@ -70,6 +78,11 @@ fn small_swarms_agree_with_the_verifier_and_the_bound_column_is_theorem_3() {
             (bound - theorem3(n)).abs() <= 1e-9 * bound,
             "N {n}: {bound}"
         );
+        let proven = num(row, "bound_proven");
+        assert!(
+            (proven - theorem3_proven(n)).abs() <= 1e-9 * proven,
+            "N {n}: {proven}"
+        );
         assert_eq!(row["bound_applies"], "true");
         assert_eq!(num(row, "frac_guaranteed"), 1.0);
         assert_eq!(num(row, "frac_target"), 1.0);
@@ -104,6 +117,10 @@ fn small_swarms_agree_with_the_verifier_and_the_bound_column_is_theorem_3() {
     assert!(png.starts_with(b"\x89PNG"), "not a PNG");
     let svg = std::fs::read_to_string(out.join("bench.svg")).expect("bench.svg");
     assert!(svg.contains("<svg") && svg.contains("Theorem 3"));
+    assert!(
+        svg.contains("proven for the swarm"),
+        "the plot draws the proven bound"
+    );
     assert!(f.stdout.contains("fitted exponent"), "{}", f.stdout);
 
     // The same seed reproduces every trial.
