@@ -240,17 +240,32 @@ mod tests {
 
     #[test]
     fn a_child_ignoring_the_request_and_sigterm_is_killed_in_the_last_stage() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let ready = dir.path().join("trap-installed");
         let mut s = Supervisor::new();
+        // The shell says when its trap is in place (it writes `ready`): a SIGTERM before that
+        // would end it at the TERM stage, not the KILL stage this test is about.
         s.spawn(
             1,
             Path::new("/bin/sh"),
-            &sh("trap '' TERM; while true; do sleep 0.05; done"),
+            &sh(&format!(
+                "trap '' TERM; : > '{}'; while true; do sleep 0.05; done",
+                ready.display()
+            )),
             None,
         )
         .expect("spawn");
         s.spawn(2, Path::new("/bin/sh"), &sh("exec sleep 30"), None)
             .expect("spawn");
-        std::thread::sleep(Duration::from_millis(100));
+        // A hang detector, not a speed assertion.
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while !ready.exists() {
+            assert!(
+                Instant::now() < deadline,
+                "the shell never installed its trap"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
         let mut asked = false;
         let endings = s.stop(|| asked = true, Duration::from_millis(300));
         assert!(asked);
