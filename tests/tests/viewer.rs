@@ -150,6 +150,265 @@ fn lines(path: &Path) -> usize {
         .unwrap_or(0)
 }
 
+/// Polls until `rounds.jsonl` in `run_dir` has at least `n` lines (a handshake with the run,
+/// under the watchdog).
+fn wait_rounds(run_dir: &Path, n: usize, what: &str) {
+    let jsonl = run_dir.join("rounds.jsonl");
+    let deadline = Instant::now() + WATCHDOG;
+    while lines(&jsonl) < n {
+        assert!(
+            Instant::now() < deadline,
+            "{what}: the run never got to round {n}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// More rounds than any test lets a run get to: the run goes on until the test stops it
+/// (Ctrl-C), so that it cannot end before the test has done what it is about.
+const UNENDING: &str = "100000000";
+
+/// A process whose stdout and stderr lines are read as they come, so that a test can wait for
+/// a line (a handshake) and still get all the output at the end.
+struct Watched {
+    child: Child,
+    what: String,
+    lines: std::sync::mpsc::Receiver<String>,
+    seen: Vec<String>,
+    readers: Vec<std::thread::JoinHandle<String>>,
+}
+
+impl Watched {
+    fn start(args: &[&str]) -> Self {
+        use std::io::BufRead;
+        let mut child = spawn(args);
+        let (tx, rx) = std::sync::mpsc::channel();
+        let mut readers = Vec::new();
+        let pipes: [Box<dyn std::io::Read + Send>; 2] = [
+            Box::new(child.stdout.take().expect("stdout")),
+            Box::new(child.stderr.take().expect("stderr")),
+        ];
+        for pipe in pipes {
+            let tx = tx.clone();
+            readers.push(std::thread::spawn(move || {
+                let mut all = String::new();
+                for line in std::io::BufReader::new(pipe).lines() {
+                    let Ok(line) = line else { break };
+                    all.push_str(&line);
+                    all.push('\n');
+                    let _ = tx.send(line);
+                }
+                all
+            }));
+        }
+        Self {
+            child,
+            what: format!("swarm {args:?}"),
+            lines: rx,
+            seen: Vec::new(),
+            readers,
+        }
+    }
+
+    /// The first line (of stdout or stderr) `pick` accepts, waiting for it under the watchdog.
+    fn wait_line<T>(&mut self, mut pick: impl FnMut(&str) -> Option<T>) -> T {
+        let deadline = Instant::now() + WATCHDOG;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(line) => {
+                    let got = pick(&line);
+                    self.seen.push(line);
+                    if let Some(t) = got {
+                        return t;
+                    }
+                }
+                Err(e) => {
+                    let _ = self.child.kill();
+                    let _ = self.child.wait();
+                    panic!(
+                        "{}: the line waited for never came ({e:?}); it printed:\n{}",
+                        self.what,
+                        self.seen.join("\n")
+                    );
+                }
+            }
+        }
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits for the process under the watchdog: its status, stdout and stderr.
+    fn finish(mut self) -> (std::process::ExitStatus, String, String) {
+        let deadline = Instant::now() + WATCHDOG;
+        let status = loop {
+            if let Some(st) = self.child.try_wait().expect("try_wait") {
+                break st;
+            }
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                panic!("watchdog: {} still running after {WATCHDOG:?}", self.what);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let mut out = self.readers.drain(..).map(|r| r.join().unwrap_or_default());
+        let (stdout, stderr) = (
+            out.next().unwrap_or_default(),
+            out.next().unwrap_or_default(),
+        );
+        (status, stdout, stderr)
+    }
+}
+
+/// Stops a launch with Ctrl-C (SIGINT) and checks that it stopped as an interrupted run:
+/// exit code 130, every agent stopped, a summary. Returns the rounds it ran.
+fn interrupt_launch(launch: Watched, run_dir: &Path) -> u64 {
+    signal("-INT", launch.pid());
+    let (status, stdout, stderr) = launch.finish();
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "an interrupted launch exits with 130:\nstdout:\n{stdout}\nstderr:\n{stderr}"
+    );
+    let summary: Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary"),
+    )
+    .expect("json");
+    assert_eq!(summary["outcome"], "interrupted", "{summary:#}");
+    let rounds = summary["rounds"].as_u64().expect("rounds");
+    assert_eq!(
+        lines(&run_dir.join("rounds.jsonl")) as u64,
+        rounds,
+        "summary.json counts every line of rounds.jsonl"
+    );
+    rounds
+}
+
+/// `swarm replay --inspect` with the numbers of the agents' positions and of `z`.
+fn inspect_values(rrd: &Path) -> Value {
+    let out = swarm(&[
+        "replay",
+        "--inspect",
+        rrd.to_str().expect("utf-8"),
+        "--values",
+        "world/agents",
+        "--values",
+        "z",
+    ]);
+    serde_json::from_str(&ok(&out, "swarm replay --inspect --values")).expect("inspect prints JSON")
+}
+
+fn xy(v: &Value) -> [f64; 2] {
+    [v[0].as_f64().expect("x"), v[1].as_f64().expect("y")]
+}
+
+/// The rows of `entity`'s `component` in an inspection with values, by round.
+fn logged(
+    rec: &Value,
+    entity: &str,
+    component: &str,
+) -> std::collections::BTreeMap<i64, Vec<[f64; 2]>> {
+    rec["values"][entity][component]
+        .as_array()
+        .unwrap_or_else(|| panic!("no values of {entity} {component}"))
+        .iter()
+        .map(|row| {
+            let points = row["values"]
+                .as_array()
+                .expect("values")
+                .iter()
+                .map(|p| [p[0].as_f64().expect("v"), p[1].as_f64().unwrap_or(f64::NAN)])
+                .collect();
+            (row["round"].as_i64().expect("round"), points)
+        })
+        .collect()
+}
+
+/// Checks the numbers of a recording against the run folder it shows: at every round the
+/// agents are drawn at their true positions (rebuilt from `view-header.json`'s initial relative
+/// positions and the movers' `true_after` in `rounds.jsonl`, the leader at the origin, y
+/// flipped), and `z/radial/i`, `z/angular/i` are round's `z` of follower `i`.
+fn assert_values_match_the_run(rec: &Value, run_dir: &Path, followers: usize) {
+    let header: Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("view-header.json")).expect("header"),
+    )
+    .expect("json");
+    let mut y: Vec<[f64; 2]> = header["initial_relative"]
+        .as_array()
+        .expect("initial_relative")
+        .iter()
+        .map(xy)
+        .collect();
+    assert_eq!(y.len(), followers);
+    let rounds: Vec<Value> = std::fs::read_to_string(run_dir.join("rounds.jsonl"))
+        .expect("rounds.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json"))
+        .collect();
+    let agents = logged(rec, "world/agents", "Points2D:positions");
+    assert_eq!(
+        agents.keys().copied().collect::<Vec<_>>(),
+        (0..=rounds.len() as i64).collect::<Vec<_>>(),
+        "positions at every step"
+    );
+    // f32 in the recording: equal to the metre up to f32 rounding.
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 + 2.5e-7 * b.abs();
+    let check = |round: i64, y: &[[f64; 2]]| {
+        let drawn = &agents[&round];
+        assert_eq!(drawn.len(), followers + 1, "round {round}: agents drawn");
+        let mut q = [0.0, 0.0];
+        for (i, d) in drawn.iter().enumerate() {
+            if i > 0 {
+                q = [q[0] + y[i - 1][0], q[1] + y[i - 1][1]];
+            }
+            assert!(
+                close(d[0], q[0]) && close(d[1], -q[1]),
+                "round {round}: agent {i} drawn at {d:?}, true position {q:?} (y flipped)"
+            );
+        }
+    };
+    check(0, &y);
+    let radial: Vec<_> = (1..=followers)
+        .map(|i| logged(rec, &format!("z/radial/{i}"), "Scalars:scalars"))
+        .collect();
+    let angular: Vec<_> = (1..=followers)
+        .map(|i| logged(rec, &format!("z/angular/{i}"), "Scalars:scalars"))
+        .collect();
+    let mut moved = 0;
+    for r in &rounds {
+        let round = r["round"].as_i64().expect("round");
+        for m in r["movers"].as_array().expect("movers") {
+            let i = m["agent"].as_u64().expect("agent") as usize;
+            let before = xy(&m["true_before"]);
+            assert!(
+                close(before[0], y[i - 1][0]) && close(before[1], y[i - 1][1]),
+                "round {round}: agent {i} was at {before:?}, the rebuilt {:?}",
+                y[i - 1]
+            );
+            y[i - 1] = xy(&m["true_after"]);
+            moved += 1;
+        }
+        check(round, &y);
+        for i in 1..=followers {
+            let z = &r["z"][i - 1];
+            for (series, c) in [(&radial, 0), (&angular, 1)] {
+                let v = series[i - 1]
+                    .get(&round)
+                    .unwrap_or_else(|| panic!("round {round}: no z of follower {i}"));
+                assert_eq!(
+                    v[0][0],
+                    z[c].as_f64().expect("z"),
+                    "round {round}: z[{c}] of follower {i}"
+                );
+            }
+        }
+    }
+    assert!(moved > 0, "no agent moved: nothing was checked");
+}
+
 /// Checks a recording of a run of `followers` followers and `rounds` rounds: every entity of
 /// the world view, the series and the log, and exactly the time steps `0..=rounds`.
 fn assert_full_recording(rec: &Value, run_id: &str, followers: usize, rounds: i64) {
@@ -242,7 +501,9 @@ fn a_short_run_replayed_to_rrd_holds_every_entity_at_one_step_per_round() {
         "swarm replay",
     );
     assert!(replay.contains("25 rounds"), "{replay}");
-    assert_full_recording(&inspect(&rrd), &run_id, 3, 25);
+    let rec = inspect_values(&rrd);
+    assert_full_recording(&rec, &run_id, 3, 25);
+    assert_values_match_the_run(&rec, &run_dir, 3);
 }
 
 #[test]
@@ -255,34 +516,41 @@ fn a_viewer_attached_in_the_middle_of_a_run_gets_the_state_so_far_and_the_rest()
         sc.to_str().expect("utf-8"),
         run_dir.to_str().expect("utf-8"),
     );
-    let total = 3000;
-    let launch = spawn(&launch_args(sc_s, out_s, &run_id, &total.to_string()));
+    // The run goes on until this test stops it, so the viewer attaches mid-run however slow
+    // its start is.
+    let launch = Watched::start(&launch_args(sc_s, out_s, &run_id, UNENDING));
     // Attach once some rounds are recorded.
-    let jsonl = run_dir.join("rounds.jsonl");
-    let deadline = Instant::now() + WATCHDOG;
-    while lines(&jsonl) < 20 {
-        assert!(Instant::now() < deadline, "the run never got to round 20");
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    wait_rounds(&run_dir, 20, "before the viewer");
     let rrd = tmp.path().join("mid.rrd");
-    let view = spawn(&["view", out_s, "--save", rrd.to_str().expect("utf-8")]);
-    let launched = wait(launch, "swarm launch");
-    ok(&launched, "swarm launch");
-    let viewed = ok(&wait(view, "swarm view"), "swarm view");
-    // The view says where it attached: after round 20, before the end, while running.
-    let at: i64 = viewed
-        .lines()
-        .find_map(|l| l.strip_prefix(&format!("attached to run {run_id} at round ")))
-        .and_then(|rest| rest.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("no attach line in:\n{viewed}"));
+    let mut view = Watched::start(&["view", out_s, "--save", rrd.to_str().expect("utf-8")]);
+    // The view says where it attached: after round 20, while running.
+    let prefix = format!("attached to run {run_id} at round ");
+    let at: u64 = view.wait_line(|l| {
+        let rest = l.strip_prefix(&prefix)?;
+        assert!(rest.contains("still going"), "{l}");
+        rest.split_whitespace().next()?.parse().ok()
+    });
     assert!(
-        (20..total).contains(&at),
-        "attached at round {at}, expected mid-run: {viewed}"
+        at >= 20,
+        "attached at round {at}, after round 20 was recorded"
     );
-    assert!(viewed.contains("still going"), "{viewed}");
-    assert!(viewed.contains("run finished: rounds-done"), "{viewed}");
-    assert_full_recording(&inspect(&rrd), &run_id, 3, total);
+    // The rest: rounds the run records after the viewer attached.
+    wait_rounds(&run_dir, at as usize + 50, "after the viewer attached");
+    let total = interrupt_launch(launch, &run_dir);
+    assert!(total >= at + 50, "{total} rounds in all, attached at {at}");
+    let (status, viewed, err) = view.finish();
+    assert!(
+        status.success(),
+        "swarm view failed: {status}\n{viewed}\n{err}"
+    );
+    assert!(viewed.contains("run finished: interrupted"), "{viewed}");
+    assert!(
+        viewed.contains(&format!("shown: {total} rounds of run {run_id}")),
+        "{viewed}"
+    );
+    let rec = inspect_values(&rrd);
+    assert_full_recording(&rec, &run_id, 3, total as i64);
+    assert_values_match_the_run(&rec, &run_dir, 3);
 }
 
 #[test]
@@ -299,13 +567,78 @@ fn a_viewer_started_before_the_launch_waits_for_the_run_and_records_it_under_its
     let rrd = tmp.path().join("before.rrd");
     // The folder has no header yet: the viewer must wait for it, not open a recording named
     // after the folder with a layout that knows nothing of the run.
-    let view = spawn(&["view", out_s, "--save", rrd.to_str().expect("utf-8")]);
-    std::thread::sleep(Duration::from_millis(300));
+    let mut view = Watched::start(&["view", out_s, "--save", rrd.to_str().expect("utf-8")]);
+    // The launch starts once the viewer says it waits for it.
+    let header = run_dir.join("view-header.json");
+    view.wait_line(|l| {
+        (l == format!(
+            "swarm view: waiting for a launch to write {}",
+            header.display()
+        ))
+        .then_some(())
+    });
     let launch = spawn(&launch_args(sc_s, out_s, &run_id, "25"));
     ok(&wait(launch, "swarm launch"), "swarm launch");
-    let viewed = ok(&wait(view, "swarm view"), "swarm view");
+    let (status, viewed, err) = view.finish();
+    assert!(
+        status.success(),
+        "swarm view failed: {status}\n{viewed}\n{err}"
+    );
     assert!(viewed.contains("run finished: rounds-done"), "{viewed}");
     assert_full_recording(&inspect(&rrd), &run_id, 3, 25);
+}
+
+/// The state letter of process `pid` (`R`, `S`, `T` stopped, `Z` zombie), `None` once gone.
+fn proc_state(pid: u32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat.rsplit_once(')')?
+        .1
+        .split_whitespace()
+        .next()?
+        .chars()
+        .next()
+}
+
+/// The `swarm view` child of process `parent` (`nice` execs it, so it keeps the pid), waited
+/// for under the watchdog.
+fn view_child(parent: u32) -> u32 {
+    let deadline = Instant::now() + WATCHDOG;
+    loop {
+        let found = std::fs::read_dir("/proc")
+            .expect("/proc")
+            .flatten()
+            .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+            .find(|pid| {
+                let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+                let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+                let ppid = stat
+                    .rsplit_once(')')
+                    .and_then(|(_, r)| r.split_whitespace().nth(1))
+                    .and_then(|p| p.parse::<u32>().ok());
+                ppid == Some(parent) && cmd.split(|b| *b == 0).any(|a| a == b"view")
+            });
+        if let Some(pid) = found {
+            return pid;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no `swarm view` child of the launch {parent}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Polls until process `pid` is in one of the states `want` (or gone, if `None` is in it).
+fn wait_state(pid: u32, want: &[Option<char>], what: &str) {
+    let deadline = Instant::now() + WATCHDOG;
+    while !want.contains(&proc_state(pid)) {
+        assert!(
+            Instant::now() < deadline,
+            "{what}: process {pid} is {:?}, not {want:?}",
+            proc_state(pid)
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 #[test]
@@ -318,53 +651,28 @@ fn a_stalled_then_killed_viewer_neither_slows_nor_stops_the_swarm() {
         sc.to_str().expect("utf-8"),
         run_dir.to_str().expect("utf-8"),
     );
-    let total: usize = 400;
     let rrd = tmp.path().join("stalled.rrd");
     let view_arg = format!("--view={}", rrd.display());
-    let mut args = launch_args(sc_s, out_s, &run_id, "400");
+    // The run goes on until this test stops it: it cannot end before the viewer is stalled.
+    let mut args = launch_args(sc_s, out_s, &run_id, UNENDING);
     args.push(&view_arg);
-    let launch = spawn(&args);
-    let jsonl = run_dir.join("rounds.jsonl");
-    let deadline = Instant::now() + WATCHDOG;
-    while lines(&jsonl) < 5 {
-        assert!(Instant::now() < deadline, "the run never got to round 5");
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    // The `swarm view` child of the launch: stall it (SIGSTOP) for the rest of the run.
-    let launch_pid = launch.id();
-    let view_pid = std::fs::read_dir("/proc")
-        .expect("/proc")
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .find(|pid| {
-            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            let ppid = stat
-                .rsplit_once(')')
-                .and_then(|(_, r)| r.split_whitespace().nth(1))
-                .and_then(|p| p.parse::<u32>().ok());
-            ppid == Some(launch_pid) && cmd.split(|b| *b == 0).any(|a| a == b"view")
-        })
-        .expect("the launch's swarm view process");
+    let launch = Watched::start(&args);
+    wait_rounds(&run_dir, 5, "before stalling the viewer");
+    // The `swarm view` child of the launch: stall it (SIGSTOP)...
+    let view_pid = view_child(launch.pid());
     signal("-STOP", view_pid);
-    // The swarm runs to its end while the viewer is stalled...
-    while lines(&run_dir.join("rounds.jsonl")) < total || !run_dir.join("summary.json").exists() {
-        assert!(
-            Instant::now() < deadline,
-            "the swarm stalled with its viewer"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    // ...then the viewer is killed; the launch still ends well.
+    wait_state(view_pid, &[Some('T')], "the stalled viewer");
+    // ...and the swarm runs 400 more rounds while it is stalled...
+    let stalled_at = lines(&run_dir.join("rounds.jsonl"));
+    wait_rounds(&run_dir, stalled_at + 400, "with the viewer stalled");
+    assert_eq!(proc_state(view_pid), Some('T'), "the viewer stayed stalled");
+    // ...then the viewer is killed; the swarm goes on, and stops well when asked.
     signal("-KILL", view_pid);
-    let out = ok(&wait(launch, "swarm launch"), "swarm launch");
-    assert!(out.contains("rounds-done"), "{out}");
-    let summary: Value = serde_json::from_str(
-        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary"),
-    )
-    .expect("json");
-    assert_eq!(summary["rounds"], total as u64);
-    assert_eq!(summary["outcome"], "rounds-done");
+    wait_state(view_pid, &[Some('Z'), None], "the killed viewer");
+    let killed_at = lines(&run_dir.join("rounds.jsonl"));
+    wait_rounds(&run_dir, killed_at + 100, "after the viewer was killed");
+    let total = interrupt_launch(launch, &run_dir);
+    assert!(total as usize >= killed_at + 100, "{total} rounds");
 }
 
 #[test]
@@ -382,7 +690,9 @@ fn launch_with_view_records_the_run_from_its_start() {
     let mut args = launch_args(sc_s, out_s, &run_id, "30");
     args.push(&view_arg);
     ok(&swarm(&args), "swarm launch --view");
-    assert_full_recording(&inspect(&rrd), &run_id, 4, 30);
+    let rec = inspect_values(&rrd);
+    assert_full_recording(&rec, &run_id, 4, 30);
+    assert_values_match_the_run(&rec, &run_dir, 4);
 }
 
 #[test]

@@ -22,6 +22,10 @@ pub struct ReplayArgs {
     /// and components.
     #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["run_dir", "save", "spawn", "port"])]
     pub inspect: Option<PathBuf>,
+    /// With --inspect: also print the numbers logged under ENTITY (e.g. `world/agents`, `z`):
+    /// the points' positions (as logged, y up) and the scalars, per `round` (repeatable).
+    #[arg(long = "values", value_name = "ENTITY", requires = "inspect")]
+    pub values: Vec<String>,
 }
 
 /// Runs `swarm replay`.
@@ -37,7 +41,7 @@ pub fn run(args: &ReplayArgs) -> CommandResult {
     use crate::viewer::rerun_sink::Target;
     use anyhow::Context;
     if let Some(file) = &args.inspect {
-        let contents = crate::viewer::rrd::inspect(file)?;
+        let contents = crate::viewer::rrd::inspect_values(file, &args.values)?;
         println!(
             "{}",
             serde_json::to_string_pretty(&contents).context("serialising the contents")?

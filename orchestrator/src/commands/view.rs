@@ -153,6 +153,14 @@ pub(crate) fn show(
         }
         m => m,
     };
+    if mode == Mode::FollowFromStart {
+        // Said before waiting, so that whoever starts the launch next (a person, a script, a
+        // test) knows this viewer is there and follows the run from its first round.
+        eprintln!(
+            "swarm view: waiting for a launch to write {}",
+            dir.join(crate::viewer::header::HEADER_FILE).display()
+        );
+    }
     let header = match mode {
         Mode::Follow | Mode::FollowFromStart => {
             crate::viewer::follow::wait_for_header(dir, std::time::Duration::from_secs(30), &stop)

@@ -21,7 +21,7 @@ pub struct EntityContents {
 }
 
 /// What a recording holds.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct RrdContents {
     /// Recording ids of the data stores (not blueprints).
     pub recordings: BTreeSet<String>,
@@ -35,6 +35,35 @@ pub struct RrdContents {
     pub rounds: BTreeSet<i64>,
     /// Names of every timeline any chunk has (`round`, `sim_time`, …).
     pub timelines: BTreeSet<String>,
+    /// The logged numbers of the entities asked for ([`inspect_values`]), by entity and
+    /// component: `Points2D:positions` as `[x, y]` points, `Scalars:scalars` as one-element
+    /// points; empty unless asked for.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub values: BTreeMap<String, BTreeMap<String, Vec<LoggedRow>>>,
+}
+
+/// One row of numbers of an entity's component, at a `round` time step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LoggedRow {
+    /// The row's `round` time step.
+    pub round: i64,
+    /// The row's values: points (`[x, y]` as logged, so with y flipped) or scalars (`[v]`).
+    pub values: Vec<Vec<f64>>,
+}
+
+/// The components whose numbers [`inspect_values`] reads.
+const NUMERIC_COMPONENTS: [&str; 2] = ["Points2D:positions", "Scalars:scalars"];
+
+/// Whether entity `path` is `prefix` or under it (`z` selects `z/radial/1`).
+fn selected(path: &str, prefixes: &[String]) -> bool {
+    let path = path.trim_start_matches('/');
+    prefixes.iter().any(|p| {
+        let p = p.trim_matches('/');
+        path == p
+            || path
+                .strip_prefix(p)
+                .is_some_and(|rest| rest.starts_with('/'))
+    })
 }
 
 /// Reading a recording failed.
@@ -63,6 +92,12 @@ pub enum InspectError {
 
 /// Decodes the whole recording at `path`.
 pub fn inspect(path: &Path) -> Result<RrdContents, InspectError> {
+    inspect_values(path, &[])
+}
+
+/// [`inspect`], also reading the numbers (positions, scalars) logged with a time under each of
+/// the entity paths `values_of` (`world/agents`, `z`).
+pub fn inspect_values(path: &Path, values_of: &[String]) -> Result<RrdContents, InspectError> {
     let file = std::fs::File::open(path).map_err(|source| InspectError::Open {
         path: path.to_path_buf(),
         source,
@@ -111,8 +146,54 @@ pub fn inspect(path: &Path) -> Result<RrdContents, InspectError> {
                 }
             }
         }
+        if selected(&path, values_of) {
+            read_values(&chunk, &path, &mut out.values);
+        }
     }
     Ok(out)
+}
+
+/// Appends the numeric rows of `chunk` (entity `path`) to `values`.
+fn read_values(
+    chunk: &rerun::log::Chunk,
+    path: &str,
+    values: &mut BTreeMap<String, BTreeMap<String, Vec<LoggedRow>>>,
+) {
+    let round = rerun::TimelineName::from_static_str("round");
+    for id in chunk.components_identifiers() {
+        let name = id.to_string();
+        if !NUMERIC_COMPONENTS.contains(&name.as_str()) {
+            continue;
+        }
+        let rounds = chunk
+            .iter_component_indices(round, id)
+            .map(|(t, _)| t.as_i64());
+        let rows: Vec<Vec<Vec<f64>>> = if name == "Scalars:scalars" {
+            chunk
+                .iter_slices::<f64>(id)
+                .map(|s| s.iter().map(|v| vec![*v]).collect())
+                .collect()
+        } else {
+            chunk
+                .iter_slices::<[f32; 2]>(id)
+                .map(|s| {
+                    s.iter()
+                        .map(|q| vec![f64::from(q[0]), f64::from(q[1])])
+                        .collect()
+                })
+                .collect()
+        };
+        let out = values
+            .entry(path.trim_start_matches('/').to_owned())
+            .or_default()
+            .entry(name)
+            .or_default();
+        out.extend(
+            rounds
+                .zip(rows)
+                .map(|(round, values)| LoggedRow { round, values }),
+        );
+    }
 }
 
 #[cfg(test)]
