@@ -695,6 +695,62 @@ fn launch_with_view_records_the_run_from_its_start() {
     assert_values_match_the_run(&rec, &run_dir, 4);
 }
 
+/// A local TCP port nobody listens on now (the OS picks it).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+#[test]
+fn launch_with_view_on_a_port_serves_the_whole_run_to_a_viewer_that_connects() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = scenario(tmp.path(), 3);
+    let run_dir = tmp.path().join("run");
+    let run_id = unique_run_id("vp");
+    let (sc_s, out_s) = (
+        sc.to_str().expect("utf-8"),
+        run_dir.to_str().expect("utf-8"),
+    );
+    let port = free_port();
+    let view_arg = format!("--view={port}");
+    // The run goes on until this test stops it: the viewer connects while it is served.
+    let mut args = launch_args(sc_s, out_s, &run_id, UNENDING);
+    args.push(&view_arg);
+    let mut launch = Watched::start(&args);
+    // The launch's `swarm view` says where it serves (its stderr is the launch's).
+    let url = launch.wait_line(|l| {
+        let rest = l.strip_prefix(&format!(
+            "swarm view: serving run {run_id} on 127.0.0.1:{port}"
+        ))?;
+        Some(rest.rsplit_once("rerun --connect ")?.1.to_owned())
+    });
+    assert_eq!(url, format!("rerun+http://127.0.0.1:{port}/proxy"));
+    wait_rounds(&run_dir, 20, "before the viewer connects");
+    // A real gRPC client of the server (Rerun's own, as a viewer connects): rounds so far...
+    let mut client = Watched::start(&[
+        "replay",
+        "--inspect",
+        &url,
+        "--values",
+        "world/agents",
+        "--values",
+        "z",
+    ]);
+    client.wait_line(|l| (l == format!("swarm replay: receiving from {url}")).then_some(()));
+    // ...and those the run records while it is connected.
+    let connected_at = lines(&run_dir.join("rounds.jsonl"));
+    wait_rounds(&run_dir, connected_at + 50, "with the viewer connected");
+    let total = interrupt_launch(launch, &run_dir);
+    // The server closes when the launch's `swarm view` ends with the run; so does the client.
+    let (status, json, err) = client.finish();
+    assert!(status.success(), "the client failed: {status}\n{err}");
+    let rec: Value = serde_json::from_str(&json).expect("inspect prints JSON");
+    assert_full_recording(&rec, &run_id, 3, total as i64);
+    assert_values_match_the_run(&rec, &run_dir, 3);
+}
+
 #[test]
 fn view_without_a_running_swarm_says_so_and_replay_of_a_non_run_names_the_folder() {
     let tmp = tempfile::tempdir().expect("tempdir");

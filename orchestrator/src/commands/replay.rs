@@ -19,7 +19,8 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub port: Option<u16>,
     /// Instead: read FILE.rrd back and print, as JSON, its entities, their `round` time steps
-    /// and components.
+    /// and components. A URL `rerun+http://HOST:PORT/proxy` reads what a serving `swarm view`
+    /// (`--port`, or `swarm launch --view=PORT`) sends a viewer instead, until it stops serving.
     #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["run_dir", "save", "spawn", "port"])]
     pub inspect: Option<PathBuf>,
     /// With --inspect: also print the numbers logged under ENTITY (e.g. `world/agents`, `z`):
@@ -41,7 +42,12 @@ pub fn run(args: &ReplayArgs) -> CommandResult {
     use crate::viewer::rerun_sink::Target;
     use anyhow::Context;
     if let Some(file) = &args.inspect {
-        let contents = crate::viewer::rrd::inspect_values(file, &args.values)?;
+        let contents = match file.to_str().filter(|f| f.starts_with("rerun")) {
+            Some(url) => crate::viewer::rrd::inspect_served(url, &args.values, || {
+                eprintln!("swarm replay: receiving from {url}");
+            })?,
+            None => crate::viewer::rrd::inspect_values(file, &args.values)?,
+        };
         println!(
             "{}",
             serde_json::to_string_pretty(&contents).context("serialising the contents")?

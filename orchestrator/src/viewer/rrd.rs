@@ -103,28 +103,35 @@ pub fn inspect_values(path: &Path, values_of: &[String]) -> Result<RrdContents, 
         source,
     })?;
     let mut out = RrdContents::default();
-    let decode_err = |message: u64, reason: String| InspectError::Decode {
-        path: path.to_path_buf(),
-        message,
-        reason,
-    };
     for (n, msg) in Decoder::<LogMsg>::decode_lazy(std::io::BufReader::new(file)).enumerate() {
         let n = n as u64 + 1;
-        let msg = msg.map_err(|e| decode_err(n, e.to_string()))?;
+        let decode_err = |reason: String| InspectError::Decode {
+            path: path.to_path_buf(),
+            message: n,
+            reason,
+        };
+        let msg = msg.map_err(|e| decode_err(e.to_string()))?;
+        out.add(&msg, values_of).map_err(decode_err)?;
+    }
+    Ok(out)
+}
+
+impl RrdContents {
+    /// Takes in one message of a recording.
+    fn add(&mut self, msg: &LogMsg, values_of: &[String]) -> Result<(), String> {
         let store = msg.store_id();
         if store.kind() == StoreKind::Blueprint {
-            out.blueprint_messages += 1;
-            continue;
+            self.blueprint_messages += 1;
+            return Ok(());
         }
-        out.applications.insert(store.application_id().to_string());
-        out.recordings.insert(store.recording_id().to_string());
-        let LogMsg::ArrowMsg(_, arrow) = &msg else {
-            continue;
+        self.applications.insert(store.application_id().to_string());
+        self.recordings.insert(store.recording_id().to_string());
+        let LogMsg::ArrowMsg(_, arrow) = msg else {
+            return Ok(());
         };
-        let chunk =
-            rerun::log::Chunk::from_arrow_msg(arrow).map_err(|e| decode_err(n, e.to_string()))?;
+        let chunk = rerun::log::Chunk::from_arrow_msg(arrow).map_err(|e| e.to_string())?;
         let path = chunk.entity_path().to_string();
-        let e = out
+        let e = self
             .entities
             .entry(path.trim_start_matches('/').to_owned())
             .or_default();
@@ -134,20 +141,111 @@ pub fn inspect_values(path: &Path, values_of: &[String]) -> Result<RrdContents, 
         let rows = chunk.num_rows() as u64;
         if chunk.is_static() {
             e.static_rows += rows;
-            continue;
+            return Ok(());
         }
         e.rows += rows;
         for (name, col) in chunk.timelines() {
-            out.timelines.insert(name.to_string());
+            self.timelines.insert(name.to_string());
             if name.as_str() == "round" {
                 for t in col.times_raw() {
                     e.rounds.insert(*t);
-                    out.rounds.insert(*t);
+                    self.rounds.insert(*t);
                 }
             }
         }
         if selected(&path, values_of) {
-            read_values(&chunk, &path, &mut out.values);
+            read_values(&chunk, &path, &mut self.values);
+        }
+        Ok(())
+    }
+}
+
+/// Reading a served recording failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ServedError {
+    /// Not a URL of a Rerun gRPC proxy.
+    #[error("{url:?} is not a Rerun proxy URL (expected rerun+http://HOST:PORT/proxy): {reason}")]
+    Url {
+        /// The URL as given.
+        url: String,
+        /// What the URL parser said.
+        reason: String,
+    },
+    /// The client's async runtime could not start.
+    #[error("cannot start the gRPC client's runtime")]
+    Runtime(#[source] std::io::Error),
+    /// Nothing could be read from the server (not listening, not a Rerun server).
+    #[error("cannot read from {url}: {reason}")]
+    Connect {
+        /// The URL as given.
+        url: String,
+        /// The client's error.
+        reason: String,
+    },
+    /// A message could not be decoded.
+    #[error("{url}: message {message} is not valid: {reason}")]
+    Decode {
+        /// The URL as given.
+        url: String,
+        /// The message that failed, from 1.
+        message: u64,
+        /// The chunk reader's error.
+        reason: String,
+    },
+}
+
+/// What a Rerun gRPC server (`swarm view --port`, `swarm launch --view=PORT`) sends a viewer
+/// that connects to `url` (`rerun+http://127.0.0.1:PORT/proxy`): everything it holds, then
+/// every new message, until the server closes the stream (when `swarm view` ends).
+/// `on_first` is called once the first message has arrived.
+pub fn inspect_served(
+    url: &str,
+    values_of: &[String],
+    on_first: impl FnOnce(),
+) -> Result<RrdContents, ServedError> {
+    use re_log_channel::{DataSourceMessage, SmartMessagePayload};
+    let uri: rerun::external::re_uri::ProxyUri = url.parse().map_err(|e| ServedError::Url {
+        url: url.to_owned(),
+        reason: format!("{e}"),
+    })?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .map_err(ServedError::Runtime)?;
+    let handle = re_async::AsyncRuntimeHandle::new_native(runtime.handle().clone());
+    let rx = rerun::external::re_grpc_client::stream(&handle, uri);
+    let mut out = RrdContents::default();
+    let mut on_first = Some(on_first);
+    let mut n = 0u64;
+    while let Ok(msg) = rx.recv() {
+        match msg.payload {
+            SmartMessagePayload::Msg(DataSourceMessage::LogMsg(m)) => {
+                n += 1;
+                if let Some(f) = on_first.take() {
+                    f();
+                }
+                out.add(&m, values_of)
+                    .map_err(|reason| ServedError::Decode {
+                        url: url.to_owned(),
+                        message: n,
+                        reason,
+                    })?;
+            }
+            SmartMessagePayload::Msg(_) => {}
+            SmartMessagePayload::Flush { on_flush_done } => on_flush_done(),
+            SmartMessagePayload::Quit(err) => {
+                // A server that goes away ends the stream: an error only if it sent nothing.
+                if let Some(e) = err
+                    && n == 0
+                {
+                    return Err(ServedError::Connect {
+                        url: url.to_owned(),
+                        reason: e.to_string(),
+                    });
+                }
+                break;
+            }
         }
     }
     Ok(out)
