@@ -752,6 +752,68 @@ fn launch_with_view_on_a_port_serves_the_whole_run_to_a_viewer_that_connects() {
 }
 
 #[test]
+fn launch_with_view_spawn_starts_the_given_viewer_and_streams_the_whole_run_to_it() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sc = scenario(tmp.path(), 3);
+    let run_dir = tmp.path().join("run");
+    let run_id = unique_run_id("vs");
+    let (sc_s, out_s) = (
+        sc.to_str().expect("utf-8"),
+        run_dir.to_str().expect("utf-8"),
+    );
+    // The viewer: a headless one, `swarm replay --receive` on the port Rerun tells it, started
+    // by a script the way Rerun starts `rerun` (it answers `--version` with nothing, so no
+    // version check applies). It writes what it received once the run's end event came.
+    let t = tmp.path().display();
+    let script = write_file(
+        tmp.path(),
+        "viewer.sh",
+        &format!(
+            "#!/bin/sh\nport=\nfor a in \"$@\"; do case \"$a\" in --version) exit 0;; --port=*) port=\"${{a#--port=}}\";; esac; done\n\
+             echo \"$@\" > '{t}/viewer-args'\n\
+             '{swarm}' replay --receive \"$port\" --values world/agents --values z > '{t}/received.tmp' 2> '{t}/receiver.err' && mv '{t}/received.tmp' '{t}/received.json'\n",
+            swarm = bin("swarm").display()
+        ),
+    );
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    }
+    let port = free_port();
+    let view_arg = format!("--view=spawn:{port}");
+    let mut args = launch_args(sc_s, out_s, &run_id, "30");
+    args.extend([
+        view_arg.as_str(),
+        "--viewer-bin",
+        script.to_str().expect("utf-8"),
+    ]);
+    ok(&swarm(&args), "swarm launch --view=spawn");
+    // The viewer was started on the port asked for...
+    let viewer_args = std::fs::read_to_string(tmp.path().join("viewer-args")).expect("viewer args");
+    assert!(
+        viewer_args
+            .split_whitespace()
+            .any(|a| a == format!("--port={port}")),
+        "{viewer_args}"
+    );
+    // ...and received the whole run (the handshake: the file it writes at the end).
+    let received = tmp.path().join("received.json");
+    let deadline = Instant::now() + WATCHDOG;
+    while !received.exists() {
+        assert!(
+            Instant::now() < deadline,
+            "the viewer never got the end of the run; its stderr:\n{}",
+            std::fs::read_to_string(tmp.path().join("receiver.err")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let rec: Value =
+        serde_json::from_str(&std::fs::read_to_string(&received).expect("read")).expect("json");
+    assert_full_recording(&rec, &run_id, 3, 30);
+    assert_values_match_the_run(&rec, &run_dir, 3);
+}
+
+#[test]
 fn view_without_a_running_swarm_says_so_and_replay_of_a_non_run_names_the_folder() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let runs = tmp.path().to_str().expect("utf-8");

@@ -51,10 +51,15 @@ pub struct LaunchArgs {
     #[arg(long, default_value_t = 30_000)]
     pub startup_timeout_ms: u64,
     /// Show the run in Rerun from its start, in a separate `swarm view` process: `--view`
-    /// starts a viewer, `--view=PORT` serves for `rerun --connect`, `--view=FILE.rrd` records.
+    /// starts a viewer (`--view=spawn:PORT`: listening on PORT), `--view=PORT` serves for
+    /// `rerun --connect`, `--view=FILE.rrd` records.
     #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "spawn",
-          value_name = "spawn|PORT|FILE.rrd", value_parser = crate::viewer::hook::ViewMode::parse)]
+          value_name = "spawn[:PORT]|PORT|FILE.rrd", value_parser = crate::viewer::hook::ViewMode::parse)]
     pub view: Option<crate::viewer::hook::ViewMode>,
+    /// With `--view` (spawn): the viewer program to start instead of `rerun` on PATH (as
+    /// `swarm view --viewer-bin`).
+    #[arg(long, value_name = "PATH", requires = "view")]
+    pub viewer_bin: Option<PathBuf>,
     /// With `vision` perception: record the active pair's two camera frames and inlier matches
     /// every K-th round into the run folder (`frames/`, `frames.jsonl`); 0 = never
     /// [default: the scenario's `run.frames_every`, itself 10 for `vision`].
@@ -148,8 +153,13 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     .context("writing the viewer header")?;
     let view = match &args.view {
         Some(mode) => Some(
-            crate::viewer::hook::spawn_view(&std::env::current_exe()?, &out_dir, mode)
-                .context("cannot start `swarm view`")?,
+            crate::viewer::hook::spawn_view(
+                &std::env::current_exe()?,
+                &out_dir,
+                mode,
+                args.viewer_bin.as_deref(),
+            )
+            .context("cannot start `swarm view`")?,
         ),
         None => None,
     };

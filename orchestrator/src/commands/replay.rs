@@ -7,7 +7,7 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 pub struct ReplayArgs {
     /// The run folder (with `rounds.jsonl` and `view-header.json` or `summary.json`).
-    #[arg(required_unless_present = "inspect")]
+    #[arg(required_unless_present_any = ["inspect", "receive"])]
     pub run_dir: Option<PathBuf>,
     /// Write the recording to FILE.rrd [default: RUN_DIR/recording.rrd].
     #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["spawn", "port"])]
@@ -23,9 +23,14 @@ pub struct ReplayArgs {
     /// (`--port`, or `swarm launch --view=PORT`) sends a viewer instead, until it stops serving.
     #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["run_dir", "save", "spawn", "port"])]
     pub inspect: Option<PathBuf>,
-    /// With --inspect: also print the numbers logged under ENTITY (e.g. `world/agents`, `z`):
+    /// Instead: listen on 127.0.0.1:PORT as a headless Rerun viewer (what `swarm view --spawn`
+    /// and `rerun --connect` stream to) and, once a swarm recording's end event has arrived (or
+    /// on Ctrl-C), print what it received as --inspect does.
+    #[arg(long, value_name = "PORT", conflicts_with_all = ["run_dir", "save", "spawn", "port", "inspect"])]
+    pub receive: Option<u16>,
+    /// With --inspect or --receive: also print the numbers logged under ENTITY (e.g. `world/agents`, `z`):
     /// the points' positions (as logged, y up) and the scalars, per `round` (repeatable).
-    #[arg(long = "values", value_name = "ENTITY", requires = "inspect")]
+    #[arg(long = "values", value_name = "ENTITY")]
     pub values: Vec<String>,
 }
 
@@ -41,6 +46,26 @@ pub fn run(args: &ReplayArgs) -> CommandResult {
     use crate::viewer::follow::Mode;
     use crate::viewer::rerun_sink::Target;
     use anyhow::Context;
+    anyhow::ensure!(
+        args.values.is_empty() || args.inspect.is_some() || args.receive.is_some(),
+        "--values is for --inspect and --receive"
+    );
+    if let Some(port) = args.receive {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        {
+            let stop = stop.clone();
+            let _ =
+                ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::SeqCst));
+        }
+        let contents = crate::viewer::rrd::receive(port, &args.values, &stop, || {
+            eprintln!("swarm replay: listening on 127.0.0.1:{port}");
+        })?;
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&contents).context("serialising the contents")?
+        );
+        return Ok(std::process::ExitCode::SUCCESS);
+    }
     if let Some(file) = &args.inspect {
         let contents = match file.to_str().filter(|f| f.starts_with("rerun")) {
             Some(url) => crate::viewer::rrd::inspect_served(url, &args.values, || {
@@ -61,7 +86,10 @@ pub fn run(args: &ReplayArgs) -> CommandResult {
     anyhow::ensure!(dir.is_dir(), "run folder {} does not exist", dir.display());
     let target = match (&args.save, args.spawn, args.port) {
         (Some(f), _, _) => Target::Save(f.clone()),
-        (None, true, _) => Target::Spawn,
+        (None, true, _) => Target::Spawn {
+            port: 9876,
+            viewer: None,
+        },
         (None, false, Some(port)) => Target::Serve { port },
         (None, false, None) => Target::Save(dir.join("recording.rrd")),
     };

@@ -12,12 +12,18 @@ pub struct ViewArgs {
     /// Where `swarm launch` puts runs by default.
     #[arg(long, default_value = "runs")]
     pub runs_dir: PathBuf,
-    /// Serve the recording on 127.0.0.1:PORT for `rerun --connect` (the default, port 9876).
-    #[arg(long, conflicts_with_all = ["spawn", "save"])]
+    /// Serve the recording on 127.0.0.1:PORT for `rerun --connect` (the default, port 9876);
+    /// with --spawn, the port the started viewer listens on.
+    #[arg(long, conflicts_with = "save")]
     pub port: Option<u16>,
-    /// Start a Rerun viewer (`rerun` on PATH) and stream to it.
+    /// Start a Rerun viewer (`rerun` on PATH, or --viewer-bin) and stream to it.
     #[arg(long, conflicts_with = "save")]
     pub spawn: bool,
+    /// With --spawn: the viewer program to start instead of `rerun` on PATH (it gets Rerun's
+    /// viewer arguments: `--port=PORT --memory-limit=.. --server-memory-limit=..
+    /// --expect-data-soon`).
+    #[arg(long, value_name = "PATH", requires = "spawn")]
+    pub viewer_bin: Option<PathBuf>,
     /// Write the recording to FILE.rrd instead.
     #[arg(long, value_name = "FILE.rrd")]
     pub save: Option<PathBuf>,
@@ -110,7 +116,10 @@ pub fn run(args: &ViewArgs) -> CommandResult {
     let dir = resolve_run(args.run.as_deref(), &args.runs_dir)?;
     let target = match (&args.save, args.spawn, args.port) {
         (Some(f), _, _) => Target::Save(f.clone()),
-        (None, true, _) => Target::Spawn,
+        (None, true, p) => Target::Spawn {
+            port: p.unwrap_or(9876),
+            viewer: args.viewer_bin.clone(),
+        },
         (None, false, p) => Target::Serve {
             port: p.unwrap_or(9876),
         },
@@ -176,7 +185,10 @@ pub(crate) fn show(
     );
     let rec = open(target, &run_id, followers, vision).with_context(|| match target {
         Target::Serve { port } => format!("cannot serve on 127.0.0.1:{port} (port in use?)"),
-        Target::Spawn => format!(
+        Target::Spawn {
+            viewer: Some(v), ..
+        } => format!("cannot start the viewer {}", v.display()),
+        Target::Spawn { viewer: None, .. } => format!(
             "cannot start the Rerun viewer `rerun`: install it with {}",
             crate::viewer::INSTALL_VIEWER
         ),
@@ -187,7 +199,9 @@ pub(crate) fn show(
             "swarm view: serving run {run_id} on 127.0.0.1:{port}; see it with: rerun --connect {}",
             connect_url(*port)
         ),
-        Target::Spawn => eprintln!("swarm view: streaming run {run_id} to a Rerun viewer"),
+        Target::Spawn { port, .. } => {
+            eprintln!("swarm view: streaming run {run_id} to a Rerun viewer on 127.0.0.1:{port}")
+        }
         Target::Save(p) => eprintln!("swarm view: recording run {run_id} to {}", p.display()),
     }
     let mut sink = RerunSink::new(rec);

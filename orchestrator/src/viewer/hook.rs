@@ -9,8 +9,9 @@ use std::time::{Duration, Instant};
 /// Where `swarm launch --view[=MODE]` sends the run.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ViewMode {
-    /// `--view` or `--view=spawn`: start a Rerun viewer.
-    Spawn,
+    /// `--view`, `--view=spawn` or `--view=spawn:PORT`: start a Rerun viewer (listening on
+    /// PORT, 9876 by default).
+    Spawn(Option<u16>),
     /// `--view=PORT`: serve on 127.0.0.1:PORT for `rerun --connect` while the run lasts.
     Serve(u16),
     /// `--view=FILE.rrd`: record to a file.
@@ -18,10 +19,16 @@ pub enum ViewMode {
 }
 
 impl ViewMode {
-    /// Parses `spawn`, a port number, or a path ending in `.rrd`.
+    /// Parses `spawn`, `spawn:PORT`, a port number, or a path ending in `.rrd`.
     pub fn parse(s: &str) -> Result<Self, String> {
         if s == "spawn" {
-            return Ok(Self::Spawn);
+            return Ok(Self::Spawn(None));
+        }
+        if let Some(p) = s.strip_prefix("spawn:") {
+            return p
+                .parse::<u16>()
+                .map(|p| Self::Spawn(Some(p)))
+                .map_err(|e| format!("--view={s:?}: {p:?} is not a port number ({e})"));
         }
         if let Ok(port) = s.parse::<u16>() {
             return Ok(Self::Serve(port));
@@ -30,13 +37,14 @@ impl ViewMode {
             return Ok(Self::Save(PathBuf::from(s)));
         }
         Err(format!(
-            "--view={s:?}: expected `spawn`, a port number (serve for `rerun --connect`) or a FILE.rrd"
+            "--view={s:?}: expected `spawn`, `spawn:PORT`, a port number (serve for `rerun --connect`) or a FILE.rrd"
         ))
     }
 
     fn args(&self) -> Vec<String> {
         match self {
-            Self::Spawn => vec!["--spawn".into()],
+            Self::Spawn(None) => vec!["--spawn".into()],
+            Self::Spawn(Some(p)) => vec!["--spawn".into(), "--port".into(), p.to_string()],
             // Serving ends with the run, so that `swarm launch` does not wait for a Ctrl-C.
             Self::Serve(p) => vec!["--port".into(), p.to_string(), "--exit-at-end".into()],
             Self::Save(f) => vec!["--save".into(), f.display().to_string()],
@@ -51,8 +59,13 @@ pub struct ViewChild {
 }
 
 /// Starts `nice -n 10 swarm view RUN_DIR ...` (the same `swarm` binary) for the run in
-/// `out_dir`.
-pub fn spawn_view(swarm: &Path, out_dir: &Path, mode: &ViewMode) -> std::io::Result<ViewChild> {
+/// `out_dir`; a spawned viewer is `viewer_bin` when given (`swarm view --viewer-bin`).
+pub fn spawn_view(
+    swarm: &Path,
+    out_dir: &Path,
+    mode: &ViewMode,
+    viewer_bin: Option<&Path>,
+) -> std::io::Result<ViewChild> {
     // At a lower CPU priority (nice 10): the viewer takes the CPU the swarm leaves.
     let child = Command::new("nice")
         .args(["-n", "10"])
@@ -60,6 +73,12 @@ pub fn spawn_view(swarm: &Path, out_dir: &Path, mode: &ViewMode) -> std::io::Res
         .arg("view")
         .arg(out_dir)
         .args(mode.args())
+        .args(
+            viewer_bin
+                .filter(|_| matches!(mode, ViewMode::Spawn(_)))
+                .map(|v| vec![std::ffi::OsStr::new("--viewer-bin"), v.as_os_str()])
+                .unwrap_or_default(),
+        )
         // Its progress lines would mix with the launch's report; its errors still show.
         .stdout(std::process::Stdio::null())
         .spawn()?;
@@ -99,7 +118,13 @@ mod tests {
 
     #[test]
     fn view_modes_parse_and_bad_ones_say_what_is_expected() {
-        assert_eq!(ViewMode::parse("spawn"), Ok(ViewMode::Spawn));
+        assert_eq!(ViewMode::parse("spawn"), Ok(ViewMode::Spawn(None)));
+        assert_eq!(
+            ViewMode::parse("spawn:9001"),
+            Ok(ViewMode::Spawn(Some(9001)))
+        );
+        let e = ViewMode::parse("spawn:x").expect_err("bad port");
+        assert!(e.contains("\"x\" is not a port number"), "{e}");
         assert_eq!(ViewMode::parse("9877"), Ok(ViewMode::Serve(9877)));
         assert_eq!(
             ViewMode::parse("out/run.rrd"),

@@ -604,6 +604,12 @@ impl FrameSink for RerunSink {
 
     fn end(&mut self, _round: u64, events: &[Event]) -> Result<(), SinkError> {
         self.send_series()?;
+        // Everything else goes out first: the batcher sends its chunks in no particular order,
+        // and the end events are the last thing a viewer (`swarm replay --receive`) gets.
+        self.rec.flush_blocking().map_err(|e| SinkError {
+            what: "flushing the recording".into(),
+            source: Some(Box::new(e)),
+        })?;
         self.log_events(events)?;
         self.rec.flush_blocking().map_err(|e| SinkError {
             what: "flushing the recording".into(),
@@ -620,8 +626,15 @@ pub enum Target {
         /// The local TCP port (`swarm view --port`, 9876 by default).
         port: u16,
     },
-    /// Start a Rerun viewer (the `rerun` command) and stream to it.
-    Spawn,
+    /// Start a Rerun viewer listening on `127.0.0.1:port` and stream to it (if something
+    /// already listens there, Rerun takes it for a viewer and streams to it instead).
+    Spawn {
+        /// The port the viewer listens on (9876 by default, as for `rerun`).
+        port: u16,
+        /// The viewer program: `rerun` on PATH when `None`. It is started as
+        /// `VIEWER --port=PORT --memory-limit=.. --server-memory-limit=.. --expect-data-soon`.
+        viewer: Option<std::path::PathBuf>,
+    },
     /// Write an `.rrd` file.
     Save(std::path::PathBuf),
 }
@@ -655,7 +668,11 @@ pub fn open(
                 ..Default::default()
             },
         ),
-        Target::Spawn => builder.spawn(),
+        Target::Spawn { port, viewer } => builder.spawn_opts(&rerun::SpawnOptions {
+            port: *port,
+            executable_path: viewer.as_ref().map(|v| v.display().to_string()),
+            ..Default::default()
+        }),
         Target::Save(path) => builder.save(path),
     }
 }

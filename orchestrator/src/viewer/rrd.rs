@@ -251,6 +251,102 @@ pub fn inspect_served(
     Ok(out)
 }
 
+/// The texts a swarm recording's last event starts with (the view's end events,
+/// [`crate::viewer::follow::drive`]): `run ended: OUTCOME`, a vanished launch, a stopped viewer.
+const END_EVENTS: [&str; 3] = [
+    "run ended: ",
+    "the launch process ",
+    "viewer stopped at round ",
+];
+
+/// Whether `msg` logs one of the [`END_EVENTS`].
+fn is_end_event(msg: &LogMsg) -> bool {
+    let LogMsg::ArrowMsg(_, arrow) = msg else {
+        return false;
+    };
+    let Ok(chunk) = rerun::log::Chunk::from_arrow_msg(arrow) else {
+        return false;
+    };
+    if chunk.entity_path().to_string().trim_start_matches('/') != "events" {
+        return false;
+    }
+    chunk
+        .components_identifiers()
+        .filter(|id| id.as_str() == "TextLog:text")
+        .any(|id| {
+            chunk.iter_slices::<String>(id).any(|texts| {
+                texts
+                    .iter()
+                    .any(|t| END_EVENTS.iter().any(|e| t.as_str().starts_with(e)))
+            })
+        })
+}
+
+/// Listens on `127.0.0.1:port` as a Rerun viewer does (what `swarm view --spawn` and
+/// `rerun --connect` stream to), and takes in what it receives until a swarm recording's end
+/// event arrives or `stop` is set. `on_listening` is called once the port is bound.
+pub fn receive(
+    port: u16,
+    values_of: &[String],
+    stop: &std::sync::atomic::AtomicBool,
+    on_listening: impl FnOnce(),
+) -> Result<RrdContents, ServedError> {
+    use re_log_channel::{DataSourceMessage, SmartMessagePayload};
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .map_err(ServedError::Runtime)?;
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    // Bound here first, so that a port in use is an error, not a server that never starts.
+    drop(
+        std::net::TcpListener::bind(addr).map_err(|e| ServedError::Connect {
+            url: url.clone(),
+            reason: format!("cannot listen: {e}"),
+        })?,
+    );
+    let _guard = runtime.enter();
+    let (rx, _proxy) = rerun::external::re_grpc_server::spawn_with_recv(
+        addr,
+        rerun::ServerOptions::default(),
+        rerun::external::re_grpc_server::shutdown::never(),
+    );
+    // The server binds in its task: listening once a connection succeeds.
+    while std::net::TcpStream::connect(addr).is_err() {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Ok(RrdContents::default());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    on_listening();
+    let mut out = RrdContents::default();
+    let mut n = 0u64;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        let Ok(msg) = rx.recv_timeout(std::time::Duration::from_millis(100)) else {
+            continue;
+        };
+        match msg.payload {
+            SmartMessagePayload::Msg(DataSourceMessage::LogMsg(m)) => {
+                n += 1;
+                out.add(&m, values_of)
+                    .map_err(|reason| ServedError::Decode {
+                        url: url.clone(),
+                        message: n,
+                        reason,
+                    })?;
+                if is_end_event(&m) {
+                    break;
+                }
+            }
+            SmartMessagePayload::Msg(_) => {}
+            SmartMessagePayload::Flush { on_flush_done } => on_flush_done(),
+            SmartMessagePayload::Quit(_) => break,
+        }
+    }
+    Ok(out)
+}
+
 /// Appends the numeric rows of `chunk` (entity `path`) to `values`.
 fn read_values(
     chunk: &rerun::log::Chunk,
