@@ -224,8 +224,7 @@ impl Watched {
                     }
                 }
                 Err(e) => {
-                    let _ = self.child.kill();
-                    let _ = self.child.wait();
+                    // Dropping `self` on the way out stops the process.
                     panic!(
                         "{}: the line waited for never came ({e:?}); it printed:\n{}",
                         self.what,
@@ -260,6 +259,24 @@ impl Watched {
             out.next().unwrap_or_default(),
         );
         (status, stdout, stderr)
+    }
+}
+
+impl Drop for Watched {
+    /// A test that fails half-way must not leave a process (an unending launch and its agents)
+    /// behind: Ctrl-C (a launch then stops its agents), then SIGKILL.
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = Command::new("kill")
+                .args(["-INT", &self.child.id().to_string()])
+                .status();
+            let deadline = Instant::now() + Duration::from_secs(30);
+            while matches!(self.child.try_wait(), Ok(None)) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
     }
 }
 
