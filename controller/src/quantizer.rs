@@ -435,11 +435,18 @@ mod tests {
 
     #[test]
     fn construction_rejects_bad_parameters() {
-        assert!(LogPolarQuantizer::new(1.0, 8).is_err());
-        assert!(LogPolarQuantizer::new(f64::NAN, 8).is_err());
-        assert!(LogPolarQuantizer::new(f64::INFINITY, 8).is_err());
-        assert!(LogPolarQuantizer::new(1.5, 1).is_err());
-        assert!(LogPolarQuantizer::new(1.5, 2).is_ok());
+        for a in [1.0, f64::NAN, f64::INFINITY] {
+            assert!(
+                matches!(LogPolarQuantizer::new(a, 8), Err(QuantizerError::StepRadius { a: got }) if got.to_bits() == a.to_bits()),
+                "a = {a}"
+            );
+        }
+        assert!(matches!(
+            LogPolarQuantizer::new(1.5, 1),
+            Err(QuantizerError::Sectors { m: 1 })
+        ));
+        let q = LogPolarQuantizer::new(1.5, 2).expect("the smallest valid M");
+        assert_eq!((q.step_radius(), q.sectors()), (1.5, 2));
     }
 
     #[test]
@@ -447,7 +454,36 @@ mod tests {
         assert!(Omega::new(0.5).is_err());
         assert!(Omega::new(0.75).is_err());
         assert!(Omega::new(f64::NAN).is_err());
-        assert!(Omega::new(0.6).is_ok());
+        assert_eq!(Omega::new(0.6).map(Omega::get), Ok(0.6));
+    }
+
+    #[test]
+    fn wrapping_keeps_angles_in_range_and_moves_them_by_whole_turns_only() {
+        use std::f64::consts::PI;
+        // Two-sided: each result equals the expected angle (a wrap returning 0 fails).
+        for (theta, pm, zero_2pi) in [
+            (0.1, 0.1, 0.1),
+            (-0.1, -0.1, TAU - 0.1),
+            (0.1 + TAU, 0.1, 0.1),
+            (-0.1 - 3.0 * TAU, -0.1, TAU - 0.1),
+            (3.0, 3.0, 3.0),
+            (-3.0, -3.0, TAU - 3.0),
+            (PI, -PI, PI),
+            (-PI, -PI, PI),
+        ] {
+            let (a, b) = (wrap_pm_pi(theta), wrap_0_2pi(theta));
+            assert!(
+                (a - pm).abs() < 1e-12,
+                "wrap_pm_pi({theta}) = {a}, expected {pm}"
+            );
+            assert!(
+                (b - zero_2pi).abs() < 1e-12,
+                "wrap_0_2pi({theta}) = {b}, expected {zero_2pi}"
+            );
+        }
+        // rem_euclid rounds -1e-18 up to TAU itself; the wrap returns 0 instead.
+        assert_eq!(wrap_0_2pi(-1e-18), 0.0);
+        assert_eq!(wrap_pm_pi(-1e-18), 0.0);
     }
 
     #[test]

@@ -481,10 +481,12 @@ mod tests {
     fn the_bounded_draw_stays_in_range_and_hits_every_value() {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
         let mut seen = [0u32; 7];
-        for _ in 0..10_000 {
+        for _ in 0..70_000 {
             let v = bounded(&mut rng, 7) as usize;
             seen[v] += 1;
         }
-        assert!(seen.iter().all(|&c| c > 1200 && c < 1700), "{seen:?}");
+        // Each count is Binomial(70 000, 1/7): mean 10 000, σ = 92.6. The bound is 4.5 σ
+        // (417); a value drawn 8 % too often or too rarely (800) fails.
+        assert!(seen.iter().all(|&c| c.abs_diff(10_000) < 417), "{seen:?}");
     }
 }

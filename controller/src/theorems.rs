@@ -472,11 +472,29 @@ mod tests {
     fn every_failing_condition_is_a_reason() -> Result<(), crate::QuantizerError> {
         let q = LogPolarQuantizer::new(1.25, 16)?;
         let t = [Cell::new(7, 0); 2];
-        // Radial sum 1, angular (4, 4) not liftable with sum 0, follower 1 beyond S_0.
+        // z_r = (13, -19): radial sum -6; angular (4, 4) not liftable with sum 0; both
+        // followers beyond S_0 = (I(2) - 7, I(20) - 7) = (-4, 6). Exactly these three reasons,
+        // in the order the checks run, each naming its numbers.
         let i = [Cell::new(20, 4), Cell::new(-12, 4)];
         let r = check(&input(q, AngleUpdate::ShortestArc, &t, &i));
         assert_eq!(r.verdict, Verdict::NotGuaranteed);
-        assert!(r.reasons.len() >= 3, "{:?}", r.reasons);
+        assert_eq!(r.reasons.len(), 3, "{:?}", r.reasons);
+        assert!(
+            r.reasons[0].starts_with("Theorem 1 radial condition fails: Σ z_r = -6 ≠ 0")
+                && r.reasons[0].contains("L = -3"),
+            "{:?}",
+            r.reasons
+        );
+        assert!(
+            r.reasons[1].starts_with("angular errors [4, 4] (mod 16) cannot be lifted"),
+            "{:?}",
+            r.reasons
+        );
+        assert!(
+            r.reasons[2].contains("followers [1, 2] lie outside S_0 = (-4, 6)"),
+            "{:?}",
+            r.reasons
+        );
         Ok(())
     }
 }

@@ -271,28 +271,6 @@ mod tests {
         }
 
         #[test]
-        fn a_lifted_angular_state_stays_lifted_with_zero_sum_under_shortest_arc(
-            m in 3u32..40,
-            raw in proptest::collection::vec(0u32..40, 2..8),
-            w in 0.5001f64..0.7499,
-            pairs in proptest::collection::vec(0usize..1000, 1..50),
-        ) {
-            let mut z: Vec<u32> = raw.iter().map(|v| v % m).collect();
-            if let Some(l0) = lift_angular(&z, m) {
-                let (lo, hi) = (*l0.iter().min().expect("non-empty"), *l0.iter().max().expect("non-empty"));
-                for p in pairs {
-                    let i = p % (z.len() - 1);
-                    angular_pair_step(omega(w), AngleUpdate::ShortestArc, m, &mut z, i);
-                    let l = lift_angular(&z, m);
-                    prop_assert!(l.is_some(), "lost the lift at {:?}", z);
-                    let l = l.expect("checked");
-                    prop_assert_eq!(l.iter().sum::<i64>(), 0);
-                    prop_assert!(l.iter().max().expect("non-empty") - l.iter().min().expect("non-empty") <= hi - lo);
-                }
-            }
-        }
-
-        #[test]
         fn the_equilibrium_sets_are_closed_under_every_step(
             m in 2u32..12,
             base in 0u32..12,
@@ -315,5 +293,104 @@ mod tests {
                 prop_assert_eq!(s.is_target(), was_target);
             }
         }
+    }
+
+    /// A liftable angular state built directly (an earlier version filtered random residues
+    /// through `lift_angular`, which let about 1 % of the cases reach the property): `n`
+    /// integers in `[0, w]` with `2w < m`, shifted so their sum is a multiple of `n` closest to
+    /// 0 and the remainder taken one from each of the largest, which keeps the width at most
+    /// `max(w, 1)`; the residues are these integers mod `m`.
+    fn liftable() -> impl Strategy<Value = (u32, Vec<i64>)> {
+        (3u32..40)
+            .prop_flat_map(|m| (Just(m), 0..=i64::from((m - 1) / 2)))
+            .prop_flat_map(|(m, w)| (Just(m), proptest::collection::vec(0..=w, 2..8)))
+            .prop_map(|(m, mut v)| {
+                let n = v.len() as i64;
+                let sum: i64 = v.iter().sum();
+                let shift = sum.div_euclid(n);
+                let rest = sum.rem_euclid(n) as usize;
+                let mut order: Vec<usize> = (0..v.len()).collect();
+                order.sort_by_key(|&i| std::cmp::Reverse(v[i]));
+                for &i in &order[..rest] {
+                    v[i] -= 1;
+                }
+                for x in &mut v {
+                    *x -= shift;
+                }
+                (m, v)
+            })
+    }
+
+    #[test]
+    fn a_lifted_angular_state_stays_lifted_with_zero_sum_under_shortest_arc() {
+        use proptest::test_runner::{Config, TestCaseError, TestRunner};
+        let config = Config::default();
+        let mut runner = TestRunner::new(config.clone());
+        let ran = std::cell::Cell::new(0u32);
+        let moved = std::cell::Cell::new(0u32);
+        let strategy = (
+            liftable(),
+            0.5001f64..0.7499,
+            proptest::collection::vec(0usize..1000, 1..50),
+        );
+        runner
+            .run(&strategy, |((m, l0), w, pairs)| {
+                ran.set(ran.get() + 1);
+                let (lo, hi) = (
+                    *l0.iter().min().expect("non-empty"),
+                    *l0.iter().max().expect("non-empty"),
+                );
+                prop_assert_eq!(l0.iter().sum::<i64>(), 0);
+                prop_assert!(
+                    2 * (hi - lo) < i64::from(m),
+                    "{:?} is not narrower than {}/2",
+                    l0,
+                    m
+                );
+                let mut z: Vec<u32> = l0
+                    .iter()
+                    .map(|&v| v.rem_euclid(i64::from(m)) as u32)
+                    .collect();
+                // The lift of the residues is the state they came from (it is unique).
+                prop_assert_eq!(lift_angular(&z, m), Some(l0.clone()));
+                let start = z.clone();
+                for p in pairs {
+                    let i = p % (z.len() - 1);
+                    angular_pair_step(omega(w), AngleUpdate::ShortestArc, m, &mut z, i);
+                    let l = lift_angular(&z, m)
+                        .ok_or_else(|| TestCaseError::fail(format!("lost the lift at {z:?}")))?;
+                    prop_assert_eq!(l.iter().sum::<i64>(), 0);
+                    let (llo, lhi) = (
+                        *l.iter().min().expect("non-empty"),
+                        *l.iter().max().expect("non-empty"),
+                    );
+                    prop_assert!(
+                        llo >= lo && lhi <= hi,
+                        "{:?} left the window [{}, {}]",
+                        l,
+                        lo,
+                        hi
+                    );
+                }
+                if z != start {
+                    moved.set(moved.get() + 1);
+                }
+                Ok(())
+            })
+            .expect("property");
+        // Every generated case runs the property; most of them move (the rest start at or
+        // reach an equilibrium in no step). Measured: 256 of 256 ran, 158 of 256 moved.
+        eprintln!(
+            "{} cases ran the property, {} of them moved",
+            ran.get(),
+            moved.get()
+        );
+        assert_eq!(ran.get(), config.cases);
+        assert!(
+            2 * moved.get() >= config.cases,
+            "only {} of {} cases moved",
+            moved.get(),
+            config.cases
+        );
     }
 }
