@@ -324,7 +324,11 @@ mod tests {
     #[test]
     fn a_lifted_angular_state_stays_lifted_with_zero_sum_under_shortest_arc() {
         use proptest::test_runner::{Config, TestCaseError, TestRunner};
-        let config = Config::default();
+        // No failure file: this runner is not the `proptest!` macro and knows no source path.
+        let config = Config {
+            failure_persistence: None,
+            ..Config::default()
+        };
         let mut runner = TestRunner::new(config.clone());
         let ran = std::cell::Cell::new(0u32);
         let moved = std::cell::Cell::new(0u32);
