@@ -238,6 +238,7 @@ fn nearest_sample<'a>(sorted: &'a [ErrorSample], r: f64, rng: &mut impl Rng) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use controller::Cell;
     use proptest::prelude::*;
     use rand::SeedableRng;
     use rand_xoshiro::Xoshiro256PlusPlus;
@@ -265,13 +266,21 @@ mod tests {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         let all = model(ModelSpec::Exact, 1.0);
         let none = model(ModelSpec::Contract, 0.0);
+        let cell = q().cell_of_cartesian(5.0, 0.0).expect("cell");
+        let mut moved = 0;
         for _ in 0..100 {
             assert_eq!(
                 all.perceive(Vec2::new(5.0, 0.0), &mut rng),
                 Err(Miss::Dropout)
             );
-            assert!(none.perceive(Vec2::new(5.0, 0.0), &mut rng).is_ok());
+            let e = none
+                .perceive(Vec2::new(5.0, 0.0), &mut rng)
+                .expect("dropout 0 never misses");
+            assert_eq!(q().cell_of_cartesian(e[0], e[1]), Ok(cell), "{e:?}");
+            moved += usize::from(e != Vec2::new(5.0, 0.0));
         }
+        // The contract model draws inside the cell, not the truth itself.
+        assert_eq!(moved, 100);
     }
 
     #[test]
@@ -288,7 +297,7 @@ mod tests {
     }
 
     #[test]
-    fn large_lognormal_sigma_breaks_the_contract_sometimes() {
+    fn lognormal_errors_leave_the_cell_as_often_as_their_sigma_says() {
         let m = model(
             ModelSpec::Lognormal {
                 sigma_r: SigmaSpec {
@@ -305,13 +314,39 @@ mod tests {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
         let truth = Vec2::new(5.0, 1.0);
         let cell = q().cell_of_cartesian(5.0, 1.0).expect("cell");
-        let broken = (0..200)
-            .filter(|_| {
-                let e = m.perceive(truth, &mut rng).expect("no dropout");
-                q().cell_of_cartesian(e[0], e[1]).ok() != Some(cell)
-            })
-            .count();
-        assert!(broken > 50, "only {broken} of 200 estimates left the cell");
+        assert_eq!(cell, Cell::new(7, 1));
+        // ln r = 1.62905 lies in cell 7's [6.5, 7.5] · ln 1.25 = [1.45043, 1.67357] and
+        // θ = 0.19740 in sector 1's [0.5, 1.5] · 2π/16 = [0.19635, 0.58905]; with σ = 0.5 in
+        // both (Φ the normal CDF):
+        //   P(radial index kept) = Φ(0.04452/0.5) − Φ(−0.17862/0.5) = 0.17502,
+        //   P(angular index kept) = Φ(0.39165/0.5) − Φ(−0.00105/0.5) = 0.28411,
+        //   P(cell left) = 1 − 0.17502 · 0.28411 = 0.95027.
+        // With n = 100 000 draws the standard deviations of these frequencies are 0.0012,
+        // 0.0014 and 0.0007; the bounds are 4.5 of them (0.0054, 0.0064, 0.0031). A bias of
+        // 8 % in any frequency (0.014, 0.023, 0.076) fails, and so does σ off by 8 % (σ = 0.54
+        // moves the first two to 0.1624 and 0.2666: by 0.0126 and 0.0175). Measured with seed
+        // 3: 0.17420, 0.28380, 0.95116.
+        let n: i32 = 100_000;
+        let (mut radial_kept, mut angular_kept, mut left) = (0, 0, 0);
+        for _ in 0..n {
+            let e = m.perceive(truth, &mut rng).expect("no dropout");
+            let got = q().cell_of_cartesian(e[0], e[1]).expect("quantizable");
+            radial_kept += usize::from(got.k == cell.k);
+            angular_kept += usize::from(got.s == cell.s);
+            left += usize::from(got != cell);
+        }
+        let freq = |c: usize| c as f64 / f64::from(n);
+        for (what, c, p, tol) in [
+            ("radial index kept", radial_kept, 0.17502, 0.0054),
+            ("angular index kept", angular_kept, 0.28411, 0.0064),
+            ("cell left", left, 0.95027, 0.0031),
+        ] {
+            assert!(
+                (freq(c) - p).abs() < tol,
+                "{what}: {c} of {n} = {:.4}, expected {p} ± {tol}",
+                freq(c)
+            );
+        }
     }
 
     #[test]
@@ -329,9 +364,11 @@ mod tests {
         )
         .expect("valid");
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
-        // Both samples are among the 16 nearest: some draws fail, the others carry +10 %, +0.1 rad.
+        // Both samples are among the 16 nearest: each is drawn with probability 1/2; the failed
+        // one is a miss, the other carries +10 %, +0.1 rad.
         let (mut ok, mut failed) = (0, 0);
-        for _ in 0..200 {
+        let n: i32 = 5000;
+        for _ in 0..n {
             match m.perceive(Vec2::new(10.0, 0.0), &mut rng) {
                 Ok(e) => {
                     let p = Polar::from_cartesian(e[0], e[1]);
@@ -345,7 +382,10 @@ mod tests {
                 Err(other) => panic!("unexpected miss {other:?}"),
             }
         }
-        assert!(ok > 0 && failed > 0, "ok {ok} failed {failed}");
+        // Binomial(5000, 1/2): σ = 35.4 draws; the bound is 4.5 σ = 159. A bias of 8 % (200
+        // draws either way) fails.
+        assert_eq!(ok + failed, n);
+        assert!((ok - n / 2).abs() < 159, "ok {ok} failed {failed} of {n}");
     }
 
     #[test]
@@ -354,10 +394,15 @@ mod tests {
             .map(|i| ErrorSample::from_estimate(f64::from(i), 0.0, Some((f64::from(i), 0.0))))
             .collect();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+        // Nearest in ln r: 58 (ln(58/50) = 0.148) is nearer than 43 (0.151), 43 than 59
+        // (0.166), so the 16 are 43..=58. Every one of them is drawn in 500 draws (a given one
+        // is missed with probability (15/16)^500 < 1e-14).
+        let mut drawn = std::collections::BTreeSet::new();
         for _ in 0..500 {
             let s = nearest_sample(&sorted, 50.0, &mut rng);
-            assert!((40.0..=60.0).contains(&s.r), "{s:?}");
+            drawn.insert(s.r as u32);
         }
+        assert_eq!(drawn, (43..=58).collect(), "{drawn:?}");
     }
 
     proptest! {
@@ -369,7 +414,8 @@ mod tests {
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
             let truth = Vec2::new(r * theta.cos(), r * theta.sin());
             let e = m.perceive(truth, &mut rng).expect("no dropout");
-            prop_assert_eq!(q().cell_of_cartesian(e[0], e[1]).ok(), q().cell_of_cartesian(truth[0], truth[1]).ok());
+            let want = q().cell_of_cartesian(truth[0], truth[1]).expect("every r > 0 has a cell");
+            prop_assert_eq!(q().cell_of_cartesian(e[0], e[1]), Ok(want));
         }
     }
 }
