@@ -264,7 +264,7 @@ mod tests {
         let a = RunId::unique("test_x y");
         let b = RunId::unique("test_x y");
         assert_ne!(a, b);
-        assert!(RunId::new(a.as_str()).is_ok(), "{a}");
+        assert_eq!(RunId::new(a.as_str()).as_ref(), Ok(&a), "{a}");
     }
 
     #[test]
@@ -275,7 +275,10 @@ mod tests {
             service_name_string(&run, &topic),
             "swarm/r1/frames/camera-3"
         );
-        assert!(service_name(&run, &topic).is_ok());
+        assert_eq!(
+            service_name(&run, &topic).expect("valid").as_str(),
+            "swarm/r1/frames/camera-3"
+        );
     }
 
     #[test]

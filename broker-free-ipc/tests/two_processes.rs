@@ -461,8 +461,10 @@ fn a_publisher_killed_mid_stream_is_detected_cleaned_up_and_replaced() {
             got_new += 1;
         } else {
             stale += 1;
+            // The victim's frames were queued before the successor sent anything: they come
+            // first, so a mismatch after a frame of the successor is a corrupt frame.
             assert!(
-                stale <= 2,
+                stale <= 2 && got_new == 0,
                 "frame {seq} is neither the successor's nor one of the victim's two queued ones"
             );
         }
@@ -586,8 +588,11 @@ fn malformed_and_truncated_frames_give_typed_errors() {
     );
     // the subscriber is still usable: the valid frame afterwards arrives intact
     peer.say("next");
-    let (_, sum) = peer.sent();
+    let (seq, sum) = peer.sent();
+    // frames-bad numbers its frames 1 to 5; the valid one is the fifth
+    assert_eq!(seq, 5);
     let f = sub.recv_timeout(PATIENCE).expect("recv").expect("frame");
+    assert_eq!(f.header().sequence, seq);
     assert_eq!(f.header().pixel_format, PixelFormat::RGB8);
     assert_eq!(pixel_checksum(f.pixels()), sum);
     drop(f);

@@ -225,9 +225,16 @@ mod tests {
     fn closed_spans_become_complete_events_with_their_fields() {
         let trace = ChromeTrace::new(3);
         let subscriber = tracing_subscriber::registry().with(trace.clone());
+        // The span stays open until the clock it reads has moved by at least 1 ms.
+        let before = now_us();
         tracing::subscriber::with_default(subscriber, || {
             let _s = tracing::info_span!("perceive", agent = 2u32, round = 7u64).entered();
+            let entered = now_us();
+            while now_us() < entered + 1000.0 {
+                std::hint::spin_loop();
+            }
         });
+        let after = now_us();
         let dir = std::env::temp_dir().join(format!("chrome-trace-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");
         let one = dir.join("a.json");
@@ -248,7 +255,20 @@ mod tests {
         assert_eq!(x[0]["name"], "perceive");
         assert_eq!(x[0]["tid"], 3);
         assert_eq!(x[0]["args"]["round"], 7);
-        assert!(x[0]["dur"].as_f64().expect("dur") >= 0.0);
+        let (ts, dur) = (
+            x[0]["ts"].as_f64().expect("ts"),
+            x[0]["dur"].as_f64().expect("dur"),
+        );
+        assert!(
+            dur >= 1000.0,
+            "the span was open for at least 1 ms, dur = {dur} µs"
+        );
+        assert!(
+            // 1 µs: the f64 microseconds since the epoch have a resolution of 0.25 µs.
+            before <= ts && ts + dur <= after + 1.0,
+            "[{ts}, {}] µs lies outside the span's [{before}, {after}]",
+            ts + dur
+        );
         assert!(events.iter().any(|e| e["args"]["name"] == "agent 2"));
         let _ = std::fs::remove_dir_all(&dir);
     }
