@@ -40,11 +40,12 @@ pub(crate) fn random_pairs(
         .collect()
 }
 
-/// Outcome of running the pipeline over pairs: relative errors of r, absolute errors of θ
-/// (radians), and the number of failures.
+/// Outcome of running the pipeline over pairs: per successful estimate the signed errors the
+/// perception contract is stated in, `ln(r̂/r)` and `wrap(θ̂ − θ)` (radians), and the number of
+/// failures.
 pub(crate) struct Outcome {
-    pub(crate) r_rel: Vec<f64>,
-    pub(crate) theta_abs: Vec<f64>,
+    pub(crate) ln_ratio: Vec<f64>,
+    pub(crate) theta_err: Vec<f64>,
     pub(crate) failures: usize,
 }
 
@@ -58,8 +59,8 @@ pub(crate) fn run(
     let camera = Camera::default();
     let renderer = Renderer::new(env, seed).expect("renderer");
     let mut out = Outcome {
-        r_rel: Vec::new(),
-        theta_abs: Vec::new(),
+        ln_ratio: Vec::new(),
+        theta_err: Vec::new(),
         failures: 0,
     };
     for p in pairs {
@@ -77,13 +78,11 @@ pub(crate) fn run(
         match pipeline.estimate(a.view(), b.view(), &camera, altitude, headings) {
             Ok(e) => {
                 assert!(
-                    e.r.is_finite() && e.theta.is_finite(),
-                    "non-finite estimate {e:?}"
+                    e.r.is_finite() && e.theta.is_finite() && e.r > 0.0,
+                    "non-finite or non-positive estimate {e:?}"
                 );
-                let r = p.dx.hypot(p.dy);
-                out.r_rel.push((e.r - r).abs() / r);
-                out.theta_abs
-                    .push(wrap_pi(e.theta - p.dy.atan2(p.dx)).abs());
+                out.ln_ratio.push((e.r / p.dx.hypot(p.dy)).ln());
+                out.theta_err.push(wrap_pi(e.theta - p.dy.atan2(p.dx)));
             }
             Err(_) => out.failures += 1,
         }
@@ -91,9 +90,12 @@ pub(crate) fn run(
     out
 }
 
-pub(crate) fn median(v: &[f64]) -> f64 {
+/// The nearest-rank quantile: the smallest value that at least a fraction `p` of `v` do not
+/// exceed (the definition `a_p` and `θ_b,p` use).
+pub(crate) fn quantile(v: &[f64], p: f64) -> f64 {
     assert!(!v.is_empty(), "no successful estimates");
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
-    s[s.len() / 2]
+    let rank = (p * s.len() as f64).ceil() as usize;
+    s[rank.clamp(1, s.len()) - 1]
 }
