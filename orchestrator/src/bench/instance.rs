@@ -379,15 +379,17 @@ mod tests {
     fn zero_sum_draws_cover_every_zero_sum_tuple_about_equally_often() {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
         let mut counts = std::collections::HashMap::new();
-        for _ in 0..19_000 {
+        for _ in 0..70_000 {
             *counts
                 .entry(zero_sum_uniform(&mut rng, 3, 1))
                 .or_insert(0u32) += 1;
         }
         // The zero-sum tuples of {-1, 0, 1}^3: 7 of them.
+        // Each count is Binomial(70 000, 1/7): mean 10 000, σ = 92.6. The bound is 4.5 σ
+        // (417); a tuple drawn 8 % too often or too rarely (800) fails.
         assert_eq!(counts.len(), 7);
         for c in counts.values() {
-            assert!((2400..3000).contains(c), "{counts:?}");
+            assert!(c.abs_diff(10_000) < 417, "{counts:?}");
         }
     }
 

@@ -340,7 +340,8 @@ mod tests {
 
     #[test]
     fn positions_are_uniform_by_area() {
-        // Uniform by area in 2..20: P(r <= 11) = (11² - 2²) / (20² - 2²) ≈ 0.2955.
+        // Uniform by area in 2..20: P(r <= 11) = (11² - 2²) / (20² - 2²) ≈ 0.2955. With
+        // n = 20 000, σ = 0.0032; the bound 0.015 is 4.6 σ, and a bias of 8 % (0.024) fails.
         let n = 20_000;
         let inside = (0..n)
             .filter(|i| position(7, *i, 2.0, 20.0).0 <= 11.0)

@@ -545,9 +545,8 @@ mod tests {
         // Agent 1 claims an estimate and cell one step further out; neither moved.
         let y1 = w.y(1);
         r1.estimate = Estimate::Seen((y1 * 1.25).into());
-        if let Some(c) = r1.cell.cell() {
-            r1.cell = Some(Cell::new(c.k + 1, c.s)).into();
-        }
+        let c = r1.cell.cell().expect("agent 1 reports its cell");
+        r1.cell = Some(Cell::new(c.k + 1, c.s)).into();
         r1.action = Action::Stayed(Stay::PartnerHasNoEstimate);
         r2.action = Action::Stayed(Stay::PartnerHasNoEstimate);
         let rec = w.apply(1, 1, [&r1, &r2]).expect("consistent");

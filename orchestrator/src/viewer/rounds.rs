@@ -216,12 +216,27 @@ mod tests {
         let record: RoundRecord = serde_json::from_str(&line(1)).expect("a record");
         let mut log = crate::launch::record::RoundLog::create(dir.path()).expect("create");
         log.start_clock();
+        // At least 2 ms pass between the start of the clock and the round's end.
+        std::thread::sleep(std::time::Duration::from_millis(2));
         log.write(&record).expect("write");
         let got = RoundsReader::new(dir.path()).poll().expect("one line");
         assert_eq!(got.len(), 1);
         assert_eq!(got[0].record, record);
-        assert!(got[0].wall_time_s.is_some_and(|t| t >= 0.0));
-        assert!(got[0].round_ms.is_some_and(|ms| ms >= 0.0));
+        // The reader gives exactly the values in the file.
+        let text = std::fs::read_to_string(dir.path().join("rounds.jsonl")).expect("read");
+        let raw: serde_json::Value = serde_json::from_str(text.trim_end()).expect("json");
+        assert_eq!(got[0].wall_time_s, raw["wall_time_s"].as_f64());
+        assert_eq!(got[0].round_ms, raw["round_ms"].as_f64());
+        // The first round lasts from the start of the clock: round_ms is wall_time_s in ms.
+        let (t, ms) = (
+            got[0].wall_time_s.expect("wall_time_s"),
+            got[0].round_ms.expect("round_ms"),
+        );
+        assert!(ms >= 2.0, "slept 2 ms, round_ms = {ms}");
+        assert!(
+            (ms - 1e3 * t).abs() < 1e-9,
+            "round_ms {ms} vs wall_time_s {t}"
+        );
     }
 
     #[test]
