@@ -41,12 +41,33 @@ fn check_calls_the_embedded_default_scenario_guaranteed() {
     assert_eq!(v["verdict"], "guaranteed");
     assert_eq!(v["reasons"].as_array().map(Vec::len), Some(0));
     assert_eq!(v["scenario"]["followers"], 8);
-    assert!(
-        v["theorem3"]["bound_steps"]
-            .as_f64()
-            .is_some_and(|b| b > 0.0)
+    // Δ = max(I(20) − I(2), M − 1) = max(13 − 3, 15) = 15, N = 8: Δ²/8 · N(N²−1)(N−1)/4.
+    assert_eq!(v["theorem3"]["delta"], 15);
+    assert_eq!(
+        v["theorem3"]["bound_steps"],
+        225.0 / 8.0 * (8.0 * 63.0 * 7.0) / 4.0
     );
-    assert!(v["theorems"].as_array().is_some_and(|t| t.len() >= 7));
+    let theorems = v["theorems"].as_array().expect("theorems");
+    let ids: Vec<&str> = theorems.iter().filter_map(|t| t["id"].as_str()).collect();
+    assert_eq!(
+        ids,
+        [
+            "targets_on_lattice",
+            "target_safe",
+            "theorem1_radial",
+            "theorem1_angular_paper",
+            "angular_sound",
+            "theorem2_s0",
+            "remark1_nonempty"
+        ]
+    );
+    // Guaranteed: every required condition holds.
+    assert!(
+        theorems
+            .iter()
+            .all(|t| t["holds"] == true || t["required"] == false),
+        "{theorems:?}"
+    );
 }
 
 #[test]

@@ -330,7 +330,13 @@ fn agents_exit_on_their_own_when_the_orchestrator_is_killed() {
         "agents {survivors:?} outlived their orchestrator"
     );
     // The recording of the rounds before the kill is readable.
-    assert!(rounds(&out).len() >= 10);
+    assert!(
+        rounds(&out)
+            .iter()
+            .zip(1u64..)
+            .all(|(r, k)| r["round"] == k)
+            && rounds(&out).len() >= 10
+    );
     // The last agent out removed the dead orchestrator's resources and the run's leftovers.
     let deadline = Instant::now() + Duration::from_secs(10);
     while !run_resources(sb.run_id()).is_empty() && Instant::now() < deadline {

@@ -519,7 +519,7 @@ fn a_vision_run_records_the_pairs_frames_every_k_rounds_and_both_views_show_them
         } else {
             assert!(f["miss"].is_string(), "{f}");
         }
-        assert!(f["copy_ms"].as_f64().expect("copy_ms") >= 0.0);
+        assert!(f["copy_ms"].as_f64().expect("copy_ms") > 0.0); // 0 = never measured
         assert!(f["write_ms"].as_f64().expect("write_ms") > 0.0);
     }
     assert!(
