@@ -38,6 +38,29 @@ enum Command {
     Replay(commands::replay::ReplayArgs),
 }
 
+impl Command {
+    /// Whether the command only writes a report to stdout and owns no process or resource: such
+    /// a command ends quietly when its reader goes away (`swarm check --json | head`), as `cat`
+    /// does. `launch`, `calibrate`, `bench` and `view` keep SIGPIPE ignored (Rust's default), so
+    /// a closed stdout never kills them before they stop their agents and write their files.
+    fn only_reports(&self) -> bool {
+        matches!(
+            self,
+            Command::Check(_) | Command::Verify(_) | Command::Simulate(_) | Command::Perceive(_)
+        )
+    }
+}
+
+/// Restores the default action of SIGPIPE (end the process), which the Rust runtime sets to
+/// ignore; without it a closed pipe makes `println!` panic.
+fn default_sigpipe() {
+    use nix::sys::signal::{SigHandler, Signal, signal};
+    // SAFETY: SIG_DFL is async-signal-safe and no handler of ours is replaced.
+    if let Err(e) = unsafe { signal(Signal::SIGPIPE, SigHandler::SigDfl) } {
+        eprintln!("swarm: warning: could not restore SIGPIPE: {e}");
+    }
+}
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -47,6 +70,9 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    if cli.command.only_reports() {
+        default_sigpipe();
+    }
     let result: commands::CommandResult = match cli.command {
         Command::Check(a) => commands::check::run(&a),
         Command::Verify(a) => commands::verify::run(&a),

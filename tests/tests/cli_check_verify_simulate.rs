@@ -533,3 +533,31 @@ fn check_says_in_the_verdict_line_when_snapping_moved_a_target_far_and_mentions_
         .expect("omega_ties");
     assert_eq!(ties["holds"], false);
 }
+
+/// A report command whose reader has gone (`swarm check --json | head -0`) ends as `cat` does,
+/// by SIGPIPE, not by a panic ("failed printing to stdout") and exit 101.
+#[test]
+fn a_report_command_whose_reader_closed_ends_by_sigpipe_without_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    for args in [
+        vec!["check", "--json"],
+        vec!["simulate", "--trials", "2", "--json"],
+    ] {
+        let (reader, writer) = std::io::pipe().expect("a pipe");
+        drop(reader);
+        let out = Command::new(swarm_e2e::bin("swarm"))
+            .args(&args)
+            .stdout(writer)
+            .stderr(std::process::Stdio::piped())
+            .output()
+            .expect("the swarm binary starts");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.signal(),
+            Some(13),
+            "swarm {args:?}: {:?}, stderr: {stderr}",
+            out.status
+        );
+        assert!(!stderr.contains("panicked"), "swarm {args:?}: {stderr}");
+    }
+}
