@@ -22,6 +22,8 @@
 //! # Ok(()) }
 //! ```
 
+/// The camera's tilt (roll, pitch) and its pure-rotation homography.
+pub mod attitude;
 /// The pinhole camera and the drone pose.
 pub mod camera;
 /// The paper's Fig. 3: frames side by side with the inlier matches.
@@ -34,11 +36,13 @@ pub mod pipeline;
 /// Environments, weather and the renderer.
 pub mod scene;
 
+pub use attitude::{Attitude, AttitudeError};
 pub use camera::{Camera, CameraError, Pose};
 pub use draw::{DrawError, draw_matches, match_color};
 pub use image::{Image, ImageError, ImageView};
 pub use pipeline::{
-    Degeneracy, Detector, Diagnostics, EstimateError, Features, Frame, Headings, Matcher, Model,
-    ModelChoice, Pipeline, PipelineOptions, RelativeEstimate, bearing, estimate_relative, wrap_pi,
+    Attitudes, Degeneracy, Detector, Diagnostics, EstimateError, Features, Frame, Headings,
+    Matcher, Model, ModelChoice, Pipeline, PipelineOptions, RelativeEstimate, bearing,
+    estimate_relative, wrap_pi,
 };
 pub use scene::{Environment, RenderError, Renderer, Weather};

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
-use vision::{Camera, Environment, Pose, Renderer, Weather};
+use vision::{Attitude, Camera, Environment, Pose, Renderer, Weather};
 
 use super::CommandResult;
 
@@ -41,6 +41,12 @@ pub struct RenderArgs {
     /// Heading, degrees counter-clockwise from east.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub heading: f64,
+    /// Camera roll, degrees, positive right side down (a camera fixed to the body, no gimbal).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub roll_deg: f64,
+    /// Camera pitch, degrees, positive nose up (the camera then looks ahead of nadir).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub pitch_deg: f64,
     /// Seed of the environment's layout and the sensor noise.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
@@ -88,20 +94,23 @@ pub fn run(args: &RenderArgs) -> CommandResult {
         sun: args.sun,
         noise: args.noise,
     };
+    let attitude = Attitude::from_degrees(args.roll_deg, args.pitch_deg);
     let renderer =
         Renderer::new(&env, args.seed).with_context(|| format!("building the {env} renderer"))?;
-    let frame = renderer.render(&camera, &pose, &weather).with_context(|| {
-        format!(
-            "rendering {env} at x={} y={} altitude={} heading={}°",
-            args.x, args.y, args.altitude, args.heading
-        )
-    })?;
+    let frame = renderer
+        .render_tilted(&camera, &pose, &attitude, &weather)
+        .with_context(|| {
+            format!(
+                "rendering {env} at x={} y={} altitude={} heading={}° roll={}° pitch={}° (--roll-deg/--pitch-deg)",
+                args.x, args.y, args.altitude, args.heading, args.roll_deg, args.pitch_deg
+            )
+        })?;
     frame
         .save(&args.output)
         .with_context(|| format!("writing {}", args.output.display()))?;
-    tracing::info!(env = %env, x = args.x, y = args.y, altitude = args.altitude, heading_deg = args.heading, fog = args.fog, seed = args.seed, output = %args.output.display(), "frame rendered");
+    tracing::info!(env = %env, x = args.x, y = args.y, altitude = args.altitude, heading_deg = args.heading, roll_deg = args.roll_deg, pitch_deg = args.pitch_deg, fog = args.fog, seed = args.seed, output = %args.output.display(), "frame rendered");
     println!(
-        "{}: {env}, {}x{}, x {} m, y {} m, altitude {} m, heading {}°, fog {}, seed {}",
+        "{}: {env}, {}x{}, x {} m, y {} m, altitude {} m, heading {}°, roll {}°, pitch {}°, fog {}, seed {}",
         args.output.display(),
         args.width,
         args.height,
@@ -109,6 +118,8 @@ pub fn run(args: &RenderArgs) -> CommandResult {
         args.y,
         args.altitude,
         args.heading,
+        args.roll_deg,
+        args.pitch_deg,
         args.fog,
         args.seed
     );

@@ -22,6 +22,7 @@
 //! triangulated points), `geometry` (the two-view models and their decompositions), and this
 //! module (the [`Pipeline`] itself).
 
+mod attitude;
 mod error;
 mod geometry;
 mod options;
@@ -38,6 +39,7 @@ use opencv::imgproc;
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
+pub use attitude::Attitudes;
 /// Wraps an angle to `[-π, π)` (the controller's own function, so both agree at the edges).
 pub use controller::wrap_pm_pi as wrap_pi;
 pub use error::{Degeneracy, EstimateError, Frame};
@@ -376,6 +378,20 @@ impl Pipeline {
         altitude: f64,
         headings: Headings,
     ) -> Result<RelativeEstimate, EstimateError> {
+        self.estimate_tilted(pred, cur, camera, altitude, headings, Attitudes::LEVEL)
+    }
+
+    /// [`Pipeline::estimate`] for frames taken with the camera attitudes `attitudes` (see
+    /// [`Pipeline::estimate_with_attitudes`]).
+    pub fn estimate_tilted(
+        &mut self,
+        pred: ImageView<'_>,
+        cur: ImageView<'_>,
+        camera: &Camera,
+        altitude: f64,
+        headings: Headings,
+        attitudes: Attitudes,
+    ) -> Result<RelativeEstimate, EstimateError> {
         validate_inputs(
             camera,
             [
@@ -388,7 +404,7 @@ impl Pipeline {
         let fa = self.features(pred)?;
         self.check_features(&fa, Frame::Pred)?;
         let fb = self.features(cur)?;
-        self.estimate_with(&fa, &fb, camera, altitude, headings)
+        self.estimate_with_attitudes(&fa, &fb, camera, altitude, headings, attitudes)
     }
 
     /// Estimates the current drone's position relative to its predecessor from features
@@ -404,6 +420,23 @@ impl Pipeline {
         camera: &Camera,
         altitude: f64,
         headings: Headings,
+    ) -> Result<RelativeEstimate, EstimateError> {
+        self.estimate_with_attitudes(fa, fb, camera, altitude, headings, Attitudes::LEVEL)
+    }
+
+    /// [`Pipeline::estimate_with`] for frames taken with the camera attitudes `attitudes` (the
+    /// IMUs' roll and pitch). With [`PipelineOptions::use_attitude`] the matched points are
+    /// de-rotated to level cameras before the geometry is solved (the diagnostics' inlier
+    /// pairs are then in level-camera pixels); without it the attitudes are ignored, as if
+    /// both cameras were level.
+    pub fn estimate_with_attitudes(
+        &mut self,
+        fa: &Features,
+        fb: &Features,
+        camera: &Camera,
+        altitude: f64,
+        headings: Headings,
+        attitudes: Attitudes,
     ) -> Result<RelativeEstimate, EstimateError> {
         validate_inputs(
             camera,
@@ -436,6 +469,10 @@ impl Pipeline {
                 found: p1.len(),
                 needed,
             });
+        }
+        if self.options.use_attitude {
+            attitude::derotate(&mut p1, camera, &attitudes.pred);
+            attitude::derotate(&mut p2, camera, &attitudes.cur);
         }
         let k = Mat::from_slice_2d(&camera.intrinsics())
             .map_err(cv("building the intrinsic matrix"))?;

@@ -177,6 +177,10 @@ pub struct PipelineOptions {
     /// Essential model: after five-point RANSAC and recoverPose, fix the rotation to the
     /// headings' (the cameras are level) and re-estimate only the translation direction.
     pub known_rotation: bool,
+    /// De-rotate the matched points of each frame by its camera's known attitude (the IMU's
+    /// roll and pitch, [`Pipeline::estimate_with_attitudes`](super::Pipeline::estimate_with_attitudes))
+    /// before fitting the geometry; off: the cameras are taken as level.
+    pub use_attitude: bool,
 }
 
 impl Default for PipelineOptions {
@@ -196,6 +200,7 @@ impl Default for PipelineOptions {
             max_rotation_error_rad: 0.2,
             subpixel: false,
             known_rotation: true,
+            use_attitude: false,
         }
     }
 }

@@ -48,6 +48,10 @@ pub(super) fn render_planar(
     map: Affine,
     sample: impl Fn(i64, i64) -> [f32; 3],
 ) {
+    if ctx.tilt.is_some() {
+        render_planar_tilted(ctx, out, map, sample);
+        return;
+    }
     let fog = (ctx.beta > 0.0).then(|| PlanarFog::new(ctx));
     let (step_x, step_y) = (
         to_fixed(map.xs * ctx.inv_focal),
@@ -66,6 +70,28 @@ pub(super) fn render_planar(
             gy = gy.wrapping_add(step_y);
             let t = fog.as_ref().map_or(1.0, |fog| fog.at(f * f + s * s));
             ctx.shade_px(px, row + u, rgb, t);
+        }
+    }
+}
+
+/// The plane `z = 0` seen by a tilted camera: the ground point of a pixel is a projective (not
+/// affine) function of its column, so every pixel maps its ray to the level camera's `(s, f)`
+/// and the grid coordinates are computed from those; the fog is Koschmieder's law on the exact
+/// path `alt · √(1 + s² + f²)`.
+fn render_planar_tilted(
+    ctx: &FrameCtx,
+    out: &mut [u8],
+    map: Affine,
+    sample: impl Fn(i64, i64) -> [f32; 3],
+) {
+    for v in 0..ctx.height {
+        for u in 0..ctx.width {
+            let (s, f) = ctx.level_sf(u, v);
+            let gx = to_fixed(map.x0 + f * map.xf + s * map.xs);
+            let gy = to_fixed(map.y0 + f * map.yf + s * map.ys);
+            let rgb = sample(gx, gy);
+            let path = ctx.alt * (1.0 + s * s + f * f).sqrt();
+            ctx.shade(out, v * ctx.width + u, rgb, path);
         }
     }
 }

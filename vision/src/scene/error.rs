@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use crate::attitude::AttitudeError;
 use crate::camera::CameraError;
 use crate::image::ImageError;
 
@@ -81,4 +82,7 @@ pub enum RenderError {
         /// Highest surface under the camera.
         surface: f64,
     },
+    /// The camera's attitude failed [`Attitude::validate`](crate::Attitude::validate).
+    #[error("invalid camera attitude")]
+    Attitude(#[source] AttitudeError),
 }

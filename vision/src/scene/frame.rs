@@ -1,6 +1,9 @@
 //! Per-frame constants of the ray casters: the rays, the fog, the sun and the sensor noise, and
 //! the shading that writes a pixel. Uses only [`super::weather`].
 
+use nalgebra::Matrix3;
+
+use crate::attitude::Attitude;
 use crate::camera::{Camera, Pose};
 use crate::noise::mix;
 
@@ -26,10 +29,26 @@ pub(super) struct FrameCtx {
     pub(super) rows: Vec<f64>,
     /// `1 / focal`: the step of `s` from one column to the next.
     pub(super) inv_focal: f64,
+    /// The camera's tilt in camera axes ([`Attitude::camera_rotation`]); `None` for a level
+    /// camera, whose rays are exactly those of the frames rendered before tilts existed.
+    pub(super) tilt: Option<Matrix3<f64>>,
 }
 
 impl FrameCtx {
+    /// The constants of a level camera's frame.
+    #[cfg(test)]
     pub(super) fn new(camera: &Camera, pose: &Pose, weather: &Weather, seed: u64) -> FrameCtx {
+        FrameCtx::tilted(camera, pose, &Attitude::LEVEL, weather, seed)
+    }
+
+    /// The constants of a frame of a camera tilted by `attitude` (level: `tilt` is `None`).
+    pub(super) fn tilted(
+        camera: &Camera,
+        pose: &Pose,
+        attitude: &Attitude,
+        weather: &Weather,
+        seed: u64,
+    ) -> FrameCtx {
         let (fwd, right) = pose.body_axes();
         let (cx, cy) = camera.principal_point();
         let sun = weather.sun as f32;
@@ -60,13 +79,46 @@ impl FrameCtx {
                 .map(|v| -(f64::from(v) - cy) / focal)
                 .collect(),
             inv_focal: 1.0 / focal,
+            tilt: (!attitude.is_level()).then(|| attitude.camera_rotation()),
         }
+    }
+
+    /// The level camera's normalised coordinates `(s, f)` (right, forward per metre of
+    /// descent) of the ray through pixel (u, v); `None` for a ray that does not point down
+    /// (only a tilted camera has them, and [`Renderer`](super::Renderer) refuses those).
+    #[inline]
+    pub(super) fn level_sf(&self, u: usize, v: usize) -> (f64, f64) {
+        let (s, f) = (self.cols[u], self.rows[v]);
+        match &self.tilt {
+            None => (s, f),
+            // Camera y points down the image: yn = -f.
+            Some(rot) => Attitude::level_ray(rot, s, -f).unwrap_or((s, f)),
+        }
+    }
+
+    /// Whether every corner ray of the frame points down.
+    pub(super) fn looks_down(&self) -> bool {
+        let Some(rot) = &self.tilt else {
+            return true;
+        };
+        let corners = [
+            (0, 0),
+            (self.width - 1, 0),
+            (0, self.height - 1),
+            (self.width - 1, self.height - 1),
+        ];
+        corners.iter().all(|&(u, v)| {
+            Attitude::level_ray(rot, self.cols[u], -self.rows[v]).is_some_and(|(s, f)| {
+                // At most ~80° off nadir: the footprint stays finite.
+                s * s + f * f < 36.0
+            })
+        })
     }
 
     /// Horizontal offset per metre of descent of the ray through pixel (u, v).
     #[inline]
     pub(super) fn ray(&self, u: usize, v: usize) -> (f64, f64) {
-        let (s, f) = (self.cols[u], self.rows[v]);
+        let (s, f) = self.level_sf(u, v);
         (
             f * self.fwd.0 + s * self.right.0,
             f * self.fwd.1 + s * self.right.1,

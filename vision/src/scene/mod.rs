@@ -35,6 +35,7 @@ mod weather;
 
 use std::fmt;
 
+use crate::attitude::Attitude;
 use crate::camera::{Camera, Pose};
 use crate::image::Image;
 
@@ -172,7 +173,7 @@ impl Renderer {
     }
 
     /// Renders the frame seen from `pose` into `out` (RGB8, row-major, `camera.rgb_len()` bytes),
-    /// e.g. straight into a shared-memory sample.
+    /// e.g. straight into a shared-memory sample. The camera is level (looks straight down).
     pub fn render_into(
         &self,
         camera: &Camera,
@@ -180,8 +181,23 @@ impl Renderer {
         weather: &Weather,
         out: &mut [u8],
     ) -> Result<(), RenderError> {
+        self.render_tilted_into(camera, pose, &Attitude::LEVEL, weather, out)
+    }
+
+    /// Renders the frame of a camera at `pose` tilted by `attitude` (roll and pitch of the body
+    /// it is fixed to; see [`Attitude`]) into `out`. A level attitude renders exactly the
+    /// pixels of [`Renderer::render_into`].
+    pub fn render_tilted_into(
+        &self,
+        camera: &Camera,
+        pose: &Pose,
+        attitude: &Attitude,
+        weather: &Weather,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
         camera.validate().map_err(RenderError::Camera)?;
         pose.validate().map_err(RenderError::Pose)?;
+        attitude.validate().map_err(RenderError::Attitude)?;
         weather.validate()?;
         let expected = camera.rgb_len();
         if out.len() != expected {
@@ -206,7 +222,21 @@ impl Renderer {
                 surface: z_hi.max(surface),
             });
         }
-        let ctx = FrameCtx::new(camera, pose, weather, self.seed);
+        let ctx = FrameCtx::tilted(camera, pose, attitude, weather, self.seed);
+        if !ctx.looks_down() {
+            return Err(RenderError::Attitude(crate::attitude::AttitudeError {
+                field: if attitude.roll_rad.abs() >= attitude.pitch_rad.abs() {
+                    "roll"
+                } else {
+                    "pitch"
+                },
+                value_deg: attitude
+                    .roll_rad
+                    .abs()
+                    .max(attitude.pitch_rad.abs())
+                    .to_degrees(),
+            }));
+        }
         match &self.kind {
             Kind::Photo { image, mpp } => {
                 let photo = PhotoSampler::new(image);
@@ -268,8 +298,19 @@ impl Renderer {
         pose: &Pose,
         weather: &Weather,
     ) -> Result<Image, RenderError> {
+        self.render_tilted(camera, pose, &Attitude::LEVEL, weather)
+    }
+
+    /// Renders the frame of a camera at `pose` tilted by `attitude` into a new image.
+    pub fn render_tilted(
+        &self,
+        camera: &Camera,
+        pose: &Pose,
+        attitude: &Attitude,
+        weather: &Weather,
+    ) -> Result<Image, RenderError> {
         let mut img = Image::new(camera.width, camera.height);
-        self.render_into(camera, pose, weather, img.data_mut())?;
+        self.render_tilted_into(camera, pose, attitude, weather, img.data_mut())?;
         Ok(img)
     }
 
