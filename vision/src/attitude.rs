@@ -87,6 +87,21 @@ impl Attitude {
         Ok(())
     }
 
+    /// A random tilt: roll and pitch independent, normal with standard deviation `sigma_deg`
+    /// (Box-Muller on two uniform draws of `rng`), each clamped to ±[`MAX_TILT_DEG`]. A zero
+    /// `sigma_deg` returns [`Attitude::LEVEL`] without drawing anything.
+    pub fn gaussian(sigma_deg: f64, rng: &mut impl rand::Rng) -> Attitude {
+        if sigma_deg == 0.0 {
+            return Attitude::LEVEL;
+        }
+        let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]: ln u1 is finite
+        let u2: f64 = rng.random();
+        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+        let rho = (-2.0 * u1.ln()).sqrt() * sigma_deg;
+        let clamp = |x: f64| x.clamp(-MAX_TILT_DEG, MAX_TILT_DEG);
+        Attitude::from_degrees(clamp(rho * c), clamp(rho * s))
+    }
+
     /// The tilt `R = R_y(pitch) · R_x(roll)` in body (forward, right, down) axes.
     pub fn body_rotation(&self) -> Rotation3<f64> {
         Rotation3::from_euler_angles(self.roll_rad, self.pitch_rad, 0.0)
@@ -140,6 +155,28 @@ mod tests {
                 "roll {k}: ({s}, {f})"
             );
         }
+    }
+
+    #[test]
+    fn gaussian_tilts_have_the_asked_spread_and_zero_spread_draws_nothing() {
+        use rand::SeedableRng;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let n = 20_000;
+        let (mut sr, mut sp) = (0.0, 0.0);
+        for _ in 0..n {
+            let a = Attitude::gaussian(2.0, &mut rng);
+            sr += a.roll_rad.to_degrees().powi(2);
+            sp += a.pitch_rad.to_degrees().powi(2);
+        }
+        let (sr, sp) = ((sr / n as f64).sqrt(), (sp / n as f64).sqrt());
+        assert!(
+            (sr - 2.0).abs() < 0.05 && (sp - 2.0).abs() < 0.05,
+            "{sr} {sp}"
+        );
+        let mut a = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(9);
+        let b = a.clone();
+        assert_eq!(Attitude::gaussian(0.0, &mut a), Attitude::LEVEL);
+        assert_eq!(a, b, "a zero spread must not advance the generator");
     }
 
     #[test]

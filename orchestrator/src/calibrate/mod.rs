@@ -28,3 +28,6 @@ pub mod plots;
 pub mod sample;
 /// The whole study: parallel sampling, analysis, `summary.json`.
 pub mod study;
+/// The tilt study: contract and error against camera roll and pitch, with and without
+/// de-rotation by the IMU's attitude.
+pub mod tilt;

@@ -3,6 +3,7 @@
 use super::CommandResult;
 use crate::calibrate::infer::SafetySpec;
 use crate::calibrate::study::{self, StudyConfig, StudyReport};
+use crate::calibrate::tilt::{self, TiltConfig, TiltReport};
 use anyhow::{Context, bail, ensure};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::PathBuf;
@@ -63,6 +64,12 @@ pub struct CalibrateArgs {
     /// Skip Fig. 6 (the match grid renders and estimates one pair per tile).
     #[arg(long)]
     pub no_fig6: bool,
+    /// Tilt study instead of the fog study: camera roll and pitch ~ N(0, σ) per drone for each
+    /// σ given (degrees, e.g. 0,1,2,5), in the first --env at the first --fog, --samples per
+    /// level; every sample is estimated both level and de-rotated by the IMU attitude. Writes
+    /// tilt-table.{csv,md}, calib-fig7-tilt.{png,svg} and tilt-summary.json.
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
+    pub tilt: Vec<f64>,
 }
 
 fn config(args: &CalibrateArgs) -> anyhow::Result<StudyConfig> {
@@ -210,9 +217,111 @@ fn print_report(report: &StudyReport) {
     );
 }
 
+fn tilt_config(args: &CalibrateArgs, study: StudyConfig) -> anyhow::Result<TiltConfig> {
+    ensure!(
+        !args.replot,
+        "--replot with --tilt: the tilt study has no replot; run it again"
+    );
+    for (i, t) in args.tilt.iter().enumerate() {
+        ensure!(
+            t.is_finite() && (0.0..=10.0).contains(t),
+            "--tilt {t}: expected a standard deviation in [0, 10] degrees"
+        );
+        ensure!(
+            !args.tilt[..i].contains(t),
+            "--tilt {t} is given twice: expected each level once"
+        );
+    }
+    let env = study
+        .envs
+        .first()
+        .cloned()
+        .context("--env: expected an environment")?;
+    Ok(TiltConfig {
+        env,
+        fog: study.fogs[0],
+        tilts_deg: args.tilt.clone(),
+        samples: study.samples,
+        r_min: study.r_min,
+        r_max: study.r_max,
+        altitude: study.altitude,
+        seed: study.seed,
+        coverages: study.coverages,
+        safety: study.safety,
+        camera: study.camera,
+        options: study.options,
+        out: study.out,
+    })
+}
+
+fn print_tilt_report(report: &TiltReport) {
+    let c = &report.config;
+    println!(
+        "contract vs camera tilt ({} fog {}, {} samples per level, roll and pitch ~ N(0, σ) per drone; p = {}):",
+        c.env.name(),
+        c.fog,
+        c.samples,
+        c.coverages.first().copied().unwrap_or(0.99)
+    );
+    println!(
+        "{:>6} {:<6} {:>7} {:>6} {:>10} {:>11} {:>9} {:>9} {:>6} {:>8}  S_0",
+        "σ(°)",
+        "mode",
+        "samples",
+        "failed",
+        "err(m)",
+        "med|ln r̂/r|",
+        "a_p",
+        "θ_b,p(°)",
+        "M_p",
+        "PC held"
+    );
+    for g in &report.groups {
+        let s = &g.summary;
+        let opt = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |v| format!("{v:.d$}"));
+        let c = s.contracts.first();
+        println!(
+            "{:>6} {:<6} {:>7} {:>6} {:>10} {:>11} {:>9} {:>9} {:>6} {:>8}  {}",
+            g.tilt_deg,
+            g.mode.name(),
+            s.samples,
+            s.failed,
+            opt(g.mean_error_m, 3),
+            opt(s.median_abs_log_error, 4),
+            opt(c.map(|c| c.a_p), 4),
+            opt(c.map(|c| c.theta_b_p_deg), 3),
+            c.and_then(|c| c.m_p).map_or("-".into(), |m| m.to_string()),
+            c.map_or("-".into(), |c| format!("{:.1}%", c.pc_holds_all * 100.0)),
+            c.map_or("-", |c| if c.remark1.s0_nonempty {
+                "non-empty"
+            } else {
+                "EMPTY"
+            }),
+        );
+    }
+    println!("sampled in {:.1} s", report.wall_seconds);
+    for f in &report.files {
+        println!("written: {}", f.display());
+    }
+}
+
 /// Runs `swarm calibrate`.
 pub fn run(args: &CalibrateArgs) -> CommandResult {
     let config = config(args)?;
+    if !args.tilt.is_empty() {
+        let tilt = tilt_config(args, config)?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(args.jobs)
+            .build()
+            .context("cannot start the worker threads")?;
+        let bar = progress_bar(tilt.samples * tilt.tilts_deg.len() as u64)?;
+        let report = pool
+            .install(|| tilt::run(&tilt, &bar))
+            .context("tilt study failed")?;
+        bar.finish_and_clear();
+        print_tilt_report(&report);
+        return Ok(ExitCode::SUCCESS);
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.jobs)
         .build()

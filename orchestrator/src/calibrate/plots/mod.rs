@@ -3,6 +3,8 @@
 //! (perceived distances and bounds per fog level) and Fig. 8 (inferred `a` against fog).
 
 mod chart;
+/// The contract-vs-tilt figure.
+pub mod tilt;
 
 use super::data::Row;
 use super::infer::GroupSummary;
