@@ -10,10 +10,13 @@
 use crate::noise::Miss;
 use broker_free_ipc::{FrameGeometry, PixelFormat};
 use rand::Rng;
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
 use swarm_protocol::config::{FrameRecording, VisionSpec};
 use swarm_protocol::motion::Vec2;
 pub use swarm_protocol::records::FrameRecord;
-use vision::{Headings, ImageView, Pipeline, Pose, Renderer};
+use swarm_protocol::seeds;
+use vision::{Attitude, Attitudes, Headings, ImageView, Pipeline, Pose, Renderer};
 
 /// The `vision` camera could not be built from the run's [`VisionSpec`], or could not render.
 #[derive(Debug, thiserror::Error)]
@@ -50,6 +53,8 @@ pub struct OnboardCamera {
     renderer: Renderer,
     pipeline: Pipeline,
     own: Vec<u8>,
+    /// The camera attitude of the frame in `own`.
+    own_attitude: Attitude,
     /// The diagnostics (inlier matches included) of the last successful estimate.
     last: Option<vision::Diagnostics>,
 }
@@ -79,6 +84,7 @@ impl OnboardCamera {
             renderer,
             pipeline,
             own: vec![0; spec.camera.rgb_len()],
+            own_attitude: Attitude::LEVEL,
             last: None,
         })
     }
@@ -112,11 +118,40 @@ impl OnboardCamera {
             .altitude_above_ground(&self.spec.camera, &self.pose(position))
     }
 
-    /// Renders the frame seen at `position` into `pixels` (e.g. a shared-memory loan).
-    pub fn render_into(&mut self, position: Vec2, pixels: &mut [u8]) -> Result<(), CameraError> {
+    /// Agent `agent`'s camera attitude in the round whose commands carry `round_seed`: roll and
+    /// pitch ~ N(0, `attitude_sigma_deg`) from the attitude stream
+    /// ([`seeds::attitude_seed`]), which no other draw of the run uses; level (nothing drawn)
+    /// when the run's cameras are level.
+    pub fn attitude(&self, round_seed: u64, agent: u32) -> Attitude {
+        if self.spec.attitude_sigma_deg == 0.0 {
+            return Attitude::LEVEL;
+        }
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds::attitude_seed(round_seed, agent));
+        Attitude::gaussian(self.spec.attitude_sigma_deg, &mut rng)
+    }
+
+    /// Whether the run's cameras tilt (`attitude_sigma_deg > 0`).
+    pub fn tilts(&self) -> bool {
+        self.spec.attitude_sigma_deg > 0.0
+    }
+
+    /// Renders the frame seen at `position` with the camera tilted by `attitude` into `pixels`
+    /// (e.g. a shared-memory loan).
+    pub fn render_into(
+        &mut self,
+        position: Vec2,
+        attitude: &Attitude,
+        pixels: &mut [u8],
+    ) -> Result<(), CameraError> {
         let pose = self.pose(position);
         self.renderer
-            .render_into(&self.spec.camera, &pose, &self.spec.weather, pixels)
+            .render_tilted_into(
+                &self.spec.camera,
+                &pose,
+                attitude,
+                &self.spec.weather,
+                pixels,
+            )
             .map_err(|source| CameraError::Render {
                 x: position[0],
                 y: position[1],
@@ -129,13 +164,25 @@ impl OnboardCamera {
         &self.own
     }
 
-    /// Renders this agent's own frame at `position` (before the predecessor's frame arrives,
-    /// so the two renderings overlap in time).
-    pub fn render_own(&mut self, position: Vec2) -> Result<(), CameraError> {
+    /// The camera attitude of the frame in [`OnboardCamera::own_frame`].
+    pub fn own_attitude(&self) -> Attitude {
+        self.own_attitude
+    }
+
+    /// Renders this agent's own frame at `position` with the camera tilted by `attitude`
+    /// (before the predecessor's frame arrives, so the two renderings overlap in time).
+    pub fn render_own(&mut self, position: Vec2, attitude: &Attitude) -> Result<(), CameraError> {
         let pose = self.pose(position);
         let _s = tracing::info_span!("render_own").entered();
+        self.own_attitude = *attitude;
         self.renderer
-            .render_into(&self.spec.camera, &pose, &self.spec.weather, &mut self.own)
+            .render_tilted_into(
+                &self.spec.camera,
+                &pose,
+                attitude,
+                &self.spec.weather,
+                &mut self.own,
+            )
             .map_err(|source| CameraError::Render {
                 x: position[0],
                 y: position[1],
@@ -144,11 +191,14 @@ impl OnboardCamera {
     }
 
     /// Estimates `ŷ = q_self - q_pred` from the predecessor's frame (taken with altimeter
-    /// reading `pred_altitude`) and this agent's own frame (see [`OnboardCamera::render_own`]).
+    /// reading `pred_altitude` and IMU attitude `pred_attitude`) and this agent's own frame
+    /// (see [`OnboardCamera::render_own`]); the pipeline de-rotates by the attitudes when its
+    /// options say `use_attitude`.
     pub fn estimate(
         &mut self,
         predecessor: &[u8],
         pred_altitude: f64,
+        pred_attitude: Attitude,
         rng: &mut impl Rng,
     ) -> Result<Vec2, Miss> {
         self.last = None;
@@ -163,12 +213,16 @@ impl OnboardCamera {
             (Ok(pred), Ok(cur)) => {
                 let _s = tracing::info_span!("match").entered();
                 self.pipeline
-                    .estimate(
+                    .estimate_tilted(
                         pred,
                         cur,
                         &self.spec.camera,
                         pred_altitude,
                         Headings::same(0.0),
+                        Attitudes {
+                            pred: pred_attitude,
+                            cur: self.own_attitude,
+                        },
                     )
                     .map(|e| {
                         let xy = Vec2::new(e.dx, e.dy);
@@ -428,6 +482,8 @@ mod tests {
             truth: [1.1, -2.1],
             model: Some("homography".into()),
             matches: vec![[0.5, 1.0, 1.5, 2.0]],
+            pred_attitude_deg: None,
+            cur_attitude_deg: None,
             copy_ms: 0.0,
             write_ms: 0.0,
         }

@@ -82,9 +82,10 @@ impl Perception {
             return Ok(None);
         }
         let position = Vec2::from(cmd.position);
-        let own = (id == lo).then(|| v.camera.render_own(position).is_ok());
+        let attitude = v.camera.attitude(cmd.seed, id);
+        let own = (id == lo).then(|| v.camera.render_own(position, &attitude).is_ok());
         let _s = tracing::info_span!("capture", agent = id, round = cmd.round).entered();
-        v.publish(id, cmd.round, position, own == Some(true))?;
+        v.publish(id, cmd.round, position, &attitude, own == Some(true))?;
         Ok(own)
     }
 
@@ -130,6 +131,7 @@ impl Vision {
         id: u32,
         round: u64,
         position: Vec2,
+        attitude: &vision::Attitude,
         copy_own: bool,
     ) -> Result<(), AgentError> {
         let mut loan = self.frames_out.loan(self.camera.geometry())?;
@@ -137,13 +139,16 @@ impl Vision {
             let h = loan.header_mut();
             h.round = round;
             h.altitude_m = self.camera.altimeter(position);
+            h.roll_rad = attitude.roll_rad;
+            h.pitch_rad = attitude.pitch_rad;
             h.capture_time_ns = now_ns();
         }
         if copy_own {
             loan.pixels_mut().copy_from_slice(self.camera.own_frame());
         } else {
             let _s = tracing::info_span!("render", agent = id, round).entered();
-            self.camera.render_into(position, loan.pixels_mut())?;
+            self.camera
+                .render_into(position, attitude, loan.pixels_mut())?;
         }
         let _s = tracing::info_span!("publish", agent = id, round).entered();
         loan.send()?;
@@ -165,7 +170,10 @@ impl Vision {
         };
         let own_ok = match own_rendered {
             Some(ok) => ok,
-            None => match self.camera.render_own(Vec2::from(cmd.position)) {
+            None => match self.camera.render_own(
+                Vec2::from(cmd.position),
+                &self.camera.attitude(cmd.seed, id),
+            ) {
                 Ok(()) => true,
                 Err(e) => {
                     tracing::warn!(agent = id, round, error = %e, "cannot render the own frame");
@@ -184,8 +192,13 @@ impl Vision {
             }
         };
         let pred_altitude = frame.header().altitude_m;
+        let pred_attitude = vision::Attitude {
+            roll_rad: frame.header().roll_rad,
+            pitch_rad: frame.header().pitch_rad,
+        };
         let estimate = if own_ok {
-            self.camera.estimate(frame.pixels(), pred_altitude, rng)
+            self.camera
+                .estimate(frame.pixels(), pred_altitude, pred_attitude, rng)
         } else {
             Err(Miss::Failed)
         };
@@ -214,6 +227,16 @@ impl Vision {
                 truth: truth.into(),
                 model: diag.map(|d| d.model.to_string()),
                 matches: diag.map(|d| d.inlier_pairs.clone()).unwrap_or_default(),
+                pred_attitude_deg: self.camera.tilts().then(|| {
+                    [
+                        pred_attitude.roll_rad.to_degrees(),
+                        pred_attitude.pitch_rad.to_degrees(),
+                    ]
+                }),
+                cur_attitude_deg: self.camera.tilts().then(|| {
+                    let a = self.camera.own_attitude();
+                    [a.roll_rad.to_degrees(), a.pitch_rad.to_degrees()]
+                }),
                 copy_ms: 0.0,
                 write_ms: 0.0,
             };

@@ -206,8 +206,14 @@ pub struct VisionSpec {
     pub weather: vision::Weather,
     /// Resolution and field of view of every agent's downward camera.
     pub camera: vision::Camera,
-    /// The relative-pose pipeline's options (detector, matcher, thresholds).
+    /// The relative-pose pipeline's options (detector, matcher, thresholds; `use_attitude`
+    /// de-rotates by the frames' IMU attitudes).
     pub pipeline: vision::PipelineOptions,
+    /// Standard deviation of every frame's camera roll and pitch, degrees (`[swarm]
+    /// attitude_sigma_deg`; drawn per frame and drone from `seeds::attitude_seed`; 0: level
+    /// cameras, nothing drawn).
+    #[serde(default)]
+    pub attitude_sigma_deg: f64,
 }
 
 /// A fault the agent injects into itself (for the supervision tests). Rounds count from 1;

@@ -33,6 +33,14 @@ pub struct FrameRecord {
     pub model: Option<String>,
     /// Inlier correspondences `[u_pred, v_pred, u_cur, v_cur]`, pixels.
     pub matches: Vec<[f32; 4]>,
+    /// The predecessor's camera `[roll, pitch]` when its frame was taken (its frame header's
+    /// IMU attitude), degrees; absent when the run's cameras are level.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pred_attitude_deg: Option<[f64; 2]>,
+    /// This agent's camera `[roll, pitch]` when its frame was taken, degrees; absent when the
+    /// run's cameras are level.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cur_attitude_deg: Option<[f64; 2]>,
     /// Milliseconds the round spent handing the frames over (copying them for the writer).
     pub copy_ms: f64,
     /// Milliseconds the background writer took to encode and write both PNGs.

@@ -25,6 +25,12 @@ pub fn perception_seed(round_seed: u64, agent: u32) -> u64 {
     splitmix64(round_seed ^ splitmix64(u64::from(agent).wrapping_add(0x5157_4152_4d21)))
 }
 
+/// The seed of agent `agent`'s camera-attitude generator in the round whose commands carry
+/// `round_seed`: a stream of its own, so drawing attitudes changes no other draw of the run.
+pub fn attitude_seed(round_seed: u64, agent: u32) -> u64 {
+    splitmix64(round_seed ^ splitmix64(u64::from(agent).wrapping_add(0x7417_A771_7D00)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -35,6 +41,7 @@ mod tests {
         assert_ne!(a, perception_seed(round_seed(7, 1), 2));
         assert_ne!(a, perception_seed(round_seed(7, 2), 1));
         assert_eq!(a, perception_seed(round_seed(7, 1), 1));
+        assert_ne!(a, attitude_seed(round_seed(7, 1), 1));
     }
 
     #[test]

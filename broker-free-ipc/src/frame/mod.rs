@@ -33,7 +33,7 @@ pub use subscribe::{FrameSubscriber, ReceivedFrame};
 /// `"SWFR"`: the first field of every valid [`FrameHeader`].
 pub const FRAME_MAGIC: u32 = 0x5357_4652;
 /// The layout version of [`FrameHeader`].
-pub const FRAME_VERSION: u32 = 1;
+pub const FRAME_VERSION: u32 = 2;
 
 /// How the pixels of a frame are laid out (raw code; unknown codes are rejected on receive).
 #[repr(C)]
@@ -101,6 +101,11 @@ pub struct FrameHeader {
     pub altitude_m: f64,
     /// Heading from the IMU, radians.
     pub heading_rad: f64,
+    /// Camera roll from the IMU when the frame was taken, radians, positive right side down
+    /// (0 for a level camera; see `vision::Attitude`).
+    pub roll_rad: f64,
+    /// Camera pitch from the IMU when the frame was taken, radians, positive nose up.
+    pub pitch_rad: f64,
 }
 
 /// The geometry of a frame: what the publisher promises and the subscriber checks.

@@ -158,7 +158,11 @@ pub fn agent_config(
                 ..vision::Weather::default()
             },
             camera: vision::Camera::default(),
-            pipeline: vision::PipelineOptions::with_detector(s.perception.detector),
+            pipeline: vision::PipelineOptions {
+                use_attitude: s.perception.use_attitude,
+                ..vision::PipelineOptions::with_detector(s.perception.detector)
+            },
+            attitude_sigma_deg: s.swarm.attitude_sigma_deg,
         }),
     };
     let round_ms = s.run.round_timeout_ms.max(1);

@@ -75,6 +75,9 @@ pub struct SwarmSection {
     pub altitude_m: f64,
     /// Speed limit of a drone, metres per second.
     pub speed_mps: f64,
+    /// Standard deviation of each frame's camera roll and pitch, degrees (a camera without a
+    /// gimbal tilts with the body); 0 = level cameras. Only the `vision` model renders frames.
+    pub attitude_sigma_deg: f64,
 }
 
 /// `[safety]`: the safe set `d_min < |y_i| < d_max`.
@@ -165,6 +168,9 @@ pub struct Perception {
     pub file: Option<PathBuf>,
     /// `vision`: the feature detector.
     pub detector: vision::Detector,
+    /// `vision`: de-rotate each frame's matched points by its camera attitude from the IMU
+    /// (the frame header's roll and pitch) before estimating.
+    pub use_attitude: bool,
 }
 
 /// `[environment]`: what the cameras of a `vision` run look at.

@@ -61,6 +61,7 @@ pub(super) struct RawSwarm {
     pub(super) followers: Option<i64>,
     pub(super) altitude_m: Option<Num>,
     pub(super) speed_mps: Option<Num>,
+    pub(super) attitude_sigma_deg: Option<Num>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -138,6 +139,7 @@ pub(super) struct RawPerception {
     pub(super) sigma_theta_deg: Option<Num>,
     pub(super) file: Option<String>,
     pub(super) detector: Option<String>,
+    pub(super) use_attitude: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]

@@ -93,8 +93,18 @@ fn swarm(keys: &Keys<'_>, s: RawSwarm) -> Result<SwarmSection, ScenarioError> {
             |x| x > 0.0,
             "a number > 0 (metres per second)",
         )?,
+        attitude_sigma_deg: keys.num(
+            "swarm.attitude_sigma_deg",
+            s.attitude_sigma_deg,
+            0.0,
+            |x| (0.0..=MAX_ATTITUDE_SIGMA_DEG).contains(&x),
+            "a number in [0, 10] (degrees: each frame's roll and pitch ~ N(0, σ))",
+        )?,
     })
 }
+
+/// The largest `swarm.attitude_sigma_deg`: 3σ stays inside the renderer's ±30° tilt.
+const MAX_ATTITUDE_SIGMA_DEG: f64 = 10.0;
 
 fn quantizer(
     keys: &Keys<'_>,
@@ -240,6 +250,7 @@ fn perception(
                 vision::Detector::Akaze,
             ],
         )?,
+        use_attitude: p.use_attitude.unwrap_or(false),
     })
 }
 
@@ -400,6 +411,29 @@ mod tests {
         );
         let e = parse(&format!("{v}[run]\nframes_every = -1\n")).expect_err("negative");
         assert!(e.to_string().contains("run.frames_every = -1"), "{e}");
+    }
+
+    #[test]
+    fn the_camera_attitude_defaults_to_level_and_bad_spreads_name_the_key_and_value() {
+        let s = parse("").expect("valid");
+        assert_eq!(s.swarm.attitude_sigma_deg, 0.0);
+        assert!(!s.perception.use_attitude);
+        let s = parse("[swarm]\nattitude_sigma_deg = 2\n[perception]\nuse_attitude = true\n")
+            .expect("valid");
+        assert_eq!(s.swarm.attitude_sigma_deg, 2.0);
+        assert!(s.perception.use_attitude);
+        for (value, shown) in [("-1.0", "-1"), ("nan", "NaN"), ("inf", "inf"), ("12", "12")] {
+            let text = format!("[swarm]\nattitude_sigma_deg = {value}\n");
+            let e = parse(&text).expect_err(&text).to_string();
+            assert_eq!(
+                e,
+                format!(
+                    "x.toml: key swarm.attitude_sigma_deg = {shown}: expected a number in [0, 10] (degrees: each frame's roll and pitch ~ N(0, σ))"
+                )
+            );
+        }
+        let e = parse("[perception]\nuse_attitude = \"yes\"\n").expect_err("not a bool");
+        assert!(e.to_string().contains("use_attitude"), "{e}");
     }
 
     #[test]
