@@ -208,46 +208,18 @@ impl<'a> Group<'a> {
         let (r, theta) = position(self.seed, index, self.r_min, self.r_max);
         let (x, y) = (r * theta.cos(), r * theta.sin());
         let (_, est) = self.estimate_at(index, x, y)?;
-        let mut row = Row {
-            index,
-            env: self.env.clone(),
-            fog: self.weather.fog,
-            seed: self.seed,
-            altitude: self.altitude,
-            r,
-            theta,
-            x,
-            y,
-            r_hat: None,
-            theta_hat: None,
-            x_hat: None,
-            y_hat: None,
-            failure: None,
-            failure_detail: None,
-            keypoints_pred: None,
-            keypoints_cur: None,
-            matches: None,
-            inliers: None,
-            model: None,
-            millis: 0.0,
-            fallback: None,
-        };
-        match est {
-            Ok(e) => {
-                let d = &e.diagnostics;
-                row.r_hat = Some(e.r);
-                row.theta_hat = Some(e.theta);
-                row.x_hat = Some(e.dx);
-                row.y_hat = Some(e.dy);
-                row.keypoints_pred = Some(d.keypoints_pred as u64);
-                row.keypoints_cur = Some(d.keypoints_cur as u64);
-                row.matches = Some(d.matches as u64);
-                row.inliers = Some(d.inliers as u64);
-                row.model = Some(d.model.to_string().to_lowercase());
-                row.fallback = Some(d.rejected.is_some());
-            }
-            Err(e) => fill_failure(&mut row, &e),
-        }
+        let mut row = estimate_row(
+            SampleAt {
+                index,
+                env: &self.env,
+                fog: self.weather.fog,
+                seed: self.seed,
+                altitude: self.altitude,
+                r,
+                theta,
+            },
+            &est,
+        );
         row.millis = start.elapsed().as_secs_f64() * 1e3;
         Ok(row)
     }
@@ -295,6 +267,80 @@ pub fn failure_code(e: &EstimateError) -> &'static str {
         EstimateError::FeaturesMismatch { .. } => "features_mismatch",
         EstimateError::OpenCv { .. } => "opencv",
     }
+}
+
+/// Where a sample was taken: its group, its seeded index and its true polar position.
+#[derive(Debug, Clone, Copy)]
+pub struct SampleAt<'a> {
+    /// Sample index inside its group.
+    pub index: u64,
+    /// Environment name.
+    pub env: &'a str,
+    /// Fog level.
+    pub fog: f64,
+    /// The group's seed.
+    pub seed: u64,
+    /// Flight altitude (m).
+    pub altitude: f64,
+    /// True distance (m).
+    pub r: f64,
+    /// True bearing (rad).
+    pub theta: f64,
+}
+
+/// The CSV row of one sample and its estimate (or failure); `millis` is left 0 for the caller.
+pub fn estimate_row(at: SampleAt<'_>, est: &Result<RelativeEstimate, EstimateError>) -> Row {
+    let SampleAt {
+        index,
+        env,
+        fog,
+        seed,
+        altitude,
+        r,
+        theta,
+    } = at;
+    let (x, y) = (r * theta.cos(), r * theta.sin());
+    let mut row = Row {
+        index,
+        env: env.to_string(),
+        fog,
+        seed,
+        altitude,
+        r,
+        theta,
+        x,
+        y,
+        r_hat: None,
+        theta_hat: None,
+        x_hat: None,
+        y_hat: None,
+        failure: None,
+        failure_detail: None,
+        keypoints_pred: None,
+        keypoints_cur: None,
+        matches: None,
+        inliers: None,
+        model: None,
+        millis: 0.0,
+        fallback: None,
+    };
+    match est {
+        Ok(e) => {
+            let d = &e.diagnostics;
+            row.r_hat = Some(e.r);
+            row.theta_hat = Some(e.theta);
+            row.x_hat = Some(e.dx);
+            row.y_hat = Some(e.dy);
+            row.keypoints_pred = Some(d.keypoints_pred as u64);
+            row.keypoints_cur = Some(d.keypoints_cur as u64);
+            row.matches = Some(d.matches as u64);
+            row.inliers = Some(d.inliers as u64);
+            row.model = Some(d.model.to_string().to_lowercase());
+            row.fallback = Some(d.rejected.is_some());
+        }
+        Err(e) => fill_failure(&mut row, e),
+    }
+    row
 }
 
 fn fill_failure(row: &mut Row, e: &EstimateError) {
