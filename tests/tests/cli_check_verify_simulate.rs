@@ -58,7 +58,8 @@ fn check_calls_the_embedded_default_scenario_guaranteed() {
             "theorem1_angular_paper",
             "angular_sound",
             "theorem2_s0",
-            "remark1_nonempty"
+            "remark1_nonempty",
+            "omega_ties"
         ]
     );
     // Guaranteed: every required condition holds.
