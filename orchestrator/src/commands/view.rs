@@ -27,7 +27,8 @@ pub struct ViewArgs {
     /// Write the recording to FILE.rrd instead.
     #[arg(long, value_name = "FILE.rrd")]
     pub save: Option<PathBuf>,
-    /// When serving, exit once the run ends instead of serving until Ctrl-C.
+    /// When serving, exit once the run ends (after 3 s more, so that connected viewers
+    /// receive its end) instead of serving until Ctrl-C.
     #[arg(long)]
     pub exit_at_end: bool,
     /// Keep the normal CPU priority. By default `swarm view` runs under SCHED_IDLE: it only
@@ -49,6 +50,34 @@ fn lower_cpu_priority() {
             error = %std::io::Error::last_os_error(),
             "cannot move swarm view to SCHED_IDLE; it keeps its priority"
         );
+    }
+}
+
+/// How long `swarm view --exit-at-end` (what `swarm launch --view=PORT` starts) goes on serving
+/// after the run ended, so that connected viewers receive its last rounds and its end.
+#[cfg(feature = "rerun")]
+const SERVE_AFTER_END: std::time::Duration = std::time::Duration::from_secs(3);
+
+/// Moves every thread of this process back to the normal scheduler (SCHED_OTHER), once the
+/// run is over and the viewer no longer competes with a swarm.
+#[cfg(feature = "rerun")]
+fn restore_cpu_priority() {
+    let param = nix::libc::sched_param { sched_priority: 0 };
+    let tasks = match std::fs::read_dir("/proc/self/task") {
+        Ok(t) => t,
+        Err(e) => {
+            tracing::warn!(error = %e, "cannot list this process's threads");
+            return;
+        }
+    };
+    for tid in tasks
+        .flatten()
+        .filter_map(|t| t.file_name().to_str()?.parse::<i32>().ok())
+    {
+        // SAFETY: sched_setscheduler on a thread of this process with a valid, initialised
+        // parameter; it reads `param` only during the call. A thread that ended meanwhile
+        // gives ESRCH, which is harmless.
+        let _ = unsafe { nix::libc::sched_setscheduler(tid, nix::libc::SCHED_OTHER, &param) };
     }
 }
 
@@ -229,6 +258,18 @@ pub(crate) fn show(
         "shown: {} rounds of run {} ({ending}); {} recorded camera frame pairs",
         report.rounds, report.run_id, report.camera_frames
     );
+    if let Target::Serve { .. } = target
+        && exit_at_end
+    {
+        // The server stops when the sink is dropped, and a connected viewer loses what is still
+        // on its way to it: the run is over, so serve a little longer at normal priority.
+        restore_cpu_priority();
+        eprintln!(
+            "swarm view: the run ended; serving {} s more for connected viewers",
+            SERVE_AFTER_END.as_secs_f64()
+        );
+        std::thread::sleep(SERVE_AFTER_END);
+    }
     if let Target::Serve { port } = target
         && !exit_at_end
         && report.ending != Ending::Interrupted
