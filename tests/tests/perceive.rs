@@ -89,3 +89,90 @@ fn when_both_models_are_rejected_the_error_names_both_reasons() {
         "{stderr}"
     );
 }
+
+/// `swarm perceive`'s estimate `(dx, dy)` in metres from its JSON.
+fn dxdy(v: &serde_json::Value) -> (f64, f64) {
+    let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
+    (f("dx"), f("dy"))
+}
+
+/// Two frames rendered by `swarm render` with tilted cameras (the predecessor at the origin
+/// pitched 5° nose up, the current drone at (6, 2) m rolled −4° and pitched 2°): without the
+/// attitudes `perceive` is off by about `altitude · tan(tilt)`; given the IMU's attitudes it
+/// de-rotates the matched points and recovers the true offset. An attitude beyond ±30° is an
+/// error naming its option.
+#[test]
+fn perceive_with_the_cameras_attitudes_undoes_the_tilt_of_rendered_frames() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (pred, cur) = (tmp.path().join("pred.png"), tmp.path().join("cur.png"));
+    let (pred_s, cur_s) = (pred.to_str().expect("utf-8"), cur.to_str().expect("utf-8"));
+    for (x, y, roll, pitch, out) in [("0", "0", "0", "5", pred_s), ("6", "2", "-4", "2", cur_s)] {
+        let args = [
+            "render",
+            "--x",
+            x,
+            "--y",
+            y,
+            "--roll-deg",
+            roll,
+            "--pitch-deg",
+            pitch,
+            "--output",
+            out,
+        ];
+        let o = run(&bin("swarm"), &args, LIMIT);
+        assert!(o.status.success(), "swarm {args:?}: {}", o.stderr);
+    }
+    let estimate = |extra: &[&str]| {
+        let mut args = vec!["perceive", pred_s, cur_s, "--altitude", "12", "--json"];
+        args.extend_from_slice(extra);
+        let o = run(&bin("swarm"), &args, LIMIT);
+        assert!(o.status.success(), "swarm {args:?}: {}", o.stderr);
+        let v: serde_json::Value = serde_json::from_str(&o.stdout).expect("JSON");
+        v
+    };
+    let error = |v: &serde_json::Value| {
+        let (dx, dy) = dxdy(v);
+        (dx - 6.0).hypot(dy - 2.0)
+    };
+    let level = estimate(&[]);
+    assert!(level["attitudes_deg"].is_null(), "{level}");
+    let imu = [
+        "--pred-pitch-deg",
+        "5",
+        "--cur-roll-deg",
+        "-4",
+        "--cur-pitch-deg",
+        "2",
+    ];
+    let tilted = estimate(&imu);
+    assert_eq!(tilted["attitudes_deg"]["cur"]["roll"], -4.0, "{tilted}");
+    // Measured: 1.18 m level, 0.004 m de-rotated.
+    assert!(
+        error(&level) > 0.6,
+        "level cameras assumed: {}",
+        error(&level)
+    );
+    assert!(error(&tilted) < 0.05, "de-rotated: {}", error(&tilted));
+
+    let o = run(
+        &bin("swarm"),
+        &[
+            "perceive",
+            pred_s,
+            cur_s,
+            "--altitude",
+            "12",
+            "--cur-roll-deg",
+            "31",
+        ],
+        LIMIT,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", o.stderr);
+    assert!(
+        o.stderr
+            .contains("--cur-roll-deg 31: expected a finite angle within ±30 degrees"),
+        "{}",
+        o.stderr
+    );
+}

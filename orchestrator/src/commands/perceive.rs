@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use vision::{Camera, Headings, Image, Pipeline, PipelineOptions};
+use vision::{Attitude, Attitudes, Camera, Headings, Image, Pipeline, PipelineOptions};
 
 use super::CommandResult;
 
@@ -38,6 +38,20 @@ pub struct PerceiveArgs {
     /// turn (for photographs whose cameras are not level; the headings still check its yaw).
     #[arg(long)]
     pub free_rotation: bool,
+    /// The predecessor camera's roll when its frame was taken (the IMU's), degrees, positive
+    /// right side down. Any of the four attitude options turns on the de-rotation of the
+    /// matched points to level cameras (`PipelineOptions::use_attitude`).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub pred_roll_deg: f64,
+    /// The predecessor camera's pitch, degrees, positive nose up.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub pred_pitch_deg: f64,
+    /// The current camera's roll, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub cur_roll_deg: f64,
+    /// The current camera's pitch, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub cur_pitch_deg: f64,
     /// Horizontal field of view of the camera, degrees.
     #[arg(long, default_value_t = 90.0)]
     pub hfov: f64,
@@ -49,8 +63,36 @@ pub struct PerceiveArgs {
     pub draw: Option<PathBuf>,
 }
 
+/// The cameras' attitudes given by `--{pred,cur}-{roll,pitch}-deg`, or `None` when all four
+/// are 0 (level cameras, no de-rotation); an angle that is not finite or beyond the renderer's
+/// ±30° is an error naming its option.
+fn attitudes(args: &PerceiveArgs) -> anyhow::Result<Option<Attitudes>> {
+    let given = [
+        ("--pred-roll-deg", args.pred_roll_deg),
+        ("--pred-pitch-deg", args.pred_pitch_deg),
+        ("--cur-roll-deg", args.cur_roll_deg),
+        ("--cur-pitch-deg", args.cur_pitch_deg),
+    ];
+    for (flag, v) in given {
+        if !v.is_finite() || v.abs() > vision::attitude::MAX_TILT_DEG {
+            anyhow::bail!(
+                "{flag} {v}: expected a finite angle within ±{} degrees",
+                vision::attitude::MAX_TILT_DEG
+            );
+        }
+    }
+    if given.iter().all(|(_, v)| *v == 0.0) {
+        return Ok(None);
+    }
+    Ok(Some(Attitudes {
+        pred: Attitude::from_degrees(args.pred_roll_deg, args.pred_pitch_deg),
+        cur: Attitude::from_degrees(args.cur_roll_deg, args.cur_pitch_deg),
+    }))
+}
+
 /// Runs `swarm perceive`.
 pub fn run(args: &PerceiveArgs) -> CommandResult {
+    let attitudes = attitudes(args)?;
     let pred = Image::load(&args.pred)
         .with_context(|| format!("predecessor frame {}", args.pred.display()))?;
     let cur =
@@ -68,6 +110,7 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
     }
     let camera = Camera::new(pred.width(), pred.height(), args.hfov).context("--hfov")?;
     let options = PipelineOptions {
+        use_attitude: attitudes.is_some(),
         detector: args.detector.parse().context("--detector")?,
         matcher: args.matcher.parse().context("--matcher")?,
         model: args.model.parse().context("--model")?,
@@ -80,7 +123,14 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
     };
     let mut pipeline = Pipeline::new(&options).context("creating the pipeline")?;
     let estimate = pipeline
-        .estimate(pred.view(), cur.view(), &camera, args.altitude, headings)
+        .estimate_tilted(
+            pred.view(),
+            cur.view(),
+            &camera,
+            args.altitude,
+            headings,
+            attitudes.unwrap_or(Attitudes::LEVEL),
+        )
         .with_context(|| {
             format!(
                 "estimating the relative position from {} and {}",
@@ -103,6 +153,16 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
             // `rejected` says which model was tried first and why it failed; `fallback` says
             // whether that happened, for readers that only want to know.
             obj.insert("fallback".into(), d.rejected.is_some().into());
+        }
+        if let (Some(obj), Some(a)) = (value.as_object_mut(), attitudes) {
+            // The attitudes the matched points were de-rotated by, as given.
+            obj.insert(
+                "attitudes_deg".into(),
+                serde_json::json!({
+                    "pred": { "roll": a.pred.roll_rad.to_degrees(), "pitch": a.pred.pitch_rad.to_degrees() },
+                    "cur": { "roll": a.cur.roll_rad.to_degrees(), "pitch": a.cur.pitch_rad.to_degrees() },
+                }),
+            );
         }
         println!(
             "{}",
