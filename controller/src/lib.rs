@@ -22,6 +22,8 @@ pub mod contract;
 pub mod gossip;
 /// The log-polar quantizer, rounding, `ω` and the angular update variants.
 pub mod quantizer;
+/// Gossip schedules: one pair per round, or a random set of non-disturbing pairs.
+pub mod schedule;
 /// The fast seeded parallel simulator of the z-system.
 pub mod simulate;
 /// The paper's theorems checked on one scenario, ending in a single `guaranteed` or
@@ -38,6 +40,7 @@ pub use quantizer::{
     AngleUpdate, Cell, LogPolarQuantizer, Omega, OmegaError, Polar, QuantizeError, QuantizerError,
     round_half_away, wrap_0_2pi, wrap_pm_pi,
 };
+pub use schedule::{Schedule, ScheduleError};
 pub use simulate::{Outcome, SimulateError, SimulationReport, Simulator, Trial, trial_seed};
 pub use theorems::{CheckInput, CheckReport, Theorem3, TheoremResult, Verdict};
 pub use verify::{DEFAULT_MAX_STATES, VerifyError, VerifyProblem, VerifyReport};

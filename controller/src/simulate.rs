@@ -13,7 +13,8 @@
 //! O(1)), and looks for an equilibrium only after steps that change the multiset of errors
 //! (swaps and no-ops cannot enter or leave these sets).
 
-use crate::quantizer::AngleUpdate;
+use crate::quantizer::{AngleUpdate, Omega};
+use crate::schedule::{Schedule, draw_parallel};
 use crate::zsystem::{ZState, ZSystem, at_equilibrium, lift_angular};
 use rand::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -52,8 +53,12 @@ pub struct Trial {
     pub seed: u64,
     /// How it ended.
     pub outcome: Outcome,
-    /// Gossip steps taken (to the target, into the equilibrium set, or the budget).
+    /// Gossip steps taken (to the target, into the equilibrium set, or the budget): pair
+    /// updates, whatever the schedule.
     pub steps: u64,
+    /// Rounds taken under the `parallel` schedule (several steps per round); `None` under
+    /// `sequential`, where a round is one step.
+    pub rounds: Option<u64>,
 }
 
 /// All trials and their statistics.
@@ -80,6 +85,10 @@ pub struct SimulationReport {
     pub std_steps: f64,
     /// Total gossip steps simulated.
     pub total_steps: u64,
+    /// The schedule the trials ran under.
+    pub schedule: Schedule,
+    /// Mean rounds over all trials (`parallel` only; `None` under `sequential`).
+    pub mean_rounds: Option<f64>,
 }
 
 /// Why a simulation could not run.
@@ -122,6 +131,7 @@ pub fn bounded(rng: &mut Xoshiro256PlusPlus, n: u64) -> u64 {
 pub struct Simulator {
     n: usize,
     m: u32,
+    omega: Omega,
     update: AngleUpdate,
     radial0: Vec<i32>,
     angular0: Vec<u32>,
@@ -132,6 +142,7 @@ pub struct Simulator {
     angular_active: bool,
     check_equilibrium: bool,
     max_steps: u64,
+    schedule: Schedule,
 }
 
 impl Simulator {
@@ -190,6 +201,7 @@ impl Simulator {
         Ok(Self {
             n,
             m,
+            omega: system.omega,
             update: system.update,
             radial0: initial.radial.iter().map(|&z| z as i32).collect(),
             angular0: initial.angular.clone(),
@@ -200,7 +212,68 @@ impl Simulator {
             angular_active,
             check_equilibrium,
             max_steps,
+            schedule: Schedule::Sequential,
         })
+    }
+
+    /// The same simulation under `schedule` (the budget still counts steps, i.e. pair
+    /// updates: a parallel round that crosses it is finished).
+    pub fn with_schedule(mut self, schedule: Schedule) -> Self {
+        self.schedule = schedule;
+        self
+    }
+
+    /// Runs one trial with the generator seeded by `seed`: its outcome, steps, and rounds
+    /// (`None` under `sequential`).
+    pub fn run_trial_rounds(&self, seed: u64) -> (Outcome, u64, Option<u64>) {
+        match self.schedule {
+            Schedule::Sequential => {
+                let (o, s) = self.run_trial(seed);
+                (o, s, None)
+            }
+            Schedule::Parallel => {
+                let (o, s, r) = self.run_parallel(seed);
+                (o, s, Some(r))
+            }
+        }
+    }
+
+    /// A trial under the `parallel` schedule: every round draws a set
+    /// ([`draw_parallel`]) and applies eq. 5 to each of its pairs (they commute).
+    fn run_parallel(&self, seed: u64) -> (Outcome, u64, u64) {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let system = ZSystem::new(self.omega, self.update, self.m);
+        let mut state = ZState {
+            radial: self.radial0.iter().map(|&z| i64::from(z)).collect(),
+            angular: self.angular0.clone(),
+        };
+        if state.is_target() {
+            return (Outcome::Target, 0, 0);
+        }
+        if self.check_equilibrium && at_equilibrium(self.update, self.m, &state) {
+            return (Outcome::Equilibrium, 0, 0);
+        }
+        let (mut avail, mut set) = (Vec::new(), Vec::new());
+        let (mut steps, mut rounds) = (0u64, 0u64);
+        while steps < self.max_steps {
+            draw_parallel(&mut rng, self.n - 1, &mut avail, &mut set);
+            rounds += 1;
+            let before = state.clone();
+            for &p in &set {
+                system.step(&mut state, p);
+            }
+            steps += set.len() as u64;
+            if state.is_target() {
+                return (Outcome::Target, steps, rounds);
+            }
+            if self.check_equilibrium
+                && state != before
+                && at_equilibrium(self.update, self.m, &state)
+            {
+                return (Outcome::Equilibrium, steps, rounds);
+            }
+        }
+        (Outcome::Budget, steps, rounds)
     }
 
     /// Runs one trial with the generator seeded by `seed`.
@@ -295,20 +368,26 @@ impl Simulator {
             .into_par_iter()
             .map(|t| {
                 let s = trial_seed(seed, t);
-                let (outcome, steps) = self.run_trial(s);
+                let (outcome, steps, rounds) = self.run_trial_rounds(s);
                 Trial {
                     trial: t,
                     seed: s,
                     outcome,
                     steps,
+                    rounds,
                 }
             })
             .collect();
-        summarize(seed, self.max_steps, results)
+        summarize(seed, self.max_steps, self.schedule, results)
     }
 }
 
-fn summarize(seed: u64, max_steps: u64, trials: Vec<Trial>) -> SimulationReport {
+fn summarize(
+    seed: u64,
+    max_steps: u64,
+    schedule: Schedule,
+    trials: Vec<Trial>,
+) -> SimulationReport {
     let count = |o| trials.iter().filter(|t| t.outcome == o).count();
     let k = trials.len() as f64;
     let total: u64 = trials.iter().map(|t| t.steps).sum();
@@ -345,6 +424,14 @@ fn summarize(seed: u64, max_steps: u64, trials: Vec<Trial>) -> SimulationReport 
         },
         std_steps: var.sqrt(),
         total_steps: total,
+        schedule,
+        mean_rounds: (schedule == Schedule::Parallel && !trials.is_empty()).then(|| {
+            trials
+                .iter()
+                .map(|t| t.rounds.unwrap_or(0) as f64)
+                .sum::<f64>()
+                / k
+        }),
         trials,
     }
 }
@@ -458,6 +545,7 @@ mod tests {
                 targets: &targets,
                 initial: vec![s.clone()],
                 max_states: DEFAULT_MAX_STATES,
+                schedule: Default::default(),
             })?
             .expected_steps
             .ok_or("expected steps are finite")?;

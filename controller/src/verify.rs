@@ -13,6 +13,7 @@
 //! State spaces beyond [`VerifyProblem::max_states`] are refused with [`VerifyError::TooManyStates`].
 
 use crate::quantizer::{Cell, LogPolarQuantizer};
+use crate::schedule::{Schedule, parallel_sets};
 use crate::zsystem::{ZState, ZSystem};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -37,6 +38,10 @@ pub struct VerifyProblem<'a> {
     pub initial: Vec<ZState>,
     /// Refuse to explore more states than this.
     pub max_states: usize,
+    /// Which pairs update per round: one uniform pair (`sequential`, the paper's chain), or a
+    /// set drawn by [`crate::schedule::draw_parallel`] with the probabilities of
+    /// [`crate::schedule::parallel_sets`] (`parallel`).
+    pub schedule: Schedule,
 }
 
 /// Why verification could not be done.
@@ -104,14 +109,18 @@ pub struct InitialVerdict {
 pub struct VerifyReport {
     /// Number of reachable states explored.
     pub states: usize,
-    /// Number of transitions (states × pairs).
+    /// Number of transitions (states × choices: pairs, or the parallel schedule's sets).
     pub transitions: usize,
     /// Every initial state converges almost surely.
     pub converges: bool,
     /// Every reachable state is safe.
     pub safe: bool,
-    /// Expected steps from the first initial state (`None` if infinite).
+    /// Expected steps (pair updates) from the first initial state (`None` if infinite).
     pub expected_steps: Option<f64>,
+    /// Expected rounds from the first initial state under the `parallel` schedule (`None` if
+    /// infinite, and absent under `sequential`, where a round is one step).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expected_rounds: Option<f64>,
     /// Largest expected steps over the initial states (`None` if any is infinite).
     pub max_expected_steps: Option<f64>,
     /// The all-zero state is among the states reachable from the initial states.
@@ -223,6 +232,30 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
         abits,
     };
     let pairs = n - 1;
+    // The choices of one round: the pairs it updates, its probability and its cost in steps.
+    let choices: Vec<(Vec<usize>, f64, f64)> = match problem.schedule {
+        Schedule::Sequential => (0..pairs)
+            .map(|p| (vec![p], 1.0 / pairs as f64, 1.0))
+            .collect(),
+        Schedule::Parallel => {
+            if pairs > 40 {
+                return Err(VerifyError::TooManyStates {
+                    limit: problem.max_states,
+                    followers: n,
+                    explored: 0,
+                });
+            }
+            parallel_sets(pairs)
+                .into_iter()
+                .map(|(set, w)| {
+                    let c = set.len() as f64;
+                    (set, w, c)
+                })
+                .collect()
+        }
+    };
+    let width = choices.len();
+    let weights: Vec<f64> = choices.iter().map(|c| c.1).collect();
 
     // Explore.
     let mut keys: Vec<u128> = Vec::new();
@@ -236,7 +269,7 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
         });
         initial_ids.push(id);
     }
-    let too_many = |explored| VerifyError::TooManyStates {
+    let too_many = |explored: usize| VerifyError::TooManyStates {
         limit: problem.max_states,
         followers: n,
         explored,
@@ -251,17 +284,21 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
     let mut next = 0usize;
     while next < keys.len() {
         codec.decode(keys[next], &mut radial, &mut angular);
-        for p in 0..pairs {
+        for (set, _, _) in &choices {
             r2.copy_from_slice(&radial);
             a2.copy_from_slice(&angular);
-            crate::zsystem::radial_pair_step(problem.system.omega, &mut r2, p);
-            crate::zsystem::angular_pair_step(
-                problem.system.omega,
-                problem.system.update,
-                m,
-                &mut a2,
-                p,
-            );
+            // The pairs of a set are PARALLEL_GAP apart: applying them one by one equals
+            // applying them at once.
+            for &p in set {
+                crate::zsystem::radial_pair_step(problem.system.omega, &mut r2, p);
+                crate::zsystem::angular_pair_step(
+                    problem.system.omega,
+                    problem.system.update,
+                    m,
+                    &mut a2,
+                    p,
+                );
+            }
             let key = codec.encode(&r2, &a2);
             let id = match ids.get(&key) {
                 Some(&id) => id,
@@ -320,7 +357,7 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
     let mut fill = indeg.clone();
     let mut pred = vec![0u32; succ.len()];
     for (e, &t) in succ.iter().enumerate() {
-        let s = (e / pairs) as u32;
+        let s = (e / width) as u32;
         pred[fill[t as usize] as usize] = s;
         fill[t as usize] += 1;
     }
@@ -349,7 +386,16 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
 
     // Expected steps on the good set (closed under successors).
     let good: Vec<bool> = reaches_stuck.iter().map(|r| !r).collect();
-    let expected = expected_steps(count, pairs, &succ, &good, target)?;
+    let step_costs: Vec<f64> = choices.iter().map(|c| c.2).collect();
+    let expected = expected_steps(count, &weights, &step_costs, &succ, &good, target)?;
+    let expected_rounds = match problem.schedule {
+        Schedule::Sequential => None,
+        Schedule::Parallel => {
+            let ones = vec![1.0; width];
+            let first = initial_ids[0] as usize;
+            expected_steps(count, &weights, &ones, &succ, &good, target)?[first]
+        }
+    };
 
     let decode_state = |id: usize| {
         let (mut r, mut a) = (vec![0i64; n], vec![0u32; n]);
@@ -380,6 +426,7 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
         converges,
         safe: !unsafe_flag.iter().any(|&u| u),
         expected_steps: per_initial.first().and_then(|v| v.expected_steps),
+        expected_rounds,
         max_expected_steps: max_expected,
         target_reachable: target.is_some(),
         stuck_states: stuck.iter().filter(|&&s| s).count(),
@@ -390,19 +437,28 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
     })
 }
 
-/// Solves `E[s] = 1 + (1/P) Σ_p E[succ_p(s)]`, `E[target] = 0`, on the states marked `good`
-/// (a set closed under successors from which the target is reached almost surely).
+/// Solves `E[s] = Σ_c w_c (cost_c + E[succ_c(s)])`, `E[target] = 0`, on the states marked
+/// `good` (a set closed under successors from which the target is reached almost surely), the
+/// choices `c` of a round having probabilities `weights` (under `sequential` the pairs, each
+/// `1/P`, each of cost 1).
 fn expected_steps(
     count: usize,
-    pairs: usize,
+    weights: &[f64],
+    costs: &[f64],
     succ: &[u32],
     good: &[bool],
     target: Option<usize>,
 ) -> Result<Vec<Option<f64>>, VerifyError> {
     let mut e: Vec<Option<f64>> = vec![None; count];
     let Some(target) = target else { return Ok(e) };
+    let pairs = weights.len();
     let sccs = tarjan(count, pairs, succ, good);
-    let p = 1.0 / pairs as f64;
+    // Σ w_c cost_c, exactly 1 when every cost is 1 (the sequential chain's 1).
+    let mean_cost = if costs.iter().all(|&c| c == 1.0) {
+        1.0
+    } else {
+        weights.iter().zip(costs).map(|(w, c)| w * c).sum()
+    };
     let mut pos = vec![usize::MAX; count];
     for comp in sccs {
         if comp.len() == 1 && comp[0] as usize == target {
@@ -416,9 +472,10 @@ fn expected_steps(
         let in_comp = |w: u32, pos: &[usize]| pos[w as usize] != usize::MAX;
         // Right-hand side: 1 + p Σ E[outside successors]; every successor outside the component
         // is already solved (Tarjan emits sinks first).
-        let mut rhs = vec![1.0f64; k];
+        let mut rhs = vec![mean_cost; k];
         for (i, &v) in comp.iter().enumerate() {
-            for &w in &succ[v as usize * pairs..(v as usize + 1) * pairs] {
+            let out = &succ[v as usize * pairs..(v as usize + 1) * pairs];
+            for (&w, &p) in out.iter().zip(weights) {
                 if !in_comp(w, &pos) {
                     rhs[i] += p * e[w as usize].unwrap_or(f64::NAN);
                 }
@@ -428,7 +485,8 @@ fn expected_steps(
             let mut a = vec![0.0f64; k * k];
             for (i, &v) in comp.iter().enumerate() {
                 a[i * k + i] += 1.0;
-                for &w in &succ[v as usize * pairs..(v as usize + 1) * pairs] {
+                let out = &succ[v as usize * pairs..(v as usize + 1) * pairs];
+                for (&w, &p) in out.iter().zip(weights) {
                     if in_comp(w, &pos) {
                         a[i * k + pos[w as usize]] -= p;
                     }
@@ -436,7 +494,7 @@ fn expected_steps(
             }
             solve_dense(&mut a, &mut rhs, k)
         } else {
-            gauss_seidel(&comp, pairs, succ, &pos, &rhs, p)?
+            gauss_seidel(&comp, weights, succ, &pos, &rhs)?
         };
         for (i, &v) in comp.iter().enumerate() {
             e[v as usize] = Some(x[i]);
@@ -481,12 +539,12 @@ fn solve_dense(a: &mut [f64], b: &mut [f64], k: usize) -> Vec<f64> {
 
 fn gauss_seidel(
     comp: &[u32],
-    pairs: usize,
+    weights: &[f64],
     succ: &[u32],
     pos: &[usize],
     rhs: &[f64],
-    p: f64,
 ) -> Result<Vec<f64>, VerifyError> {
+    let pairs = weights.len();
     let k = comp.len();
     let mut x = vec![0.0f64; k];
     let max_sweeps = 200_000;
@@ -497,7 +555,8 @@ fn gauss_seidel(
         for (i, &v) in comp.iter().enumerate() {
             let mut s = rhs[i];
             let mut selfw = 0.0;
-            for &w in &succ[v as usize * pairs..(v as usize + 1) * pairs] {
+            let out = &succ[v as usize * pairs..(v as usize + 1) * pairs];
+            for (&w, &p) in out.iter().zip(weights) {
                 let j = pos[w as usize];
                 if j == usize::MAX {
                     continue;
@@ -633,6 +692,7 @@ fn odometer(digits: &mut [usize], base: usize) -> bool {
 mod tests {
     use super::*;
     use crate::quantizer::{AngleUpdate, Omega};
+    use crate::schedule::Schedule;
     use crate::theorems::{CheckInput, Verdict, check};
 
     fn problem<'a>(
@@ -649,6 +709,7 @@ mod tests {
             targets,
             initial,
             max_states: DEFAULT_MAX_STATES,
+            schedule: Default::default(),
         }
     }
 
@@ -884,6 +945,125 @@ mod tests {
                 "n={n} M={m} {update}: {} guaranteed ({} both coordinates active), E[T] at most {:.4} of B(Δ_r) + B(Δ_θ), {} above the paper's B(max)",
                 f.guaranteed, f.both_active, f.worst_ratio, f.above_paper_bound
             );
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn parallel_equals_sequential_below_five_followers_and_draws_two_pairs_at_five()
+    -> Result<(), Box<dyn std::error::Error>> {
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        // Four followers: three pairs, no two of them three apart: one pair per round.
+        let t = [Cell::new(7, 0); 4];
+        let s = ZState {
+            radial: vec![3, -1, -2, 0],
+            angular: vec![1, 0, 7, 0],
+        };
+        let mut p = problem(&t, q, AngleUpdate::ShortestArc, vec![s.clone()]);
+        let seq = verify(&p)?;
+        p.schedule = Schedule::Parallel;
+        let par = verify(&p)?;
+        assert_eq!(par.states, seq.states);
+        let (es, ep) = (
+            seq.expected_steps.ok_or("finite")?,
+            par.expected_steps.ok_or("finite")?,
+        );
+        assert!((es - ep).abs() < 1e-9, "{es} vs {ep}");
+        assert_eq!(par.expected_rounds, par.expected_steps);
+        assert_eq!(seq.expected_rounds, None);
+        // Five followers, radial errors (2, -2, 0, 0, 0): the set {0, 3} (probability 1/2)
+        // settles pair 0 at once; {1} and {2} (1/4 each) are single steps.
+        let t = [Cell::new(7, 0); 5];
+        let s = ZState {
+            radial: vec![2, -2, 0, 0, 0],
+            angular: vec![0; 5],
+        };
+        let mut p = problem(&t, q, AngleUpdate::ShortestArc, vec![s]);
+        p.schedule = Schedule::Parallel;
+        let par = verify(&p)?;
+        assert_eq!(par.transitions, par.states * 3, "three sets per state");
+        assert!(par.converges && par.safe);
+        Ok(())
+    }
+
+    #[test]
+    fn the_parallel_verifier_agrees_with_the_parallel_simulator()
+    -> Result<(), Box<dyn std::error::Error>> {
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        let t = [Cell::new(7, 0); 6];
+        let s = ZState {
+            radial: vec![2, -1, -2, 0, 2, -1],
+            angular: vec![1, 0, 0, 7, 0, 0],
+        };
+        let mut p = problem(&t, q, AngleUpdate::ShortestArc, vec![s.clone()]);
+        p.schedule = Schedule::Parallel;
+        let exact = verify(&p)?;
+        let (steps, rounds) = (
+            exact.expected_steps.ok_or("finite steps")?,
+            exact.expected_rounds.ok_or("finite rounds")?,
+        );
+        assert!(
+            rounds < steps,
+            "a parallel round updates more than one pair on average"
+        );
+        let k = 20_000;
+        let sim = crate::simulate::Simulator::new(p.system, &s, 10_000_000)?
+            .with_schedule(Schedule::Parallel)
+            .simulate(k, 99);
+        assert_eq!(sim.target, k);
+        let rs: Vec<f64> = sim
+            .trials
+            .iter()
+            .map(|t| t.rounds.unwrap_or(0) as f64)
+            .collect();
+        let mean_r = rs.iter().sum::<f64>() / k as f64;
+        let sd_r = (rs.iter().map(|r| (r - mean_r).powi(2)).sum::<f64>() / (k as f64 - 1.0)).sqrt();
+        // 5 standard errors: a false failure has probability below 1e-6.
+        let tol_s = 5.0 * sim.std_steps / (k as f64).sqrt();
+        let tol_r = 5.0 * sd_r / (k as f64).sqrt();
+        assert!(
+            (sim.mean_steps - steps).abs() <= tol_s,
+            "steps {} vs exact {steps} ± {tol_s}",
+            sim.mean_steps
+        );
+        assert!(
+            (mean_r - rounds).abs() <= tol_r,
+            "rounds {mean_r} vs exact {rounds} ± {tol_r}"
+        );
+        Ok(())
+    }
+
+    #[test]
+    fn on_small_boxes_parallel_converges_and_stays_safe_wherever_sequential_does()
+    -> Result<(), Box<dyn std::error::Error>> {
+        let q = LogPolarQuantizer::new(1.25, 8)?;
+        for n in [5usize, 6] {
+            let t: Vec<Cell> = (0..n).map(|i| Cell::new(6 + i as i32 % 2, 0)).collect();
+            let states = box_states(n, 2, 8, true);
+            let mut p = problem(&t, q, AngleUpdate::ShortestArc, states);
+            p.d_min = 2.0;
+            p.d_max = 7.0;
+            let seq = verify(&p)?;
+            p.schedule = Schedule::Parallel;
+            let par = verify(&p)?;
+            assert!(
+                seq.unsafe_states > 0 && seq.stuck_states > 0,
+                "the box tests nothing"
+            );
+            let mut both = 0;
+            for (a, b) in seq.per_initial.iter().zip(&par.per_initial) {
+                assert_eq!(a.converges, b.converges, "n={n} {:?}", a.state);
+                // Every parallel round is a sequence of sequential steps: what parallel reaches,
+                // sequential reaches too.
+                assert!(
+                    b.safe || !a.safe,
+                    "n={n} {:?}: unsafe only under parallel",
+                    a.state
+                );
+                both += usize::from(a.converges && a.safe);
+            }
+            assert!(par.states <= seq.states);
+            assert!(both > 0);
         }
         Ok(())
     }
