@@ -18,14 +18,14 @@
 
 use crate::simulate::bounded;
 use rand_xoshiro::Xoshiro256PlusPlus;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
 /// Two pairs of one parallel round have lower indices at least this far apart.
 pub const PARALLEL_GAP: usize = 3;
 
 /// Which pairs update in one round.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Schedule {
     /// One uniformly random adjacent pair per round.

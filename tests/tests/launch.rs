@@ -589,3 +589,123 @@ fn vision_perception_estimates_from_rendered_frames_and_counts_failures_as_skips
     );
     assert_clean(&l, &s);
 }
+
+/// The lower agents of one `parallel` round's pairs, drawn as `controller::schedule` defines it
+/// (written here from that definition): pick uniformly among the pairs still available, drop
+/// every pair less than 3 away from it, until none is left; sorted, as agents `1..N`.
+fn replica_parallel_set(rng: &mut replica::Xoshiro, pairs: usize) -> Vec<usize> {
+    let mut avail: Vec<usize> = (0..pairs).collect();
+    let mut set = Vec::new();
+    while !avail.is_empty() {
+        let p = avail[rng.below(avail.len() as u64) as usize];
+        set.push(p);
+        avail.retain(|&q| q.abs_diff(p) >= 3);
+    }
+    set.sort_unstable();
+    set.into_iter().map(|p| p + 1).collect()
+}
+
+/// The lower agents of a recorded round's pairs: `pairs` when the round had several, else
+/// `pair`.
+fn recorded_set(r: &Value) -> Vec<usize> {
+    match r.get("pairs").and_then(Value::as_array) {
+        Some(ps) => ps
+            .iter()
+            .map(|p| p[0].as_u64().expect("lo") as usize)
+            .collect(),
+        None => vec![r["pair"][0].as_u64().expect("lo") as usize],
+    }
+}
+
+#[test]
+fn with_exact_perception_a_parallel_launch_goes_through_the_parallel_simulators_sets_and_cells() {
+    let text = scenario(9, "model = \"exact\"").extra("schedule = \"parallel\"\n");
+    let l = launch("agree-par", Some(&text), &[]);
+    let s = assert_converged_cleanly(&l);
+    let lines = l.rounds();
+    let sets: Vec<Vec<usize>> = lines.iter().map(recorded_set).collect();
+    let steps: usize = sets.iter().map(Vec::len).sum();
+    assert!(
+        sets.iter().any(|s| s.len() >= 2),
+        "nine followers: some round has two pairs or more: {sets:?}"
+    );
+    // The simulator's parallel trial 0 with the same seed: the same rounds and steps.
+    let sc = l.sandbox.path().join("scenario.toml");
+    let v = simulate_json(&sc, &["--trials", "1"], WATCHDOG);
+    assert_eq!(v["schedule"], "parallel", "{v:#}");
+    assert_eq!(v["trials"][0]["outcome"], "target", "{v:#}");
+    assert_eq!(v["trials"][0]["rounds"], s["rounds"], "simulate: {v:#}");
+    assert_eq!(v["trials"][0]["steps"], steps as u64, "simulate: {v:#}");
+    // Round by round: the same set from the same generator, the same z-vector by eq. 5 applied
+    // to every pair of the set from the previous round's z.
+    let seed = s["seed"].as_u64().expect("seed");
+    let mut rng = replica::Xoshiro::seed(replica::trial0(seed));
+    let first: Vec<[i64; 2]> = serde_json::from_value(lines[0]["z"].clone()).expect("z");
+    let n = first.len();
+    let mut z: Option<Vec<[i64; 2]>> = None;
+    for (r, set) in lines.iter().zip(&sets) {
+        let want_set = replica_parallel_set(&mut rng, n - 1);
+        assert_eq!(set, &want_set, "round {}", r["round"]);
+        assert_eq!(
+            r["movers"].as_array().map(Vec::len),
+            Some(2 * set.len()),
+            "round {}: two movers per pair",
+            r["round"]
+        );
+        let got: Vec<[i64; 2]> = serde_json::from_value(r["z"].clone()).expect("z");
+        if let Some(prev) = &z {
+            let mut want = prev.clone();
+            for &i in set {
+                let (a, b) = replica::step(0.6, 16, prev[i - 1], prev[i]);
+                want[i - 1] = a;
+                want[i] = b;
+            }
+            assert_eq!(got, want, "round {}", r["round"]);
+        }
+        z = Some(got);
+    }
+}
+
+#[test]
+fn a_parallel_swarm_of_16_converges_inside_the_guarantees_with_no_safety_violation() {
+    let text = scenario(16, "model = \"contract\"").extra("schedule = \"parallel\"\n");
+    // Inside the guarantees: swarm check calls this scenario guaranteed.
+    let sb = Sandbox::new("par16-check");
+    let sc = sb.write("scenario.toml", &text.toml());
+    let check = swarm_e2e::run(
+        &swarm_e2e::bin("swarm"),
+        &["check", &sc.display().to_string(), "--json"],
+        WATCHDOG,
+    );
+    let c: Value = serde_json::from_str(&check.stdout).expect("check --json");
+    assert_eq!(c["verdict"], "guaranteed", "{c:#}");
+    let l = launch("par16", Some(&text), &[]);
+    let s = assert_converged_cleanly(&l);
+    assert_eq!(s["scenario"]["swarm"]["followers"], 16);
+    let lines = l.rounds();
+    let mut multi = 0;
+    for r in &lines {
+        let set = recorded_set(r);
+        // No agent in two pairs' rounds: the triples (i-1, i, i+1) are disjoint.
+        assert!(
+            set.windows(2).all(|w| w[1] >= w[0] + 3),
+            "round {}: pairs {set:?} closer than 3",
+            r["round"]
+        );
+        multi += usize::from(set.len() > 1);
+        assert_eq!(r["safe"], true);
+    }
+    // Sixteen followers, 15 pairs: a pair blocks at most 5 (itself and 2 either side), so every
+    // maximal set has at least three.
+    assert_eq!(
+        multi,
+        lines.len(),
+        "every round gossips in several pairs at once"
+    );
+    let steps: usize = lines.iter().map(|r| recorded_set(r).len()).sum();
+    assert!(
+        steps >= 3 * lines.len(),
+        "{steps} steps in {} rounds",
+        lines.len()
+    );
+}

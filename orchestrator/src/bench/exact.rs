@@ -148,6 +148,7 @@ pub fn exact_inside(inst: &Instance, limit: usize) -> Result<Exact, ExactError> 
         initial,
         // The reachable set of the window equals the initial set; leave head room.
         max_states: limit.saturating_mul(2).max(16),
+        schedule: Default::default(),
     })
     .map_err(|source| ExactError::Verify {
         followers: n,

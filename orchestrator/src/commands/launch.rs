@@ -65,6 +65,10 @@ pub struct LaunchArgs {
     /// [default: the scenario's `run.frames_every`, itself 10 for `vision`].
     #[arg(long, value_name = "K")]
     pub frames_every: Option<u64>,
+    /// Which pairs gossip in one round: `sequential` (one pair) or `parallel` (a seeded random
+    /// set of pairs three or more apart) [default: the scenario's `run.schedule`].
+    #[arg(long, value_name = "SCHEDULE")]
+    pub schedule: Option<controller::Schedule>,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -82,6 +86,9 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// Runs `swarm launch`.
 pub fn run(args: &LaunchArgs) -> CommandResult {
     let mut scenario = Scenario::load_or_default(args.scenario.as_deref())?;
+    if let Some(schedule) = args.schedule {
+        scenario.run.schedule = schedule;
+    }
     if let Some(k) = args.frames_every {
         anyhow::ensure!(
             k == 0 || scenario.perception.model == crate::scenario::PerceptionModel::Vision,

@@ -32,6 +32,10 @@ pub struct SimulateArgs {
     /// Print one JSON object (stable field names, see the README) instead of the report.
     #[arg(long)]
     pub json: bool,
+    /// Which pairs gossip in one round: `sequential` (one pair) or `parallel` (a seeded random
+    /// set of pairs three or more apart) [default: the scenario's `run.schedule`].
+    #[arg(long, value_name = "SCHEDULE")]
+    pub schedule: Option<controller::Schedule>,
 }
 
 /// Runs `swarm simulate`.
@@ -52,7 +56,8 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
         &initial,
         max_steps,
     )
-    .with_context(|| format!("{}: preparing the simulation", s.origin))?;
+    .with_context(|| format!("{}: preparing the simulation", s.origin))?
+    .with_schedule(args.schedule.unwrap_or(s.run.schedule));
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(t) = args.threads {
         if t == 0 {
@@ -133,7 +138,10 @@ fn report_json(r: &SimulationReport, elapsed: f64, sps: f64, threads: usize) -> 
             "seed": t.seed,
             "outcome": t.outcome.name(),
             "steps": t.steps,
+            "rounds": t.rounds,
         })).collect::<Vec<_>>(),
+        "schedule": r.schedule.name(),
+        "mean_rounds": r.mean_rounds,
         "outcomes": { "target": r.target, "equilibrium": r.equilibrium, "budget": r.budget },
         "mean_steps": r.mean_steps,
         "mean_steps_to_target": r.mean_steps_to_target,
@@ -152,8 +160,10 @@ fn report_text(r: &SimulationReport, elapsed: f64, sps: f64, threads: usize) -> 
     let k = r.trials.len();
     let _ = writeln!(
         o,
-        "simulated  {k} trials, seed {}, budget {} steps per trial",
-        r.seed, r.max_steps
+        "simulated  {k} trials, seed {}, budget {} steps per trial, {} schedule",
+        r.seed,
+        r.max_steps,
+        r.schedule.name()
     );
     let _ = writeln!(
         o,
@@ -170,6 +180,13 @@ fn report_text(r: &SimulationReport, elapsed: f64, sps: f64, threads: usize) -> 
             .map(|m| format!("{m:.2}"))
             .unwrap_or_else(|| "-".into())
     );
+    if let Some(mr) = r.mean_rounds {
+        let _ = writeln!(
+            o,
+            "rounds     mean {mr:.2} under the parallel schedule ({:.2} pairs per round)",
+            r.mean_steps / mr.max(f64::MIN_POSITIVE)
+        );
+    }
     let _ = writeln!(
         o,
         "speed      {} steps in {:.3} s on {threads} threads: {:.3e} steps/s ({:.3e} per thread)",

@@ -33,6 +33,10 @@ pub struct VerifyArgs {
     /// verdict of `swarm check` (the scenario gives the quantizer, targets and safety).
     #[arg(long, value_name = "R")]
     pub r#box: Option<i64>,
+    /// Which pairs gossip in one round: `sequential` (one pair) or `parallel` (a seeded random
+    /// set of pairs three or more apart) [default: the scenario's `run.schedule`].
+    #[arg(long, value_name = "SCHEDULE")]
+    pub schedule: Option<controller::Schedule>,
 }
 
 /// Runs `swarm verify`.
@@ -52,6 +56,7 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
         targets: &targets,
         initial: vec![initial],
         max_states: args.max_states,
+        schedule: args.schedule.unwrap_or(s.run.schedule),
     })
     .with_context(|| format!("{}: exact verification", s.origin))?;
     let elapsed = started.elapsed().as_secs_f64();
@@ -121,6 +126,7 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
         targets: &targets,
         initial: states,
         max_states: args.max_states,
+        schedule: args.schedule.unwrap_or(s.run.schedule),
     })
     .with_context(|| format!("{}: exact verification of the box ±{radius}", s.origin))?;
     let elapsed = started.elapsed().as_secs_f64();
@@ -254,6 +260,7 @@ fn report_json(r: &VerifyReport, elapsed_s: f64) -> serde_json::Value {
         "converges": r.converges,
         "safe": r.safe,
         "expected_steps": r.expected_steps,
+        "expected_rounds": r.expected_rounds,
         "target_reachable": r.target_reachable,
         "stuck_states": r.stuck_states,
         "unsafe_states": r.unsafe_states,
@@ -271,6 +278,12 @@ fn report_text(r: &VerifyReport, elapsed_s: f64) -> String {
         "explored   {} reachable states, {} transitions in {:.3} s",
         r.states, r.transitions, elapsed_s
     );
+    if let Some(rounds) = r.expected_rounds {
+        let _ = writeln!(
+            o,
+            "parallel   exact E[rounds] {rounds:.6} (each round updates a set of pairs three or more apart)"
+        );
+    }
     let _ = writeln!(
         o,
         "converges  {} (almost surely, uniform random pair choice){}",

@@ -66,9 +66,10 @@ pub struct RoundDriver<'a> {
     pub(super) logs: &'a Path,
 }
 
-/// What waiting for the pair's reports gave.
+/// What waiting for the round's reports gave.
 enum Wait {
-    Got([RoundReport; 2]),
+    /// Two reports per pair, in the order of the round's pairs.
+    Got(Vec<RoundReport>),
     End(LoopEnd),
 }
 
@@ -176,9 +177,10 @@ impl RoundDriver<'_> {
                     format!("interrupted before round {round}"),
                 );
             }
-            let lo = scheduler.next_pair();
-            let span = tracing::info_span!("round", round, lo).entered();
-            if let Err(e) = self.send_round(round, round_seed(s.seed, round), lo) {
+            let los = scheduler.next_set(s.run.schedule);
+            let lo = los[0];
+            let span = tracing::info_span!("round", round, lo, pairs = los.len()).entered();
+            if let Err(e) = self.send_round(round, round_seed(s.seed, round), &los) {
                 if let Some((id, status)) = self.sup.poll_exits().first() {
                     return crashed(*id, *status, round, self.logs);
                 }
@@ -187,7 +189,7 @@ impl RoundDriver<'_> {
                     format!("round {round}: sending failed: {e}"),
                 );
             }
-            let reports = match self.wait_reports(round, lo, timeout) {
+            let reports = match self.wait_reports(round, &los, timeout) {
                 Ok(Wait::Got(r)) => r,
                 Ok(Wait::End(e)) => return e,
                 Err(e) => {
@@ -199,10 +201,9 @@ impl RoundDriver<'_> {
             };
             let record = {
                 let _m = tracing::info_span!("monitor", round).entered();
-                match self
-                    .world
-                    .apply(round, lo as usize, [&reports[0], &reports[1]])
-                {
+                let lows: Vec<usize> = los.iter().map(|&l| l as usize).collect();
+                let refs: Vec<&RoundReport> = reports.iter().collect();
+                match self.world.apply_set(round, &lows, &refs) {
                     Ok(r) => r,
                     Err(e @ (WorldError::Law { .. } | WorldError::UnexpectedReport { .. })) => {
                         return LoopEnd::new(RunOutcome::Error, format!("monitor: {e}"));
@@ -314,36 +315,45 @@ impl RoundDriver<'_> {
         None
     }
 
-    /// Sends round `round` of the pair `(lo, lo + 1)` to agents `lo - 1`, `lo`, `lo + 1`.
-    fn send_round(&self, round: u64, seed: u64, lo: u32) -> Result<(), SendError> {
-        for k in [lo - 1, lo, lo + 1] {
-            let cmd = self.world.command(round, seed, lo, k);
-            self.ports.commands[k as usize].send(&Command::Round(cmd))?;
+    /// Sends round `round` of each pair `(lo, lo + 1)` of `los` to agents `lo - 1`, `lo`,
+    /// `lo + 1` (the pairs of a round are three or more apart, so no agent gets two commands);
+    /// every pair's agents start at once.
+    fn send_round(&self, round: u64, seed: u64, los: &[u32]) -> Result<(), SendError> {
+        for &lo in los {
+            for k in [lo - 1, lo, lo + 1] {
+                let cmd = self.world.command(round, seed, lo, k);
+                self.ports.commands[k as usize].send(&Command::Round(cmd))?;
+            }
         }
         Ok(())
     }
 
-    /// Waits for the reports of `lo` and `lo + 1` for `round`, watching for exits and Ctrl-C.
+    /// Waits for the reports of `lo` and `lo + 1` of every pair of `los` for `round`, watching
+    /// for exits and Ctrl-C.
     fn wait_reports(
         &mut self,
         round: u64,
-        lo: u32,
+        los: &[u32],
         timeout: Duration,
     ) -> Result<Wait, ReceiveError> {
         let deadline = Instant::now() + timeout;
-        let mut got: [Option<RoundReport>; 2] = [None, None];
+        // The slot of each reporting agent: 2 j for the lower agent of pair j, 2 j + 1 for
+        // the upper one.
+        let expected: Vec<u32> = los.iter().flat_map(|&lo| [lo, lo + 1]).collect();
+        let mut got: Vec<Option<RoundReport>> = vec![None; expected.len()];
+        let mut left_to_get = expected.len();
         // Slices short enough to notice a crashed agent or Ctrl-C promptly; a report ends the
         // wait at once, so the slices cost nothing when all is well.
         let slice = Duration::from_millis(100);
         loop {
-            if let [Some(a), Some(b)] = got {
-                return Ok(Wait::Got([a, b]));
+            if left_to_get == 0 {
+                return Ok(Wait::Got(got.into_iter().flatten().collect()));
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                let missing: Vec<u32> = (0..2)
+                let missing: Vec<u32> = (0..expected.len())
                     .filter(|k| got[*k].is_none())
-                    .map(|k| lo + k as u32)
+                    .map(|k| expected[k])
                     .collect();
                 let mut e = LoopEnd::new(
                     RunOutcome::AgentHung,
@@ -357,8 +367,13 @@ impl RoundDriver<'_> {
                 return Ok(Wait::End(e));
             }
             match self.ports.reports.recv_timeout(left.min(slice))? {
-                Some(r) if r.round == round && (r.agent == lo || r.agent == lo + 1) => {
-                    got[(r.agent - lo) as usize] = Some(r);
+                Some(r) if r.round == round => {
+                    if let Some(k) = expected.iter().position(|&a| a == r.agent)
+                        && got[k].is_none()
+                    {
+                        got[k] = Some(r);
+                        left_to_get -= 1;
+                    }
                     continue;
                 }
                 Some(_) => continue,

@@ -65,9 +65,15 @@ pub struct MoverRecord {
 pub struct RoundRecord {
     /// The round, from 1.
     pub round: u64,
-    /// The gossip pair `(i, i+1)`.
+    /// The gossip pair `(i, i+1)` (under `parallel`: the first of the round's pairs).
     pub pair: [u32; 2],
-    /// True when the pair did not move (a perception failure of either).
+    /// Under the `parallel` schedule with more than one pair: every pair of the round,
+    /// ascending (`movers` then holds two records per pair, in this order). Absent otherwise,
+    /// so a `sequential` line is what it always was.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pairs: Vec<[u32; 2]>,
+    /// True when the pair did not move (a perception failure of either); under `parallel`,
+    /// when no pair of the round moved.
     pub skipped: bool,
     /// One record per agent of `pair`, in that order, also when the round skipped.
     pub movers: Vec<MoverRecord>,
@@ -193,6 +199,7 @@ mod tests {
         RoundRecord {
             round,
             pair: [1, 2],
+            pairs: Vec::new(),
             skipped: false,
             movers: vec![],
             contract_violations: 0,

@@ -4,8 +4,12 @@
 //! It draws exactly as the controller's simulator draws trial 0 (`swarm simulate` with the same
 //! seed): a Xoshiro256++ generator seeded with `controller::trial_seed(seed, 0)` and Lemire's
 //! bounded draw over the `N - 1` pairs, so with `exact` perception a launched swarm and the
-//! simulator go through the same pairs and the same cells.
+//! simulator go through the same pairs and the same cells. Under the `parallel` schedule the
+//! same generator draws each round's set with [`controller::schedule::draw_parallel`], as the
+//! simulator's parallel trial 0 does.
 
+use controller::Schedule;
+use controller::schedule::draw_parallel;
 use controller::simulate::bounded;
 use controller::trial_seed;
 use rand::SeedableRng;
@@ -16,6 +20,8 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 pub struct Scheduler {
     rng: Xoshiro256PlusPlus,
     followers: u32,
+    avail: Vec<usize>,
+    set: Vec<usize>,
 }
 
 impl Scheduler {
@@ -24,6 +30,8 @@ impl Scheduler {
         Self {
             rng: Xoshiro256PlusPlus::seed_from_u64(trial_seed(seed, 0)),
             followers,
+            avail: Vec::new(),
+            set: Vec::new(),
         }
     }
 
@@ -32,6 +40,20 @@ impl Scheduler {
         let pairs = u64::from(self.followers.saturating_sub(1).max(1));
         // bounded() < pairs <= u32::MAX, so the cast is exact.
         bounded(&mut self.rng, pairs) as u32 + 1
+    }
+
+    /// The lower agents `i` of the pairs `(i, i+1)` of the next round under `schedule`,
+    /// ascending: one pair ([`Scheduler::next_pair`]) under `sequential`, a parallel set (pairs
+    /// three or more apart) under `parallel`.
+    pub fn next_set(&mut self, schedule: Schedule) -> Vec<u32> {
+        match schedule {
+            Schedule::Sequential => vec![self.next_pair()],
+            Schedule::Parallel => {
+                let pairs = self.followers.saturating_sub(1).max(1) as usize;
+                draw_parallel(&mut self.rng, pairs, &mut self.avail, &mut self.set);
+                self.set.iter().map(|&p| p as u32 + 1).collect()
+            }
+        }
     }
 }
 
@@ -85,6 +107,55 @@ mod tests {
             );
         }
         assert_eq!(mine, steps);
+    }
+
+    #[test]
+    fn the_parallel_sets_and_the_step_count_agree_with_the_parallel_simulator() {
+        use controller::{LogPolarQuantizer, Omega, Outcome, Simulator, ZState, ZSystem};
+        let q = LogPolarQuantizer::new(1.25, 16).expect("q");
+        let law = controller::GossipLaw::new(q, Omega::new(0.6).expect("w"), Default::default());
+        let targets = vec![controller::Cell::new(7, 8); 9];
+        let mut cells: Vec<controller::Cell> = [
+            (9, 8),
+            (5, 9),
+            (8, 7),
+            (6, 8),
+            (7, 10),
+            (7, 6),
+            (9, 9),
+            (6, 7),
+            (7, 8),
+        ]
+        .iter()
+        .map(|&(k, s)| controller::Cell::new(k, s))
+        .collect();
+        let initial = ZState::from_cells(&q, &cells, &targets);
+        let system = ZSystem::new(law.omega, law.update, q.sectors());
+        let sim = Simulator::new(system, &initial, 10_000)
+            .expect("simulator")
+            .with_schedule(Schedule::Parallel);
+        let (outcome, steps, rounds) = sim.run_trial_rounds(trial_seed(5, 0));
+        assert_eq!(outcome, Outcome::Target);
+        let mut sched = Scheduler::new(5, 9);
+        let (mut my_steps, mut my_rounds) = (0, 0);
+        while cells != targets {
+            let set = sched.next_set(Schedule::Parallel);
+            assert!(
+                set.len() > 1,
+                "nine followers: at least two pairs per round"
+            );
+            let start = cells.clone();
+            for &lo in &set {
+                let i = lo as usize;
+                let (a, b) = law.pair(start[i - 1], start[i], targets[i - 1], targets[i]);
+                cells[i - 1] = a;
+                cells[i] = b;
+            }
+            my_steps += set.len() as u64;
+            my_rounds += 1;
+            assert!(my_rounds <= rounds.expect("parallel counts rounds"));
+        }
+        assert_eq!((my_steps, Some(my_rounds)), (steps, rounds));
     }
 
     #[test]

@@ -237,23 +237,111 @@ impl World {
         lo: usize,
         reports: [&RoundReport; 2],
     ) -> Result<RoundRecord, WorldError> {
-        let hi = lo + 1;
-        let pair = [lo as u32, hi as u32];
-        for (r, want) in reports.iter().zip(pair) {
-            if r.agent != want {
-                return Err(WorldError::UnexpectedReport {
-                    round,
-                    expected: pair,
-                    agent: r.agent,
-                });
-            }
-        }
-        let q = &self.law.quantizer;
+        self.apply_set(round, &[lo], &reports)
+    }
+
+    /// Applies the reports of round `round` of the pairs `(lo, lo + 1)` for every `lo` of `los`
+    /// (ascending, three or more apart: the `parallel` schedule; one pair: `sequential`), two
+    /// reports per pair in the order of `los`: checks them, moves the true positions by every
+    /// mover's displacement at once (an agent follows every mover ahead of it), and returns the
+    /// round's record. The round lasts as long as the longest path of any agent.
+    pub fn apply_set(
+        &mut self,
+        round: u64,
+        los: &[usize],
+        reports: &[&RoundReport],
+    ) -> Result<RoundRecord, WorldError> {
         let start = self.q.clone();
         let mut movers = Vec::new();
         let mut records = Vec::new();
         let mut violations = 0u32;
-        let mut refused = [false; 2];
+        let mut refused = vec![false; reports.len()];
+        let mut skipped_pairs = 0usize;
+        for (j, &lo) in los.iter().enumerate() {
+            let pair = [lo as u32, lo as u32 + 1];
+            let rs = [reports[2 * j], reports[2 * j + 1]];
+            for (r, want) in rs.iter().zip(pair) {
+                if r.agent != want {
+                    return Err(WorldError::UnexpectedReport {
+                        round,
+                        expected: pair,
+                        agent: r.agent,
+                    });
+                }
+            }
+            let before = movers.len();
+            let mut pair_refused = [false; 2];
+            self.check_pair(
+                round,
+                pair,
+                rs,
+                &mut movers,
+                &mut records,
+                &mut violations,
+                &mut pair_refused,
+            )?;
+            refused[2 * j] = pair_refused[0];
+            refused[2 * j + 1] = pair_refused[1];
+            skipped_pairs += usize::from(movers.len() - before < 2);
+        }
+        let skipped = skipped_pairs == los.len();
+        let c = clearance(&start, &movers);
+        // Move the world: agent k goes by the sum of the displacements of the movers <= k.
+        let mut acc = Vec2::zeros();
+        let mut next = 0;
+        for k in 0..self.q.len() {
+            while next < movers.len() && movers[next].agent <= k {
+                acc += movers[next].to - movers[next].from;
+                next += 1;
+            }
+            self.q[k] += acc;
+        }
+        for (idx, r) in reports.iter().enumerate() {
+            let m = r.agent as usize;
+            if let Action::Moved { .. } = r.action
+                && !refused[idx]
+            {
+                self.cells[m - 1] = records[idx].new_cell;
+            }
+            records[idx].true_after = self.y(m).into();
+        }
+        // Common timing: the round lasts as long as the longest path at the speed limit.
+        let longest = self.longest_path(&movers);
+        self.sim_time_s += longest / self.max_speed;
+        let safe = c.min_consecutive > self.d_min
+            && c.max_consecutive < self.d_max
+            && c.min_any > self.d_min;
+        self.account(&c, safe, skipped, violations);
+        let pairs: Vec<[u32; 2]> = los.iter().map(|&lo| [lo as u32, lo as u32 + 1]).collect();
+        Ok(RoundRecord {
+            round,
+            pair: pairs[0],
+            pairs: if pairs.len() > 1 { pairs } else { Vec::new() },
+            skipped,
+            movers: records,
+            contract_violations: violations,
+            clearance: c,
+            safe,
+            z: self.z(),
+            sim_time_s: self.sim_time_s,
+            converged: self.converged(),
+        })
+    }
+
+    /// Checks the two reports of one pair against the truth and eq. 4, and collects their
+    /// records and the paths of the movers that fly.
+    #[allow(clippy::too_many_arguments)]
+    fn check_pair(
+        &mut self,
+        round: u64,
+        pair: [u32; 2],
+        reports: [&RoundReport; 2],
+        movers: &mut Vec<MoverPath>,
+        records: &mut Vec<MoverRecord>,
+        violations: &mut u32,
+        refused: &mut [bool; 2],
+    ) -> Result<(), WorldError> {
+        let q = &self.law.quantizer;
         let estimates: Vec<Option<Vec2>> = reports
             .iter()
             .map(|r| r.estimate.value().map(Vec2::from))
@@ -274,7 +362,7 @@ impl World {
                 self.totals.estimates += 1;
             }
             if contract_ok == Some(false) {
-                violations += 1;
+                *violations += 1;
             }
             let (new_cell, displacement) = match r.action {
                 Action::Moved { to, by } => {
@@ -325,7 +413,7 @@ impl World {
                 contract_ok,
                 new_cell,
                 displacement: displacement.into(),
-                true_after: truth.into(), // filled in below
+                true_after: truth.into(), // filled in by apply_set
                 miss: if refused[idx] {
                     Some("move-refused".to_owned())
                 } else {
@@ -333,46 +421,7 @@ impl World {
                 },
             });
         }
-        let skipped = movers.len() < 2;
-        let c = clearance(&start, &movers);
-        // Move the world: agent k goes by the sum of the displacements of the movers <= k.
-        let mut acc = Vec2::zeros();
-        let mut next = 0;
-        for k in 0..self.q.len() {
-            while next < movers.len() && movers[next].agent <= k {
-                acc += movers[next].to - movers[next].from;
-                next += 1;
-            }
-            self.q[k] += acc;
-        }
-        for (idx, r) in reports.iter().enumerate() {
-            let m = pair[idx] as usize;
-            if let Action::Moved { .. } = r.action
-                && !refused[idx]
-            {
-                self.cells[m - 1] = records[idx].new_cell;
-            }
-            records[idx].true_after = self.y(m).into();
-        }
-        // Common timing: the round lasts as long as the longest path at the speed limit.
-        let longest = self.longest_path(&movers);
-        self.sim_time_s += longest / self.max_speed;
-        let safe = c.min_consecutive > self.d_min
-            && c.max_consecutive < self.d_max
-            && c.min_any > self.d_min;
-        self.account(&c, safe, skipped, violations);
-        Ok(RoundRecord {
-            round,
-            pair,
-            skipped,
-            movers: records,
-            contract_violations: violations,
-            clearance: c,
-            safe,
-            z: self.z(),
-            sim_time_s: self.sim_time_s,
-            converged: self.converged(),
-        })
+        Ok(())
     }
 
     fn account(&mut self, c: &Clearance, safe: bool, skipped: bool, violations: u32) {

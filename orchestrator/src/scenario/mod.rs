@@ -198,6 +198,9 @@ pub struct Run {
     /// A launched run ends as `diverged` after this many rounds in a row without a single
     /// successful estimate.
     pub max_failed_rounds: u64,
+    /// Which pairs gossip in one round: `sequential` (one pair, the default) or `parallel`
+    /// (a seeded random set of pairs three or more apart, see `controller::schedule`).
+    pub schedule: controller::Schedule,
 }
 
 /// The default of `run.max_failed_rounds`.

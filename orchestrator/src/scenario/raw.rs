@@ -165,4 +165,5 @@ pub(super) struct RawRun {
     pub(super) frames_every: Option<i64>,
     pub(super) on_unsafe: Option<String>,
     pub(super) max_failed_rounds: Option<i64>,
+    pub(super) schedule: Option<String>,
 }

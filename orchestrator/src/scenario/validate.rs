@@ -356,6 +356,12 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
         DEFAULT_MAX_FAILED_ROUNDS as i64,
         1..=i64::MAX,
     )? as u64;
+    let schedule = keys.named(
+        "run.schedule",
+        r.schedule.as_deref(),
+        controller::Schedule::Sequential,
+        &controller::Schedule::ALL,
+    )?;
     if frames_every > 0 && !vision {
         return Err(keys.err(
             "run.frames_every",
@@ -369,6 +375,7 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
         frames_every: frames_every as u64,
         on_unsafe,
         max_failed_rounds,
+        schedule,
     })
 }
 
@@ -384,10 +391,17 @@ mod tests {
         assert_eq!(s.run.on_unsafe, crate::scenario::OnUnsafe::Continue);
         assert_eq!(s.run.max_failed_rounds, 1_000);
         assert_eq!(s.safety.geofence_m, 10.0 * s.safety.d_max);
+        assert_eq!(s.run.schedule, controller::Schedule::Sequential);
+        let s = parse("[run]\nschedule = \"parallel\"\n").expect("valid");
+        assert_eq!(s.run.schedule, controller::Schedule::Parallel);
         let s = parse("[run]\non_unsafe = \"hold\"\n").expect("valid");
         assert_eq!(s.run.on_unsafe, crate::scenario::OnUnsafe::Hold);
         for (text, key) in [
             ("[run]\non_unsafe = \"panic\"\n", "run.on_unsafe"),
+            (
+                "[run]\nschedule = \"async\"\n",
+                "run.schedule = \"async\": expected one of \"sequential\", \"parallel\"",
+            ),
             ("[run]\nmax_failed_rounds = 0\n", "run.max_failed_rounds"),
             ("[safety]\ngeofence_m = 15.0\n", "safety.geofence_m"),
         ] {

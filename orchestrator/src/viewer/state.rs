@@ -407,6 +407,7 @@ mod tests {
         let record = RoundRecord {
             round: k,
             pair: [lo, lo + 1],
+            pairs: Vec::new(),
             skipped: false,
             movers,
             contract_violations: violations,
