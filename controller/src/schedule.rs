@@ -80,26 +80,52 @@ pub fn compatible(a: usize, b: usize) -> bool {
     a.abs_diff(b) >= PARALLEL_GAP
 }
 
-/// Draws one parallel round's set of pairs (0-based lower indices in `0..pairs`) into `out`,
-/// sorted ascending; `avail` is scratch space. `pairs >= 1`.
-pub fn draw_parallel(
-    rng: &mut Xoshiro256PlusPlus,
-    pairs: usize,
-    avail: &mut Vec<usize>,
-    out: &mut Vec<usize>,
-) {
-    avail.clear();
-    avail.extend(0..pairs);
-    out.clear();
-    while !avail.is_empty() {
-        let p = avail[bounded(rng, avail.len() as u64) as usize];
-        out.push(p);
-        avail.retain(|&q| compatible(p, q));
-    }
-    out.sort_unstable();
+/// Draws the sets of the `parallel` schedule, reusing its buffers from round to round.
+#[derive(Debug, Clone, Default)]
+pub struct ParallelSampler {
+    /// The pairs still available, in no particular order.
+    avail: Vec<usize>,
+    /// Where each pair is in `avail` (`usize::MAX`: not available).
+    pos: Vec<usize>,
+    /// The last set drawn.
+    set: Vec<usize>,
 }
 
-/// The exact distribution of [`draw_parallel`] over `pairs` pairs: every set it can draw (as
+impl ParallelSampler {
+    /// Draws one parallel round's set of pairs (0-based lower indices in `0..pairs`, sorted
+    /// ascending), `pairs >= 1`: while pairs are available, pick one uniformly
+    /// (`avail[bounded(len)]`), then remove the pairs `p-2 ..= p+2` from `avail` in ascending
+    /// order, each by a swap with the last available pair. O(`pairs`) per round.
+    pub fn draw(&mut self, rng: &mut Xoshiro256PlusPlus, pairs: usize) -> &[usize] {
+        self.avail.clear();
+        self.avail.extend(0..pairs);
+        self.pos.clear();
+        self.pos.extend(0..pairs);
+        self.set.clear();
+        while !self.avail.is_empty() {
+            let p = self.avail[bounded(rng, self.avail.len() as u64) as usize];
+            self.set.push(p);
+            let lo = p.saturating_sub(PARALLEL_GAP - 1);
+            let hi = (p + PARALLEL_GAP - 1).min(pairs - 1);
+            for q in lo..=hi {
+                let i = self.pos[q];
+                if i == usize::MAX {
+                    continue;
+                }
+                let last = self.avail.pop().unwrap_or(q);
+                if i < self.avail.len() {
+                    self.avail[i] = last;
+                    self.pos[last] = i;
+                }
+                self.pos[q] = usize::MAX;
+            }
+        }
+        self.set.sort_unstable();
+        &self.set
+    }
+}
+
+/// The exact distribution of [`ParallelSampler::draw`] over `pairs` pairs: every set it can draw (as
 /// sorted lower indices) with its probability; the probabilities add up to 1. Exponential in
 /// `pairs` in the worst case, meant for the verifier's small swarms (`pairs <= 40`).
 pub fn parallel_sets(pairs: usize) -> Vec<(Vec<usize>, f64)> {
@@ -162,10 +188,10 @@ mod tests {
     #[test]
     fn a_drawn_set_is_maximal_and_its_pairs_are_three_or_more_apart() {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
-        let (mut avail, mut out) = (Vec::new(), Vec::new());
+        let mut sampler = ParallelSampler::default();
         for pairs in 1..40 {
             for _ in 0..50 {
-                draw_parallel(&mut rng, pairs, &mut avail, &mut out);
+                let out = sampler.draw(&mut rng, pairs).to_vec();
                 assert!(
                     out.windows(2).all(|w| w[1] - w[0] >= PARALLEL_GAP),
                     "{out:?}"
@@ -198,12 +224,12 @@ mod tests {
         assert!((p(&[0, 4]) - 0.2).abs() < 1e-12);
         // Empirical frequencies of the sampler within 5 standard errors.
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
-        let (mut avail, mut out) = (Vec::new(), Vec::new());
+        let mut sampler = ParallelSampler::default();
         let k = 100_000;
         let mut counts: HashMap<Vec<usize>, u32> = HashMap::new();
         for _ in 0..k {
-            draw_parallel(&mut rng, 5, &mut avail, &mut out);
-            *counts.entry(out.clone()).or_insert(0) += 1;
+            let out = sampler.draw(&mut rng, 5).to_vec();
+            *counts.entry(out).or_insert(0) += 1;
         }
         for (s, prob) in &d {
             let f = f64::from(counts.get(s).copied().unwrap_or(0)) / f64::from(k);
@@ -241,9 +267,9 @@ mod tests {
             let sum: i64 = z.iter().sum();
             let (mut lo, mut hi) = (*z.iter().min().expect("n>=2"), *z.iter().max().expect("n>=2"));
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-            let (mut avail, mut set) = (Vec::new(), Vec::new());
+            let mut sampler = ParallelSampler::default();
             for _ in 0..rounds {
-                draw_parallel(&mut rng, n - 1, &mut avail, &mut set);
+                let set = sampler.draw(&mut rng, n - 1).to_vec();
                 for &p in &set {
                     sys.step(&mut s, p);
                 }
@@ -266,8 +292,7 @@ mod tests {
             let n = z.len();
             let start = ZState { radial: z, angular: a[..n].to_vec() };
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-            let (mut avail, mut set) = (Vec::new(), Vec::new());
-            draw_parallel(&mut rng, n - 1, &mut avail, &mut set);
+            let set = ParallelSampler::default().draw(&mut rng, n - 1).to_vec();
             // Simultaneous: every pair reads the start state, writes its own two entries.
             let mut together = start.clone();
             for &p in &set {

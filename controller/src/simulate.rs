@@ -14,7 +14,7 @@
 //! (swaps and no-ops cannot enter or leave these sets).
 
 use crate::quantizer::{AngleUpdate, Omega};
-use crate::schedule::{Schedule, draw_parallel};
+use crate::schedule::{ParallelSampler, Schedule};
 use crate::zsystem::{ZState, ZSystem, at_equilibrium, lift_angular};
 use rand::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -239,7 +239,7 @@ impl Simulator {
     }
 
     /// A trial under the `parallel` schedule: every round draws a set
-    /// ([`draw_parallel`]) and applies eq. 5 to each of its pairs (they commute).
+    /// ([`ParallelSampler::draw`]) and applies eq. 5 to each of its pairs (they commute).
     fn run_parallel(&self, seed: u64) -> (Outcome, u64, u64) {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let system = ZSystem::new(self.omega, self.update, self.m);
@@ -253,13 +253,13 @@ impl Simulator {
         if self.check_equilibrium && at_equilibrium(self.update, self.m, &state) {
             return (Outcome::Equilibrium, 0, 0);
         }
-        let (mut avail, mut set) = (Vec::new(), Vec::new());
+        let mut sampler = ParallelSampler::default();
         let (mut steps, mut rounds) = (0u64, 0u64);
         while steps < self.max_steps {
-            draw_parallel(&mut rng, self.n - 1, &mut avail, &mut set);
+            let set = sampler.draw(&mut rng, self.n - 1);
             rounds += 1;
             let before = state.clone();
-            for &p in &set {
+            for &p in set {
                 system.step(&mut state, p);
             }
             steps += set.len() as u64;

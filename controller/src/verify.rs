@@ -39,7 +39,7 @@ pub struct VerifyProblem<'a> {
     /// Refuse to explore more states than this.
     pub max_states: usize,
     /// Which pairs update per round: one uniform pair (`sequential`, the paper's chain), or a
-    /// set drawn by [`crate::schedule::draw_parallel`] with the probabilities of
+    /// set drawn by [`crate::schedule::ParallelSampler`] with the probabilities of
     /// [`crate::schedule::parallel_sets`] (`parallel`).
     pub schedule: Schedule,
 }

@@ -591,15 +591,20 @@ fn vision_perception_estimates_from_rendered_frames_and_counts_failures_as_skips
 }
 
 /// The lower agents of one `parallel` round's pairs, drawn as `controller::schedule` defines it
-/// (written here from that definition): pick uniformly among the pairs still available, drop
-/// every pair less than 3 away from it, until none is left; sorted, as agents `1..N`.
+/// (written here from that definition): pick uniformly among the pairs still available, then
+/// remove the pairs `p-2 ..= p+2` in ascending order, each swapped with the last available one,
+/// until none is left; sorted, as agents `1..N`.
 fn replica_parallel_set(rng: &mut replica::Xoshiro, pairs: usize) -> Vec<usize> {
     let mut avail: Vec<usize> = (0..pairs).collect();
     let mut set = Vec::new();
     while !avail.is_empty() {
         let p = avail[rng.below(avail.len() as u64) as usize];
         set.push(p);
-        avail.retain(|&q| q.abs_diff(p) >= 3);
+        for q in p.saturating_sub(2)..=(p + 2).min(pairs - 1) {
+            if let Some(i) = avail.iter().position(|&a| a == q) {
+                avail.swap_remove(i);
+            }
+        }
     }
     set.sort_unstable();
     set.into_iter().map(|p| p + 1).collect()

@@ -21,6 +21,8 @@
 
 /// The exact expectation by the verifier.
 pub mod exact;
+/// Flight time to converge under each schedule.
+pub mod flight;
 /// The scaling rule and the initial-state distributions.
 pub mod instance;
 /// Rows on real launched swarms.

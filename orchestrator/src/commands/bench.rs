@@ -109,6 +109,12 @@ pub struct BenchArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Instead of the step study: flight time to converge (simulated seconds in the air) and
+    /// gossip steps against N for these schedules, comma-separated (`sequential,parallel`),
+    /// `--trials` trials per size from the `inside` distribution; writes `flight.csv`,
+    /// `flight.json`, `flight.png` and `flight.svg`.
+    #[arg(long, value_delimiter = ',', value_name = "SCHEDULES")]
+    pub schedule: Vec<controller::Schedule>,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -147,6 +153,9 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     }
     if args.trials == 0 {
         anyhow::bail!("--trials 0: expected at least one trial");
+    }
+    if !args.schedule.is_empty() {
+        return run_flight(args, &source, seed, &sizes, started);
     }
     if !(args.budget_factor.is_finite() && args.budget_factor > 0.0) {
         anyhow::bail!(
@@ -387,6 +396,90 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     });
     write_json(&json_path, &doc)?;
     print!("{}", table_text(&rows, &fit));
+    println!(
+        "\nwrote {}, {}, {}, {} ({elapsed:.1} s, {threads} threads, seed {seed})",
+        csv.display(),
+        json_path.display(),
+        png.display(),
+        svg.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--schedule`: the flight-time study.
+fn run_flight(
+    args: &BenchArgs,
+    source: &ScenarioSource,
+    seed: u64,
+    sizes: &[usize],
+    started: Instant,
+) -> CommandResult {
+    use crate::bench::flight::{flight_csv, flight_fits, flight_plot, flight_row, flight_table};
+    let mut schedules = args.schedule.clone();
+    schedules.dedup();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = args.threads {
+        if t == 0 {
+            anyhow::bail!("--threads 0: expected at least one thread");
+        }
+        builder = builder.num_threads(t);
+    }
+    let pool = builder.build().context("starting the worker threads")?;
+    let threads = pool.current_num_threads();
+    let mut rows = Vec::new();
+    for &n in sizes {
+        let inst = Instance::new(source, n)
+            .with_context(|| format!("building the instance with {n} followers"))?;
+        let b = budget(&inst, args.budget_factor, args.max_steps);
+        for &schedule in &schedules {
+            let t0 = Instant::now();
+            let row = pool.install(|| flight_row(&inst, schedule, args.trials, seed, b));
+            if !args.quiet {
+                eprintln!(
+                    "N = {n:>5} {:<10} {:>12.1} s flight, {:>12.1} steps ({:.1} s)",
+                    schedule.name(),
+                    row.mean_flight_s,
+                    row.mean_steps,
+                    t0.elapsed().as_secs_f64()
+                );
+            }
+            rows.push(row);
+        }
+    }
+    let fits = flight_fits(&rows);
+    let csv = args.out.join("flight.csv");
+    let json_path = args.out.join("flight.json");
+    let png = args.out.join("flight.png");
+    let svg = args.out.join("flight.svg");
+    std::fs::write(&csv, flight_csv(&rows))
+        .with_context(|| format!("cannot write {}", csv.display()))?;
+    let s = &source.base;
+    let title = format!(
+        "{}: flight time and gossip steps to converge vs N ({} trials/size, seed {seed}, {} m/s)",
+        s.name, args.trials, s.swarm.speed_mps
+    );
+    flight_plot(&png, &svg, &title, &rows, &fits)?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let doc = json!({
+        "seed": seed,
+        "scenario_origin": source.origin(),
+        "rule": {
+            "flight_s": "sum over rounds of the longest straight path any drone flies in the round (a drone behind a mover follows it) over swarm.speed_mps; exact perception, move_from = cell",
+            "steps": "pair updates until the cells reach the targets",
+            "initial": "the inside distribution, the same trial seeds for every schedule",
+            "factor": "mean sequential flight time / mean parallel flight time at the same N",
+        },
+        "trials": args.trials,
+        "threads": threads,
+        "elapsed_s": elapsed,
+        "fits": fits,
+        "factors": crate::bench::flight::flight_factors(&rows),
+        "rows": rows,
+    });
+    write_json(&json_path, &doc)?;
+    print!("{}", flight_table(&rows, &fits));
     println!(
         "\nwrote {}, {}, {}, {} ({elapsed:.1} s, {threads} threads, seed {seed})",
         csv.display(),

@@ -334,6 +334,7 @@ mod tests {
             json: false,
             max_states: 10,
             r#box: None,
+            schedule: None,
         })
         .expect_err("the default scenario has more than 10 states");
         assert!(format!("{e:#}").contains("limit of 10 states"), "{e:#}");

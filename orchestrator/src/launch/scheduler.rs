@@ -5,11 +5,11 @@
 //! seed): a Xoshiro256++ generator seeded with `controller::trial_seed(seed, 0)` and Lemire's
 //! bounded draw over the `N - 1` pairs, so with `exact` perception a launched swarm and the
 //! simulator go through the same pairs and the same cells. Under the `parallel` schedule the
-//! same generator draws each round's set with [`controller::schedule::draw_parallel`], as the
+//! same generator draws each round's set with [`controller::schedule::ParallelSampler`], as the
 //! simulator's parallel trial 0 does.
 
 use controller::Schedule;
-use controller::schedule::draw_parallel;
+use controller::schedule::ParallelSampler;
 use controller::simulate::bounded;
 use controller::trial_seed;
 use rand::SeedableRng;
@@ -20,8 +20,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 pub struct Scheduler {
     rng: Xoshiro256PlusPlus,
     followers: u32,
-    avail: Vec<usize>,
-    set: Vec<usize>,
+    parallel: ParallelSampler,
 }
 
 impl Scheduler {
@@ -30,8 +29,7 @@ impl Scheduler {
         Self {
             rng: Xoshiro256PlusPlus::seed_from_u64(trial_seed(seed, 0)),
             followers,
-            avail: Vec::new(),
-            set: Vec::new(),
+            parallel: ParallelSampler::default(),
         }
     }
 
@@ -50,8 +48,8 @@ impl Scheduler {
             Schedule::Sequential => vec![self.next_pair()],
             Schedule::Parallel => {
                 let pairs = self.followers.saturating_sub(1).max(1) as usize;
-                draw_parallel(&mut self.rng, pairs, &mut self.avail, &mut self.set);
-                self.set.iter().map(|&p| p as u32 + 1).collect()
+                let set = self.parallel.draw(&mut self.rng, pairs);
+                set.iter().map(|&p| p as u32 + 1).collect()
             }
         }
     }
@@ -124,7 +122,7 @@ mod tests {
             (7, 6),
             (9, 9),
             (6, 7),
-            (7, 8),
+            (6, 8),
         ]
         .iter()
         .map(|&(k, s)| controller::Cell::new(k, s))
