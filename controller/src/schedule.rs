@@ -7,7 +7,7 @@
 //!   `|i - j| >= 3` ([`PARALLEL_GAP`]): the round of a pair addresses the agents `i-1` (its frame
 //!   provider), `i` and `i+1`, and these triples must be disjoint, so no agent moves while it
 //!   takes part in another pair's perception, and no relative position one pair perceives is
-//!   changed by another pair's motion (docs/model.md §7 has the argument that such updates
+//!   changed by another pair's motion (docs/model.md §5 has the argument that such updates
 //!   commute, so a parallel round equals a sequence of sequential steps).
 //!
 //! The parallel set is drawn greedily: pick a pair uniformly among the pairs still available

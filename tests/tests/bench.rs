@@ -224,3 +224,62 @@ fn a_bad_size_is_an_error_naming_the_argument() {
     assert_eq!(f.status.code(), Some(2));
     assert!(f.stderr.contains("--n 1"), "{}", f.stderr);
 }
+
+#[test]
+fn the_schedule_study_writes_flight_time_and_steps_per_schedule_with_the_factor() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("flight");
+    let f = bench(
+        &out,
+        &[
+            "--schedule",
+            "sequential,parallel",
+            "--n",
+            "4,24",
+            "--trials",
+            "6",
+            "--seed",
+            "5",
+        ],
+    );
+    assert!(f.status.success(), "stderr:\n{}", f.stderr);
+    let rows = read_csv(&out.join("flight.csv"));
+    let get = |n: &str, s: &str| {
+        rows.iter()
+            .find(|r| r["n"] == n && r["schedule"] == s)
+            .unwrap_or_else(|| panic!("no row N = {n} {s}: {rows:?}"))
+    };
+    for n in ["4", "24"] {
+        for s in ["sequential", "parallel"] {
+            assert_eq!(get(n, s)["converged"], "6", "N = {n} {s}");
+        }
+    }
+    // Four followers: three pairs, never two 3 apart, and the parallel sampler's single pick is
+    // the sequential draw: the same trials exactly.
+    assert_eq!(
+        get("4", "sequential")["mean_flight_s"],
+        get("4", "parallel")["mean_flight_s"]
+    );
+    assert_eq!(get("4", "parallel")["factor"], "1.0000");
+    // 24 followers: several pairs per round, fewer rounds than steps, less time in the air.
+    let p = get("24", "parallel");
+    assert!(num(p, "mean_rounds") * 3.0 < num(p, "mean_steps"), "{p:?}");
+    assert!(num(p, "factor") > 1.5, "{p:?}");
+    assert!(
+        (num(p, "factor")
+            - num(get("24", "sequential"), "mean_flight_s") / num(p, "mean_flight_s"))
+        .abs()
+            < 1e-3
+    );
+    let j = json_file(&out.join("flight.json"));
+    assert_eq!(j["fits"].as_array().map(Vec::len), Some(2), "{j:#}");
+    assert!(f.stdout.contains("fitted slope (parallel)"), "{}", f.stdout);
+    for name in ["flight.png", "flight.svg"] {
+        assert!(
+            std::fs::metadata(out.join(name))
+                .map(|m| m.len() > 1000)
+                .unwrap_or(false),
+            "{name}"
+        );
+    }
+}

@@ -561,3 +561,63 @@ fn a_report_command_whose_reader_closed_ends_by_sigpipe_without_a_panic() {
         assert!(!stderr.contains("panicked"), "swarm {args:?}: {stderr}");
     }
 }
+
+#[test]
+fn simulate_and_verify_take_the_parallel_schedule_and_a_bad_schedule_names_the_key() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // Six followers of the default line with errors the verifier can explore.
+    let text = "name = \"par\"\nseed = 3\n[swarm]\nfollowers = 6\n[initial]\nkind = \"explicit\"\nz_radial = [2, -1, -2, 0, 2, -1]\nz_angular = [1, 0, 0, 15, 0, 0]\n[run]\nschedule = \"parallel\"\n";
+    let path = dir.path().join("par.toml");
+    std::fs::write(&path, text).expect("write");
+    let p = path.display().to_string();
+    let v = json(&swarm(&["verify", &p, "--json"]));
+    assert_eq!(v["converges"], true, "{v:#}");
+    let (steps, rounds) = (
+        v["expected_steps"].as_f64().expect("steps"),
+        v["expected_rounds"]
+            .as_f64()
+            .expect("parallel: expected rounds"),
+    );
+    assert!(rounds < steps, "{rounds} rounds, {steps} steps");
+    let seq = json(&swarm(&[
+        "verify",
+        &p,
+        "--json",
+        "--schedule",
+        "sequential",
+    ]));
+    assert_eq!(seq["expected_rounds"], serde_json::Value::Null);
+    let s = json(&swarm(&[
+        "simulate", &p, "--json", "--trials", "4000", "--seed", "9",
+    ]));
+    assert_eq!(s["schedule"], "parallel");
+    let mean_rounds = s["mean_rounds"].as_f64().expect("mean_rounds");
+    let trial_rounds: Vec<f64> = s["trials"]
+        .as_array()
+        .expect("trials")
+        .iter()
+        .map(|t| t["rounds"].as_f64().expect("rounds per trial"))
+        .collect();
+    let sd = {
+        let m = trial_rounds.iter().sum::<f64>() / trial_rounds.len() as f64;
+        (trial_rounds.iter().map(|r| (r - m).powi(2)).sum::<f64>()
+            / (trial_rounds.len() as f64 - 1.0))
+            .sqrt()
+    };
+    // The simulator's mean rounds within 5 standard errors of the verifier's exact value.
+    assert!(
+        (mean_rounds - rounds).abs() < 5.0 * sd / 4000f64.sqrt(),
+        "{mean_rounds} vs {rounds}"
+    );
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[run]\nschedule = \"async\"\n").expect("write");
+    let out = swarm(&["simulate", &bad.display().to_string()]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = stderr(&out);
+    assert!(
+        e.contains("run.schedule")
+            && e.contains("\"async\"")
+            && e.contains("\"sequential\", \"parallel\""),
+        "{e}"
+    );
+}
