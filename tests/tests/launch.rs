@@ -687,6 +687,7 @@ fn a_parallel_swarm_of_16_converges_inside_the_guarantees_with_no_safety_violati
     let l = launch("par16", Some(&text), &[]);
     let s = assert_converged_cleanly(&l);
     assert_eq!(s["scenario"]["swarm"]["followers"], 16);
+    assert_eq!(s["scenario"]["run"]["schedule"], "parallel");
     let lines = l.rounds();
     let mut multi = 0;
     for r in &lines {

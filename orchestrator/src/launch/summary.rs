@@ -146,7 +146,8 @@ pub fn summary_scenario_json(s: &Scenario) -> serde_json::Value {
         "motion": {"path": s.motion},
         "run": {"max_rounds": s.run.max_rounds, "round_timeout_ms": s.run.round_timeout_ms,
                 "frames_every": s.run.frames_every, "on_unsafe": s.run.on_unsafe,
-                "max_failed_rounds": s.run.max_failed_rounds},
+                "max_failed_rounds": s.run.max_failed_rounds,
+                "schedule": s.run.schedule.name()},
     })
 }
 
