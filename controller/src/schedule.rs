@@ -16,10 +16,25 @@
 //! random permutation of the pairs; [`parallel_sets`] computes that distribution exactly (for the
 //! verifier).
 
-use crate::simulate::bounded;
+use rand::RngCore;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
+
+/// Lemire's unbiased bounded draw in `0..n` (`n >= 1`) (also `controller::simulate::bounded`).
+#[inline(always)]
+pub fn bounded(rng: &mut Xoshiro256PlusPlus, n: u64) -> u64 {
+    let mut m = u128::from(rng.next_u64()) * u128::from(n);
+    let mut low = m as u64;
+    if low < n {
+        let threshold = n.wrapping_neg() % n;
+        while low < threshold {
+            m = u128::from(rng.next_u64()) * u128::from(n);
+            low = m as u64;
+        }
+    }
+    (m >> 64) as u64
+}
 
 /// Two pairs of one parallel round have lower indices at least this far apart.
 pub const PARALLEL_GAP: usize = 3;

@@ -16,7 +16,7 @@
 use crate::quantizer::{AngleUpdate, Omega};
 use crate::schedule::{ParallelSampler, Schedule};
 use crate::zsystem::{ZState, ZSystem, at_equilibrium, lift_angular};
-use rand::{RngCore, SeedableRng};
+use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -111,20 +111,7 @@ pub fn trial_seed(seed: u64, trial: usize) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Lemire's unbiased bounded draw in `0..n` (`n >= 1`).
-#[inline(always)]
-pub fn bounded(rng: &mut Xoshiro256PlusPlus, n: u64) -> u64 {
-    let mut m = u128::from(rng.next_u64()) * u128::from(n);
-    let mut low = m as u64;
-    if low < n {
-        let threshold = n.wrapping_neg() % n;
-        while low < threshold {
-            m = u128::from(rng.next_u64()) * u128::from(n);
-            low = m as u64;
-        }
-    }
-    (m >> 64) as u64
-}
+pub use crate::schedule::bounded;
 
 /// A prepared simulation: tables and the initial state, reusable across trials.
 #[derive(Debug, Clone)]
