@@ -94,6 +94,6 @@ fn run(cli: &Cli) -> anyhow::Result<Exit> {
     })
     .with_context(|| format!("agent {} cannot start", cli.id))?;
     let exit = agent.serve().with_context(|| format!("agent {}", cli.id));
-    agent.leave();
+    agent.leave(matches!(exit, Ok(Exit::Stopped)));
     exit
 }

@@ -155,11 +155,19 @@ impl Agent {
     /// Leaves the run: writes the frames still queued, closes this agent's ports, then removes
     /// the resources of dead processes of the run (for example an orchestrator that was killed)
     /// and, if this was the last process of the run, the run's leftover files.
-    pub fn leave(mut self) {
+    ///
+    /// With `orchestrator_cleans_up` (the agent was asked to stop, so the orchestrator is alive
+    /// and removes the run's resources once every agent has exited) the clean-up is left to it:
+    /// listing and checking every node of the run in every agent costs O(N²) at the end of a
+    /// large run (81 debug-build agents: seconds, past the stop's grace).
+    pub fn leave(mut self, orchestrator_cleans_up: bool) {
         let id = self.id;
         let run = self.node.run_id().clone();
         self.participant.finish();
         drop(self);
+        if orchestrator_cleans_up {
+            return;
+        }
         match broker_free_ipc::liveness::remove_dead_nodes(&run) {
             Ok(r) if !r.removed.is_empty() => {
                 tracing::info!(agent = id, removed = r.removed.len(), "cleaned dead nodes");

@@ -137,6 +137,9 @@ pub struct NameError {
     pub reason: String,
 }
 
+/// How long opening a service waits for a concurrent creator (see [`iceoryx_config`]).
+pub const CREATION_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
+
 /// The iceoryx2 configuration of a run: iceoryx2's defaults with the run's own file prefix, so
 /// that nodes, services and shared memory of this run are invisible to every other run.
 pub fn iceoryx_config(run: &RunId) -> Result<Config, NameError> {
@@ -150,6 +153,12 @@ pub fn iceoryx_config(run: &RunId) -> Result<Config, NameError> {
     config.global.prefix = file_name;
     config.global.node.cleanup_dead_nodes_on_creation = true;
     config.global.service.cleanup_dead_nodes_on_open = true;
+    // How long opening a service waits for another process that is still creating it. The
+    // default 1 s is too short when hundreds of agents open their topics at once on two cores:
+    // agent 173 of 257 gave up on its neighbour's gossip topic with `DoesNotExist` while the
+    // neighbour was still creating it. A creator that died mid-creation is removed by the
+    // dead-node clean-up, so the longer wait only ever delays an open, never hangs it.
+    config.global.creation_timeout = CREATION_TIMEOUT;
     Ok(config)
 }
 

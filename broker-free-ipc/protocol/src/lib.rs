@@ -15,7 +15,7 @@
 //! ```
 //! use swarm_protocol::topics;
 //! assert_eq!(topics::command(3).topic().as_str(), "o2a/command/agent-3");
-//! assert_eq!(topics::reports().topic().as_str(), "a2o/report");
+//! assert_eq!(topics::reports(8).topic().as_str(), "a2o/report");
 //! ```
 
 /// Messages between the two agents of the active pair.

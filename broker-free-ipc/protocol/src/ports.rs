@@ -50,8 +50,8 @@ impl<X: Transport> AgentPorts<X> {
             gossip_from_next: (id >= 1 && id < followers)
                 .then(|| gossip_from(id + 1))
                 .transpose()?,
-            reports: publisher(x, &topics::reports())?,
-            hello: publisher(x, &topics::hellos())?,
+            reports: publisher(x, &topics::reports(followers))?,
+            hello: publisher(x, &topics::hellos(followers))?,
         })
     }
 }
@@ -69,8 +69,8 @@ pub struct OrchestratorPorts<X: Transport = Node> {
 impl<X: Transport> OrchestratorPorts<X> {
     /// Opens the ports; subscribers first, so no hello or report is sent before anyone listens.
     pub fn open(x: &X, followers: u32) -> Result<Self, PortOpenError> {
-        let reports = subscriber(x, &topics::reports())?;
-        let hellos = subscriber(x, &topics::hellos())?;
+        let reports = subscriber(x, &topics::reports(followers))?;
+        let hellos = subscriber(x, &topics::hellos(followers))?;
         let commands = (0..=followers)
             .map(|id| publisher(x, &topics::command(id)))
             .collect::<Result<_, _>>()?;

@@ -11,19 +11,32 @@ use crate::orchestrator_to_agent::Command;
 use broker_free_ipc::{Message, Qos, Topic};
 use std::marker::PhantomData;
 
-/// The largest number of agents a run supports (leader included).
-pub const MAX_AGENTS: usize = 64;
+/// The largest number of followers a run supports on one host (the leader is one more agent).
+///
+/// iceoryx2 itself has no such limit: every service's limits are configuration, and the topics
+/// every agent shares ([`reports`], [`hellos`]) are sized from the run's follower count. This
+/// bound is what has been measured to start, run and stop cleanly on one host (README, "Scale").
+pub const MAX_FOLLOWERS: usize = 256;
 
 /// Processes besides the agents that may join a run (orchestrator, viewers, tools).
 const EXTRA_PROCESSES: usize = 4;
 
-/// Limits of a topic that every agent may publish to or read.
-const MANY_TO_MANY: Qos = Qos {
-    max_publishers: MAX_AGENTS + EXTRA_PROCESSES,
-    max_subscribers: MAX_AGENTS + EXTRA_PROCESSES,
-    max_nodes: MAX_AGENTS + EXTRA_PROCESSES,
-    buffer: 64,
-};
+/// Limits of a topic that every agent of a run of `followers` followers publishes to and a few
+/// processes (the orchestrator, viewers, tools) read: one publisher and one node per agent, and
+/// a buffer that holds a message from every agent (every hello of the start-up may arrive before
+/// the orchestrator reads the first).
+///
+/// Only the readers are few: an iceoryx2 publisher's memory grows with `max_subscribers ×
+/// buffer`, so sizing the readers from N as well would make the memory of the run grow as N³.
+pub fn many_to_many(followers: u32) -> Qos {
+    let agents = followers as usize + 1;
+    Qos {
+        max_publishers: agents + EXTRA_PROCESSES,
+        max_subscribers: EXTRA_PROCESSES,
+        max_nodes: agents + EXTRA_PROCESSES,
+        buffer: (2 * agents).max(64),
+    }
+}
 
 /// Limits of a topic with one sender and a few readers (one agent's gossip or commands).
 const ONE_TO_FEW: Qos = Qos {
@@ -71,14 +84,14 @@ pub fn gossip(sender: u32) -> Route<GossipExchange> {
     Route::new(format!("a2a/gossip/from-{sender}"), ONE_TO_FEW)
 }
 
-/// Every mover to the orchestrator: the round reports.
-pub fn reports() -> Route<RoundReport> {
-    Route::new("a2o/report".to_owned(), MANY_TO_MANY)
+/// Every mover of a run of `followers` followers to the orchestrator: the round reports.
+pub fn reports(followers: u32) -> Route<RoundReport> {
+    Route::new("a2o/report".to_owned(), many_to_many(followers))
 }
 
-/// Every agent to the orchestrator: ready.
-pub fn hellos() -> Route<Hello> {
-    Route::new("a2o/hello".to_owned(), MANY_TO_MANY)
+/// Every agent of a run of `followers` followers to the orchestrator: ready.
+pub fn hellos(followers: u32) -> Route<Hello> {
+    Route::new("a2o/hello".to_owned(), many_to_many(followers))
 }
 
 /// The frames agent `agent` captures, read by its successor (and viewers).
@@ -101,12 +114,25 @@ mod tests {
     #[test]
     fn every_agents_topics_are_distinct_and_valid() {
         let mut seen = std::collections::HashSet::new();
-        for id in 0..MAX_AGENTS as u32 {
+        for id in 0..=MAX_FOLLOWERS as u32 {
             assert!(seen.insert(command(id).topic().as_str().to_owned()));
             assert!(seen.insert(gossip(id).topic().as_str().to_owned()));
             assert!(seen.insert(frames(id).as_str().to_owned()));
         }
-        assert!(seen.insert(reports().topic().as_str().to_owned()));
-        assert!(seen.insert(hellos().topic().as_str().to_owned()));
+        assert!(seen.insert(reports(8).topic().as_str().to_owned()));
+        assert!(seen.insert(hellos(8).topic().as_str().to_owned()));
+    }
+
+    #[test]
+    fn the_shared_topics_have_a_publisher_a_node_and_a_buffered_message_for_every_agent() {
+        for followers in [2u32, 63, 64, 200, MAX_FOLLOWERS as u32] {
+            let agents = followers as usize + 1;
+            for qos in [reports(followers).qos(), hellos(followers).qos()] {
+                assert!(qos.max_publishers >= agents + 1, "{followers}: {qos:?}");
+                assert!(qos.max_nodes >= agents + 1, "{followers}: {qos:?}");
+                assert!(qos.buffer >= agents, "{followers}: {qos:?}");
+                assert_eq!(qos.max_subscribers, EXTRA_PROCESSES, "{followers}: {qos:?}");
+            }
+        }
     }
 }

@@ -135,13 +135,13 @@ fn every_estimate_and_action_of_a_round_report_crosses_on_the_report_route() {
             });
         }
     }
-    round_trip(&topics::reports(), &reports);
+    round_trip(&topics::reports(8), &reports);
 }
 
 #[test]
 fn a_hello_crosses_on_the_hello_route() {
     round_trip(
-        &topics::hellos(),
+        &topics::hellos(8),
         &[
             Hello {
                 agent: 5,

@@ -13,6 +13,7 @@ use super::report::{Mode, Row, TrialRecord};
 use super::simulate::trial_seeds;
 use crate::launch::config::MoveFrom;
 use crate::launch::scheduler::Scheduler;
+use crate::launch::options::{default_startup_timeout, default_stop_grace};
 use crate::launch::{LaunchError, LaunchOptions, RunOutcome, launch};
 use crate::scenario::{Initial, InitialKind, PerceptionModel};
 use broker_free_ipc::RunId;
@@ -33,8 +34,8 @@ pub struct LaunchSettings {
     pub out_dir: PathBuf,
     /// Most rounds of one launched run.
     pub max_rounds: u64,
-    /// Agents' start-up time limit.
-    pub startup_timeout: Duration,
+    /// Agents' start-up time limit (`None`: [`default_startup_timeout`] of the row's N).
+    pub startup_timeout: Option<Duration>,
     /// Grace period of each stage of the staged stop.
     pub stop_grace: Duration,
 }
@@ -148,8 +149,10 @@ pub fn launch_row(
             faults: Vec::new(),
             rounds: None,
             live: false,
-            startup_timeout: settings.startup_timeout,
-            stop_grace: settings.stop_grace,
+            startup_timeout: settings
+                .startup_timeout
+                .unwrap_or_else(|| default_startup_timeout(n)),
+            stop_grace: settings.stop_grace.max(default_stop_grace(n)),
         };
         tracing::info!(followers = n, trial = t, seed = s, dir = %dir.display(), "launching");
         let summary = launch(&opts, interrupt).map_err(|source| LaunchRowError::Launch {

@@ -103,9 +103,10 @@ pub struct BenchArgs {
     /// The `agent` binary [default: next to `swarm`].
     #[arg(long)]
     pub agent_bin: Option<PathBuf>,
-    /// How long launched agents may take to start, milliseconds.
-    #[arg(long, default_value_t = 30_000)]
-    pub startup_timeout_ms: u64,
+    /// How long launched agents may take to start, milliseconds [default: as `swarm launch`:
+    /// 30000, and 500 more per follower beyond 64].
+    #[arg(long)]
+    pub startup_timeout_ms: Option<u64>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -165,11 +166,11 @@ pub fn run(args: &BenchArgs) -> CommandResult {
         if args.launch_trials == 0 {
             anyhow::bail!("--launch-trials 0: expected at least one trial");
         }
-        if args.launch_max_n > swarm_protocol::topics::MAX_AGENTS {
+        if args.launch_max_n > swarm_protocol::topics::MAX_FOLLOWERS {
             anyhow::bail!(
-                "--launch-max-n {}: a launched swarm has at most {} followers",
+                "--launch-max-n {}: a launched swarm has at most {} followers on one host",
                 args.launch_max_n,
-                swarm_protocol::topics::MAX_AGENTS
+                swarm_protocol::topics::MAX_FOLLOWERS
             );
         }
         if !sizes.iter().any(|&n| n <= args.launch_max_n) {
@@ -255,7 +256,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
         agent_bin,
         out_dir: args.out.join("launch"),
         max_rounds: args.launch_max_rounds,
-        startup_timeout: Duration::from_millis(args.startup_timeout_ms),
+        startup_timeout: args.startup_timeout_ms.map(Duration::from_millis),
         stop_grace: Duration::from_millis(2000),
     };
 

@@ -2,6 +2,7 @@
 
 use super::CommandResult;
 use crate::launch::config::{Fault, MoveFrom};
+use crate::launch::options::{default_startup_timeout, default_stop_grace};
 use crate::launch::{LaunchOptions, RunOutcome, describe_endings, launch};
 use crate::scenario::Scenario;
 use anyhow::Context;
@@ -44,12 +45,14 @@ pub struct LaunchArgs {
     /// The `agent` binary [default: next to `swarm`].
     #[arg(long)]
     pub agent_bin: Option<PathBuf>,
-    /// Grace period of each stage of the staged stop, milliseconds.
-    #[arg(long, default_value_t = 2000)]
-    pub stop_grace_ms: u64,
-    /// How long the agents may take to start, milliseconds.
-    #[arg(long, default_value_t = 30_000)]
-    pub startup_timeout_ms: u64,
+    /// Grace period of each stage of the staged stop, milliseconds: a stage ends when no agent
+    /// has exited for this long [default: 2000, and 250 more per follower beyond 64].
+    #[arg(long)]
+    pub stop_grace_ms: Option<u64>,
+    /// How long the agents may take to start, milliseconds [default: 30000, and 500 more per
+    /// follower beyond 64].
+    #[arg(long)]
+    pub startup_timeout_ms: Option<u64>,
     /// Show the run in Rerun from its start, in a separate `swarm view` process: `--view`
     /// starts a viewer (`--view=spawn:PORT`: listening on PORT), `--view=PORT` serves for
     /// `rerun --connect`, `--view=FILE.rrd` records.
@@ -121,6 +124,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     if let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
         tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
     }
+    let followers = scenario.swarm.followers;
     let opts = LaunchOptions {
         scenario,
         run_id,
@@ -131,8 +135,13 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         faults: args.faults.clone(),
         rounds: args.rounds,
         live: !args.quiet,
-        startup_timeout: Duration::from_millis(args.startup_timeout_ms),
-        stop_grace: Duration::from_millis(args.stop_grace_ms),
+        startup_timeout: args.startup_timeout_ms.map_or_else(
+            || default_startup_timeout(followers),
+            Duration::from_millis,
+        ),
+        stop_grace: args
+            .stop_grace_ms
+            .map_or_else(|| default_stop_grace(followers), Duration::from_millis),
     };
     eprintln!(
         "swarm launch: {} ({} followers, {} perception, seed {}), run {}, recording to {}",

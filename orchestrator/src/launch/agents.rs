@@ -11,20 +11,22 @@ use crate::scenario::{PerceptionModel, Scenario};
 use broker_free_ipc::RunId;
 use std::path::Path;
 
-/// The follower count as `u32` (the wire's agent ids).
+/// The follower count as `u32` (the wire's agent ids), refused above the per-host limit
+/// [`swarm_protocol::topics::MAX_FOLLOWERS`].
 pub(crate) fn followers_u32(s: &Scenario) -> Result<u32, LaunchError> {
-    let n = u32::try_from(s.swarm.followers).unwrap_or(u32::MAX);
-    if n as usize + 1 > swarm_protocol::topics::MAX_AGENTS + 1 || n < 2 {
-        return Err(LaunchError::Scenario {
+    let max = swarm_protocol::topics::MAX_FOLLOWERS;
+    match u32::try_from(s.swarm.followers) {
+        Ok(n) if (2..=max).contains(&s.swarm.followers) => Ok(n),
+        _ => Err(LaunchError::Scenario {
             origin: s.origin.clone(),
             reason: format!(
-                "swarm.followers = {}: a launched swarm needs 2..={} followers",
+                "swarm.followers = {}: a launched swarm has 2..={max} followers on one host \
+                 (`swarm simulate` and `swarm bench --mode simulate` take up to {})",
                 s.swarm.followers,
-                swarm_protocol::topics::MAX_AGENTS
+                Scenario::MAX_FOLLOWERS
             ),
-        });
+        }),
     }
-    Ok(n)
 }
 
 /// The initial relative positions: the given positions, else the initial cells' values.

@@ -32,10 +32,11 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> LaunchError + '_ {
 pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, LaunchError> {
     let s = &opts.scenario;
     let out = &opts.out_dir;
+    // Refused before anything is written or opened.
+    let n = followers_u32(s)?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_err(&logs))?;
-    let n = followers_u32(s)?;
     let mut config = agent_config(s, &opts.run_id, opts.move_from)?;
     if s.run.frames_every > 0 && matches!(config.perception.model, ModelSpec::Vision(_)) {
         config.frames = Some(super::config::FrameRecording {
@@ -79,6 +80,8 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
     let mut log = RoundLog::create(out)?;
     let mut sup = Supervisor::new();
     let config_arg = config_path.display().to_string();
+    // Every agent is spawned before any hello is awaited: they start in parallel.
+    let spawning = Instant::now();
     for id in 0..=n {
         let mut args = vec![
             "--config".to_owned(),
@@ -114,7 +117,9 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         interrupt,
         logs: &logs,
     };
-    let (end, wall): (LoopEnd, f64) = match driver.wait_for_hellos() {
+    let hellos = driver.wait_for_hellos();
+    let startup_seconds = spawning.elapsed().as_secs_f64();
+    let (end, wall): (LoopEnd, f64) = match hellos {
         Some(fail) => (fail, 0.0),
         None => {
             let started = Instant::now();
@@ -167,6 +172,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         sim_seconds_to_convergence: end.converged_at.map(|c| c.1),
         sim_seconds: world.sim_time_s(),
         wall_seconds: wall,
+        startup_seconds,
         rounds_per_second: if wall > 0.0 {
             rounds as f64 / wall
         } else {

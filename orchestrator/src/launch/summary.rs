@@ -105,6 +105,9 @@ pub struct Summary {
     pub sim_seconds: f64,
     /// Wall-clock seconds of the rounds (start-up and stop excluded).
     pub wall_seconds: f64,
+    /// Wall-clock seconds from spawning the first agent to the last agent's hello (all agents
+    /// start at once); up to the failure when the start-up failed.
+    pub startup_seconds: f64,
     /// Rounds per wall-clock second.
     pub rounds_per_second: f64,
     /// Monitor totals: estimates, contract violations, skipped rounds, safety.

@@ -139,8 +139,8 @@ impl Supervisor {
         self.agents.iter().all(|a| a.ending.is_some())
     }
 
-    /// Stops every agent still running: `ask()` (the stop request), wait up to `grace`; SIGTERM,
-    /// wait up to `grace`; SIGKILL and wait. Returns how each agent (id, process id) ended.
+    /// Stops every agent still running: `ask()` (the stop request), wait until no agent has
+    /// exited for `grace`; SIGTERM, wait the same way; SIGKILL and wait. Returns how each agent (id, process id) ended.
     pub fn stop(&mut self, ask: impl FnOnce(), grace: Duration) -> Vec<(u32, u32, Ending)> {
         self.poll_exits();
         if self.agents.iter().any(|a| a.ending.is_none()) {
@@ -181,14 +181,22 @@ impl Supervisor {
         }
     }
 
+    /// Waits until every agent has exited, or until none has exited for `grace`: a stage ends
+    /// when the agents stop making progress, not at a fixed time, so hundreds of agents that
+    /// exit one after the other on two cores (each closing its ports on the shared topics) are
+    /// not signalled while they are still exiting, and a hung agent costs `grace` after the last
+    /// exit.
     fn wait_all(&mut self, grace: Duration, stage: fn(ExitStatus) -> Ending) {
-        let deadline = Instant::now() + grace;
+        let mut deadline = Instant::now() + grace;
         loop {
             let mut running = false;
             for a in &mut self.agents {
                 if a.ending.is_none() {
                     match a.child.try_wait() {
-                        Ok(Some(status)) => a.ending = Some(stage(status)),
+                        Ok(Some(status)) => {
+                            a.ending = Some(stage(status));
+                            deadline = Instant::now() + grace;
+                        }
                         Ok(None) => running = true,
                         Err(_) => running = true,
                     }
