@@ -18,6 +18,8 @@
 
 /// Perception-contract inference from calibration samples.
 pub mod contract;
+/// Capture skew inside the perception contract: the largest change of a relative position.
+pub mod delay;
 /// The gossip law (eq. 4) for one pair, on cells and on real values.
 pub mod gossip;
 /// The log-polar quantizer, rounding, `ω` and the angular update variants.

@@ -42,12 +42,18 @@ fn eighty_followers_start_run_and_stop_cleanly_with_every_agent_past_64_taking_p
         .map(|r| r["pair"][1].as_u64().expect("j"))
         .filter(|&j| j > 64)
         .collect();
-    assert!(!beyond.is_empty(), "no pair beyond agent 64 in {rounds} rounds");
+    assert!(
+        !beyond.is_empty(),
+        "no pair beyond agent 64 in {rounds} rounds"
+    );
     // The stop request reached all of them: each exited on its own, none needed a signal.
     let agents = s["agents"].as_array().expect("agents");
     assert_eq!(agents.len(), followers + 1);
     let not_exited: Vec<&Value> = agents.iter().filter(|a| a["stage"] != "exited").collect();
-    assert!(not_exited.is_empty(), "agents not stopped by the request: {not_exited:?}");
+    assert!(
+        not_exited.is_empty(),
+        "agents not stopped by the request: {not_exited:?}"
+    );
     for pid in agent_pids(&s) {
         assert!(!alive(pid), "agent process {pid} survived the run");
     }

@@ -135,10 +135,9 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         faults: args.faults.clone(),
         rounds: args.rounds,
         live: !args.quiet,
-        startup_timeout: args.startup_timeout_ms.map_or_else(
-            || default_startup_timeout(followers),
-            Duration::from_millis,
-        ),
+        startup_timeout: args
+            .startup_timeout_ms
+            .map_or_else(|| default_startup_timeout(followers), Duration::from_millis),
         stop_grace: args
             .stop_grace_ms
             .map_or_else(|| default_stop_grace(followers), Duration::from_millis),

@@ -171,6 +171,10 @@ pub struct Perception {
     /// `vision`: de-rotate each frame's matched points by its camera attitude from the IMU
     /// (the frame header's roll and pitch) before estimating.
     pub use_attitude: bool,
+    /// The capture skew, milliseconds: the two frames of an estimate may be taken up to this far
+    /// apart while the drones fly at up to `swarm.speed_mps`. `swarm check` widens the contract
+    /// by what that can change (docs/model.md, "Delay in the contract"); 0 = lock-step captures.
+    pub delay_ms: f64,
 }
 
 /// `[environment]`: what the cameras of a `vision` run look at.

@@ -140,6 +140,7 @@ pub(super) struct RawPerception {
     pub(super) file: Option<String>,
     pub(super) detector: Option<String>,
     pub(super) use_attitude: Option<bool>,
+    pub(super) delay_ms: Option<Num>,
 }
 
 #[derive(Debug, Default, Deserialize)]

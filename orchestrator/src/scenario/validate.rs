@@ -251,8 +251,21 @@ fn perception(
             ],
         )?,
         use_attitude: p.use_attitude.unwrap_or(false),
+        delay_ms: keys.num(
+            "perception.delay_ms",
+            p.delay_ms,
+            0.0,
+            |x| (0.0..=MAX_DELAY_MS).contains(&x),
+            &format!(
+                "a number in [0, {MAX_DELAY_MS}] (milliseconds between the two frames of an estimate)"
+            ),
+        )?,
     })
 }
+
+/// The largest capture skew a scenario may declare, milliseconds (a minute: far beyond any
+/// skew that leaves a guarantee).
+const MAX_DELAY_MS: f64 = 60_000.0;
 
 /// The `kind` of a ground textured from a photo; [`vision::Environment`]'s `FromStr` knows
 /// only the procedural kinds, since this one needs a file and a resolution.
@@ -434,6 +447,28 @@ mod tests {
         }
         let e = parse("[perception]\nuse_attitude = \"yes\"\n").expect_err("not a bool");
         assert!(e.to_string().contains("use_attitude"), "{e}");
+    }
+
+    #[test]
+    fn the_capture_skew_defaults_to_none_and_bad_values_name_the_key_and_value() {
+        assert_eq!(parse("").expect("valid").perception.delay_ms, 0.0);
+        let s = parse("[perception]\ndelay_ms = 50\n").expect("valid");
+        assert_eq!(s.perception.delay_ms, 50.0);
+        for (value, shown) in [
+            ("-1.0", "-1"),
+            ("nan", "NaN"),
+            ("inf", "inf"),
+            ("60001", "60001"),
+        ] {
+            let text = format!("[perception]\ndelay_ms = {value}\n");
+            let e = parse(&text).expect_err(&text).to_string();
+            assert_eq!(
+                e,
+                format!(
+                    "x.toml: key perception.delay_ms = {shown}: expected a number in [0, 60000] (milliseconds between the two frames of an estimate)"
+                )
+            );
+        }
     }
 
     #[test]
