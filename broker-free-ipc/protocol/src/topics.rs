@@ -128,8 +128,8 @@ mod tests {
         for followers in [2u32, 63, 64, 200, MAX_FOLLOWERS as u32] {
             let agents = followers as usize + 1;
             for qos in [reports(followers).qos(), hellos(followers).qos()] {
-                assert!(qos.max_publishers >= agents + 1, "{followers}: {qos:?}");
-                assert!(qos.max_nodes >= agents + 1, "{followers}: {qos:?}");
+                assert!(qos.max_publishers > agents, "{followers}: {qos:?}");
+                assert!(qos.max_nodes > agents, "{followers}: {qos:?}");
                 assert!(qos.buffer >= agents, "{followers}: {qos:?}");
                 assert_eq!(qos.max_subscribers, EXTRA_PROCESSES, "{followers}: {qos:?}");
             }

@@ -489,7 +489,8 @@ pub fn delay_check(s: &Scenario) -> Option<DelayCheck> {
     for id in ["theorem2_s0", "remark1_nonempty"] {
         if let Some(t) = again.theorems.iter().find(|t| t.id == id) {
             let mut t = t.clone();
-            if !t.holds && !(s0_empty && id == "theorem2_s0") {
+            let shadowed = s0_empty && id == "theorem2_s0";
+            if !t.holds && !shadowed {
                 out.reasons.push(format!(
                     "with {keys} the contract widens to a' = {:.4}, M' = {} (ε = {:.3} m at d_min = {} m): {} fails on the widened cells: {}",
                     cells.step_radius_inflated,
