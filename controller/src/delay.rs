@@ -143,6 +143,33 @@ pub fn inflate(q: &LogPolarQuantizer, b: &SkewBound) -> InflatedCells {
 mod tests {
     use super::*;
     use crate::quantizer::wrap_pm_pi;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Any motion of both drones within `v·τ`, from any distance `r >= d_min`, changes the
+        /// relative position by no more than the bound: in `ln r` and in bearing. (That the bound
+        /// is also reached is the grid test's part.)
+        #[test]
+        fn no_motion_within_the_skew_exceeds_the_bound(
+            v in 0.0f64..20.0,
+            tau in 0.0f64..0.5,
+            d_min in 0.5f64..10.0,
+            r_over in 1.0f64..5.0,
+            theta in -3.2f64..3.2,
+            (li, pi, lj, pj) in (0.0f64..=1.0, 0.0f64..TAU, 0.0f64..=1.0, 0.0f64..TAU),
+        ) {
+            prop_assume!(2.0 * v * tau < 0.99 * d_min);
+            let b = skew_bound(tau, v, d_min).expect("bounded");
+            let r = d_min * r_over;
+            let (ix, iy) = (li * v * tau * pi.cos(), li * v * tau * pi.sin());
+            let (jx, jy) = (lj * v * tau * pj.cos(), lj * v * tau * pj.sin());
+            let (x, y) = (r * theta.cos() + jx - ix, r * theta.sin() + jy - iy);
+            let dr = (x.hypot(y) / r).ln().abs();
+            let da = wrap_pm_pi(y.atan2(x) - theta).abs();
+            prop_assert!(dr <= b.radial_log + 1e-12, "{} > {}", dr, b.radial_log);
+            prop_assert!(da <= b.angular_rad + 1e-12, "{} > {}", da, b.angular_rad);
+        }
+    }
 
     /// The largest `|Δ ln r|` and `|Δ θ|` over a grid of motions of both drones: each moves by
     /// up to `v·τ` in any of `dirs` directions at `steps` lengths, the relative position starts
