@@ -21,8 +21,9 @@ fn eighty_followers_start_run_and_stop_cleanly_with_every_agent_past_64_taking_p
         WATCHDOG,
     );
     let s = l.summary();
+    assert_eq!(s["outcome"], "rounds-done", "{s:#}");
     assert!(
-        l.out.status.success() || s["outcome"] == "completed",
+        l.out.status.success(),
         "exit {:?}\nstdout:\n{}\nstderr:\n{}",
         l.out.status,
         l.out.stdout,
