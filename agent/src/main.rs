@@ -23,7 +23,7 @@ struct Cli {
     #[arg(long)]
     id: u32,
     /// Fault to inject: crash-after-round=K, abort-after-round=K, silent-after-round=K,
-    /// ignore-stop.
+    /// ignore-stop, exit-before-hello, no-hello.
     #[arg(long, value_parser = Fault::parse)]
     fault: Option<Fault>,
     /// Write this process's tracing spans (Chrome trace events) to FILE at exit.

@@ -80,6 +80,19 @@ impl Agent {
             participant,
             node,
         };
+        match agent.fault {
+            Some(Fault::ExitBeforeHello) => {
+                eprintln!("agent {id}: fault: exiting before the hello");
+                std::process::exit(3);
+            }
+            Some(Fault::NoHello) => {
+                eprintln!("agent {id}: fault: joined the run, never saying hello");
+                loop {
+                    std::thread::sleep(Duration::from_secs(3600));
+                }
+            }
+            _ => {}
+        }
         agent.hello()?;
         tracing::info!(agent = id, run = %run, "agent ready");
         Ok(agent)

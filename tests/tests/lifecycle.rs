@@ -1,9 +1,9 @@
 //! End-to-end tests of how a launch starts and ends outside the rounds: an agent that exits
 //! before its hello, an agent that never says hello (the start-up timeout), an agent binary
 //! that does not exist, SIGTERM to the orchestrator, and a run id launched again after every
-//! process of its first launch was killed with SIGKILL. Real `swarm` processes; the failing
-//! agents are small real programs (shell scripts), each test in its own temp dir with its own
-//! run id. Every wait is a handshake (a round recorded, a process gone) under a watchdog.
+//! process of its first launch was killed with SIGKILL. Real `swarm` and `agent` processes (the
+//! failing agents are the real agent with an injected `--fault`; a file that is not executable
+//! stands for a wrong `--agent-bin`), each test in its own temp dir with its own run id. Every wait is a handshake (a round recorded, a process gone) under a watchdog.
 
 use serde_json::Value;
 use std::os::unix::fs::PermissionsExt;
@@ -49,21 +49,20 @@ fn wait_gone(pids: &[u32]) {
 #[test]
 fn an_agent_that_exits_before_its_hello_fails_the_start_naming_the_agent_and_its_status() {
     let sb = Sandbox::new("lc-exit");
-    let bin = script(&sb, "agent-exits", "exit 3");
     let sc = sb.write("s.toml", &Scenario::line("e2e", 11, 2).toml());
-    let bin_arg = bin.display().to_string();
+    // The real agent 1 joins the run (its node and ports exist) and exits 3 before its hello.
     let f = run_launch(
         Some(&sc),
         &sb.out_dir(),
         sb.run_id(),
-        &["--agent-bin", &bin_arg],
+        &["--fault", "1:exit-before-hello"],
         WATCHDOG,
     );
     assert_eq!(f.status.code(), Some(3), "{}", f.stderr);
     let s = summary(&sb.out_dir());
     assert_eq!(s["outcome"], "startup-failed", "{s:#}");
     let failed = s["failed_agent"].as_u64().expect("failed agent");
-    assert!(failed <= 2, "{s:#}");
+    assert_eq!(failed, 1, "{s:#}");
     assert_eq!(s["failed_status"], "exit status 3");
     let msg = s["message"].as_str().expect("message");
     let want = format!("agent {failed} exited during start-up with exit status 3");
@@ -80,17 +79,19 @@ fn an_agent_that_exits_before_its_hello_fails_the_start_naming_the_agent_and_its
 #[test]
 fn agents_that_never_say_hello_fail_the_start_after_the_startup_timeout() {
     let sb = Sandbox::new("lc-mute");
-    // A program that starts and waits, silent: it never joins the run.
-    let bin = script(&sb, "agent-mute", "exec sleep 600");
     let sc = sb.write("s.toml", &Scenario::line("e2e", 11, 2).toml());
-    let bin_arg = bin.display().to_string();
+    // Every real agent joins the run and waits, silent: none says hello.
     let f = run_launch(
         Some(&sc),
         &sb.out_dir(),
         sb.run_id(),
         &[
-            "--agent-bin",
-            &bin_arg,
+            "--fault",
+            "0:no-hello",
+            "--fault",
+            "1:no-hello",
+            "--fault",
+            "2:no-hello",
             "--startup-timeout-ms",
             "1500",
             "--stop-grace-ms",
@@ -112,7 +113,7 @@ fn agents_that_never_say_hello_fail_the_start_after_the_startup_timeout() {
         f.stderr
     );
     assert_eq!(s["rounds"], 0);
-    // The silent programs did not obey the stop request: the staged stop ended them.
+    // The silent agents do not read the stop request: the staged stop ended them.
     let agents = s["agents"].as_array().expect("agents");
     assert_eq!(agents.len(), 3);
     assert!(

@@ -229,10 +229,15 @@ pub enum Fault {
     IgnoreStop,
     /// From the first round after `K` on, receive commands but never answer (a hang).
     SilentAfterRound(u64),
+    /// Join the run (open every port), then exit with status 3 before saying hello.
+    ExitBeforeHello,
+    /// Join the run and never say hello: wait, silent, until ended by a signal.
+    NoHello,
 }
 
 impl Fault {
-    /// Parses `crash-after-round=K`, `abort-after-round=K`, `ignore-stop`, `silent-after-round=K`.
+    /// Parses `crash-after-round=K`, `abort-after-round=K`, `ignore-stop`, `silent-after-round=K`,
+    /// `exit-before-hello`, `no-hello`.
     pub fn parse(s: &str) -> Result<Self, String> {
         let (name, value) = match s.split_once('=') {
             Some((n, v)) => (n, Some(v)),
@@ -248,8 +253,10 @@ impl Fault {
             "abort-after-round" => Ok(Self::AbortAfterRound(round()?)),
             "silent-after-round" => Ok(Self::SilentAfterRound(round()?)),
             "ignore-stop" if value.is_none() => Ok(Self::IgnoreStop),
+            "exit-before-hello" if value.is_none() => Ok(Self::ExitBeforeHello),
+            "no-hello" if value.is_none() => Ok(Self::NoHello),
             _ => Err(format!(
-                "fault {s:?}: expected crash-after-round=K, abort-after-round=K, silent-after-round=K or ignore-stop"
+                "fault {s:?}: expected crash-after-round=K, abort-after-round=K, silent-after-round=K, ignore-stop, exit-before-hello or no-hello"
             )),
         }
     }
@@ -261,6 +268,8 @@ impl Fault {
             Self::AbortAfterRound(k) => format!("abort-after-round={k}"),
             Self::SilentAfterRound(k) => format!("silent-after-round={k}"),
             Self::IgnoreStop => "ignore-stop".to_owned(),
+            Self::ExitBeforeHello => "exit-before-hello".to_owned(),
+            Self::NoHello => "no-hello".to_owned(),
         }
     }
 }
@@ -276,6 +285,8 @@ mod tests {
             Fault::AbortAfterRound(2),
             Fault::SilentAfterRound(9),
             Fault::IgnoreStop,
+            Fault::ExitBeforeHello,
+            Fault::NoHello,
         ] {
             assert_eq!(Fault::parse(&f.to_arg()), Ok(f));
         }
