@@ -6,8 +6,6 @@
 //! stands for a wrong `--agent-bin`), each test in its own temp dir with its own run id. Every wait is a handshake (a round recorded, a process gone) under a watchdog.
 
 use serde_json::Value;
-use std::os::unix::fs::PermissionsExt;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use swarm_e2e::{
     Sandbox, Scenario, agent_pids, alive, children, finish, rounds, run_launch, run_resources,
@@ -15,13 +13,6 @@ use swarm_e2e::{
 };
 
 const WATCHDOG: Duration = Duration::from_secs(240);
-
-/// An executable script `name` in the sandbox with the body `body`.
-fn script(sb: &Sandbox, name: &str, body: &str) -> PathBuf {
-    let p = sb.write(name, &format!("#!/bin/sh\n{body}\n"));
-    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).expect("chmod");
-    p
-}
 
 /// The angular counterexample: it never converges, so a run goes on until it is stopped.
 fn endless() -> String {
