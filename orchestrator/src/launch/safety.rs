@@ -242,7 +242,11 @@ mod tests {
             let exact = min_distance_linear(v(x, y), v(vx, vy));
             let sampled = sampled_min(v(x, y), v(vx, vy));
             prop_assert!(exact <= sampled + 1e-12);
-            prop_assert!(sampled - exact < 1e-2 * (1.0 + vx.abs() + vy.abs()) / 1000.0 + 1e-9);
+            // The distance is |v|-Lipschitz in s and the samples are 1e-4 apart, so the nearest
+            // sample is at most |v| * 0.5e-4 above the minimum (attained near a crossing, where
+            // the old bound of 1e-5 * (1 + |vx| + |vy|) failed: x = -3.27, y = 2.92,
+            // v = (18.1, -16.2) passes 4 mm from the origin).
+            prop_assert!(sampled - exact <= norm(v(vx, vy)) * 0.5e-4 + 1e-9);
         }
 
         #[test]
