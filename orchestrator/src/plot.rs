@@ -1,7 +1,10 @@
-//! What every figure of the orchestrator shares: the shipped font and [`PlotError`].
+//! What every figure of the orchestrator shares: the shipped font, [`PlotError`], and one
+//! drawing written as PNG and SVG ([`Figure`], [`write_png_svg`]).
 
+use plotters::coord::Shift;
+use plotters::prelude::{BitMapBackend, DrawingArea, DrawingBackend, IntoDrawingArea, SVGBackend};
 use plotters::style::FontStyle;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// DejaVu Sans, embedded once: plotters' `ab_glyph` backend has no system fonts.
@@ -38,6 +41,38 @@ pub fn register_font() -> Result<(), PlotError> {
         plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
     });
     if ok { Ok(()) } else { Err(PlotError::Font) }
+}
+
+/// A figure that draws itself on any plotters backend (what plotters said when it fails).
+pub trait Figure {
+    /// Draws the figure on `root`.
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+/// Draws `fig` on `root` and writes it to `path`.
+fn present<DB: DrawingBackend, F: Figure>(
+    root: DrawingArea<DB, Shift>,
+    fig: &F,
+    path: &Path,
+) -> Result<(), PlotError> {
+    fig.draw(&root)
+        .and_then(|()| root.present().map_err(|e| e.to_string()))
+        .map_err(|message| PlotError::Draw {
+            path: path.to_path_buf(),
+            message,
+        })
+}
+
+/// Draws `fig` once as `png` and once as `svg`, both `size` pixels, in the shipped font.
+pub fn write_png_svg<F: Figure>(
+    png: &Path,
+    svg: &Path,
+    size: (u32, u32),
+    fig: &F,
+) -> Result<(), PlotError> {
+    register_font()?;
+    present(BitMapBackend::new(png, size).into_drawing_area(), fig, png)?;
+    present(SVGBackend::new(svg, size).into_drawing_area(), fig, svg)
 }
 
 #[cfg(test)]

@@ -17,7 +17,7 @@ use super::instance::{Instance, Variant};
 use super::stats::{LogLogFit, loglog_fit};
 use crate::launch::motion::{Vec2, norm};
 use crate::launch::scheduler::Scheduler;
-use crate::plot::{PlotError, register_font};
+use crate::plot::{Figure, PlotError, write_png_svg};
 use controller::{Cell, Schedule};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -270,27 +270,20 @@ pub fn flight_plot(
             reason: "no row has a positive flight time".into(),
         });
     }
-    register_font()?;
-    {
-        let root = BitMapBackend::new(png, (1400, 900)).into_drawing_area();
-        draw(&root, title, rows, fits).map_err(|message| PlotError::Draw {
-            path: png.to_path_buf(),
-            message,
-        })?;
-        root.present().map_err(|e| PlotError::Draw {
-            path: png.to_path_buf(),
-            message: e.to_string(),
-        })?;
+    write_png_svg(png, svg, (1400, 900), &Drawing { title, rows, fits })
+}
+
+/// The figure's data, drawn by [`draw`] on either backend.
+struct Drawing<'a> {
+    title: &'a str,
+    rows: &'a [FlightRow],
+    fits: &'a [FlightFit],
+}
+
+impl Figure for Drawing<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw(root, self.title, self.rows, self.fits)
     }
-    let root = SVGBackend::new(svg, (1400, 900)).into_drawing_area();
-    draw(&root, title, rows, fits).map_err(|message| PlotError::Draw {
-        path: svg.to_path_buf(),
-        message,
-    })?;
-    root.present().map_err(|e| PlotError::Draw {
-        path: svg.to_path_buf(),
-        message: e.to_string(),
-    })
 }
 
 fn draw<DB: DrawingBackend>(

@@ -4,7 +4,7 @@
 use super::instance::Variant;
 use super::report::{Mode, Row, SeriesFit};
 use super::stats::n3_log_n;
-use crate::plot::{PlotError, register_font};
+use crate::plot::{Figure, PlotError, write_png_svg};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -23,27 +23,20 @@ pub fn plot(
             reason: "no row has a positive mean".into(),
         });
     }
-    register_font()?;
-    {
-        let root = BitMapBackend::new(png, (1400, 900)).into_drawing_area();
-        draw(&root, title, rows, fits).map_err(|message| PlotError::Draw {
-            path: png.to_path_buf(),
-            message,
-        })?;
-        root.present().map_err(|e| PlotError::Draw {
-            path: png.to_path_buf(),
-            message: e.to_string(),
-        })?;
+    write_png_svg(png, svg, (1400, 900), &Drawing { title, rows, fits })
+}
+
+/// The figure's data, drawn by [`draw`] on either backend.
+struct Drawing<'a> {
+    title: &'a str,
+    rows: &'a [Row],
+    fits: &'a [SeriesFit],
+}
+
+impl Figure for Drawing<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw(root, self.title, self.rows, self.fits)
     }
-    let root = SVGBackend::new(svg, (1400, 900)).into_drawing_area();
-    draw(&root, title, rows, fits).map_err(|message| PlotError::Draw {
-        path: svg.to_path_buf(),
-        message,
-    })?;
-    root.present().map_err(|e| PlotError::Draw {
-        path: svg.to_path_buf(),
-        message: e.to_string(),
-    })
 }
 
 fn series(rows: &[Row], mode: Mode, variant: Variant) -> Vec<&Row> {

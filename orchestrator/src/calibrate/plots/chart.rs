@@ -2,7 +2,7 @@
 //! legends, strokes, markers, panels and tick labels, PNG and SVG from one drawing.
 
 use crate::calibrate::infer::GroupSummary;
-use crate::plot::{PlotError, register_font};
+use crate::plot::{PlotError, write_png_svg};
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
@@ -29,10 +29,7 @@ pub(super) fn err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
-/// A figure that draws itself on any plotters backend.
-pub(super) trait Figure {
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult;
-}
+pub(super) use crate::plot::Figure;
 
 /// `base` with `.ext` appended (`with_extension` would eat a fog level's decimals).
 pub(super) fn with_ext(base: &Path, ext: &str) -> PathBuf {
@@ -42,34 +39,14 @@ pub(super) fn with_ext(base: &Path, ext: &str) -> PathBuf {
     PathBuf::from(name)
 }
 
-/// Draws `fig` on `root` and writes it to `path`.
-pub(super) fn present<DB: DrawingBackend, F: Figure>(
-    root: DrawingArea<DB, Shift>,
-    fig: &F,
-    path: &Path,
-) -> Result<(), PlotError> {
-    fig.draw(&root)
-        .and_then(|()| root.present().map_err(err))
-        .map_err(|message| PlotError::Draw {
-            path: path.to_path_buf(),
-            message,
-        })
-}
-
 /// Writes `fig` to `<base>.png` and `<base>.svg`.
 pub(super) fn png_and_svg<F: Figure>(
     base: &Path,
     size: (u32, u32),
     fig: &F,
 ) -> Result<Vec<PathBuf>, PlotError> {
-    register_font()?;
     let (png, svg) = (with_ext(base, "png"), with_ext(base, "svg"));
-    present(
-        BitMapBackend::new(&png, size).into_drawing_area(),
-        fig,
-        &png,
-    )?;
-    present(SVGBackend::new(&svg, size).into_drawing_area(), fig, &svg)?;
+    write_png_svg(&png, &svg, size, fig)?;
     Ok(vec![png, svg])
 }
 
