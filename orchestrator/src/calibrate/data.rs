@@ -84,7 +84,8 @@ pub struct Row {
     pub millis: f64,
     /// Whether the model chosen first (`model = auto`) was rejected and the estimate comes from
     /// the other one, `model` (empty when the estimate failed). Appended last so that readers of
-    /// the earlier columns keep working.
+    /// the earlier columns keep working; a CSV written before it existed reads as empty.
+    #[serde(default)]
     pub fallback: Option<bool>,
 }
 
@@ -265,7 +266,11 @@ pub fn read_rows(path: &Path) -> Result<Vec<Row>, ReadCsvError> {
             source,
         })?
         .clone();
-    if !header.iter().eq(COLUMNS.iter().copied()) {
+    // A CSV written before the `fallback` column existed has every other column, in order.
+    let before_fallback = &COLUMNS[..COLUMNS.len() - 1];
+    if !header.iter().eq(COLUMNS.iter().copied())
+        && !header.iter().eq(before_fallback.iter().copied())
+    {
         return Err(ReadCsvError::Header {
             path: path.to_path_buf(),
             found: header.iter().map(str::to_string).collect(),
@@ -362,6 +367,33 @@ mod tests {
         let text = std::fs::read_to_string(&path).expect("read");
         assert_eq!(text.lines().next(), Some(COLUMNS.join(",").as_str()));
         assert_eq!(read_rows(&path).expect("valid"), rows);
+    }
+
+    #[test]
+    fn a_csv_written_before_the_fallback_column_reads_with_an_empty_fallback() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("s.csv");
+        let mut w = RowWriter::create(&path).expect("create");
+        let rows = vec![row(0, true), row(1, false)];
+        for r in &rows {
+            w.write(r).expect("write");
+        }
+        // Drop the last column (`fallback`) of every line, as the earlier writer wrote them.
+        let text = std::fs::read_to_string(&path).expect("read");
+        let old: String = text
+            .lines()
+            .map(|l| format!("{}\n", &l[..l.rfind(',').expect("a comma")]))
+            .collect();
+        std::fs::write(&path, old).expect("write");
+        let read = read_rows(&path).expect("the earlier header is accepted");
+        let expected: Vec<Row> = rows
+            .into_iter()
+            .map(|r| Row {
+                fallback: None,
+                ..r
+            })
+            .collect();
+        assert_eq!(read, expected);
     }
 
     #[test]
