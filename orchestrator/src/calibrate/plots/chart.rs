@@ -1,6 +1,7 @@
 //! The chart helpers every calibration figure is drawn with: one font size, captions, axes,
 //! legends, strokes, markers, panels and tick labels, PNG and SVG from one drawing.
 
+use crate::calibrate::data::Row;
 use crate::calibrate::infer::GroupSummary;
 use crate::plot::{PlotError, write_png_svg};
 use plotters::coord::Shift;
@@ -478,4 +479,45 @@ pub(super) fn grid(lo: f64, hi: f64, n: usize, log: bool) -> Vec<f64> {
             }
         })
         .collect()
+}
+
+/// One panel of Fig. 7 and of the tilt figure: perceived against true `r` of one group's
+/// estimates, with its contracts' radial bounds, titled `label: a90 .., a99 .., F % failed`.
+pub(super) fn radial_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    label: &str,
+    rows: &[Row],
+    g: &GroupSummary,
+    r_max: f64,
+    xs: &[f64],
+) -> DrawResult {
+    let pts: Vec<(f64, f64)> = rows
+        .iter()
+        .filter_map(|r| r.r_hat.map(|h| (r.r, h)))
+        .collect();
+    let a_text: Vec<String> = g
+        .contracts
+        .iter()
+        .take(2)
+        .map(|c| format!("a{:.0} {}", c.p * 100.0, short(c.a_p)))
+        .collect();
+    panel(
+        area,
+        &Panel {
+            title: format!(
+                "{label}: {}{}{:.0} % failed",
+                a_text.join(", "),
+                if a_text.is_empty() { "" } else { ", " },
+                g.failure_rate * 100.0
+            ),
+            x_desc: "true r (m)".into(),
+            y_desc: "perceived r (m)".into(),
+            x: 0.0..r_max * 1.02,
+            y: 0.0..2.0 * r_max,
+            log: false,
+            points: pts,
+            lines: radial_lines(g, xs, false),
+            font: 15,
+        },
+    )
 }

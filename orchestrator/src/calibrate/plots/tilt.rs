@@ -51,36 +51,8 @@ impl Figure for FigTilt<'_> {
                 else {
                     continue;
                 };
-                let pts: Vec<(f64, f64)> = rows
-                    .iter()
-                    .filter_map(|r| r.r_hat.map(|h| (r.r, h)))
-                    .collect();
-                let a_text: Vec<String> = g
-                    .contracts
-                    .iter()
-                    .take(2)
-                    .map(|c| format!("a{:.0} {}", c.p * 100.0, short(c.a_p)))
-                    .collect();
-                panel(
-                    area,
-                    &Panel {
-                        title: format!(
-                            "{} σ {tilt}°: {}{}{:.0} % failed",
-                            if *mode == "imu" { "IMU" } else { "level" },
-                            a_text.join(", "),
-                            if a_text.is_empty() { "" } else { ", " },
-                            g.failure_rate * 100.0
-                        ),
-                        x_desc: "true r (m)".into(),
-                        y_desc: "perceived r (m)".into(),
-                        x: 0.0..r_max * 1.02,
-                        y: 0.0..2.0 * r_max,
-                        log: false,
-                        points: pts,
-                        lines: radial_lines(g, &xs, false),
-                        font: 15,
-                    },
-                )?;
+                let mode = if *mode == "imu" { "IMU" } else { "level" };
+                radial_panel(area, &format!("{mode} σ {tilt}°"), rows, g, r_max, &xs)?;
             }
         }
         Ok(())
