@@ -48,11 +48,14 @@ pub enum Schedule {
     Sequential,
     /// A seeded random maximal set of pairs `PARALLEL_GAP` or more apart per round.
     Parallel,
+    /// No rounds: every follower `i < N` has its own seeded Poisson clock and on a tick starts a
+    /// gossip of `(i, i+1)` unless one of the two is already in a gossip (docs/model.md §5).
+    Async,
 }
 
 /// A schedule name that is not one of the schedules.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown schedule {given:?}: expected \"sequential\" or \"parallel\"")]
+#[error("unknown schedule {given:?}: expected \"sequential\", \"parallel\" or \"async\"")]
 pub struct ScheduleError {
     /// The name given.
     pub given: String,
@@ -60,13 +63,14 @@ pub struct ScheduleError {
 
 impl Schedule {
     /// Every schedule, in the order of the docs.
-    pub const ALL: [Schedule; 2] = [Schedule::Sequential, Schedule::Parallel];
+    pub const ALL: [Schedule; 3] = [Schedule::Sequential, Schedule::Parallel, Schedule::Async];
 
-    /// `sequential` or `parallel`.
+    /// `sequential`, `parallel` or `async`.
     pub fn name(self) -> &'static str {
         match self {
             Schedule::Sequential => "sequential",
             Schedule::Parallel => "parallel",
+            Schedule::Async => "async",
         }
     }
 }
@@ -83,6 +87,7 @@ impl std::str::FromStr for Schedule {
         match s {
             "sequential" => Ok(Schedule::Sequential),
             "parallel" => Ok(Schedule::Parallel),
+            "async" => Ok(Schedule::Async),
             _ => Err(ScheduleError {
                 given: s.to_owned(),
             }),
@@ -258,10 +263,14 @@ mod tests {
     fn schedules_parse_by_name_and_a_wrong_name_says_what_is_expected() {
         assert_eq!("parallel".parse::<Schedule>(), Ok(Schedule::Parallel));
         assert_eq!("sequential".parse::<Schedule>(), Ok(Schedule::Sequential));
-        let e = "async".parse::<Schedule>().expect_err("not a schedule");
+        assert_eq!("async".parse::<Schedule>(), Ok(Schedule::Async));
+        for s in Schedule::ALL {
+            assert_eq!(s.name().parse::<Schedule>(), Ok(s));
+        }
+        let e = "gossip".parse::<Schedule>().expect_err("not a schedule");
         assert_eq!(
             e.to_string(),
-            "unknown schedule \"async\": expected \"sequential\" or \"parallel\""
+            "unknown schedule \"gossip\": expected \"sequential\", \"parallel\" or \"async\""
         );
     }
 

@@ -214,7 +214,9 @@ impl Simulator {
     /// (`None` under `sequential`).
     pub fn run_trial_rounds(&self, seed: u64) -> (Outcome, u64, Option<u64>) {
         match self.schedule {
-            Schedule::Sequential => {
+            // Without flight times (z-space only) async gossips are instantaneous, and then the
+            // clocks' embedded chain is the sequential one.
+            Schedule::Sequential | Schedule::Async => {
                 let (o, s) = self.run_trial(seed);
                 (o, s, None)
             }

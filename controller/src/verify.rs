@@ -234,7 +234,10 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
     let pairs = n - 1;
     // The choices of one round: the pairs it updates, its probability and its cost in steps.
     let choices: Vec<(Vec<usize>, f64, f64)> = match problem.schedule {
-        Schedule::Sequential => (0..pairs)
+        // Every async update is one pair's sequential step, and with gossips short against the
+        // clocks the pairs tick uniformly: the embedded chain is the sequential one
+        // (docs/model.md §5).
+        Schedule::Sequential | Schedule::Async => (0..pairs)
             .map(|p| (vec![p], 1.0 / pairs as f64, 1.0))
             .collect(),
         Schedule::Parallel => {
@@ -389,7 +392,7 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
     let step_costs: Vec<f64> = choices.iter().map(|c| c.2).collect();
     let expected = expected_steps(count, &weights, &step_costs, &succ, &good, target)?;
     let expected_rounds = match problem.schedule {
-        Schedule::Sequential => None,
+        Schedule::Sequential | Schedule::Async => None,
         Schedule::Parallel => {
             let ones = vec![1.0; width];
             let first = initial_ids[0] as usize;

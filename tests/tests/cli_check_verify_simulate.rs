@@ -611,14 +611,14 @@ fn simulate_and_verify_take_the_parallel_schedule_and_a_bad_schedule_names_the_k
         "{mean_rounds} vs {rounds}"
     );
     let bad = dir.path().join("bad.toml");
-    std::fs::write(&bad, "[run]\nschedule = \"async\"\n").expect("write");
+    std::fs::write(&bad, "[run]\nschedule = \"lockstep\"\n").expect("write");
     let out = swarm(&["simulate", &bad.display().to_string()]);
     assert_eq!(out.status.code(), Some(2));
     let e = stderr(&out);
     assert!(
         e.contains("run.schedule")
-            && e.contains("\"async\"")
-            && e.contains("\"sequential\", \"parallel\""),
+            && e.contains("\"lockstep\"")
+            && e.contains("\"sequential\", \"parallel\", \"async\""),
         "{e}"
     );
 }

@@ -197,7 +197,7 @@ pub fn flight_table(rows: &[FlightRow], fits: &[FlightFit]) -> String {
                 .find(|f| f.0 == r.n)
                 .map(|f| format!("{:.2}x", f.1))
                 .unwrap_or_else(|| "-".into()),
-            Schedule::Sequential => String::new(),
+            Schedule::Sequential | Schedule::Async => String::new(),
         };
         let _ = writeln!(
             o,

@@ -45,7 +45,8 @@ impl Scheduler {
     /// three or more apart) under `parallel`.
     pub fn next_set(&mut self, schedule: Schedule) -> Vec<u32> {
         match schedule {
-            Schedule::Sequential => vec![self.next_pair()],
+            // `async` has no rounds: its launch does not draw pairs (the agents' clocks do).
+            Schedule::Sequential | Schedule::Async => vec![self.next_pair()],
             Schedule::Parallel => {
                 let pairs = self.followers.saturating_sub(1).max(1) as usize;
                 let set = self.parallel.draw(&mut self.rng, pairs);

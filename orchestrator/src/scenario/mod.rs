@@ -202,10 +202,16 @@ pub struct Run {
     /// A launched run ends as `diverged` after this many rounds in a row without a single
     /// successful estimate.
     pub max_failed_rounds: u64,
-    /// Which pairs gossip in one round: `sequential` (one pair, the default) or `parallel`
-    /// (a seeded random set of pairs three or more apart, see `controller::schedule`).
+    /// Which pairs gossip in one round: `sequential` (one pair, the default), `parallel`
+    /// (a seeded random set of pairs three or more apart, see `controller::schedule`) or
+    /// `async` (no rounds: every follower's own Poisson clock starts its gossips).
     pub schedule: controller::Schedule,
+    /// Under `async`: the rate of each follower's Poisson clock, ticks per second of flight.
+    pub tick_hz: f64,
 }
+
+/// The default of `run.tick_hz`.
+pub const DEFAULT_TICK_HZ: f64 = 2.0;
 
 /// The default of `run.max_failed_rounds`.
 pub const DEFAULT_MAX_FAILED_ROUNDS: u64 = 1_000;

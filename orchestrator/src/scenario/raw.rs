@@ -167,4 +167,5 @@ pub(super) struct RawRun {
     pub(super) on_unsafe: Option<String>,
     pub(super) max_failed_rounds: Option<i64>,
     pub(super) schedule: Option<String>,
+    pub(super) tick_hz: Option<Num>,
 }

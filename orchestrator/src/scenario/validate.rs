@@ -375,6 +375,13 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
         controller::Schedule::Sequential,
         &controller::Schedule::ALL,
     )?;
+    let tick_hz = keys.num(
+        "run.tick_hz",
+        r.tick_hz,
+        super::DEFAULT_TICK_HZ,
+        |x| x > 0.0 && x <= 1e6,
+        "a number > 0 and at most 1e6 (ticks per second of each follower's clock)",
+    )?;
     if frames_every > 0 && !vision {
         return Err(keys.err(
             "run.frames_every",
@@ -389,6 +396,7 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
         on_unsafe,
         max_failed_rounds,
         schedule,
+        tick_hz,
     })
 }
 
@@ -407,15 +415,26 @@ mod tests {
         assert_eq!(s.run.schedule, controller::Schedule::Sequential);
         let s = parse("[run]\nschedule = \"parallel\"\n").expect("valid");
         assert_eq!(s.run.schedule, controller::Schedule::Parallel);
+        assert_eq!(s.run.tick_hz, 2.0);
+        let s = parse("[run]\nschedule = \"async\"\ntick_hz = 5\n").expect("valid");
+        assert_eq!(
+            (s.run.schedule, s.run.tick_hz),
+            (controller::Schedule::Async, 5.0)
+        );
         let s = parse("[run]\non_unsafe = \"hold\"\n").expect("valid");
         assert_eq!(s.run.on_unsafe, crate::scenario::OnUnsafe::Hold);
         for (text, key) in [
             ("[run]\non_unsafe = \"panic\"\n", "run.on_unsafe"),
             (
-                "[run]\nschedule = \"async\"\n",
-                "run.schedule = \"async\": expected one of \"sequential\", \"parallel\"",
+                "[run]\nschedule = \"asynchronous\"\n",
+                "run.schedule = \"asynchronous\": expected one of \"sequential\", \"parallel\", \"async\"",
             ),
             ("[run]\nmax_failed_rounds = 0\n", "run.max_failed_rounds"),
+            (
+                "[run]\ntick_hz = 0\n",
+                "run.tick_hz = 0: expected a number > 0",
+            ),
+            ("[run]\ntick_hz = -2\n", "run.tick_hz = -2"),
             ("[safety]\ngeofence_m = 15.0\n", "safety.geofence_m"),
         ] {
             let e = parse(text).expect_err(text).to_string();
