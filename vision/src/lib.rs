@@ -41,8 +41,8 @@ pub use camera::{Camera, CameraError, Pose};
 pub use draw::{DrawError, draw_matches, match_color};
 pub use image::{Image, ImageError, ImageView};
 pub use pipeline::{
-    Attitudes, Degeneracy, Detector, Diagnostics, EstimateError, Features, Frame, Headings,
-    Matcher, Model, ModelChoice, Pipeline, PipelineOptions, Rejected, Rejection, RelativeEstimate,
-    bearing, estimate_relative, wrap_pi,
+    Attitudes, DecodeError, Degeneracy, Detector, Diagnostics, EstimateError, Features, Frame,
+    Headings, Matcher, Model, ModelChoice, Pipeline, PipelineOptions, Rejected, Rejection,
+    RelativeEstimate, bearing, estimate_relative, wrap_pi,
 };
 pub use scene::{Environment, RenderError, Renderer, Weather};

@@ -265,6 +265,7 @@ pub fn failure_code(e: &EstimateError) -> &'static str {
         EstimateError::Degenerate { .. } => "degenerate",
         EstimateError::BothModelsRejected { .. } => "both_models_rejected",
         EstimateError::FeaturesMismatch { .. } => "features_mismatch",
+        EstimateError::NoPixels { .. } => "no_pixels",
         EstimateError::OpenCv { .. } => "opencv",
     }
 }

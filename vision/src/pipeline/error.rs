@@ -236,6 +236,15 @@ pub enum EstimateError {
         /// The detector this pipeline was built with.
         pipeline: Detector,
     },
+    /// `subpixel` is on, but a frame's features carry no grey levels to refine in (they were
+    /// decoded from a packet, which holds keypoints and descriptors, not the frame).
+    #[error(
+        "the {frame} frame's features carry no pixels (decoded from a feature packet), and sub-pixel refinement needs them: turn `subpixel` off for features sent between hosts"
+    )]
+    NoPixels {
+        /// The frame without pixels.
+        frame: Frame,
+    },
     /// An OpenCV call failed.
     #[error("OpenCV failed while {stage}")]
     OpenCv {

@@ -20,7 +20,9 @@
 //! Module layers, each using only those before it: `options` (what the caller chooses),
 //! `error`, `score` (ORB-SLAM's model scores), `plane` (the ground plane fitted to
 //! triangulated points), `geometry` (the two-view models and their decompositions), and this
-//! module (the [`Pipeline`] itself).
+//! module (the [`Pipeline`] itself). `wire`, the wire encoding of [`Features`] (what a
+//! predecessor on another host sends instead of its frame), is this module's child: it reads and
+//! builds the private fields of `Features`.
 
 mod attitude;
 mod error;
@@ -28,6 +30,7 @@ mod geometry;
 mod options;
 mod plane;
 mod score;
+pub mod wire;
 
 use std::fmt;
 
@@ -50,6 +53,7 @@ pub use options::{
 use error::cv;
 use geometry::{fit_essential, fit_homography, rotation_z, solve_essential, solve_homography};
 use score::{fundamental_from_essential, score_fundamental, score_homography};
+pub use wire::DecodeError;
 
 use crate::camera::Camera;
 use crate::image::ImageView;
@@ -148,12 +152,17 @@ struct Points<'a> {
     p2: &'a [Point2f],
 }
 
-/// The features of one frame: keypoints, descriptors and the grey levels they came from.
+/// The features of one frame: keypoints, descriptors and, when detected here, the grey levels
+/// they came from.
 ///
 /// Detected once by [`Pipeline::features`] and reusable by any number of
 /// [`Pipeline::estimate_with`] calls, from any thread (`Features` is `Send + Sync`) and with any
 /// pipeline of the same detector. [`Pipeline::estimate`] is exactly `features` on both frames
 /// followed by `estimate_with`, so a cached frame gives bit-identical estimates.
+///
+/// [`Features::encode`] turns them into a packet for another host (ORB: 40 bytes a keypoint
+/// instead of the frame), and [`Features::decode`] gives back the same features, without the
+/// grey levels (see [`wire`]).
 ///
 /// ```no_run
 /// use vision::pipeline::Features;
@@ -178,7 +187,8 @@ pub struct Features {
     /// Keypoint positions, pixels (OpenCV's `KeyPoint` is a C++ object; only `pt` is used).
     points: Vec<Point2f>,
     descriptors: Mat,
-    gray: Vec<u8>,
+    /// The grey levels (only `subpixel` reads them); `None` when decoded from a packet.
+    gray: Option<Vec<u8>>,
     width: i32,
     height: i32,
     detector: Detector,
@@ -220,6 +230,12 @@ impl Features {
     /// The detector that found them (only a pipeline of the same detector can match them).
     pub fn detector(&self) -> Detector {
         self.detector
+    }
+
+    /// Whether they carry the frame's grey levels (detected here) or not (decoded from a
+    /// packet, [`Features::decode`]): sub-pixel refinement needs them.
+    pub fn has_pixels(&self) -> bool {
+        self.gray.is_some()
     }
 }
 
@@ -315,11 +331,12 @@ impl Pipeline {
                 )
                 .map_err(cv("detecting features"))?;
         }
-        let points = keypoints.iter().map(|k| k.pt()).collect();
+        let points: Vec<Point2f> = keypoints.iter().map(|k| k.pt()).collect();
+        check_descriptors(&descriptors, points.len(), self.options.detector)?;
         Ok(Features {
             points,
             descriptors,
-            gray,
+            gray: Some(gray),
             width: view.width() as i32,
             height: view.height() as i32,
             detector: self.options.detector,
@@ -480,8 +497,8 @@ impl Pipeline {
         let (mut p1, mut p2) = self.matches(fa, fb)?;
         let needed = self.options.min_matches.max(8);
         if self.options.subpixel && p1.len() >= needed {
-            refine_subpixel(fa, &mut p1)?;
-            refine_subpixel(fb, &mut p2)?;
+            refine_subpixel(fa, Frame::Pred, &mut p1)?;
+            refine_subpixel(fb, Frame::Cur, &mut p2)?;
         }
         if p1.len() < needed {
             return Err(EstimateError::TooFewMatches {
@@ -766,10 +783,38 @@ fn gray_like_opencv(view: ImageView<'_>) -> opencv::Result<Vec<u8>> {
     Ok(gray.data_bytes()?.to_vec())
 }
 
+/// That the detector gave one descriptor per keypoint, in a continuous matrix of the shape the
+/// wire encoding expects (`wire::descriptor_shape`), or none at all.
+fn check_descriptors(d: &Mat, keypoints: usize, detector: Detector) -> Result<(), EstimateError> {
+    let (float, cols) = wire::descriptor_shape(detector);
+    let typ = if float { core::CV_32F } else { core::CV_8U };
+    let rows = usize::try_from(d.rows()).unwrap_or(0);
+    let empty = keypoints == 0 && rows == 0;
+    if empty
+        || (rows == keypoints && d.cols() as usize == cols && d.typ() == typ && d.is_continuous())
+    {
+        return Ok(());
+    }
+    Err(cv("checking the descriptors")(opencv::Error::new(
+        core::StsBadSize,
+        format!(
+            "{detector} gave {keypoints} keypoints and a {}x{} descriptor matrix of type {}, expected {keypoints}x{cols} of type {typ}",
+            d.rows(),
+            d.cols(),
+            d.typ()
+        ),
+    )))
+}
+
 /// Refines points in place with `cornerSubPix`; points that move more than 1 px are kept.
-fn refine_subpixel(f: &Features, points: &mut [Point2f]) -> Result<(), EstimateError> {
-    let mat = Mat::new_rows_cols_with_data(f.height, f.width, &f.gray)
-        .map_err(cv("wrapping the frame"))?;
+fn refine_subpixel(
+    f: &Features,
+    frame: Frame,
+    points: &mut [Point2f],
+) -> Result<(), EstimateError> {
+    let gray = f.gray.as_deref().ok_or(EstimateError::NoPixels { frame })?;
+    let mat =
+        Mat::new_rows_cols_with_data(f.height, f.width, gray).map_err(cv("wrapping the frame"))?;
     let mut refined: Vector<Point2f> = points.iter().copied().collect();
     let criteria =
         core::TermCriteria::new(core::TermCriteria_COUNT + core::TermCriteria_EPS, 20, 0.01)
