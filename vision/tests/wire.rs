@@ -51,10 +51,32 @@ fn assert_identical(
             ] {
                 assert_eq!(x.to_bits(), y.to_bits(), "{what}: {name} {x} vs {y}");
             }
-            assert_eq!(a.diagnostics, b.diagnostics, "{what}: diagnostics");
+            let counts = |e: &RelativeEstimate| {
+                let d = &e.diagnostics;
+                (
+                    d.keypoints_pred,
+                    d.keypoints_cur,
+                    d.matches,
+                    d.inliers,
+                    d.model,
+                )
+            };
+            assert_eq!(
+                counts(a),
+                counts(b),
+                "{what}: (keypoints pred, keypoints cur, matches, inliers, model)"
+            );
+            assert!(
+                a.diagnostics == b.diagnostics,
+                "{what}: diagnostics differ (matrix, score ratio or inlier pixels)"
+            );
         }
         (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "{what}: errors"),
-        (a, b) => panic!("{what}: from the frames {a:?} but from the sent features {b:?}"),
+        (a, b) => panic!(
+            "{what}: from the frames {:?} but from the sent features {:?}",
+            a.as_ref().map(|e| (e.dx, e.dy)),
+            b.as_ref().map(|e| (e.dx, e.dy))
+        ),
     }
 }
 
@@ -151,6 +173,10 @@ fn compare(env: &Environment, detector: Detector, matcher: Matcher) -> usize {
         // ... and the follower's decodes and matches with its own frame's features.
         let received = Features::decode(&packet).unwrap_or_else(|e| panic!("{what}: {e}"));
         assert!(!received.has_pixels());
+        assert!(
+            received.encode() == packet,
+            "{what}: the decoded features encode to other bytes"
+        );
         let mut follower = Pipeline::new(&options).expect("follower pipeline");
         let own = follower.features(cur.view()).expect("own features");
         let from_sent = follower.estimate_with_attitudes(
@@ -427,22 +453,30 @@ fn header_fields_that_are_wrong_are_named() {
     );
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
-
-    /// Every proper prefix of a packet is a truncation, reported at the end of the prefix.
-    #[test]
-    fn every_prefix_of_a_packet_is_reported_truncated(cut in 0usize..1_000_000) {
-        let good = real_packet();
-        let k = cut % good.len();
+/// Every proper prefix of a packet, all of them, is a truncation reported at the end of the
+/// prefix, inside the field it cuts.
+#[test]
+fn every_prefix_of_a_packet_is_reported_truncated() {
+    let good = real_packet();
+    assert!(Features::decode(good).is_ok());
+    for k in 0..good.len() {
         match Features::decode(&good[..k]) {
-            Err(DecodeError::Truncated { len, offset, needed, .. }) => {
-                prop_assert_eq!(len, k);
-                prop_assert!(offset <= k && offset + needed > k);
+            Err(DecodeError::Truncated {
+                len,
+                offset,
+                needed,
+                ..
+            }) => {
+                assert_eq!(len, k);
+                assert!(offset <= k && offset + needed > k, "prefix of {k} bytes");
             }
-            other => prop_assert!(false, "prefix of {} bytes: {:?}", k, other),
+            other => panic!("prefix of {k} of {} bytes: {other:?}", good.len()),
         }
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
 
     /// Garbled packets never panic; when one still decodes, it is a packet in its own right:
     /// encoding and decoding it again gives the same bytes and keypoint count.

@@ -381,7 +381,7 @@ impl Features {
         let cols = expected_cols;
         // The lengths before any allocation: a hostile count cannot make us allocate more than
         // the packet holds.
-        let point_bytes = n.checked_mul(8).unwrap_or(usize::MAX);
+        let point_bytes = n.saturating_mul(8);
         let point_at = r.at;
         let raw_points = r.take("keypoints", point_bytes)?;
         let descriptor_bytes = n
