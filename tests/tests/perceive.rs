@@ -176,3 +176,69 @@ fn perceive_with_the_cameras_attitudes_undoes_the_tilt_of_rendered_frames() {
         o.stderr
     );
 }
+
+/// `--wire-bytes`: what a round between two hosts would send instead of the predecessor's
+/// frame. On rendered frames the packet is `28 + 40·n` bytes for ORB's `n` keypoints (the
+/// layout of `vision::pipeline::wire`), a small part of the 921,600-byte frame, and the estimate
+/// from the decoded packet is the frames' own, bit for bit.
+#[test]
+fn wire_bytes_reports_the_feature_packet_against_the_frame_and_the_same_estimate() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    for (env, detector, per_keypoint) in [
+        ("neighborhood", "orb", 40),
+        ("karst", "orb", 40),
+        ("mountains", "akaze", 69),
+    ] {
+        let (pred, cur) = (
+            tmp.path().join(format!("{env}-pred.png")),
+            tmp.path().join(format!("{env}-cur.png")),
+        );
+        let (pred_s, cur_s) = (pred.to_str().expect("utf-8"), cur.to_str().expect("utf-8"));
+        for (x, y, out) in [("0", "0", pred_s), ("4", "3", cur_s)] {
+            let args = ["render", "--env", env, "--x", x, "--y", y, "--output", out];
+            let o = run(&bin("swarm"), &args, LIMIT);
+            assert!(o.status.success(), "swarm {args:?}: {}", o.stderr);
+        }
+        let args = [
+            "perceive",
+            pred_s,
+            cur_s,
+            "--altitude",
+            "12",
+            "--detector",
+            detector,
+            "--wire-bytes",
+            "--json",
+        ];
+        let o = run(&bin("swarm"), &args, LIMIT);
+        assert!(o.status.success(), "swarm {args:?}: {}", o.stderr);
+        let v: serde_json::Value = serde_json::from_str(&o.stdout).expect("JSON");
+        let w = &v["wire"];
+        let n = w["keypoints"].as_u64().expect("keypoints");
+        assert_eq!(n, v["diagnostics"]["keypoints_pred"].as_u64().expect("kp"));
+        assert_eq!(
+            w["packet_bytes"].as_u64(),
+            Some(28 + per_keypoint * n),
+            "{env}: {w}"
+        );
+        assert_eq!(w["frame_bytes"].as_u64(), Some(640 * 480 * 3), "{env}: {w}");
+        assert!(
+            w["packet_bytes"].as_u64().expect("bytes") * 5 < 640 * 480 * 3,
+            "{env}: {w}"
+        );
+        assert_eq!(w["same_estimate"], true, "{env} {detector}: {w}");
+
+        let text = run(&bin("swarm"), &args[..args.len() - 1], LIMIT);
+        assert!(text.status.success(), "{}", text.stderr);
+        assert!(
+            text.stdout.contains(&format!(
+                "wire: the predecessor's {n} features are {} bytes against its 921600-byte frame",
+                w["packet_bytes"]
+            )) && text
+                .stdout
+                .contains("estimate from the decoded packet identical"),
+            "{}",
+            text.stdout
+        );
+    }
+}

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use vision::{Attitude, Attitudes, Camera, Headings, Image, Pipeline, PipelineOptions};
+use vision::{Attitude, Attitudes, Camera, Features, Headings, Image, Pipeline, PipelineOptions};
 
 use super::CommandResult;
 
@@ -61,6 +61,66 @@ pub struct PerceiveArgs {
     /// Write the two frames side by side with the inlier matches drawn.
     #[arg(long)]
     pub draw: Option<PathBuf>,
+    /// Also report what a round between two hosts would send instead of the predecessor's
+    /// frame: the bytes of its encoded features (`Features::encode`) against the raw RGB
+    /// frame, and whether the estimate from the decoded packet is the same, bit for bit.
+    #[arg(long)]
+    pub wire_bytes: bool,
+}
+
+/// What `--wire-bytes` measured.
+struct Wire {
+    keypoints: usize,
+    packet_bytes: usize,
+    frame_bytes: usize,
+    same_estimate: bool,
+}
+
+impl Wire {
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "keypoints": self.keypoints,
+            "packet_bytes": self.packet_bytes,
+            "frame_bytes": self.frame_bytes,
+            "same_estimate": self.same_estimate,
+        })
+    }
+}
+
+/// Encodes the predecessor's features as its host would send them, decodes them as the
+/// follower's host would, and estimates from them.
+fn wire(
+    pipeline: &mut Pipeline,
+    pred: &Image,
+    cur: &Image,
+    inputs: (&Camera, f64, Headings, Attitudes),
+    from_frames: &vision::RelativeEstimate,
+) -> anyhow::Result<Wire> {
+    let (camera, altitude, headings, attitudes) = inputs;
+    let packet = pipeline
+        .features(pred.view())
+        .context("detecting the predecessor's features")?
+        .encode();
+    let sent = Features::decode(&packet).context("decoding the predecessor's feature packet")?;
+    let own = pipeline
+        .features(cur.view())
+        .context("detecting the current frame's features")?;
+    let same_estimate = match pipeline
+        .estimate_with_attitudes(&sent, &own, camera, altitude, headings, attitudes)
+    {
+        Ok(e) => {
+            e.dx.to_bits() == from_frames.dx.to_bits()
+                && e.dy.to_bits() == from_frames.dy.to_bits()
+                && e.diagnostics == from_frames.diagnostics
+        }
+        Err(_) => false,
+    };
+    Ok(Wire {
+        keypoints: sent.len(),
+        packet_bytes: packet.len(),
+        frame_bytes: camera.rgb_len(),
+        same_estimate,
+    })
 }
 
 /// The cameras' attitudes given by `--{pred,cur}-{roll,pitch}-deg`, or `None` when all four
@@ -145,6 +205,17 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
             .save(path)
             .with_context(|| format!("writing {}", path.display()))?;
     }
+    let wire = if args.wire_bytes {
+        let inputs = (
+            &camera,
+            args.altitude,
+            headings,
+            attitudes.unwrap_or(Attitudes::LEVEL),
+        );
+        Some(wire(&mut pipeline, &pred, &cur, inputs, &estimate)?)
+    } else {
+        None
+    };
     let d = &estimate.diagnostics;
     if args.json {
         let mut value = serde_json::to_value(&estimate).context("serialising the estimate")?;
@@ -163,6 +234,9 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
                     "cur": { "roll": a.cur.roll_rad.to_degrees(), "pitch": a.cur.pitch_rad.to_degrees() },
                 }),
             );
+        }
+        if let (Some(obj), Some(w)) = (value.as_object_mut(), &wire) {
+            obj.insert("wire".into(), w.json());
         }
         println!(
             "{}",
@@ -190,6 +264,20 @@ pub fn run(args: &PerceiveArgs) -> CommandResult {
         );
         if let Some(rejected) = &d.rejected {
             println!("fallback: {rejected}, so the {} was used", d.model);
+        }
+        if let Some(w) = &wire {
+            println!(
+                "wire: the predecessor's {} features are {} bytes against its {}-byte frame ({:.1} %); estimate from the decoded packet {}",
+                w.keypoints,
+                w.packet_bytes,
+                w.frame_bytes,
+                100.0 * w.packet_bytes as f64 / w.frame_bytes as f64,
+                if w.same_estimate {
+                    "identical"
+                } else {
+                    "DIFFERENT"
+                }
+            );
         }
     }
     Ok(ExitCode::SUCCESS)
