@@ -16,6 +16,8 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+/// The `async` schedule: per-follower Poisson clocks, locks and contention, in continuous time.
+pub mod asynchronous;
 /// Perception-contract inference from calibration samples.
 pub mod contract;
 /// Capture skew inside the perception contract: the largest change of a relative position.
