@@ -111,7 +111,8 @@ pub struct BenchArgs {
     #[arg(long)]
     pub quiet: bool,
     /// Instead of the step study: flight time to converge (simulated seconds in the air) and
-    /// gossip steps against N for these schedules, comma-separated (`sequential,parallel`),
+    /// gossip steps against N for these schedules, comma-separated
+    /// (`sequential,parallel,async`),
     /// `--trials` trials per size from the `inside` distribution; writes `flight.csv`,
     /// `flight.json`, `flight.png` and `flight.svg`.
     #[arg(long, value_delimiter = ',', value_name = "SCHEDULES")]
@@ -439,10 +440,11 @@ fn run_flight(
             let row = pool.install(|| flight_row(&inst, schedule, args.trials, seed, b));
             if !args.quiet {
                 eprintln!(
-                    "N = {n:>5} {:<10} {:>12.1} s flight, {:>12.1} steps ({:.1} s)",
+                    "N = {n:>5} {:<10} {:>12.1} s flight, {:>12.1} steps, {:>10.1} dropped ticks ({:.1} s)",
                     schedule.name(),
                     row.mean_flight_s,
                     row.mean_steps,
+                    row.mean_contention,
                     t0.elapsed().as_secs_f64()
                 );
             }
@@ -470,13 +472,16 @@ fn run_flight(
             "flight_s": "sum over rounds of the longest straight path any drone flies in the round (a drone behind a mover follows it) over swarm.speed_mps; exact perception, move_from = cell",
             "steps": "pair updates until the cells reach the targets",
             "initial": "the inside distribution, the same trial seeds for every schedule",
-            "factor": "mean sequential flight time / mean parallel flight time at the same N",
+            "async": "every follower's Poisson clock (run.tick_hz, seeded per follower by controller::asynchronous::clock_seed(trial seed, i)) starts a gossip of (i, i+1) unless one of the two is held; the cells change at the start, both agents are held for the longest path of the two movers over swarm.speed_mps; flight_s = when the cells equal the targets and no motion is in flight; contention = dropped ticks",
+            "factor": "mean sequential flight time / mean flight time of the row's schedule at the same N (factors: parallel, factors_async: async)",
         },
+        "tick_hz": s.run.tick_hz,
         "trials": args.trials,
         "threads": threads,
         "elapsed_s": elapsed,
         "fits": fits,
         "factors": crate::bench::flight::flight_factors(&rows),
+        "factors_async": crate::bench::flight::flight_factors_of(&rows, controller::Schedule::Async),
         "rows": rows,
     });
     write_json(&json_path, &doc)?;
