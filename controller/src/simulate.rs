@@ -215,7 +215,9 @@ impl Simulator {
     pub fn run_trial_rounds(&self, seed: u64) -> (Outcome, u64, Option<u64>) {
         match self.schedule {
             // Without flight times (z-space only) async gossips are instantaneous, and then the
-            // clocks' embedded chain is the sequential one.
+            // clocks' embedded chain is the sequential one. `swarm simulate --schedule async`
+            // times the gossips with the scenario's geometry instead (the orchestrator's
+            // `bench::flight::async_trial`, on `controller::asynchronous::AsyncClocks`).
             Schedule::Sequential | Schedule::Async => {
                 let (o, s) = self.run_trial(seed);
                 (o, s, None)
@@ -368,6 +370,20 @@ impl Simulator {
             })
             .collect();
         summarize(seed, self.max_steps, self.schedule, results)
+    }
+}
+
+impl SimulationReport {
+    /// The report of `trials` run elsewhere (e.g. `async` trials timed with the scenario's
+    /// geometry by the orchestrator), with the statistics computed as [`Simulator::simulate`]
+    /// computes them.
+    pub fn from_trials(
+        seed: u64,
+        max_steps: u64,
+        schedule: Schedule,
+        trials: Vec<Trial>,
+    ) -> SimulationReport {
+        summarize(seed, max_steps, schedule, trials)
     }
 }
 

@@ -622,3 +622,96 @@ fn simulate_and_verify_take_the_parallel_schedule_and_a_bad_schedule_names_the_k
         "{e}"
     );
 }
+
+/// Sum over `v["trials"]` of the field `key`.
+fn trial_sum(v: &serde_json::Value, key: &str) -> f64 {
+    v["trials"]
+        .as_array()
+        .expect("trials")
+        .iter()
+        .map(|t| {
+            t[key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("trial without {key}: {t}"))
+        })
+        .sum()
+}
+
+#[test]
+fn simulate_async_reports_contention_and_flight_time_and_the_tick_rate_sets_the_contention() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = |p: &str, extra: &[&str]| {
+        let mut args = vec!["simulate", p, "--json", "--seed", "5"];
+        args.extend_from_slice(extra);
+        let out = swarm(&args);
+        assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+        json(&out)
+    };
+    let default = example("default.toml");
+    let a = run(&default, &["--schedule", "async", "--trials", "300"]);
+    assert_eq!(a["schedule"], "async");
+    assert_eq!(a["seed"], 5);
+    assert_eq!(a["tick_hz"], 2.0);
+    assert_eq!(a["outcomes"]["target"], 300, "{}", a["outcomes"]);
+    let trials = a["trials"].as_array().expect("trials");
+    for t in trials {
+        let (steps, moves) = (t["steps"].as_u64(), t["moves"].as_u64());
+        assert!(moves <= steps && moves > Some(0), "{t}");
+        assert!(t["flight_s"].as_f64().is_some_and(|f| f > 0.0), "{t}");
+        assert!(t["contention"].as_u64().is_some(), "{t}");
+    }
+    let mean = |key: &str| trial_sum(&a, key) / 300.0;
+    assert!(
+        (a["mean_contention"].as_f64().expect("mean_contention") - mean("contention")).abs() < 1e-9
+    );
+    assert!(
+        (a["mean_flight_s_to_target"].as_f64().expect("flight") - mean("flight_s")).abs() < 1e-9
+    );
+    // Reproducible from the seed: the same trials again.
+    let again = run(&default, &["--schedule", "async", "--trials", "300"]);
+    assert_eq!(a["trials"], again["trials"]);
+
+    // A slow clock (0.01 Hz against gossips of ~0.1 s): almost no contention, much more time
+    // in the air (waiting for ticks), and the steps of the sequential chain.
+    let slow = dir.path().join("slow.toml");
+    let text = std::fs::read_to_string(&default)
+        .expect("default.toml")
+        .replace("[run]\n", "[run]\ntick_hz = 0.01\n");
+    std::fs::write(&slow, text).expect("write");
+    let slow = slow.display().to_string();
+    let s = run(&slow, &["--schedule", "async", "--trials", "2000"]);
+    assert_eq!(s["tick_hz"], 0.01);
+    let frac = |v: &serde_json::Value| {
+        let c = trial_sum(v, "contention");
+        c / (c + trial_sum(v, "steps"))
+    };
+    // Measured: 46 % of the ticks dropped at 2 Hz, under 1 % at 0.01 Hz.
+    assert!(
+        frac(&a) > 0.2 && frac(&s) < 0.02,
+        "{} {}",
+        frac(&a),
+        frac(&s)
+    );
+    assert!(
+        s["mean_flight_s"].as_f64().expect("slow")
+            > 20.0 * a["mean_flight_s"].as_f64().expect("fast")
+    );
+    let q = run(&slow, &["--schedule", "sequential", "--trials", "2000"]);
+    let se = |v: &serde_json::Value| v["std_steps"].as_f64().expect("std") / 2000f64.sqrt();
+    let (ms, mq) = (
+        s["mean_steps"].as_f64().expect("async"),
+        q["mean_steps"].as_f64().expect("sequential"),
+    );
+    let tol = 4.5 * (se(&s).powi(2) + se(&q).powi(2)).sqrt();
+    assert!(
+        (ms - mq).abs() < tol,
+        "async {ms}, sequential {mq}, tolerance {tol}"
+    );
+
+    // A bad tick rate names the key.
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[run]\nschedule = \"async\"\ntick_hz = 0\n").expect("write");
+    let out = swarm(&["simulate", &bad.display().to_string()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("run.tick_hz = 0"), "{}", stderr(&out));
+}

@@ -1,13 +1,23 @@
 //! `swarm simulate [SCENARIO.toml] [--trials K] [--seed S] [--max-steps B] [--threads T]
 //! [--json]`: many seeded trials of the quantized formation (the z-system) in-process.
 //!
+//! Under `--schedule async` the trials run on cells with the scenario's geometry
+//! ([`crate::bench::flight::async_trial`]): every follower's seeded Poisson clock (rate
+//! `run.tick_hz`) starts gossips, each holding its pair for the longest path of its two movers
+//! over `swarm.speed_mps`; the report adds the dropped ticks (contention) and the flight time to
+//! converge of every trial.
+//!
 //! Exit code 0 after a run (whatever the outcomes), 2 on bad input.
 
 use super::CommandResult;
 use super::check::{check_scenario_json, load, merge, scenario_text};
+use crate::bench::flight::{AsyncTrial, async_trial};
+use crate::scenario::Scenario;
 use anyhow::Context;
-use controller::simulate::{SimulationReport, Simulator};
+use controller::simulate::{SimulationReport, Simulator, Trial};
 use controller::zsystem::{ZState, ZSystem};
+use controller::{Outcome, Schedule, trial_seed};
+use rayon::prelude::*;
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -32,8 +42,9 @@ pub struct SimulateArgs {
     /// Print one JSON object (stable field names, see the README) instead of the report.
     #[arg(long)]
     pub json: bool,
-    /// Which pairs gossip in one round: `sequential` (one pair) or `parallel` (a seeded random
-    /// set of pairs three or more apart) [default: the scenario's `run.schedule`].
+    /// Which pairs gossip: `sequential` (one pair per round), `parallel` (a seeded random set of
+    /// pairs three or more apart per round) or `async` (per-follower Poisson clocks, timed by
+    /// the scenario's geometry) [default: the scenario's `run.schedule`].
     #[arg(long, value_name = "SCHEDULE")]
     pub schedule: Option<controller::Schedule>,
 }
@@ -69,7 +80,13 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
     let threads = pool.current_num_threads();
     let started = std::time::Instant::now();
     let cpu_before = process_cpu_seconds();
-    let report = pool.install(|| sim.simulate(args.trials, seed));
+    let schedule = args.schedule.unwrap_or(s.run.schedule);
+    let (report, asynchronous) = if schedule == Schedule::Async {
+        let (r, a) = pool.install(|| simulate_async(&s, args.trials, seed, max_steps))?;
+        (r, Some(a))
+    } else {
+        (pool.install(|| sim.simulate(args.trials, seed)), None)
+    };
     let elapsed = started.elapsed().as_secs_f64();
     // CPU time of every thread of the process (the pool is still alive): speed per core that
     // does not depend on how busy the machine is.
@@ -93,6 +110,9 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
     if args.json {
         let mut v = check_scenario_json(&s);
         merge(&mut v, report_json(&report, elapsed, sps, threads));
+        if let Some(a) = &asynchronous {
+            merge(&mut v, async_json(a, &report));
+        }
         merge(
             &mut v,
             json!({
@@ -107,6 +127,9 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
     } else {
         print!("{}", scenario_text(&s));
         print!("{}", report_text(&report, elapsed, sps, threads));
+        if let Some(a) = &asynchronous {
+            print!("{}", async_text(a));
+        }
         if let Some(c) = cpu {
             println!(
                 "cpu        {c:.3} s of CPU time: {:.3e} steps per CPU-second (per core)",
@@ -115,6 +138,123 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The `async` trials' timing: per trial (index = trial) its dropped ticks and flight time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AsyncSummary {
+    /// `run.tick_hz`.
+    pub tick_hz: f64,
+    /// Every trial's result.
+    pub trials: Vec<AsyncTrial>,
+}
+
+impl AsyncSummary {
+    /// Mean dropped ticks over all trials.
+    pub fn mean_contention(&self) -> f64 {
+        self.mean(|t| t.contention as f64, |_| true).unwrap_or(0.0)
+    }
+
+    /// Mean flight time over the trials that reached the target.
+    pub fn mean_flight_s_to_target(&self) -> Option<f64> {
+        self.mean(|t| t.flight_s, |t| t.outcome == Outcome::Target)
+    }
+
+    /// Mean flight time over all trials.
+    pub fn mean_flight_s(&self) -> f64 {
+        self.mean(|t| t.flight_s, |_| true).unwrap_or(0.0)
+    }
+
+    fn mean(&self, f: fn(&AsyncTrial) -> f64, keep: fn(&AsyncTrial) -> bool) -> Option<f64> {
+        let xs: Vec<f64> = self.trials.iter().filter(|t| keep(t)).map(f).collect();
+        (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
+    }
+}
+
+/// `trials` trials of the `async` schedule from the scenario's initial cells: trial `t`'s
+/// clocks are seeded with `trial_seed(seed, t)` (follower `i`'s clock with
+/// `controller::asynchronous::clock_seed(trial_seed(seed, t), i)`).
+pub fn simulate_async(
+    s: &Scenario,
+    trials: usize,
+    seed: u64,
+    max_steps: u64,
+) -> anyhow::Result<(SimulationReport, AsyncSummary)> {
+    let targets = s.target_cells();
+    let results: Vec<(u64, AsyncTrial)> = (0..trials)
+        .into_par_iter()
+        .map(|t| {
+            let ts = trial_seed(seed, t);
+            async_trial(s, s.initial.cells.clone(), &targets, ts, max_steps, true).map(|r| (ts, r))
+        })
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{}: the async schedule", s.origin))?;
+    let report = SimulationReport::from_trials(
+        seed,
+        max_steps,
+        Schedule::Async,
+        results
+            .iter()
+            .enumerate()
+            .map(|(t, (ts, r))| Trial {
+                trial: t,
+                seed: *ts,
+                outcome: r.outcome,
+                steps: r.steps,
+                rounds: None,
+            })
+            .collect(),
+    );
+    Ok((
+        report,
+        AsyncSummary {
+            tick_hz: s.run.tick_hz,
+            trials: results.into_iter().map(|r| r.1).collect(),
+        },
+    ))
+}
+
+fn async_json(a: &AsyncSummary, r: &SimulationReport) -> serde_json::Value {
+    json!({
+        "tick_hz": a.tick_hz,
+        "mean_contention": a.mean_contention(),
+        "mean_flight_s": a.mean_flight_s(),
+        "mean_flight_s_to_target": a.mean_flight_s_to_target(),
+        "clocks": "follower i's Poisson clock: Xoshiro256++ seeded with controller::asynchronous::clock_seed(trial seed, i), exponential gaps of mean 1/tick_hz; a tick whose follower or partner is held is dropped (contention)",
+        "trials": r.trials.iter().zip(&a.trials).map(|(t, x)| json!({
+            "trial": t.trial,
+            "seed": t.seed,
+            "outcome": t.outcome.name(),
+            "steps": t.steps,
+            "rounds": t.rounds,
+            "contention": x.contention,
+            "moves": x.moves,
+            "flight_s": x.flight_s,
+        })).collect::<Vec<_>>(),
+    })
+}
+
+fn async_text(a: &AsyncSummary) -> String {
+    let k = a.trials.len().max(1) as f64;
+    let ticks: f64 = a
+        .trials
+        .iter()
+        .map(|t| (t.steps + t.contention) as f64)
+        .sum::<f64>()
+        / k;
+    format!(
+        "async      clocks at {} Hz per follower: {:.2} dropped ticks per trial ({:.1} % of the ticks: contention)\nflight     mean {:.2} s in the air to the target ({}), {:.2} s over all trials\n",
+        a.tick_hz,
+        a.mean_contention(),
+        100.0 * a.mean_contention() / ticks.max(f64::MIN_POSITIVE),
+        a.mean_flight_s_to_target().unwrap_or(0.0),
+        if a.mean_flight_s_to_target().is_some() {
+            "trials that reached it"
+        } else {
+            "none did"
+        },
+        a.mean_flight_s()
+    )
 }
 
 /// Total CPU time of all threads of this process, seconds, from `/proc/self/task/*/schedstat`
