@@ -283,3 +283,77 @@ fn the_schedule_study_writes_flight_time_and_steps_per_schedule_with_the_factor(
         );
     }
 }
+
+#[test]
+fn the_schedule_study_runs_async_beside_the_others_and_every_schedule_reaches_1024() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("flight3");
+    let f = bench(
+        &out,
+        &[
+            "--schedule",
+            "sequential,parallel,async",
+            "--n",
+            "4,24",
+            "--trials",
+            "6",
+            "--seed",
+            "5",
+        ],
+    );
+    assert!(f.status.success(), "stderr:\n{}", f.stderr);
+    let rows = read_csv(&out.join("flight.csv"));
+    let get = |n: &str, s: &str| {
+        rows.iter()
+            .find(|r| r["n"] == n && r["schedule"] == s)
+            .unwrap_or_else(|| panic!("no row N = {n} {s}: {rows:?}"))
+    };
+    for n in ["4", "24"] {
+        let a = get(n, "async");
+        assert_eq!(a["converged"], "6", "{a:?}");
+        // No rounds, dropped ticks counted, factor = sequential / async flight time.
+        assert_eq!(a["mean_rounds"], "", "{a:?}");
+        assert!(num(a, "mean_contention") > 0.0, "{a:?}");
+        let expect = num(get(n, "sequential"), "mean_flight_s") / num(a, "mean_flight_s");
+        assert!((num(a, "factor") - expect).abs() < 1e-3, "{a:?}");
+        assert_eq!(get(n, "sequential")["mean_contention"], "0.000");
+    }
+    // 24 followers: async flies less than sequential.
+    assert!(num(get("24", "async"), "factor") > 1.0, "{rows:?}");
+    let j = json_file(&out.join("flight.json"));
+    assert_eq!(j["fits"].as_array().map(Vec::len), Some(3), "{j:#}");
+    assert_eq!(
+        j["factors_async"].as_array().map(Vec::len),
+        Some(2),
+        "{j:#}"
+    );
+    assert_eq!(j["tick_hz"], 2.0);
+    assert!(f.stdout.contains("fitted slope (async)"), "{}", f.stdout);
+
+    // N = 1024 with every schedule, on a budget of 5000 steps (convergence takes ~4e8).
+    let big = dir.path().join("flight1024");
+    let f = bench(
+        &big,
+        &[
+            "--schedule",
+            "sequential,parallel,async",
+            "--n",
+            "1024",
+            "--trials",
+            "1",
+            "--max-steps",
+            "5000",
+        ],
+    );
+    assert!(f.status.success(), "stderr:\n{}", f.stderr);
+    let rows = read_csv(&big.join("flight.csv"));
+    assert_eq!(rows.len(), 3, "{rows:?}");
+    for r in &rows {
+        assert_eq!(r["n"], "1024");
+        assert_eq!(r["converged"], "0", "{r:?}");
+        assert!(
+            num(r, "mean_steps") >= 5000.0 && num(r, "mean_flight_s") > 0.0,
+            "{r:?}"
+        );
+    }
+}
