@@ -715,3 +715,43 @@ fn simulate_async_reports_contention_and_flight_time_and_the_tick_rate_sets_the_
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("run.tick_hz = 0"), "{}", stderr(&out));
 }
+
+#[test]
+fn verify_async_reports_the_sequential_chain_and_says_so() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let text = "name = \"asy\"\nseed = 3\n[swarm]\nfollowers = 6\n[initial]\nkind = \"explicit\"\nz_radial = [2, -1, -2, 0, 2, -1]\nz_angular = [1, 0, 0, 15, 0, 0]\n[run]\nschedule = \"async\"\n";
+    let path = dir.path().join("asy.toml");
+    std::fs::write(&path, text).expect("write");
+    let p = path.display().to_string();
+    let a = json(&swarm(&["verify", &p, "--json"]));
+    let s = json(&swarm(&[
+        "verify",
+        &p,
+        "--json",
+        "--schedule",
+        "sequential",
+    ]));
+    assert_eq!(a["schedule"], "async");
+    assert_eq!(s["schedule"], "sequential");
+    assert!(
+        a["expected_steps"].as_f64().is_some_and(|e| e > 0.0),
+        "{a:#}"
+    );
+    assert_eq!(a["expected_steps"], s["expected_steps"]);
+    assert_eq!(a["expected_rounds"], serde_json::Value::Null);
+    assert!(
+        a["chain"]
+            .as_str()
+            .is_some_and(|c| c.starts_with("the sequential chain")),
+        "{a:#}"
+    );
+    let out = swarm(&["verify", &p]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("schedule   async: the sequential chain"),
+        "{text}"
+    );
+    // The sequential report stays as it was: no schedule line.
+    let out = swarm(&["verify", &p, "--schedule", "sequential"]);
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("schedule   "));
+}

@@ -33,8 +33,9 @@ pub struct VerifyArgs {
     /// verdict of `swarm check` (the scenario gives the quantizer, targets and safety).
     #[arg(long, value_name = "R")]
     pub r#box: Option<i64>,
-    /// Which pairs gossip in one round: `sequential` (one pair) or `parallel` (a seeded random
-    /// set of pairs three or more apart) [default: the scenario's `run.schedule`].
+    /// Which pairs gossip in one round: `sequential` (one pair), `parallel` (a seeded random
+    /// set of pairs three or more apart) or `async` (verified as its embedded chain, the
+    /// sequential one: docs/model.md §5) [default: the scenario's `run.schedule`].
     #[arg(long, value_name = "SCHEDULE")]
     pub schedule: Option<controller::Schedule>,
 }
@@ -47,6 +48,7 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
     }
     let targets = s.target_cells();
     let initial = ZState::from_cells(&s.quantizer, &s.initial.cells, &targets);
+    let schedule = args.schedule.unwrap_or(s.run.schedule);
     let started = std::time::Instant::now();
     let report = verify(&VerifyProblem {
         system: ZSystem::new(s.omega, s.angle_update, s.quantizer.sectors()),
@@ -56,7 +58,7 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
         targets: &targets,
         initial: vec![initial],
         max_states: args.max_states,
-        schedule: args.schedule.unwrap_or(s.run.schedule),
+        schedule,
     })
     .with_context(|| format!("{}: exact verification", s.origin))?;
     let elapsed = started.elapsed().as_secs_f64();
@@ -71,6 +73,8 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
                 "theorem3_bound_steps": check.theorem3.bound_steps,
                 "theorem3_proven_bound_steps": check.theorem3.proven_bound_steps,
                 "within_proven_bound": report.expected_steps.map(|e| e <= check.theorem3.proven_bound_steps),
+                "schedule": schedule.name(),
+                "chain": chain_of(schedule),
             }),
         );
         println!(
@@ -79,6 +83,9 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
         );
     } else {
         print!("{}", scenario_text(&s));
+        if schedule == controller::Schedule::Async {
+            println!("schedule   {}: {}", schedule.name(), chain_of(schedule));
+        }
         print!("{}", report_text(&report, elapsed));
         println!("check      verdict {}", check.verdict.name());
         print!("{}", theorem3_text(&check.theorem3));
@@ -99,6 +106,21 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
     } else {
         ExitCode::from(1)
     })
+}
+
+/// Which chain the verifier explores under `schedule`.
+fn chain_of(schedule: controller::Schedule) -> &'static str {
+    match schedule {
+        controller::Schedule::Sequential => {
+            "the sequential chain (one uniformly random pair per step)"
+        }
+        controller::Schedule::Parallel => {
+            "the parallel chain (each round a drawn set of pairs, with its exact probability)"
+        }
+        controller::Schedule::Async => {
+            "the sequential chain: every async update is one pair's sequential step, and with instantaneous gossips the Poisson clocks' embedded chain is the uniform pair choice; E[steps] counts updates, not dropped ticks or time (docs/model.md §5)"
+        }
+    }
 }
 
 /// `--box R`: every state of the box, each compared with the theorem checks.
