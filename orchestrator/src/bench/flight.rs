@@ -418,10 +418,10 @@ pub fn flight_table(rows: &[FlightRow], fits: &[FlightFit]) -> String {
 }
 
 /// `flight.csv` (`factor`: sequential flight time over the row's; `mean_rounds` empty under
-/// `async`).
+/// `async`; `mean_moves`: pair updates that changed a cell).
 pub fn flight_csv(rows: &[FlightRow]) -> String {
     let mut o = String::from(
-        "n,schedule,trials,converged,mean_steps,mean_rounds,mean_flight_s,factor,mean_contention\n",
+        "n,schedule,trials,converged,mean_steps,mean_rounds,mean_flight_s,factor,mean_contention,mean_moves\n",
     );
     for r in rows {
         let factor = factor_of(rows, r)
@@ -429,7 +429,7 @@ pub fn flight_csv(rows: &[FlightRow]) -> String {
             .unwrap_or_default();
         let rounds = r.mean_rounds.map(|x| format!("{x:.3}")).unwrap_or_default();
         o.push_str(&format!(
-            "{},{},{},{},{:.3},{},{:.3},{},{:.3}\n",
+            "{},{},{},{},{:.3},{},{:.3},{},{:.3},{:.3}\n",
             r.n,
             r.schedule.name(),
             r.trials,
@@ -438,7 +438,8 @@ pub fn flight_csv(rows: &[FlightRow]) -> String {
             rounds,
             r.mean_flight_s,
             factor,
-            r.mean_contention
+            r.mean_contention,
+            r.mean_moves
         ));
     }
     o

@@ -459,8 +459,13 @@ fn run_flight(
     std::fs::write(&csv, flight_csv(&rows))
         .with_context(|| format!("cannot write {}", csv.display()))?;
     let s = &source.base;
+    let clocks = if schedules.contains(&controller::Schedule::Async) {
+        format!(", async clocks {} Hz", s.run.tick_hz)
+    } else {
+        String::new()
+    };
     let title = format!(
-        "{}: flight time and gossip steps to converge vs N ({} trials/size, seed {seed}, {} m/s)",
+        "{}: flight time and gossip steps to converge vs N ({} trials/size, seed {seed}, {} m/s{clocks})",
         s.name, args.trials, s.swarm.speed_mps
     );
     flight_plot(&png, &svg, &title, &rows, &fits)?;
