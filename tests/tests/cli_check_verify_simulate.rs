@@ -755,3 +755,42 @@ fn verify_async_reports_the_sequential_chain_and_says_so() {
     let out = swarm(&["verify", &p, "--schedule", "sequential"]);
     assert!(!String::from_utf8_lossy(&out.stdout).contains("schedule   "));
 }
+
+#[test]
+fn simulate_async_takes_a_swarm_of_1024_followers() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let text = std::fs::read_to_string(example("default.toml"))
+        .expect("default.toml")
+        .replace("followers = 8", "followers = 1024");
+    let path = dir.path().join("big.toml");
+    std::fs::write(&path, text).expect("write");
+    let p = path.display().to_string();
+    let out = swarm(&[
+        "simulate",
+        &p,
+        "--json",
+        "--schedule",
+        "async",
+        "--trials",
+        "2",
+        "--max-steps",
+        "20000",
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let v = json(&out);
+    assert_eq!(v["scenario"]["followers"], 1024);
+    assert_eq!(v["schedule"], "async");
+    // Far from convergence (~1e9 gossips): both trials end on the budget, with contention and
+    // a positive, finite flight time.
+    assert_eq!(v["outcomes"]["budget"], 2, "{}", v["outcomes"]);
+    for t in v["trials"].as_array().expect("trials") {
+        assert_eq!(t["steps"], 20000, "{t}");
+        assert!(t["contention"].as_u64().is_some_and(|c| c > 0), "{t}");
+        assert!(
+            t["flight_s"]
+                .as_f64()
+                .is_some_and(|f| f > 0.0 && f.is_finite()),
+            "{t}"
+        );
+    }
+}
