@@ -34,6 +34,9 @@ pub enum AgentError {
     /// Receiving a message failed.
     #[error("cannot receive")]
     Receive(#[from] ReceiveError),
+    /// Waiting on several ports at once failed.
+    #[error("cannot wait for messages")]
+    Wait(#[from] broker_free_ipc::wait::WaitError),
     /// Loaning a frame buffer failed.
     #[error("cannot loan a frame")]
     FrameLoan(#[from] FrameLoanError),

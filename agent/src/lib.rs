@@ -3,13 +3,15 @@
 //! them and sends each agent its own with every round command.
 //!
 //! Modules, each using only those listed before it: `noise`, `camera`, `error`, `perception`,
-//! `round`, `runtime`.
+//! `round`, `asynchronous`, `runtime`.
 //!
 //! ```
 //! use agent::noise::Miss;
 //! assert_eq!(Miss::Dropout.to_string(), "dropout");
 //! ```
 
+/// The agent's part of an `async` run: its clock, the lock protocol, its gossips.
+pub mod asynchronous;
 /// The onboard camera of the `vision` model and the frame recorder.
 pub mod camera;
 /// The agent's error type.

@@ -27,13 +27,13 @@ use swarm_protocol::ports::AgentPorts;
 /// One agent's part in the gossip protocol: the gossip law and the targets, its perception and
 /// its ports. It keeps no cell between rounds: each round starts from what it perceives.
 pub struct Participant {
-    id: u32,
-    law: GossipLaw,
-    targets: Vec<Cell>,
+    pub(crate) id: u32,
+    pub(crate) law: GossipLaw,
+    pub(crate) targets: Vec<Cell>,
     path: PathKind,
     move_from: MoveFrom,
-    peer_wait: Duration,
-    perception: Perception,
+    pub(crate) peer_wait: Duration,
+    pub(crate) perception: Perception,
     /// Its ports on the run.
     pub ports: AgentPorts,
 }
@@ -139,7 +139,7 @@ impl Participant {
 
     /// The displacement that makes the relative position believed to be `start` (the value of
     /// `mine`, or the estimate) the value of `new`, along the run's path.
-    fn displacement(
+    pub(crate) fn displacement(
         &self,
         round: u64,
         mine: Cell,

@@ -2,6 +2,7 @@
 //! orchestrator or a silent one, injects the faults the supervision tests ask for, and leaves
 //! the run clean. The round itself is [`crate::round`].
 
+use crate::asynchronous::{AsyncExit, AsyncRun};
 use crate::error::AgentError;
 use crate::round::Participant;
 use broker_free_ipc::{Node, RunId};
@@ -9,6 +10,7 @@ use std::time::{Duration, Instant};
 use swarm_protocol::agent_to_orchestrator::Hello;
 use swarm_protocol::config::{AgentConfig, Fault};
 use swarm_protocol::orchestrator_to_agent::Command;
+use swarm_protocol::ports::AsyncAgentPorts;
 use swarm_protocol::topics;
 
 /// How the agent's run ended.
@@ -39,6 +41,8 @@ pub struct Agent {
     config: AgentConfig,
     fault: Option<Fault>,
     participant: Participant,
+    /// The `async` schedule's ports (`None` in lock-step runs).
+    async_ports: Option<AsyncAgentPorts>,
     /// Declared last: dropped after every port opened on it.
     node: Node,
 }
@@ -73,11 +77,24 @@ impl Agent {
         let id = opts.id;
         let node = Node::open(&run, &topics::agent_node(id))?;
         let participant = Participant::new(c, id, &node)?;
+        let async_ports = match c.asynchronous {
+            Some(spec) if spec.tick_hz.is_finite() && spec.tick_hz > 0.0 => {
+                Some(AsyncAgentPorts::open(&node, id, n)?)
+            }
+            Some(spec) => {
+                return Err(AgentError::Config(format!(
+                    "asynchronous.tick_hz = {}: expected a finite rate > 0",
+                    spec.tick_hz
+                )));
+            }
+            None => None,
+        };
         let agent = Self {
             id,
             config: opts.config,
             fault: opts.fault,
             participant,
+            async_ports,
             node,
         };
         match agent.fault {
@@ -145,6 +162,26 @@ impl Agent {
                     tracing::warn!(agent = self.id, "fault: ignoring the stop request");
                 }
                 Command::Stop => return Ok(Exit::Stopped),
+                Command::Start => {
+                    if let (Some(spec), Some(ports)) =
+                        (self.config.asynchronous, self.async_ports.as_ref())
+                    {
+                        let mut run = AsyncRun::new(
+                            &mut self.participant,
+                            ports,
+                            spec,
+                            self.config.seed,
+                            self.config.followers,
+                            self.fault,
+                        );
+                        return Ok(match run.run(poll, silence)? {
+                            AsyncExit::Stopped => Exit::Stopped,
+                            AsyncExit::OrchestratorGone => Exit::OrchestratorGone,
+                            AsyncExit::Silence => Exit::Silence,
+                        });
+                    }
+                }
+                Command::Position(_) | Command::Arrived(_) | Command::Heartbeat => {}
             }
         }
     }

@@ -42,6 +42,21 @@ pub struct AgentConfig {
     /// `None`: nothing is recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frames: Option<FrameRecording>,
+    /// The `async` schedule's clocks and capture delay; `None`: the orchestrator drives
+    /// lock-step rounds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub asynchronous: Option<AsyncSpec>,
+}
+
+/// How the agents of an `async` run gossip on their own (docs/model.md, "The async schedule").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AsyncSpec {
+    /// Rate of every follower `1..N-1`'s Poisson clock, ticks per second (`[run] tick_hz`).
+    pub tick_hz: f64,
+    /// Each capture is delayed by a seeded uniform draw in `[0, delay_ms]` milliseconds
+    /// (`[perception] delay_ms`).
+    pub capture_delay_ms: f64,
 }
 
 /// Where and how often the follower of the active pair records the two frames it estimated

@@ -4,6 +4,7 @@
 //! - [`topics`]: every topic of a run and its one message type, named in one place.
 //! - The messages, by direction: [`orchestrator_to_agent`], [`agent_to_agent`],
 //!   [`agent_to_orchestrator`]; the plain values they are made of in [`wire`].
+//! - [`gossip`]: the `async` schedule's messages (lock protocol, captures, reports).
 //! - [`ports`]: the ports the agent and the orchestrator open, generic over the transport.
 //! - [`config`]: the run configuration (JSON, written by the orchestrator, read by every agent).
 //! - [`motion`]: the paths a mover's relative position travels (the agent's displacement and
@@ -24,6 +25,8 @@ pub mod agent_to_agent;
 pub mod agent_to_orchestrator;
 /// The run configuration and the agents' fault-injection flags.
 pub mod config;
+/// The `async` schedule's lock protocol, captures and reports.
+pub mod gossip;
 /// Motion paths of a mover's relative position.
 pub mod motion;
 /// Messages from the orchestrator to the agents.

@@ -1,5 +1,6 @@
 //! What the orchestrator tells an agent: take part in a round, or stop.
 
+use crate::gossip::GossipId;
 use crate::wire::Maybe;
 use broker_free_ipc::{Message, ZeroCopySend};
 
@@ -12,6 +13,28 @@ pub enum Command {
     Round(RoundCommand),
     /// Finish (write what is queued) and exit.
     Stop,
+    /// `async` schedule: start the clocks (flight time 0 is when the orchestrator sent this).
+    Start,
+    /// `async` schedule: the answer to a position query.
+    Position(PositionAnswer),
+    /// `async` schedule: the motion of the gossip is over; its movers release their locks.
+    Arrived(GossipId),
+    /// `async` schedule: the orchestrator is alive (sent every second, so that an agent no
+    /// gossip needs for a while does not take the quiet for a dead orchestrator).
+    Heartbeat,
+}
+
+/// The orchestrator's answer to an agent's position query (`async`): the time of the capture
+/// in the orchestrator's one clock, and where the agent truly is at that time.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct PositionAnswer {
+    /// The query's tag.
+    pub tag: u64,
+    /// Flight seconds since the start of the run's clocks.
+    pub time_s: f64,
+    /// The agent's true position then, world metres.
+    pub position: [f64; 2],
 }
 
 impl Message for Command {}

@@ -4,6 +4,7 @@
 
 use crate::agent_to_agent::GossipExchange;
 use crate::agent_to_orchestrator::{Hello, RoundReport};
+use crate::gossip::{AsyncReport, PeerMessage};
 use crate::orchestrator_to_agent::Command;
 use crate::topics::{self, Route};
 use broker_free_ipc::{Message, Node, PortOpenError, Transport};
@@ -78,6 +79,46 @@ impl<X: Transport> OrchestratorPorts<X> {
             commands,
             reports,
             hellos,
+        })
+    }
+}
+
+/// The ports agent `id` opens in addition to [`AgentPorts`] in an `async` run.
+pub struct AsyncAgentPorts<X: Transport = Node> {
+    /// Its messages to its neighbours.
+    pub peer_out: X::Publisher<PeerMessage>,
+    /// Its predecessor's messages (followers `1..=N`).
+    pub peer_from_prev: Option<X::Subscriber<PeerMessage>>,
+    /// Its successor's messages (agents `0..N`).
+    pub peer_from_next: Option<X::Subscriber<PeerMessage>>,
+    /// Its queries, dropped ticks and gossip reports.
+    pub to_orchestrator: X::Publisher<AsyncReport>,
+}
+
+impl<X: Transport> AsyncAgentPorts<X> {
+    /// Opens the `async` ports of agent `id`.
+    pub fn open(x: &X, id: u32, followers: u32) -> Result<Self, PortOpenError> {
+        let from = |k: u32| subscriber(x, &topics::peer(k));
+        Ok(Self {
+            peer_out: publisher(x, &topics::peer(id))?,
+            peer_from_prev: (id >= 1).then(|| from(id - 1)).transpose()?,
+            peer_from_next: (id < followers).then(|| from(id + 1)).transpose()?,
+            to_orchestrator: publisher(x, &topics::async_reports(followers))?,
+        })
+    }
+}
+
+/// The orchestrator's `async` port: every agent's queries and reports.
+pub struct AsyncOrchestratorPorts<X: Transport = Node> {
+    /// Every agent's queries, dropped ticks and gossip reports.
+    pub reports: X::Subscriber<AsyncReport>,
+}
+
+impl<X: Transport> AsyncOrchestratorPorts<X> {
+    /// Opens the port (before any agent starts).
+    pub fn open(x: &X, followers: u32) -> Result<Self, PortOpenError> {
+        Ok(Self {
+            reports: subscriber(x, &topics::async_reports(followers))?,
         })
     }
 }

@@ -31,6 +31,25 @@ pub fn attitude_seed(round_seed: u64, agent: u32) -> u64 {
     splitmix64(round_seed ^ splitmix64(u64::from(agent).wrapping_add(0x7417_A771_7D00)))
 }
 
+/// The seed of follower `agent`'s Poisson clock in an `async` run seeded with `seed`.
+pub fn clock_seed(seed: u64, agent: u32) -> u64 {
+    splitmix64(seed ^ splitmix64(u64::from(agent).wrapping_add(0xC10C_4A57_0000)))
+}
+
+/// The seed of the gossip whose [`GossipId::key`](crate::gossip::GossipId::key) is `key`
+/// in an `async` run seeded with `seed`: it plays the part of a round's seed (each agent
+/// mixes in its id for its perception and attitude generators).
+pub fn gossip_seed(seed: u64, key: u64) -> u64 {
+    round_seed(seed ^ 0xA57C_0000_0000_0001, key)
+}
+
+/// The seed of the capture delay agent `agent` draws for the gossip seeded `gossip_seed`,
+/// `own` for its own capture, else for its successor's request.
+pub fn capture_delay_seed(gossip_seed: u64, agent: u32, own: bool) -> u64 {
+    let tag = if own { 0xDE1A_0001 } else { 0xDE1A_0002 };
+    splitmix64(gossip_seed ^ splitmix64(u64::from(agent).wrapping_add(tag)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

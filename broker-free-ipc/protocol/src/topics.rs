@@ -7,6 +7,7 @@
 
 use crate::agent_to_agent::GossipExchange;
 use crate::agent_to_orchestrator::{Hello, RoundReport};
+use crate::gossip::{AsyncReport, PeerMessage};
 use crate::orchestrator_to_agent::Command;
 use broker_free_ipc::{Message, Qos, Topic};
 use std::marker::PhantomData;
@@ -84,6 +85,29 @@ pub fn gossip(sender: u32) -> Route<GossipExchange> {
     Route::new(format!("a2a/gossip/from-{sender}"), ONE_TO_FEW)
 }
 
+/// Limits of an agent's peer topic (`async`): its two neighbours read it, and a burst of
+/// requests and answers of two gossips fits in its buffer.
+const PEER: Qos = Qos {
+    max_publishers: 2,
+    max_subscribers: 8,
+    max_nodes: 10,
+    buffer: 64,
+};
+
+/// Agent `sender` to its two neighbours (`async`): lock protocol, captures, exchanges.
+pub fn peer(sender: u32) -> Route<PeerMessage> {
+    Route::new(format!("a2a/peer/from-{sender}"), PEER)
+}
+
+/// Every agent of an `async` run of `followers` followers to the orchestrator: position
+/// queries, dropped ticks and gossip reports.
+pub fn async_reports(followers: u32) -> Route<AsyncReport> {
+    let mut qos = many_to_many(followers);
+    // Each agent may have a query, a contention and a report in flight at once.
+    qos.buffer = qos.buffer.max(4 * (followers as usize + 1));
+    Route::new("a2o/async".to_owned(), qos)
+}
+
 /// Every mover of a run of `followers` followers to the orchestrator: the round reports.
 pub fn reports(followers: u32) -> Route<RoundReport> {
     Route::new("a2o/report".to_owned(), many_to_many(followers))
@@ -118,9 +142,11 @@ mod tests {
             assert!(seen.insert(command(id).topic().as_str().to_owned()));
             assert!(seen.insert(gossip(id).topic().as_str().to_owned()));
             assert!(seen.insert(frames(id).as_str().to_owned()));
+            assert!(seen.insert(peer(id).topic().as_str().to_owned()));
         }
         assert!(seen.insert(reports(8).topic().as_str().to_owned()));
         assert!(seen.insert(hellos(8).topic().as_str().to_owned()));
+        assert!(seen.insert(async_reports(8).topic().as_str().to_owned()));
     }
 
     #[test]

@@ -93,11 +93,6 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     if let Some(schedule) = args.schedule {
         scenario.run.schedule = schedule;
     }
-    anyhow::ensure!(
-        scenario.run.schedule != controller::Schedule::Async,
-        "{}: run.schedule = \"async\" is not launched yet (simulate and verify support it)",
-        scenario.origin
-    );
     if let Some(k) = args.frames_every {
         anyhow::ensure!(
             k == 0 || scenario.perception.model == crate::scenario::PerceptionModel::Vision,

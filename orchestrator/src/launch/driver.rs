@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use swarm_protocol::agent_to_orchestrator::RoundReport;
 use swarm_protocol::orchestrator_to_agent::Command;
-use swarm_protocol::ports::OrchestratorPorts;
+use swarm_protocol::ports::{AsyncOrchestratorPorts, OrchestratorPorts};
 use swarm_protocol::seeds::round_seed;
 
 /// How the rounds ended.
@@ -33,6 +33,8 @@ pub struct LoopEnd {
     pub(super) converged_at: Option<(u64, f64)>,
     /// The round that ended the run as `unsafe`, `held` or `diverged`.
     pub(super) event: Option<EndEvent>,
+    /// What an `async` run adds to the summary.
+    pub(super) async_stats: Option<super::summary::AsyncStats>,
 }
 
 impl LoopEnd {
@@ -44,6 +46,7 @@ impl LoopEnd {
             failed_status: None,
             converged_at: None,
             event: None,
+            async_stats: None,
         }
     }
 
@@ -64,6 +67,8 @@ pub struct RoundDriver<'a> {
     pub(super) interrupt: &'a AtomicBool,
     /// The agents' log folder (a crash message quotes the end of the agent's log).
     pub(super) logs: &'a Path,
+    /// The `async` schedule's port (`None`: lock-step rounds).
+    pub(super) async_ports: Option<&'a AsyncOrchestratorPorts>,
 }
 
 /// What waiting for the round's reports gave.
@@ -132,7 +137,10 @@ impl RoundDriver<'_> {
     /// wait cut short by the signal) is an interruption, not an error.
     pub(super) fn run(&mut self) -> LoopEnd {
         let mut converged_at = None;
-        let mut end = self.rounds(&mut converged_at);
+        let mut end = match self.async_ports {
+            Some(ports) => self.run_async(ports),
+            None => self.rounds(&mut converged_at),
+        };
         end.converged_at = end.converged_at.or(converged_at);
         if !matches!(end.outcome, RunOutcome::Error) {
             return end;
@@ -149,6 +157,7 @@ impl RoundDriver<'_> {
                 format!("interrupted ({})", end.message),
             );
             e.converged_at = end.converged_at;
+            e.async_stats = end.async_stats;
             return e;
         }
         end
@@ -404,7 +413,12 @@ fn log_tail(logs: &Path, id: u32) -> String {
     }
 }
 
-fn crashed(id: u32, status: std::process::ExitStatus, round: u64, logs: &Path) -> LoopEnd {
+pub(super) fn crashed(
+    id: u32,
+    status: std::process::ExitStatus,
+    round: u64,
+    logs: &Path,
+) -> LoopEnd {
     let st = describe_status(status);
     LoopEnd {
         outcome: RunOutcome::AgentCrashed,
@@ -416,6 +430,7 @@ fn crashed(id: u32, status: std::process::ExitStatus, round: u64, logs: &Path) -
         failed_status: Some(st),
         converged_at: None,
         event: None,
+        async_stats: None,
     }
 }
 

@@ -9,15 +9,20 @@
 //! ([`stop`], [`supervise`]) and writes `summary.json` ([`summary`]).
 //!
 //! Modules, each using only those listed before it: `supervise`, `scheduler`, `safety`,
-//! `record`, `world`, `options`, `agents`, `summary`, `driver`, `stop`, `run`.
+//! `record`, `world`, `flight`, `options`, `agents`, `summary`, `driver`, `asynchronous`, `stop`,
+//! `run`.
 
 /// The protocol's run configuration, motion paths and trace layer, as the agents read them.
 pub use swarm_protocol::{config, motion, trace};
 
 /// The agents' run configuration, built from the scenario.
 pub mod agents;
+/// The `async` schedule: answering queries, checking and timing every gossip's update.
+pub mod asynchronous;
 /// One round after another: command the pair, wait for its reports, check and record them.
 pub mod driver;
+/// The continuous-time world of an `async` run.
+pub mod flight;
 /// What a launch is asked to do, and its errors.
 pub mod options;
 /// Recording: `rounds.jsonl`.

@@ -92,11 +92,88 @@ pub struct RoundRecord {
     pub converged: bool,
 }
 
+/// One mover of an `async` update: its two captures and the skew between them, what it
+/// perceived, decided and did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AsyncMoverRecord {
+    /// The agent (1..=N).
+    pub agent: u32,
+    /// Flight seconds of its own capture (`None`: it had none).
+    pub own_capture_s: Option<f64>,
+    /// Flight seconds of its predecessor's capture (`None`: none arrived).
+    pub pred_capture_s: Option<f64>,
+    /// `|own - pred|`, milliseconds (`None` without both captures).
+    pub skew_ms: Option<f64>,
+    /// Whether the mover or its predecessor (or a drone ahead of them) was in motion between
+    /// the two captures.
+    pub skew_in_motion: Option<bool>,
+    /// How far the true relative position `y` moved between the two capture times, metres.
+    pub skew_drift_m: Option<f64>,
+    /// Its estimate `ŷ`; `None` when its perception failed.
+    pub perceived: Option<Xy>,
+    /// `Q(ŷ)`.
+    pub perceived_cell: Option<Cell>,
+    /// The true relative position `y` at the motion's start (the update's time).
+    pub true_before: Xy,
+    /// `Q(y)` then (what the contract compares with).
+    pub true_cell: Option<Cell>,
+    /// Whether `Q(ŷ) == Q(y)`; `None` without an estimate.
+    pub contract_ok: Option<bool>,
+    /// Its controller cell before the update.
+    pub cell_before: Cell,
+    /// Its controller cell after the update.
+    pub new_cell: Cell,
+    /// The commanded displacement.
+    pub displacement: Xy,
+    /// The true `y` at the motion's end.
+    pub true_after: Xy,
+    /// Why it did not move.
+    pub miss: Option<String>,
+}
+
+/// One line of `rounds.jsonl` of an `async` run: one update (a gossip's motion, or its stay),
+/// written when its motion ends. `seq` numbers the updates in the order they started.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AsyncRecord {
+    /// The update's sequence number, from 1, in the order of the motions' starts.
+    pub seq: u64,
+    /// The gossip: its initiator and the initiator's count.
+    pub gossip: [u32; 2],
+    /// The pair `(i, i+1)`.
+    pub pair: [u32; 2],
+    /// True when the pair did not move.
+    pub skipped: bool,
+    /// The pair's two movers, in order.
+    pub movers: Vec<AsyncMoverRecord>,
+    /// The earliest of the gossip's captures, flight seconds.
+    pub first_capture_s: f64,
+    /// The motion's start (the update's time), flight seconds.
+    pub start_s: f64,
+    /// The motion's end, flight seconds (`start_s` for a stay).
+    pub end_s: f64,
+    /// Every agent's true position at the start, `[x, y]`, agents `0..=N`.
+    pub positions_before: Vec<Xy>,
+    /// Every agent's true position at the end.
+    pub positions_after: Vec<Xy>,
+    /// Contract violations of the update.
+    pub contract_violations: u32,
+    /// Distances over the motion (the whole swarm's, sampled, other motions included).
+    pub clearance: Clearance,
+    /// Whether the swarm stayed in the safe set throughout the motion.
+    pub safe: bool,
+    /// `z` per follower after the update.
+    pub z: Vec<[i64; 2]>,
+    /// Flight seconds when the line was written (the motion's end).
+    pub sim_time_s: f64,
+    /// Whether the run has converged after this update.
+    pub converged: bool,
+}
+
 /// A line of `rounds.jsonl` as written: the round's record and its wall-clock times.
 #[derive(Debug, Serialize)]
-struct TimedLine<'a> {
+struct TimedLine<'a, R: Serialize> {
     #[serde(flatten)]
-    record: &'a RoundRecord,
+    record: &'a R,
     /// Wall-clock seconds from the start of the first round to the end of this one (when the
     /// line is written).
     wall_time_s: f64,
@@ -141,6 +218,12 @@ impl RoundLog {
 
     /// Appends one round, with `wall_time_s` and `round_ms`, and flushes it to the file.
     pub fn write(&mut self, record: &RoundRecord) -> Result<(), RecordError> {
+        self.write_line(record)
+    }
+
+    /// Appends one line of any record (an `async` update), with `wall_time_s` and `round_ms`
+    /// (here: since the previous line), and flushes it to the file.
+    pub fn write_line<R: Serialize>(&mut self, record: &R) -> Result<(), RecordError> {
         let now = Instant::now();
         let (start, last) = *self.clock.get_or_insert((now, now));
         self.clock = Some((start, now));

@@ -16,7 +16,7 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
-use swarm_protocol::ports::OrchestratorPorts;
+use swarm_protocol::ports::{AsyncOrchestratorPorts, OrchestratorPorts};
 use swarm_protocol::topics;
 use swarm_protocol::trace::{self, ChromeTrace};
 
@@ -62,6 +62,17 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         run: run.clone(),
         source: Box::new(source),
     })?;
+    // Opened before any agent starts, like the lock-step ports (no query is sent unheard).
+    let async_ports =
+        match config.asynchronous {
+            Some(_) => Some(AsyncOrchestratorPorts::open(&node, n).map_err(|source| {
+                LaunchError::Port {
+                    run: run.clone(),
+                    source: Box::new(source),
+                }
+            })?),
+            None => None,
+        };
     let y0 = initial_relative_positions(s);
     let mut world = World::new(
         Vec2::zeros(),
@@ -116,6 +127,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         log: &mut log,
         interrupt,
         logs: &logs,
+        async_ports: async_ports.as_ref(),
     };
     let hellos = driver.wait_for_hellos();
     let startup_seconds = spawning.elapsed().as_secs_f64();
@@ -139,6 +151,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
         eprintln!();
     }
     let agents = stop_agents(&ports, &mut sup, opts.stop_grace);
+    drop(async_ports);
     drop(ports);
     drop(node);
     clean_up_run(&opts.run_id);
@@ -189,6 +202,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
             "iceoryx2": "0.10",
             "rustc_edition": "2024",
         }),
+        asynchronous: end.async_stats,
     };
     write_json_atomic(&out.join("summary.json"), &summary)?;
     Ok(summary)

@@ -95,7 +95,7 @@ pub struct Summary {
     pub failed_status: Option<String>,
     /// The round that ended the run as `unsafe`, `held` or `diverged`, and why.
     pub event: Option<EndEvent>,
-    /// Rounds completed and recorded.
+    /// Rounds completed and recorded (`async`: updates).
     pub rounds: u64,
     /// The round (from 1) after which the run first counted as converged; `None` if never.
     pub converged_at_round: Option<u64>,
@@ -124,6 +124,38 @@ pub struct Summary {
     pub scenario: serde_json::Value,
     /// Versions of `swarm`, iceoryx2 and the Rust edition that made this summary.
     pub versions: serde_json::Value,
+    /// What an `async` run adds: updates, contention, capture skew (absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub asynchronous: Option<AsyncStats>,
+}
+
+/// What `summary.json` adds for an `async` run (`asynchronous`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct AsyncStats {
+    /// `[run] tick_hz`.
+    pub tick_hz: f64,
+    /// `[perception] delay_ms`: the largest capture delay drawn.
+    pub delay_ms: f64,
+    /// Updates recorded (moves and stays).
+    pub updates: u64,
+    /// Updates in which the pair did not move.
+    pub stays: u64,
+    /// Dropped ticks: the ticking agent or its successor was held by another gossip.
+    pub contention: u64,
+    /// Updates whose intervals were checked against every earlier update sharing an agent.
+    pub exclusion_checked: u64,
+    /// Estimates with both captures (each has a skew).
+    pub skewed_estimates: u64,
+    /// Largest capture skew, milliseconds.
+    pub skew_max_ms: f64,
+    /// Median capture skew, milliseconds.
+    pub skew_median_ms: f64,
+    /// Fraction of those estimates during whose skew a drone involved was in motion.
+    pub skew_in_motion_fraction: f64,
+    /// Largest change of a true relative position over a skew, metres.
+    pub skew_drift_max_m: f64,
+    /// Largest number of motions in flight at once.
+    pub max_concurrent_motions: usize,
 }
 
 /// The scenario as run, nested by section, for `summary.json` and the bench report (the flat

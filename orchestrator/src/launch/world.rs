@@ -163,6 +163,36 @@ impl World {
         &self.cells
     }
 
+    /// The target cells, followers `1..=N`.
+    pub fn targets(&self) -> &[Cell] {
+        &self.targets
+    }
+
+    /// The gossip law the monitor recomputes.
+    pub fn law(&self) -> &GossipLaw {
+        &self.law
+    }
+
+    /// How the drones fly.
+    pub fn flight(&self) -> Flight {
+        Flight {
+            d_min: self.d_min,
+            d_max: self.d_max,
+            path: self.path,
+            max_speed: self.max_speed,
+            geofence_m: self.geofence_m,
+        }
+    }
+
+    /// Takes over the end state of an `async` run (its continuous-time world), so that the
+    /// summary reads one world either way.
+    pub fn adopt(&mut self, q: Vec<Vec2>, cells: Vec<Cell>, sim_time_s: f64, totals: Totals) {
+        self.q = q;
+        self.cells = cells;
+        self.sim_time_s = sim_time_s;
+        self.totals = totals;
+    }
+
     /// Simulated time so far, seconds.
     pub fn sim_time_s(&self) -> f64 {
         self.sim_time_s
@@ -462,10 +492,15 @@ impl World {
 /// Why a mover did not move, as `rounds.jsonl` has always spelled it (`None` for a mover that
 /// moved).
 fn miss_reason(r: &RoundReport) -> Option<String> {
-    let Action::Stayed(stay) = r.action else {
+    miss_reason_of(r.estimate, r.action)
+}
+
+/// Why a mover with `estimate` that did `action` did not move (`None`: it moved).
+pub(super) fn miss_reason_of(estimate: Estimate, action: Action) -> Option<String> {
+    let Action::Stayed(stay) = action else {
         return None;
     };
-    let reason = match (r.estimate, stay) {
+    let reason = match (estimate, stay) {
         (Estimate::Missed(Miss::FrameTimeout), _) => "frame-timeout",
         (_, Stay::GossipTimeout) => "gossip-timeout",
         (Estimate::Missed(_), _) | (_, Stay::NoEstimate) => "estimate-failed",
