@@ -363,12 +363,16 @@ impl RoundDriver<'_> {
             }
             let own = st.captures.remove(&(g.key(), m as u32, true));
             let pred = st.captures.remove(&(g.key(), m as u32 - 1, false));
-            let (mut skew_ms, mut skew_in_motion, mut skew_drift_m) = (None, None, None);
+            let (mut skew_ms, mut skew_in_motion, mut skew_drift_m, mut skew_error_m) =
+                (None, None, None, None);
             if let (Some(o), Some(p)) = (own, pred)
                 && let (Some(op), Some(pn)) = (o.prev, p.next)
             {
                 let skew = (o.t - p.t).abs() * 1e3;
                 let drift = norm((o.own - op) - (pn - p.own));
+                let error = norm(op - p.own);
+                st.stats.skew_error_max_m = st.stats.skew_error_max_m.max(error);
+                skew_error_m = Some(error);
                 let moving = st.fw.in_motion_between(m, o.t.min(p.t), o.t.max(p.t));
                 st.skews.push(skew);
                 st.in_motion += u64::from(moving);
@@ -424,6 +428,7 @@ impl RoundDriver<'_> {
                 skew_ms,
                 skew_in_motion,
                 skew_drift_m,
+                skew_error_m,
                 perceived: seen.map(|(e, _)| e.into()),
                 perceived_cell: seen.map(|(_, c)| c),
                 true_before: truth.into(),

@@ -107,8 +107,12 @@ pub struct AsyncMoverRecord {
     /// Whether the mover or its predecessor (or a drone ahead of them) was in motion between
     /// the two captures.
     pub skew_in_motion: Option<bool>,
-    /// How far the true relative position `y` moved between the two capture times, metres.
+    /// How far the true relative position `y` moved between the two capture times, metres
+    /// (0 while the lock protocol holds: only the pair's own motion changes a mover's `y`).
     pub skew_drift_m: Option<f64>,
+    /// How far the skewed truth `q_m(t_m) - q_{m-1}(t_{m-1})` the two captures show lies from
+    /// `y(t_m)`: the predecessor's displacement over the skew, metres.
+    pub skew_error_m: Option<f64>,
     /// Its estimate `ŷ`; `None` when its perception failed.
     pub perceived: Option<Xy>,
     /// `Q(ŷ)`.

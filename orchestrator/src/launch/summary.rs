@@ -154,6 +154,9 @@ pub struct AsyncStats {
     pub skew_in_motion_fraction: f64,
     /// Largest change of a true relative position over a skew, metres.
     pub skew_drift_max_m: f64,
+    /// Largest distance of a skewed truth from the true relative position (the predecessor's
+    /// displacement over the skew), metres.
+    pub skew_error_max_m: f64,
     /// Largest number of motions in flight at once.
     pub max_concurrent_motions: usize,
 }
