@@ -294,7 +294,18 @@ impl<'a> AsyncRun<'a> {
         let g = msg.gossip;
         match msg.body {
             PeerBody::LockRequest => {
-                if answer_lock(self.held) == PeerBody::Busy {
+                let faulty = self.fault == Some(Fault::IgnoreLock)
+                    && self
+                        .mine
+                        .as_ref()
+                        .is_some_and(|m| m.phase == Phase::AwaitArrived);
+                if faulty {
+                    eprintln!(
+                        "agent {}: fault: granting while held by {:?}",
+                        self.id, self.held
+                    );
+                }
+                if answer_lock(self.held) == PeerBody::Busy && !faulty {
                     self.send_peer(msg.from, g, PeerBody::Busy)?;
                 } else {
                     self.held = Some(g);
@@ -457,7 +468,7 @@ impl<'a> AsyncRun<'a> {
                 if m.own.is_none() {
                     // The orchestrator answers every query at once: it is gone or hung.
                     return Err(AgentError::Config(format!(
-                        "gossip {:?}: no answer to the position query",
+                        "gossip {}: no answer to the position query",
                         m.g
                     )));
                 }

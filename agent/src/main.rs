@@ -23,7 +23,8 @@ struct Cli {
     #[arg(long)]
     id: u32,
     /// Fault to inject: crash-after-round=K, abort-after-round=K, silent-after-round=K,
-    /// ignore-stop, exit-before-hello, no-hello.
+    /// ignore-stop, exit-before-hello, no-hello, ignore-lock (async: grant while moving).
+    /// Under `async` a "round" is a gossip the agent takes part in.
     #[arg(long, value_parser = Fault::parse)]
     fault: Option<Fault>,
     /// Write this process's tracing spans (Chrome trace events) to FILE at exit.

@@ -248,11 +248,15 @@ pub enum Fault {
     ExitBeforeHello,
     /// Join the run and never say hello: wait, silent, until ended by a signal.
     NoHello,
+    /// `async` only: grant a lock request also while held by a gossip whose motion is in
+    /// flight (this agent then takes part in two gossips at once: for the mutual-exclusion
+    /// monitor's test).
+    IgnoreLock,
 }
 
 impl Fault {
     /// Parses `crash-after-round=K`, `abort-after-round=K`, `ignore-stop`, `silent-after-round=K`,
-    /// `exit-before-hello`, `no-hello`.
+    /// `exit-before-hello`, `no-hello`, `ignore-lock`.
     pub fn parse(s: &str) -> Result<Self, String> {
         let (name, value) = match s.split_once('=') {
             Some((n, v)) => (n, Some(v)),
@@ -270,8 +274,9 @@ impl Fault {
             "ignore-stop" if value.is_none() => Ok(Self::IgnoreStop),
             "exit-before-hello" if value.is_none() => Ok(Self::ExitBeforeHello),
             "no-hello" if value.is_none() => Ok(Self::NoHello),
+            "ignore-lock" if value.is_none() => Ok(Self::IgnoreLock),
             _ => Err(format!(
-                "fault {s:?}: expected crash-after-round=K, abort-after-round=K, silent-after-round=K, ignore-stop, exit-before-hello or no-hello"
+                "fault {s:?}: expected crash-after-round=K, abort-after-round=K, silent-after-round=K, ignore-stop, exit-before-hello, no-hello or ignore-lock"
             )),
         }
     }
@@ -285,6 +290,7 @@ impl Fault {
             Self::IgnoreStop => "ignore-stop".to_owned(),
             Self::ExitBeforeHello => "exit-before-hello".to_owned(),
             Self::NoHello => "no-hello".to_owned(),
+            Self::IgnoreLock => "ignore-lock".to_owned(),
         }
     }
 }
@@ -302,6 +308,7 @@ mod tests {
             Fault::IgnoreStop,
             Fault::ExitBeforeHello,
             Fault::NoHello,
+            Fault::IgnoreLock,
         ] {
             assert_eq!(Fault::parse(&f.to_arg()), Ok(f));
         }

@@ -32,6 +32,19 @@ impl GossipId {
     }
 }
 
+impl std::fmt::Display for GossipId {
+    /// `(i, i+1)#c`: the pair and the initiator's count.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "({}, {})#{}",
+            self.initiator,
+            self.initiator + 1,
+            self.counter
+        )
+    }
+}
+
 /// What one agent tells a neighbour.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]

@@ -31,8 +31,9 @@ pub struct LaunchArgs {
     #[arg(long)]
     pub rounds: Option<u64>,
     /// Inject a fault into an agent: `AGENT:crash-after-round=K`, `AGENT:abort-after-round=K`,
-    /// `AGENT:silent-after-round=K`, `AGENT:ignore-stop`, `AGENT:exit-before-hello` or
-    /// `AGENT:no-hello` (repeatable).
+    /// `AGENT:silent-after-round=K`, `AGENT:ignore-stop`, `AGENT:exit-before-hello`,
+    /// `AGENT:no-hello` or `AGENT:ignore-lock` (repeatable; under `async` a round is a gossip
+    /// the agent takes part in).
     #[arg(long = "fault", value_parser = parse_fault)]
     pub faults: Vec<(u32, Fault)>,
     /// What a mover's displacement starts from: `cell` (the value of its perceived cell, the

@@ -186,7 +186,7 @@ impl RoundDriver<'_> {
                 let mut e = LoopEnd::new(
                     RunOutcome::AgentHung,
                     format!(
-                        "agent {missing} did not report its part of gossip {g:?} within {} ms \
+                        "agent {missing} did not report its part of gossip {g} within {} ms \
                          of its partner's report (still running: hung)",
                         timeout.as_millis()
                     ),
@@ -273,7 +273,7 @@ impl RoundDriver<'_> {
                     return Err(LoopEnd::new(
                         RunOutcome::Error,
                         format!(
-                            "monitor: agent {} reported for gossip {g:?}, not a pair of this run",
+                            "monitor: agent {} reported for gossip {g}, not a pair of this run",
                             r.agent
                         ),
                     ));
@@ -327,7 +327,7 @@ impl RoundDriver<'_> {
                     RunOutcome::Error,
                     format!(
                         "monitor: agent {a} took part in two gossips at once: update {seq} \
-                         (gossip {g:?}) and {why}"
+                         (gossip {g}) and {why}"
                     ),
                 ));
             }
@@ -395,7 +395,7 @@ impl RoundDriver<'_> {
                             return Err(LoopEnd::new(
                                 RunOutcome::Error,
                                 format!(
-                                    "monitor: update {seq} (gossip {g:?}): agent {m} moved to \
+                                    "monitor: update {seq} (gossip {g}): agent {m} moved to \
                                      cell {got}, eq. 4 gives {expected}"
                                 ),
                             ));

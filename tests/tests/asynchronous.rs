@@ -1,0 +1,191 @@
+//! End-to-end tests of the `async` schedule (`[run] schedule = "async"`): real `swarm` and
+//! `agent` processes, each test in its own temp dir with its own run id, under a watchdog. The
+//! agents gossip on their own Poisson clocks with the lock protocol between neighbours; the
+//! orchestrator only answers position queries, checks and records. Every wait is a handshake
+//! (the launch exits; its files are read afterwards), no assertion is on wall-clock time.
+
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::time::Duration;
+use swarm_e2e::{Launched, Scenario, agent_pids, alive, run_resources};
+
+const WATCHDOG: Duration = Duration::from_secs(400);
+
+/// `followers` followers in a line inside the guarantees (`contract` perception), gossiping
+/// under `async` at `tick_hz` with captures delayed up to `delay_ms`. The drones fly at 40 m/s
+/// so that a run of 16 takes seconds of flight rather than minutes.
+fn scenario(followers: usize, tick_hz: f64, delay_ms: f64) -> String {
+    Scenario::line("async", 21, followers)
+        .perception(&format!("model = \"contract\"\ndelay_ms = {delay_ms}"))
+        .extra(&format!("schedule = \"async\"\ntick_hz = {tick_hz}"))
+        .toml()
+        .replace("speed_mps = 5.0", "speed_mps = 40.0")
+}
+
+fn launch(tag: &str, scenario: &str, extra: &[&str]) -> Launched {
+    Launched::run(tag, Some(scenario), extra, WATCHDOG)
+}
+
+/// Every agent process is gone and the run left nothing in shared memory.
+fn assert_clean(l: &Launched, s: &Value) {
+    let pids = agent_pids(s);
+    assert!(!pids.is_empty(), "{s:#}");
+    for pid in pids {
+        assert!(!alive(pid), "agent process {pid} survived the run");
+    }
+    assert_eq!(run_resources(l.run_id()), Vec::<String>::new());
+    assert_eq!(s["leftover_resources"].as_array().map(Vec::len), Some(0));
+}
+
+fn f(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} missing in {v}"))
+}
+
+/// Checks every recorded update against every other sharing an agent: their `[first capture,
+/// motion end]` intervals never overlap, and the sequence numbers are 1..=n once each. Returns
+/// how many pairs of updates sharing an agent were compared.
+fn assert_no_agent_in_two_gossips(lines: &[Value]) -> usize {
+    let mut seqs: Vec<u64> = lines
+        .iter()
+        .map(|l| l["seq"].as_u64().expect("seq"))
+        .collect();
+    seqs.sort_unstable();
+    assert_eq!(
+        seqs,
+        (1..=lines.len() as u64).collect::<Vec<_>>(),
+        "sequence numbers"
+    );
+    let mut by_agent: BTreeMap<u64, Vec<(f64, f64, u64)>> = BTreeMap::new();
+    for l in lines {
+        let (a, b) = (f(l, "first_capture_s"), f(l, "end_s"));
+        assert!(
+            a <= f(l, "start_s") && f(l, "start_s") <= b,
+            "interval of {l}"
+        );
+        for m in l["pair"].as_array().expect("pair") {
+            let agent = m.as_u64().expect("agent");
+            by_agent
+                .entry(agent)
+                .or_default()
+                .push((a, b, l["seq"].as_u64().expect("seq")));
+        }
+    }
+    let mut compared = 0;
+    for (agent, mut iv) in by_agent {
+        iv.sort_by(|x, y| x.0.total_cmp(&y.0));
+        for w in iv.windows(2) {
+            compared += 1;
+            assert!(
+                w[0].1 <= w[1].0,
+                "agent {agent} took part in updates {} [{}, {}] and {} [{}, {}] at once",
+                w[0].2,
+                w[0].0,
+                w[0].1,
+                w[1].2,
+                w[1].0,
+                w[1].1
+            );
+        }
+    }
+    compared
+}
+
+#[test]
+fn an_async_swarm_of_16_converges_inside_the_guarantees_and_no_agent_is_in_two_gossips() {
+    let l = launch("async16", &scenario(16, 8.0, 20.0), &[]);
+    let s = l.summary();
+    assert!(
+        l.out.status.success(),
+        "exit {:?}\nstderr:\n{}",
+        l.out.status,
+        l.out.stderr
+    );
+    assert_eq!(s["outcome"], "converged", "{s:#}");
+    assert_eq!(s["monitors"]["contract_violations"], 0, "{s:#}");
+    assert_eq!(s["monitors"]["safety_violations"], 0, "{s:#}");
+    let z = s["final_z"].as_array().expect("z");
+    assert!(z.iter().all(|v| v[0] == 0 && v[1] == 0), "final z {z:?}");
+    let lines = l.rounds();
+    let a = &s["asynchronous"];
+    assert_eq!(a["updates"].as_u64(), Some(lines.len() as u64), "{a:#}");
+    assert_eq!(s["rounds"].as_u64(), Some(lines.len() as u64));
+    assert_eq!(a["exclusion_checked"].as_u64(), Some(lines.len() as u64));
+    assert!(lines.iter().all(|l| l["safe"] == true));
+    assert_eq!(lines.iter().filter(|l| l["converged"] == true).count(), 1);
+    // Every estimate has its two capture times, and its skew is what they say.
+    for l in &lines {
+        for m in l["movers"].as_array().expect("movers") {
+            let skew = (f(m, "own_capture_s") - f(m, "pred_capture_s")).abs() * 1e3;
+            assert!((skew - f(m, "skew_ms")).abs() < 1e-6, "{m}");
+            assert!(f(m, "own_capture_s") >= f(l, "first_capture_s"));
+        }
+    }
+    // Pairs far apart flew at once: more than one motion was in flight at some time.
+    assert!(
+        a["max_concurrent_motions"].as_u64().expect("concurrent") >= 2,
+        "{a:#}"
+    );
+    let compared = assert_no_agent_in_two_gossips(&lines);
+    assert!(compared > lines.len(), "{compared} comparisons");
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn an_agent_killed_mid_run_in_async_mode_ends_the_run_cleanly_naming_it() {
+    // Agent 5 takes part in gossips of (4, 5) and (5, 6); it exits at its fourth.
+    let l = launch(
+        "asynccrash",
+        &scenario(8, 8.0, 0.0),
+        &["--fault", "5:crash-after-round=3"],
+    );
+    let s = l.summary();
+    assert_eq!(s["outcome"], "agent-crashed", "{s:#}");
+    assert_eq!(s["failed_agent"], 5);
+    assert_eq!(s["failed_status"], "exit status 3");
+    assert_eq!(l.out.status.code(), Some(3));
+    assert!(
+        l.out.stderr.contains("agent 5") && l.out.stderr.contains("exit status 3"),
+        "stderr: {}",
+        l.out.stderr
+    );
+    // rounds.jsonl is intact: every line parses (Launched::rounds panics otherwise), agent 5
+    // took part in exactly three recorded updates, and the summary counts every line.
+    let lines = l.rounds();
+    assert_eq!(s["rounds"].as_u64(), Some(lines.len() as u64));
+    let with_5 = lines
+        .iter()
+        .filter(|l| {
+            l["pair"]
+                .as_array()
+                .expect("pair")
+                .contains(&Value::from(5))
+        })
+        .count();
+    assert_eq!(with_5, 3, "updates of agent 5");
+    assert_no_agent_in_two_gossips(&lines);
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn an_agent_that_ignores_its_lock_is_caught_by_the_online_mutual_exclusion_monitor() {
+    // Agent 3 grants lock requests while its own gossip's motion is in flight, so it takes part
+    // in two gossips at once; the orchestrator ends the run with an error naming it.
+    let l = launch(
+        "asynclock",
+        &scenario(6, 8.0, 0.0),
+        &["--fault", "3:ignore-lock", "--rounds", "100000"],
+    );
+    let s = l.summary();
+    assert_eq!(s["outcome"], "error", "{s:#}");
+    let msg = s["message"].as_str().expect("message");
+    assert!(
+        msg.contains("agent 3 took part in two gossips at once"),
+        "{msg}"
+    );
+    assert_eq!(l.out.status.code(), Some(2));
+    // What was recorded before is still consistent.
+    assert_no_agent_in_two_gossips(&l.rounds());
+    assert_clean(&l, &s);
+}
