@@ -43,20 +43,24 @@ fn f(v: &Value, key: &str) -> f64 {
         .unwrap_or_else(|| panic!("{key} missing in {v}"))
 }
 
-/// Checks every recorded update against every other sharing an agent: their `[first capture,
-/// motion end]` intervals never overlap, and the sequence numbers are 1..=n once each. Returns
-/// how many pairs of updates sharing an agent were compared.
-fn assert_no_agent_in_two_gossips(lines: &[Value]) -> usize {
+/// The recorded sequence numbers, sorted; each must occur once.
+fn seqs(lines: &[Value]) -> Vec<u64> {
     let mut seqs: Vec<u64> = lines
         .iter()
         .map(|l| l["seq"].as_u64().expect("seq"))
         .collect();
     seqs.sort_unstable();
-    assert_eq!(
-        seqs,
-        (1..=lines.len() as u64).collect::<Vec<_>>(),
-        "sequence numbers"
-    );
+    let n = seqs.len();
+    seqs.dedup();
+    assert_eq!(seqs.len(), n, "a sequence number occurs twice");
+    seqs
+}
+
+/// Checks every recorded update against every other sharing an agent: their `[first capture,
+/// motion end]` intervals never overlap. Returns how many pairs of updates sharing an agent
+/// were compared.
+fn assert_no_agent_in_two_gossips(lines: &[Value]) -> usize {
+    seqs(lines);
     let mut by_agent: BTreeMap<u64, Vec<(f64, f64, u64)>> = BTreeMap::new();
     for l in lines {
         let (a, b) = (f(l, "first_capture_s"), f(l, "end_s"));
@@ -96,6 +100,9 @@ fn assert_no_agent_in_two_gossips(lines: &[Value]) -> usize {
 fn an_async_swarm_of_16_converges_inside_the_guarantees_and_no_agent_is_in_two_gossips() {
     let l = launch("async16", &scenario(16, 8.0, 20.0), &[]);
     let s = l.summary();
+    let lines = l.rounds();
+    let compared = assert_no_agent_in_two_gossips(&lines);
+    assert!(compared > lines.len(), "{compared} comparisons");
     assert!(
         l.out.status.success(),
         "exit {:?}\nstderr:\n{}",
@@ -107,13 +114,14 @@ fn an_async_swarm_of_16_converges_inside_the_guarantees_and_no_agent_is_in_two_g
     assert_eq!(s["monitors"]["safety_violations"], 0, "{s:#}");
     let z = s["final_z"].as_array().expect("z");
     assert!(z.iter().all(|v| v[0] == 0 && v[1] == 0), "final z {z:?}");
-    let lines = l.rounds();
     let a = &s["asynchronous"];
     assert_eq!(a["updates"].as_u64(), Some(lines.len() as u64), "{a:#}");
     assert_eq!(s["rounds"].as_u64(), Some(lines.len() as u64));
     assert_eq!(a["exclusion_checked"].as_u64(), Some(lines.len() as u64));
     assert!(lines.iter().all(|l| l["safe"] == true));
     assert_eq!(lines.iter().filter(|l| l["converged"] == true).count(), 1);
+    // A converged run has no motion in flight: every started update was recorded.
+    assert_eq!(seqs(&lines), (1..=lines.len() as u64).collect::<Vec<_>>());
     // Every estimate has its two capture times, and its skew is what they say.
     for l in &lines {
         for m in l["movers"].as_array().expect("movers") {
