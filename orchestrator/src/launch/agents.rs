@@ -193,11 +193,11 @@ pub fn agent_config(
         },
         // Set by `launch` (it knows the run folder).
         frames: None,
-        asynchronous: (s.run.schedule == controller::Schedule::Async).then(|| {
+        asynchronous: (s.run.schedule == controller::Schedule::Async).then_some(
             super::config::AsyncSpec {
                 tick_hz: s.run.tick_hz,
                 capture_delay_ms: s.perception.delay_ms,
-            }
-        }),
+            },
+        ),
     })
 }

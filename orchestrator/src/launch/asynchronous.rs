@@ -42,7 +42,11 @@ struct Draft {
 }
 
 /// An end of the run found while handling one event.
-type Flow = Result<(), LoopEnd>;
+type Flow = Result<(), Box<LoopEnd>>;
+
+fn ended(outcome: RunOutcome, message: impl Into<String>) -> Box<LoopEnd> {
+    Box::new(LoopEnd::new(outcome, message))
+}
 
 /// The state of an `async` run.
 struct AsyncLoop {
@@ -106,7 +110,7 @@ impl RoundDriver<'_> {
         } else {
             match self.async_events(ports, &mut st) {
                 Ok(()) => LoopEnd::new(RunOutcome::Error, "the async loop ended without a reason"),
-                Err(e) => e,
+                Err(e) => *e,
             }
         };
         let t_end = st.now();
@@ -133,7 +137,7 @@ impl RoundDriver<'_> {
         self.world
             .adopt(st.fw.positions_at(t_end), st.cells, sim, st.totals);
         end.converged_at = end.converged_at.or(st.converged_at);
-        end.async_stats = Some(st.stats);
+        end.async_stats = Some(Box::new(st.stats));
         end
     }
 
@@ -148,7 +152,7 @@ impl RoundDriver<'_> {
         let mut heartbeat = Instant::now();
         loop {
             if self.interrupt.load(Ordering::Relaxed) {
-                return Err(LoopEnd::new(
+                return Err(ended(
                     RunOutcome::Interrupted,
                     format!("interrupted after update {}", st.seq),
                 ));
@@ -159,7 +163,7 @@ impl RoundDriver<'_> {
                     &format!("during round {}", st.seq),
                     &format!("after update {} of the async run", st.seq),
                 );
-                return Err(e);
+                return Err(Box::new(e));
             }
             if heartbeat.elapsed() >= Duration::from_secs(1) {
                 heartbeat = Instant::now();
@@ -192,7 +196,7 @@ impl RoundDriver<'_> {
                     ),
                 );
                 e.failed_agent = Some(missing);
-                return Err(e);
+                return Err(Box::new(e));
             }
             let mut wait = Duration::from_millis(50);
             if let Some(next) = st.fw.motions().iter().map(|m| m.end()).reduce(f64::min) {
@@ -202,7 +206,7 @@ impl RoundDriver<'_> {
             let first = ports
                 .reports
                 .recv_timeout(wait)
-                .map_err(|e| LoopEnd::new(RunOutcome::Error, format!("receiving failed: {e}")))?;
+                .map_err(|e| ended(RunOutcome::Error, format!("receiving failed: {e}")))?;
             let mut next = first;
             while let Some(msg) = next {
                 self.event(st, msg)?;
@@ -218,9 +222,9 @@ impl RoundDriver<'_> {
             Ok(_) => Ok(()),
             Err(e) => {
                 if let Some((id, status)) = self.sup.poll_exits().first().copied() {
-                    return Err(crashed(id, status, seq, self.logs));
+                    return Err(Box::new(crashed(id, status, seq, self.logs)));
                 }
-                Err(LoopEnd::new(
+                Err(ended(
                     RunOutcome::Error,
                     format!("sending to agent {agent} failed: {e}"),
                 ))
@@ -239,7 +243,7 @@ impl RoundDriver<'_> {
             } => {
                 let k = agent as usize;
                 if k > n {
-                    return Err(LoopEnd::new(
+                    return Err(ended(
                         RunOutcome::Error,
                         format!("a position query names agent {agent} of {n} followers"),
                     ));
@@ -270,7 +274,7 @@ impl RoundDriver<'_> {
             AsyncReport::Update(r) => {
                 let g = r.gossip;
                 if g.initiator == 0 || g.initiator as usize >= n || !g.pair().contains(&r.agent) {
-                    return Err(LoopEnd::new(
+                    return Err(ended(
                         RunOutcome::Error,
                         format!(
                             "monitor: agent {} reported for gossip {g}, not a pair of this run",
@@ -323,7 +327,7 @@ impl RoundDriver<'_> {
                 None => None,
             };
             if let Some(why) = overlap {
-                return Err(LoopEnd::new(
+                return Err(ended(
                     RunOutcome::Error,
                     format!(
                         "monitor: agent {a} took part in two gossips at once: update {seq} \
@@ -392,7 +396,7 @@ impl RoundDriver<'_> {
                             targets[pair[other] as usize - 1],
                         );
                         if expected != got {
-                            return Err(LoopEnd::new(
+                            return Err(ended(
                                 RunOutcome::Error,
                                 format!(
                                     "monitor: update {seq} (gossip {g}): agent {m} moved to \
@@ -524,10 +528,7 @@ impl RoundDriver<'_> {
             st.last_end[a as usize] = (seq, end);
         }
         if let Err(e) = self.log.write_line(&record) {
-            return Err(LoopEnd::new(
-                RunOutcome::Error,
-                format!("recording failed: {e}"),
-            ));
+            return Err(ended(RunOutcome::Error, format!("recording failed: {e}")));
         }
         for a in gossip.pair() {
             self.send(a, Command::Arrived(gossip), seq)?;
@@ -536,7 +537,7 @@ impl RoundDriver<'_> {
         if record.converged && st.converged_at.is_none() {
             st.converged_at = Some((st.stats.updates, end));
             if self.opts.rounds.is_none() {
-                return Err(LoopEnd::new(
+                return Err(ended(
                     RunOutcome::Converged,
                     format!("converged after {} updates", st.stats.updates),
                 ));
@@ -545,8 +546,8 @@ impl RoundDriver<'_> {
         let budget = self.opts.rounds.unwrap_or(s.run.max_rounds);
         if st.stats.updates >= budget {
             return Err(match self.opts.rounds {
-                Some(r) => LoopEnd::new(RunOutcome::RoundsDone, format!("ran {r} updates")),
-                None => LoopEnd::new(
+                Some(r) => ended(RunOutcome::RoundsDone, format!("ran {r} updates")),
+                None => ended(
                     RunOutcome::NotConverged,
                     format!("did not converge within {budget} updates (run.max_rounds)"),
                 ),
@@ -586,7 +587,7 @@ impl RoundDriver<'_> {
                 ),
             );
             e.event = Some(event(bound, Some(d)));
-            return Err(e);
+            return Err(Box::new(e));
         }
         if c.max_consecutive > s.safety.geofence_m {
             let mut e = LoopEnd::new(
@@ -598,7 +599,7 @@ impl RoundDriver<'_> {
                 ),
             );
             e.event = Some(event("geofence_m", Some(c.max_consecutive)));
-            return Err(e);
+            return Err(Box::new(e));
         }
         if record.movers.iter().all(|m| m.perceived.is_none()) {
             st.failed_streak += 1;
@@ -615,7 +616,7 @@ impl RoundDriver<'_> {
                 ),
             );
             e.event = Some(event("max_failed_rounds", None));
-            return Err(e);
+            return Err(Box::new(e));
         }
         Ok(())
     }

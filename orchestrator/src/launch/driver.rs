@@ -34,7 +34,7 @@ pub struct LoopEnd {
     /// The round that ended the run as `unsafe`, `held` or `diverged`.
     pub(super) event: Option<EndEvent>,
     /// What an `async` run adds to the summary.
-    pub(super) async_stats: Option<super::summary::AsyncStats>,
+    pub(super) async_stats: Option<Box<super::summary::AsyncStats>>,
 }
 
 impl LoopEnd {

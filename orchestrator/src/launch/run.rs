@@ -202,7 +202,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
             "iceoryx2": "0.10",
             "rustc_edition": "2024",
         }),
-        asynchronous: end.async_stats,
+        asynchronous: end.async_stats.map(|b| *b),
     };
     write_json_atomic(&out.join("summary.json"), &summary)?;
     Ok(summary)
