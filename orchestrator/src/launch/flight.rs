@@ -270,8 +270,8 @@ mod tests {
     #[test]
     fn the_sampled_clearance_sees_a_close_pass_inside_a_motion() {
         let mut w = line();
-        // Agent 2 passes through agent 1's position at t = 0.5 and returns beside it (y_2 goes
-        // from (5, 0) to (-5, 0) through the origin).
+        // Agent 2 passes 5 cm from agent 1 half way through the motion (y_2 goes from (5, 0)
+        // to (-5, 0.1)); both ends are 5 m apart.
         let m = MoverPath {
             agent: 2,
             kind: PathKind::Straight,
@@ -280,11 +280,15 @@ mod tests {
         };
         w.start(1, vec![m], 0.0, 1.0);
         let ended = w.advance(2.0);
+        // The exact minimum of |y_2(s)| over the motion, and the sampling's bound: the
+        // distance changes at |v| / D = 10 m/s, so a sample lies within 10 * dt / 2 of it.
+        let exact = super::super::safety::min_distance_linear(m.from, m.to - m.from);
+        let sampled = ended[0].clearance.min_consecutive;
+        assert!(exact < 0.06, "{exact}");
         assert!(
-            ended[0].clearance.min_consecutive < 0.05,
-            "{:?}",
-            ended[0].clearance
+            sampled >= exact - 1e-12 && sampled <= exact + 10.0 * SAMPLE_DT_S / 2.0,
+            "sampled {sampled}, exact {exact}"
         );
-        assert!(w.worst.min_consecutive < 0.05);
+        assert_eq!(w.worst.min_consecutive, sampled);
     }
 }
