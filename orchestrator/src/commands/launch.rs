@@ -250,6 +250,20 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         m.worst_pair.0,
         m.worst_pair.1
     );
+    if let Some(a) = &s.asynchronous {
+        outln!(
+            o,
+            "async:                {} updates ({} stays), {} dropped ticks (contention), up to {} motions at once; capture skew median {:.2} ms, max {:.2} ms, {:.0}% of estimates with a drone in motion, skewed truth off by up to {:.4} m",
+            a.updates,
+            a.stays,
+            a.contention,
+            a.max_concurrent_motions,
+            a.skew_median_ms,
+            a.skew_max_ms,
+            100.0 * a.skew_in_motion_fraction,
+            a.skew_error_max_m
+        );
+    }
     outln!(o, "agents:               {}", describe_endings(&s.agents));
     if !s.leftover_resources.is_empty() {
         outln!(o, "leftover resources:   {:?}", s.leftover_resources);
