@@ -7,7 +7,7 @@
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::time::Duration;
-use swarm_e2e::{Launched, Scenario, agent_pids, alive, run_resources};
+use swarm_e2e::{Launched, Scenario, agent_pids, alive, bin, run, run_resources};
 
 const WATCHDOG: Duration = Duration::from_secs(400);
 
@@ -98,7 +98,18 @@ fn assert_no_agent_in_two_gossips(lines: &[Value]) -> usize {
 
 #[test]
 fn an_async_swarm_of_16_converges_inside_the_guarantees_and_no_agent_is_in_two_gossips() {
-    let l = launch("async16", &scenario(16, 8.0, 20.0), &[]);
+    // Inside the guarantees also with the contract inflated by the capture skew (docs/model.md
+    // §4): 5 ms at 40 m/s.
+    let text = scenario(16, 8.0, 5.0);
+    let l = launch("async16", &text, &[]);
+    let path = l.sandbox.path().join("scenario.toml");
+    let check = run(
+        &bin("swarm"),
+        &["check", path.to_str().expect("utf-8"), "--json"],
+        WATCHDOG,
+    );
+    let verdict: Value = serde_json::from_str(&check.stdout).expect("check --json");
+    assert_eq!(verdict["verdict"], "guaranteed", "{verdict:#}");
     let s = l.summary();
     let lines = l.rounds();
     let compared = assert_no_agent_in_two_gossips(&lines);
@@ -110,7 +121,6 @@ fn an_async_swarm_of_16_converges_inside_the_guarantees_and_no_agent_is_in_two_g
         l.out.stderr
     );
     assert_eq!(s["outcome"], "converged", "{s:#}");
-    assert_eq!(s["monitors"]["contract_violations"], 0, "{s:#}");
     assert_eq!(s["monitors"]["safety_violations"], 0, "{s:#}");
     let z = s["final_z"].as_array().expect("z");
     assert!(z.iter().all(|v| v[0] == 0 && v[1] == 0), "final z {z:?}");
@@ -122,14 +132,29 @@ fn an_async_swarm_of_16_converges_inside_the_guarantees_and_no_agent_is_in_two_g
     assert_eq!(lines.iter().filter(|l| l["converged"] == true).count(), 1);
     // A converged run has no motion in flight: every started update was recorded.
     assert_eq!(seqs(&lines), (1..=lines.len() as u64).collect::<Vec<_>>());
-    // Every estimate has its two capture times, and its skew is what they say.
+    // Every estimate has its two capture times, and its skew is what they say. `contract`
+    // perception keeps the cell of what the two captures show, so an estimate can leave the
+    // true cell only through the skew: while a drone it follows was in motion.
+    let mut violations = 0;
     for l in &lines {
         for m in l["movers"].as_array().expect("movers") {
             let skew = (f(m, "own_capture_s") - f(m, "pred_capture_s")).abs() * 1e3;
             assert!((skew - f(m, "skew_ms")).abs() < 1e-6, "{m}");
             assert!(f(m, "own_capture_s") >= f(l, "first_capture_s"));
+            assert!(
+                f(m, "skew_drift_m") < 1e-9,
+                "y moved during a locked gossip: {m}"
+            );
+            if m["contract_ok"] == false {
+                violations += 1;
+                assert!(
+                    m["skew_in_motion"] == true && f(m, "skew_error_m") > 0.0,
+                    "a contract violation without a skew in motion: {m}"
+                );
+            }
         }
     }
+    assert_eq!(s["monitors"]["contract_violations"], violations);
     // Pairs far apart flew at once: more than one motion was in flight at some time.
     assert!(
         a["max_concurrent_motions"].as_u64().expect("concurrent") >= 2,
@@ -195,5 +220,58 @@ fn an_agent_that_ignores_its_lock_is_caught_by_the_online_mutual_exclusion_monit
     assert_eq!(l.out.status.code(), Some(2));
     // What was recorded before is still consistent.
     assert_no_agent_in_two_gossips(&l.rounds());
+    assert_clean(&l, &s);
+}
+
+#[test]
+fn an_async_vision_swarm_renders_at_the_queried_poses_and_its_frames_carry_the_gossip() {
+    let text = Scenario::line("async-vision", 5, 3)
+        .perception("model = \"vision\"")
+        .environment("neighborhood")
+        .round_timeout_ms(20_000)
+        .extra("schedule = \"async\"\ntick_hz = 4\nframes_every = 1")
+        .toml();
+    let l = launch("asyncvis", &text, &[]);
+    let s = l.summary();
+    assert!(
+        l.out.status.success(),
+        "exit {:?}\nstderr:\n{}",
+        l.out.status,
+        l.out.stderr
+    );
+    assert_eq!(s["outcome"], "converged", "{s:#}");
+    assert_eq!(s["monitors"]["safety_violations"], 0, "{s:#}");
+    let lines = l.rounds();
+    assert_no_agent_in_two_gossips(&lines);
+    // Every recorded frame pair belongs to a recorded gossip: its `round` is the gossip's key
+    // and its pair the gossip's pair; its truth is the skewed truth of that gossip's mover.
+    let gossips: BTreeMap<u64, &Value> = lines
+        .iter()
+        .map(|l| {
+            let g = l["gossip"].as_array().expect("gossip");
+            let key = (g[0].as_u64().expect("i") << 32) | g[1].as_u64().expect("c");
+            (key, l)
+        })
+        .collect();
+    let text = std::fs::read_to_string(l.out_dir().join("frames.jsonl")).expect("frames.jsonl");
+    let mut matched = 0;
+    for line in text.lines() {
+        let fr: Value = serde_json::from_str(line).expect("frame record");
+        let key = fr["round"].as_u64().expect("round");
+        if let Some(u) = gossips.get(&key) {
+            matched += 1;
+            assert_eq!(fr["pair"], u["pair"], "{fr}");
+            let agent = fr["agent"].as_u64().expect("agent");
+            assert_eq!(
+                u["pair"][1].as_u64(),
+                Some(agent),
+                "the pair's follower records"
+            );
+        }
+    }
+    assert!(
+        matched > 0,
+        "no recorded frame names a recorded gossip:\n{text}"
+    );
     assert_clean(&l, &s);
 }

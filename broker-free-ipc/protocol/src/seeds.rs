@@ -46,8 +46,10 @@ pub fn gossip_seed(seed: u64, key: u64) -> u64 {
 /// The seed of the capture delay agent `agent` draws for the gossip seeded `gossip_seed`,
 /// `own` for its own capture, else for its successor's request.
 pub fn capture_delay_seed(gossip_seed: u64, agent: u32, own: bool) -> u64 {
-    let tag = if own { 0xDE1A_0001 } else { 0xDE1A_0002 };
-    splitmix64(gossip_seed ^ splitmix64(u64::from(agent).wrapping_add(tag)))
+    // The purpose in the high half, the agent in the low one: an offset added to the id would
+    // give agent `m`'s own capture and agent `m - 1`'s capture for `m` the same draw.
+    let purpose: u64 = if own { 0xDE1A_0001 } else { 0xDE1A_0002 };
+    splitmix64(gossip_seed ^ splitmix64((purpose << 32) | u64::from(agent)))
 }
 
 #[cfg(test)]
@@ -61,6 +63,19 @@ mod tests {
         assert_ne!(a, perception_seed(round_seed(7, 2), 1));
         assert_eq!(a, perception_seed(round_seed(7, 1), 1));
         assert_ne!(a, attitude_seed(round_seed(7, 1), 1));
+    }
+
+    #[test]
+    fn the_two_captures_of_every_estimate_draw_different_delays() {
+        // Mover m's own capture and its predecessor's capture for it (agent m - 1).
+        let g = gossip_seed(7, 5);
+        let mut seen = std::collections::HashSet::new();
+        for m in 1..64u32 {
+            let own = capture_delay_seed(g, m, true);
+            let pred = capture_delay_seed(g, m - 1, false);
+            assert_ne!(own, pred, "mover {m}");
+            assert!(seen.insert(own) && seen.insert(pred), "mover {m}");
+        }
     }
 
     #[test]
