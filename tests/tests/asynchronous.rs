@@ -171,7 +171,8 @@ fn an_agent_killed_mid_run_in_async_mode_ends_the_run_cleanly_naming_it() {
     let l = launch(
         "asynccrash",
         &scenario(8, 8.0, 0.0),
-        &["--fault", "5:crash-after-round=3"],
+        // `--rounds`: the run goes on past convergence, so the crash comes whatever the draws.
+        &["--fault", "5:crash-after-round=3", "--rounds", "100000"],
     );
     let s = l.summary();
     assert_eq!(s["outcome"], "agent-crashed", "{s:#}");
