@@ -42,6 +42,21 @@ pub struct AgentConfig {
     /// `None`: nothing is recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frames: Option<FrameRecording>,
+    /// The `async` schedule's clocks and capture delay; `None`: the orchestrator drives
+    /// lock-step rounds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub asynchronous: Option<AsyncSpec>,
+}
+
+/// How the agents of an `async` run gossip on their own (docs/model.md, "The async schedule").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AsyncSpec {
+    /// Rate of every follower `1..N-1`'s Poisson clock, ticks per second (`[run] tick_hz`).
+    pub tick_hz: f64,
+    /// Each capture is delayed by a seeded uniform draw in `[0, delay_ms]` milliseconds
+    /// (`[perception] delay_ms`).
+    pub capture_delay_ms: f64,
 }
 
 /// Where and how often the follower of the active pair records the two frames it estimated
@@ -233,11 +248,15 @@ pub enum Fault {
     ExitBeforeHello,
     /// Join the run and never say hello: wait, silent, until ended by a signal.
     NoHello,
+    /// `async` only: grant a lock request also while held by a gossip whose motion is in
+    /// flight (this agent then takes part in two gossips at once: for the mutual-exclusion
+    /// monitor's test).
+    IgnoreLock,
 }
 
 impl Fault {
     /// Parses `crash-after-round=K`, `abort-after-round=K`, `ignore-stop`, `silent-after-round=K`,
-    /// `exit-before-hello`, `no-hello`.
+    /// `exit-before-hello`, `no-hello`, `ignore-lock`.
     pub fn parse(s: &str) -> Result<Self, String> {
         let (name, value) = match s.split_once('=') {
             Some((n, v)) => (n, Some(v)),
@@ -255,8 +274,9 @@ impl Fault {
             "ignore-stop" if value.is_none() => Ok(Self::IgnoreStop),
             "exit-before-hello" if value.is_none() => Ok(Self::ExitBeforeHello),
             "no-hello" if value.is_none() => Ok(Self::NoHello),
+            "ignore-lock" if value.is_none() => Ok(Self::IgnoreLock),
             _ => Err(format!(
-                "fault {s:?}: expected crash-after-round=K, abort-after-round=K, silent-after-round=K, ignore-stop, exit-before-hello or no-hello"
+                "fault {s:?}: expected crash-after-round=K, abort-after-round=K, silent-after-round=K, ignore-stop, exit-before-hello, no-hello or ignore-lock"
             )),
         }
     }
@@ -270,6 +290,7 @@ impl Fault {
             Self::IgnoreStop => "ignore-stop".to_owned(),
             Self::ExitBeforeHello => "exit-before-hello".to_owned(),
             Self::NoHello => "no-hello".to_owned(),
+            Self::IgnoreLock => "ignore-lock".to_owned(),
         }
     }
 }
@@ -287,6 +308,7 @@ mod tests {
             Fault::IgnoreStop,
             Fault::ExitBeforeHello,
             Fault::NoHello,
+            Fault::IgnoreLock,
         ] {
             assert_eq!(Fault::parse(&f.to_arg()), Ok(f));
         }

@@ -31,8 +31,9 @@ pub struct LaunchArgs {
     #[arg(long)]
     pub rounds: Option<u64>,
     /// Inject a fault into an agent: `AGENT:crash-after-round=K`, `AGENT:abort-after-round=K`,
-    /// `AGENT:silent-after-round=K`, `AGENT:ignore-stop`, `AGENT:exit-before-hello` or
-    /// `AGENT:no-hello` (repeatable).
+    /// `AGENT:silent-after-round=K`, `AGENT:ignore-stop`, `AGENT:exit-before-hello`,
+    /// `AGENT:no-hello` or `AGENT:ignore-lock` (repeatable; under `async` a round is a gossip
+    /// the agent takes part in).
     #[arg(long = "fault", value_parser = parse_fault)]
     pub faults: Vec<(u32, Fault)>,
     /// What a mover's displacement starts from: `cell` (the value of its perceived cell, the
@@ -93,11 +94,6 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     if let Some(schedule) = args.schedule {
         scenario.run.schedule = schedule;
     }
-    anyhow::ensure!(
-        scenario.run.schedule != controller::Schedule::Async,
-        "{}: run.schedule = \"async\" is not launched yet (simulate and verify support it)",
-        scenario.origin
-    );
     if let Some(k) = args.frames_every {
         anyhow::ensure!(
             k == 0 || scenario.perception.model == crate::scenario::PerceptionModel::Vision,
@@ -254,6 +250,20 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         m.worst_pair.0,
         m.worst_pair.1
     );
+    if let Some(a) = &s.asynchronous {
+        outln!(
+            o,
+            "async:                {} updates ({} stays), {} dropped ticks (contention), up to {} motions at once; capture skew median {:.2} ms, max {:.2} ms, {:.0}% of estimates with a drone in motion, skewed truth off by up to {:.4} m",
+            a.updates,
+            a.stays,
+            a.contention,
+            a.max_concurrent_motions,
+            a.skew_median_ms,
+            a.skew_max_ms,
+            100.0 * a.skew_in_motion_fraction,
+            a.skew_error_max_m
+        );
+    }
     outln!(o, "agents:               {}", describe_endings(&s.agents));
     if !s.leftover_resources.is_empty() {
         outln!(o, "leftover resources:   {:?}", s.leftover_resources);
