@@ -165,10 +165,11 @@ impl<'a> AsyncRun<'a> {
         }
     }
 
-    /// An exponential gap of mean `1 / tick_hz` seconds.
+    /// An exponential gap of mean `1 / tick_hz` seconds, drawn as the simulation draws it
+    /// ([`controller::asynchronous::exponential_gap`]).
     fn gap(&mut self) -> Duration {
-        let u: f64 = self.clock.random();
-        Duration::from_secs_f64(-(1.0 - u).ln() / self.spec.tick_hz)
+        let gap = controller::asynchronous::exponential_gap(&mut self.clock, self.spec.tick_hz);
+        Duration::from_secs_f64(gap)
     }
 
     /// Runs from the orchestrator's `Start` until `Stop`, a dead orchestrator or silence.

@@ -31,9 +31,11 @@ pub fn attitude_seed(round_seed: u64, agent: u32) -> u64 {
     splitmix64(round_seed ^ splitmix64(u64::from(agent).wrapping_add(0x7417_A771_7D00)))
 }
 
-/// The seed of follower `agent`'s Poisson clock in an `async` run seeded with `seed`.
+/// The seed of follower `agent`'s Poisson clock in an `async` run seeded with `seed`: the
+/// simulation's ([`controller::asynchronous::clock_seed`]), so a launched follower's clock
+/// draws the same tick times as the simulated one.
 pub fn clock_seed(seed: u64, agent: u32) -> u64 {
-    splitmix64(seed ^ splitmix64(u64::from(agent).wrapping_add(0xC10C_4A57_0000)))
+    controller::asynchronous::clock_seed(seed, agent)
 }
 
 /// The seed of the gossip whose [`GossipId::key`](crate::gossip::GossipId::key) is `key`
