@@ -2,7 +2,7 @@
 //! file and the line.
 
 use super::tail::{LineTail, TailError};
-use crate::launch::record::RoundRecord;
+use crate::launch::record::{AsyncRecord, MoverRecord, RoundRecord};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -19,6 +19,74 @@ pub struct RoundLine {
     /// Wall-clock milliseconds of this round (from the end of the previous one), if recorded.
     #[serde(default)]
     pub round_ms: Option<f64>,
+}
+
+/// One line of an `async` run's `rounds.jsonl` (an update) and its wall-clock times.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+struct AsyncLine {
+    #[serde(flatten)]
+    record: AsyncRecord,
+    #[serde(default)]
+    wall_time_s: Option<f64>,
+    #[serde(default)]
+    round_ms: Option<f64>,
+}
+
+impl AsyncLine {
+    /// The update as the viewer's `round`-th round: an `async` run writes an update when its
+    /// motion ends, so its lines are in the order the motions ended (not of `seq`, the order
+    /// they started), and the viewer numbers them in file order. Each mover's `y` changes only
+    /// through its own update (the lock protocol), so the chain of the movers' `true_after`
+    /// rebuilds the formation at each line's time.
+    fn into_round(self, round: u64) -> RoundLine {
+        let r = self.record;
+        let movers = r
+            .movers
+            .into_iter()
+            .map(|m| MoverRecord {
+                agent: m.agent,
+                perceived: m.perceived,
+                perceived_cell: m.perceived_cell,
+                true_before: m.true_before,
+                true_cell: m.true_cell,
+                contract_ok: m.contract_ok,
+                new_cell: m.new_cell,
+                displacement: m.displacement,
+                true_after: m.true_after,
+                miss: m.miss,
+            })
+            .collect();
+        RoundLine {
+            record: RoundRecord {
+                round,
+                pair: r.pair,
+                pairs: Vec::new(),
+                skipped: r.skipped,
+                movers,
+                contract_violations: r.contract_violations,
+                clearance: r.clearance,
+                safe: r.safe,
+                z: r.z,
+                sim_time_s: r.sim_time_s,
+                converged: r.converged,
+            },
+            wall_time_s: self.wall_time_s,
+            round_ms: self.round_ms,
+        }
+    }
+}
+
+/// A line of either kind: a lock-step round has `round`, an async update has `seq`.
+fn parse_line(raw: &[u8], next_round: u64) -> Result<RoundLine, serde_json::Error> {
+    #[derive(Deserialize)]
+    struct Kind {
+        seq: Option<serde_json::Value>,
+    }
+    if serde_json::from_slice::<Kind>(raw)?.seq.is_some() {
+        Ok(serde_json::from_slice::<AsyncLine>(raw)?.into_round(next_round))
+    } else {
+        serde_json::from_slice(raw)
+    }
 }
 
 /// Reading `rounds.jsonl` failed.
@@ -91,12 +159,11 @@ impl RoundsReader {
         let path = || self.tail.path().to_path_buf();
         let mut out = Vec::new();
         for (line, raw) in lines {
-            let rec: RoundLine =
-                serde_json::from_slice(&raw).map_err(|e| RoundsError::Malformed {
-                    path: path(),
-                    line,
-                    reason: e.to_string(),
-                })?;
+            let rec = parse_line(&raw, self.next_round).map_err(|e| RoundsError::Malformed {
+                path: path(),
+                line,
+                reason: e.to_string(),
+            })?;
             if rec.record.round != self.next_round {
                 return Err(RoundsError::OutOfOrder {
                     path: path(),
@@ -255,5 +322,73 @@ mod tests {
             (Some(0.25), Some(250.0))
         );
         assert_eq!((got[1].wall_time_s, got[1].round_ms), (None, None));
+    }
+
+    fn async_line(seq: u64, pair: [u32; 2], after: [f64; 2]) -> String {
+        let mover = |agent: u32| {
+            serde_json::json!({
+                "agent": agent, "own_capture_s": 0.5, "pred_capture_s": 0.49, "skew_ms": 10.0,
+                "skew_in_motion": true, "skew_drift_m": 0.0, "skew_error_m": 0.01,
+                "perceived": [1.0, 2.0], "perceived_cell": {"k": 1, "s": 2},
+                "true_before": [1.0, 2.0], "true_cell": {"k": 1, "s": 2}, "contract_ok": true,
+                "cell_before": {"k": 1, "s": 2}, "new_cell": {"k": 1, "s": 3},
+                "displacement": [0.5, 0.0], "true_after": after, "miss": null
+            })
+        };
+        serde_json::json!({
+            "seq": seq, "gossip": [pair[0], 4], "pair": pair, "skipped": false,
+            "movers": [mover(pair[0]), mover(pair[1])],
+            "first_capture_s": 0.49, "start_s": 0.5, "end_s": 0.75,
+            "positions_before": [[0.0, 0.0], [1.0, 2.0], [2.0, 4.0]],
+            "positions_after": [[0.0, 0.0], [1.5, 2.0], [3.0, 4.0]],
+            "contract_violations": 0,
+            "clearance": {"min_consecutive": 2.0, "max_consecutive": 3.0, "min_any": 2.0,
+                          "min_any_pair": [0, 1]},
+            "safe": true, "z": [[0, 1], [0, 1]], "sim_time_s": 0.75, "converged": false,
+            "wall_time_s": 0.8, "round_ms": 12.5
+        })
+        .to_string()
+    }
+
+    #[test]
+    fn async_updates_are_read_as_rounds_in_file_order_with_their_movers() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        // Update 2 started later but ended first: the file has it first.
+        let text = format!(
+            "{}\n{}\n{}\n",
+            async_line(2, [3, 4], [7.0, 8.0]),
+            async_line(1, [1, 2], [5.0, 6.0]),
+            line(3)
+        );
+        std::fs::write(dir.path().join("rounds.jsonl"), text).expect("write");
+        let got = RoundsReader::new(dir.path()).poll().expect("lines");
+        assert_eq!(
+            got.iter()
+                .map(|r| (r.record.round, r.record.pair))
+                .collect::<Vec<_>>(),
+            vec![(1, [3, 4]), (2, [1, 2]), (3, [1, 2])]
+        );
+        assert_eq!(got[0].record.movers[1].agent, 4);
+        assert_eq!(got[0].record.movers[1].true_after, [7.0, 8.0]);
+        assert_eq!(
+            got[1].record.movers[0].new_cell,
+            controller::Cell { k: 1, s: 3 }
+        );
+        assert_eq!(
+            (got[0].wall_time_s, got[0].round_ms),
+            (Some(0.8), Some(12.5))
+        );
+        // An update line without one of its fields is malformed, named by line.
+        let broken = async_line(3, [1, 2], [1.0, 1.0]).replace("\"end_s\":0.75,", "");
+        std::fs::write(
+            dir.path().join("rounds.jsonl"),
+            format!("{}\n{broken}\n", line(1)),
+        )
+        .expect("write");
+        let e = RoundsReader::new(dir.path()).poll().expect_err("malformed");
+        assert!(
+            e.to_string().contains("rounds.jsonl:2") && e.to_string().contains("end_s"),
+            "{e}"
+        );
     }
 }
