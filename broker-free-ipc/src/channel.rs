@@ -120,6 +120,16 @@ pub enum PortOpenError {
         #[source]
         source: iceoryx2::port::listener::ListenerCreateError,
     },
+    /// Zenoh could not declare the publisher or subscriber of a key expression.
+    #[cfg(feature = "zenoh")]
+    #[error("cannot declare a zenoh port on {key:?}: {source}")]
+    Zenoh {
+        /// The key expression (`swarm/<run>/<topic>`).
+        key: String,
+        /// Zenoh's reason.
+        #[source]
+        source: ::zenoh::Error,
+    },
 }
 
 /// Sending a message failed.
@@ -153,6 +163,16 @@ pub enum SendError {
         #[source]
         source: iceoryx2::port::notifier::NotifierNotifyError,
     },
+    /// Zenoh could not put the message.
+    #[cfg(feature = "zenoh")]
+    #[error("cannot put a message on zenoh key {key:?}: {source}")]
+    Zenoh {
+        /// The key expression (`swarm/<run>/<topic>`).
+        key: String,
+        /// Zenoh's reason.
+        #[source]
+        source: ::zenoh::Error,
+    },
 }
 
 /// Receiving a message failed.
@@ -175,6 +195,26 @@ pub enum ReceiveError {
         /// Why iceoryx2's listener could not wait.
         #[source]
         source: iceoryx2::port::listener::ListenerWaitError,
+    },
+    /// Zenoh's receive channel failed (its subscriber is gone).
+    #[cfg(feature = "zenoh")]
+    #[error("cannot receive on zenoh key {key:?}: {source}")]
+    Zenoh {
+        /// The key expression (`swarm/<run>/<topic>`).
+        key: String,
+        /// Zenoh's reason.
+        #[source]
+        source: ::zenoh::Error,
+    },
+    /// A message arrived that is not of the subscriber's type (or is cut short); it is dropped.
+    #[cfg(feature = "zenoh")]
+    #[error("refused a message on zenoh key {key:?}: {source}")]
+    Wire {
+        /// The key expression (`swarm/<run>/<topic>`).
+        key: String,
+        /// What is wrong with its header or length.
+        #[source]
+        source: crate::zenoh::wire::WireError,
     },
 }
 

@@ -82,6 +82,8 @@
 //! # }
 //! ```
 
+/// Moving every message of a topic from one transport to another (the bridge between hosts).
+pub mod bridge;
 /// Typed message channels and receive modes.
 pub mod channel;
 /// Camera frames: header, publisher, subscriber, validation.
@@ -97,6 +99,9 @@ pub mod node;
 pub mod transport;
 /// Waiting on several subscribers at once.
 pub mod wait;
+/// The same typed topics between hosts, over Zenoh (feature `zenoh`).
+#[cfg(feature = "zenoh")]
+pub mod zenoh;
 
 pub use channel::{
     Message, PortOpenError, Publisher, Qos, ReceiveError, SendError, Subscriber, WaitMode,

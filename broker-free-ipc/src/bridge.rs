@@ -1,0 +1,390 @@
+//! The bridge between hosts: [`forward`] moves every message of one topic from one transport to
+//! another on a thread of its own, counting what it moved, until the [`Forwarding`] is stopped
+//! or dropped. On each host one process forwards the iceoryx2 topics another host needs onto
+//! Zenoh, and the Zenoh topics this host needs onto iceoryx2; the agents only ever see iceoryx2.
+//!
+//! iceoryx2 ports may not leave the thread that opened them, so a transport gives the
+//! forwarding thread a handle of its own ([`ThreadTransport`]): a [`Node`] opens another node
+//! on the same run, a Zenoh transport shares its session.
+//!
+//! ```no_run
+//! use broker_free_ipc::{Node, Qos, RunId, Topic, bridge};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let run = RunId::new("demo-run")?;
+//! let (a, b) = (Node::open(&run, "bridge-a")?, Node::open(&run, "bridge-b")?);
+//! let qos = Qos { max_publishers: 2, max_subscribers: 2, max_nodes: 4, buffer: 16 };
+//! let topic = Topic::new("test/counter")?;
+//! let forwarding = bridge::forward::<u64>(&a, &b, &topic, qos)?;
+//! // ... every u64 sent on test/counter by a's side is sent again by b ...
+//! let stats = forwarding.stop()?;
+//! println!("{} messages, {} bytes", stats.messages, stats.bytes);
+//! # Ok(())
+//! # }
+//! ```
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crate::channel::{Message, PortOpenError, Qos, ReceiveError, SendError};
+use crate::names::Topic;
+use crate::node::{Node, NodeOpenError};
+use crate::transport::{Receiver, Sender, Transport};
+
+/// How often a forwarding thread looks at its stop flag while no message comes: the bound on
+/// how long [`Forwarding::stop`] waits.
+pub const STOP_POLL: Duration = Duration::from_millis(50);
+
+/// A transport that can give another thread a handle of its own on the same run.
+pub trait ThreadTransport: Transport {
+    /// The handle the thread opens its ports on.
+    type Handle: Transport + Send + 'static;
+    /// Why no handle could be made.
+    type Error: std::error::Error + Send + Sync + 'static;
+
+    /// A handle for a thread that forwards `topic` (named in its node, where it has one).
+    fn thread_handle(&self, topic: &Topic) -> Result<Self::Handle, Self::Error>;
+}
+
+impl ThreadTransport for Node {
+    type Handle = Node;
+    type Error = NodeOpenError;
+
+    fn thread_handle(&self, topic: &Topic) -> Result<Node, NodeOpenError> {
+        use std::sync::atomic::AtomicUsize;
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        let _ = topic;
+        Node::open(self.run_id(), &format!("{}-fwd{n}", self.role()))
+    }
+}
+
+#[cfg(feature = "zenoh")]
+impl ThreadTransport for crate::zenoh::ZenohTransport {
+    type Handle = crate::zenoh::ZenohTransport;
+    type Error = std::convert::Infallible;
+
+    fn thread_handle(&self, _topic: &Topic) -> Result<Self::Handle, Self::Error> {
+        Ok(self.clone())
+    }
+}
+
+/// Starting a forwarding failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ForwardError {
+    /// The source or destination transport gave no handle for the thread.
+    #[error("forwarding {topic}: cannot make a {side} handle for the forwarding thread")]
+    Handle {
+        /// The topic (on the source side).
+        topic: String,
+        /// `source` or `destination`.
+        side: &'static str,
+        /// Why.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// A port could not be opened.
+    #[error("forwarding {topic}: cannot open the {side} port")]
+    Port {
+        /// The topic (on the source side).
+        topic: String,
+        /// `source` or `destination`.
+        side: &'static str,
+        /// Why.
+        #[source]
+        source: PortOpenError,
+    },
+    /// The thread could not be started, or it panicked.
+    #[error("forwarding {topic}: the forwarding thread {what}")]
+    Thread {
+        /// The topic (on the source side).
+        topic: String,
+        /// What went wrong with it.
+        what: String,
+    },
+}
+
+/// What a forwarding moved.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ForwardStats {
+    /// Messages received and sent on.
+    pub messages: u64,
+    /// Their payload bytes (`messages * size_of::<T>()`).
+    pub bytes: u64,
+    /// Messages the source refused (e.g. of another type on Zenoh); not sent on.
+    pub refused: u64,
+    /// Messages received but not sent on because the destination failed.
+    pub send_failures: u64,
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    messages: AtomicU64,
+    bytes: AtomicU64,
+    refused: AtomicU64,
+    send_failures: AtomicU64,
+}
+
+impl Counters {
+    fn snapshot(&self) -> ForwardStats {
+        ForwardStats {
+            messages: self.messages.load(Ordering::Relaxed),
+            bytes: self.bytes.load(Ordering::Relaxed),
+            refused: self.refused.load(Ordering::Relaxed),
+            send_failures: self.send_failures.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// One topic being forwarded; stops (within [`STOP_POLL`] plus one send) when dropped.
+#[derive(Debug)]
+pub struct Forwarding {
+    topic: String,
+    stop: Arc<AtomicBool>,
+    counters: Arc<Counters>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Forwarding {
+    /// What it moved so far.
+    pub fn stats(&self) -> ForwardStats {
+        self.counters.snapshot()
+    }
+
+    /// The source topic.
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// Stops the thread, waits for it, and says what it moved.
+    pub fn stop(mut self) -> Result<ForwardStats, ForwardError> {
+        self.halt()?;
+        Ok(self.counters.snapshot())
+    }
+
+    fn halt(&mut self) -> Result<(), ForwardError> {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            thread.join().map_err(|_| ForwardError::Thread {
+                topic: self.topic.clone(),
+                what: "panicked".into(),
+            })?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Forwarding {
+    fn drop(&mut self) {
+        if let Err(e) = self.halt() {
+            tracing::error!(error = %e, "forwarding thread");
+        }
+    }
+}
+
+/// Forwards every message of type `T` received on `topic` of `from` to the same topic of `to`,
+/// on a thread of its own, until the returned [`Forwarding`] is stopped or dropped. Returns once
+/// both ports are open (or with the reason one is not).
+pub fn forward<T: Message>(
+    from: &impl ThreadTransport,
+    to: &impl ThreadTransport,
+    topic: &Topic,
+    qos: Qos,
+) -> Result<Forwarding, ForwardError> {
+    forward_to::<T>(from, to, topic, topic, qos)
+}
+
+/// [`forward`] onto another topic, `to_topic` (e.g. between two topics of one transport).
+pub fn forward_to<T: Message>(
+    from: &impl ThreadTransport,
+    to: &impl ThreadTransport,
+    topic: &Topic,
+    to_topic: &Topic,
+    qos: Qos,
+) -> Result<Forwarding, ForwardError> {
+    let name = topic.as_str().to_owned();
+    let handle_err = |side: &'static str| {
+        let name = name.clone();
+        move |e: Box<dyn std::error::Error + Send + Sync>| ForwardError::Handle {
+            topic: name,
+            side,
+            source: e,
+        }
+    };
+    let source = from
+        .thread_handle(topic)
+        .map_err(|e| handle_err("source")(Box::new(e)))?;
+    let destination = to
+        .thread_handle(to_topic)
+        .map_err(|e| handle_err("destination")(Box::new(e)))?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let counters = Arc::new(Counters::default());
+    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), ForwardError>>(1);
+    let thread = {
+        let (topic, to_topic, inner) = (topic.clone(), to_topic.clone(), name.clone());
+        let (stop, counters) = (stop.clone(), counters.clone());
+        std::thread::Builder::new()
+            .name(format!("fwd {name}"))
+            .spawn(move || {
+                let port_err = |side| {
+                    let name = inner.clone();
+                    move |source| ForwardError::Port {
+                        topic: name,
+                        side,
+                        source,
+                    }
+                };
+                let ports = source
+                    .subscriber::<T>(&topic, qos)
+                    .map_err(port_err("source"))
+                    .and_then(|sub| {
+                        destination
+                            .publisher::<T>(&to_topic, qos)
+                            .map_err(port_err("destination"))
+                            .map(|publisher| (sub, publisher))
+                    });
+                let (sub, publisher) = match ports {
+                    Ok(p) => {
+                        let _ = ready_tx.send(Ok(()));
+                        p
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                        return;
+                    }
+                };
+                pump::<T, _, _>(&sub, &publisher, &stop, &counters, &inner);
+            })
+            .map_err(|e| ForwardError::Thread {
+                topic: name.clone(),
+                what: format!("could not be started: {e}"),
+            })?
+    };
+    let mut forwarding = Forwarding {
+        topic: name.clone(),
+        stop,
+        counters,
+        thread: Some(thread),
+    };
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(forwarding),
+        Ok(Err(e)) => {
+            let _ = forwarding.halt();
+            Err(e)
+        }
+        Err(_) => {
+            let _ = forwarding.halt();
+            Err(ForwardError::Thread {
+                topic: name,
+                what: "ended before its ports were open".into(),
+            })
+        }
+    }
+}
+
+fn pump<T: Message, S: Receiver<T>, P: Sender<T>>(
+    sub: &S,
+    publisher: &P,
+    stop: &AtomicBool,
+    counters: &Counters,
+    topic: &str,
+) {
+    while !stop.load(Ordering::Relaxed) {
+        match sub.recv_timeout(STOP_POLL) {
+            Ok(Some(message)) => match publisher.send(&message) {
+                Ok(_) => {
+                    counters.messages.fetch_add(1, Ordering::Relaxed);
+                    counters
+                        .bytes
+                        .fetch_add(size_of::<T>() as u64, Ordering::Relaxed);
+                }
+                Err(e) => {
+                    counters.send_failures.fetch_add(1, Ordering::Relaxed);
+                    log_send(topic, &e);
+                }
+            },
+            Ok(None) => {}
+            Err(e) => {
+                counters.refused.fetch_add(1, Ordering::Relaxed);
+                log_receive(topic, &e);
+                // A transport whose receive fails at once (not a bad message) would spin.
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+    }
+}
+
+fn log_send(topic: &str, e: &SendError) {
+    tracing::warn!(topic, error = %e, "forwarding: message not sent on");
+}
+
+fn log_receive(topic: &str, e: &ReceiveError) {
+    tracing::warn!(topic, error = %e, "forwarding: message refused");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const QOS: Qos = Qos {
+        max_publishers: 2,
+        max_subscribers: 2,
+        max_nodes: 6,
+        buffer: 64,
+    };
+
+    #[test]
+    fn every_message_is_forwarded_in_order_and_counted() {
+        let run = crate::RunId::unique("fwd-unit");
+        let a = Node::open(&run, "a").expect("node");
+        let from = Topic::new("test/in").expect("valid");
+        let to = Topic::new("test/out").expect("valid");
+        let out = a.subscriber::<u64>(&to, QOS).expect("subscriber");
+        let input = a.publisher::<u64>(&from, QOS).expect("publisher");
+        let fwd = forward_to::<u64>(&a, &a, &from, &to, QOS).expect("forwarding");
+        // The forwarder's subscriber exists before `forward` returns, but iceoryx2 connects
+        // lazily: send until the first message comes out, then 40 more.
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        loop {
+            input.send(&0).expect("send");
+            if out.recv_timeout(Duration::from_millis(20)).expect("recv") == Some(0) {
+                break;
+            }
+            assert!(std::time::Instant::now() < deadline, "nothing forwarded");
+        }
+        while out.try_recv().expect("recv").is_some() {}
+        let before = fwd.stats().messages;
+        for v in 1..=40u64 {
+            input.send(&v).expect("send");
+            let got = out.recv_timeout(Duration::from_secs(10)).expect("recv");
+            assert_eq!(got, Some(v));
+        }
+        let stats = fwd.stop().expect("stops");
+        assert_eq!(stats.messages, before + 40);
+        assert_eq!(stats.bytes, stats.messages * 8);
+        assert_eq!((stats.refused, stats.send_failures), (0, 0));
+    }
+
+    #[test]
+    fn a_port_that_cannot_be_opened_is_reported_by_forward() {
+        let run = crate::RunId::unique("fwd-unit");
+        let a = Node::open(&run, "a").expect("node");
+        let from = Topic::new("test/in").expect("valid");
+        let to = Topic::new("test/out").expect("valid");
+        // The destination topic exists with u32: a u64 publisher cannot open it.
+        let _other = a.subscriber::<u32>(&to, QOS).expect("subscriber");
+        let err = forward_to::<u64>(&a, &a, &from, &to, QOS).expect_err("wrong type");
+        assert!(
+            matches!(
+                err,
+                ForwardError::Port {
+                    side: "destination",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
+}

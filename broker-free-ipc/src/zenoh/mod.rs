@@ -1,0 +1,583 @@
+//! The same typed topics between hosts, over Zenoh (feature `zenoh`).
+//!
+//! [`ZenohTransport`] implements [`Transport`] over one `zenoh::Session`: a topic is the key
+//! expression `swarm/<run>/<topic>` (the iceoryx2 service name), so two runs on the same hosts
+//! never see each other's messages. Delivery is reliable with congestion control *Block* (a
+//! slow link slows the sender down; nothing is dropped on the way), express (no batching, for
+//! latency); a subscriber buffers in a FIFO of [`Qos::buffer`] messages. A message travels as
+//! its `#[repr(C)]` bytes behind a header naming its type ([`wire`]); a receiver refuses a
+//! message of another type with [`ReceiveError::Wire`].
+//!
+//! Everything is synchronous (`zenoh::Wait`): callers need no async runtime (Zenoh runs its own
+//! threads). Multicast scouting is off unless [`ZenohConfig::multicast`] asks for it, so a
+//! session talks only to the endpoints it is given; with a user and password Zenoh's own
+//! user/password authentication refuses a peer that does not present a pair from the
+//! dictionary file.
+//!
+//! ```no_run
+//! use std::time::Duration;
+//! use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport};
+//! use broker_free_ipc::{Qos, Receiver, RunId, Sender, Topic, Transport};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let config = ZenohConfig {
+//!     listen: vec!["tcp/10.213.0.1:7447".into()],
+//!     ..ZenohConfig::default()
+//! };
+//! let zenoh = ZenohTransport::open(&RunId::new("demo-run")?, &config)?;
+//! let qos = Qos { max_publishers: 1, max_subscribers: 1, max_nodes: 2, buffer: 16 };
+//! let counters = zenoh.subscriber::<u64>(&Topic::new("test/counter")?, qos)?;
+//! if let Some(n) = counters.recv_timeout(Duration::from_secs(1))? {
+//!     println!("counter {n}");
+//! }
+//! # Ok(())
+//! # }
+//! ```
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use ::zenoh::Wait;
+use ::zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use ::zenoh::qos::CongestionControl;
+use ::zenoh::sample::Sample;
+
+use crate::channel::{Message, PortOpenError, Qos, ReceiveError, SendError};
+use crate::names::{self, RunId, Topic};
+use crate::transport::{Receiver, Sender, Transport};
+
+/// The header and the bytes of a message on Zenoh.
+pub mod wire;
+
+/// How a [`ZenohTransport`] reaches the other hosts. Turned into a `zenoh::Config` by
+/// [`ZenohConfig::to_zenoh`].
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ZenohConfig {
+    /// Endpoints to listen on, e.g. `tcp/10.213.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints of other hosts to connect to (retried in the background until they answer).
+    pub connect: Vec<String>,
+    /// The user this session authenticates as (needs [`ZenohConfig::password`]).
+    pub user: Option<String>,
+    /// The password of [`ZenohConfig::user`].
+    pub password: Option<String>,
+    /// The `user:password` lines (one a line) a peer must present one of; without it this
+    /// session accepts any peer.
+    pub dictionary_file: Option<PathBuf>,
+    /// Find peers by UDP multicast scouting too (off: only the endpoints above).
+    pub multicast: bool,
+}
+
+/// A [`ZenohConfig`] cannot be turned into a Zenoh configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ZenohConfigError {
+    /// A user without a password, or a password without a user.
+    #[error("zenoh credentials: a {given} is given without a {missing}; give both or neither")]
+    HalfCredential {
+        /// The half that is given (`user` or `password`).
+        given: &'static str,
+        /// The half that is missing.
+        missing: &'static str,
+    },
+    /// The dictionary file cannot be read or has a line that is not `user:password`.
+    #[error("zenoh dictionary file {path}: {reason}")]
+    Dictionary {
+        /// The file as given.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Zenoh refused a value (e.g. an endpoint it cannot parse).
+    #[error("zenoh config key {key:?} = {value}: {source}")]
+    Value {
+        /// The configuration key, e.g. `listen/endpoints`.
+        key: &'static str,
+        /// The JSON value given to it.
+        value: String,
+        /// Zenoh's reason.
+        #[source]
+        source: ::zenoh::Error,
+    },
+}
+
+/// A JSON string literal (the values here are endpoints, users, passwords and paths).
+fn json_string(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+fn json_list(items: &[String]) -> String {
+    let parts: Vec<String> = items.iter().map(|s| json_string(s)).collect();
+    format!("[{}]", parts.join(","))
+}
+
+impl ZenohConfig {
+    /// The Zenoh configuration: peer mode, the endpoints as given, multicast scouting as
+    /// [`ZenohConfig::multicast`] says, user/password authentication when credentials are
+    /// given, no timestamps.
+    pub fn to_zenoh(&self) -> Result<::zenoh::Config, ZenohConfigError> {
+        match (&self.user, &self.password) {
+            (Some(_), None) => {
+                return Err(ZenohConfigError::HalfCredential {
+                    given: "user",
+                    missing: "password",
+                });
+            }
+            (None, Some(_)) => {
+                return Err(ZenohConfigError::HalfCredential {
+                    given: "password",
+                    missing: "user",
+                });
+            }
+            _ => {}
+        }
+        if let Some(path) = &self.dictionary_file {
+            check_dictionary(path)?;
+        }
+        let mut config = ::zenoh::Config::default();
+        let mut set = |key: &'static str, value: String| {
+            config
+                .insert_json5(key, &value)
+                .map_err(|source| ZenohConfigError::Value { key, value, source })
+        };
+        set("mode", json_string("peer"))?;
+        set("listen/endpoints", json_list(&self.listen))?;
+        set("connect/endpoints", json_list(&self.connect))?;
+        set("scouting/multicast/enabled", self.multicast.to_string())?;
+        set("timestamping/enabled", "false".into())?;
+        if let (Some(user), Some(password)) = (&self.user, &self.password) {
+            set("transport/auth/usrpwd/user", json_string(user))?;
+            set("transport/auth/usrpwd/password", json_string(password))?;
+        }
+        if let Some(path) = &self.dictionary_file {
+            set(
+                "transport/auth/usrpwd/dictionary_file",
+                json_string(&path.to_string_lossy()),
+            )?;
+        }
+        Ok(config)
+    }
+}
+
+/// Zenoh reads the dictionary only when the session opens and then says "invalid format";
+/// this names the file and the line first.
+fn check_dictionary(path: &std::path::Path) -> Result<(), ZenohConfigError> {
+    let bad = |reason: String| ZenohConfigError::Dictionary {
+        path: path.to_owned(),
+        reason,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
+    let mut entries = 0;
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        match line.split_once(':') {
+            Some((u, p)) if !u.trim().is_empty() && !p.trim().is_empty() => entries += 1,
+            _ => {
+                return Err(bad(format!(
+                    "line {} is not `user:password` with both parts non-empty",
+                    i + 1
+                )));
+            }
+        }
+    }
+    if entries == 0 {
+        return Err(bad("no `user:password` line".into()));
+    }
+    Ok(())
+}
+
+/// Opening a [`ZenohTransport`] failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ZenohOpenError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] ZenohConfigError),
+    /// Zenoh could not open the session (e.g. a listen endpoint is taken or not on this host).
+    #[error(
+        "cannot open a zenoh session for run {run} (listen {listen:?}, connect {connect:?}): {source}"
+    )]
+    Session {
+        /// The run the session was for.
+        run: RunId,
+        /// The listen endpoints asked for.
+        listen: Vec<String>,
+        /// The connect endpoints asked for.
+        connect: Vec<String>,
+        /// Zenoh's reason.
+        #[source]
+        source: ::zenoh::Error,
+    },
+}
+
+/// No Zenoh peer came up in time ([`ZenohTransport::wait_for_peers`]).
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "{connected} of {wanted} zenoh peers connected within {waited:?} (connect {connect:?}, \
+     listen {listen:?}): a peer is not running or not reachable, or refused this session's \
+     user/password (or this session refused its)"
+)]
+pub struct PeersError {
+    /// Peers connected at the deadline.
+    pub connected: usize,
+    /// Peers waited for.
+    pub wanted: usize,
+    /// How long it waited.
+    pub waited: Duration,
+    /// This session's connect endpoints.
+    pub connect: Vec<String>,
+    /// This session's listen endpoints.
+    pub listen: Vec<String>,
+}
+
+/// One process's handle on one run over Zenoh: a [`Transport`] between hosts. Cheap to clone
+/// (the session is shared).
+#[derive(Debug, Clone)]
+pub struct ZenohTransport {
+    run: RunId,
+    config: ZenohConfig,
+    session: ::zenoh::Session,
+}
+
+impl ZenohTransport {
+    /// Opens a Zenoh session for run `run` as `config` says. Connections to
+    /// [`ZenohConfig::connect`] are retried in the background; see
+    /// [`ZenohTransport::wait_for_peers`].
+    pub fn open(run: &RunId, config: &ZenohConfig) -> Result<Self, ZenohOpenError> {
+        let zc = config.to_zenoh()?;
+        let session = ::zenoh::open(zc)
+            .wait()
+            .map_err(|source| ZenohOpenError::Session {
+                run: run.clone(),
+                listen: config.listen.clone(),
+                connect: config.connect.clone(),
+                source,
+            })?;
+        tracing::debug!(run = %run, zid = %session.zid(), "zenoh session opened");
+        Ok(Self {
+            run: run.clone(),
+            config: config.clone(),
+            session,
+        })
+    }
+
+    /// The run this session's key expressions belong to.
+    pub fn run_id(&self) -> &RunId {
+        &self.run
+    }
+
+    /// The Zenoh session, for what this crate does not wrap (e.g. a raw baseline in a benchmark).
+    pub fn session(&self) -> &::zenoh::Session {
+        &self.session
+    }
+
+    /// The key expression of `topic` in this run: `swarm/<run>/<topic>`.
+    pub fn key(&self, topic: &Topic) -> String {
+        names::service_name_string(&self.run, topic)
+    }
+
+    /// How many Zenoh peers this session is connected to now.
+    pub fn peers(&self) -> usize {
+        self.session.info().peers_zid().wait().count()
+    }
+
+    /// Waits until at least `n` peers are connected, polling every 20 ms up to `timeout`.
+    pub fn wait_for_peers(&self, n: usize, timeout: Duration) -> Result<usize, PeersError> {
+        let start = Instant::now();
+        loop {
+            let connected = self.peers();
+            if connected >= n {
+                return Ok(connected);
+            }
+            if start.elapsed() >= timeout {
+                return Err(PeersError {
+                    connected,
+                    wanted: n,
+                    waited: start.elapsed(),
+                    connect: self.config.connect.clone(),
+                    listen: self.config.listen.clone(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Sends messages of type `T` on one key expression.
+#[derive(Debug)]
+pub struct ZenohPublisher<T: Message> {
+    key: String,
+    publisher: ::zenoh::pubsub::Publisher<'static>,
+    _type: std::marker::PhantomData<fn(T)>,
+}
+
+/// Receives messages of type `T` from one key expression.
+#[derive(Debug)]
+pub struct ZenohSubscriber<T: Message> {
+    key: String,
+    subscriber: ::zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
+    _type: std::marker::PhantomData<fn() -> T>,
+}
+
+impl<T: Message> ZenohPublisher<T> {
+    /// The key expression, `swarm/<run>/<topic>`, as quoted in this port's errors.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+impl<T: Message> ZenohSubscriber<T> {
+    /// The key expression, `swarm/<run>/<topic>`, as quoted in this port's errors.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+
+    fn decode(&self, sample: Option<Sample>) -> Result<Option<T>, ReceiveError> {
+        let Some(sample) = sample else {
+            return Ok(None);
+        };
+        wire::decode::<T>(&sample.payload().to_bytes())
+            .map(Some)
+            .map_err(|source| ReceiveError::Wire {
+                key: self.key.clone(),
+                source,
+            })
+    }
+}
+
+impl Transport for ZenohTransport {
+    type Publisher<T: Message> = ZenohPublisher<T>;
+    type Subscriber<T: Message> = ZenohSubscriber<T>;
+
+    fn publisher<T: Message>(
+        &self,
+        topic: &Topic,
+        _qos: Qos,
+    ) -> Result<ZenohPublisher<T>, PortOpenError> {
+        let key = self.key(topic);
+        let publisher = self
+            .session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .wait()
+            .map_err(|source| PortOpenError::Zenoh {
+                key: key.clone(),
+                source,
+            })?;
+        Ok(ZenohPublisher {
+            key,
+            publisher,
+            _type: std::marker::PhantomData,
+        })
+    }
+
+    fn subscriber<T: Message>(
+        &self,
+        topic: &Topic,
+        qos: Qos,
+    ) -> Result<ZenohSubscriber<T>, PortOpenError> {
+        let key = self.key(topic);
+        let subscriber = self
+            .session
+            .declare_subscriber(key.clone())
+            .with(FifoChannel::new(qos.buffer.max(1)))
+            .wait()
+            .map_err(|source| PortOpenError::Zenoh {
+                key: key.clone(),
+                source,
+            })?;
+        Ok(ZenohSubscriber {
+            key,
+            subscriber,
+            _type: std::marker::PhantomData,
+        })
+    }
+}
+
+impl<T: Message> Sender<T> for ZenohPublisher<T> {
+    /// Zenoh does not count the subscribers a message reaches: this returns 1 when a subscriber
+    /// matches the key expression (on this host or another), else 0.
+    fn send(&self, message: &T) -> Result<usize, SendError> {
+        self.publisher
+            .put(wire::encode(message))
+            .wait()
+            .map_err(|source| SendError::Zenoh {
+                key: self.key.clone(),
+                source,
+            })?;
+        let matching = self
+            .publisher
+            .matching_status()
+            .wait()
+            .map(|s| s.matching())
+            .unwrap_or(false);
+        Ok(usize::from(matching))
+    }
+}
+
+impl<T: Message> Receiver<T> for ZenohSubscriber<T> {
+    fn try_recv(&self) -> Result<Option<T>, ReceiveError> {
+        let sample = self
+            .subscriber
+            .try_recv()
+            .map_err(|source| ReceiveError::Zenoh {
+                key: self.key.clone(),
+                source,
+            })?;
+        self.decode(sample)
+    }
+
+    fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, ReceiveError> {
+        let sample =
+            self.subscriber
+                .recv_timeout(timeout)
+                .map_err(|source| ReceiveError::Zenoh {
+                    key: self.key.clone(),
+                    source,
+                })?;
+        self.decode(sample)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn half_credentials_are_refused_naming_the_missing_half() {
+        let c = ZenohConfig {
+            user: Some("a".into()),
+            ..ZenohConfig::default()
+        };
+        let err = c.to_zenoh().expect_err("user without password");
+        assert!(err.to_string().contains("without a password"), "{err}");
+    }
+
+    #[test]
+    fn a_bad_endpoint_is_refused_naming_the_key() {
+        let c = ZenohConfig {
+            listen: vec!["nonsense".into()],
+            ..ZenohConfig::default()
+        };
+        let err = c.to_zenoh().expect_err("not an endpoint");
+        assert!(err.to_string().contains("listen/endpoints"), "{err}");
+    }
+
+    #[test]
+    fn a_dictionary_line_without_a_colon_is_refused_naming_the_line() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("dict");
+        std::fs::write(&path, "a:b\n\nbroken\n").expect("write");
+        let c = ZenohConfig {
+            dictionary_file: Some(path),
+            ..ZenohConfig::default()
+        };
+        let err = c.to_zenoh().expect_err("line 3 is broken");
+        assert!(err.to_string().contains("line 3"), "{err}");
+    }
+
+    #[test]
+    fn multicast_scouting_is_off_unless_asked_for() {
+        let off = ZenohConfig::default().to_zenoh().expect("valid");
+        let on = ZenohConfig {
+            multicast: true,
+            ..ZenohConfig::default()
+        }
+        .to_zenoh()
+        .expect("valid");
+        assert_eq!(
+            off.get_json("scouting/multicast/enabled").ok().as_deref(),
+            Some("false")
+        );
+        assert_eq!(
+            on.get_json("scouting/multicast/enabled").ok().as_deref(),
+            Some("true")
+        );
+    }
+
+    #[test]
+    fn a_message_crosses_two_sessions_on_loopback_and_a_wrong_type_is_refused() {
+        let run = RunId::unique("zenoh-unit");
+        let port = free_port();
+        let listen = ZenohConfig {
+            listen: vec![format!("tcp/127.0.0.1:{port}")],
+            ..ZenohConfig::default()
+        };
+        let connect = ZenohConfig {
+            connect: vec![format!("tcp/127.0.0.1:{port}")],
+            ..ZenohConfig::default()
+        };
+        let a = ZenohTransport::open(&run, &listen).expect("listening session");
+        let b = ZenohTransport::open(&run, &connect).expect("connecting session");
+        b.wait_for_peers(1, Duration::from_secs(20))
+            .expect("the sessions connect");
+        let qos = Qos {
+            max_publishers: 1,
+            max_subscribers: 1,
+            max_nodes: 2,
+            buffer: 64,
+        };
+        let topic = Topic::new("test/counter").expect("valid");
+        let sub = b.subscriber::<u64>(&topic, qos).expect("subscriber");
+        let wrong = b.subscriber::<u32>(&topic, qos).expect("subscriber");
+        let publisher = a.publisher::<u64>(&topic, qos).expect("publisher");
+        // The subscription travels to `a` asynchronously: send until the first one arrives.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let first = loop {
+            publisher.send(&1).expect("send");
+            if let Some(v) = sub.recv_timeout(Duration::from_millis(50)).expect("recv") {
+                break v;
+            }
+            assert!(Instant::now() < deadline, "no message within 20 s");
+        };
+        assert_eq!(first, 1);
+        for v in 2..=50u64 {
+            publisher.send(&v).expect("send");
+        }
+        let mut last = 1;
+        while last < 50 {
+            match sub.recv_timeout(Duration::from_secs(10)).expect("recv") {
+                Some(1) => {}
+                Some(v) => {
+                    assert_eq!(v, last + 1, "reliable and in order");
+                    last = v;
+                }
+                None => panic!("message {} did not arrive", last + 1),
+            }
+        }
+        let err = wrong
+            .recv_timeout(Duration::from_secs(10))
+            .expect_err("a u64 is not a u32");
+        assert!(
+            matches!(
+                &err,
+                ReceiveError::Wire {
+                    source: wire::WireError::Type { .. },
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains(&a.key(&topic)), "{err}");
+    }
+
+    fn free_port() -> u16 {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map(|a| a.port())
+            .expect("a free port")
+    }
+}
