@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Debian packages the build and the tests need, only those missing.
 set -euo pipefail
-pkgs=(libopencv-dev clang libclang-dev opencv-doc python3-opencv python3-numpy)
+# iproute2: the tests between hosts make network namespaces (`ip netns`, tests/src/hosts.rs).
+pkgs=(libopencv-dev clang libclang-dev opencv-doc python3-opencv python3-numpy iproute2)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

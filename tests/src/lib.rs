@@ -24,6 +24,9 @@
 //! assert!(text.contains("followers = 4") && text.contains("max_rounds = 400"));
 //! ```
 
+/// K network-namespace hosts on this machine, for tests between hosts.
+pub mod hosts;
+
 use serde_json::Value;
 use std::collections::HashMap;
 use std::fmt::Write as _;
