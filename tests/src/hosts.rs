@@ -453,6 +453,11 @@ impl HostChild {
         }
     }
 
+    /// Whether it has exited (without waiting).
+    pub fn exited(&mut self) -> bool {
+        !matches!(self.child.try_wait(), Ok(None))
+    }
+
     /// Closes its stdin (the request to stop).
     pub fn close_stdin(&mut self) {
         self.stdin.take();
@@ -801,14 +806,15 @@ mod tests {
             "host 0 must not see host 1's /dev/shm"
         );
         assert!(!look(0, "/tmp/iceoryx2/only-on-b"), "nor its /tmp/iceoryx2");
-        let mut sleeper = hosts
-            .command(0, "sleep")
-            .arg("600")
-            .spawn()
-            .expect("sleep on host 0");
+        let mut sleeper = hosts.spawn(0, Path::new("sh"), &["-c", "echo ready && exec sleep 600"]);
+        sleeper.wait_line("ready", Duration::from_secs(60));
+        assert!(
+            !sleeper.exited(),
+            "the process on host 0 runs until the harness goes"
+        );
         drop(hosts);
         let deadline = Instant::now() + Duration::from_secs(20);
-        while sleeper.try_wait().expect("wait").is_none() {
+        while !sleeper.exited() {
             assert!(
                 Instant::now() < deadline,
                 "the process on host 0 outlived the harness"

@@ -198,6 +198,8 @@ fn a_peer_with_a_wrong_or_missing_password_is_refused() {
         args.extend_from_slice(&wait);
         args.extend_from_slice(extra);
         let mut a = hosts.spawn(0, &peer(), &args);
+        // A bridge that gets in prints `ready`, reads the closed stdin and exits 0.
+        a.close_stdin();
         a.wait(LIMIT)
     };
     for (what, extra) in [
