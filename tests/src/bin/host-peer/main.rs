@@ -277,10 +277,8 @@ fn round_trips(
     loop {
         seq += 1;
         send(&Ping::new(0, seq))?;
-        if let Some(p) = recv(Duration::from_millis(100))? {
-            if p.is_whole() {
-                break;
-            }
+        if recv(Duration::from_millis(100))?.is_some_and(|p| p.is_whole()) {
+            break;
         }
         if Instant::now() > up_deadline {
             return Err("no echo within 60 s: the path between the hosts is not up".into());
@@ -405,7 +403,7 @@ fn zping(args: &Args) -> Result<(), BoxError> {
 
 fn main() -> ExitCode {
     if std::env::var_os("RUST_LOG").is_some() {
-        let _ = zenoh::try_init_log_from_env();
+        zenoh::try_init_log_from_env();
     }
     let result = Args::parse().and_then(|args| match args.command.as_str() {
         "bridge" => bridge_cmd(&args),
