@@ -85,6 +85,55 @@ fn raw_once(
     finish_rtt(ping, vec![pong])
 }
 
+/// `ZenohTransport` used directly by the pinger and the echo: our transport without a bridge.
+fn transport_once(
+    hosts: &Hosts,
+    me: &Path,
+    run: &str,
+    port: u16,
+    delay_ms: u64,
+    count: u64,
+) -> Result<f64, BoxError> {
+    let listen = format!("tcp/{}:{port}", hosts.addr(1));
+    let mut pong = hosts.spawn(
+        1,
+        me,
+        &[
+            "echo",
+            "--run",
+            run,
+            "--listen",
+            &listen,
+            "--in",
+            "bench/ping",
+            "--out",
+            "bench/pong",
+        ],
+    );
+    pong.wait_line("ready", LIMIT);
+    let connect = endpoint(hosts, port, delay_ms);
+    let n = count.to_string();
+    let mut ping = hosts.spawn(
+        0,
+        me,
+        &[
+            "ping",
+            "--run",
+            run,
+            "--connect",
+            &connect,
+            "--out",
+            "bench/ping",
+            "--in",
+            "bench/pong",
+            "--count",
+            &n,
+        ],
+    );
+    ping.wait_line("ready", LIMIT);
+    finish_rtt(ping, vec![pong])
+}
+
 fn bridge_once(
     hosts: &Hosts,
     me: &Path,
@@ -183,9 +232,17 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     let mut port = 7400u16;
     let mut rows = Vec::new();
     for &delay in &delays {
-        let (mut raw, mut ours) = (Vec::new(), Vec::new());
+        let (mut raw, mut direct, mut ours) = (Vec::new(), Vec::new(), Vec::new());
         for r in 0..runs {
             raw.push(raw_once(&hosts, &me, port, delay, count)?);
+            direct.push(transport_once(
+                &hosts,
+                &me,
+                &format!("benchz-{delay}-{r}-{}", std::process::id()),
+                port + 2,
+                delay,
+                count,
+            )?);
             ours.push(bridge_once(
                 &hosts,
                 &me,
@@ -194,15 +251,16 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
                 delay,
                 count,
             )?);
-            port += 2;
+            port += 3;
             eprintln!(
-                "delay {delay} ms, run {}: raw {:.1} µs, bridge {:.1} µs",
+                "delay {delay} ms, run {}: raw {:.1} µs, transport {:.1} µs, bridge {:.1} µs",
                 r + 1,
                 raw[r],
+                direct[r],
                 ours[r]
             );
         }
-        rows.push((delay, median(raw), median(ours)));
+        rows.push((delay, median(raw), median(direct), median(ours)));
     }
     println!(
         "round trip between two namespace hosts, 64-byte message ({} bytes on Zenoh), median of \
@@ -210,15 +268,22 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         64 + broker_free_ipc::zenoh::wire::HEADER_LEN
     );
     println!();
-    println!("| link | raw Zenoh (µs) | our bridge (µs) | bridge / raw |");
-    println!("|---|---:|---:|---:|");
-    for (delay, raw, ours) in rows {
+    println!(
+        "| link | raw Zenoh (µs) | ZenohTransport, no bridge (µs) | our bridge (µs) | \
+         transport / raw | bridge / raw |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|");
+    for (delay, raw, direct, ours) in rows {
         let link = if delay == 0 {
             "direct".to_owned()
         } else {
             format!("relay, {delay} ms each way")
         };
-        println!("| {link} | {raw:.1} | {ours:.1} | {:.2} |", ours / raw);
+        println!(
+            "| {link} | {raw:.1} | {direct:.1} | {ours:.1} | {:.2} | {:.2} |",
+            direct / raw,
+            ours / raw
+        );
     }
     Ok(())
 }

@@ -6,8 +6,8 @@
 //!                  [--export T].. [--import T].. [--peers N] [--peer-timeout-ms MS]
 //! host-peer send   --run R --topic T --tag G [--interval-ms MS]
 //! host-peer recv   --run R --topic T --tag G --count N [--timeout-ms MS]
-//! host-peer echo   --run R --in T --out T2
-//! host-peer ping   --run R --out T --in T2 --count N [--warmup W]
+//! host-peer echo   --run R --in T --out T2 [--listen EP | --connect EP]..
+//! host-peer ping   --run R --out T --in T2 --count N [--warmup W] [--listen EP | --connect EP]..
 //! host-peer zecho  [--listen EP].. [--connect EP].. --in KEY --out KEY2
 //! host-peer zping  [--listen EP].. [--connect EP].. --out KEY --in KEY2 --count N [--warmup W]
 //! host-peer bench  [--runs R] [--count N] [--delays-ms 0,1,5]
@@ -17,7 +17,8 @@
 //! (or fails saying why none came), then `ready`; when its stdin closes it prints
 //! `forwarded <topic> messages=<n> bytes=<b> refused=<r>` per topic and exits. Every other
 //! command prints `ready` once its ports are open and runs until its work is done or its stdin
-//! closes. `ping`/`zping` print one line `rtt_us median=<m> p90=<p> n=<n>`.
+//! closes. `echo` and `ping` use iceoryx2, or `ZenohTransport` when given endpoints (the transport
+//! without a bridge). `ping`/`zping` print one line `rtt_us median=<m> p90=<p> n=<n>`.
 
 use std::collections::HashMap;
 use std::io::{BufRead, Write};
@@ -27,7 +28,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport, wire};
-use broker_free_ipc::{Message, Node, Qos, RunId, Topic, ZeroCopySend, bridge};
+use broker_free_ipc::{
+    Message, Node, Qos, Receiver, RunId, Sender, Topic, Transport, ZeroCopySend, bridge,
+};
 
 mod bench;
 
@@ -251,9 +254,16 @@ fn recv(args: &Args) -> Result<(), BoxError> {
 }
 
 fn echo(args: &Args) -> Result<(), BoxError> {
-    let node = Node::open(&args.run()?, "echo")?;
-    let sub = node.subscriber::<Ping>(&args.topic("in")?, QOS)?;
-    let back = node.publisher::<Ping>(&args.topic("out")?, QOS)?;
+    if args.kv.contains_key("listen") || args.kv.contains_key("connect") {
+        echo_on(&ZenohTransport::open(&args.run()?, &args.zenoh())?, args)
+    } else {
+        echo_on(&Node::open(&args.run()?, "echo")?, args)
+    }
+}
+
+fn echo_on(transport: &impl Transport, args: &Args) -> Result<(), BoxError> {
+    let sub = transport.subscriber::<Ping>(&args.topic("in")?, QOS)?;
+    let back = transport.publisher::<Ping>(&args.topic("out")?, QOS)?;
     say("ready");
     let closed = stdin_closed();
     while !closed.load(Ordering::Relaxed) {
@@ -317,9 +327,16 @@ fn report(rtts: &mut [f64]) {
 }
 
 fn ping(args: &Args) -> Result<(), BoxError> {
-    let node = Node::open(&args.run()?, "ping")?;
-    let out = node.publisher::<Ping>(&args.topic("out")?, QOS)?;
-    let back = node.subscriber::<Ping>(&args.topic("in")?, QOS)?;
+    if args.kv.contains_key("listen") || args.kv.contains_key("connect") {
+        ping_on(&ZenohTransport::open(&args.run()?, &args.zenoh())?, args)
+    } else {
+        ping_on(&Node::open(&args.run()?, "ping")?, args)
+    }
+}
+
+fn ping_on(transport: &impl Transport, args: &Args) -> Result<(), BoxError> {
+    let out = transport.publisher::<Ping>(&args.topic("out")?, QOS)?;
+    let back = transport.subscriber::<Ping>(&args.topic("in")?, QOS)?;
     say("ready");
     let mut rtts = round_trips(
         &|p| out.send(p).map(|_| ()).map_err(Into::into),
