@@ -345,24 +345,39 @@ mod tests {
         let input = a.publisher::<u64>(&from, QOS).expect("publisher");
         let fwd = forward_to::<u64>(&a, &a, &from, &to, QOS).expect("forwarding");
         // The forwarder's subscriber exists before `forward` returns, but iceoryx2 connects
-        // lazily: send until the first message comes out, then 40 more.
+        // lazily: send probes until one comes out, then 1..=40. Every message that comes out is
+        // counted, so the forwarder's count can be checked against what arrived.
+        const PROBE: u64 = u64::MAX;
+        let mut arrived = 0u64;
         let deadline = std::time::Instant::now() + Duration::from_secs(20);
         loop {
-            input.send(&0).expect("send");
-            if out.recv_timeout(Duration::from_millis(20)).expect("recv") == Some(0) {
+            input.send(&PROBE).expect("send");
+            if out.recv_timeout(Duration::from_millis(20)).expect("recv") == Some(PROBE) {
+                arrived += 1;
                 break;
             }
             assert!(std::time::Instant::now() < deadline, "nothing forwarded");
         }
-        while out.try_recv().expect("recv").is_some() {}
-        let before = fwd.stats().messages;
         for v in 1..=40u64 {
             input.send(&v).expect("send");
-            let got = out.recv_timeout(Duration::from_secs(10)).expect("recv");
-            assert_eq!(got, Some(v));
+            loop {
+                match out.recv_timeout(Duration::from_secs(10)).expect("recv") {
+                    Some(PROBE) => arrived += 1,
+                    Some(got) => {
+                        assert_eq!(got, v, "in order");
+                        arrived += 1;
+                        break;
+                    }
+                    None => panic!("{v} was not forwarded"),
+                }
+            }
         }
         let stats = fwd.stop().expect("stops");
-        assert_eq!(stats.messages, before + 40);
+        while let Some(late) = out.try_recv().expect("recv") {
+            assert_eq!(late, PROBE, "only late probes can still be waiting");
+            arrived += 1;
+        }
+        assert_eq!(stats.messages, arrived, "counted what it forwarded");
         assert_eq!(stats.bytes, stats.messages * 8);
         assert_eq!((stats.refused, stats.send_failures), (0, 0));
     }
