@@ -16,7 +16,13 @@
 //! is opened: a message of another type (or from a build with another definition of the type) is
 //! a [`WireError`], never a value read from the wrong bytes.
 
-use crate::channel::Message;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// A type whose bytes are its whole value: what every message type is (the crate's `Message`
+/// asks for more; it is not named here because the channel module names this module's error).
+pub trait Plain: ZeroCopySend + Copy {}
+
+impl<T: ZeroCopySend + Copy> Plain for T {}
 
 /// `"SWZ1"`, written in the sender's byte order.
 pub(crate) const MAGIC: u32 = u32::from_be_bytes(*b"SWZ1");
@@ -97,14 +103,14 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
 }
 
 /// The type name iceoryx2 compares (`#[type_name("...")]`, or `core::any::type_name`).
-pub(crate) fn type_name<T: Message>() -> &'static str {
+pub(crate) fn type_name<T: Plain>() -> &'static str {
     // SAFETY: `type_name` is unsafe only for implementors, who promise that equal names mean
     // equal layouts; calling it reads a static string.
-    unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() }
+    unsafe { <T as ZeroCopySend>::type_name() }
 }
 
 /// The [`WireType`] of `T`.
-pub fn wire_type<T: Message>() -> WireType {
+pub fn wire_type<T: Plain>() -> WireType {
     WireType {
         name_hash: fnv1a64(type_name::<T>().as_bytes()),
         // A message type larger than 4 GiB cannot be opened on iceoryx2 either.
@@ -114,7 +120,7 @@ pub fn wire_type<T: Message>() -> WireType {
 }
 
 /// The header and the bytes of `message`.
-pub fn encode<T: Message>(message: &T) -> Vec<u8> {
+pub fn encode<T: Plain>(message: &T) -> Vec<u8> {
     let t = wire_type::<T>();
     let mut out = Vec::with_capacity(HEADER_LEN + size_of::<T>());
     out.extend_from_slice(&MAGIC.to_ne_bytes());
@@ -122,7 +128,7 @@ pub fn encode<T: Message>(message: &T) -> Vec<u8> {
     out.extend_from_slice(&t.align.to_ne_bytes());
     out.extend_from_slice(&0u32.to_ne_bytes());
     out.extend_from_slice(&t.name_hash.to_ne_bytes());
-    // SAFETY: `T: Message` is `Copy`, `#[repr(C)]` and holds no pointers (ZeroCopySend), so its
+    // SAFETY: `T: Plain` is `Copy`, `#[repr(C)]` and holds no pointers (ZeroCopySend), so its
     // bytes are its whole value; this is the copy iceoryx2 makes into shared memory.
     let bytes =
         unsafe { std::slice::from_raw_parts((message as *const T).cast::<u8>(), size_of::<T>()) };
@@ -155,7 +161,7 @@ pub fn header(bytes: &[u8]) -> Result<WireType, WireError> {
 }
 
 /// The message in `bytes`, if its header names `T` and its length is `T`'s size.
-pub fn decode<T: Message>(bytes: &[u8]) -> Result<T, WireError> {
+pub fn decode<T: Plain>(bytes: &[u8]) -> Result<T, WireError> {
     let found = header(bytes)?;
     let expected = wire_type::<T>();
     if found != expected {
@@ -181,7 +187,6 @@ pub fn decode<T: Message>(bytes: &[u8]) -> Result<T, WireError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use iceoryx2::prelude::ZeroCopySend;
 
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -190,7 +195,6 @@ mod tests {
         a: u32,
         b: f64,
     }
-    impl Message for Pair {}
 
     #[repr(C)]
     #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -199,7 +203,6 @@ mod tests {
         a: u32,
         b: f64,
     }
-    impl Message for Other {}
 
     #[test]
     fn a_message_survives_encode_and_decode() {
