@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod calibrate;
 pub mod commands;
+pub mod host;
 pub mod launch;
 pub mod plot;
 pub mod scenario;

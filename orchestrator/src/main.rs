@@ -26,6 +26,8 @@ enum Command {
     Render(commands::render::RenderArgs),
     /// Estimate the relative position from two downward frames with OpenCV.
     Perceive(commands::perceive::PerceiveArgs),
+    /// Serve launches on this machine: spawn the agents a `swarm launch --hosts` assigns to it.
+    Host(commands::host::HostArgs),
     /// Launch a real multi-process swarm and record its convergence.
     Launch(commands::launch::LaunchArgs),
     /// Infer perception contracts from rendered data; draw the paper's figures.
@@ -79,6 +81,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => commands::simulate::run(&a),
         Command::Render(a) => commands::render::run(&a),
         Command::Perceive(a) => commands::perceive::run(&a),
+        Command::Host(a) => commands::host::run(&a),
         Command::Launch(a) => commands::launch::run(&a),
         Command::Calibrate(a) => commands::calibrate::run(&a),
         Command::Bench(a) => commands::bench::run(&a),

@@ -273,6 +273,16 @@ impl ZenohTransport {
         })
     }
 
+    /// The same session for another run: its key expressions are `swarm/<run>/<topic>`. A
+    /// long-lived process (`swarm host`) opens one session and serves one run after another.
+    pub fn with_run(&self, run: &RunId) -> Self {
+        Self {
+            run: run.clone(),
+            config: self.config.clone(),
+            session: self.session.clone(),
+        }
+    }
+
     /// The run this session's key expressions belong to.
     pub fn run_id(&self) -> &RunId {
         &self.run

@@ -3,7 +3,7 @@
 use super::CommandResult;
 use crate::launch::config::{Fault, MoveFrom};
 use crate::launch::options::{default_startup_timeout, default_stop_grace};
-use crate::launch::{LaunchOptions, RunOutcome, describe_endings, launch};
+use crate::launch::{LaunchOptions, RunOutcome, describe_endings};
 use crate::scenario::Scenario;
 use anyhow::Context;
 use broker_free_ipc::RunId;
@@ -74,6 +74,11 @@ pub struct LaunchArgs {
     /// set of pairs three or more apart) [default: the scenario's `run.schedule`].
     #[arg(long, value_name = "SCHEDULE")]
     pub schedule: Option<controller::Schedule>,
+    /// Run the agents on other machines: a hosts file (TOML: `[auth]` user and password or
+    /// password_file, `[[hosts]]` name, endpoint, optional agents), each host running
+    /// `swarm host`.
+    #[arg(long, value_name = "HOSTS.toml")]
+    pub hosts: Option<PathBuf>,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -180,7 +185,29 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         ),
         None => None,
     };
-    let s = launch(&opts, &INTERRUPTED);
+    let plan = match &args.hosts {
+        Some(path) => {
+            let n = u32::try_from(opts.scenario.swarm.followers).unwrap_or(u32::MAX);
+            let plan = crate::launch::hosts::read_hosts(path, n)?;
+            anyhow::ensure!(
+                opts.scenario.perception.model != crate::scenario::PerceptionModel::Vision,
+                "--hosts: `vision` perception across hosts is not supported yet ({} has perception.model = \"vision\"); use a noise model",
+                opts.scenario.origin
+            );
+            anyhow::ensure!(
+                opts.scenario.run.schedule != controller::Schedule::Async,
+                "--hosts: the `async` schedule across hosts is not supported yet ({} has run.schedule = \"async\")",
+                opts.scenario.origin
+            );
+            anyhow::ensure!(
+                args.trace.is_none() && args.view.is_none(),
+                "--hosts: --trace and --view are not supported across hosts yet"
+            );
+            Some(plan)
+        }
+        None => None,
+    };
+    let s = crate::launch::launch_on(&opts, plan.as_ref(), &INTERRUPTED);
     if let Some(v) = view {
         v.finish(s.is_err(), opts.stop_grace);
     }

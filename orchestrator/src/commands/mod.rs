@@ -11,6 +11,8 @@ pub mod bench;
 pub mod calibrate;
 /// `swarm check`.
 pub mod check;
+/// `swarm host`.
+pub mod host;
 /// `swarm launch`.
 pub mod launch;
 /// `swarm perceive`.

@@ -23,6 +23,8 @@ pub mod asynchronous;
 pub mod driver;
 /// The continuous-time world of an `async` run.
 pub mod flight;
+/// A launch over several hosts: the hosts file and the launch's side of the run.
+pub mod hosts;
 /// What a launch is asked to do, and its errors.
 pub mod options;
 /// Recording: `rounds.jsonl`.
@@ -44,5 +46,5 @@ pub mod world;
 
 pub use agents::{agent_config, initial_relative_positions, read_empirical};
 pub use options::{LaunchError, LaunchOptions};
-pub use run::launch;
+pub use run::{launch, launch_on};
 pub use summary::{AgentEnd, RunOutcome, Summary, describe_endings, summary_scenario_json};

@@ -104,4 +104,7 @@ pub enum LaunchError {
     /// Writing `rounds.jsonl` or a JSON file of the run folder (e.g. `summary.json`) failed.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// A launch over hosts could not start on every host.
+    #[error(transparent)]
+    Hosts(#[from] Box<super::hosts::HostsError>),
 }

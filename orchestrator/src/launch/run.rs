@@ -30,6 +30,16 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> LaunchError + '_ {
 /// Launches the run and returns its summary (also written to `summary.json`). `interrupt` is
 /// polled between waits: once set, the run stops in stages and its outcome is `interrupted`.
 pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, LaunchError> {
+    launch_on(opts, None, interrupt)
+}
+
+/// [`launch`], with the agents on the hosts of `hosts` (`swarm launch --hosts`) when given: the
+/// hosts spawn them, the bridges carry the topics; the rounds are driven as on one host.
+pub fn launch_on(
+    opts: &LaunchOptions,
+    hosts: Option<&super::hosts::HostsPlan>,
+    interrupt: &AtomicBool,
+) -> Result<Summary, LaunchError> {
     let s = &opts.scenario;
     let out = &opts.out_dir;
     // Refused before anything is written or opened.
@@ -93,7 +103,20 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
     let config_arg = config_path.display().to_string();
     // Every agent is spawned before any hello is awaited: they start in parallel.
     let spawning = Instant::now();
-    for id in 0..=n {
+    let mut remote = match hosts {
+        Some(plan) => match super::hosts::RemoteRun::start(plan, opts, &config, &node) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                drop(async_ports);
+                drop(ports);
+                drop(node);
+                clean_up_run(&opts.run_id);
+                return Err(Box::new(e).into());
+            }
+        },
+        None => None,
+    };
+    for id in (0..=n).filter(|_| remote.is_none()) {
         let mut args = vec![
             "--config".to_owned(),
             config_arg.clone(),
@@ -150,12 +173,18 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
     if opts.live && std::io::stderr().is_terminal() {
         eprintln!();
     }
-    let agents = stop_agents(&ports, &mut sup, opts.stop_grace);
+    let agents = match &mut remote {
+        Some(r) => r.stop(opts.stop_grace),
+        None => stop_agents(&ports, &mut sup, opts.stop_grace),
+    };
     drop(async_ports);
     drop(ports);
     drop(node);
     clean_up_run(&opts.run_id);
-    let leftover_resources = leftovers(&opts.run_id);
+    let mut leftover_resources = leftovers(&opts.run_id);
+    if let Some(r) = &remote {
+        leftover_resources.extend(r.leftovers());
+    }
     if let (Some(t), Some(path)) = (&orchestrator_trace, &opts.trace) {
         let own = trace_dir.join("orchestrator.json");
         let _ = t.write(&own);
@@ -176,7 +205,10 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
     let summary = Summary {
         run_id: run,
         outcome: end.outcome,
-        message: end.message,
+        message: match &remote {
+            Some(r) => r.annotate(end.message),
+            None => end.message,
+        },
         failed_agent: end.failed_agent,
         failed_status: end.failed_status,
         event: end.event,
@@ -203,6 +235,7 @@ pub fn launch(opts: &LaunchOptions, interrupt: &AtomicBool) -> Result<Summary, L
             "rustc_edition": "2024",
         }),
         asynchronous: end.async_stats.map(|b| *b),
+        hosts: remote.as_ref().map(|r| r.host_ends()),
     };
     write_json_atomic(&out.join("summary.json"), &summary)?;
     Ok(summary)

@@ -37,7 +37,7 @@ pub(super) fn stop_agents(
 /// Once every process of the run has exited: removes the resources of dead nodes (agents that
 /// were killed cannot clean up after themselves) and the run's leftover files. Agents that exit
 /// at the same moment clean up too, so this retries for a moment while nodes are still listed.
-pub(super) fn clean_up_run(run: &RunId) {
+pub(crate) fn clean_up_run(run: &RunId) {
     use broker_free_ipc::liveness::{LeftoverError, remove_dead_nodes, remove_run_leftovers};
     let deadline = Instant::now() + Duration::from_secs(2);
     loop {

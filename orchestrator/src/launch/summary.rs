@@ -68,7 +68,7 @@ pub struct EndEvent {
 }
 
 /// How one agent process ended, as `summary.json` lists it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct AgentEnd {
     /// The agent's id (0 = leader).
     pub agent: u32,
@@ -127,6 +127,10 @@ pub struct Summary {
     /// What an `async` run adds: updates, contention, capture skew (absent otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub asynchronous: Option<AsyncStats>,
+    /// A launch over several hosts (`--hosts`): each host, its agents and how its part ended
+    /// (absent for a launch on one host).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hosts: Option<Vec<super::hosts::HostEnd>>,
 }
 
 /// What `summary.json` adds for an `async` run (`asynchronous`).

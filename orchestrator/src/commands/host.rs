@@ -1,0 +1,75 @@
+//! `swarm host`: serve launches on this machine (see [`crate::host`]).
+
+use super::CommandResult;
+use crate::host::{HostOptions, serve};
+use anyhow::Context;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Arguments of `swarm host`.
+#[derive(Debug, clap::Args)]
+pub struct HostArgs {
+    /// The Zenoh endpoint to listen on, e.g. `tcp/10.0.0.2:7447`.
+    #[arg(long, value_name = "tcp/ADDR:PORT")]
+    pub listen: String,
+    /// The name the hosts file gives this host [default: the machine's host name].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// The deployment's credential: a file of `user:password` lines (the first is this host's
+    /// own); launches without one of them are refused.
+    #[arg(long, value_name = "FILE")]
+    pub credentials: Option<PathBuf>,
+    /// The `agent` binary [default: next to `swarm`].
+    #[arg(long)]
+    pub agent_bin: Option<PathBuf>,
+    /// Where each run's folder (agent configuration, logs) is made [default: ./host-runs].
+    #[arg(long)]
+    pub folder: Option<PathBuf>,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Runs `swarm host` until Ctrl-C (or SIGTERM).
+pub fn run(args: &HostArgs) -> CommandResult {
+    let name = match &args.name {
+        Some(n) => n.clone(),
+        None => std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .context("cannot read the host name; pass --name")?
+            .trim()
+            .to_owned(),
+    };
+    anyhow::ensure!(
+        !name.is_empty()
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_'),
+        "--name {name:?}: expected letters, digits, `-` and `_`"
+    );
+    let agent_bin = match &args.agent_bin {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .context("cannot locate the swarm binary")?
+            .with_file_name("agent"),
+    };
+    anyhow::ensure!(
+        agent_bin.exists(),
+        "the agent binary {} does not exist (build it: cargo build --bins, or pass --agent-bin)",
+        agent_bin.display()
+    );
+    if let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
+        tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
+    }
+    let opts = HostOptions {
+        listen: args.listen.clone(),
+        name,
+        credentials: args.credentials.clone(),
+        agent_bin,
+        folder: args
+            .folder
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("host-runs")),
+    };
+    serve(&opts, &INTERRUPTED).with_context(|| format!("swarm host --listen {}", opts.listen))?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,837 @@
+//! A launch over several hosts (`swarm launch --hosts HOSTS.toml`): the hosts file, and the
+//! launch's side of the run ([`RemoteRun`]): one Zenoh session connected to every host's
+//! endpoint (no multicast), a ping to each host within the start-up timeout, the bridges between
+//! the launch's iceoryx2 ports and Zenoh, the launch request to each host, and at the end the
+//! stop request. The round driver is the one of a launch on one host: it talks to its iceoryx2
+//! ports, the bridges carry the rest.
+//!
+//! ```toml
+//! [auth]
+//! user = "swarm"
+//! password_file = "swarm-password"   # or: password = "..."
+//!
+//! [[hosts]]
+//! name = "a"
+//! endpoint = "tcp/10.0.0.1:7447"
+//! agents = [0, 1, 2, 3, 4]            # optional: by default contiguous blocks
+//! ```
+
+use super::config::AgentConfig;
+use super::options::LaunchOptions;
+use super::summary::AgentEnd;
+use crate::host::control::{self, Answer, Event, LaunchRequest, Pong};
+use broker_free_ipc::Node;
+use broker_free_ipc::bridge::{self, Forwarding};
+use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use swarm_protocol::agent_to_agent::GossipExchange;
+use swarm_protocol::orchestrator_to_agent::Command;
+use swarm_protocol::topics;
+use zenoh::Wait;
+
+/// The hosts file, validated.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HostsPlan {
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// The hosts, each with its agents.
+    pub hosts: Vec<HostSpec>,
+    /// The deployment's credential (`[auth]`).
+    pub auth: Option<(String, String)>,
+}
+
+/// One host of a [`HostsPlan`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HostSpec {
+    /// Its `swarm host --name`.
+    pub name: String,
+    /// Its `swarm host --listen` endpoint.
+    pub endpoint: String,
+    /// The agents it runs.
+    pub agents: Vec<u32>,
+}
+
+/// A hosts file is wrong: names the file, the key, the value and what was expected.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {key} = {value}: expected {expected}")]
+pub struct HostsFileError {
+    /// The hosts file.
+    pub path: PathBuf,
+    /// The key, e.g. `hosts[1].endpoint`.
+    pub key: String,
+    /// The value found.
+    pub value: String,
+    /// What was expected.
+    pub expected: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    auth: Option<RawAuth>,
+    hosts: Option<Vec<RawHost>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAuth {
+    user: Option<String>,
+    password: Option<String>,
+    password_file: Option<PathBuf>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawHost {
+    name: Option<String>,
+    endpoint: Option<String>,
+    agents: Option<Vec<i64>>,
+}
+
+/// Reads and validates a hosts file for a swarm of `followers` followers (agents `0..=N`).
+pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileError> {
+    let err = |key: &str, value: String, expected: &str| HostsFileError {
+        path: path.to_owned(),
+        key: key.to_owned(),
+        value,
+        expected: expected.to_owned(),
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        err(
+            "(file)",
+            format!("unreadable ({e})"),
+            "a readable TOML file",
+        )
+    })?;
+    let raw: RawFile = toml::from_str(&text).map_err(|e| {
+        err(
+            "(file)",
+            e.message().to_owned(),
+            "TOML with `[auth]` (user, password or password_file) and `[[hosts]]` (name, endpoint, agents)",
+        )
+    })?;
+    let auth = match raw.auth {
+        None => None,
+        Some(a) => {
+            let user = match a.user {
+                Some(u) if !u.is_empty() && !u.contains(':') => u,
+                other => {
+                    return Err(err(
+                        "auth.user",
+                        format!("{other:?}"),
+                        "a non-empty user name without `:`",
+                    ));
+                }
+            };
+            let password = match (a.password, a.password_file) {
+                (Some(p), None) if !p.is_empty() => p,
+                (None, Some(f)) => {
+                    let f = if f.is_relative() {
+                        path.parent().unwrap_or(Path::new(".")).join(f)
+                    } else {
+                        f
+                    };
+                    let p = std::fs::read_to_string(&f).map_err(|e| {
+                        err(
+                            "auth.password_file",
+                            format!("{} (unreadable: {e})", f.display()),
+                            "a readable file holding the password",
+                        )
+                    })?;
+                    let p = p.trim().to_owned();
+                    if p.is_empty() {
+                        return Err(err(
+                            "auth.password_file",
+                            f.display().to_string(),
+                            "a file holding a non-empty password",
+                        ));
+                    }
+                    p
+                }
+                (Some(_), Some(_)) => {
+                    return Err(err(
+                        "auth",
+                        "both password and password_file".into(),
+                        "one of password, password_file",
+                    ));
+                }
+                _ => {
+                    return Err(err(
+                        "auth.password",
+                        "missing or empty".into(),
+                        "a non-empty password, or password_file",
+                    ));
+                }
+            };
+            Some((user, password))
+        }
+    };
+    let raw_hosts = raw.hosts.unwrap_or_default();
+    if raw_hosts.is_empty() {
+        return Err(err("hosts", "[]".into(), "at least one [[hosts]] entry"));
+    }
+    let agents = followers as usize + 1;
+    if raw_hosts.len() > agents {
+        return Err(err(
+            "hosts",
+            format!("{} hosts", raw_hosts.len()),
+            &format!("at most one host per agent ({agents} agents)"),
+        ));
+    }
+    let given = raw_hosts.iter().filter(|h| h.agents.is_some()).count();
+    if given != 0 && given != raw_hosts.len() {
+        return Err(err(
+            "hosts[].agents",
+            format!("given for {given} of {} hosts", raw_hosts.len()),
+            "agents for every host, or for none (contiguous blocks)",
+        ));
+    }
+    let mut hosts = Vec::new();
+    let mut owner = vec![None::<usize>; agents];
+    let k = raw_hosts.len();
+    for (h, raw) in raw_hosts.into_iter().enumerate() {
+        let name = match raw.name {
+            Some(n)
+                if !n.is_empty()
+                    && n.chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') =>
+            {
+                n
+            }
+            other => {
+                return Err(err(
+                    &format!("hosts[{h}].name"),
+                    format!("{other:?}"),
+                    "a non-empty name of letters, digits, `-` and `_` (the host's --name)",
+                ));
+            }
+        };
+        if hosts.iter().any(|x: &HostSpec| x.name == name) {
+            return Err(err(
+                &format!("hosts[{h}].name"),
+                format!("{name:?}"),
+                "a name no other host has",
+            ));
+        }
+        let endpoint = match raw.endpoint {
+            Some(e) if valid_endpoint(&e) => e,
+            other => {
+                return Err(err(
+                    &format!("hosts[{h}].endpoint"),
+                    format!("{other:?}"),
+                    "a Zenoh TCP endpoint `tcp/ADDRESS:PORT`, e.g. \"tcp/10.0.0.2:7447\"",
+                ));
+            }
+        };
+        let list: Vec<u32> = match raw.agents {
+            Some(list) => {
+                let mut out = Vec::new();
+                for a in list {
+                    let Some(id) = u32::try_from(a).ok().filter(|&a| a <= followers) else {
+                        return Err(err(
+                            &format!("hosts[{h}].agents"),
+                            a.to_string(),
+                            &format!("agent ids 0..={followers}"),
+                        ));
+                    };
+                    if let Some(o) = owner[id as usize] {
+                        return Err(err(
+                            &format!("hosts[{h}].agents"),
+                            id.to_string(),
+                            &format!("each agent on one host (agent {id} is on hosts[{o}] too)"),
+                        ));
+                    }
+                    owner[id as usize] = Some(h);
+                    out.push(id);
+                }
+                if out.is_empty() {
+                    return Err(err(
+                        &format!("hosts[{h}].agents"),
+                        "[]".into(),
+                        "at least one agent",
+                    ));
+                }
+                out
+            }
+            None => {
+                // Contiguous blocks, the first `agents % k` hosts one agent more.
+                let (base, extra) = (agents / k, agents % k);
+                let start = h * base + h.min(extra);
+                let len = base + usize::from(h < extra);
+                (start..start + len).map(|a| a as u32).collect()
+            }
+        };
+        hosts.push(HostSpec {
+            name,
+            endpoint,
+            agents: list,
+        });
+    }
+    if given != 0
+        && let Some(missing) = owner.iter().position(Option::is_none)
+    {
+        return Err(err(
+            "hosts[].agents",
+            format!("no host runs agent {missing}"),
+            &format!("every agent 0..={followers} on exactly one host"),
+        ));
+    }
+    Ok(HostsPlan {
+        path: path.to_owned(),
+        hosts,
+        auth,
+    })
+}
+
+fn valid_endpoint(e: &str) -> bool {
+    let Some(rest) = e.strip_prefix("tcp/") else {
+        return false;
+    };
+    match rest.rsplit_once(':') {
+        Some((host, port)) => !host.is_empty() && port.parse::<u16>().is_ok_and(|p| p > 0),
+        None => false,
+    }
+}
+
+/// How one host's part of a run ended, as `summary.json` lists it (`hosts`).
+#[derive(Debug, Clone, Serialize)]
+pub struct HostEnd {
+    /// The host's name.
+    pub name: String,
+    /// Its endpoint.
+    pub endpoint: String,
+    /// Its agents.
+    pub agents: Vec<u32>,
+    /// `stopped` (it stopped its agents when asked) or `lost` (its liveliness token went away,
+    /// or it did not answer the stop request).
+    pub ended: String,
+    /// Why, in words.
+    pub reason: String,
+    /// Agent exits it reported while the run went on (before the stop).
+    pub exits: Vec<Event>,
+}
+
+/// A launch over hosts failed before the rounds.
+#[derive(Debug, thiserror::Error)]
+pub enum HostsError {
+    /// The Zenoh session could not be opened.
+    #[error(transparent)]
+    Open(#[from] broker_free_ipc::zenoh::ZenohOpenError),
+    /// The credential could not be written for Zenoh.
+    #[error("cannot write the zenoh credential file {path}: {source}")]
+    Credential {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Some hosts did not answer within the start-up timeout; nothing was started anywhere.
+    #[error(
+        "hosts {hosts} did not answer within {waited:?} (from {file}): not running, not reachable, \
+         or they refused this launch's credential (auth.user/password); nothing was started on any host"
+    )]
+    Unreachable {
+        /// `name (endpoint)` of each.
+        hosts: String,
+        /// How long the launch waited.
+        waited: Duration,
+        /// The hosts file.
+        file: String,
+    },
+    /// A host is serving another run.
+    #[error("host {host} is busy with run {run}; nothing was started on any host")]
+    Busy {
+        /// The host.
+        host: String,
+        /// Its run.
+        run: String,
+    },
+    /// A host refused or did not answer the launch request; the hosts started so far were
+    /// stopped.
+    #[error("host {host} did not start its agents: {reason}")]
+    Refused {
+        /// The host.
+        host: String,
+        /// Why.
+        reason: String,
+    },
+    /// A bridge of the launch could not be set up.
+    #[error(transparent)]
+    Bridge(#[from] bridge::ForwardError),
+    /// A Zenoh declaration failed.
+    #[error("zenoh: cannot declare {what}: {source}")]
+    Declare {
+        /// What.
+        what: String,
+        /// Zenoh's reason.
+        #[source]
+        source: zenoh::Error,
+    },
+}
+
+/// The launch's side of a run over hosts.
+pub struct RemoteRun {
+    plan: HostsPlan,
+    session: zenoh::Session,
+    run: String,
+    forwardings: Vec<Forwarding>,
+    started: Vec<bool>,
+    pids: Vec<(u32, u32)>,
+    lost: Arc<Mutex<Vec<String>>>,
+    exits: Arc<Mutex<Vec<Event>>>,
+    exits_before_stop: Vec<Event>,
+    ends: Vec<HostEnd>,
+    leftovers: Vec<String>,
+    _token: zenoh::liveliness::LivelinessToken,
+    _watch: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+impl std::fmt::Debug for RemoteRun {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RemoteRun")
+            .field("run", &self.run)
+            .field("hosts", &self.plan.hosts)
+            .finish()
+    }
+}
+
+fn get_json<T: serde::de::DeserializeOwned>(
+    session: &zenoh::Session,
+    key: &str,
+    body: Option<Vec<u8>>,
+    timeout: Duration,
+) -> Option<T> {
+    let mut q = session.get(key).timeout(timeout);
+    if let Some(b) = body {
+        q = q.payload(b);
+    }
+    let replies = q.wait().ok()?;
+    while let Ok(reply) = replies.recv() {
+        if let Ok(sample) = reply.result()
+            && let Ok(v) = serde_json::from_slice::<T>(&sample.payload().to_bytes())
+        {
+            return Some(v);
+        }
+    }
+    None
+}
+
+impl RemoteRun {
+    /// Connects to every host, sets up the launch's bridges on `node`'s run and starts every
+    /// host's agents. On an error nothing of the run is left running on any host.
+    pub fn start(
+        plan: &HostsPlan,
+        opts: &LaunchOptions,
+        config: &AgentConfig,
+        node: &Node,
+    ) -> Result<Self, HostsError> {
+        let run = opts.run_id.clone();
+        let n = config.followers;
+        let (user, password) = match &plan.auth {
+            Some((u, p)) => (Some(u.clone()), Some(p.clone())),
+            None => (None, None),
+        };
+        // Zenoh reads the dictionary (the users this session accepts) from a file: the launch's
+        // own credential, in a file only this user can read, removed once the session is open.
+        let dict = match &plan.auth {
+            Some((u, p)) => {
+                let path = opts.out_dir.join(".zenoh-users");
+                write_private(&path, &format!("{u}:{p}\n")).map_err(|source| {
+                    HostsError::Credential {
+                        path: path.clone(),
+                        source,
+                    }
+                })?;
+                Some(path)
+            }
+            None => None,
+        };
+        let zc = ZenohConfig {
+            listen: Vec::new(),
+            connect: plan.hosts.iter().map(|h| h.endpoint.clone()).collect(),
+            user,
+            password,
+            dictionary_file: dict.clone(),
+            multicast: false,
+        };
+        let zenoh = ZenohTransport::open(&run, &zc);
+        if let Some(d) = &dict {
+            let _ = std::fs::remove_file(d);
+        }
+        let zenoh = zenoh?;
+        let session = zenoh.session().clone();
+        // Every host must answer before any is asked to start anything.
+        let deadline = Instant::now() + opts.startup_timeout;
+        let mut up = vec![false; plan.hosts.len()];
+        loop {
+            for (h, host) in plan.hosts.iter().enumerate() {
+                if up[h] {
+                    continue;
+                }
+                if let Some(p) = get_json::<Pong>(
+                    &session,
+                    &control::ping_key(&host.name),
+                    None,
+                    Duration::from_millis(500),
+                ) {
+                    if let Some(other) = p.busy_with {
+                        return Err(HostsError::Busy {
+                            host: host.name.clone(),
+                            run: other,
+                        });
+                    }
+                    up[h] = true;
+                }
+            }
+            if up.iter().all(|u| *u) {
+                break;
+            }
+            if Instant::now() >= deadline {
+                let hosts: Vec<String> = plan
+                    .hosts
+                    .iter()
+                    .zip(&up)
+                    .filter(|(_, u)| !**u)
+                    .map(|(h, _)| format!("{} ({})", h.name, h.endpoint))
+                    .collect();
+                return Err(HostsError::Unreachable {
+                    hosts: hosts.join(", "),
+                    waited: opts.startup_timeout,
+                    file: plan.path.display().to_string(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let mut forwardings = Vec::new();
+        for a in 0..=n {
+            let route = topics::command(a);
+            forwardings.push(bridge::forward::<Command>(
+                node,
+                &zenoh,
+                route.topic(),
+                route.qos(),
+            )?);
+        }
+        let hellos = topics::hellos(n);
+        forwardings.push(bridge::forward::<
+            swarm_protocol::agent_to_orchestrator::Hello,
+        >(&zenoh, node, hellos.topic(), hellos.qos())?);
+        let reports = topics::reports(n);
+        forwardings.push(bridge::forward::<
+            swarm_protocol::agent_to_orchestrator::RoundReport,
+        >(&zenoh, node, reports.topic(), reports.qos())?);
+        let assignment: Vec<Vec<u32>> = plan.hosts.iter().map(|h| h.agents.clone()).collect();
+        let owner = control::owners(&assignment, n);
+        for a in control::boundary(&owner) {
+            let route = topics::gossip(a);
+            forwardings.push(bridge::forward_to::<GossipExchange>(
+                &zenoh,
+                &zenoh,
+                route.topic(),
+                &control::relay(a),
+                route.qos(),
+            )?);
+        }
+        let declare = |what: &str| {
+            let what = what.to_owned();
+            move |source| HostsError::Declare { what, source }
+        };
+        let token = session
+            .liveliness()
+            .declare_token(control::orchestrator_token(run.as_str()))
+            .wait()
+            .map_err(declare("the launch's liveliness token"))?;
+        let lost = Arc::new(Mutex::new(Vec::<String>::new()));
+        let exits = Arc::new(Mutex::new(Vec::<Event>::new()));
+        let watch_lost = {
+            let lost = lost.clone();
+            session
+                .liveliness()
+                .declare_subscriber(control::host_tokens(run.as_str()))
+                .callback(move |sample| {
+                    if sample.kind() == zenoh::sample::SampleKind::Delete {
+                        let name = sample
+                            .key_expr()
+                            .as_str()
+                            .rsplit('/')
+                            .next()
+                            .unwrap_or("")
+                            .to_owned();
+                        tracing::warn!(host = %name, "host lost");
+                        if let Ok(mut l) = lost.lock() {
+                            l.push(name);
+                        }
+                    }
+                })
+                .wait()
+                .map_err(declare("the hosts' liveliness subscriber"))?
+        };
+        let watch_exits = {
+            let exits = exits.clone();
+            session
+                .declare_subscriber(control::events_key(run.as_str()))
+                .callback(move |sample| {
+                    if let Ok(e) = serde_json::from_slice::<Event>(&sample.payload().to_bytes())
+                        && let Ok(mut x) = exits.lock()
+                    {
+                        x.push(e);
+                    }
+                })
+                .wait()
+                .map_err(declare("the hosts' event subscriber"))?
+        };
+        let mut remote = Self {
+            plan: plan.clone(),
+            session,
+            run: run.as_str().to_owned(),
+            forwardings,
+            started: vec![false; plan.hosts.len()],
+            pids: Vec::new(),
+            lost,
+            exits,
+            exits_before_stop: Vec::new(),
+            ends: Vec::new(),
+            leftovers: Vec::new(),
+            _token: token,
+            _watch: vec![watch_lost, watch_exits],
+        };
+        for (h, host) in plan.hosts.iter().enumerate() {
+            let faults = opts
+                .faults
+                .iter()
+                .filter(|(a, _)| host.agents.contains(a))
+                .map(|(a, f)| (*a, f.to_arg()))
+                .collect();
+            let request = LaunchRequest {
+                run: run.as_str().to_owned(),
+                host_index: h as u32,
+                agents: host.agents.clone(),
+                config: config.clone(),
+                faults,
+                stop_grace_ms: u64::try_from(opts.stop_grace.as_millis()).unwrap_or(u64::MAX),
+            };
+            let answer = get_json::<Answer>(
+                &remote.session,
+                &control::launch_key(&host.name),
+                serde_json::to_vec(&request).ok(),
+                opts.startup_timeout,
+            );
+            match answer {
+                Some(Answer::Started { pids, .. }) => {
+                    remote.started[h] = true;
+                    remote.pids.extend(pids);
+                }
+                other => {
+                    let reason = match other {
+                        Some(Answer::Refused { reason }) => reason,
+                        _ => format!("no answer within {:?}", opts.startup_timeout),
+                    };
+                    remote.stop(opts.stop_grace);
+                    return Err(HostsError::Refused {
+                        host: host.name.clone(),
+                        reason,
+                    });
+                }
+            }
+        }
+        Ok(remote)
+    }
+
+    /// Asks every started host to stop its agents (each runs the staged stop), stops the
+    /// launch's bridges and returns how every agent ended. A host that is lost is not waited
+    /// for: its agents are listed as `lost`.
+    pub fn stop(&mut self, grace: Duration) -> Vec<AgentEnd> {
+        self.exits_before_stop = self.exits.lock().map(|e| e.clone()).unwrap_or_default();
+        let lost: Vec<String> = self.lost.lock().map(|l| l.clone()).unwrap_or_default();
+        let mut agents = Vec::new();
+        let body = serde_json::to_vec(&serde_json::json!({ "run": self.run })).ok();
+        for (h, host) in self.plan.hosts.iter().enumerate() {
+            if !self.started[h] {
+                continue;
+            }
+            self.started[h] = false;
+            let exits: Vec<Event> = self
+                .exits_before_stop
+                .iter()
+                .filter(|e| e.host == host.name)
+                .cloned()
+                .collect();
+            let answer = if lost.contains(&host.name) {
+                None
+            } else {
+                get_json::<Answer>(
+                    &self.session,
+                    &control::stop_key(&host.name),
+                    body.clone(),
+                    3 * grace + Duration::from_secs(5),
+                )
+            };
+            let (ended, reason) = match answer {
+                Some(Answer::Stopped {
+                    agents: a,
+                    leftovers,
+                }) => {
+                    agents.extend(a);
+                    self.leftovers
+                        .extend(leftovers.into_iter().map(|l| format!("{}:{l}", host.name)));
+                    ("stopped", "stopped its agents when asked".to_owned())
+                }
+                _ => {
+                    let why = if lost.contains(&host.name) {
+                        "its liveliness token was dropped: the host process died or its network link is down"
+                    } else {
+                        "it did not answer the stop request"
+                    };
+                    for &a in &host.agents {
+                        let exit = exits.iter().find(|e| e.agent == a);
+                        agents.push(AgentEnd {
+                            agent: a,
+                            pid: self
+                                .pids
+                                .iter()
+                                .find(|(id, _)| *id == a)
+                                .map_or(0, |(_, p)| *p),
+                            stage: "lost".into(),
+                            status: exit.map_or_else(
+                                || format!("unknown: host {} lost", host.name),
+                                |e| e.status.clone(),
+                            ),
+                        });
+                    }
+                    ("lost", why.to_owned())
+                }
+            };
+            self.ends.push(HostEnd {
+                name: host.name.clone(),
+                endpoint: host.endpoint.clone(),
+                agents: host.agents.clone(),
+                ended: ended.into(),
+                reason,
+                exits,
+            });
+        }
+        self.forwardings.clear();
+        agents.sort_by_key(|a| a.agent);
+        agents
+    }
+
+    /// How each host's part ended (after [`RemoteRun::stop`]).
+    pub fn host_ends(&self) -> Vec<HostEnd> {
+        self.ends.clone()
+    }
+
+    /// Shared-memory files of the run the hosts found after their clean-up (`host:path`).
+    pub fn leftovers(&self) -> Vec<String> {
+        self.leftovers.clone()
+    }
+
+    /// The run's end message, with the lost hosts and their agents, and the exits the hosts
+    /// reported during the run.
+    pub fn annotate(&self, message: String) -> String {
+        let mut out = message;
+        for e in &self.ends {
+            if e.ended == "lost" {
+                out.push_str(&format!(
+                    "; host {} (agents {:?}) lost: {}",
+                    e.name, e.agents, e.reason
+                ));
+            }
+            for x in &e.exits {
+                out.push_str(&format!(
+                    "; host {}: agent {} exited with {}",
+                    e.name, x.agent, x.status
+                ));
+            }
+        }
+        out
+    }
+}
+
+impl Drop for RemoteRun {
+    fn drop(&mut self) {
+        if self.started.iter().any(|s| *s) {
+            self.stop(Duration::from_secs(2));
+        }
+    }
+}
+
+fn write_private(path: &Path, text: &str) -> std::io::Result<()> {
+    use std::io::Write as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(path)?;
+    f.write_all(text.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file(text: &str) -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("hosts.toml");
+        std::fs::write(&path, text).expect("write");
+        (dir, path)
+    }
+
+    #[test]
+    fn without_agents_the_hosts_get_contiguous_blocks() {
+        let (_d, p) = file(
+            "[[hosts]]\nname='a'\nendpoint='tcp/10.0.0.1:7447'\n[[hosts]]\nname='b'\nendpoint='tcp/10.0.0.2:7447'\n[[hosts]]\nname='c'\nendpoint='tcp/10.0.0.3:7447'\n",
+        );
+        let plan = read_hosts(&p, 7).expect("valid");
+        let blocks: Vec<Vec<u32>> = plan.hosts.iter().map(|h| h.agents.clone()).collect();
+        assert_eq!(blocks, vec![vec![0, 1, 2], vec![3, 4, 5], vec![6, 7]]);
+    }
+
+    #[test]
+    fn a_bad_endpoint_is_refused_naming_file_key_value_and_expected() {
+        let (_d, p) = file("[[hosts]]\nname='a'\nendpoint='10.0.0.1'\n");
+        let e = read_hosts(&p, 3).expect_err("no tcp/ prefix").to_string();
+        assert!(
+            e.contains("hosts.toml")
+                && e.contains("hosts[0].endpoint")
+                && e.contains("10.0.0.1")
+                && e.contains("tcp/ADDRESS:PORT"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_agent_on_no_host_or_two_hosts_is_refused() {
+        let (_d, p) = file(
+            "[[hosts]]\nname='a'\nendpoint='tcp/1.2.3.4:1'\nagents=[0,1]\n[[hosts]]\nname='b'\nendpoint='tcp/1.2.3.5:1'\nagents=[3]\n",
+        );
+        let e = read_hosts(&p, 3).expect_err("agent 2 nowhere").to_string();
+        assert!(e.contains("no host runs agent 2"), "{e}");
+        let (_d, p) = file(
+            "[[hosts]]\nname='a'\nendpoint='tcp/1.2.3.4:1'\nagents=[0,1]\n[[hosts]]\nname='b'\nendpoint='tcp/1.2.3.5:1'\nagents=[1,2,3]\n",
+        );
+        let e = read_hosts(&p, 3).expect_err("agent 1 twice").to_string();
+        assert!(
+            e.contains("hosts[1].agents") && e.contains("agent 1 is on hosts[0]"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_password_can_come_from_a_file_next_to_the_hosts_file() {
+        let (d, p) = file(
+            "[auth]\nuser='swarm'\npassword_file='secret'\n[[hosts]]\nname='a'\nendpoint='tcp/1.2.3.4:7447'\n",
+        );
+        std::fs::write(d.path().join("secret"), "s3cret\n").expect("write");
+        let plan = read_hosts(&p, 2).expect("valid");
+        assert_eq!(plan.auth, Some(("swarm".into(), "s3cret".into())));
+        std::fs::remove_file(d.path().join("secret")).expect("rm");
+        let e = read_hosts(&p, 2).expect_err("file gone").to_string();
+        assert!(e.contains("auth.password_file"), "{e}");
+    }
+}
