@@ -108,7 +108,10 @@ fn three_hosts_record_the_same_rounds_as_one_host_for_exact_perception() {
     let (a, b) = (seeded_rounds(&one), seeded_rounds(&three));
     assert!(!a.is_empty());
     assert_eq!(a.len(), b.len(), "round counts differ");
-    assert_eq!(a, b, "the rounds over three hosts differ from those on one host");
+    assert_eq!(
+        a, b,
+        "the rounds over three hosts differ from those on one host"
+    );
     // Every host ended the run and is waiting again; none left a file of the run.
     for (h, child) in served.iter_mut().enumerate() {
         child.wait_line("run ", LIMIT);
