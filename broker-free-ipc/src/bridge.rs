@@ -380,6 +380,11 @@ mod tests {
         assert_eq!(stats.messages, arrived, "counted what it forwarded");
         assert_eq!(stats.bytes, stats.messages * 8);
         assert_eq!((stats.refused, stats.send_failures), (0, 0));
+        // The stopped thread closed its node: with the test's own closed too, the run's
+        // leftovers can be removed (refused while any node of the run is registered).
+        drop((out, input));
+        drop(a);
+        crate::liveness::remove_run_leftovers(&run).expect("every node of the run is closed");
     }
 
     #[test]
@@ -401,5 +406,8 @@ mod tests {
             ),
             "{err}"
         );
+        drop(_other);
+        drop(a);
+        crate::liveness::remove_run_leftovers(&run).expect("every node of the run is closed");
     }
 }
