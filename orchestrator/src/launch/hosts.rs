@@ -724,6 +724,18 @@ impl RemoteRun {
         self.ends.clone()
     }
 
+    /// [`RemoteRun::host_ends`] as `summary.json` holds them.
+    pub fn host_ends_json(&self) -> Vec<serde_json::Value> {
+        self.ends
+            .iter()
+            .map(|h| {
+                serde_json::to_value(h).unwrap_or_else(
+                    |e| serde_json::json!({ "name": h.name, "error": e.to_string() }),
+                )
+            })
+            .collect()
+    }
+
     /// Shared-memory files of the run the hosts found after their clean-up (`host:path`).
     pub fn leftovers(&self) -> Vec<String> {
         self.leftovers.clone()

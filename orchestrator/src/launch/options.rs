@@ -104,7 +104,8 @@ pub enum LaunchError {
     /// Writing `rounds.jsonl` or a JSON file of the run folder (e.g. `summary.json`) failed.
     #[error(transparent)]
     Record(#[from] RecordError),
-    /// A launch over hosts could not start on every host.
+    /// A launch over hosts could not start on every host (a `launch::hosts::HostsError`,
+    /// boxed as an error so this module does not depend on the hosts module).
     #[error(transparent)]
-    Hosts(#[from] Box<super::hosts::HostsError>),
+    Hosts(Box<dyn std::error::Error + Send + Sync>),
 }

@@ -111,7 +111,7 @@ pub fn launch_on(
                 drop(ports);
                 drop(node);
                 clean_up_run(&opts.run_id);
-                return Err(Box::new(e).into());
+                return Err(LaunchError::Hosts(Box::new(e)));
             }
         },
         None => None,
@@ -235,7 +235,7 @@ pub fn launch_on(
             "rustc_edition": "2024",
         }),
         asynchronous: end.async_stats.map(|b| *b),
-        hosts: remote.as_ref().map(|r| r.host_ends()),
+        hosts: remote.as_ref().map(|r| r.host_ends_json()),
     };
     write_json_atomic(&out.join("summary.json"), &summary)?;
     Ok(summary)

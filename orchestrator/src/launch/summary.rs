@@ -128,9 +128,10 @@ pub struct Summary {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub asynchronous: Option<AsyncStats>,
     /// A launch over several hosts (`--hosts`): each host, its agents and how its part ended
-    /// (absent for a launch on one host).
+    /// (absent for a launch on one host): `launch::hosts::HostEnd` as JSON, so this module
+    /// does not depend on the hosts module (which reads the summary's `AgentEnd`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub hosts: Option<Vec<super::hosts::HostEnd>>,
+    pub hosts: Option<Vec<serde_json::Value>>,
 }
 
 /// What `summary.json` adds for an `async` run (`asynchronous`).
