@@ -34,44 +34,20 @@ import statistics
 import subprocess
 import tempfile
 
-SCENARIO = """name = "async-delay-{tag}"
-seed = {seed}
+from line_scenario import line_scenario
 
-[swarm]
-followers = {n}
-altitude_m = 12.0
-speed_mps = {speed}
 
-[quantizer]
-step_radius = {a}
-sectors = {m}
-omega = 0.6
-angle_update = "shortest-arc"
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[perception]
-model = "{model}"
-delay_ms = {delay}
-
-[run]
-schedule = "async"
-tick_hz = {tick_hz}
-max_rounds = 1000000
-round_timeout_ms = 20000
-"""
+def scenario(tag, seed, n, speed, a, m, model, delay, tick_hz):
+    return line_scenario(
+        f"async-delay-{tag}", seed, n, speed,
+        f'model = "{model}"\ndelay_ms = {delay}\n',
+        f'schedule = "async"\ntick_hz = {tick_hz}\nmax_rounds = 1000000\nround_timeout_ms = 20000\n',
+        step_radius=a, sectors=m)
 
 
 def write(path, **kw):
     with open(path, "w") as f:
-        f.write(SCENARIO.format(**kw))
+        f.write(scenario(**kw))
     return path
 
 

@@ -21,36 +21,12 @@ import sys
 import tempfile
 import time
 
-SCENARIO = """name = "scale-{n}"
-seed = 5
+from line_scenario import line_scenario
 
-[swarm]
-followers = {n}
-altitude_m = 12.0
-speed_mps = 5.0
 
-[quantizer]
-step_radius = 1.25
-sectors = 16
-omega = 0.6
-angle_update = "shortest-arc"
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[perception]
-model = "exact"
-
-[run]
-max_rounds = 100000000
-round_timeout_ms = 20000
-"""
+def scenario(n):
+    return line_scenario(f"scale-{n}", 5, n, 5.0, 'model = "exact"\n',
+                         "max_rounds = 100000000\nround_timeout_ms = 20000\n")
 
 
 def children(pid):
@@ -80,7 +56,7 @@ def one(bin_dir, n, rounds, out_root):
     os.makedirs(d, exist_ok=True)
     sc = os.path.join(d, "scenario.toml")
     with open(sc, "w") as f:
-        f.write(SCENARIO.format(n=n))
+        f.write(scenario(n))
     run_id = f"scale{n}p{os.getpid()}"
     out = os.path.join(d, "run")
     proc = subprocess.Popen(

@@ -35,39 +35,7 @@ import statistics
 import subprocess
 import tempfile
 
-SCENARIO = """name = "schedules-wall"
-seed = 7
-
-[swarm]
-followers = {n}
-altitude_m = 12.0
-speed_mps = {speed}
-
-[quantizer]
-step_radius = 1.25
-sectors = 16
-omega = 0.6
-angle_update = "shortest-arc"
-
-[safety]
-d_min = 2.0
-d_max = 20.0
-
-[formation]
-shape = "line"
-spacing_m = 5.0
-heading_deg = 180.0
-
-[perception]
-model = "{model}"
-{environment}
-[run]
-schedule = "{schedule}"
-tick_hz = {tick_hz}
-max_rounds = 100000000
-round_timeout_ms = 60000
-frames_every = 0
-"""
+from line_scenario import line_scenario
 
 
 def one(swarm, root, model, n, schedule, rounds, rep, speed, tick_hz):
@@ -76,8 +44,10 @@ def one(swarm, root, model, n, schedule, rounds, rep, speed, tick_hz):
     sc = os.path.join(d, "scenario.toml")
     env = '\n[environment]\nkind = "neighborhood"\n' if model == "vision" else ""
     with open(sc, "w") as f:
-        f.write(SCENARIO.format(n=n, speed=speed, model=model, environment=env,
-                                schedule=schedule, tick_hz=tick_hz))
+        f.write(line_scenario(
+            "schedules-wall", 7, n, speed, f'model = "{model}"\n{env}',
+            f'schedule = "{schedule}"\ntick_hz = {tick_hz}\nmax_rounds = 100000000\n'
+            'round_timeout_ms = 60000\nframes_every = 0\n'))
     out = os.path.join(d, "run")
     p = subprocess.run(
         [swarm, "launch", sc, "--out", out, "--run-id", f"sw{os.getpid()}{model[0]}"
