@@ -719,12 +719,7 @@ impl RemoteRun {
         agents
     }
 
-    /// How each host's part ended (after [`RemoteRun::stop`]).
-    pub fn host_ends(&self) -> Vec<HostEnd> {
-        self.ends.clone()
-    }
-
-    /// [`RemoteRun::host_ends`] as `summary.json` holds them.
+    /// How each host's part ended (after [`RemoteRun::stop`]), as `summary.json` holds them.
     pub fn host_ends_json(&self) -> Vec<serde_json::Value> {
         self.ends
             .iter()
