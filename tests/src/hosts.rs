@@ -392,6 +392,70 @@ impl Hosts {
     }
 }
 
+/// `swarm host` and `swarm launch --hosts` on [`Hosts`]: what the tests between hosts share.
+impl Hosts {
+    /// Starts `swarm host` on host `h`, listening on `tcp/<addr>:7447` with the name `h<h>`,
+    /// the deployment credential file `credentials` and its run folders under
+    /// `<path>/h<h>-runs`; returns once it printed `listening` (`limit` is a hang detector).
+    pub fn start_swarm_host(&self, h: usize, credentials: &Path, limit: Duration) -> HostChild {
+        let folder = self.path().join(format!("h{h}-runs"));
+        let listen = format!("tcp/{}:7447", self.addr(h));
+        let name = format!("h{h}");
+        let creds = credentials.display().to_string();
+        let folder = folder.display().to_string();
+        let mut child = self.spawn(
+            h,
+            &crate::bin("swarm"),
+            &[
+                "host",
+                "--listen",
+                &listen,
+                "--name",
+                &name,
+                "--credentials",
+                &creds,
+                "--folder",
+                &folder,
+            ],
+        );
+        child.wait_line("listening", limit);
+        child
+    }
+
+    /// Writes `<dir>/hosts.toml` for hosts `0..k` (names `h<h>`, endpoints `tcp/<addr>:7447`)
+    /// with the credential `swarm:<password>`.
+    pub fn write_hosts_file(&self, dir: &Path, k: usize, password: &str) -> PathBuf {
+        let endpoints: Vec<String> = (0..k)
+            .map(|h| format!("tcp/{}:7447", self.addr(h)))
+            .collect();
+        write_hosts_toml(dir, &endpoints, Some(password))
+    }
+
+    /// Starts `swarm launch SCENARIO --out OUT --run-id <unique> --quiet EXTRA...` on host `h`.
+    pub fn launch(&self, h: usize, scenario: &Path, out: &Path, extra: &[&str]) -> HostChild {
+        let run_id = crate::unique_run_id("mh");
+        let (scenario, out) = (scenario.display().to_string(), out.display().to_string());
+        let mut args = vec![
+            "launch", &scenario, "--out", &out, "--run-id", &run_id, "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        self.spawn(h, &crate::bin("swarm"), &args)
+    }
+}
+
+/// Writes `<dir>/hosts.toml` naming hosts `h0, h1, ...` at `endpoints` (e.g. a relay's), with
+/// the credential `swarm:<password>` when given and no `[auth]` otherwise.
+pub fn write_hosts_toml(dir: &Path, endpoints: &[String], password: Option<&str>) -> PathBuf {
+    let mut text = match password {
+        Some(p) => format!("[auth]\nuser = \"swarm\"\npassword = \"{p}\"\n"),
+        None => String::new(),
+    };
+    for (h, e) in endpoints.iter().enumerate() {
+        text.push_str(&format!("[[hosts]]\nname = \"h{h}\"\nendpoint = \"{e}\"\n"));
+    }
+    crate::write_file(dir, "hosts.toml", &text)
+}
+
 /// A process started by [`Hosts::spawn`]: its stdout is read line by line as it comes; closing
 /// its stdin is the way to ask it to stop. Dropping it kills it.
 #[derive(Debug)]
