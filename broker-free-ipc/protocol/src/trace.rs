@@ -81,12 +81,34 @@ impl Visit for FieldVisitor<'_> {
     }
 }
 
-/// Microseconds since the Unix epoch.
+/// The environment variable that makes a process read its clock off by this many microseconds
+/// ([`now_us`]): a test aid that makes one machine behave like a host whose clock is off (the
+/// processes a `swarm host` starts inherit it), to check that a trace across hosts corrects it.
+pub const CLOCK_SKEW_ENV: &str = "SWARM_TEST_CLOCK_SKEW_US";
+
+fn clock_skew_us() -> f64 {
+    static SKEW: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+    *SKEW.get_or_init(|| match std::env::var(CLOCK_SKEW_ENV) {
+        Err(_) => 0.0,
+        Ok(v) => match v.trim().parse::<f64>() {
+            Ok(s) if s.is_finite() => s,
+            _ => {
+                eprintln!(
+                    "{CLOCK_SKEW_ENV}={v:?}: expected a finite number of microseconds; ignored"
+                );
+                0.0
+            }
+        },
+    })
+}
+
+/// Microseconds since the Unix epoch (plus [`CLOCK_SKEW_ENV`] when it is set).
 pub fn now_us() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map(|d| d.as_secs_f64() * 1e6)
         .unwrap_or(0.0)
+        + clock_skew_us()
 }
 
 impl ChromeTrace {
@@ -181,28 +203,71 @@ pub fn merge(
     names: &[(u32, String)],
     out: &Path,
 ) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let inputs: Vec<MergeInput> = inputs
+        .iter()
+        .map(|p| MergeInput {
+            path: p.clone(),
+            pid: 1,
+            shift_us: 0.0,
+        })
+        .collect();
+    let tracks: Vec<(u32, u32, String)> = names.iter().map(|(t, n)| (1, *t, n.clone())).collect();
+    merge_from(&inputs, &[(1, "swarm".to_owned())], &tracks, out)
+}
+
+/// One event file of [`merge_from`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergeInput {
+    /// The file (a JSON array of [`TraceEvent`]s, as [`ChromeTrace::write`] writes it).
+    pub path: std::path::PathBuf,
+    /// The trace process (`pid`) its events are put in: one per host.
+    pub pid: u32,
+    /// Added to every timestamp: minus the clock offset of the machine that wrote the file.
+    pub shift_us: f64,
+}
+
+/// Merges event files written on several machines into one Chrome trace at `out`: each file's
+/// events are shifted by its `shift_us` (onto the launching machine's clock) and put in its
+/// `pid`; `processes` names the pids (`(pid, name)`), `tracks` the tracks (`(pid, tid, name)`).
+/// Missing or unreadable inputs are skipped and returned.
+pub fn merge_from(
+    inputs: &[MergeInput],
+    processes: &[(u32, String)],
+    tracks: &[(u32, u32, String)],
+    out: &Path,
+) -> std::io::Result<Vec<std::path::PathBuf>> {
     let mut events: Vec<TraceEvent> = Vec::new();
     let mut skipped = Vec::new();
-    for p in inputs {
-        match std::fs::read(p)
+    for input in inputs {
+        match std::fs::read(&input.path)
             .ok()
             .and_then(|b| serde_json::from_slice::<Vec<TraceEvent>>(&b).ok())
         {
-            Some(mut e) => events.append(&mut e),
-            None => skipped.push(p.clone()),
+            Some(e) => events.extend(e.into_iter().map(|mut e| {
+                e.ts += input.shift_us;
+                e.pid = input.pid;
+                e
+            })),
+            None => skipped.push(input.path.clone()),
         }
     }
     events.sort_by(|a, b| a.ts.total_cmp(&b.ts));
-    let mut all: Vec<serde_json::Value> = Vec::with_capacity(events.len() + names.len() + 1);
-    all.push(serde_json::json!({
-        "name": "process_name", "ph": "M", "pid": 1, "tid": 0, "args": {"name": "swarm"}
-    }));
-    for (tid, name) in names {
+    let mut all: Vec<serde_json::Value> =
+        Vec::with_capacity(events.len() + 2 * (processes.len() + tracks.len()));
+    for (pid, name) in processes {
         all.push(serde_json::json!({
-            "name": "thread_name", "ph": "M", "pid": 1, "tid": tid, "args": {"name": name}
+            "name": "process_name", "ph": "M", "pid": pid, "tid": 0, "args": {"name": name}
         }));
         all.push(serde_json::json!({
-            "name": "thread_sort_index", "ph": "M", "pid": 1, "tid": tid, "args": {"sort_index": tid}
+            "name": "process_sort_index", "ph": "M", "pid": pid, "tid": 0, "args": {"sort_index": pid}
+        }));
+    }
+    for (pid, tid, name) in tracks {
+        all.push(serde_json::json!({
+            "name": "thread_name", "ph": "M", "pid": pid, "tid": tid, "args": {"name": name}
+        }));
+        all.push(serde_json::json!({
+            "name": "thread_sort_index", "ph": "M", "pid": pid, "tid": tid, "args": {"sort_index": tid}
         }));
     }
     for e in events {

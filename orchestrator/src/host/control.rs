@@ -33,6 +33,17 @@ pub fn stop_key(host: &str) -> String {
     format!("swarm-ctl/host/{host}/stop")
 }
 
+/// The query a launch sends several times at registration to estimate the host's clock offset
+/// (the host answers a [`ClockReply`]).
+pub fn clock_key(host: &str) -> String {
+    format!("swarm-ctl/host/{host}/clock")
+}
+
+/// The query that asks a host for the trace events and logs of a run it ended ([`Files`]).
+pub fn files_key(host: &str) -> String {
+    format!("swarm-ctl/host/{host}/files")
+}
+
 /// Where a host publishes what happens to its agents of `run`.
 pub fn events_key(run: &str) -> String {
     format!("swarm-ctl/run/{run}/event")
@@ -62,6 +73,26 @@ pub struct Pong {
     pub busy_with: Option<String>,
 }
 
+/// A host's answer to a clock query: its clock (`swarm_protocol::trace::now_us`) when the
+/// query came and when it replied, microseconds since the Unix epoch.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct ClockReply {
+    /// The query came.
+    pub received_us: f64,
+    /// The reply left.
+    pub replied_us: f64,
+}
+
+/// The files of a run a host sends back (`files` query, body `{"run": ...}`): its agents'
+/// trace events (`trace/agent-<id>.json`) and logs (`logs/agent-<id>.log`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Files {
+    /// (path relative to the host's run folder, content).
+    pub files: Vec<(String, String)>,
+    /// Files that could not be read, in words.
+    pub problems: Vec<String>,
+}
+
 /// What a host is asked to run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LaunchRequest {
@@ -78,6 +109,9 @@ pub struct LaunchRequest {
     pub faults: Vec<(u32, String)>,
     /// Each stage of the staged stop, milliseconds.
     pub stop_grace_ms: u64,
+    /// Whether the agents record trace events (`--trace-out`), fetched with the `files` query.
+    #[serde(default)]
+    pub trace: bool,
 }
 
 /// A host's answer to a launch or stop request.

@@ -18,7 +18,7 @@ use crate::launch::supervise::{Supervisor, describe_status};
 use broker_free_ipc::bridge::{self, Forwarding};
 use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport};
 use broker_free_ipc::{Node, RunId, Transport};
-use control::{Answer, Event, LaunchRequest, Pong};
+use control::{Answer, ClockReply, Event, Files, LaunchRequest, Pong};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -132,6 +132,17 @@ pub fn serve(opts: &HostOptions, interrupt: &AtomicBool) -> Result<(), HostError
                     busy_with: None,
                 },
             ),
+            "clock" => reply_clock(&query),
+            "files" => {
+                let files = payload::<RunName>(&query).map_or_else(
+                    |reason| Files {
+                        files: Vec::new(),
+                        problems: vec![reason],
+                    },
+                    |r| run_files(&opts.folder, &r.run),
+                );
+                reply(&query, &files);
+            }
             "launch" => {
                 let request: Result<LaunchRequest, String> = payload(&query);
                 let started = request.and_then(|r| ActiveRun::start(opts, &zenoh, r));
@@ -159,6 +170,75 @@ pub fn serve(opts: &HostOptions, interrupt: &AtomicBool) -> Result<(), HostError
     }
     println!("stopped");
     Ok(())
+}
+
+/// Answers a clock query at once: the host's clock when it came and when the reply leaves.
+fn reply_clock(query: &zenoh::query::Query) {
+    let received_us = swarm_protocol::trace::now_us();
+    reply(
+        query,
+        &ClockReply {
+            received_us,
+            replied_us: swarm_protocol::trace::now_us(),
+        },
+    );
+}
+
+#[derive(serde::Deserialize)]
+struct RunName {
+    run: String,
+}
+
+/// The most bytes of files one `files` answer carries.
+const MAX_FILES_BYTES: u64 = 256 << 20;
+
+/// The trace events and logs of `run` in its folder under `folder`.
+fn run_files(folder: &Path, run: &str) -> Files {
+    let mut out = Files::default();
+    // A valid run id names no other folder (no `/`, no `..`).
+    let run = match RunId::new(run) {
+        Ok(r) => r,
+        Err(e) => {
+            out.problems.push(format!("run {run:?}: {e}"));
+            return out;
+        }
+    };
+    let dir = folder.join(run.as_str());
+    let mut total = 0u64;
+    for (sub, ext) in [("trace", "json"), ("logs", "log")] {
+        let Ok(entries) = std::fs::read_dir(dir.join(sub)) else {
+            continue;
+        };
+        let mut paths: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == ext))
+            .collect();
+        paths.sort();
+        for p in paths {
+            let name = format!(
+                "{sub}/{}",
+                p.file_name().unwrap_or_default().to_string_lossy()
+            );
+            let size = std::fs::metadata(&p).map_or(0, |m| m.len());
+            if total + size > MAX_FILES_BYTES {
+                out.problems.push(format!(
+                    "{}: {size} bytes would pass the {MAX_FILES_BYTES} bytes one answer carries; left on the host",
+                    p.display()
+                ));
+                continue;
+            }
+            match std::fs::read(&p) {
+                Ok(bytes) => {
+                    total += size;
+                    out.files
+                        .push((name, String::from_utf8_lossy(&bytes).into_owned()));
+                }
+                Err(e) => out.problems.push(format!("{}: {e}", p.display())),
+            }
+        }
+    }
+    out
 }
 
 fn verb(query: &zenoh::query::Query) -> &str {
@@ -221,6 +301,11 @@ impl ActiveRun {
         let folder = opts.folder.join(run.as_str());
         let logs = folder.join("logs");
         std::fs::create_dir_all(&logs).map_err(|e| format!("{}: {e}", logs.display()))?;
+        let trace_dir = folder.join("trace");
+        if req.trace {
+            std::fs::create_dir_all(&trace_dir)
+                .map_err(|e| format!("{}: {e}", trace_dir.display()))?;
+        }
         let mut config = req.config.clone();
         config.run_id = local.as_str().to_owned();
         config.frames = None;
@@ -331,6 +416,12 @@ impl ActiveRun {
                 let f = Fault::parse(f).map_err(|e| format!("fault of agent {id}: {e}"))?;
                 args.push(format!("--fault={}", f.to_arg()));
             }
+            if req.trace {
+                args.push(format!(
+                    "--trace-out={}",
+                    trace_dir.join(format!("agent-{id}.json")).display()
+                ));
+            }
             let log = logs.join(format!("agent-{id}.log"));
             match active.sup.spawn(id, &opts.agent_bin, &args, Some(&log)) {
                 Ok(pid) => pids.push((id, pid)),
@@ -394,6 +485,7 @@ impl ActiveRun {
                         busy_with: Some(self.run.as_str().to_owned()),
                     },
                 ),
+                "clock" => reply_clock(&query),
                 "stop" => {
                     let answer = self.stop();
                     reply(&query, &answer);

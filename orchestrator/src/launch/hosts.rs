@@ -16,10 +16,11 @@
 //! agents = [0, 1, 2, 3, 4]            # optional: by default contiguous blocks
 //! ```
 
+use super::clock::{self, ClockEstimate, Exchange};
 use super::config::AgentConfig;
 use super::options::LaunchOptions;
 use super::summary::AgentEnd;
-use crate::host::control::{self, Answer, Event, LaunchRequest, Pong};
+use crate::host::control::{self, Answer, ClockReply, Event, Files, LaunchRequest, Pong};
 use broker_free_ipc::Node;
 use broker_free_ipc::bridge::{self, Forwarding};
 use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport};
@@ -30,7 +31,11 @@ use std::time::{Duration, Instant};
 use swarm_protocol::agent_to_agent::GossipExchange;
 use swarm_protocol::orchestrator_to_agent::Command;
 use swarm_protocol::topics;
+use swarm_protocol::trace::{MergeInput, now_us};
 use zenoh::Wait;
+
+/// How many clock exchanges the launch makes with each host at registration.
+pub const CLOCK_EXCHANGES: usize = 8;
 
 /// The hosts file, validated.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -312,6 +317,17 @@ pub struct HostEnd {
     pub reason: String,
     /// Agent exits it reported while the run went on (before the stop).
     pub exits: Vec<Event>,
+    /// Its clock minus the launch's, microseconds, estimated at registration (absent when the
+    /// host answered no clock query); its trace events are shifted by minus this.
+    pub offset_us: Option<f64>,
+    /// The round trip of the clock exchange the offset comes from, microseconds: the true
+    /// offset lies within `rtt_us / 2` of `offset_us`.
+    pub rtt_us: Option<f64>,
+    /// Where its agents' logs (and trace events, with `--trace`) were fetched to:
+    /// `<out>/hosts/<name>`.
+    pub files: Option<PathBuf>,
+    /// Files of the host that could not be fetched, in words.
+    pub fetch_problems: Vec<String>,
 }
 
 /// A launch over hosts failed before the rounds.
@@ -386,6 +402,8 @@ pub struct RemoteRun {
     exits_before_stop: Vec<Event>,
     ends: Vec<HostEnd>,
     leftovers: Vec<String>,
+    clocks: Vec<Option<ClockEstimate>>,
+    out_dir: PathBuf,
     _token: zenoh::liveliness::LivelinessToken,
     _watch: Vec<zenoh::pubsub::Subscriber<()>>,
 }
@@ -506,6 +524,27 @@ impl RemoteRun {
             }
             std::thread::sleep(Duration::from_millis(100));
         }
+        let clocks: Vec<Option<ClockEstimate>> = plan
+            .hosts
+            .iter()
+            .map(|host| {
+                let c = estimate_clock(&session, &host.name);
+                match &c {
+                    Some(c) => println!(
+                        "host {}: clock offset {:+.3} ms (round trip {:.3} ms, best of {} exchanges)",
+                        host.name,
+                        c.offset_us / 1000.0,
+                        c.rtt_us / 1000.0,
+                        c.exchanges
+                    ),
+                    None => println!(
+                        "host {}: clock offset unknown (no answer to {CLOCK_EXCHANGES} clock queries); its trace events are not shifted",
+                        host.name
+                    ),
+                }
+                c
+            })
+            .collect();
         let mut forwardings = Vec::new();
         for a in 0..=n {
             let route = topics::command(a);
@@ -596,6 +635,8 @@ impl RemoteRun {
             exits_before_stop: Vec::new(),
             ends: Vec::new(),
             leftovers: Vec::new(),
+            clocks,
+            out_dir: opts.out_dir.clone(),
             _token: token,
             _watch: vec![watch_lost, watch_exits],
         };
@@ -613,6 +654,7 @@ impl RemoteRun {
                 config: config.clone(),
                 faults,
                 stop_grace_ms: u64::try_from(opts.stop_grace.as_millis()).unwrap_or(u64::MAX),
+                trace: opts.trace.is_some(),
             };
             let answer = get_json::<Answer>(
                 &remote.session,
@@ -670,6 +712,8 @@ impl RemoteRun {
                     3 * grace + Duration::from_secs(5),
                 )
             };
+            let mut files = None;
+            let mut fetch_problems = Vec::new();
             let (ended, reason) = match answer {
                 Some(Answer::Stopped {
                     agents: a,
@@ -678,6 +722,9 @@ impl RemoteRun {
                     agents.extend(a);
                     self.leftovers
                         .extend(leftovers.into_iter().map(|l| format!("{}:{l}", host.name)));
+                    let dir = self.out_dir.join("hosts").join(&host.name);
+                    fetch_problems = fetch_files(&self.session, &host.name, &self.run, &dir);
+                    files = Some(dir);
                     ("stopped", "stopped its agents when asked".to_owned())
                 }
                 _ => {
@@ -712,6 +759,10 @@ impl RemoteRun {
                 ended: ended.into(),
                 reason,
                 exits,
+                offset_us: self.clocks[h].map(|c| c.offset_us),
+                rtt_us: self.clocks[h].map(|c| c.rtt_us),
+                files,
+                fetch_problems,
             });
         }
         self.forwardings.clear();
@@ -729,6 +780,49 @@ impl RemoteRun {
                 )
             })
             .collect()
+    }
+
+    /// The trace inputs of the hosts' agents (after [`RemoteRun::stop`]): each host's agent
+    /// event files fetched to `<out>/hosts/<name>/trace/`, shifted by minus the host's clock
+    /// offset, in trace process `2 + host index`; with the names of the processes
+    /// (`host <name> ...`) and of the agents' tracks (`agent <id> (pid <pid>)`).
+    pub fn trace_inputs(&self) -> TraceInputs {
+        let mut t = TraceInputs::default();
+        for (h, host) in self.plan.hosts.iter().enumerate() {
+            let pid = 2 + h as u32;
+            let dir = self.out_dir.join("hosts").join(&host.name).join("trace");
+            let clock = self.clocks[h];
+            let name = match clock {
+                Some(c) => format!(
+                    "host {} ({}; clock offset {:+.3} ms ± {:.3} ms, corrected)",
+                    host.name,
+                    host.endpoint,
+                    c.offset_us / 1000.0,
+                    c.rtt_us / 2000.0
+                ),
+                None => format!(
+                    "host {} ({}; clock offset unknown, not corrected)",
+                    host.name, host.endpoint
+                ),
+            };
+            t.processes.push((pid, name));
+            for &a in &host.agents {
+                t.inputs.push(MergeInput {
+                    path: dir.join(format!("agent-{a}.json")),
+                    pid,
+                    shift_us: -clock.map_or(0.0, |c| c.offset_us),
+                });
+                let os_pid = self
+                    .pids
+                    .iter()
+                    .find(|(id, _)| *id == a)
+                    .map_or(0, |(_, p)| *p);
+                let role = if a == 0 { " (leader)" } else { "" };
+                t.tracks
+                    .push((pid, a + 1, format!("agent {a}{role} (pid {os_pid})")));
+            }
+        }
+        t
     }
 
     /// Shared-memory files of the run the hosts found after their clean-up (`host:path`).
@@ -764,6 +858,77 @@ impl Drop for RemoteRun {
             self.stop(Duration::from_secs(2));
         }
     }
+}
+
+/// The trace inputs of a run over hosts ([`RemoteRun::trace_inputs`]), for
+/// `swarm_protocol::trace::merge_from`.
+#[derive(Debug, Default)]
+pub struct TraceInputs {
+    /// The event files.
+    pub inputs: Vec<MergeInput>,
+    /// `(pid, name)` of each host.
+    pub processes: Vec<(u32, String)>,
+    /// `(pid, tid, name)` of each agent.
+    pub tracks: Vec<(u32, u32, String)>,
+}
+
+/// [`CLOCK_EXCHANGES`] clock queries to `host`, one after another; the estimate from the
+/// fastest ([`clock::estimate`]).
+fn estimate_clock(session: &zenoh::Session, host: &str) -> Option<ClockEstimate> {
+    let key = control::clock_key(host);
+    let mut exchanges = Vec::with_capacity(CLOCK_EXCHANGES);
+    for _ in 0..CLOCK_EXCHANGES {
+        let t0 = now_us();
+        let reply = get_json::<ClockReply>(session, &key, None, Duration::from_secs(1));
+        let t3 = now_us();
+        if let Some(r) = reply {
+            exchanges.push(Exchange {
+                t0,
+                t1: r.received_us,
+                t2: r.replied_us,
+                t3,
+            });
+        }
+    }
+    clock::estimate(&exchanges)
+}
+
+/// Asks `host` for the files of `run` ([`Files`]) and writes them under `dir`; returns what
+/// could not be fetched or written.
+fn fetch_files(session: &zenoh::Session, host: &str, run: &str, dir: &Path) -> Vec<String> {
+    let body = serde_json::to_vec(&serde_json::json!({ "run": run })).ok();
+    let Some(answer) = get_json::<Files>(
+        session,
+        &control::files_key(host),
+        body,
+        Duration::from_secs(30),
+    ) else {
+        return vec![format!(
+            "host {host} did not answer the files query: its logs and trace events stay on it"
+        )];
+    };
+    let mut problems = answer.problems;
+    for (name, text) in answer.files {
+        // Only `trace/<file>` and `logs/<file>`: nothing the host names can land elsewhere.
+        let mut parts = name.split('/');
+        let (Some(sub), Some(file), None) = (parts.next(), parts.next(), parts.next()) else {
+            problems.push(format!("host {host}: file {name:?} refused: not SUB/FILE"));
+            continue;
+        };
+        if !matches!(sub, "trace" | "logs") || file.is_empty() || file.starts_with('.') {
+            problems.push(format!(
+                "host {host}: file {name:?} refused: expected trace/FILE or logs/FILE"
+            ));
+            continue;
+        }
+        let target = dir.join(sub);
+        let written = std::fs::create_dir_all(&target)
+            .and_then(|()| std::fs::write(target.join(file), text.as_bytes()));
+        if let Err(e) = written {
+            problems.push(format!("{}: {e}", target.join(file).display()));
+        }
+    }
+    problems
 }
 
 fn write_private(path: &Path, text: &str) -> std::io::Result<()> {

@@ -8,7 +8,7 @@
 //! motion, convergence), records `rounds.jsonl` ([`record`]), stops the agents in stages
 //! ([`stop`], [`supervise`]) and writes `summary.json` ([`summary`]).
 //!
-//! Modules, each using only those listed before it: `supervise`, `scheduler`, `safety`,
+//! Modules, each using only those listed before it: `clock`, `supervise`, `scheduler`, `safety`,
 //! `record`, `world`, `flight`, `options`, `agents`, `summary`, `driver`, `asynchronous`, `stop`,
 //! `run`.
 
@@ -17,6 +17,8 @@ pub use swarm_protocol::{config, motion, trace};
 
 /// The agents' run configuration, built from the scenario.
 pub mod agents;
+/// A host's clock offset, estimated NTP-style at registration.
+pub mod clock;
 /// The `async` schedule: answering queries, checking and timing every gossip's update.
 pub mod asynchronous;
 /// One round after another: command the pair, wait for its reports, check and record them.

@@ -188,18 +188,37 @@ pub fn launch_on(
     if let (Some(t), Some(path)) = (&orchestrator_trace, &opts.trace) {
         let own = trace_dir.join("orchestrator.json");
         let _ = t.write(&own);
-        let mut inputs = vec![own];
-        let mut names = vec![(0, "orchestrator".to_owned())];
-        for id in 0..=n {
-            inputs.push(trace_dir.join(format!("agent-{id}.json")));
-            let name = if id == 0 {
-                "agent 0 (leader)".to_owned()
-            } else {
-                format!("agent {id}")
-            };
-            names.push((id + 1, name));
+        match &remote {
+            Some(r) => {
+                // The hosts' agents, each host's events shifted onto this machine's clock.
+                let hosts = r.trace_inputs();
+                let mut inputs = vec![trace::MergeInput {
+                    path: own,
+                    pid: 1,
+                    shift_us: 0.0,
+                }];
+                inputs.extend(hosts.inputs);
+                let mut processes = vec![(1, "swarm launch (this machine)".to_owned())];
+                processes.extend(hosts.processes);
+                let mut tracks = vec![(1, 0, "orchestrator".to_owned())];
+                tracks.extend(hosts.tracks);
+                trace::merge_from(&inputs, &processes, &tracks, path).map_err(io_err(path))?;
+            }
+            None => {
+                let mut inputs = vec![own];
+                let mut names = vec![(0, "orchestrator".to_owned())];
+                for id in 0..=n {
+                    inputs.push(trace_dir.join(format!("agent-{id}.json")));
+                    let name = if id == 0 {
+                        "agent 0 (leader)".to_owned()
+                    } else {
+                        format!("agent {id}")
+                    };
+                    names.push((id + 1, name));
+                }
+                trace::merge(&inputs, &names, path).map_err(io_err(path))?;
+            }
         }
-        trace::merge(&inputs, &names, path).map_err(io_err(path))?;
     }
     let rounds = log.lines();
     let summary = Summary {
