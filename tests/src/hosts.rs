@@ -354,7 +354,19 @@ impl Hosts {
 impl Hosts {
     /// Starts `program args` on host `h` with piped stdin, stdout and stderr (see [`HostChild`]).
     pub fn spawn(&self, h: usize, program: &Path, args: &[&str]) -> HostChild {
+        self.spawn_env(h, program, args, &[])
+    }
+
+    /// [`Hosts::spawn`] with the environment variables `env` set for the program.
+    pub fn spawn_env(
+        &self,
+        h: usize,
+        program: &Path,
+        args: &[&str],
+        env: &[(&str, &str)],
+    ) -> HostChild {
         let mut c = self.command(h, program);
+        c.envs(env.iter().copied());
         c.args(args)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -398,12 +410,24 @@ impl Hosts {
     /// the deployment credential file `credentials` and its run folders under
     /// `<path>/h<h>-runs`; returns once it printed `listening` (`limit` is a hang detector).
     pub fn start_swarm_host(&self, h: usize, credentials: &Path, limit: Duration) -> HostChild {
+        self.start_swarm_host_env(h, credentials, limit, &[])
+    }
+
+    /// [`Hosts::start_swarm_host`] with the environment variables `env` set for `swarm host`
+    /// (and so for the agents it starts).
+    pub fn start_swarm_host_env(
+        &self,
+        h: usize,
+        credentials: &Path,
+        limit: Duration,
+        env: &[(&str, &str)],
+    ) -> HostChild {
         let folder = self.path().join(format!("h{h}-runs"));
         let listen = format!("tcp/{}:7447", self.addr(h));
         let name = format!("h{h}");
         let creds = credentials.display().to_string();
         let folder = folder.display().to_string();
-        let mut child = self.spawn(
+        let mut child = self.spawn_env(
             h,
             &crate::bin("swarm"),
             &[
@@ -417,6 +441,7 @@ impl Hosts {
                 "--folder",
                 &folder,
             ],
+            env,
         );
         child.wait_line("listening", limit);
         child
