@@ -8,7 +8,8 @@
 //! a pair agent's exchange ends before the launch's round does, and across hosts each agent's
 //! exchange starts before its partner's ends (the partner waits for its message); every bound
 //! allows the offsets' uncertainty (rtt/2 per host). The same trace without the correction
-//! breaks them (so the check can fail). Real processes in real namespaces; skipped outside root
+//! breaks them (so the check can fail). The launch's live viewer (`--view=FILE.rrd`) records the
+//! run, and `swarm view --save` reads its folder afterwards. Real processes in real namespaces; skipped outside root
 //! unless CI=true.
 
 use serde_json::Value;
@@ -154,11 +155,14 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
     let out = dir.join("traced");
     let trace_path = out.join("trace.json");
     let (file_arg, trace_arg) = (file.display().to_string(), trace_path.display().to_string());
+    // The live viewer of the launch, recording to a file.
+    let live = dir.join("live.rrd");
+    let view_arg = format!("--view={}", live.display());
     let mut launch = hosts.launch(
         0,
         &scenario,
         &out,
-        &["--hosts", &file_arg, "--trace", &trace_arg],
+        &["--hosts", &file_arg, "--trace", &trace_arg, &view_arg],
     );
     let exit = launch.wait(LIMIT);
     let s = summary(&out);
@@ -206,7 +210,10 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
     // Every host's agent logs and trace events were fetched.
     for (a, &h) in owner.iter().enumerate() {
         let host_dir = out.join("hosts").join(format!("h{h}"));
-        for f in [format!("logs/agent-{a}.log"), format!("trace/agent-{a}.json")] {
+        for f in [
+            format!("logs/agent-{a}.log"),
+            format!("trace/agent-{a}.json"),
+        ] {
             assert!(
                 host_dir.join(&f).is_file(),
                 "{} missing; summary: {s:#}",
@@ -221,7 +228,12 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
         .as_array()
         .expect("agents")
         .iter()
-        .map(|a| (a["agent"].as_u64().expect("id"), a["pid"].as_u64().expect("pid")))
+        .map(|a| {
+            (
+                a["agent"].as_u64().expect("id"),
+                a["pid"].as_u64().expect("pid"),
+            )
+        })
         .collect();
     for (a, &h) in owner.iter().enumerate() {
         let (pid, tid) = (2 + h as u64, a as u64 + 1);
@@ -231,7 +243,8 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
             .and_then(|e| e["args"]["name"].as_str())
             .unwrap_or_else(|| panic!("no track name for agent {a} on h{h}"));
         assert!(
-            name.contains(&format!("agent {a}")) && name.contains(&format!("pid {}", pids[&(a as u64)])),
+            name.contains(&format!("agent {a}"))
+                && name.contains(&format!("pid {}", pids[&(a as u64)])),
             "{name}"
         );
         assert!(
@@ -263,6 +276,10 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
     );
     assert!(violated.is_empty(), "{violated:#?}");
     let (_, raw, _) = check(&spans, rounds, &owner, &slack, &offsets);
+    eprintln!(
+        "offsets (µs) {offsets:?}, slack rtt/2 (µs) {slack:?}; {checked} constraints hold ({crossing} pairs across hosts); uncorrected, {} break",
+        raw.len()
+    );
     assert!(
         !raw.is_empty(),
         "without the correction the skewed hosts should break causality"
@@ -273,6 +290,13 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
         let ended = child.wait_line("run ", LIMIT);
         assert!(ended.contains("stopped by the launch"), "host {h}: {ended}");
     }
+
+    assert!(
+        std::fs::metadata(&live).is_ok_and(|m| m.len() > 0),
+        "--view={} recorded nothing; launch stderr: {}",
+        live.display(),
+        exit.stderr
+    );
 
     // `swarm view` reads the run folder of a launch over hosts like any other (headless: an
     // .rrd recording of every round).

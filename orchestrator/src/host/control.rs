@@ -3,7 +3,7 @@
 //!
 //! Control messages are JSON on key expressions under `swarm-ctl/` (apart from the run's
 //! topics, `swarm/<run>/...`): a launch asks a host with a Zenoh query
-//! (`swarm-ctl/host/<name>/{ping,launch,stop}`) and the host replies; the host publishes its
+//! (`swarm-ctl/host/<name>/{ping,clock,launch,stop,files}`) and the host replies; the host publishes its
 //! agents' exits on `swarm-ctl/run/<run>/event`. Each side holds a liveliness token of the run
 //! (`swarm-ctl/run/<run>/orchestrator`, `swarm-ctl/run/<run>/host/<name>`): Zenoh drops it when
 //! the process dies or its link goes down, and the other side ends its part of the run.

@@ -51,9 +51,9 @@ pub struct ClockEstimate {
 /// The estimate from the exchange with the smallest round trip; `None` when no exchange is
 /// usable (none given, or every one has a non-finite time or a negative round trip).
 pub fn estimate(exchanges: &[Exchange]) -> Option<ClockEstimate> {
-    let usable = exchanges.iter().filter(|e| {
-        [e.t0, e.t1, e.t2, e.t3].iter().all(|t| t.is_finite()) && e.rtt_us() >= 0.0
-    });
+    let usable = exchanges
+        .iter()
+        .filter(|e| [e.t0, e.t1, e.t2, e.t3].iter().all(|t| t.is_finite()) && e.rtt_us() >= 0.0);
     let best = usable.min_by(|a, b| a.rtt_us().total_cmp(&b.rtt_us()))?;
     Some(ClockEstimate {
         offset_us: best.offset_us(),
@@ -91,7 +91,10 @@ mod tests {
         ];
         let e = estimate(&exchanges).expect("usable exchanges");
         assert_eq!(e.exchanges, 4);
-        assert!((e.rtt_us - 400.0).abs() < 1e-3, "the best round trip: {e:?}");
+        assert!(
+            (e.rtt_us - 400.0).abs() < 1e-3,
+            "the best round trip: {e:?}"
+        );
         assert!(
             (e.offset_us - skew).abs() <= e.rtt_us / 2.0,
             "{} is farther than rtt/2 = {} from the skew {skew}",

@@ -17,10 +17,10 @@ pub use swarm_protocol::{config, motion, trace};
 
 /// The agents' run configuration, built from the scenario.
 pub mod agents;
-/// A host's clock offset, estimated NTP-style at registration.
-pub mod clock;
 /// The `async` schedule: answering queries, checking and timing every gossip's update.
 pub mod asynchronous;
+/// A host's clock offset, estimated NTP-style at registration.
+pub mod clock;
 /// One round after another: command the pair, wait for its reports, check and record them.
 pub mod driver;
 /// The continuous-time world of an `async` run.
