@@ -38,6 +38,12 @@ pub enum CameraError {
         #[source]
         source: vision::RenderError,
     },
+    /// The features of a frame to send to another host could not be detected.
+    #[error("cannot detect the features of the frame to send: {reason}")]
+    Features {
+        /// Why.
+        reason: String,
+    },
     /// The dropout probability is not in `[0, 1]`.
     #[error("perception.dropout = {0}: expected a probability in [0, 1]")]
     Dropout(f64),
@@ -236,6 +242,70 @@ impl OnboardCamera {
             }
             _ => Err(Miss::Failed),
         }
+    }
+
+    /// The feature packet of the frame `pixels` (`vision::pipeline::wire`): what this agent
+    /// sends instead of the frame when its successor is on another host. `Err` when the frame
+    /// is not the camera's size or the detector fails.
+    pub fn feature_packet(&mut self, pixels: &[u8]) -> Result<Vec<u8>, CameraError> {
+        let (w, h) = (self.spec.camera.width, self.spec.camera.height);
+        let view = ImageView::new(w, h, pixels).map_err(|e| CameraError::Features {
+            reason: format!("the frame of {} bytes is not {w}x{h} RGB: {e}", pixels.len()),
+        })?;
+        let _s = tracing::info_span!("features").entered();
+        let features = self
+            .pipeline
+            .features(view)
+            .map_err(|e| CameraError::Features {
+                reason: e.to_string(),
+            })?;
+        Ok(features.encode())
+    }
+
+    /// [`OnboardCamera::estimate`] from the predecessor's decoded feature packet instead of its
+    /// frame: the same dropout draw, then this agent's own frame's features and the same
+    /// geometry, so the estimate is the one the frame gives.
+    pub fn estimate_from_features(
+        &mut self,
+        predecessor: &vision::Features,
+        pred_altitude: f64,
+        pred_attitude: Attitude,
+        rng: &mut impl Rng,
+    ) -> Result<Vec2, Miss> {
+        self.last = None;
+        if self.dropout > 0.0 && rng.random::<f64>() < self.dropout {
+            return Err(Miss::Dropout);
+        }
+        let (w, h) = (self.spec.camera.width, self.spec.camera.height);
+        let Ok(cur) = ImageView::new(w, h, &self.own) else {
+            return Err(Miss::Failed);
+        };
+        let _s = tracing::info_span!("match").entered();
+        let cur = self.pipeline.features(cur).map_err(|e| {
+            tracing::debug!(error = %e, "vision estimate failed");
+            Miss::Failed
+        })?;
+        self.pipeline
+            .estimate_with_attitudes(
+                predecessor,
+                &cur,
+                &self.spec.camera,
+                pred_altitude,
+                Headings::same(0.0),
+                Attitudes {
+                    pred: pred_attitude,
+                    cur: self.own_attitude,
+                },
+            )
+            .map(|e| {
+                let xy = Vec2::new(e.dx, e.dy);
+                self.last = Some(e.diagnostics);
+                xy
+            })
+            .map_err(|e| {
+                tracing::debug!(error = %e, "vision estimate failed");
+                Miss::Failed
+            })
     }
 
     /// The diagnostics of the last call to [`OnboardCamera::estimate`] if it succeeded (the inlier

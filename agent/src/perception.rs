@@ -7,7 +7,7 @@ use crate::camera::{FrameRecord, FrameRecorder, OnboardCamera};
 use crate::error::AgentError;
 use crate::noise::{Miss, NoiseModel};
 use broker_free_ipc::frame::FrameReceiveError;
-use broker_free_ipc::{FramePublisher, FrameSubscriber, Node};
+use broker_free_ipc::{FramePublisher, FrameSubscriber, Node, Transport};
 use controller::LogPolarQuantizer;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -15,6 +15,7 @@ use std::time::Instant;
 use swarm_protocol::config::{AgentConfig, ModelSpec};
 use swarm_protocol::motion::Vec2;
 use swarm_protocol::orchestrator_to_agent::RoundCommand;
+use swarm_protocol::agent_to_agent::{FeatureChunk, FeatureFrameHeader, FeatureReassembly};
 use swarm_protocol::{seeds, topics};
 
 /// What an agent perceives with. The `vision` model owns the camera and the frame ports, so
@@ -29,11 +30,19 @@ pub enum Perception {
 
 /// The `vision` model of one agent: its camera, the frames it publishes for its successor, its
 /// predecessor's frames and, for a follower, the recorder of the frames it estimates from.
+/// When its successor is on another host it also sends its frames' feature packets
+/// (`features_out`); when its predecessor is, it reads the predecessor's feature packets
+/// (`features_in`) instead of frames.
 #[derive(Debug)]
 pub struct Vision {
     camera: OnboardCamera,
     frames_out: FramePublisher,
     frames_in: Option<FrameSubscriber>,
+    features_out: Option<<Node as Transport>::Publisher<FeatureChunk>>,
+    features_in: Option<(
+        <Node as Transport>::Subscriber<FeatureChunk>,
+        FeatureReassembly,
+    )>,
     recorder: Option<FrameRecorder>,
 }
 
@@ -52,9 +61,27 @@ impl Perception {
         };
         let camera = OnboardCamera::new(spec, config.altitude_m, config.perception.dropout)?;
         let frames_out = node.frame_publisher(&topics::frames(id), id, camera.frame_bytes())?;
+        let pred_elsewhere = id > 0 && config.elsewhere(id - 1);
+        let succ_elsewhere = id < config.followers && config.elsewhere(id + 1);
         let frames_in = match id {
             0 => None,
+            _ if pred_elsewhere => None,
             _ => Some(node.frame_subscriber(&topics::frames(id - 1), id - 1)?),
+        };
+        let features_in = if pred_elsewhere {
+            let route = topics::features(id - 1);
+            Some((
+                node.subscriber::<FeatureChunk>(route.topic(), route.qos())?,
+                FeatureReassembly::default(),
+            ))
+        } else {
+            None
+        };
+        let features_out = if succ_elsewhere {
+            let route = topics::features(id);
+            Some(node.publisher::<FeatureChunk>(route.topic(), route.qos())?)
+        } else {
+            None
         };
         // Only a follower estimates from frames, so only it records them.
         let recorder = match &config.frames {
@@ -65,6 +92,8 @@ impl Perception {
             camera,
             frames_out,
             frames_in,
+            features_out,
+            features_in,
             recorder,
         })))
     }
@@ -135,10 +164,11 @@ impl Vision {
         copy_own: bool,
     ) -> Result<(), AgentError> {
         let mut loan = self.frames_out.loan(self.camera.geometry())?;
+        let altitude_m = self.camera.altimeter(position);
         {
             let h = loan.header_mut();
             h.round = round;
-            h.altitude_m = self.camera.altimeter(position);
+            h.altitude_m = altitude_m;
             h.roll_rad = attitude.roll_rad;
             h.pitch_rad = attitude.pitch_rad;
             h.capture_time_ns = now_ns();
@@ -149,6 +179,23 @@ impl Vision {
             let _s = tracing::info_span!("render", agent = id, round).entered();
             self.camera
                 .render_into(position, attitude, loan.pixels_mut())?;
+        }
+        // The successor is on another host: it gets the frame's keypoints and descriptors.
+        if let Some(out) = &self.features_out {
+            let packet = self.camera.feature_packet(loan.pixels_mut())?;
+            let header = FeatureFrameHeader {
+                round,
+                sender: id,
+                altitude_m,
+                roll_rad: attitude.roll_rad,
+                pitch_rad: attitude.pitch_rad,
+            };
+            let chunks = FeatureChunk::split(&header, &packet)
+                .map_err(|e| AgentError::Config(format!("agent {id}, round {round}: {e}")))?;
+            let _s = tracing::info_span!("send_features", agent = id, round).entered();
+            for c in &chunks {
+                out.send(c)?;
+            }
         }
         let _s = tracing::info_span!("publish", agent = id, round).entered();
         loan.send()?;
@@ -165,9 +212,9 @@ impl Vision {
         rng: &mut Xoshiro256PlusPlus,
     ) -> Result<Result<Vec2, Miss>, AgentError> {
         let round = cmd.round;
-        let Some(frames_in) = &self.frames_in else {
+        if self.frames_in.is_none() && self.features_in.is_none() {
             return Err(AgentError::Config("the leader has no predecessor".into()));
-        };
+        }
         let own_ok = match own_rendered {
             Some(ok) => ok,
             None => match self.camera.render_own(
@@ -180,6 +227,12 @@ impl Vision {
                     false
                 }
             },
+        };
+        if self.features_in.is_some() {
+            return self.perceive_features(id, round, deadline, own_ok, rng);
+        }
+        let Some(frames_in) = &self.frames_in else {
+            return Err(AgentError::Config("the leader has no predecessor".into()));
         };
         let frame = loop {
             let left = deadline.saturating_duration_since(Instant::now());
@@ -243,6 +296,62 @@ impl Vision {
             rec.submit(record, frame.pixels(), self.camera.own_frame());
         }
         Ok(estimate)
+    }
+}
+
+impl Vision {
+    /// The estimate from the predecessor's feature packet of round `round` (the predecessor is
+    /// on another host): waits for the packet's chunks until `deadline`.
+    fn perceive_features(
+        &mut self,
+        id: u32,
+        round: u64,
+        deadline: Instant,
+        own_ok: bool,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Result<Result<Vec2, Miss>, AgentError> {
+        let Some((sub, reassembly)) = &mut self.features_in else {
+            return Err(AgentError::Config("no feature packets to read".into()));
+        };
+        let (header, packet) = loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match sub.recv_timeout(left)? {
+                // A chunk of an earlier round nobody consumed.
+                Some(c) if c.round != round => continue,
+                Some(c) => match reassembly.push(&c) {
+                    Ok(Some(done)) => break done,
+                    Ok(None) => continue,
+                    Err(e) => {
+                        tracing::warn!(agent = id, round, error = %e, "feature chunk dropped");
+                        continue;
+                    }
+                },
+                None => return Ok(Err(Miss::FrameTimeout)),
+            }
+        };
+        let features = match vision::Features::decode(&packet) {
+            Ok(f) => f,
+            Err(e) => {
+                tracing::warn!(
+                    agent = id,
+                    round,
+                    sender = header.sender,
+                    error = %e,
+                    "the predecessor's feature packet is malformed"
+                );
+                return Ok(Err(Miss::Failed));
+            }
+        };
+        if !own_ok {
+            return Ok(Err(Miss::Failed));
+        }
+        let attitude = vision::Attitude {
+            roll_rad: header.roll_rad,
+            pitch_rad: header.pitch_rad,
+        };
+        Ok(self
+            .camera
+            .estimate_from_features(&features, header.altitude_m, attitude, rng))
     }
 }
 

@@ -46,6 +46,18 @@ pub struct AgentConfig {
     /// lock-step rounds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub asynchronous: Option<AsyncSpec>,
+    /// The agents of this host when the run spans several (`swarm host` sets it); `None`: every
+    /// agent is on one host. A `vision` agent whose predecessor or successor is not listed
+    /// sends or receives feature packets ([`crate::topics::features`]) instead of frames.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hosted: Option<Vec<u32>>,
+}
+
+impl AgentConfig {
+    /// Whether agent `agent` runs on another host than this configuration's agents.
+    pub fn elsewhere(&self, agent: u32) -> bool {
+        self.hosted.as_ref().is_some_and(|h| !h.contains(&agent))
+    }
 }
 
 /// How the agents of an `async` run gossip on their own (docs/model.md, "The async schedule").

@@ -5,7 +5,7 @@
 //! `swarm/<run>/<path>`, the path read by direction: `o2a/` orchestrator to agent, `a2a/` agent
 //! to agent, `a2o/` agent to orchestrator.
 
-use crate::agent_to_agent::GossipExchange;
+use crate::agent_to_agent::{FeatureChunk, GossipExchange, MAX_FEATURE_CHUNKS};
 use crate::agent_to_orchestrator::{Hello, RoundReport};
 use crate::gossip::{AsyncReport, PeerMessage};
 use crate::orchestrator_to_agent::Command;
@@ -116,6 +116,21 @@ pub fn reports(followers: u32) -> Route<RoundReport> {
 /// Every agent of a run of `followers` followers to the orchestrator: ready.
 pub fn hellos(followers: u32) -> Route<Hello> {
     Route::new("a2o/hello".to_owned(), many_to_many(followers))
+}
+
+/// Limits of an agent's feature topic: one sender, its successor's host bridge reads it, and
+/// the buffer holds a whole packet of the largest size and then some.
+const FEATURES: Qos = Qos {
+    max_publishers: 2,
+    max_subscribers: 4,
+    max_nodes: 8,
+    buffer: MAX_FEATURE_CHUNKS as usize + 8,
+};
+
+/// Agent `agent` to its successor on another host (`vision`): its frame's keypoints and
+/// descriptors, in chunks, instead of the frame.
+pub fn features(agent: u32) -> Route<FeatureChunk> {
+    Route::new(format!("a2a/features/from-{agent}"), FEATURES)
 }
 
 /// The frames agent `agent` captures, read by its successor (and viewers).

@@ -190,11 +190,6 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
             let n = u32::try_from(opts.scenario.swarm.followers).unwrap_or(u32::MAX);
             let plan = crate::launch::hosts::read_hosts(path, n)?;
             anyhow::ensure!(
-                opts.scenario.perception.model != crate::scenario::PerceptionModel::Vision,
-                "--hosts: `vision` perception across hosts is not supported yet ({} has perception.model = \"vision\"); use a noise model",
-                opts.scenario.origin
-            );
-            anyhow::ensure!(
                 opts.scenario.run.schedule != controller::Schedule::Async,
                 "--hosts: the `async` schedule across hosts is not supported yet ({} has run.schedule = \"async\")",
                 opts.scenario.origin

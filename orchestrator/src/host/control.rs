@@ -136,11 +136,26 @@ pub fn local_run(run: &RunId, index: u32) -> RunId {
 
 /// The Zenoh topic on which the launch relays agent `sender`'s gossip to the other hosts.
 pub fn relay(sender: u32) -> Topic {
-    let path = format!(
-        "relay/{}",
-        swarm_protocol::topics::gossip(sender).topic().as_str()
-    );
-    Topic::new(&path).unwrap_or_else(|_| swarm_protocol::topics::gossip(sender).topic().clone())
+    relay_of(swarm_protocol::topics::gossip(sender).topic())
+}
+
+/// The Zenoh topic on which the launch relays agent `sender`'s feature packets (`vision`) to
+/// its successor's host.
+pub fn relay_features(sender: u32) -> Topic {
+    relay_of(swarm_protocol::topics::features(sender).topic())
+}
+
+fn relay_of(topic: &Topic) -> Topic {
+    Topic::new(&format!("relay/{}", topic.as_str())).unwrap_or_else(|_| topic.clone())
+}
+
+/// The agents whose successor is on another host: their frames cross hosts as feature
+/// packets (`vision`).
+pub fn features_crossing(owner: &[usize]) -> Vec<u32> {
+    (0..owner.len().saturating_sub(1))
+        .filter(|&a| owner[a] != owner[a + 1])
+        .map(|a| a as u32)
+        .collect()
 }
 
 /// Which host runs each agent (`owner[agent]` = host index).
@@ -191,6 +206,15 @@ mod tests {
         assert_eq!(gossip_in(&owner, 0), vec![3]);
         assert_eq!(gossip_in(&owner, 1), vec![2, 6]);
         assert_eq!(gossip_in(&owner, 2), vec![5]);
+    }
+
+    #[test]
+    fn only_the_last_agent_of_a_block_sends_features_across() {
+        let a = vec![vec![0, 1, 2], vec![3, 4, 5], vec![6, 7, 8]];
+        assert_eq!(features_crossing(&owners(&a, 8)), vec![2, 5]);
+        let one = vec![vec![0, 1, 2, 3]];
+        assert!(features_crossing(&owners(&one, 3)).is_empty());
+        assert_ne!(relay_features(2), relay(2));
     }
 
     #[test]

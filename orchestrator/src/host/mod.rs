@@ -22,7 +22,7 @@ use control::{Answer, Event, LaunchRequest, Pong};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
-use swarm_protocol::agent_to_agent::GossipExchange;
+use swarm_protocol::agent_to_agent::{FeatureChunk, GossipExchange};
 use swarm_protocol::orchestrator_to_agent::Command;
 use swarm_protocol::topics;
 use zenoh::Wait;
@@ -211,9 +211,10 @@ impl ActiveRun {
                 "agent {a} assigned, but the run has agents 0..={n}"
             ));
         }
-        if matches!(req.config.perception.model, ModelSpec::Vision(_)) {
-            return Err("`vision` perception across hosts is not supported yet".into());
-        }
+        let vision = match &req.config.perception.model {
+            ModelSpec::Vision(spec) => Some(spec.clone()),
+            _ => None,
+        };
         if req.config.asynchronous.is_some() {
             return Err("the `async` schedule across hosts is not supported yet".into());
         }
@@ -224,6 +225,7 @@ impl ActiveRun {
         let mut config = req.config.clone();
         config.run_id = local.as_str().to_owned();
         config.frames = None;
+        config.hosted = Some(req.agents.clone());
         let config_path = folder.join("agent-config.json");
         write_json_atomic(&config_path, &config).map_err(|e| format!("{e:#}"))?;
         let node = Node::open(&local, "host").map_err(|e| format!("iceoryx2: {e}"))?;
@@ -271,6 +273,41 @@ impl ActiveRun {
         let owner: Vec<usize> = (0..=n)
             .map(|a| if req.agents.contains(&a) { h } else { h + 1 })
             .collect();
+        // `vision`: a predecessor whose successor is on another host sends its frames' feature
+        // packets, relayed by the launch; frames between agents of this host stay zero-copy.
+        if let Some(spec) = &vision {
+            let crossing = control::features_crossing(&owner);
+            if spec.pipeline.subpixel && !crossing.is_empty() {
+                return Err(format!(
+                    "`vision` with `subpixel = true`: the pairs ({}) straddle hosts, and sub-pixel refinement needs the predecessor's pixels, which do not cross hosts; set `subpixel = false` or put each pair on one host",
+                    crossing
+                        .iter()
+                        .map(|a| format!("{a}, {}", a + 1))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                ));
+            }
+            for a in crossing {
+                let route = topics::features(a);
+                if owner[a as usize] == h {
+                    forwardings.push(
+                        bridge::forward::<FeatureChunk>(&node, &zr, route.topic(), route.qos())
+                        .map_err(fwd_err)?,
+                    );
+                } else {
+                    forwardings.push(
+                        bridge::forward_to::<FeatureChunk>(
+                            &zr,
+                            &node,
+                            &control::relay_features(a),
+                            route.topic(),
+                            route.qos(),
+                        )
+                        .map_err(fwd_err)?,
+                    );
+                }
+            }
+        }
         for a in control::boundary(&owner) {
             if owner[a as usize] == h {
                 let route = topics::gossip(a);

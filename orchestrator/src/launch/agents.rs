@@ -199,5 +199,6 @@ pub fn agent_config(
                 capture_delay_ms: s.perception.delay_ms,
             },
         ),
+        hosted: None,
     })
 }

@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use swarm_protocol::agent_to_agent::GossipExchange;
+use swarm_protocol::agent_to_agent::{FeatureChunk, GossipExchange};
 use swarm_protocol::orchestrator_to_agent::Command;
 use swarm_protocol::topics;
 use zenoh::Wait;
@@ -373,6 +373,21 @@ pub enum HostsError {
     },
 }
 
+/// What one of the launch's bridges moved in a run (its [`bridge::ForwardStats`]).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Relayed {
+    /// The source topic (without `swarm/<run>/`).
+    pub topic: String,
+    /// Messages moved.
+    pub messages: u64,
+    /// Their payload bytes (`messages` × the message size; Zenoh adds 24 bytes of header each).
+    pub bytes: u64,
+    /// Messages refused (of another type).
+    pub refused: u64,
+    /// Messages not sent on.
+    pub send_failures: u64,
+}
+
 /// The launch's side of a run over hosts.
 pub struct RemoteRun {
     plan: HostsPlan,
@@ -386,6 +401,7 @@ pub struct RemoteRun {
     exits_before_stop: Vec<Event>,
     ends: Vec<HostEnd>,
     leftovers: Vec<String>,
+    relayed: Vec<Relayed>,
     _token: zenoh::liveliness::LivelinessToken,
     _watch: Vec<zenoh::pubsub::Subscriber<()>>,
 }
@@ -536,6 +552,19 @@ impl RemoteRun {
                 route.qos(),
             )?);
         }
+        // `vision`: the feature packets of each predecessor whose successor is on another host.
+        if matches!(config.perception.model, super::config::ModelSpec::Vision(_)) {
+            for a in control::features_crossing(&owner) {
+                let route = topics::features(a);
+                forwardings.push(bridge::forward_to::<FeatureChunk>(
+                    &zenoh,
+                    &zenoh,
+                    route.topic(),
+                    &control::relay_features(a),
+                    route.qos(),
+                )?);
+            }
+        }
         let declare = |what: &str| {
             let what = what.to_owned();
             move |source| HostsError::Declare { what, source }
@@ -596,6 +625,7 @@ impl RemoteRun {
             exits_before_stop: Vec::new(),
             ends: Vec::new(),
             leftovers: Vec::new(),
+            relayed: Vec::new(),
             _token: token,
             _watch: vec![watch_lost, watch_exits],
         };
@@ -714,9 +744,34 @@ impl RemoteRun {
                 exits,
             });
         }
-        self.forwardings.clear();
+        for f in self.forwardings.drain(..) {
+            let topic = f.topic().to_owned();
+            match f.stop() {
+                Ok(st) => self.relayed.push(Relayed {
+                    topic,
+                    messages: st.messages,
+                    bytes: st.bytes,
+                    refused: st.refused,
+                    send_failures: st.send_failures,
+                }),
+                Err(e) => tracing::warn!(error = %e, "a bridge of the launch did not stop"),
+            }
+        }
         agents.sort_by_key(|a| a.agent);
         agents
+    }
+
+    /// What each of the launch's bridges moved (after [`RemoteRun::stop`]), as `summary.json`
+    /// holds them (`bridges`): the relays between hosts (`a2a/gossip/...`,
+    /// `a2a/features/...`) are the bytes that crossed hosts between agents.
+    pub fn bridges_json(&self) -> Vec<serde_json::Value> {
+        self.relayed
+            .iter()
+            .map(|r| {
+                serde_json::to_value(r)
+                    .unwrap_or_else(|e| serde_json::json!({ "topic": r.topic, "error": e.to_string() }))
+            })
+            .collect()
     }
 
     /// How each host's part ended (after [`RemoteRun::stop`]), as `summary.json` holds them.

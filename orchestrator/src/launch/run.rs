@@ -236,6 +236,7 @@ pub fn launch_on(
         }),
         asynchronous: end.async_stats.map(|b| *b),
         hosts: remote.as_ref().map(|r| r.host_ends_json()),
+        bridges: remote.as_ref().map(|r| r.bridges_json()),
     };
     write_json_atomic(&out.join("summary.json"), &summary)?;
     Ok(summary)

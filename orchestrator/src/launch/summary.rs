@@ -132,6 +132,11 @@ pub struct Summary {
     /// does not depend on the hosts module (which reads the summary's `AgentEnd`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hosts: Option<Vec<serde_json::Value>>,
+    /// A launch over several hosts: what each of the launch's bridges moved (topic, messages,
+    /// payload bytes), `launch::hosts::Relayed` as JSON; the `a2a/...` relays are what crossed
+    /// between hosts' agents.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bridges: Option<Vec<serde_json::Value>>,
 }
 
 /// What `summary.json` adds for an `async` run (`asynchronous`).
