@@ -537,6 +537,67 @@ fn write_job(dir: &std::path::Path, job: FrameJob) -> Result<(), WriteError> {
 mod tests {
     use super::*;
 
+    fn camera(attitude_sigma_deg: f64, detector: vision::Detector) -> OnboardCamera {
+        let spec = VisionSpec {
+            environment: vision::Environment::Neighborhood,
+            seed: 7,
+            weather: vision::Weather::default(),
+            camera: vision::Camera::default(),
+            pipeline: vision::PipelineOptions {
+                use_attitude: attitude_sigma_deg > 0.0,
+                ..vision::PipelineOptions::with_detector(detector)
+            },
+            attitude_sigma_deg,
+        };
+        OnboardCamera::new(&spec, 12.0, 0.0).expect("camera")
+    }
+
+    /// What a follower whose predecessor is on another host estimates from the predecessor's
+    /// sent (encoded, then decoded) feature packet equals, bit for bit, what it estimates from
+    /// the predecessor's frame: real rendered pixels, real OpenCV, the agent's own code paths.
+    #[test]
+    fn the_estimate_from_a_sent_feature_packet_equals_the_one_from_the_frame() {
+        let cases = [
+            (0.0, vision::Detector::Orb, [0.0, 0.0], [1.6, -0.9]),
+            (0.0, vision::Detector::Orb, [10.0, 4.0], [8.9, 5.2]),
+            (2.0, vision::Detector::Orb, [-3.0, 2.0], [-1.5, 2.4]),
+            (0.0, vision::Detector::Akaze, [5.0, -5.0], [6.2, -4.1]),
+        ];
+        let mut estimated = 0;
+        for (round, (sigma, detector, pred_at, cur_at)) in cases.into_iter().enumerate() {
+            let mut pred_cam = camera(sigma, detector);
+            let mut cur_cam = camera(sigma, detector);
+            let (pred_at, cur_at) = (Vec2::new(pred_at[0], pred_at[1]), Vec2::new(cur_at[0], cur_at[1]));
+            let pred_att = pred_cam.attitude(round as u64 + 1, 1);
+            let cur_att = cur_cam.attitude(round as u64 + 1, 2);
+            let mut frame = vec![0u8; pred_cam.frame_bytes()];
+            pred_cam.render_into(pred_at, &pred_att, &mut frame).expect("render pred");
+            let altitude = pred_cam.altimeter(pred_at);
+            let packet = pred_cam.feature_packet(&frame).expect("features");
+            assert!(packet.len() < frame.len() / 4, "{} bytes", packet.len());
+            cur_cam.render_own(cur_at, &cur_att).expect("render own");
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+            let from_frame = cur_cam.estimate(&frame, altitude, pred_att, &mut rng);
+            let diag_frame = cur_cam.last_diagnostics().cloned();
+            let decoded = vision::Features::decode(&packet).expect("decode");
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+            let from_packet = cur_cam.estimate_from_features(&decoded, altitude, pred_att, &mut rng);
+            let diag_packet = cur_cam.last_diagnostics().cloned();
+            match (from_frame, from_packet) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!(a[0].to_bits(), b[0].to_bits(), "case {round}: dx");
+                    assert_eq!(a[1].to_bits(), b[1].to_bits(), "case {round}: dy");
+                    assert!(diag_frame == diag_packet, "case {round}: diagnostics differ");
+                    let truth = cur_at - pred_at;
+                    assert!((a - truth).norm() < 0.5, "case {round}: {a:?} vs truth {truth:?}");
+                    estimated += 1;
+                }
+                (a, b) => assert_eq!(a, b, "case {round}"),
+            }
+        }
+        assert!(estimated >= 3, "only {estimated} of the cases gave an estimate");
+    }
+
     fn record(round: u64) -> FrameRecord {
         FrameRecord {
             round,
