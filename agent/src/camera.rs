@@ -250,7 +250,10 @@ impl OnboardCamera {
     pub fn feature_packet(&mut self, pixels: &[u8]) -> Result<Vec<u8>, CameraError> {
         let (w, h) = (self.spec.camera.width, self.spec.camera.height);
         let view = ImageView::new(w, h, pixels).map_err(|e| CameraError::Features {
-            reason: format!("the frame of {} bytes is not {w}x{h} RGB: {e}", pixels.len()),
+            reason: format!(
+                "the frame of {} bytes is not {w}x{h} RGB: {e}",
+                pixels.len()
+            ),
         })?;
         let _s = tracing::info_span!("features").entered();
         let features = self
@@ -567,11 +570,16 @@ mod tests {
         for (round, (sigma, detector, pred_at, cur_at)) in cases.into_iter().enumerate() {
             let mut pred_cam = camera(sigma, detector);
             let mut cur_cam = camera(sigma, detector);
-            let (pred_at, cur_at) = (Vec2::new(pred_at[0], pred_at[1]), Vec2::new(cur_at[0], cur_at[1]));
+            let (pred_at, cur_at) = (
+                Vec2::new(pred_at[0], pred_at[1]),
+                Vec2::new(cur_at[0], cur_at[1]),
+            );
             let pred_att = pred_cam.attitude(round as u64 + 1, 1);
             let cur_att = cur_cam.attitude(round as u64 + 1, 2);
             let mut frame = vec![0u8; pred_cam.frame_bytes()];
-            pred_cam.render_into(pred_at, &pred_att, &mut frame).expect("render pred");
+            pred_cam
+                .render_into(pred_at, &pred_att, &mut frame)
+                .expect("render pred");
             let altitude = pred_cam.altimeter(pred_at);
             let packet = pred_cam.feature_packet(&frame).expect("features");
             assert!(packet.len() < frame.len() / 4, "{} bytes", packet.len());
@@ -581,21 +589,31 @@ mod tests {
             let diag_frame = cur_cam.last_diagnostics().cloned();
             let decoded = vision::Features::decode(&packet).expect("decode");
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
-            let from_packet = cur_cam.estimate_from_features(&decoded, altitude, pred_att, &mut rng);
+            let from_packet =
+                cur_cam.estimate_from_features(&decoded, altitude, pred_att, &mut rng);
             let diag_packet = cur_cam.last_diagnostics().cloned();
             match (from_frame, from_packet) {
                 (Ok(a), Ok(b)) => {
                     assert_eq!(a[0].to_bits(), b[0].to_bits(), "case {round}: dx");
                     assert_eq!(a[1].to_bits(), b[1].to_bits(), "case {round}: dy");
-                    assert!(diag_frame == diag_packet, "case {round}: diagnostics differ");
+                    assert!(
+                        diag_frame == diag_packet,
+                        "case {round}: diagnostics differ"
+                    );
                     let truth = cur_at - pred_at;
-                    assert!((a - truth).norm() < 0.5, "case {round}: {a:?} vs truth {truth:?}");
+                    assert!(
+                        (a - truth).norm() < 0.5,
+                        "case {round}: {a:?} vs truth {truth:?}"
+                    );
                     estimated += 1;
                 }
                 (a, b) => assert_eq!(a, b, "case {round}"),
             }
         }
-        assert!(estimated >= 3, "only {estimated} of the cases gave an estimate");
+        assert!(
+            estimated >= 3,
+            "only {estimated} of the cases gave an estimate"
+        );
     }
 
     fn record(round: u64) -> FrameRecord {

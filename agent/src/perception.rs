@@ -12,10 +12,10 @@ use controller::LogPolarQuantizer;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::time::Instant;
+use swarm_protocol::agent_to_agent::{FeatureChunk, FeatureFrameHeader, FeatureReassembly};
 use swarm_protocol::config::{AgentConfig, ModelSpec};
 use swarm_protocol::motion::Vec2;
 use swarm_protocol::orchestrator_to_agent::RoundCommand;
-use swarm_protocol::agent_to_agent::{FeatureChunk, FeatureFrameHeader, FeatureReassembly};
 use swarm_protocol::{seeds, topics};
 
 /// What an agent perceives with. The `vision` model owns the camera and the frame ports, so

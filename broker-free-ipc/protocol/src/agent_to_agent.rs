@@ -111,7 +111,8 @@ impl FeatureChunk {
         let mut out = Vec::with_capacity(total);
         for index in 0..total {
             let start = index * FEATURE_CHUNK_BYTES;
-            let piece = &packet[start.min(packet.len())..(start + FEATURE_CHUNK_BYTES).min(packet.len())];
+            let piece =
+                &packet[start.min(packet.len())..(start + FEATURE_CHUNK_BYTES).min(packet.len())];
             let mut data = [0u8; FEATURE_CHUNK_BYTES];
             data[..piece.len()].copy_from_slice(piece);
             out.push(FeatureChunk {
@@ -222,9 +223,7 @@ impl FeatureReassembly {
             )));
         }
         let full = chunk.index + 1 < chunk.total;
-        if (full && len != FEATURE_CHUNK_BYTES)
-            || (!full && self.bytes.len() + len != packet_len)
-        {
+        if (full && len != FEATURE_CHUNK_BYTES) || (!full && self.bytes.len() + len != packet_len) {
             *self = Self::default();
             return Err(bad(format!("{len} bytes do not fit the packet's length")));
         }
@@ -286,7 +285,10 @@ mod feature_tests {
         for c in &next {
             done = r.push(c).expect("whole packet");
         }
-        assert_eq!(done.map(|(h, b)| (h.round, b.len())), Some((2, packet.len())));
+        assert_eq!(
+            done.map(|(h, b)| (h.round, b.len())),
+            Some((2, packet.len()))
+        );
     }
 
     #[test]

@@ -292,7 +292,7 @@ impl ActiveRun {
                 if owner[a as usize] == h {
                     forwardings.push(
                         bridge::forward::<FeatureChunk>(&node, &zr, route.topic(), route.qos())
-                        .map_err(fwd_err)?,
+                            .map_err(fwd_err)?,
                     );
                 } else {
                     forwardings.push(

@@ -768,8 +768,9 @@ impl RemoteRun {
         self.relayed
             .iter()
             .map(|r| {
-                serde_json::to_value(r)
-                    .unwrap_or_else(|e| serde_json::json!({ "topic": r.topic, "error": e.to_string() }))
+                serde_json::to_value(r).unwrap_or_else(
+                    |e| serde_json::json!({ "topic": r.topic, "error": e.to_string() }),
+                )
             })
             .collect()
     }

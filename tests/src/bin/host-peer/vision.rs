@@ -160,6 +160,9 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         median(per_frame),
         median(ratio)
     );
-    println!("| gossip (cells), for scale | {g:.0} | – | {:.5} |", g / raw);
+    println!(
+        "| gossip (cells), for scale | {g:.0} | – | {:.5} |",
+        g / raw
+    );
     Ok(())
 }
