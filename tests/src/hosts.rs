@@ -517,6 +517,16 @@ impl HostChild {
         }
     }
 
+    /// Its process id (the program's own: the namespace wrappers exec it).
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Kills it with SIGKILL (no clean-up of its own: the fault a test injects).
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+    }
+
     /// Whether it has exited (without waiting).
     pub fn exited(&mut self) -> bool {
         !matches!(self.child.try_wait(), Ok(None))

@@ -1,0 +1,350 @@
+//! Faults across hosts (`swarm launch --hosts` over network-namespace hosts): a host's link
+//! cut mid-run, `swarm host` killed mid-run, a host unreachable at launch, the launch killed
+//! mid-run, and a remote agent killed mid-run. For each: the run ends, `summary.json` names the
+//! host, its agents and the reason, `rounds.jsonl` is intact up to the last round, and no
+//! process or shared-memory file of the run is left on any host. Real processes in real
+//! namespaces (tests/src/hosts.rs); skipped outside root unless CI=true. Each test has its own
+//! hosts and run ids, so they can run in parallel.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use swarm_e2e::hosts::{HostChild, Hosts};
+use swarm_e2e::{Scenario, alive, children, rounds, summary, wait_for_rounds, write_file};
+
+/// A hang detector, not a speed assertion.
+const LIMIT: Duration = Duration::from_secs(240);
+
+const CREDENTIAL: &str = "swarm:right-password\n";
+
+/// `k` namespace hosts, each serving `swarm host` (those in `serve`), a scenario that runs
+/// until stopped (`--rounds` far beyond the test) and the hosts file.
+struct Setup {
+    hosts: Hosts,
+    served: Vec<Option<HostChild>>,
+    scenario: PathBuf,
+    file: PathBuf,
+    out: PathBuf,
+}
+
+fn setup(test: &str, tag: &str, k: usize, serve: &[usize]) -> Option<Setup> {
+    let hosts = Hosts::or_skip(test, k)?;
+    let dir = hosts.path().to_path_buf();
+    let creds = write_file(&dir, "credentials", CREDENTIAL);
+    let scenario = Scenario::line(tag, 21, 4)
+        .perception("model = \"exact\"")
+        .max_rounds(1_000_000)
+        .round_timeout_ms(3000);
+    let scenario = write_file(&dir, "scenario.toml", &scenario.toml());
+    let served = (0..k)
+        .map(|h| {
+            serve
+                .contains(&h)
+                .then(|| hosts.start_swarm_host(h, &creds, LIMIT))
+        })
+        .collect();
+    let file = hosts.write_hosts_file(&dir, k, "right-password");
+    let out = dir.join("run");
+    Some(Setup {
+        hosts,
+        served,
+        scenario,
+        file,
+        out,
+    })
+}
+
+impl Setup {
+    /// Starts the launch on host 0 with `extra` arguments.
+    fn launch(&self, out: &Path, extra: &[&str]) -> HostChild {
+        let file = self.file.display().to_string();
+        let mut args = vec!["--hosts", &file, "--stop-grace-ms", "1000"];
+        args.extend_from_slice(extra);
+        self.hosts.launch(0, &self.scenario, out, &args)
+    }
+
+    /// Starts an endless run and returns once it recorded some rounds.
+    fn launch_running(&self) -> HostChild {
+        let launch = self.launch(&self.out, &["--rounds", "100000000"]);
+        wait_for_rounds(&self.out, 10, LIMIT);
+        launch
+    }
+
+    fn host(&mut self, h: usize) -> &mut HostChild {
+        self.served[h].as_mut().expect("a served host")
+    }
+
+    /// The agent processes `swarm host` on host `h` runs now.
+    fn agents_of(&self, h: usize) -> Vec<u32> {
+        let pid = self.served[h].as_ref().expect("a served host").pid();
+        let agents = children(pid);
+        assert!(!agents.is_empty(), "host {h} runs no agent");
+        agents
+    }
+
+    /// Host `h`'s private shared-memory files of a run (its local run ids end in `-h<i>`, the
+    /// launch's carry the run id given on the command line, which starts `tmh`).
+    fn run_files(&self, h: usize) -> Vec<String> {
+        let mut out = Vec::new();
+        for dir in [&self.hosts.host(h).shm, &self.hosts.host(h).iox] {
+            collect(dir, &mut out, 0);
+        }
+        out
+    }
+
+    fn assert_clean(&self, h: usize) {
+        let deadline = Instant::now() + LIMIT;
+        loop {
+            let left = self.run_files(h);
+            if left.is_empty() {
+                return;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "host {h} left files of the run: {left:?}"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+fn collect(dir: &Path, out: &mut Vec<String>, depth: u32) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.contains("sw_tmh") {
+            out.push(e.path().display().to_string());
+        } else if depth < 4 && e.file_type().is_ok_and(|t| t.is_dir()) {
+            collect(&e.path(), out, depth + 1);
+        }
+    }
+}
+
+/// Waits until none of `pids` runs (a hang detector).
+fn assert_exit(pids: &[u32], what: &str) {
+    let deadline = Instant::now() + LIMIT;
+    while pids.iter().any(|&p| alive(p)) {
+        assert!(
+            Instant::now() < deadline,
+            "{what}: {:?} still run",
+            pids.iter().filter(|&&p| alive(p)).collect::<Vec<_>>()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// `rounds.jsonl` holds whole JSON lines numbered 1, 2, ... and as many as `summary.json` says.
+fn assert_rounds_intact(out: &Path, s: &Value) {
+    let text = std::fs::read_to_string(out.join("rounds.jsonl")).expect("rounds.jsonl");
+    assert!(
+        text.is_empty() || text.ends_with('\n'),
+        "a torn last line"
+    );
+    let all = rounds(out);
+    assert!(!all.is_empty(), "no rounds recorded");
+    for (i, r) in all.iter().enumerate() {
+        assert_eq!(r["round"].as_u64(), Some(i as u64 + 1), "round {i}: {r}");
+    }
+    assert_eq!(s["rounds"].as_u64(), Some(all.len() as u64), "{s:#}");
+}
+
+/// The summary's entry of host `name`.
+fn host_entry<'a>(s: &'a Value, name: &str) -> &'a Value {
+    s["hosts"]
+        .as_array()
+        .expect("summary names the hosts")
+        .iter()
+        .find(|h| h["name"] == name)
+        .unwrap_or_else(|| panic!("no host {name} in {s:#}"))
+}
+
+/// A lost host: named, with its agents, `lost` and the reason; the others stopped.
+fn assert_lost(s: &Value, name: &str, reason: &str) {
+    let h = host_entry(s, name);
+    assert_eq!(h["ended"], "lost", "{s:#}");
+    assert!(
+        h["reason"].as_str().is_some_and(|r| r.contains(reason)),
+        "{s:#}"
+    );
+    let agents: Vec<u64> = h["agents"]
+        .as_array()
+        .expect("agents")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    assert!(!agents.is_empty(), "{s:#}");
+    for a in &agents {
+        let end = s["agents"]
+            .as_array()
+            .expect("agents")
+            .iter()
+            .find(|e| e["agent"].as_u64() == Some(*a))
+            .unwrap_or_else(|| panic!("agent {a} missing in {s:#}"));
+        assert_eq!(end["stage"], "lost", "{s:#}");
+    }
+    let message = s["message"].as_str().unwrap_or("");
+    assert!(message.contains(&format!("host {name}")), "{message}");
+    for other in s["hosts"].as_array().expect("hosts") {
+        if other["name"] != name {
+            assert_eq!(other["ended"], "stopped", "{s:#}");
+        }
+    }
+}
+
+#[test]
+fn a_host_whose_link_goes_down_mid_run_ends_the_run_and_is_reported_lost() {
+    let Some(mut t) = setup("multi_host_faults", "mhf-cut", 2, &[0, 1]) else {
+        return;
+    };
+    let mut launch = t.launch_running();
+    let agents = t.agents_of(1);
+    t.hosts.cut(1);
+    let exit = launch.wait(LIMIT);
+    let s = summary(&t.out);
+    assert_lost(&s, "h1", "lost");
+    assert_rounds_intact(&t.out, &s);
+    assert!(exit.status.code().is_some(), "{exit:?}");
+    // The cut host notices the launch is gone (its Zenoh lease runs out), stops its agents
+    // and cleans up; the other stopped when asked.
+    t.host(1).wait_line("run ", LIMIT);
+    let ended = t.host(1).wait_line("run ", LIMIT);
+    assert!(ended.contains("the launch is gone"), "{ended}");
+    assert_exit(&agents, "the cut host's agents");
+    t.assert_clean(1);
+    t.assert_clean(0);
+    t.hosts.restore(1);
+}
+
+#[test]
+fn a_swarm_host_killed_mid_run_leaves_agents_that_exit_by_themselves() {
+    let Some(mut t) = setup("multi_host_faults", "mhf-host", 2, &[0, 1]) else {
+        return;
+    };
+    let mut launch = t.launch_running();
+    let agents = t.agents_of(1);
+    t.host(1).kill();
+    // Nobody stops them: they notice their parent is gone.
+    assert_exit(&agents, "the orphaned agents");
+    let _ = launch.wait(LIMIT);
+    let s = summary(&t.out);
+    assert_lost(&s, "h1", "");
+    assert_rounds_intact(&t.out, &s);
+    t.assert_clean(1);
+    t.assert_clean(0);
+}
+
+#[test]
+fn a_host_unreachable_at_launch_is_named_and_nothing_runs_on_the_others() {
+    // h1 is in the hosts file but serves nothing.
+    let Some(mut t) = setup("multi_host_faults", "mhf-unreach", 2, &[0]) else {
+        return;
+    };
+    let started = Instant::now();
+    let out = t.out.clone();
+    let mut launch = t.launch(&out, &["--startup-timeout-ms", "3000"]);
+    let exit = launch.wait(LIMIT);
+    assert!(!exit.status.success(), "{exit:?}");
+    assert!(
+        exit.stderr.contains("h1 (tcp/") && exit.stderr.contains("did not answer"),
+        "the error should name the unreachable host: {}",
+        exit.stderr
+    );
+    assert!(
+        !exit.stderr.contains("h0 ("),
+        "h0 answered: {}",
+        exit.stderr
+    );
+    assert!(!exit.stderr.contains("panicked"), "{}", exit.stderr);
+    // A hang detector only: the start-up timeout is 3 s.
+    assert!(started.elapsed() < LIMIT);
+    let host = t.host(0);
+    let seen = host.wait(Duration::from_millis(500));
+    assert!(
+        !seen.stdout.iter().any(|l| l.starts_with("run ")),
+        "host 0 started a run: {:?}",
+        seen.stdout
+    );
+    assert!(!t.hosts.path().join("h0-runs").exists(), "h0 made a run folder");
+    t.assert_clean(0);
+}
+
+#[test]
+fn a_killed_launch_ends_every_hosts_agents_and_the_hosts_serve_the_next_launch() {
+    let Some(mut t) = setup("multi_host_faults", "mhf-launch", 2, &[0, 1]) else {
+        return;
+    };
+    let mut launch = t.launch_running();
+    let agents: Vec<u32> = (0..2).flat_map(|h| t.agents_of(h)).collect();
+    launch.kill();
+    let _ = launch.wait(LIMIT);
+    for h in 0..2 {
+        t.host(h).wait_line("run ", LIMIT);
+        let ended = t.host(h).wait_line("run ", LIMIT);
+        assert!(ended.contains("the launch is gone"), "host {h}: {ended}");
+    }
+    assert_exit(&agents, "the agents of the killed launch");
+    t.assert_clean(0);
+    t.assert_clean(1);
+    // The hosts wait again: a second launch runs to its end.
+    let again = t.hosts.path().join("again");
+    let mut second = t.launch(&again, &["--rounds", "30"]);
+    let exit = second.wait(LIMIT);
+    assert!(exit.status.success(), "{exit:?}");
+    let s = summary(&again);
+    assert_eq!(s["rounds"], 30, "{s:#}");
+    for h in s["hosts"].as_array().expect("hosts") {
+        assert_eq!(h["ended"], "stopped", "{s:#}");
+    }
+    t.assert_clean(0);
+    t.assert_clean(1);
+}
+
+#[test]
+fn a_remote_agent_killed_mid_run_ends_the_run_naming_host_and_agent() {
+    let Some(mut t) = setup("multi_host_faults", "mhf-agent", 2, &[0, 1]) else {
+        return;
+    };
+    let mut launch = t.launch_running();
+    let agents = t.agents_of(1);
+    let victim = agents[0];
+    let status = std::process::Command::new("kill")
+        .args(["-KILL", &victim.to_string()])
+        .status()
+        .expect("kill");
+    assert!(status.success());
+    let exit = launch.wait(LIMIT);
+    let s = summary(&t.out);
+    assert_rounds_intact(&t.out, &s);
+    assert_ne!(s["outcome"], "converged", "{s:#}");
+    let h1 = host_entry(&s, "h1");
+    let killed = s["agents"]
+        .as_array()
+        .expect("agents")
+        .iter()
+        .find(|a| a["pid"].as_u64() == Some(u64::from(victim)))
+        .unwrap_or_else(|| panic!("pid {victim} not in {s:#}"));
+    let id = killed["agent"].as_u64().expect("agent id");
+    assert!(
+        h1["exits"]
+            .as_array()
+            .expect("exits")
+            .iter()
+            .any(|e| e["agent"].as_u64() == Some(id)
+                && e["status"].as_str().is_some_and(|x| x.contains("SIGKILL"))),
+        "{s:#}"
+    );
+    let message = s["message"].as_str().unwrap_or("");
+    assert!(
+        message.contains(&format!("host h1: agent {id}")),
+        "{message}\n{}",
+        exit.stderr
+    );
+    t.host(1).wait_line("run ", LIMIT);
+    let ended = t.host(1).wait_line("run ", LIMIT);
+    assert!(ended.contains("stopped by the launch"), "{ended}");
+    assert_exit(&agents, "host 1's agents");
+    t.assert_clean(0);
+    t.assert_clean(1);
+}
