@@ -92,8 +92,9 @@ impl Setup {
         out
     }
 
+    /// Host `h` holds no file of the run (its clean-up may still be going on: waits a while).
     fn assert_clean(&self, h: usize) {
-        let deadline = Instant::now() + LIMIT;
+        let deadline = Instant::now() + Duration::from_secs(20);
         loop {
             let left = self.run_files(h);
             if left.is_empty() {
@@ -101,7 +102,9 @@ impl Setup {
             }
             assert!(
                 Instant::now() < deadline,
-                "host {h} left files of the run: {left:?}"
+                "host {h} left {} files of the run, e.g. {:?}",
+                left.len(),
+                &left[..left.len().min(5)]
             );
             std::thread::sleep(Duration::from_millis(50));
         }
@@ -160,12 +163,17 @@ fn host_entry<'a>(s: &'a Value, name: &str) -> &'a Value {
         .unwrap_or_else(|| panic!("no host {name} in {s:#}"))
 }
 
-/// A lost host: named, with its agents, `lost` and the reason; the others stopped.
-fn assert_lost(s: &Value, name: &str, reason: &str) {
+/// The reasons a lost host is given: its token dropped, or no answer to the stop request.
+const LOST: [&str; 2] = ["liveliness token was dropped", "did not answer the stop request"];
+
+/// A lost host: named, with its agents, `lost` and one of `reasons`; the others stopped.
+fn assert_lost(s: &Value, name: &str, reasons: &[&str]) {
     let h = host_entry(s, name);
     assert_eq!(h["ended"], "lost", "{s:#}");
     assert!(
-        h["reason"].as_str().is_some_and(|r| r.contains(reason)),
+        h["reason"]
+            .as_str()
+            .is_some_and(|r| reasons.iter().any(|x| r.contains(x))),
         "{s:#}"
     );
     let agents: Vec<u64> = h["agents"]
@@ -203,7 +211,7 @@ fn a_host_whose_link_goes_down_mid_run_ends_the_run_and_is_reported_lost() {
     t.hosts.cut(1);
     let exit = launch.wait(LIMIT);
     let s = summary(&t.out);
-    assert_lost(&s, "h1", "lost");
+    assert_lost(&s, "h1", &LOST);
     assert_rounds_intact(&t.out, &s);
     assert!(exit.status.code().is_some(), "{exit:?}");
     // The cut host notices the launch is gone (its Zenoh lease runs out), stops its agents
@@ -229,7 +237,7 @@ fn a_swarm_host_killed_mid_run_leaves_agents_that_exit_by_themselves() {
     assert_exit(&agents, "the orphaned agents");
     let _ = launch.wait(LIMIT);
     let s = summary(&t.out);
-    assert_lost(&s, "h1", "");
+    assert_lost(&s, "h1", &LOST);
     assert_rounds_intact(&t.out, &s);
     t.assert_clean(1);
     t.assert_clean(0);

@@ -378,6 +378,10 @@ impl ActiveRun {
                     zenoh::sample::SampleKind::Put => {}
                     zenoh::sample::SampleKind::Delete => {
                         self.stop();
+                        // A launch on this machine that died (SIGKILL) left its own iceoryx2
+                        // files of the run: only dead nodes are removed, so a launch that is
+                        // alive (its link to this host is down) keeps its own.
+                        clean_up_launch(&self.run);
                         return "the launch is gone (its liveliness token was dropped): agents stopped"
                             .into();
                     }
@@ -441,5 +445,19 @@ impl ActiveRun {
             agents,
             leftovers: leftovers(&self.local),
         }
+    }
+}
+
+/// Removes the dead nodes of the launch's own iceoryx2 run `run` on this machine and, when no
+/// process of the run is left, its files. Does nothing when the launch runs elsewhere, and
+/// leaves a live launch's files alone.
+fn clean_up_launch(run: &RunId) {
+    use broker_free_ipc::liveness::{remove_dead_nodes, remove_run_leftovers};
+    if let Err(e) = remove_dead_nodes(run) {
+        tracing::debug!(error = %e, "dead-node cleanup of the launch's run");
+    }
+    // Refuses (StillInUse) while a node of the run lives.
+    if let Err(e) = remove_run_leftovers(run) {
+        tracing::debug!(error = %e, "leftovers of the launch's run");
     }
 }

@@ -641,35 +641,83 @@ impl RemoteRun {
         Ok(remote)
     }
 
-    /// Asks every started host to stop its agents (each runs the staged stop), stops the
-    /// launch's bridges and returns how every agent ended. A host that is lost is not waited
-    /// for: its agents are listed as `lost`.
+    /// Asks every started host at once to stop its agents (each runs the staged stop), stops
+    /// the launch's bridges and returns how every agent ended. A host that is lost (its
+    /// liveliness token dropped, before or while the launch waits) is not waited for, nor one
+    /// that does not answer within the staged stop's time: its agents are listed as `lost`.
     pub fn stop(&mut self, grace: Duration) -> Vec<AgentEnd> {
         self.exits_before_stop = self.exits.lock().map(|e| e.clone()).unwrap_or_default();
-        let lost: Vec<String> = self.lost.lock().map(|l| l.clone()).unwrap_or_default();
-        let mut agents = Vec::new();
+        let is_lost = |name: &str| {
+            self.lost
+                .lock()
+                .map(|l| l.iter().any(|x| x == name))
+                .unwrap_or(false)
+        };
         let body = serde_json::to_vec(&serde_json::json!({ "run": self.run })).ok();
+        let wait = 3 * grace + Duration::from_secs(5);
+        // Every host is asked before any answer is awaited: the stops run in parallel.
+        let mut asked = Vec::new();
         for (h, host) in self.plan.hosts.iter().enumerate() {
             if !self.started[h] {
                 continue;
             }
             self.started[h] = false;
+            let replies = if is_lost(&host.name) {
+                None
+            } else {
+                let mut q = self
+                    .session
+                    .get(control::stop_key(&host.name))
+                    .timeout(wait);
+                if let Some(b) = &body {
+                    q = q.payload(b.clone());
+                }
+                q.wait().ok()
+            };
+            asked.push((h, replies, None::<Answer>, false));
+        }
+        let deadline = Instant::now() + wait;
+        loop {
+            let mut pending = false;
+            for (h, replies, answer, done) in &mut asked {
+                if *done {
+                    continue;
+                }
+                let Some(r) = replies else {
+                    *done = true;
+                    continue;
+                };
+                match r.try_recv() {
+                    Ok(Some(reply)) => {
+                        if let Ok(sample) = reply.result()
+                            && let Ok(a) =
+                                serde_json::from_slice::<Answer>(&sample.payload().to_bytes())
+                        {
+                            *answer = Some(a);
+                            *done = true;
+                        }
+                    }
+                    // The query ended (answered, or timed out) with no answer.
+                    Err(_) => *done = true,
+                    Ok(None) if is_lost(&self.plan.hosts[*h].name) => *done = true,
+                    Ok(None) => {}
+                }
+                pending |= !*done;
+            }
+            if !pending || Instant::now() >= deadline {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let mut agents = Vec::new();
+        for (h, _, answer, _) in asked {
+            let host = &self.plan.hosts[h];
             let exits: Vec<Event> = self
                 .exits_before_stop
                 .iter()
                 .filter(|e| e.host == host.name)
                 .cloned()
                 .collect();
-            let answer = if lost.contains(&host.name) {
-                None
-            } else {
-                get_json::<Answer>(
-                    &self.session,
-                    &control::stop_key(&host.name),
-                    body.clone(),
-                    3 * grace + Duration::from_secs(5),
-                )
-            };
             let (ended, reason) = match answer {
                 Some(Answer::Stopped {
                     agents: a,
@@ -681,10 +729,12 @@ impl RemoteRun {
                     ("stopped", "stopped its agents when asked".to_owned())
                 }
                 _ => {
-                    let why = if lost.contains(&host.name) {
-                        "its liveliness token was dropped: the host process died or its network link is down"
+                    let why = if is_lost(&host.name) {
+                        "its liveliness token was dropped: the host process died or its network link is down".to_owned()
                     } else {
-                        "it did not answer the stop request"
+                        format!(
+                            "it did not answer the stop request within {wait:?}: its network link may be down or the host hung"
+                        )
                     };
                     for &a in &host.agents {
                         let exit = exits.iter().find(|e| e.agent == a);
@@ -702,7 +752,7 @@ impl RemoteRun {
                             ),
                         });
                     }
-                    ("lost", why.to_owned())
+                    ("lost", why)
                 }
             };
             self.ends.push(HostEnd {
