@@ -141,10 +141,7 @@ fn assert_exit(pids: &[u32], what: &str) {
 /// `rounds.jsonl` holds whole JSON lines numbered 1, 2, ... and as many as `summary.json` says.
 fn assert_rounds_intact(out: &Path, s: &Value) {
     let text = std::fs::read_to_string(out.join("rounds.jsonl")).expect("rounds.jsonl");
-    assert!(
-        text.is_empty() || text.ends_with('\n'),
-        "a torn last line"
-    );
+    assert!(text.is_empty() || text.ends_with('\n'), "a torn last line");
     let all = rounds(out);
     assert!(!all.is_empty(), "no rounds recorded");
     for (i, r) in all.iter().enumerate() {
@@ -164,7 +161,10 @@ fn host_entry<'a>(s: &'a Value, name: &str) -> &'a Value {
 }
 
 /// The reasons a lost host is given: its token dropped, or no answer to the stop request.
-const LOST: [&str; 2] = ["liveliness token was dropped", "did not answer the stop request"];
+const LOST: [&str; 2] = [
+    "liveliness token was dropped",
+    "did not answer the stop request",
+];
 
 /// A lost host: named, with its agents, `lost` and one of `reasons`; the others stopped.
 fn assert_lost(s: &Value, name: &str, reasons: &[&str]) {
@@ -209,8 +209,21 @@ fn a_host_whose_link_goes_down_mid_run_ends_the_run_and_is_reported_lost() {
     let mut launch = t.launch_running();
     let agents = t.agents_of(1);
     t.hosts.cut(1);
+    let fault = Instant::now();
     let exit = launch.wait(LIMIT);
+    eprintln!(
+        "link cut: the launch ended {:?} after the cut",
+        fault.elapsed()
+    );
     let s = summary(&t.out);
+    eprintln!(
+        "link cut: {} ({} s of rounds); h1: {}",
+        s["message"],
+        s["wall_seconds"],
+        host_entry(&s, "h1")["reason"]
+    );
+    eprintln!("DEBUG launch stderr:\n{}", exit.stderr);
+    eprintln!("DEBUG summary written {:?} before exit", std::fs::metadata(t.out.join("summary.json")).unwrap().modified().unwrap().elapsed());
     assert_lost(&s, "h1", &LOST);
     assert_rounds_intact(&t.out, &s);
     assert!(exit.status.code().is_some(), "{exit:?}");
@@ -233,10 +246,25 @@ fn a_swarm_host_killed_mid_run_leaves_agents_that_exit_by_themselves() {
     let mut launch = t.launch_running();
     let agents = t.agents_of(1);
     t.host(1).kill();
+    let fault = Instant::now();
     // Nobody stops them: they notice their parent is gone.
     assert_exit(&agents, "the orphaned agents");
+    eprintln!(
+        "swarm host killed: its agents exited {:?} after",
+        fault.elapsed()
+    );
     let _ = launch.wait(LIMIT);
+    eprintln!(
+        "swarm host killed: the launch ended {:?} after",
+        fault.elapsed()
+    );
     let s = summary(&t.out);
+    eprintln!(
+        "link cut: {} ({} s of rounds); h1: {}",
+        s["message"],
+        s["wall_seconds"],
+        host_entry(&s, "h1")["reason"]
+    );
     assert_lost(&s, "h1", &LOST);
     assert_rounds_intact(&t.out, &s);
     t.assert_clean(1);
@@ -274,7 +302,10 @@ fn a_host_unreachable_at_launch_is_named_and_nothing_runs_on_the_others() {
         "host 0 started a run: {:?}",
         seen.stdout
     );
-    assert!(!t.hosts.path().join("h0-runs").exists(), "h0 made a run folder");
+    assert!(
+        !t.hosts.path().join("h0-runs").exists(),
+        "h0 made a run folder"
+    );
     t.assert_clean(0);
 }
 
@@ -286,6 +317,7 @@ fn a_killed_launch_ends_every_hosts_agents_and_the_hosts_serve_the_next_launch()
     let mut launch = t.launch_running();
     let agents: Vec<u32> = (0..2).flat_map(|h| t.agents_of(h)).collect();
     launch.kill();
+    let fault = Instant::now();
     let _ = launch.wait(LIMIT);
     for h in 0..2 {
         t.host(h).wait_line("run ", LIMIT);
@@ -293,6 +325,10 @@ fn a_killed_launch_ends_every_hosts_agents_and_the_hosts_serve_the_next_launch()
         assert!(ended.contains("the launch is gone"), "host {h}: {ended}");
     }
     assert_exit(&agents, "the agents of the killed launch");
+    eprintln!(
+        "launch killed: every agent exited {:?} after",
+        fault.elapsed()
+    );
     t.assert_clean(0);
     t.assert_clean(1);
     // The hosts wait again: a second launch runs to its end.
@@ -322,7 +358,9 @@ fn a_remote_agent_killed_mid_run_ends_the_run_naming_host_and_agent() {
         .status()
         .expect("kill");
     assert!(status.success());
+    let fault = Instant::now();
     let exit = launch.wait(LIMIT);
+    eprintln!("agent killed: the launch ended {:?} after", fault.elapsed());
     let s = summary(&t.out);
     assert_rounds_intact(&t.out, &s);
     assert_ne!(s["outcome"], "converged", "{s:#}");

@@ -765,6 +765,17 @@ impl RemoteRun {
             });
         }
         self.forwardings.clear();
+        if self.ends.iter().any(|e| e.ended == "lost") {
+            // Closing a session with a peer whose link is down waits for Zenoh's close timeout
+            // (10 s): the session is closed on a thread of its own, so the launch ends now (the
+            // session is not used after the stop; its last drop finds it closed).
+            let session = self.session.clone();
+            std::thread::spawn(move || {
+                if let Err(e) = session.close().wait() {
+                    tracing::debug!(error = %e, "zenoh session close");
+                }
+            });
+        }
         agents.sort_by_key(|a| a.agent);
         agents
     }
