@@ -222,8 +222,6 @@ fn a_host_whose_link_goes_down_mid_run_ends_the_run_and_is_reported_lost() {
         s["wall_seconds"],
         host_entry(&s, "h1")["reason"]
     );
-    eprintln!("DEBUG launch stderr:\n{}", exit.stderr);
-    eprintln!("DEBUG summary written {:?} before exit", std::fs::metadata(t.out.join("summary.json")).unwrap().modified().unwrap().elapsed());
     assert_lost(&s, "h1", &LOST);
     assert_rounds_intact(&t.out, &s);
     assert!(exit.status.code().is_some(), "{exit:?}");
