@@ -30,7 +30,7 @@ use std::time::Duration;
 
 use crate::channel::{Message, PortOpenError, Qos, ReceiveError, SendError};
 use crate::names::Topic;
-use crate::node::{Node, NodeOpenError};
+use crate::node::{Node, NodeOpenError, SharedPublisherError};
 use crate::transport::{Receiver, Sender, Transport};
 
 /// How often a forwarding thread looks at its stop flag while no message comes: the bound on
@@ -46,6 +46,35 @@ pub trait ThreadTransport: Transport {
 
     /// A handle for a thread that forwards `topic` (named in its node, where it has one).
     fn thread_handle(&self, topic: &Topic) -> Result<Self::Handle, Self::Error>;
+
+    /// Whether this transport, as a source, calls a forwarding's sender from its own receiving
+    /// thread ([`ThreadTransport::push_subscriber`]) instead of being pumped by a thread.
+    const PUSHES: bool = false;
+
+    /// A sender on `topic` that any thread may call, for a source that
+    /// [`ThreadTransport::PUSHES`]; `None` (the default) when this transport has none, and the
+    /// forwarding pumps on a thread of its own. `name` is the forwarding's topic, for errors.
+    fn shared_sender<T: Message>(
+        &self,
+        _topic: &Topic,
+        _qos: Qos,
+        _name: &str,
+    ) -> Option<Result<Box<dyn Sender<T> + Send>, ForwardError>> {
+        None
+    }
+
+    /// A subscriber on `topic` that calls `deliver` with every message on the transport's own
+    /// receiving thread, kept until the returned guard is dropped; `None` (the default) when
+    /// this transport does not push ([`ThreadTransport::PUSHES`] is false).
+    #[allow(clippy::type_complexity)]
+    fn push_subscriber<T: Message>(
+        &self,
+        _topic: &Topic,
+        _qos: Qos,
+        _deliver: Box<dyn Fn(Result<T, ReceiveError>) + Send + Sync>,
+    ) -> Option<Result<Box<dyn Send>, PortOpenError>> {
+        None
+    }
 }
 
 impl ThreadTransport for Node {
@@ -59,6 +88,33 @@ impl ThreadTransport for Node {
         let _ = topic;
         Node::open(self.run_id(), &format!("{}-fwd{n}", self.role()))
     }
+
+    fn shared_sender<T: Message>(
+        &self,
+        topic: &Topic,
+        qos: Qos,
+        name: &str,
+    ) -> Option<Result<Box<dyn Sender<T> + Send>, ForwardError>> {
+        use std::sync::atomic::AtomicUsize;
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        Some(
+            self.shared_publisher::<T>(topic, qos, &format!("push{n}"))
+                .map(|p| Box::new(p) as Box<dyn Sender<T> + Send>)
+                .map_err(|e| match e {
+                    SharedPublisherError::Port(source) => ForwardError::Port {
+                        topic: name.to_owned(),
+                        side: "destination",
+                        source,
+                    },
+                    SharedPublisherError::Node(e) => ForwardError::Handle {
+                        topic: name.to_owned(),
+                        side: "destination",
+                        source: Box::new(e),
+                    },
+                }),
+        )
+    }
 }
 
 #[cfg(feature = "zenoh")]
@@ -68,6 +124,20 @@ impl ThreadTransport for crate::zenoh::ZenohTransport {
 
     fn thread_handle(&self, _topic: &Topic) -> Result<Self::Handle, Self::Error> {
         Ok(self.clone())
+    }
+
+    const PUSHES: bool = true;
+
+    fn push_subscriber<T: Message>(
+        &self,
+        topic: &Topic,
+        _qos: Qos,
+        deliver: Box<dyn Fn(Result<T, ReceiveError>) + Send + Sync>,
+    ) -> Option<Result<Box<dyn Send>, PortOpenError>> {
+        Some(
+            self.callback_subscriber::<T>(topic, deliver)
+                .map(|s| Box::new(s) as Box<dyn Send>),
+        )
     }
 }
 
@@ -138,13 +208,28 @@ impl Counters {
     }
 }
 
+/// What ends a pushed forwarding: undeclares its source subscriber, then closes its sender.
+struct Closer(Box<dyn FnOnce() + Send>);
+
+impl std::fmt::Debug for Closer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Closer")
+    }
+}
+
 /// One topic being forwarded; stops (within [`STOP_POLL`] plus one send) when dropped.
+///
+/// A source that pushes ([`ThreadTransport::PUSHES`], Zenoh) into a destination with a
+/// [`ThreadTransport::shared_sender`] (iceoryx2) is forwarded from the source's own receiving
+/// thread, with no thread of the forwarding's and no hop between threads; any other pair is
+/// pumped by a thread of its own.
 #[derive(Debug)]
 pub struct Forwarding {
     topic: String,
     stop: Arc<AtomicBool>,
     counters: Arc<Counters>,
     thread: Option<JoinHandle<()>>,
+    closer: std::sync::Mutex<Option<Closer>>,
 }
 
 impl Forwarding {
@@ -166,6 +251,14 @@ impl Forwarding {
 
     fn halt(&mut self) -> Result<(), ForwardError> {
         self.stop.store(true, Ordering::Relaxed);
+        let closer = self
+            .closer
+            .get_mut()
+            .unwrap_or_else(|e| e.into_inner())
+            .take();
+        if let Some(Closer(close)) = closer {
+            close();
+        }
         if let Some(thread) = self.thread.take() {
             thread.join().map_err(|_| ForwardError::Thread {
                 topic: self.topic.clone(),
@@ -213,6 +306,9 @@ pub fn forward_to<T: Message>(
             source: e,
         }
     };
+    if let Some(forwarding) = push_forward::<T>(from, to, topic, to_topic, qos, &name)? {
+        return Ok(forwarding);
+    }
     let source = from
         .thread_handle(topic)
         .map_err(|e| handle_err("source")(Box::new(e)))?;
@@ -267,6 +363,7 @@ pub fn forward_to<T: Message>(
         stop,
         counters,
         thread: Some(thread),
+        closer: std::sync::Mutex::new(None),
     };
     match ready_rx.recv() {
         Ok(Ok(())) => Ok(forwarding),
@@ -282,6 +379,84 @@ pub fn forward_to<T: Message>(
             })
         }
     }
+}
+
+type SharedSink<T> = Arc<std::sync::Mutex<Option<Box<dyn Sender<T> + Send>>>>;
+
+/// The forwarding without a thread, where `from` pushes and `to` has a shared sender: the
+/// sender is opened first, then the source's subscriber, whose callback sends every message on.
+/// `Ok(None)` when the pair does not support it.
+fn push_forward<T: Message>(
+    from: &impl ThreadTransport,
+    to: &impl ThreadTransport,
+    topic: &Topic,
+    to_topic: &Topic,
+    qos: Qos,
+    name: &str,
+) -> Result<Option<Forwarding>, ForwardError> {
+    if !has_pushes(from) {
+        return Ok(None);
+    }
+    let Some(sender) = to.shared_sender::<T>(to_topic, qos, name) else {
+        return Ok(None);
+    };
+    let sink: SharedSink<T> = Arc::new(std::sync::Mutex::new(Some(sender?)));
+    let counters = Arc::new(Counters::default());
+    let deliver = {
+        let (sink, counters, topic) = (sink.clone(), counters.clone(), name.to_owned());
+        move |received: Result<T, ReceiveError>| match received {
+            Ok(message) => {
+                let guard = sink.lock().unwrap_or_else(|e| e.into_inner());
+                let Some(sender) = guard.as_ref() else {
+                    return; // stopped
+                };
+                match sender.send(&message) {
+                    Ok(_) => {
+                        counters.messages.fetch_add(1, Ordering::Relaxed);
+                        counters
+                            .bytes
+                            .fetch_add(size_of::<T>() as u64, Ordering::Relaxed);
+                    }
+                    Err(e) => {
+                        counters.send_failures.fetch_add(1, Ordering::Relaxed);
+                        log_send(&topic, &e);
+                    }
+                }
+            }
+            Err(e) => {
+                counters.refused.fetch_add(1, Ordering::Relaxed);
+                log_receive(&topic, &e);
+            }
+        }
+    };
+    let guard = match from.push_subscriber::<T>(topic, qos, Box::new(deliver)) {
+        Some(Ok(guard)) => guard,
+        Some(Err(source)) => {
+            return Err(ForwardError::Port {
+                topic: name.to_owned(),
+                side: "source",
+                source,
+            });
+        }
+        None => return Ok(None),
+    };
+    let close = move || {
+        drop(guard);
+        // A callback still running holds the lock; the next one finds no sender.
+        let sender = sink.lock().unwrap_or_else(|e| e.into_inner()).take();
+        drop(sender);
+    };
+    Ok(Some(Forwarding {
+        topic: name.to_owned(),
+        stop: Arc::new(AtomicBool::new(false)),
+        counters,
+        thread: None,
+        closer: std::sync::Mutex::new(Some(Closer(Box::new(close)))),
+    }))
+}
+
+fn has_pushes<S: ThreadTransport>(_: &S) -> bool {
+    S::PUSHES
 }
 
 fn pump<T: Message, S: Receiver<T>, P: Sender<T>>(
@@ -408,6 +583,88 @@ mod tests {
         );
         drop(_other);
         drop(a);
+        crate::liveness::remove_run_leftovers(&run).expect("every node of the run is closed");
+    }
+
+    /// Zenoh into iceoryx2 is forwarded from Zenoh's callback (no thread of the forwarding's):
+    /// every message arrives in order and is counted, one of another type is refused and
+    /// counted, and once stopped the forwarding's node is closed.
+    #[cfg(feature = "zenoh")]
+    #[test]
+    fn zenoh_into_iceoryx2_is_pushed_in_order_counted_and_closed_on_stop() {
+        use crate::zenoh::{ZenohConfig, ZenohTransport};
+        let run = crate::RunId::unique("fwd-push");
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map(|a| a.port())
+            .expect("a free port");
+        let za = ZenohTransport::open(
+            &run,
+            &ZenohConfig {
+                listen: vec![format!("tcp/127.0.0.1:{port}")],
+                ..ZenohConfig::default()
+            },
+        )
+        .expect("listening session");
+        let zb = ZenohTransport::open(
+            &run,
+            &ZenohConfig {
+                connect: vec![format!("tcp/127.0.0.1:{port}")],
+                ..ZenohConfig::default()
+            },
+        )
+        .expect("connecting session");
+        zb.wait_for_peers(1, Duration::from_secs(20))
+            .expect("the sessions connect");
+        let node = Node::open(&run, "b").expect("node");
+        let topic = Topic::new("test/in").expect("valid");
+        let out = node.subscriber::<u64>(&topic, QOS).expect("subscriber");
+        let fwd = forward::<u64>(&zb, &node, &topic, QOS).expect("forwarding");
+        assert!(fwd.thread.is_none(), "pushed from Zenoh's thread");
+        let input = za.publisher::<u64>(&topic, QOS).expect("publisher");
+        const PROBE: u64 = u64::MAX;
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        let mut arrived = 0u64;
+        loop {
+            input.send(&PROBE).expect("send");
+            if out.recv_timeout(Duration::from_millis(20)).expect("recv") == Some(PROBE) {
+                arrived += 1;
+                break;
+            }
+            assert!(std::time::Instant::now() < deadline, "nothing forwarded");
+        }
+        for v in 1..=40u64 {
+            input.send(&v).expect("send");
+        }
+        let mut last = 0;
+        while last < 40 {
+            match out.recv_timeout(Duration::from_secs(10)).expect("recv") {
+                Some(PROBE) => arrived += 1,
+                Some(v) => {
+                    assert_eq!(v, last + 1, "in order");
+                    last = v;
+                    arrived += 1;
+                }
+                None => panic!("{} was not forwarded", last + 1),
+            }
+        }
+        let wrong = za.publisher::<u32>(&topic, QOS).expect("publisher");
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        while fwd.stats().refused == 0 {
+            wrong.send(&7).expect("send");
+            std::thread::sleep(Duration::from_millis(20));
+            assert!(std::time::Instant::now() < deadline, "the u32 was not refused");
+        }
+        let stats = fwd.stop().expect("stops");
+        while let Some(late) = out.try_recv().expect("recv") {
+            assert_eq!(late, PROBE, "only late probes can still be waiting");
+            arrived += 1;
+        }
+        assert_eq!(stats.messages, arrived, "counted what it forwarded");
+        assert_eq!(stats.bytes, stats.messages * 8);
+        assert_eq!(stats.send_failures, 0);
+        drop(out);
+        drop(node);
         crate::liveness::remove_run_leftovers(&run).expect("every node of the run is closed");
     }
 }

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::{ZeroCopySend, ipc};
+use iceoryx2::service::Service;
 
 use crate::names::{self, RunId, Topic};
 
@@ -226,14 +227,15 @@ pub struct Wake {
     pub(crate) listener: Listener<ipc::Service>,
 }
 
-/// The notify side of a topic, shared by message and frame publishers.
+/// The notify side of a topic, shared by message and frame publishers (on an `ipc` node, or
+/// an `ipc_threadsafe` one for a [`crate::node::SharedPublisher`]).
 #[derive(Debug)]
-pub(crate) struct Ring {
+pub(crate) struct Ring<S: Service = ipc::Service> {
     pub(crate) service: String,
-    notifier: Notifier<ipc::Service>,
+    notifier: Notifier<S>,
 }
 
-impl Ring {
+impl<S: Service> Ring<S> {
     pub(crate) fn ring(&self) -> Result<(), SendError> {
         self.notifier
             .notify()
@@ -269,18 +271,12 @@ impl Wake {
     }
 }
 
-fn open_event(
-    node: &IoxNode,
+fn open_event<S: Service>(
+    node: &iceoryx2::node::Node<S>,
     run: &RunId,
     topic: &Topic,
     qos: Qos,
-) -> Result<
-    (
-        String,
-        iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
-    ),
-    PortOpenError,
-> {
+) -> Result<(String, iceoryx2::service::port_factory::event::PortFactory<S>), PortOpenError> {
     let name = names::service_name(run, topic)?;
     let service = name.as_str().to_owned();
     let factory = node
@@ -297,12 +293,12 @@ fn open_event(
     Ok((service, factory))
 }
 
-pub(crate) fn open_ring(
-    node: &IoxNode,
+pub(crate) fn open_ring<S: Service>(
+    node: &iceoryx2::node::Node<S>,
     run: &RunId,
     topic: &Topic,
     qos: Qos,
-) -> Result<Ring, PortOpenError> {
+) -> Result<Ring<S>, PortOpenError> {
     let (service, factory) = open_event(node, run, topic, qos)?;
     let notifier =
         factory
@@ -333,15 +329,15 @@ pub(crate) fn open_wake(
     Ok(Wake { service, listener })
 }
 
-type PubSubFactory<T> =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type PubSubFactory<S, T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>;
 
-fn open_pubsub<T: Message>(
-    node: &IoxNode,
+fn open_pubsub<S: Service, T: Message>(
+    node: &iceoryx2::node::Node<S>,
     run: &RunId,
     topic: &Topic,
     qos: Qos,
-) -> Result<(String, PubSubFactory<T>), PortOpenError> {
+) -> Result<(String, PubSubFactory<S, T>), PortOpenError> {
     let name = names::service_name(run, topic)?;
     let service = name.as_str().to_owned();
     let factory = node
@@ -362,22 +358,24 @@ fn open_pubsub<T: Message>(
     Ok((service, factory))
 }
 
-/// Sends messages of type `T` on one topic and wakes the subscribers.
+/// Sends messages of type `T` on one topic and wakes the subscribers. `S` is the iceoryx2
+/// service kind: `ipc` (a [`crate::Node`]'s, bound to its thread) or `ipc_threadsafe` (a
+/// [`crate::node::SharedPublisher`]'s); both reach the same subscribers.
 #[derive(Debug)]
-pub struct Publisher<T: Message> {
+pub struct Publisher<T: Message, S: Service = ipc::Service> {
     service: String,
-    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
-    ring: Ring,
+    publisher: iceoryx2::port::publisher::Publisher<S, T, ()>,
+    ring: Ring<S>,
 }
 
-impl<T: Message> Publisher<T> {
+impl<T: Message, S: Service> Publisher<T, S> {
     pub(crate) fn open(
-        node: &IoxNode,
+        node: &iceoryx2::node::Node<S>,
         run: &RunId,
         topic: &Topic,
         qos: Qos,
     ) -> Result<Self, PortOpenError> {
-        let (service, factory) = open_pubsub::<T>(node, run, topic, qos)?;
+        let (service, factory) = open_pubsub::<S, T>(node, run, topic, qos)?;
         let publisher =
             factory
                 .publisher_builder()
@@ -438,7 +436,7 @@ impl<T: Message> Subscriber<T> {
         topic: &Topic,
         qos: Qos,
     ) -> Result<Self, PortOpenError> {
-        let (service, factory) = open_pubsub::<T>(node, run, topic, qos)?;
+        let (service, factory) = open_pubsub::<ipc::Service, T>(node, run, topic, qos)?;
         let subscriber = factory
             .subscriber_builder()
             .buffer_size(qos.buffer)

@@ -113,5 +113,5 @@ pub use frame::{
 /// The derive and trait every message type needs (`#[derive(ZeroCopySend)]`).
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use names::{RunId, RunIdError, Topic};
-pub use node::{Node, NodeOpenError};
+pub use node::{Node, NodeOpenError, SharedPublisher, SharedPublisherError};
 pub use transport::{Receiver, Sender, Transport};

@@ -1,7 +1,7 @@
 //! [`Node`]: one process's iceoryx2 node on one run, and the factory of its ports.
 
 use iceoryx2::config::Config;
-use iceoryx2::prelude::{SignalHandlingMode, ipc};
+use iceoryx2::prelude::{SignalHandlingMode, ipc, ipc_threadsafe};
 use std::time::Duration;
 
 use crate::channel::{Message, PortOpenError, Publisher, Qos, ReceiveError, SendError, Subscriber};
@@ -147,6 +147,34 @@ impl Node {
         Publisher::open(&self.node, &self.run, topic, qos)
     }
 
+    /// A publisher of `T` on `topic` that any thread may use (and move), on a thread-safe
+    /// iceoryx2 node of its own named `<role>-<suffix>` in this run: what the bridge sends on
+    /// from inside a Zenoh callback, without a thread hop. Its subscribers are the same as a
+    /// [`Node::publisher`]'s.
+    pub fn shared_publisher<T: Message>(
+        &self,
+        topic: &Topic,
+        qos: Qos,
+        suffix: &str,
+    ) -> Result<SharedPublisher<T>, SharedPublisherError> {
+        let role = format!("{}-{suffix}", self.role);
+        let node = iceoryx2::node::NodeBuilder::new()
+            .name(&names::node_name(&role)?)
+            .config(&self.config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc_threadsafe::Service>()
+            .map_err(|source| NodeOpenError::Node {
+                run: self.run.clone(),
+                node: role.clone(),
+                source,
+            })?;
+        let publisher = Publisher::open(&node, &self.run, topic, qos)?;
+        Ok(SharedPublisher {
+            publisher,
+            _node: node,
+        })
+    }
+
     /// A subscriber of `T` on `topic` (see [`Node::publisher`]).
     pub fn subscriber<T: Message>(
         &self,
@@ -164,6 +192,45 @@ impl Node {
     /// Removes the stale resources of every dead node of this run.
     pub fn remove_dead_nodes(&self) -> Result<CleanupReport, LivenessError> {
         liveness::remove_dead_nodes_with(&self.config, &self.run)
+    }
+}
+
+/// A [`Node::shared_publisher`] could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum SharedPublisherError {
+    /// Its node could not be created.
+    #[error(transparent)]
+    Node(#[from] NodeOpenError),
+    /// Its port could not be opened.
+    #[error(transparent)]
+    Port(#[from] PortOpenError),
+}
+
+impl From<NameError> for SharedPublisherError {
+    fn from(e: NameError) -> Self {
+        Self::Node(NodeOpenError::from(e))
+    }
+}
+
+/// A publisher of `T` that may be used from any thread ([`Node::shared_publisher`]); closes its
+/// own node when dropped.
+#[derive(Debug)]
+pub struct SharedPublisher<T: Message> {
+    // Declared first: dropped before its node.
+    publisher: Publisher<T, ipc_threadsafe::Service>,
+    _node: iceoryx2::node::Node<ipc_threadsafe::Service>,
+}
+
+impl<T: Message> SharedPublisher<T> {
+    /// The full iceoryx2 service name, `swarm/<run>/<topic>`, as quoted in this port's errors.
+    pub fn service(&self) -> &str {
+        self.publisher.service()
+    }
+}
+
+impl<T: Message> Sender<T> for SharedPublisher<T> {
+    fn send(&self, message: &T) -> Result<usize, SendError> {
+        self.publisher.send(message)
     }
 }
 

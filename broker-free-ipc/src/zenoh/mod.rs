@@ -35,6 +35,8 @@
 //! ```
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use ::zenoh::Wait;
@@ -330,6 +332,9 @@ impl ZenohTransport {
 pub struct ZenohPublisher<T: Message> {
     key: String,
     publisher: ::zenoh::pubsub::Publisher<'static>,
+    /// Whether a subscriber matches now, kept by a matching listener: asking Zenoh on every
+    /// send cost a routing-table walk per message.
+    matching: Arc<AtomicBool>,
     _type: std::marker::PhantomData<fn(T)>,
 }
 
@@ -367,6 +372,55 @@ impl<T: Message> ZenohSubscriber<T> {
     }
 }
 
+/// A subscriber that hands each message to a callback on Zenoh's own receiving thread
+/// ([`ZenohTransport::callback_subscriber`]); undeclared when dropped.
+#[derive(Debug)]
+pub struct CallbackSubscriber {
+    key: String,
+    _subscriber: ::zenoh::pubsub::Subscriber<()>,
+}
+
+impl CallbackSubscriber {
+    /// The key expression, `swarm/<run>/<topic>`.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+impl ZenohTransport {
+    /// A subscriber of `T` on `topic` that calls `deliver` with every message (or the reason it
+    /// was refused, [`ReceiveError::Wire`]) on the Zenoh thread that received it, in the order
+    /// a peer sent them: no channel and no thread hop between Zenoh and `deliver`, which
+    /// therefore must not block. The bridge sends on from there.
+    pub fn callback_subscriber<T: Message>(
+        &self,
+        topic: &Topic,
+        deliver: impl Fn(Result<T, ReceiveError>) + Send + Sync + 'static,
+    ) -> Result<CallbackSubscriber, PortOpenError> {
+        let key = self.key(topic);
+        let inner = key.clone();
+        let subscriber = self
+            .session
+            .declare_subscriber(key.clone())
+            .callback(move |sample: Sample| {
+                let decoded = wire::decode::<T>(&sample.payload().to_bytes());
+                deliver(decoded.map_err(|source| ReceiveError::Wire {
+                    key: inner.clone(),
+                    source,
+                }));
+            })
+            .wait()
+            .map_err(|source| PortOpenError::Zenoh {
+                key: key.clone(),
+                source,
+            })?;
+        Ok(CallbackSubscriber {
+            key,
+            _subscriber: subscriber,
+        })
+    }
+}
+
 impl Transport for ZenohTransport {
     type Publisher<T: Message> = ZenohPublisher<T>;
     type Subscriber<T: Message> = ZenohSubscriber<T>;
@@ -387,9 +441,24 @@ impl Transport for ZenohTransport {
                 key: key.clone(),
                 source,
             })?;
+        let matching = Arc::new(AtomicBool::new(false));
+        let flag = matching.clone();
+        publisher
+            .matching_listener()
+            .callback(move |status| flag.store(status.matching(), Ordering::Relaxed))
+            .background()
+            .wait()
+            .map_err(|source| PortOpenError::Zenoh {
+                key: key.clone(),
+                source,
+            })?;
+        if publisher.matching_status().wait().is_ok_and(|s| s.matching()) {
+            matching.store(true, Ordering::Relaxed);
+        }
         Ok(ZenohPublisher {
             key,
             publisher,
+            matching,
             _type: std::marker::PhantomData,
         })
     }
@@ -419,7 +488,8 @@ impl Transport for ZenohTransport {
 
 impl<T: Message> Sender<T> for ZenohPublisher<T> {
     /// Zenoh does not count the subscribers a message reaches: this returns 1 when a subscriber
-    /// matches the key expression (on this host or another), else 0.
+    /// matches the key expression (on this host or another) as Zenoh's matching listener last
+    /// reported it, else 0.
     fn send(&self, message: &T) -> Result<usize, SendError> {
         self.publisher
             .put(wire::encode(message))
@@ -428,13 +498,7 @@ impl<T: Message> Sender<T> for ZenohPublisher<T> {
                 key: self.key.clone(),
                 source,
             })?;
-        let matching = self
-            .publisher
-            .matching_status()
-            .wait()
-            .map(|s| s.matching())
-            .unwrap_or(false);
-        Ok(usize::from(matching))
+        Ok(usize::from(self.matching.load(Ordering::Relaxed)))
     }
 }
 
