@@ -11,6 +11,7 @@
 //! host-peer zecho  [--listen EP].. [--connect EP].. --in KEY --out KEY2
 //! host-peer zping  [--listen EP].. [--connect EP].. --out KEY --in KEY2 --count N [--warmup W]
 //! host-peer bench  [--runs R] [--count N] [--delays-ms 0,1,5]
+//! host-peer rounds [--runs R] [--rounds N] [--followers F] [--delays-ms 0,1,5] [--bin-dir D]
 //! ```
 //! `bridge` forwards each `--export` topic from iceoryx2 onto Zenoh and each `--import` topic
 //! from Zenoh onto iceoryx2 (both [`Ping`]s), prints `peers N` once N Zenoh peers are connected
@@ -33,6 +34,7 @@ use broker_free_ipc::{
 };
 
 mod bench;
+mod rounds;
 
 type BoxError = Box<dyn std::error::Error>;
 
@@ -431,8 +433,9 @@ fn main() -> ExitCode {
         "zecho" => zecho(&args),
         "zping" => zping(&args),
         "bench" => bench::run(&args),
+        "rounds" => rounds::run(&args),
         other => Err(format!(
-            "unknown subcommand {other:?} (bridge, send, recv, echo, ping, zecho, zping, bench)"
+            "unknown subcommand {other:?} (bridge, send, recv, echo, ping, zecho, zping, bench, rounds)"
         )
         .into()),
     });
