@@ -126,7 +126,7 @@ fn launch(
 
 pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     let runs: usize = args.get("runs", Some(3))?;
-    let rounds: u64 = args.get("rounds", Some(300))?;
+    let rounds: u64 = args.get("rounds", Some(600))?;
     let followers: usize = args.get("followers", Some(8))?;
     let delays: Vec<u64> = args
         .get::<String>("delays-ms", Some("0,1,5".into()))?
@@ -199,12 +199,14 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         }
         rows.push((delay, median(one), median(two)));
     }
-    for mut s in served.drain(..) {
-        let exit = s.stop(Duration::from_secs(30));
-        if !exit.status.success() {
-            eprintln!("a swarm host ended {}: {}", exit.status, exit.stderr);
+    // `swarm host` serves until killed (HostChild's drop); one that ended early failed.
+    for (h, s) in served.iter_mut().enumerate() {
+        if s.exited() {
+            let exit = s.wait(Duration::from_secs(5));
+            return Err(format!("swarm host h{h} ended {}: {}", exit.status, exit.stderr).into());
         }
     }
+    drop(served);
     println!(
         "rounds per second, {followers} followers (exact perception), {rounds} rounds a run, \
          median of {runs} runs; binaries {}",
