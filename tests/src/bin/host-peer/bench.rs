@@ -134,6 +134,43 @@ fn transport_once(
     finish_rtt(ping, vec![pong])
 }
 
+/// The iceoryx2 round trip alone: `ping` and `echo` on one host, no Zenoh. The bridge path
+/// has twice its hops (ping → bridge and bridge → echo, and back) on top of the Zenoh trip.
+fn iceoryx2_once(hosts: &Hosts, me: &Path, run: &str, count: u64) -> Result<f64, BoxError> {
+    let mut echo = hosts.spawn(
+        1,
+        me,
+        &[
+            "echo",
+            "--run",
+            run,
+            "--in",
+            "local/ping",
+            "--out",
+            "local/pong",
+        ],
+    );
+    echo.wait_line("ready", LIMIT);
+    let n = count.to_string();
+    let mut ping = hosts.spawn(
+        1,
+        me,
+        &[
+            "ping",
+            "--run",
+            run,
+            "--out",
+            "local/ping",
+            "--in",
+            "local/pong",
+            "--count",
+            &n,
+        ],
+    );
+    ping.wait_line("ready", LIMIT);
+    finish_rtt(ping, vec![echo])
+}
+
 fn bridge_once(
     hosts: &Hosts,
     me: &Path,
@@ -233,7 +270,14 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     let mut rows = Vec::new();
     for &delay in &delays {
         let (mut raw, mut direct, mut ours) = (Vec::new(), Vec::new(), Vec::new());
+        let mut local = Vec::new();
         for r in 0..runs {
+            local.push(iceoryx2_once(
+                &hosts,
+                &me,
+                &format!("benchl-{delay}-{r}-{}", std::process::id()),
+                count,
+            )?);
             raw.push(raw_once(&hosts, &me, port, delay, count)?);
             direct.push(transport_once(
                 &hosts,
@@ -253,14 +297,22 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
             )?);
             port += 3;
             eprintln!(
-                "delay {delay} ms, run {}: raw {:.1} µs, transport {:.1} µs, bridge {:.1} µs",
+                "delay {delay} ms, run {}: raw {:.1} µs, transport {:.1} µs, bridge {:.1} µs, \
+                 iceoryx2 on one host {:.1} µs",
                 r + 1,
                 raw[r],
                 direct[r],
-                ours[r]
+                ours[r],
+                local[r]
             );
         }
-        rows.push((delay, median(raw), median(direct), median(ours)));
+        rows.push((
+            delay,
+            median(raw),
+            median(direct),
+            median(ours),
+            median(local),
+        ));
     }
     println!(
         "round trip between two namespace hosts, 64-byte message ({} bytes on Zenoh), median of \
@@ -270,17 +322,17 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     println!();
     println!(
         "| link | raw Zenoh (µs) | ZenohTransport, no bridge (µs) | our bridge (µs) | \
-         transport / raw | bridge / raw |"
+         transport / raw | bridge / raw | iceoryx2 alone, one host (µs) |"
     );
-    println!("|---|---:|---:|---:|---:|---:|");
-    for (delay, raw, direct, ours) in rows {
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    for (delay, raw, direct, ours, local) in rows {
         let link = if delay == 0 {
             "direct".to_owned()
         } else {
             format!("relay, {delay} ms each way")
         };
         println!(
-            "| {link} | {raw:.1} | {direct:.1} | {ours:.1} | {:.2} | {:.2} |",
+            "| {link} | {raw:.1} | {direct:.1} | {ours:.1} | {:.2} | {:.2} | {local:.1} |",
             direct / raw,
             ours / raw
         );
