@@ -653,7 +653,10 @@ mod tests {
         while fwd.stats().refused == 0 {
             wrong.send(&7).expect("send");
             std::thread::sleep(Duration::from_millis(20));
-            assert!(std::time::Instant::now() < deadline, "the u32 was not refused");
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the u32 was not refused"
+            );
         }
         let stats = fwd.stop().expect("stops");
         while let Some(late) = out.try_recv().expect("recv") {

@@ -276,7 +276,13 @@ fn open_event<S: Service>(
     run: &RunId,
     topic: &Topic,
     qos: Qos,
-) -> Result<(String, iceoryx2::service::port_factory::event::PortFactory<S>), PortOpenError> {
+) -> Result<
+    (
+        String,
+        iceoryx2::service::port_factory::event::PortFactory<S>,
+    ),
+    PortOpenError,
+> {
     let name = names::service_name(run, topic)?;
     let service = name.as_str().to_owned();
     let factory = node

@@ -452,7 +452,11 @@ impl Transport for ZenohTransport {
                 key: key.clone(),
                 source,
             })?;
-        if publisher.matching_status().wait().is_ok_and(|s| s.matching()) {
+        if publisher
+            .matching_status()
+            .wait()
+            .is_ok_and(|s| s.matching())
+        {
             matching.store(true, Ordering::Relaxed);
         }
         Ok(ZenohPublisher {

@@ -171,6 +171,7 @@ fn iceoryx2_once(hosts: &Hosts, me: &Path, run: &str, count: u64) -> Result<f64,
     finish_rtt(ping, vec![echo])
 }
 
+/// The bridge path; `pump`: both bridges' imports pumped by a thread (`bridge --pump true`).
 fn bridge_once(
     hosts: &Hosts,
     me: &Path,
@@ -178,7 +179,9 @@ fn bridge_once(
     port: u16,
     delay_ms: u64,
     count: u64,
+    pump: bool,
 ) -> Result<f64, BoxError> {
+    let pump = if pump { "true" } else { "false" };
     let listen = format!("tcp/{}:{port}", hosts.addr(1));
     let mut bridge_b = hosts.spawn(
         1,
@@ -193,6 +196,8 @@ fn bridge_once(
             "bench/ping",
             "--export",
             "bench/pong",
+            "--pump",
+            pump,
         ],
     );
     bridge_b.wait_line("ready", LIMIT);
@@ -226,6 +231,8 @@ fn bridge_once(
             "bench/ping",
             "--import",
             "bench/pong",
+            "--pump",
+            pump,
         ],
     );
     bridge_a.wait_line("ready", LIMIT);
@@ -270,7 +277,7 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     let mut rows = Vec::new();
     for &delay in &delays {
         let (mut raw, mut direct, mut ours) = (Vec::new(), Vec::new(), Vec::new());
-        let mut local = Vec::new();
+        let (mut local, mut pumped) = (Vec::new(), Vec::new());
         for r in 0..runs {
             local.push(iceoryx2_once(
                 &hosts,
@@ -294,15 +301,26 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
                 port + 1,
                 delay,
                 count,
+                false,
             )?);
-            port += 3;
+            pumped.push(bridge_once(
+                &hosts,
+                &me,
+                &format!("benchp-{delay}-{r}-{}", std::process::id()),
+                port + 3,
+                delay,
+                count,
+                true,
+            )?);
+            port += 4;
             eprintln!(
                 "delay {delay} ms, run {}: raw {:.1} µs, transport {:.1} µs, bridge {:.1} µs, \
-                 iceoryx2 on one host {:.1} µs",
+                 bridge with pumped imports {:.1} µs, iceoryx2 on one host {:.1} µs",
                 r + 1,
                 raw[r],
                 direct[r],
                 ours[r],
+                pumped[r],
                 local[r]
             );
         }
@@ -311,6 +329,7 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
             median(raw),
             median(direct),
             median(ours),
+            median(pumped),
             median(local),
         ));
     }
@@ -322,19 +341,22 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     println!();
     println!(
         "| link | raw Zenoh (µs) | ZenohTransport, no bridge (µs) | our bridge (µs) | \
-         transport / raw | bridge / raw | iceoryx2 alone, one host (µs) |"
+         transport / raw | bridge / raw | bridge, imports pumped by a thread (µs) | pumped / raw \
+         | iceoryx2 alone, one host (µs) |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|");
-    for (delay, raw, direct, ours, local) in rows {
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (delay, raw, direct, ours, pumped, local) in rows {
         let link = if delay == 0 {
             "direct".to_owned()
         } else {
             format!("relay, {delay} ms each way")
         };
         println!(
-            "| {link} | {raw:.1} | {direct:.1} | {ours:.1} | {:.2} | {:.2} | {local:.1} |",
+            "| {link} | {raw:.1} | {direct:.1} | {ours:.1} | {:.2} | {:.2} | {pumped:.1} | {:.2} \
+             | {local:.1} |",
             direct / raw,
-            ours / raw
+            ours / raw,
+            pumped / raw
         );
     }
     Ok(())

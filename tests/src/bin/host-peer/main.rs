@@ -4,6 +4,7 @@
 //! ```text
 //! host-peer bridge --run R [--listen EP].. [--connect EP].. [--user U --password P] [--dict F]
 //!                  [--export T].. [--import T].. [--peers N] [--peer-timeout-ms MS]
+//!                  [--pump true]
 //! host-peer send   --run R --topic T --tag G [--interval-ms MS]
 //! host-peer recv   --run R --topic T --tag G --count N [--timeout-ms MS]
 //! host-peer echo   --run R --in T --out T2 [--listen EP | --connect EP]..
@@ -16,7 +17,9 @@
 //! `bridge` forwards each `--export` topic from iceoryx2 onto Zenoh and each `--import` topic
 //! from Zenoh onto iceoryx2 (both [`Ping`]s), prints `peers N` once N Zenoh peers are connected
 //! (or fails saying why none came), then `ready`; when its stdin closes it prints
-//! `forwarded <topic> messages=<n> bytes=<b> refused=<r>` per topic and exits. Every other
+//! `forwarded <topic> messages=<n> bytes=<b> refused=<r>` per topic and exits. With `--pump true`
+//! its imports are pumped by a thread through Zenoh's FIFO channel instead of being sent on from
+//! Zenoh's callback (the benchmark's comparison). Every other
 //! command prints `ready` once its ports are open and runs until its work is done or its stdin
 //! closes. `echo` and `ping` use iceoryx2, or `ZenohTransport` when given endpoints (the transport
 //! without a bridge). `ping`/`zping` print one line `rtt_us median=<m> p90=<p> n=<n>`.
@@ -160,6 +163,42 @@ fn stdin_closed() -> Arc<AtomicBool> {
     flag
 }
 
+/// A [`ZenohTransport`] that does not push (`bridge --pump true`): its imports are pumped by a
+/// thread through Zenoh's FIFO channel, as every forwarding was before the push path, for the
+/// benchmark's comparison.
+#[derive(Debug, Clone)]
+struct Pumped(ZenohTransport);
+
+impl Transport for Pumped {
+    type Publisher<T: Message> = <ZenohTransport as Transport>::Publisher<T>;
+    type Subscriber<T: Message> = <ZenohTransport as Transport>::Subscriber<T>;
+
+    fn publisher<T: Message>(
+        &self,
+        topic: &Topic,
+        qos: Qos,
+    ) -> Result<Self::Publisher<T>, broker_free_ipc::PortOpenError> {
+        self.0.publisher(topic, qos)
+    }
+
+    fn subscriber<T: Message>(
+        &self,
+        topic: &Topic,
+        qos: Qos,
+    ) -> Result<Self::Subscriber<T>, broker_free_ipc::PortOpenError> {
+        self.0.subscriber(topic, qos)
+    }
+}
+
+impl bridge::ThreadTransport for Pumped {
+    type Handle = Pumped;
+    type Error = std::convert::Infallible;
+
+    fn thread_handle(&self, _topic: &Topic) -> Result<Pumped, Self::Error> {
+        Ok(self.clone())
+    }
+}
+
 fn bridge_cmd(args: &Args) -> Result<(), BoxError> {
     let run = args.run()?;
     let node = Node::open(&run, "bridge")?;
@@ -179,13 +218,14 @@ fn bridge_cmd(args: &Args) -> Result<(), BoxError> {
             QOS,
         )?);
     }
+    let pump: bool = args.get("pump", Some(false))?;
     for t in args.all("import") {
-        forwardings.push(bridge::forward::<Ping>(
-            &zenoh,
-            &node,
-            &Topic::new(&t)?,
-            QOS,
-        )?);
+        let topic = Topic::new(&t)?;
+        forwardings.push(if pump {
+            bridge::forward::<Ping>(&Pumped(zenoh.clone()), &node, &topic, QOS)?
+        } else {
+            bridge::forward::<Ping>(&zenoh, &node, &topic, QOS)?
+        });
     }
     say("ready");
     let closed = stdin_closed();

@@ -31,7 +31,10 @@ fn bin_dir(args: &Args) -> Result<PathBuf, BoxError> {
         Some(d) => PathBuf::from(d),
         None => {
             let me = std::env::current_exe()?;
-            let own = me.parent().ok_or("host-peer has no directory")?.to_path_buf();
+            let own = me
+                .parent()
+                .ok_or("host-peer has no directory")?
+                .to_path_buf();
             if own.join("swarm").exists() {
                 own
             } else {
@@ -57,7 +60,11 @@ fn bin_dir(args: &Args) -> Result<PathBuf, BoxError> {
 fn swarm_host(hosts: &Hosts, swarm: &Path, h: usize, creds: &Path) -> HostChild {
     let listen = format!("tcp/{}:7447", hosts.addr(h));
     let name = format!("h{h}");
-    let folder = hosts.path().join(format!("h{h}-runs")).display().to_string();
+    let folder = hosts
+        .path()
+        .join(format!("h{h}-runs"))
+        .display()
+        .to_string();
     let creds = creds.display().to_string();
     let mut child = hosts.spawn(
         h,
@@ -213,7 +220,9 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         bins.display()
     );
     println!();
-    println!("| link from the launch to each host | one host (rounds/s) | two hosts (rounds/s) | two / one |");
+    println!(
+        "| link from the launch to each host | one host (rounds/s) | two hosts (rounds/s) | two / one |"
+    );
     println!("|---|---:|---:|---:|");
     for (delay, one, two) in rows {
         let link = if delay == 0 {
