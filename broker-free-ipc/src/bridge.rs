@@ -1,6 +1,7 @@
 //! The bridge between hosts: [`forward`] moves every message of one topic from one transport to
-//! another on a thread of its own, counting what it moved, until the [`Forwarding`] is stopped
-//! or dropped. On each host one process forwards the iceoryx2 topics another host needs onto
+//! another, counting what it moved, until the [`Forwarding`] is stopped or dropped: from Zenoh
+//! into iceoryx2 inside Zenoh's receive callback (no thread hop), otherwise on a thread of its
+//! own. On each host one process forwards the iceoryx2 topics another host needs onto
 //! Zenoh, and the Zenoh topics this host needs onto iceoryx2; the agents only ever see iceoryx2.
 //!
 //! iceoryx2 ports may not leave the thread that opened them, so a transport gives the
