@@ -134,6 +134,44 @@ fn transport_once(
     finish_rtt(ping, vec![pong])
 }
 
+/// The iceoryx2 round trip alone: `ping` and `echo` on one host, no Zenoh. The bridge path
+/// has twice its hops (ping → bridge and bridge → echo, and back) on top of the Zenoh trip.
+fn iceoryx2_once(hosts: &Hosts, me: &Path, run: &str, count: u64) -> Result<f64, BoxError> {
+    let mut echo = hosts.spawn(
+        1,
+        me,
+        &[
+            "echo",
+            "--run",
+            run,
+            "--in",
+            "local/ping",
+            "--out",
+            "local/pong",
+        ],
+    );
+    echo.wait_line("ready", LIMIT);
+    let n = count.to_string();
+    let mut ping = hosts.spawn(
+        1,
+        me,
+        &[
+            "ping",
+            "--run",
+            run,
+            "--out",
+            "local/ping",
+            "--in",
+            "local/pong",
+            "--count",
+            &n,
+        ],
+    );
+    ping.wait_line("ready", LIMIT);
+    finish_rtt(ping, vec![echo])
+}
+
+/// The bridge path; `pump`: both bridges' imports pumped by a thread (`bridge --pump true`).
 fn bridge_once(
     hosts: &Hosts,
     me: &Path,
@@ -141,7 +179,9 @@ fn bridge_once(
     port: u16,
     delay_ms: u64,
     count: u64,
+    pump: bool,
 ) -> Result<f64, BoxError> {
+    let pump = if pump { "true" } else { "false" };
     let listen = format!("tcp/{}:{port}", hosts.addr(1));
     let mut bridge_b = hosts.spawn(
         1,
@@ -156,6 +196,8 @@ fn bridge_once(
             "bench/ping",
             "--export",
             "bench/pong",
+            "--pump",
+            pump,
         ],
     );
     bridge_b.wait_line("ready", LIMIT);
@@ -189,6 +231,8 @@ fn bridge_once(
             "bench/ping",
             "--import",
             "bench/pong",
+            "--pump",
+            pump,
         ],
     );
     bridge_a.wait_line("ready", LIMIT);
@@ -233,7 +277,14 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     let mut rows = Vec::new();
     for &delay in &delays {
         let (mut raw, mut direct, mut ours) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut local, mut pumped) = (Vec::new(), Vec::new());
         for r in 0..runs {
+            local.push(iceoryx2_once(
+                &hosts,
+                &me,
+                &format!("benchl-{delay}-{r}-{}", std::process::id()),
+                count,
+            )?);
             raw.push(raw_once(&hosts, &me, port, delay, count)?);
             direct.push(transport_once(
                 &hosts,
@@ -250,17 +301,37 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
                 port + 1,
                 delay,
                 count,
+                false,
             )?);
-            port += 3;
+            pumped.push(bridge_once(
+                &hosts,
+                &me,
+                &format!("benchp-{delay}-{r}-{}", std::process::id()),
+                port + 3,
+                delay,
+                count,
+                true,
+            )?);
+            port += 4;
             eprintln!(
-                "delay {delay} ms, run {}: raw {:.1} µs, transport {:.1} µs, bridge {:.1} µs",
+                "delay {delay} ms, run {}: raw {:.1} µs, transport {:.1} µs, bridge {:.1} µs, \
+                 bridge with pumped imports {:.1} µs, iceoryx2 on one host {:.1} µs",
                 r + 1,
                 raw[r],
                 direct[r],
-                ours[r]
+                ours[r],
+                pumped[r],
+                local[r]
             );
         }
-        rows.push((delay, median(raw), median(direct), median(ours)));
+        rows.push((
+            delay,
+            median(raw),
+            median(direct),
+            median(ours),
+            median(pumped),
+            median(local),
+        ));
     }
     println!(
         "round trip between two namespace hosts, 64-byte message ({} bytes on Zenoh), median of \
@@ -270,19 +341,22 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     println!();
     println!(
         "| link | raw Zenoh (µs) | ZenohTransport, no bridge (µs) | our bridge (µs) | \
-         transport / raw | bridge / raw |"
+         transport / raw | bridge / raw | bridge, imports pumped by a thread (µs) | pumped / raw \
+         | iceoryx2 alone, one host (µs) |"
     );
-    println!("|---|---:|---:|---:|---:|---:|");
-    for (delay, raw, direct, ours) in rows {
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (delay, raw, direct, ours, pumped, local) in rows {
         let link = if delay == 0 {
             "direct".to_owned()
         } else {
             format!("relay, {delay} ms each way")
         };
         println!(
-            "| {link} | {raw:.1} | {direct:.1} | {ours:.1} | {:.2} | {:.2} |",
+            "| {link} | {raw:.1} | {direct:.1} | {ours:.1} | {:.2} | {:.2} | {pumped:.1} | {:.2} \
+             | {local:.1} |",
             direct / raw,
-            ours / raw
+            ours / raw,
+            pumped / raw
         );
     }
     Ok(())
