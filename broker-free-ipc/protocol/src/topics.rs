@@ -19,6 +19,14 @@ use std::marker::PhantomData;
 /// bound is what has been measured to start, run and stop cleanly on one host (README, "Scale").
 pub const MAX_FOLLOWERS: usize = 256;
 
+/// The most agents one host runs in a launch over several hosts (`swarm launch --hosts`): the
+/// one-host bound, [`MAX_FOLLOWERS`] followers and the leader.
+pub const MAX_AGENTS_PER_HOST: usize = MAX_FOLLOWERS + 1;
+
+/// The largest number of followers a launch over several hosts supports (4 hosts of
+/// [`MAX_AGENTS_PER_HOST`] agents have been measured to start, run and stop cleanly).
+pub const MAX_FOLLOWERS_OVER_HOSTS: usize = 1024;
+
 /// Processes besides the agents that may join a run (orchestrator, viewers, tools).
 const EXTRA_PROCESSES: usize = 4;
 

@@ -195,11 +195,6 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
                 opts.scenario.origin
             );
             anyhow::ensure!(
-                opts.scenario.run.schedule != controller::Schedule::Async,
-                "--hosts: the `async` schedule across hosts is not supported yet ({} has run.schedule = \"async\")",
-                opts.scenario.origin
-            );
-            anyhow::ensure!(
                 args.trace.is_none() && args.view.is_none(),
                 "--hosts: --trace and --view are not supported across hosts yet"
             );

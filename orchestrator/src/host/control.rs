@@ -11,7 +11,9 @@
 //! The topics: agents on one host talk iceoryx2 only; the run's commands, hellos and reports
 //! cross between each host and the launch, and a gossip exchange whose pair straddles two hosts
 //! goes through the launch's session ([`relay`]): every host talks only to the launch, the one
-//! session it is sure to be connected to.
+//! session it is sure to be connected to. In `async` runs the same holds for the peer messages
+//! (lock protocol, captures, exchanges) of the agents at a block edge ([`relay_of`]), and the
+//! agents' async reports cross from each host to the launch.
 
 use crate::launch::config::AgentConfig;
 use crate::launch::summary::AgentEnd;
@@ -136,11 +138,13 @@ pub fn local_run(run: &RunId, index: u32) -> RunId {
 
 /// The Zenoh topic on which the launch relays agent `sender`'s gossip to the other hosts.
 pub fn relay(sender: u32) -> Topic {
-    let path = format!(
-        "relay/{}",
-        swarm_protocol::topics::gossip(sender).topic().as_str()
-    );
-    Topic::new(&path).unwrap_or_else(|_| swarm_protocol::topics::gossip(sender).topic().clone())
+    relay_of(swarm_protocol::topics::gossip(sender).topic())
+}
+
+/// The Zenoh topic on which the launch relays `topic` (an agent's gossip, or in `async` runs
+/// its peer messages: lock protocol, captures, exchanges) to the other hosts.
+pub fn relay_of(topic: &Topic) -> Topic {
+    Topic::new(&format!("relay/{}", topic.as_str())).unwrap_or_else(|_| topic.clone())
 }
 
 /// Which host runs each agent (`owner[agent]` = host index).

@@ -23,6 +23,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use swarm_protocol::agent_to_agent::GossipExchange;
+use swarm_protocol::gossip::{AsyncReport, PeerMessage};
 use swarm_protocol::orchestrator_to_agent::Command;
 use swarm_protocol::topics;
 use zenoh::Wait;
@@ -214,9 +215,15 @@ impl ActiveRun {
         if matches!(req.config.perception.model, ModelSpec::Vision(_)) {
             return Err("`vision` perception across hosts is not supported yet".into());
         }
-        if req.config.asynchronous.is_some() {
-            return Err("the `async` schedule across hosts is not supported yet".into());
+        let max = swarm_protocol::topics::MAX_AGENTS_PER_HOST;
+        if req.agents.len() > max {
+            return Err(format!(
+                "{} agents assigned to host {}: a host runs at most {max}",
+                req.agents.len(),
+                opts.name
+            ));
         }
+        let asynchronous = req.config.asynchronous.is_some();
         let local = control::local_run(&run, req.host_index);
         let folder = opts.folder.join(run.as_str());
         let logs = folder.join("logs");
@@ -271,18 +278,38 @@ impl ActiveRun {
         let owner: Vec<usize> = (0..=n)
             .map(|a| if req.agents.contains(&a) { h } else { h + 1 })
             .collect();
+        if asynchronous {
+            let reports = topics::async_reports(n);
+            forwardings.push(
+                bridge::forward::<AsyncReport>(&node, &zr, reports.topic(), reports.qos())
+                    .map_err(fwd_err)?,
+            );
+        }
         for a in control::boundary(&owner) {
-            if owner[a as usize] == h {
-                let route = topics::gossip(a);
-                forwardings.push(
-                    bridge::forward::<GossipExchange>(&node, &zr, route.topic(), route.qos())
-                        .map_err(fwd_err)?,
-                );
+            if owner[a as usize] != h {
+                continue;
             }
+            let f = if asynchronous {
+                let route = topics::peer(a);
+                bridge::forward::<PeerMessage>(&node, &zr, route.topic(), route.qos())
+            } else {
+                let route = topics::gossip(a);
+                bridge::forward::<GossipExchange>(&node, &zr, route.topic(), route.qos())
+            };
+            forwardings.push(f.map_err(fwd_err)?);
         }
         for a in control::gossip_in(&owner, h) {
-            let route = topics::gossip(a);
-            forwardings.push(
+            let f = if asynchronous {
+                let route = topics::peer(a);
+                bridge::forward_to::<PeerMessage>(
+                    &zr,
+                    &node,
+                    &control::relay_of(route.topic()),
+                    route.topic(),
+                    route.qos(),
+                )
+            } else {
+                let route = topics::gossip(a);
                 bridge::forward_to::<GossipExchange>(
                     &zr,
                     &node,
@@ -290,8 +317,8 @@ impl ActiveRun {
                     route.topic(),
                     route.qos(),
                 )
-                .map_err(fwd_err)?,
-            );
+            };
+            forwardings.push(f.map_err(fwd_err)?);
         }
         let session = zenoh.session().clone();
         let token = session

@@ -28,6 +28,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarm_protocol::agent_to_agent::GossipExchange;
+use swarm_protocol::gossip::{AsyncReport, PeerMessage};
 use swarm_protocol::orchestrator_to_agent::Command;
 use swarm_protocol::topics;
 use zenoh::Wait;
@@ -264,6 +265,28 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                 (start..start + len).map(|a| a as u32).collect()
             }
         };
+        let max = swarm_protocol::topics::MAX_AGENTS_PER_HOST;
+        if list.len() > max {
+            let (key, expected) = if given != 0 {
+                (
+                    format!("hosts[{h}].agents"),
+                    format!("at most {max} agents on one host (move some to another host)"),
+                )
+            } else {
+                (
+                    "hosts".to_owned(),
+                    format!(
+                        "at most {max} agents on each host: {agents} agents need at least {} hosts",
+                        agents.div_ceil(max)
+                    ),
+                )
+            };
+            return Err(err(
+                &key,
+                format!("{} agents on hosts[{h}] ({name})", list.len()),
+                &expected,
+            ));
+        }
         hosts.push(HostSpec {
             name,
             endpoint,
@@ -526,15 +549,36 @@ impl RemoteRun {
         >(&zenoh, node, reports.topic(), reports.qos())?);
         let assignment: Vec<Vec<u32>> = plan.hosts.iter().map(|h| h.agents.clone()).collect();
         let owner = control::owners(&assignment, n);
-        for a in control::boundary(&owner) {
-            let route = topics::gossip(a);
-            forwardings.push(bridge::forward_to::<GossipExchange>(
+        let asynchronous = config.asynchronous.is_some();
+        if asynchronous {
+            let reports = topics::async_reports(n);
+            forwardings.push(bridge::forward::<AsyncReport>(
                 &zenoh,
-                &zenoh,
-                route.topic(),
-                &control::relay(a),
-                route.qos(),
+                node,
+                reports.topic(),
+                reports.qos(),
             )?);
+        }
+        for a in control::boundary(&owner) {
+            if asynchronous {
+                let route = topics::peer(a);
+                forwardings.push(bridge::forward_to::<PeerMessage>(
+                    &zenoh,
+                    &zenoh,
+                    route.topic(),
+                    &control::relay_of(route.topic()),
+                    route.qos(),
+                )?);
+            } else {
+                let route = topics::gossip(a);
+                forwardings.push(bridge::forward_to::<GossipExchange>(
+                    &zenoh,
+                    &zenoh,
+                    route.topic(),
+                    &control::relay(a),
+                    route.qos(),
+                )?);
+            }
         }
         let declare = |what: &str| {
             let what = what.to_owned();
@@ -827,6 +871,34 @@ mod tests {
             e.contains("hosts[1].agents") && e.contains("agent 1 is on hosts[0]"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn more_agents_on_a_host_than_its_limit_are_refused_naming_the_host() {
+        let max = swarm_protocol::topics::MAX_AGENTS_PER_HOST;
+        let two = "[[hosts]]\nname='a'\nendpoint='tcp/1.2.3.4:1'\n[[hosts]]\nname='b'\nendpoint='tcp/1.2.3.5:1'\n";
+        let (_d, p) = file(two);
+        // 2 × max agents fit on two hosts, one more does not.
+        read_hosts(&p, (2 * max - 1) as u32).expect("two full hosts");
+        let e = read_hosts(&p, (2 * max) as u32)
+            .expect_err("one agent too many")
+            .to_string();
+        assert!(
+            e.contains(&format!("{} agents on hosts[0] (a)", max + 1))
+                && e.contains(&format!("at most {max} agents on each host"))
+                && e.contains("at least 3 hosts"),
+            "{e}"
+        );
+        let list: Vec<String> = (0..=max).map(|a| a.to_string()).collect();
+        let (_d, p) = file(&format!(
+            "[[hosts]]\nname='a'\nendpoint='tcp/1.2.3.4:1'\nagents=[{}]\n[[hosts]]\nname='b'\nendpoint='tcp/1.2.3.5:1'\nagents=[{}]\n",
+            list.join(","),
+            max + 1
+        ));
+        let e = read_hosts(&p, (max + 1) as u32)
+            .expect_err("hosts[0] too full")
+            .to_string();
+        assert!(e.contains("hosts[0].agents") && e.contains("move some"), "{e}");
     }
 
     #[test]

@@ -43,11 +43,11 @@ pub fn launch_on(
     let s = &opts.scenario;
     let out = &opts.out_dir;
     // Refused before anything is written or opened.
-    let n = followers_u32(s)?;
+    let n = followers_u32(s, hosts.is_some())?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_err(&logs))?;
-    let mut config = agent_config(s, &opts.run_id, opts.move_from)?;
+    let mut config = agent_config(s, &opts.run_id, opts.move_from, hosts.is_some())?;
     if s.run.frames_every > 0 && matches!(config.perception.model, ModelSpec::Vision(_)) {
         config.frames = Some(super::config::FrameRecording {
             dir: std::path::absolute(out).map_err(io_err(out))?,
