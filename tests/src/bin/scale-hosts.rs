@@ -1,0 +1,289 @@
+//! `scale-hosts`: an `async` swarm of N followers over K network-namespace hosts (tests/src/
+//! hosts.rs; `swarm host` on each, `swarm launch --hosts` on host 0) against a baseline on one
+//! host measured in the same run: start-up time (first spawn to last hello), memory per agent
+//! process (RSS and PSS from /proc/PID/smaps_rollup, read while the gossips run) and updates
+//! per second. Prints a Markdown table of medians over `--runs` runs.
+//!
+//! Usage: scale-hosts [--n 1024] [--hosts 4] [--base-n 256] [--updates 400] [--tick-hz 1]
+//!                    [--runs 1]
+//! Needs root (network namespaces). Runs the `swarm` and `agent` binaries next to it.
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+use swarm_e2e::hosts::{HostChild, Hosts};
+use swarm_e2e::{Scenario, summary, write_file};
+
+type BoxError = Box<dyn std::error::Error>;
+
+/// A hang detector, not a speed assertion.
+const LIMIT: Duration = Duration::from_secs(1800);
+
+struct Args {
+    n: usize,
+    hosts: usize,
+    base_n: usize,
+    updates: u64,
+    tick_hz: f64,
+    runs: usize,
+}
+
+fn parse() -> Result<Args, BoxError> {
+    let mut a = Args {
+        n: 1024,
+        hosts: 4,
+        base_n: 256,
+        updates: 400,
+        tick_hz: 1.0,
+        runs: 1,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || {
+            it.next()
+                .ok_or_else(|| format!("{flag}: a value is missing"))
+        };
+        match flag.as_str() {
+            "--n" => a.n = value()?.parse().map_err(|e| format!("--n: {e}"))?,
+            "--hosts" => a.hosts = value()?.parse().map_err(|e| format!("--hosts: {e}"))?,
+            "--base-n" => a.base_n = value()?.parse().map_err(|e| format!("--base-n: {e}"))?,
+            "--updates" => a.updates = value()?.parse().map_err(|e| format!("--updates: {e}"))?,
+            "--tick-hz" => a.tick_hz = value()?.parse().map_err(|e| format!("--tick-hz: {e}"))?,
+            "--runs" => a.runs = value()?.parse().map_err(|e| format!("--runs: {e}"))?,
+            other => return Err(format!("unknown argument {other:?}").into()),
+        }
+    }
+    if a.runs == 0 || a.hosts == 0 {
+        return Err("--runs and --hosts must be at least 1".into());
+    }
+    Ok(a)
+}
+
+fn scenario(n: usize, tick_hz: f64) -> String {
+    Scenario::line(&format!("scale-hosts-{n}"), 5, n)
+        .perception("model = \"exact\"")
+        .max_rounds(100_000_000)
+        .round_timeout_ms(60_000)
+        .extra(&format!("schedule = \"async\"\ntick_hz = {tick_hz}"))
+        .toml()
+        .replace("speed_mps = 5.0", "speed_mps = 40.0")
+}
+
+/// (RSS, PSS) in kB of every `agent` process whose command line names `marker`.
+fn agents_memory(marker: &str) -> Vec<(u64, u64)> {
+    let mut out = Vec::new();
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in dir.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name.to_str().and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+            continue;
+        };
+        let cmd = String::from_utf8_lossy(&cmd);
+        let mut parts = cmd.split('\0');
+        let is_agent = parts
+            .next()
+            .is_some_and(|p| Path::new(p).file_name().is_some_and(|f| f == "agent"));
+        if !is_agent || !cmd.contains(marker) {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")) else {
+            continue;
+        };
+        let field = |key: &str| {
+            text.lines()
+                .find_map(|l| l.strip_prefix(key))
+                .and_then(|v| v.split_whitespace().next())
+                .and_then(|v| v.parse::<u64>().ok())
+        };
+        if let (Some(r), Some(p)) = (field("Rss:"), field("Pss:")) {
+            out.push((r, p));
+        }
+    }
+    out
+}
+
+/// Waits until `rounds.jsonl` in `out` has a line (every agent has said hello), or `alive` is
+/// false.
+fn wait_first_update(out: &Path, mut alive: impl FnMut() -> bool) {
+    let file = out.join("rounds.jsonl");
+    let deadline = Instant::now() + LIMIT;
+    while Instant::now() < deadline && alive() {
+        if std::fs::metadata(&file).is_ok_and(|m| m.len() > 0) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Row {
+    startup_s: f64,
+    rss_mb: f64,
+    pss_mb: f64,
+    sampled: usize,
+    rate: f64,
+    updates: u64,
+    outcome: String,
+}
+
+fn row(s: &Value, mem: &[(u64, u64)]) -> Row {
+    let k = mem.len().max(1) as f64;
+    Row {
+        startup_s: s["startup_seconds"].as_f64().unwrap_or(f64::NAN),
+        rss_mb: mem.iter().map(|m| m.0).sum::<u64>() as f64 / k / 1024.0,
+        pss_mb: mem.iter().map(|m| m.1).sum::<u64>() as f64 / k / 1024.0,
+        sampled: mem.len(),
+        rate: s["rounds_per_second"].as_f64().unwrap_or(f64::NAN),
+        updates: s["rounds"].as_u64().unwrap_or(0),
+        outcome: s["outcome"].as_str().unwrap_or("?").to_owned(),
+    }
+}
+
+fn check(s: &Value, want: u64, what: &str, stderr: &str) -> Result<(), BoxError> {
+    if s["rounds"].as_u64() != Some(want) || s["monitors"]["safety_violations"] != 0 {
+        return Err(format!(
+            "{what}: {} after {} updates, {} safety violations: {stderr}",
+            s["outcome"], s["rounds"], s["monitors"]["safety_violations"]
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// The baseline: `n` followers on one host (host 0, no `swarm host`).
+fn one_host(hosts: &Hosts, dir: &Path, a: &Args, i: usize) -> Result<Row, BoxError> {
+    let sc = write_file(dir, &format!("one-{i}.toml"), &scenario(a.base_n, a.tick_hz));
+    let out = dir.join(format!("one-{i}"));
+    let updates = a.updates.to_string();
+    let mut l = hosts.launch(0, &sc, &out, &["--rounds", &updates]);
+    wait_first_update(&out, || !l.exited());
+    let marker = out.display().to_string();
+    let mem = agents_memory(&marker);
+    let exit = l.wait(LIMIT);
+    let s = summary(&out);
+    check(&s, a.updates, "one host", &exit.stderr)?;
+    Ok(row(&s, &mem))
+}
+
+/// `n` followers over `k` hosts.
+fn over_hosts(
+    hosts: &Hosts,
+    dir: &Path,
+    creds: &Path,
+    a: &Args,
+    i: usize,
+) -> Result<Row, BoxError> {
+    let served: Vec<HostChild> = (0..a.hosts)
+        .map(|h| hosts.start_swarm_host(h, creds, LIMIT))
+        .collect();
+    let sc = write_file(dir, &format!("hosts-{i}.toml"), &scenario(a.n, a.tick_hz));
+    let out = dir.join(format!("hosts-{i}"));
+    let file = hosts.write_hosts_file(dir, a.hosts, "bench-password");
+    let (file, updates) = (file.display().to_string(), a.updates.to_string());
+    let mut l = hosts.launch(0, &sc, &out, &["--hosts", &file, "--rounds", &updates]);
+    wait_first_update(&out, || !l.exited());
+    // The hosts' agents read `<harness>/h<h>-runs/<run>/agent-config.json`.
+    let marker = format!("{}/h", hosts.path().display());
+    let mem = agents_memory(&marker);
+    let exit = l.wait(LIMIT);
+    drop(served);
+    let s = summary(&out);
+    check(&s, a.updates, "over hosts", &exit.stderr)?;
+    Ok(row(&s, &mem))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn med(rows: &[Row]) -> Row {
+    let m = |f: fn(&Row) -> f64| median(rows.iter().map(f).collect());
+    Row {
+        startup_s: m(|r| r.startup_s),
+        rss_mb: m(|r| r.rss_mb),
+        pss_mb: m(|r| r.pss_mb),
+        sampled: rows.iter().map(|r| r.sampled).min().unwrap_or(0),
+        rate: m(|r| r.rate),
+        updates: rows[0].updates,
+        outcome: rows
+            .iter()
+            .map(|r| r.outcome.as_str())
+            .collect::<Vec<_>>()
+            .join(","),
+    }
+}
+
+fn bench(a: &Args) -> Result<(), BoxError> {
+    let hosts = Hosts::new(a.hosts).map_err(|e| format!("cannot make {} hosts: {e}", a.hosts))?;
+    let dir = hosts.path().to_path_buf();
+    let creds = write_file(&dir, "credentials", "swarm:bench-password\n");
+    let (mut base, mut multi) = (Vec::new(), Vec::new());
+    for i in 0..a.runs {
+        base.push(one_host(&hosts, &dir, a, i)?);
+        multi.push(over_hosts(&hosts, &dir, &creds, a, i)?);
+    }
+    let (b, m) = (med(&base), med(&multi));
+    println!(
+        "binaries: {}; async, exact perception, tick_hz = {}, {} updates per run, median of {} run(s)",
+        swarm_e2e::bin("swarm")
+            .parent()
+            .map_or_else(String::new, |p| p.display().to_string()),
+        a.tick_hz,
+        a.updates,
+        a.runs
+    );
+    println!(
+        "| run | followers | agent processes (sampled) | start-up (s) | RSS per agent (MB) | PSS per agent (MB) | updates/s | outcome |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---|");
+    println!(
+        "| one host (baseline) | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} |",
+        a.base_n,
+        a.base_n + 1,
+        b.sampled,
+        b.startup_s,
+        b.rss_mb,
+        b.pss_mb,
+        b.rate,
+        b.outcome
+    );
+    println!(
+        "| {} hosts | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} |",
+        a.hosts,
+        a.n,
+        a.n + 1,
+        m.sampled,
+        m.startup_s,
+        m.rss_mb,
+        m.pss_mb,
+        m.rate,
+        m.outcome
+    );
+    println!(
+        "| ratio ({} hosts / one host) | {:.1}× | | {:.2}× | {:.2}× | {:.2}× | {:.2}× | |",
+        a.hosts,
+        a.n as f64 / a.base_n as f64,
+        m.startup_s / b.startup_s,
+        m.rss_mb / b.rss_mb,
+        m.pss_mb / b.pss_mb,
+        m.rate / b.rate
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match parse().and_then(|a| bench(&a)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("scale-hosts: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
