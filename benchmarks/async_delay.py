@@ -4,6 +4,7 @@
 Usage: python3 benchmarks/async_delay.py [--bin DIR] [--delays 0,10,50,200] [--seeds 7,8]
                                          [--followers 8] [--speed 5] [--tick-hz 8]
                                          [--model contract] [--jobs 1] [--out DIR]
+                                         [--hosts-file HOSTS.toml]
 
 For every delay d (`[perception] delay_ms`) two scenarios are launched with `swarm launch` under
 `[run] schedule = "async"`, once per seed:
@@ -23,7 +24,11 @@ the motion's start (`contract_ok`). Prints one Markdown table; counts are summed
 the skew median is the median over all estimates of all seeds, maxima are over all seeds.
 
 Flight is real time in an `async` run, so a run lasts as long as its flight (tens of seconds);
-`--jobs J` runs J launches at once (each its own run id and folder). Python 3 stdlib only.
+`--jobs J` runs J launches at once (each its own run id and folder). `--hosts-file HOSTS.toml`
+launches every run over the hosts that file names (`swarm launch --hosts`; each `swarm host`
+serves one run at a time, so with `--jobs 1`): `benchmarks/async_delay_hosts.sh` makes two
+network-namespace hosts, starts `swarm host` on each and runs this script on the first.
+Python 3 stdlib only.
 """
 
 import argparse
@@ -76,9 +81,10 @@ def verdict_text(c):
     return c["verdict"] + (f" ({', '.join(bad)} fail)" if bad else "")
 
 
-def launch(swarm, path, out, run_id):
+def launch(swarm, path, out, run_id, hosts_file=None):
+    extra = ["--hosts", hosts_file] if hosts_file else []
     p = subprocess.run(
-        [swarm, "launch", path, "--out", out, "--run-id", run_id, "--quiet"],
+        [swarm, "launch", path, "--out", out, "--run-id", run_id, "--quiet"] + extra,
         capture_output=True, text=True, timeout=1800)
     try:
         with open(os.path.join(out, "summary.json")) as f:
@@ -121,7 +127,10 @@ def main():
     ap.add_argument("--model", default="contract")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--hosts-file", default=None)
     a = ap.parse_args()
+    if a.hosts_file and a.jobs != 1:
+        ap.error("--hosts-file: each `swarm host` serves one run at a time; use --jobs 1")
     swarm = os.path.join(a.bin, "swarm")
     root = a.out or tempfile.mkdtemp(prefix="swarm-async-delay-")
     os.makedirs(root, exist_ok=True)
@@ -167,14 +176,15 @@ def main():
     results = {}
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as ex:
         futs = {ex.submit(launch, swarm, p, p[:-5] + "-run",
-                          f"ad{os.getpid()}r{ri}s{s}"): (ri, s) for ri, s, p in jobs}
+                          f"ad{os.getpid()}r{ri}s{s}", a.hosts_file): (ri, s) for ri, s, p in jobs}
         for f in concurrent.futures.as_completed(futs):
             results[futs[f]] = f.result()
 
     print(f"binaries: {os.path.abspath(a.bin)}; {a.followers} followers in a line 5 m apart, "
           f"`{a.model}` perception, speed_mps = {a.speed:g}, tick_hz = {a.tick_hz:g}, "
           f"d_min = 2 m; seeds {a.seeds} (counts summed over the seeds); {a.jobs} launch(es) "
-          f"at a time; runs in {root}")
+          f"at a time; runs in {root}"
+          + (f"; over the hosts of {a.hosts_file}" if a.hosts_file else ""))
     print()
     print("| delay_ms | inflated | swarm check | updates | estimates | estimates with a drone in "
           "motion between the captures | skew median / max, ms | skew error max, m | contract "

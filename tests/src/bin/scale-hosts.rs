@@ -6,6 +6,7 @@
 //!
 //! Usage: scale-hosts [--n 1024] [--hosts 4] [--base-n 256] [--updates 400] [--tick-hz 1]
 //!                    [--runs 1]
+//!        scale-hosts serve [--hosts 2] -- PROGRAM ARGS...   (`{hosts}` in ARGS: the hosts file)
 //! Needs root (network namespaces). Runs the `swarm` and `agent` binaries next to it.
 
 use serde_json::Value;
@@ -278,7 +279,52 @@ fn bench(a: &Args) -> Result<(), BoxError> {
     Ok(())
 }
 
+/// `scale-hosts serve --hosts K -- PROGRAM ARGS...`: makes K hosts, starts `swarm host` on
+/// each, writes their hosts file and runs PROGRAM on host 0 with every `{hosts}` in ARGS
+/// replaced by that file's path; returns PROGRAM's exit status.
+fn serve(args: &[String]) -> Result<ExitCode, BoxError> {
+    let split = args
+        .iter()
+        .position(|a| a == "--")
+        .ok_or("serve: expected `--hosts K -- PROGRAM ARGS...`")?;
+    let k: usize = match &args[..split] {
+        [flag, k] if flag == "--hosts" => k.parse().map_err(|e| format!("--hosts: {e}"))?,
+        [] => 2,
+        other => return Err(format!("serve: unknown arguments {other:?}").into()),
+    };
+    let (program, rest) = args[split + 1..]
+        .split_first()
+        .ok_or("serve: no PROGRAM after --")?;
+    let hosts = Hosts::new(k).map_err(|e| format!("cannot make {k} hosts: {e}"))?;
+    let dir = hosts.path().to_path_buf();
+    let creds = write_file(&dir, "credentials", "swarm:bench-password\n");
+    let served: Vec<HostChild> = (0..k)
+        .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
+        .collect();
+    let file = hosts.write_hosts_file(&dir, k, "bench-password");
+    let file = file.display().to_string();
+    let rest: Vec<String> = rest.iter().map(|a| a.replace("{hosts}", &file)).collect();
+    let status = hosts
+        .command(0, Path::new(program))
+        .args(&rest)
+        .status()
+        .map_err(|e| format!("{program}: {e}"))?;
+    drop(served);
+    Ok(if status.success() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
 fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().is_some_and(|a| a == "serve") {
+        return serve(&args[1..]).unwrap_or_else(|e| {
+            eprintln!("scale-hosts serve: {e}");
+            ExitCode::FAILURE
+        });
+    }
     match parse().and_then(|a| bench(&a)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
