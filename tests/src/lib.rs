@@ -40,11 +40,14 @@ use std::time::{Duration, Instant};
 /// The README's test command builds the binaries first (`cargo build --workspace --bins`).
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test binary path");
-    // target/<profile>/deps/<test> -> target/<profile>/<name>
-    let dir = exe
-        .parent()
-        .and_then(|d| d.parent())
-        .expect("target/<profile> directory");
+    // target/<profile>/deps/<test> -> target/<profile>/<name>; a binary of this crate
+    // (target/<profile>/<bin>, e.g. a benchmark) finds its siblings.
+    let parent = exe.parent().expect("target/<profile> directory");
+    let dir = if parent.file_name().is_some_and(|n| n == "deps") {
+        parent.parent().expect("target/<profile> directory")
+    } else {
+        parent
+    };
     let path = dir.join(name);
     assert!(
         path.exists(),

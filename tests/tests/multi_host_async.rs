@@ -43,11 +43,10 @@ fn assert_no_agent_in_two_gossips(lines: &[Value]) -> usize {
             "interval of {l}"
         );
         for m in l["pair"].as_array().expect("pair") {
-            by_agent.entry(m.as_u64().expect("agent")).or_default().push((
-                a,
-                b,
-                l["seq"].as_u64().expect("seq"),
-            ));
+            by_agent
+                .entry(m.as_u64().expect("agent"))
+                .or_default()
+                .push((a, b, l["seq"].as_u64().expect("seq")));
         }
     }
     let mut compared = 0;
@@ -140,7 +139,10 @@ fn sixteen_async_followers_over_three_hosts_converge_with_every_update_valid() {
     let lines = rounds(&out);
     assert!(!lines.is_empty());
     // Sequence numbers: each once, and complete (a converged run has no motion in flight).
-    let mut seqs: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().expect("seq")).collect();
+    let mut seqs: Vec<u64> = lines
+        .iter()
+        .map(|l| l["seq"].as_u64().expect("seq"))
+        .collect();
     seqs.sort_unstable();
     assert_eq!(seqs, (1..=lines.len() as u64).collect::<Vec<_>>());
     let a = &s["asynchronous"];

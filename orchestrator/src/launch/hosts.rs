@@ -898,7 +898,10 @@ mod tests {
         let e = read_hosts(&p, (max + 1) as u32)
             .expect_err("hosts[0] too full")
             .to_string();
-        assert!(e.contains("hosts[0].agents") && e.contains("move some"), "{e}");
+        assert!(
+            e.contains("hosts[0].agents") && e.contains("move some"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -21,6 +21,9 @@ type BoxError = Box<dyn std::error::Error>;
 /// A hang detector, not a speed assertion.
 const LIMIT: Duration = Duration::from_secs(1800);
 
+/// A debug build on a loaded machine starts hundreds of agents slowly (a hang detector too).
+const STARTUP: &str = "--startup-timeout-ms=1200000";
+
 struct Args {
     n: usize,
     hosts: usize,
@@ -159,10 +162,14 @@ fn check(s: &Value, want: u64, what: &str, stderr: &str) -> Result<(), BoxError>
 
 /// The baseline: `n` followers on one host (host 0, no `swarm host`).
 fn one_host(hosts: &Hosts, dir: &Path, a: &Args, i: usize) -> Result<Row, BoxError> {
-    let sc = write_file(dir, &format!("one-{i}.toml"), &scenario(a.base_n, a.tick_hz));
+    let sc = write_file(
+        dir,
+        &format!("one-{i}.toml"),
+        &scenario(a.base_n, a.tick_hz),
+    );
     let out = dir.join(format!("one-{i}"));
     let updates = a.updates.to_string();
-    let mut l = hosts.launch(0, &sc, &out, &["--rounds", &updates]);
+    let mut l = hosts.launch(0, &sc, &out, &["--rounds", &updates, STARTUP]);
     wait_first_update(&out, || !l.exited());
     let marker = out.display().to_string();
     let mem = agents_memory(&marker);
@@ -187,7 +194,12 @@ fn over_hosts(
     let out = dir.join(format!("hosts-{i}"));
     let file = hosts.write_hosts_file(dir, a.hosts, "bench-password");
     let (file, updates) = (file.display().to_string(), a.updates.to_string());
-    let mut l = hosts.launch(0, &sc, &out, &["--hosts", &file, "--rounds", &updates]);
+    let mut l = hosts.launch(
+        0,
+        &sc,
+        &out,
+        &["--hosts", &file, "--rounds", &updates, STARTUP],
+    );
     wait_first_update(&out, || !l.exited());
     // The hosts' agents read `<harness>/h<h>-runs/<run>/agent-config.json`.
     let marker = format!("{}/h", hosts.path().display());
