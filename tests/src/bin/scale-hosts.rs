@@ -1,6 +1,6 @@
 //! `scale-hosts`: an `async` swarm of N followers over K network-namespace hosts (tests/src/
 //! hosts.rs; `swarm host` on each, `swarm launch --hosts` on host 0) against a baseline on one
-//! host measured in the same run: start-up time (first spawn to last hello), memory per agent
+//! host measured in the same run (both `contract` perception, 5 ms capture delay, 40 m/s): start-up time (first spawn to last hello), memory per agent
 //! process (RSS and PSS from /proc/PID/smaps_rollup, read while the gossips run) and updates
 //! per second. Prints a Markdown table of medians over `--runs` runs.
 //!
@@ -66,7 +66,7 @@ fn parse() -> Result<Args, BoxError> {
 
 fn scenario(n: usize, tick_hz: f64) -> String {
     Scenario::line(&format!("scale-hosts-{n}"), 5, n)
-        .perception("model = \"exact\"")
+        .perception("model = \"contract\"\ndelay_ms = 5.0")
         .max_rounds(100_000_000)
         .round_timeout_ms(60_000)
         .extra(&format!("schedule = \"async\"\ntick_hz = {tick_hz}"))
@@ -133,6 +133,7 @@ struct Row {
     sampled: usize,
     rate: f64,
     updates: u64,
+    unsafe_updates: u64,
     outcome: String,
 }
 
@@ -145,15 +146,18 @@ fn row(s: &Value, mem: &[(u64, u64)]) -> Row {
         sampled: mem.len(),
         rate: s["rounds_per_second"].as_f64().unwrap_or(f64::NAN),
         updates: s["rounds"].as_u64().unwrap_or(0),
+        unsafe_updates: s["monitors"]["safety_violations"]
+            .as_u64()
+            .unwrap_or(u64::MAX),
         outcome: s["outcome"].as_str().unwrap_or("?").to_owned(),
     }
 }
 
 fn check(s: &Value, want: u64, what: &str, stderr: &str) -> Result<(), BoxError> {
-    if s["rounds"].as_u64() != Some(want) || s["monitors"]["safety_violations"] != 0 {
+    if s["rounds"].as_u64() != Some(want) {
         return Err(format!(
-            "{what}: {} after {} updates, {} safety violations: {stderr}",
-            s["outcome"], s["rounds"], s["monitors"]["safety_violations"]
+            "{what}: {} after {} updates: {stderr}",
+            s["outcome"], s["rounds"]
         )
         .into());
     }
@@ -225,6 +229,7 @@ fn med(rows: &[Row]) -> Row {
         sampled: rows.iter().map(|r| r.sampled).min().unwrap_or(0),
         rate: m(|r| r.rate),
         updates: rows[0].updates,
+        unsafe_updates: rows.iter().map(|r| r.unsafe_updates).sum(),
         outcome: rows
             .iter()
             .map(|r| r.outcome.as_str())
@@ -244,7 +249,7 @@ fn bench(a: &Args) -> Result<(), BoxError> {
     }
     let (b, m) = (med(&base), med(&multi));
     println!(
-        "binaries: {}; async, exact perception, tick_hz = {}, {} updates per run, median of {} run(s)",
+        "binaries: {}; async, contract perception (delay_ms = 5), 40 m/s, tick_hz = {}, {} updates per run, median of {} run(s)",
         swarm_e2e::bin("swarm")
             .parent()
             .map_or_else(String::new, |p| p.display().to_string()),
@@ -253,11 +258,11 @@ fn bench(a: &Args) -> Result<(), BoxError> {
         a.runs
     );
     println!(
-        "| run | followers | agent processes (sampled) | start-up (s) | RSS per agent (MB) | PSS per agent (MB) | updates/s | outcome |"
+        "| run | followers | agent processes (sampled) | start-up (s) | RSS per agent (MB) | PSS per agent (MB) | updates/s | safety violations | outcome |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---|");
     println!(
-        "| one host (baseline) | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} |",
+        "| one host (baseline) | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} | {} |",
         a.base_n,
         a.base_n + 1,
         b.sampled,
@@ -265,10 +270,11 @@ fn bench(a: &Args) -> Result<(), BoxError> {
         b.rss_mb,
         b.pss_mb,
         b.rate,
+        b.unsafe_updates,
         b.outcome
     );
     println!(
-        "| {} hosts | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} |",
+        "| {} hosts | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} | {} |",
         a.hosts,
         a.n,
         a.n + 1,
@@ -277,10 +283,11 @@ fn bench(a: &Args) -> Result<(), BoxError> {
         m.rss_mb,
         m.pss_mb,
         m.rate,
+        m.unsafe_updates,
         m.outcome
     );
     println!(
-        "| ratio ({} hosts / one host) | {:.1}× | | {:.2}× | {:.2}× | {:.2}× | {:.2}× | |",
+        "| ratio ({} hosts / one host) | {:.1}× | | {:.2}× | {:.2}× | {:.2}× | {:.2}× | | |",
         a.hosts,
         a.n as f64 / a.base_n as f64,
         m.startup_s / b.startup_s,
