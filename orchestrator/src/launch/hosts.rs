@@ -643,6 +643,10 @@ impl RemoteRun {
             _token: token,
             _watch: vec![watch_lost, watch_exits],
         };
+        // Every host is asked at once: each sets up its bridges and spawns its agents in
+        // parallel, so the agents of the first host do not wait for the others' set-up (an
+        // agent with no command for `silence_ms` exits).
+        let mut requests = Vec::new();
         for (h, host) in plan.hosts.iter().enumerate() {
             let faults = opts
                 .faults
@@ -658,12 +662,24 @@ impl RemoteRun {
                 faults,
                 stop_grace_ms: u64::try_from(opts.stop_grace.as_millis()).unwrap_or(u64::MAX),
             };
-            let answer = get_json::<Answer>(
-                &remote.session,
-                &control::launch_key(&host.name),
-                serde_json::to_vec(&request).ok(),
-                opts.startup_timeout,
-            );
+            requests.push((control::launch_key(&host.name), serde_json::to_vec(&request).ok()));
+        }
+        let answers: Vec<Option<Answer>> = std::thread::scope(|scope| {
+            let asked: Vec<_> = requests
+                .into_iter()
+                .map(|(key, body)| {
+                    let session = remote.session.clone();
+                    let timeout = opts.startup_timeout;
+                    scope.spawn(move || get_json::<Answer>(&session, &key, body, timeout))
+                })
+                .collect();
+            asked
+                .into_iter()
+                .map(|t| t.join().unwrap_or(None))
+                .collect()
+        });
+        let mut refused = None;
+        for ((h, host), answer) in plan.hosts.iter().enumerate().zip(answers) {
             match answer {
                 Some(Answer::Started { pids, .. }) => {
                     remote.started[h] = true;
@@ -674,13 +690,16 @@ impl RemoteRun {
                         Some(Answer::Refused { reason }) => reason,
                         _ => format!("no answer within {:?}", opts.startup_timeout),
                     };
-                    remote.stop(opts.stop_grace);
-                    return Err(HostsError::Refused {
+                    refused.get_or_insert(HostsError::Refused {
                         host: host.name.clone(),
                         reason,
                     });
                 }
             }
+        }
+        if let Some(e) = refused {
+            remote.stop(opts.stop_grace);
+            return Err(e);
         }
         Ok(remote)
     }
