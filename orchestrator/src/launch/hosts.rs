@@ -662,7 +662,10 @@ impl RemoteRun {
                 faults,
                 stop_grace_ms: u64::try_from(opts.stop_grace.as_millis()).unwrap_or(u64::MAX),
             };
-            requests.push((control::launch_key(&host.name), serde_json::to_vec(&request).ok()));
+            requests.push((
+                control::launch_key(&host.name),
+                serde_json::to_vec(&request).ok(),
+            ));
         }
         let answers: Vec<Option<Answer>> = std::thread::scope(|scope| {
             let asked: Vec<_> = requests
