@@ -41,7 +41,7 @@ use std::time::{Duration, Instant};
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test binary path");
     // target/<profile>/deps/<test> -> target/<profile>/<name>; a binary of this crate
-    // (target/<profile>/host-peer) finds its siblings.
+    // (target/<profile>/<bin>, e.g. a benchmark) finds its siblings.
     let parent = exe.parent().expect("target/<profile> directory");
     let dir = if parent.file_name().is_some_and(|n| n == "deps") {
         parent.parent().expect("target/<profile> directory")

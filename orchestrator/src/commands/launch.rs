@@ -189,11 +189,6 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         Some(path) => {
             let n = u32::try_from(opts.scenario.swarm.followers).unwrap_or(u32::MAX);
             let plan = crate::launch::hosts::read_hosts(path, n)?;
-            anyhow::ensure!(
-                opts.scenario.run.schedule != controller::Schedule::Async,
-                "--hosts: the `async` schedule across hosts is not supported yet ({} has run.schedule = \"async\")",
-                opts.scenario.origin
-            );
             Some(plan)
         }
         None => None,

@@ -11,7 +11,9 @@
 //! The topics: agents on one host talk iceoryx2 only; the run's commands, hellos and reports
 //! cross between each host and the launch, and a gossip exchange whose pair straddles two hosts
 //! goes through the launch's session ([`relay`]): every host talks only to the launch, the one
-//! session it is sure to be connected to.
+//! session it is sure to be connected to. In `async` runs the same holds for the peer messages
+//! (lock protocol, captures, exchanges) of the agents at a block edge ([`relay_of`]), and the
+//! agents' async reports cross from each host to the launch.
 
 use crate::launch::config::AgentConfig;
 use crate::launch::summary::AgentEnd;
@@ -179,7 +181,9 @@ pub fn relay_features(sender: u32) -> Topic {
     relay_of(swarm_protocol::topics::features(sender).topic())
 }
 
-fn relay_of(topic: &Topic) -> Topic {
+/// The Zenoh topic on which the launch relays `topic` (an agent's gossip, or in `async` runs
+/// its peer messages: lock protocol, captures, exchanges) to the other hosts.
+pub fn relay_of(topic: &Topic) -> Topic {
     Topic::new(&format!("relay/{}", topic.as_str())).unwrap_or_else(|_| topic.clone())
 }
 

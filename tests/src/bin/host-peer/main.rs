@@ -38,8 +38,8 @@ use broker_free_ipc::{
 };
 
 mod bench;
-mod vision;
 mod rounds;
+mod vision;
 
 type BoxError = Box<dyn std::error::Error>;
 
