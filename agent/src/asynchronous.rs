@@ -323,14 +323,25 @@ impl<'a> AsyncRun<'a> {
                 {
                     self.joining();
                     self.start_capturing()?;
+                } else if g.initiator == self.id {
+                    // A grant after this agent gave up waiting for it (its lock request
+                    // expired): the partner holds itself for a gossip nobody else is in, so
+                    // it is told `Busy` and lets go (below), instead of reporting alone.
+                    tracing::warn!(agent = self.id, gossip = %g, "late grant: cancelled");
+                    self.send_peer(msg.from, g, PeerBody::Busy)?;
                 }
             }
             PeerBody::Busy => {
-                if self
-                    .mine
-                    .as_ref()
-                    .is_some_and(|m| m.g == g && m.phase == Phase::AwaitGrant)
-                {
+                let cancelled = |m: &Mine| {
+                    m.g == g
+                        && match m.phase {
+                            Phase::AwaitGrant => true,
+                            // The initiator cancelled a grant that came too late.
+                            Phase::Capturing | Phase::Exchanging => g.initiator != self.id,
+                            Phase::AwaitArrived => false,
+                        }
+                };
+                if self.mine.as_ref().is_some_and(cancelled) {
                     self.mine = None;
                     self.held = None;
                     self.tell(&AsyncReport::Contention { agent: self.id })?;
@@ -681,6 +692,8 @@ mod tests {
         reports: BTreeMap<GossipId, u8>,
         /// Live gossips (granted, not yet released by every member) and their members.
         live: BTreeMap<GossipId, BTreeSet<u32>>,
+        /// Whether a lock request's wait may expire (an initiator gives up on its grant).
+        expiry: bool,
     }
 
     impl S {
@@ -754,16 +767,30 @@ mod tests {
                         && h == g
                     {
                         self.start_capturing(to, g, p);
+                    } else if g.initiator == to {
+                        // Late: the initiator's wait expired; it cancels.
+                        self.send(to, from, Msg::Busy(g));
                     }
                 }
-                Msg::Busy(g) => {
-                    if let Some((h, _, Ph::AwaitGrant)) = mine
-                        && h == g
-                    {
+                Msg::Busy(g) => match mine {
+                    Some((h, _, Ph::AwaitGrant)) if h == g => {
                         self.agents[to as usize].mine = None;
                         self.agents[to as usize].held = None;
                     }
-                }
+                    Some((h, _, Ph::Capturing { .. } | Ph::Exchanging))
+                        if h == g && g.initiator != to =>
+                    {
+                        self.agents[to as usize].mine = None;
+                        self.agents[to as usize].held = None;
+                        if let Some(members) = self.live.get_mut(&g) {
+                            members.remove(&to);
+                            if members.is_empty() {
+                                self.live.remove(&g);
+                            }
+                        }
+                    }
+                    _ => {}
+                },
                 // Served at once, whatever the server is doing.
                 Msg::CaptureRequest(g) => self.send(to, from, Msg::Captured(g)),
                 Msg::Captured(g) => {
@@ -808,6 +835,18 @@ mod tests {
                     out.push(s);
                 }
             }
+            // A lock request's wait may expire at any moment (the agent's `peer_wait`): the
+            // initiator lets go, and its grant may still come.
+            for (i, a) in self.agents.iter().enumerate() {
+                if self.expiry
+                    && let Some((_, _, Ph::AwaitGrant)) = a.mine
+                {
+                    let mut s = self.clone();
+                    s.agents[i].mine = None;
+                    s.agents[i].held = None;
+                    out.push(s);
+                }
+            }
             for (&(from, to), q) in &self.queues {
                 if let Some(&m) = q.front() {
                     let mut s = self.clone();
@@ -840,7 +879,7 @@ mod tests {
 
     /// Explores every interleaving of `followers` followers whose clocks tick `ticks` times
     /// each; returns the number of states, or the first violated property with its state.
-    fn check(followers: u32, ticks: u8) -> Result<usize, String> {
+    fn check(followers: u32, ticks: u8, expiry: bool) -> Result<usize, String> {
         let agents = (0..=followers)
             .map(|i| A {
                 held: None,
@@ -858,6 +897,7 @@ mod tests {
             queues: BTreeMap::new(),
             reports: BTreeMap::new(),
             live: BTreeMap::new(),
+            expiry,
         };
         let mut seen = HashSet::new();
         let mut stack = vec![start];
@@ -890,13 +930,27 @@ mod tests {
     #[test]
     fn the_lock_protocol_never_deadlocks_and_never_lets_an_agent_into_two_gossips() {
         for (followers, ticks) in [(2, 3), (3, 3), (4, 2)] {
-            let states =
-                check(followers, ticks).unwrap_or_else(|e| panic!("{followers} followers: {e}"));
+            let states = check(followers, ticks, false)
+                .unwrap_or_else(|e| panic!("{followers} followers: {e}"));
             assert!(
                 states > 10,
                 "{followers} followers: only {states} states explored"
             );
             eprintln!("{followers} followers, {ticks} ticks each: {states} states, all safe");
+        }
+    }
+
+    #[test]
+    fn a_grant_that_comes_after_its_request_expired_is_cancelled_and_nobody_waits() {
+        // Across hosts a grant can take longer than the initiator's `peer_wait`; before the
+        // cancel the partner went on alone and its report waited forever for the initiator's.
+        for (followers, ticks) in [(2, 2), (3, 2)] {
+            let states = check(followers, ticks, true)
+                .unwrap_or_else(|e| panic!("{followers} followers with expiry: {e}"));
+            assert!(states > 10, "{followers} followers: only {states} states");
+            eprintln!(
+                "{followers} followers, {ticks} ticks each, expiring waits: {states} states, all safe"
+            );
         }
     }
 }
