@@ -2,8 +2,8 @@
 # An `async` swarm over network-namespace hosts on this machine (tests/src/hosts.rs): N
 # followers over K hosts (`swarm host` on each, `swarm launch --hosts` on host 0) against a
 # baseline on one host measured in the same run: start-up time, memory per agent process (RSS,
-# PSS) and updates/s. Needs root and iproute2. Prints a Markdown table (docs/readme/
-# async-between-hosts.md). Extra arguments go to `scale-hosts` (--n 1024 --hosts 4 --base-n 256
+# PSS) and updates/s. Needs root and iproute2. Prints a Markdown table (README,
+# "The `async` schedule across hosts"). Extra arguments go to `scale-hosts` (--n 1024 --hosts 4 --base-n 256
 # --updates 400 --tick-hz 1 --runs 1). PROFILE=release builds and runs release binaries.
 set -euo pipefail
 cd "$(dirname "$0")/.."
