@@ -48,6 +48,14 @@ pub fn launch_on(
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_err(&logs))?;
     let mut config = agent_config(s, &opts.run_id, opts.move_from, hosts.is_some())?;
+    // An agent that said hello early waits for the others before its first command: it must not
+    // give up on its silence deadline before the launch gives up on the start-up (with 1,025
+    // agents over hosts the start-up deadline is minutes, the silence deadline 60 s).
+    let startup_ms = u64::try_from(opts.startup_timeout.as_millis()).unwrap_or(u64::MAX);
+    config.waits.silence_ms = config
+        .waits
+        .silence_ms
+        .max(startup_ms.saturating_add(10_000));
     if s.run.frames_every > 0 && matches!(config.perception.model, ModelSpec::Vision(_)) {
         config.frames = Some(super::config::FrameRecording {
             dir: std::path::absolute(out).map_err(io_err(out))?,
