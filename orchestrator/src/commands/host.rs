@@ -46,6 +46,19 @@ pub fn run(args: &HostArgs) -> CommandResult {
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_'),
         "--name {name:?}: expected letters, digits, `-` and `_`"
     );
+    // Room for the ports and bridges of the most agents a host runs (crate::launch::limits).
+    let want = crate::launch::limits::open_files_needed_over_hosts(
+        swarm_protocol::topics::MAX_AGENTS_PER_HOST as u64,
+    );
+    match crate::launch::limits::raise_open_files(want) {
+        Ok(limit) if limit < want => eprintln!(
+            "swarm host: warning: the open-file limit (RLIMIT_NOFILE) is {limit}, below the \
+             {want} that {} agents need; a large launch may fail (raise it with `ulimit -n`)",
+            swarm_protocol::topics::MAX_AGENTS_PER_HOST
+        ),
+        Ok(_) => {}
+        Err(e) => eprintln!("swarm host: warning: cannot read the open-file limit: {e}"),
+    }
     let agent_bin = match &args.agent_bin {
         Some(p) => p.clone(),
         None => std::env::current_exe()

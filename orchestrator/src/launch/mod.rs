@@ -27,6 +27,8 @@ pub mod driver;
 pub mod flight;
 /// A launch over several hosts: the hosts file and the launch's side of the run.
 pub mod hosts;
+/// The open-file limit a launch needs, raised before anything is opened.
+pub mod limits;
 /// What a launch is asked to do, and its errors.
 pub mod options;
 /// Recording: `rounds.jsonl`.

@@ -104,6 +104,21 @@ pub enum LaunchError {
     /// Writing `rounds.jsonl` or a JSON file of the run folder (e.g. `summary.json`) failed.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The process may not open as many files as the launch needs, and cannot raise its limit.
+    #[error(
+        "{agents} agents over hosts need about {needed} open files in `swarm launch`, but its \
+         limit (RLIMIT_NOFILE) is {limit} and could not be raised: raise it (`ulimit -n \
+         {needed}`, or the hard limit `nofile` in /etc/security/limits.conf) or launch fewer \
+         agents"
+    )]
+    OpenFiles {
+        /// Agents of the launch (followers and the leader).
+        agents: u64,
+        /// File descriptors the launch needs for them.
+        needed: u64,
+        /// The soft limit in force.
+        limit: u64,
+    },
     /// A launch over hosts could not start on every host (a `launch::hosts::HostsError`,
     /// boxed as an error so this module does not depend on the hosts module).
     #[error(transparent)]

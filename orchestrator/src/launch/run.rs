@@ -44,6 +44,18 @@ pub fn launch_on(
     let out = &opts.out_dir;
     // Refused before anything is written or opened.
     let n = followers_u32(s, hosts.is_some())?;
+    if hosts.is_some() {
+        let agents = u64::from(n) + 1;
+        let needed = super::limits::open_files_needed_over_hosts(agents);
+        let limit = super::limits::raise_open_files(needed).unwrap_or(0);
+        if limit < needed {
+            return Err(LaunchError::OpenFiles {
+                agents,
+                needed,
+                limit,
+            });
+        }
+    }
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_err(&logs))?;

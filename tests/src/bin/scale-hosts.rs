@@ -13,8 +13,8 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-use swarm_e2e::hosts::{HostChild, Hosts};
-use swarm_e2e::{Scenario, summary, write_file};
+use swarm_e2e::hosts::{HostChild, HostExit, Hosts};
+use swarm_e2e::{Scenario, write_file};
 
 type BoxError = Box<dyn std::error::Error>;
 
@@ -153,6 +153,20 @@ fn row(s: &Value, mem: &[(u64, u64)]) -> Row {
     }
 }
 
+/// `summary.json` of a finished launch, or an error with the launch's exit status and stderr.
+fn read_summary(out: &Path, what: &str, exit: &HostExit) -> Result<Value, BoxError> {
+    let path = out.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        format!(
+            "{what}: cannot read {}: {e}; the launch ended with {}: {}",
+            path.display(),
+            exit.status,
+            exit.stderr
+        )
+    })?;
+    Ok(serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?)
+}
+
 fn check(s: &Value, want: u64, what: &str, stderr: &str) -> Result<(), BoxError> {
     if s["rounds"].as_u64() != Some(want) {
         return Err(format!(
@@ -178,7 +192,7 @@ fn one_host(hosts: &Hosts, dir: &Path, a: &Args, i: usize) -> Result<Row, BoxErr
     let marker = out.display().to_string();
     let mem = agents_memory(&marker);
     let exit = l.wait(LIMIT);
-    let s = summary(&out);
+    let s = read_summary(&out, "one host", &exit)?;
     check(&s, a.updates, "one host", &exit.stderr)?;
     Ok(row(&s, &mem))
 }
@@ -210,7 +224,7 @@ fn over_hosts(
     let mem = agents_memory(&marker);
     let exit = l.wait(LIMIT);
     drop(served);
-    let s = summary(&out);
+    let s = read_summary(&out, "over hosts", &exit)?;
     check(&s, a.updates, "over hosts", &exit.stderr)?;
     Ok(row(&s, &mem))
 }
