@@ -9,7 +9,7 @@
 /// File descriptors a launch over hosts needs for `agents` agents (a margin above the measured
 /// ~22 per agent, plus the launch's own).
 pub fn open_files_needed_over_hosts(agents: u64) -> u64 {
-    32 * agents + 1024
+    24 * agents + 256
 }
 
 /// Raises this process's soft limit on open files (`RLIMIT_NOFILE`) towards `want`: up to the
