@@ -47,13 +47,17 @@ pub fn launch_on(
     if hosts.is_some() {
         let agents = u64::from(n) + 1;
         let needed = super::limits::open_files_needed_over_hosts(agents);
-        let limit = super::limits::raise_open_files(needed).unwrap_or(0);
-        if limit < needed {
-            return Err(LaunchError::OpenFiles {
-                agents,
-                needed,
-                limit,
-            });
+        // A limit that cannot be read is not checked (iceoryx2 names what fails, if anything).
+        match super::limits::raise_open_files(needed) {
+            Ok(limit) if limit < needed => {
+                return Err(LaunchError::OpenFiles {
+                    agents,
+                    needed,
+                    limit,
+                });
+            }
+            Ok(_) => {}
+            Err(e) => eprintln!("swarm launch: warning: cannot read the open-file limit: {e}"),
         }
     }
     std::fs::create_dir_all(out).map_err(io_err(out))?;
