@@ -422,27 +422,37 @@ impl Hosts {
         limit: Duration,
         env: &[(&str, &str)],
     ) -> HostChild {
+        self.start_swarm_host_with(h, credentials, limit, env, &[])
+    }
+
+    /// [`Hosts::start_swarm_host_env`] with more arguments for `swarm host` (e.g.
+    /// `--lease-ms 2000`).
+    pub fn start_swarm_host_with(
+        &self,
+        h: usize,
+        credentials: &Path,
+        limit: Duration,
+        env: &[(&str, &str)],
+        extra: &[&str],
+    ) -> HostChild {
         let folder = self.path().join(format!("h{h}-runs"));
         let listen = format!("tcp/{}:7447", self.addr(h));
         let name = format!("h{h}");
         let creds = credentials.display().to_string();
         let folder = folder.display().to_string();
-        let mut child = self.spawn_env(
-            h,
-            &crate::bin("swarm"),
-            &[
-                "host",
-                "--listen",
-                &listen,
-                "--name",
-                &name,
-                "--credentials",
-                &creds,
-                "--folder",
-                &folder,
-            ],
-            env,
-        );
+        let mut args = vec![
+            "host",
+            "--listen",
+            &listen,
+            "--name",
+            &name,
+            "--credentials",
+            &creds,
+            "--folder",
+            &folder,
+        ];
+        args.extend_from_slice(extra);
+        let mut child = self.spawn_env(h, &crate::bin("swarm"), &args, env);
         child.wait_line("listening", limit);
         child
     }

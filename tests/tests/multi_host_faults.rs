@@ -17,6 +17,19 @@ const LIMIT: Duration = Duration::from_secs(240);
 
 const CREDENTIAL: &str = "swarm:right-password\n";
 
+/// The round timeout and stop grace of these runs: a fault must end the run within their sum
+/// (the issue's deadline).
+const ROUND_TIMEOUT: Duration = Duration::from_millis(3000);
+const STOP_GRACE: Duration = Duration::from_millis(1000);
+
+/// The Zenoh link lease of the launch and of every host: a cut link is noticed within it, so
+/// shorter than the round timeout (Zenoh's default, 10 s, ended a cut run ~10.5 s after the cut).
+const LEASE_MS: &str = "2000";
+
+/// Slack over the deadline for a loaded machine (the runs of a test suite share two cores); a
+/// run that waited out Zenoh's default lease would still exceed it.
+const SLACK: Duration = Duration::from_millis(3000);
+
 /// `k` namespace hosts, each serving `swarm host` (those in `serve`), a scenario that runs
 /// until stopped (`--rounds` far beyond the test) and the hosts file.
 struct Setup {
@@ -34,16 +47,20 @@ fn setup(test: &str, tag: &str, k: usize, serve: &[usize]) -> Option<Setup> {
     let scenario = Scenario::line(tag, 21, 4)
         .perception("model = \"exact\"")
         .max_rounds(1_000_000)
-        .round_timeout_ms(3000);
+        .round_timeout_ms(ROUND_TIMEOUT.as_millis() as u64);
     let scenario = write_file(&dir, "scenario.toml", &scenario.toml());
     let served = (0..k)
         .map(|h| {
-            serve
-                .contains(&h)
-                .then(|| hosts.start_swarm_host(h, &creds, LIMIT))
+            serve.contains(&h).then(|| {
+                hosts.start_swarm_host_with(h, &creds, LIMIT, &[], &["--lease-ms", LEASE_MS])
+            })
         })
         .collect();
     let file = hosts.write_hosts_file(&dir, k, "right-password");
+    // The launch's session announces the same short lease (`[zenoh]` may follow `[[hosts]]`).
+    let mut text = std::fs::read_to_string(&file).expect("hosts file");
+    text.push_str(&format!("\n[zenoh]\nlease_ms = {LEASE_MS}\n"));
+    std::fs::write(&file, text).expect("hosts file");
     let out = dir.join("run");
     Some(Setup {
         hosts,
@@ -58,7 +75,8 @@ impl Setup {
     /// Starts the launch on host 0 with `extra` arguments.
     fn launch(&self, out: &Path, extra: &[&str]) -> HostChild {
         let file = self.file.display().to_string();
-        let mut args = vec!["--hosts", &file, "--stop-grace-ms", "1000"];
+        let grace = STOP_GRACE.as_millis().to_string();
+        let mut args = vec!["--hosts", &file, "--stop-grace-ms", &grace];
         args.extend_from_slice(extra);
         self.hosts.launch(0, &self.scenario, out, &args)
     }
@@ -126,6 +144,16 @@ fn collect(dir: &Path, out: &mut Vec<String>, depth: u32) {
 }
 
 /// Waits until none of `pids` runs (a hang detector).
+/// The launch ended within the round timeout plus the stop grace of the fault (and `SLACK`).
+fn assert_within_deadline(took: Duration, fault: &str) {
+    let deadline = ROUND_TIMEOUT + STOP_GRACE;
+    assert!(
+        took <= deadline + SLACK,
+        "{fault}: the launch ended {took:?} after the fault, past the round timeout + stop grace \
+         ({deadline:?}, + {SLACK:?} of slack)"
+    );
+}
+
 fn assert_exit(pids: &[u32], what: &str) {
     let deadline = Instant::now() + LIMIT;
     while pids.iter().any(|&p| alive(p)) {
@@ -211,10 +239,9 @@ fn a_host_whose_link_goes_down_mid_run_ends_the_run_and_is_reported_lost() {
     t.hosts.cut(1);
     let fault = Instant::now();
     let exit = launch.wait(LIMIT);
-    eprintln!(
-        "link cut: the launch ended {:?} after the cut",
-        fault.elapsed()
-    );
+    let took = fault.elapsed();
+    eprintln!("link cut: the launch ended {took:?} after the cut");
+    assert_within_deadline(took, "a cut link");
     let s = summary(&t.out);
     eprintln!(
         "link cut: {} ({} s of rounds); h1: {}",
@@ -252,13 +279,12 @@ fn a_swarm_host_killed_mid_run_leaves_agents_that_exit_by_themselves() {
         fault.elapsed()
     );
     let _ = launch.wait(LIMIT);
-    eprintln!(
-        "swarm host killed: the launch ended {:?} after",
-        fault.elapsed()
-    );
+    let took = fault.elapsed();
+    eprintln!("swarm host killed: the launch ended {took:?} after");
+    assert_within_deadline(took, "a killed swarm host");
     let s = summary(&t.out);
     eprintln!(
-        "link cut: {} ({} s of rounds); h1: {}",
+        "swarm host killed: {} ({} s of rounds); h1: {}",
         s["message"],
         s["wall_seconds"],
         host_entry(&s, "h1")["reason"]
@@ -358,7 +384,9 @@ fn a_remote_agent_killed_mid_run_ends_the_run_naming_host_and_agent() {
     assert!(status.success());
     let fault = Instant::now();
     let exit = launch.wait(LIMIT);
-    eprintln!("agent killed: the launch ended {:?} after", fault.elapsed());
+    let took = fault.elapsed();
+    eprintln!("agent killed: the launch ended {took:?} after");
+    assert_within_deadline(took, "a killed remote agent");
     let s = summary(&t.out);
     assert_rounds_intact(&t.out, &s);
     assert_ne!(s["outcome"], "converged", "{s:#}");

@@ -7,7 +7,7 @@ use crate::agent_to_orchestrator::{Hello, RoundReport};
 use crate::gossip::{AsyncReport, PeerMessage};
 use crate::orchestrator_to_agent::Command;
 use crate::topics::{self, Route};
-use broker_free_ipc::{Message, Node, PortOpenError, Transport};
+use broker_free_ipc::{Message, Node, PortOpenError, Sender, Transport};
 
 fn publisher<X: Transport, T: Message>(
     x: &X,
@@ -57,10 +57,15 @@ impl<X: Transport> AgentPorts<X> {
     }
 }
 
+/// A sender of one agent's commands, on any transport: on one host an iceoryx2 publisher, over
+/// hosts a Zenoh publisher (the launch sends every command onto the network itself, with no
+/// iceoryx2 topic and forwarding thread per agent in between).
+pub type CommandSender = Box<dyn Sender<Command>>;
+
 /// The orchestrator's message ports for a run of `followers` followers.
 pub struct OrchestratorPorts<X: Transport = Node> {
-    /// One command publisher per agent `0..=N`.
-    pub commands: Vec<X::Publisher<Command>>,
+    /// One command sender per agent `0..=N`.
+    pub commands: Vec<CommandSender>,
     /// Every mover's reports.
     pub reports: X::Subscriber<RoundReport>,
     /// Every agent's hello.
@@ -69,18 +74,40 @@ pub struct OrchestratorPorts<X: Transport = Node> {
 
 impl<X: Transport> OrchestratorPorts<X> {
     /// Opens the ports; subscribers first, so no hello or report is sent before anyone listens.
-    pub fn open(x: &X, followers: u32) -> Result<Self, PortOpenError> {
+    pub fn open(x: &X, followers: u32) -> Result<Self, PortOpenError>
+    where
+        X::Publisher<Command>: 'static,
+    {
+        let mut ports = Self::open_listening(x, followers)?;
+        ports.commands = command_senders(x, followers)?;
+        Ok(ports)
+    }
+
+    /// The reports' and hellos' subscribers only, with no command sender yet: for a launch that
+    /// sends its commands on another transport ([`command_senders`]), which it sets in
+    /// [`OrchestratorPorts::commands`] before the first command.
+    pub fn open_listening(x: &X, followers: u32) -> Result<Self, PortOpenError> {
         let reports = subscriber(x, &topics::reports(followers))?;
         let hellos = subscriber(x, &topics::hellos(followers))?;
-        let commands = (0..=followers)
-            .map(|id| publisher(x, &topics::command(id)))
-            .collect::<Result<_, _>>()?;
         Ok(Self {
-            commands,
+            commands: Vec::new(),
             reports,
             hellos,
         })
     }
+}
+
+/// One command sender per agent `0..=followers`, on `x`.
+pub fn command_senders<X: Transport>(
+    x: &X,
+    followers: u32,
+) -> Result<Vec<CommandSender>, PortOpenError>
+where
+    X::Publisher<Command>: 'static,
+{
+    (0..=followers)
+        .map(|id| publisher(x, &topics::command(id)).map(|p| Box::new(p) as CommandSender))
+        .collect()
 }
 
 /// The ports agent `id` opens in addition to [`AgentPorts`] in an `async` run.

@@ -68,7 +68,15 @@ pub struct ZenohConfig {
     pub dictionary_file: Option<PathBuf>,
     /// Find peers by UDP multicast scouting too (off: only the endpoints above).
     pub multicast: bool,
+    /// The link lease this session announces, in milliseconds: a peer that hears nothing from
+    /// it for this long (keep-alives go out four times a lease) drops the link and its
+    /// liveliness tokens. `None`: Zenoh's default, 10,000 ms. Shorter notices a cut link
+    /// sooner; too short drops a link whose process is starved of CPU for a moment.
+    pub lease_ms: Option<u64>,
 }
+
+/// The shortest and longest [`ZenohConfig::lease_ms`] accepted.
+pub const LEASE_MS: std::ops::RangeInclusive<u64> = 200..=3_600_000;
 
 /// A [`ZenohConfig`] cannot be turned into a Zenoh configuration.
 #[derive(Debug, thiserror::Error)]
@@ -88,6 +96,16 @@ pub enum ZenohConfigError {
         path: PathBuf,
         /// What is wrong with it.
         reason: String,
+    },
+    /// A lease outside [`LEASE_MS`].
+    #[error(
+        "zenoh lease {ms} ms: expected {} to {} ms (a link silent that long is dropped)",
+        LEASE_MS.start(),
+        LEASE_MS.end()
+    )]
+    Lease {
+        /// The lease given.
+        ms: u64,
     },
     /// Zenoh refused a value (e.g. an endpoint it cannot parse).
     #[error("zenoh config key {key:?} = {value}: {source}")]
@@ -146,6 +164,11 @@ impl ZenohConfig {
         if let Some(path) = &self.dictionary_file {
             check_dictionary(path)?;
         }
+        if let Some(ms) = self.lease_ms
+            && !LEASE_MS.contains(&ms)
+        {
+            return Err(ZenohConfigError::Lease { ms });
+        }
         let mut config = ::zenoh::Config::default();
         let mut set = |key: &'static str, value: String| {
             config
@@ -157,6 +180,9 @@ impl ZenohConfig {
         set("connect/endpoints", json_list(&self.connect))?;
         set("scouting/multicast/enabled", self.multicast.to_string())?;
         set("timestamping/enabled", "false".into())?;
+        if let Some(ms) = self.lease_ms {
+            set("transport/link/tx/lease", ms.to_string())?;
+        }
         if let (Some(user), Some(password)) = (&self.user, &self.password) {
             set("transport/auth/usrpwd/user", json_string(user))?;
             set("transport/auth/usrpwd/password", json_string(password))?;
@@ -565,6 +591,37 @@ mod tests {
         };
         let err = c.to_zenoh().expect_err("line 3 is broken");
         assert!(err.to_string().contains("line 3"), "{err}");
+    }
+
+    #[test]
+    fn the_lease_is_zenohs_default_unless_given_and_is_checked() {
+        let default = ZenohConfig::default().to_zenoh().expect("valid");
+        assert_eq!(
+            default.get_json("transport/link/tx/lease").ok().as_deref(),
+            Some("10000")
+        );
+        let short = ZenohConfig {
+            lease_ms: Some(1500),
+            ..ZenohConfig::default()
+        };
+        assert_eq!(
+            short
+                .to_zenoh()
+                .expect("valid")
+                .get_json("transport/link/tx/lease")
+                .ok()
+                .as_deref(),
+            Some("1500")
+        );
+        for ms in [0, 199, 3_600_001] {
+            let err = ZenohConfig {
+                lease_ms: Some(ms),
+                ..ZenohConfig::default()
+            }
+            .to_zenoh()
+            .expect_err("out of range");
+            assert!(err.to_string().contains(&format!("lease {ms} ms")), "{err}");
+        }
     }
 
     #[test]

@@ -26,6 +26,11 @@ pub struct HostArgs {
     /// Where each run's folder (agent configuration, logs) is made [default: ./host-runs].
     #[arg(long)]
     pub folder: Option<PathBuf>,
+    /// The link lease this host announces, in ms (200 to 3,600,000): a launch that hears
+    /// nothing from it for this long counts it lost. Use the hosts file's `[zenoh] lease_ms`
+    /// [default: Zenoh's, 10000].
+    #[arg(long, value_name = "MS")]
+    pub lease_ms: Option<u64>,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -47,7 +52,7 @@ pub fn run(args: &HostArgs) -> CommandResult {
         "--name {name:?}: expected letters, digits, `-` and `_`"
     );
     // Room for the ports and bridges of the most agents a host runs (crate::launch::limits).
-    let want = crate::launch::limits::open_files_needed_over_hosts(
+    let want = crate::launch::limits::open_files_needed_by_host(
         swarm_protocol::topics::MAX_AGENTS_PER_HOST as u64,
     );
     match crate::launch::limits::raise_open_files(want) {
@@ -78,6 +83,7 @@ pub fn run(args: &HostArgs) -> CommandResult {
         name,
         credentials: args.credentials.clone(),
         agent_bin,
+        lease_ms: args.lease_ms,
         folder: args
             .folder
             .clone()

@@ -41,6 +41,8 @@ pub struct HostOptions {
     pub agent_bin: PathBuf,
     /// Where each run's folder is made (`<folder>/<run>/`).
     pub folder: PathBuf,
+    /// The Zenoh link lease this host announces ([`ZenohConfig::lease_ms`]).
+    pub lease_ms: Option<u64>,
 }
 
 /// `swarm host` could not serve.
@@ -106,6 +108,7 @@ pub fn serve(opts: &HostOptions, interrupt: &AtomicBool) -> Result<(), HostError
         password,
         dictionary_file: opts.credentials.clone(),
         multicast: false,
+        lease_ms: opts.lease_ms,
     };
     let idle_run = RunId::new("swarm-host").unwrap_or_else(|_| RunId::unique("host"));
     let zenoh = ZenohTransport::open(&idle_run, &config)?;

@@ -7,7 +7,7 @@
 //! motion end]` intervals of updates sharing an agent never overlap), and supervises as the
 //! lock-step driver does: crashes, hangs, Ctrl-C, safety, budget, convergence.
 
-use super::driver::{LoopEnd, RoundDriver, crashed};
+use super::driver::{LoopEnd, RoundDriver};
 use super::flight::{FlightWorld, longest_path};
 use super::motion::{Vec2, norm};
 use super::record::{AsyncMoverRecord, AsyncRecord, Xy};
@@ -157,8 +157,7 @@ impl RoundDriver<'_> {
                     format!("interrupted after update {}", st.seq),
                 ));
             }
-            if let Some((id, status)) = self.sup.poll_exits().first() {
-                let mut e = crashed(*id, *status, st.seq, self.logs);
+            if let Some(mut e) = self.failure(st.seq) {
                 e.message = e.message.replace(
                     &format!("during round {}", st.seq),
                     &format!("after update {} of the async run", st.seq),
@@ -221,8 +220,8 @@ impl RoundDriver<'_> {
         match self.ports.commands[agent as usize].send(&cmd) {
             Ok(_) => Ok(()),
             Err(e) => {
-                if let Some((id, status)) = self.sup.poll_exits().first().copied() {
-                    return Err(Box::new(crashed(id, status, seq, self.logs)));
+                if let Some(end) = self.failure(seq) {
+                    return Err(Box::new(end));
                 }
                 Err(ended(
                     RunOutcome::Error,

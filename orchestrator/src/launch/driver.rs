@@ -69,6 +69,9 @@ pub struct RoundDriver<'a> {
     pub(super) logs: &'a Path,
     /// The `async` schedule's port (`None`: lock-step rounds).
     pub(super) async_ports: Option<&'a AsyncOrchestratorPorts>,
+    /// The hosts of a launch over hosts, watched for their agents' exits and for lost hosts
+    /// as the supervisor watches the agents of a launch on one host.
+    pub(super) remote: Option<&'a super::hosts::RemoteRun>,
 }
 
 /// What waiting for the round's reports gave.
@@ -79,6 +82,17 @@ enum Wait {
 }
 
 impl RoundDriver<'_> {
+    /// An agent that exited (on this machine or on a host) or a lost host, as the end of the
+    /// run in `round` (`during round N`; the caller rewords it for start-up and `async`).
+    pub(super) fn failure(&mut self, round: u64) -> Option<LoopEnd> {
+        if let Some((id, status)) = self.sup.poll_exits().first() {
+            return Some(crashed(*id, *status, round, self.logs));
+        }
+        self.remote
+            .and_then(|r| r.fault())
+            .map(|f| remote_end(f, round))
+    }
+
     /// Waits until every agent `0..=N` said hello; `Some` when the start failed.
     pub(super) fn wait_for_hellos(&mut self) -> Option<LoopEnd> {
         let timeout = self.opts.startup_timeout;
@@ -99,6 +113,11 @@ impl RoundDriver<'_> {
                     describe_status(*status),
                     log_tail(self.logs, *id)
                 );
+                return Some(e);
+            }
+            if let Some(mut e) = self.failure(0) {
+                e.outcome = RunOutcome::StartupFailed;
+                e.message = e.message.replace("during round 0", "during start-up");
                 return Some(e);
             }
             let left = deadline.saturating_duration_since(Instant::now());
@@ -190,8 +209,8 @@ impl RoundDriver<'_> {
             let lo = los[0];
             let span = tracing::info_span!("round", round, lo, pairs = los.len()).entered();
             if let Err(e) = self.send_round(round, round_seed(s.seed, round), &los) {
-                if let Some((id, status)) = self.sup.poll_exits().first() {
-                    return crashed(*id, *status, round, self.logs);
+                if let Some(end) = self.failure(round) {
+                    return end;
                 }
                 return LoopEnd::new(
                     RunOutcome::Error,
@@ -388,8 +407,8 @@ impl RoundDriver<'_> {
                 Some(_) => continue,
                 None => {}
             }
-            if let Some((id, status)) = self.sup.poll_exits().first() {
-                return Ok(Wait::End(crashed(*id, *status, round, self.logs)));
+            if let Some(end) = self.failure(round) {
+                return Ok(Wait::End(end));
             }
             if self.interrupt.load(Ordering::Relaxed) {
                 return Ok(Wait::End(LoopEnd::new(
@@ -398,6 +417,31 @@ impl RoundDriver<'_> {
                 )));
             }
         }
+    }
+}
+
+/// The end of the run for a fault on a host in `round`.
+fn remote_end(fault: super::hosts::RemoteFault, round: u64) -> LoopEnd {
+    use super::hosts::RemoteFault;
+    match fault {
+        RemoteFault::AgentExited {
+            host,
+            agent,
+            status,
+        } => {
+            let mut e = LoopEnd::new(
+                RunOutcome::AgentCrashed,
+                format!("agent {agent} on host {host} exited during round {round} with {status}"),
+            );
+            e.failed_agent = Some(agent);
+            e.failed_status = Some(status);
+            e
+        }
+        // The summary's message goes on with the host's agents and why it was lost.
+        RemoteFault::HostLost { host, .. } => LoopEnd::new(
+            RunOutcome::AgentCrashed,
+            format!("host {host} was lost during round {round}"),
+        ),
     }
 }
 

@@ -1,14 +1,18 @@
 //! A launch over several hosts (`swarm launch --hosts HOSTS.toml`): the hosts file, and the
 //! launch's side of the run ([`RemoteRun`]): one Zenoh session connected to every host's
-//! endpoint (no multicast), a ping to each host within the start-up timeout, the bridges between
-//! the launch's iceoryx2 ports and Zenoh, the launch request to each host, and at the end the
-//! stop request. The round driver is the one of a launch on one host: it talks to its iceoryx2
-//! ports, the bridges carry the rest.
+//! endpoint (no multicast), a ping to each host within the start-up timeout, the agents'
+//! command publishers on Zenoh, the bridges of the hellos and reports from Zenoh into the
+//! launch's iceoryx2 ports, the launch request to each host, and at the end the stop request.
+//! The round driver is the one of a launch on one host: it sends on its command senders and
+//! reads its iceoryx2 ports; the bridges carry the rest.
 //!
 //! ```toml
 //! [auth]
 //! user = "swarm"
 //! password_file = "swarm-password"   # or: password = "..."
+//!
+//! [zenoh]
+//! lease_ms = 2000                     # optional: a cut host is lost after 2 s (default 10 s)
 //!
 //! [[hosts]]
 //! name = "a"
@@ -21,16 +25,18 @@ use super::config::AgentConfig;
 use super::options::LaunchOptions;
 use super::summary::AgentEnd;
 use crate::host::control::{self, Answer, ClockReply, Event, Files, LaunchRequest, Pong};
-use broker_free_ipc::Node;
 use broker_free_ipc::bridge::{self, Forwarding};
 use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport};
+use broker_free_ipc::{Node, SendError, Sender};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarm_protocol::agent_to_agent::{FeatureChunk, GossipExchange};
 use swarm_protocol::gossip::{AsyncReport, PeerMessage};
 use swarm_protocol::orchestrator_to_agent::Command;
+use swarm_protocol::ports::CommandSender;
 use swarm_protocol::topics;
 use swarm_protocol::trace::{MergeInput, now_us};
 use zenoh::Wait;
@@ -47,6 +53,9 @@ pub struct HostsPlan {
     pub hosts: Vec<HostSpec>,
     /// The deployment's credential (`[auth]`).
     pub auth: Option<(String, String)>,
+    /// The Zenoh link lease of the launch's session, in ms (`[zenoh] lease_ms`): how soon a
+    /// host whose link is cut is counted lost. `None`: Zenoh's 10,000 ms.
+    pub lease_ms: Option<u64>,
 }
 
 /// One host of a [`HostsPlan`].
@@ -78,7 +87,14 @@ pub struct HostsFileError {
 #[serde(deny_unknown_fields)]
 struct RawFile {
     auth: Option<RawAuth>,
+    zenoh: Option<RawZenoh>,
     hosts: Option<Vec<RawHost>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawZenoh {
+    lease_ms: Option<i64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -116,7 +132,7 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
         err(
             "(file)",
             e.message().to_owned(),
-            "TOML with `[auth]` (user, password or password_file) and `[[hosts]]` (name, endpoint, agents)",
+            "TOML with `[auth]` (user, password or password_file), `[zenoh]` (lease_ms) and `[[hosts]]` (name, endpoint, agents)",
         )
     })?;
     let auth = match raw.auth {
@@ -173,6 +189,26 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                 }
             };
             Some((user, password))
+        }
+    };
+    let lease_ms = match raw.zenoh.and_then(|z| z.lease_ms) {
+        None => None,
+        Some(ms) => {
+            let range = broker_free_ipc::zenoh::LEASE_MS;
+            match u64::try_from(ms).ok().filter(|ms| range.contains(ms)) {
+                Some(ms) => Some(ms),
+                None => {
+                    return Err(err(
+                        "zenoh.lease_ms",
+                        ms.to_string(),
+                        &format!(
+                            "a link lease of {} to {} ms (each `swarm host --lease-ms` the same)",
+                            range.start(),
+                            range.end()
+                        ),
+                    ));
+                }
+            }
         }
     };
     let raw_hosts = raw.hosts.unwrap_or_default();
@@ -311,6 +347,7 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
         path: path.to_owned(),
         hosts,
         auth,
+        lease_ms,
     })
 }
 
@@ -401,6 +438,13 @@ pub enum HostsError {
     /// A bridge of the launch could not be set up.
     #[error(transparent)]
     Bridge(#[from] bridge::ForwardError),
+    /// The launch's command publishers could not be declared on Zenoh.
+    #[error("zenoh: cannot declare the agents' command publishers: {source}")]
+    Commands {
+        /// Why.
+        #[source]
+        source: broker_free_ipc::PortOpenError,
+    },
     /// A Zenoh declaration failed.
     #[error("zenoh: cannot declare {what}: {source}")]
     Declare {
@@ -427,12 +471,59 @@ pub struct Relayed {
     pub send_failures: u64,
 }
 
+/// What the launch's command senders sent over Zenoh.
+#[derive(Debug, Default)]
+struct SentCounters {
+    messages: AtomicU64,
+    failures: AtomicU64,
+}
+
+/// A command sender that counts what it sent, for `summary.json`'s `bridges`.
+struct Counted {
+    inner: CommandSender,
+    sent: Arc<SentCounters>,
+}
+
+impl Sender<Command> for Counted {
+    fn send(&self, message: &Command) -> Result<usize, SendError> {
+        let r = self.inner.send(message);
+        match &r {
+            Ok(_) => self.sent.messages.fetch_add(1, Ordering::Relaxed),
+            Err(_) => self.sent.failures.fetch_add(1, Ordering::Relaxed),
+        };
+        r
+    }
+}
+
+/// A fault on a host that ends the run ([`RemoteRun::fault`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RemoteFault {
+    /// An agent exited while the run went on.
+    AgentExited {
+        /// Its host.
+        host: String,
+        /// The agent.
+        agent: u32,
+        /// Its exit status, described by its host.
+        status: String,
+    },
+    /// A host's liveliness token dropped.
+    HostLost {
+        /// The host.
+        host: String,
+        /// Its agents.
+        agents: Vec<u32>,
+    },
+}
+
 /// The launch's side of a run over hosts.
 pub struct RemoteRun {
     plan: HostsPlan,
     session: zenoh::Session,
     run: String,
     forwardings: Vec<Forwarding>,
+    commands: Option<Vec<CommandSender>>,
+    sent: Arc<SentCounters>,
     started: Vec<bool>,
     pids: Vec<(u32, u32)>,
     lost: Arc<Mutex<Vec<String>>>,
@@ -514,6 +605,7 @@ impl RemoteRun {
             password,
             dictionary_file: dict.clone(),
             multicast: false,
+            lease_ms: plan.lease_ms,
         };
         let zenoh = ZenohTransport::open(&run, &zc);
         if let Some(d) = &dict {
@@ -584,16 +676,21 @@ impl RemoteRun {
                 c
             })
             .collect();
+        // Every agent's commands go onto Zenoh from the launch itself: an iceoryx2 topic and a
+        // forwarding thread per agent would cost ~20 open files each (1,025 agents would not fit
+        // a 20,000 limit).
+        let sent = Arc::new(SentCounters::default());
+        let commands = swarm_protocol::ports::command_senders(&zenoh, n)
+            .map_err(|source| HostsError::Commands { source })?
+            .into_iter()
+            .map(|inner| {
+                Box::new(Counted {
+                    inner,
+                    sent: sent.clone(),
+                }) as CommandSender
+            })
+            .collect();
         let mut forwardings = Vec::new();
-        for a in 0..=n {
-            let route = topics::command(a);
-            forwardings.push(bridge::forward::<Command>(
-                node,
-                &zenoh,
-                route.topic(),
-                route.qos(),
-            )?);
-        }
         let hellos = topics::hellos(n);
         forwardings.push(bridge::forward::<
             swarm_protocol::agent_to_orchestrator::Hello,
@@ -701,6 +798,8 @@ impl RemoteRun {
             session,
             run: run.as_str().to_owned(),
             forwardings,
+            commands: Some(commands),
+            sent,
             started: vec![false; plan.hosts.len()],
             pids: Vec::new(),
             lost,
@@ -777,6 +876,35 @@ impl RemoteRun {
             return Err(e);
         }
         Ok(remote)
+    }
+
+    /// The first fault of the run so far, for the round driver to end the run with at once
+    /// (rather than at the round timeout): an agent that exited on its host (the host reported
+    /// it), or a host whose liveliness token dropped (its process died, or its link is down for
+    /// longer than the Zenoh lease).
+    pub fn fault(&self) -> Option<RemoteFault> {
+        if let Some(e) = self.exits.lock().ok().and_then(|x| x.first().cloned()) {
+            return Some(RemoteFault::AgentExited {
+                host: e.host,
+                agent: e.agent,
+                status: e.status,
+            });
+        }
+        let name = self.lost.lock().ok().and_then(|l| l.first().cloned())?;
+        let agents = self
+            .plan
+            .hosts
+            .iter()
+            .find(|h| h.name == name)
+            .map(|h| h.agents.clone())
+            .unwrap_or_default();
+        Some(RemoteFault::HostLost { host: name, agents })
+    }
+
+    /// The agents' command senders (Zenoh publishers, counted), once: the launch's
+    /// [`OrchestratorPorts::commands`](swarm_protocol::ports::OrchestratorPorts::commands).
+    pub fn take_commands(&mut self) -> Vec<CommandSender> {
+        self.commands.take().unwrap_or_default()
     }
 
     /// Asks every started host at once to stop its agents (each runs the staged stop), stops
@@ -911,6 +1039,13 @@ impl RemoteRun {
                 fetch_problems,
             });
         }
+        self.relayed.push(Relayed {
+            topic: "o2a/command/agent-* (sent on zenoh by the launch)".into(),
+            messages: self.sent.messages.load(Ordering::Relaxed),
+            bytes: self.sent.messages.load(Ordering::Relaxed) * size_of::<Command>() as u64,
+            refused: 0,
+            send_failures: self.sent.failures.load(Ordering::Relaxed),
+        });
         for f in self.forwardings.drain(..) {
             let topic = f.topic().to_owned();
             match f.stop() {
@@ -1219,5 +1354,28 @@ mod tests {
         std::fs::remove_file(d.path().join("secret")).expect("rm");
         let e = read_hosts(&p, 2).expect_err("file gone").to_string();
         assert!(e.contains("auth.password_file"), "{e}");
+    }
+
+    #[test]
+    fn the_lease_is_read_from_the_zenoh_table_and_checked() {
+        let one = "[[hosts]]\nname='a'\nendpoint='tcp/1.2.3.4:7447'\n";
+        let (_d, p) = file(one);
+        assert_eq!(read_hosts(&p, 2).expect("valid").lease_ms, None);
+        let (_d, p) = file(&format!("[zenoh]\nlease_ms = 2000\n{one}"));
+        assert_eq!(read_hosts(&p, 2).expect("valid").lease_ms, Some(2000));
+        for bad in ["-5", "100", "4000000"] {
+            let (_d, p) = file(&format!("[zenoh]\nlease_ms = {bad}\n{one}"));
+            let e = read_hosts(&p, 2).expect_err("out of range").to_string();
+            assert!(
+                e.contains("hosts.toml")
+                    && e.contains("zenoh.lease_ms")
+                    && e.contains(bad)
+                    && e.contains("200 to 3600000 ms"),
+                "{e}"
+            );
+        }
+        let (_d, p) = file(&format!("[zenoh]\nlease = 2000\n{one}"));
+        let e = read_hosts(&p, 2).expect_err("unknown key").to_string();
+        assert!(e.contains("lease"), "{e}");
     }
 }

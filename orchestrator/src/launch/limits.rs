@@ -1,15 +1,25 @@
-//! The open-file limit a launch needs. Every agent of a launch over hosts costs the launch about
-//! 22 file descriptors (measured: 2,805 open in a launch of 129 agents over 2 hosts): its
-//! command topic's forwarding thread with its own iceoryx2 node and subscriber, the shared
-//! memory of its ports, its Zenoh bridge. 1,025 agents need more than the 20,000 this machine's
-//! default allows, and a common default soft limit is 1,024: iceoryx2 then fails mid-set-up
-//! with a bare `NodeListFailure::InternalError`. The launch raises its limit first, and
-//! refuses with the numbers when it cannot.
+//! The open-file limits a run over hosts needs. A `swarm host` holds about 22 file descriptors
+//! per agent it runs (each agent's command topic: its own iceoryx2 node for the thread-safe
+//! publisher of the forwarding from Zenoh, the shared memory of its ports, the stop publisher);
+//! 256 agents need about 6,000, more than a common default soft limit of 1,024, where iceoryx2
+//! fails mid-set-up with a bare `NodeListFailure::InternalError`. The launch sends every
+//! agent's commands on Zenoh itself and holds only a few descriptors per agent (measured by
+//! `benchmarks/scale_hosts.sh`, README "The `async` schedule across hosts"): it used to hold
+//! ~22 as well, with an iceoryx2 topic and a forwarding thread per agent, so 1,025 agents did
+//! not fit this machine's limit of 20,000. Both raise their limit first; the launch refuses
+//! with the numbers when it cannot.
 
-/// File descriptors a launch over hosts needs for `agents` agents (a margin above the measured
-/// ~22 per agent, plus the launch's own).
-pub fn open_files_needed_over_hosts(agents: u64) -> u64 {
+/// File descriptors `swarm host` needs for `agents` agents (a margin above the measured ~22 per
+/// agent, plus its own).
+pub fn open_files_needed_by_host(agents: u64) -> u64 {
     24 * agents + 256
+}
+
+/// File descriptors a launch over hosts needs for `agents` agents (a margin above what it
+/// holds per agent, plus its own: its Zenoh session, its node, the bridges of the hellos and
+/// reports, the run's files).
+pub fn open_files_needed_over_hosts(agents: u64) -> u64 {
+    4 * agents + 512
 }
 
 /// Raises this process's soft limit on open files (`RLIMIT_NOFILE`) towards `want`: up to the
@@ -48,9 +58,13 @@ mod tests {
     }
 
     #[test]
-    fn the_need_grows_with_the_agents_and_covers_the_measured_cost() {
-        // 2,805 descriptors were open in a launch of 129 agents over 2 hosts.
-        assert!(open_files_needed_over_hosts(129) > 2_805);
-        assert!(open_files_needed_over_hosts(1_025) > 20_000);
+    fn the_needs_grow_with_the_agents_and_1025_agents_fit_a_20000_limit() {
+        // 2,805 descriptors were open in a launch of 129 agents over 2 hosts when it forwarded
+        // every command topic; a host of 256 agents holds as many per agent.
+        assert!(open_files_needed_by_host(129) > 2_805);
+        assert!(open_files_needed_by_host(256) < 20_000);
+        assert!(open_files_needed_over_hosts(1_025) < 20_000);
+        assert!(open_files_needed_over_hosts(2) < 1_024);
+        assert!(open_files_needed_over_hosts(1_025) > open_files_needed_over_hosts(513));
     }
 }

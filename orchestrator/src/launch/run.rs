@@ -92,10 +92,16 @@ pub fn launch_on(
             source: Box::new(source),
         }
     })?;
-    let ports = OrchestratorPorts::open(&node, n).map_err(|source| LaunchError::Port {
+    let port_err = |source| LaunchError::Port {
         run: run.clone(),
         source: Box::new(source),
-    })?;
+    };
+    // Over hosts the commands go out on Zenoh, from the remote run's senders (set below).
+    let mut ports = match hosts {
+        Some(_) => OrchestratorPorts::open_listening(&node, n),
+        None => OrchestratorPorts::open(&node, n),
+    }
+    .map_err(port_err)?;
     // Opened before any agent starts, like the lock-step ports (no query is sent unheard).
     let async_ports =
         match config.asynchronous {
@@ -129,7 +135,10 @@ pub fn launch_on(
     let spawning = Instant::now();
     let mut remote = match hosts {
         Some(plan) => match super::hosts::RemoteRun::start(plan, opts, &config, &node) {
-            Ok(r) => Some(r),
+            Ok(mut r) => {
+                ports.commands = r.take_commands();
+                Some(r)
+            }
             Err(e) => {
                 drop(async_ports);
                 drop(ports);
@@ -175,6 +184,7 @@ pub fn launch_on(
         interrupt,
         logs: &logs,
         async_ports: async_ports.as_ref(),
+        remote: remote.as_ref(),
     };
     let hellos = driver.wait_for_hellos();
     let startup_seconds = spawning.elapsed().as_secs_f64();

@@ -112,6 +112,11 @@ fn agents_memory(marker: &str) -> Vec<(u64, u64)> {
     out
 }
 
+/// How many files process `pid` has open now (0 if it is gone).
+fn open_files(pid: u32) -> usize {
+    std::fs::read_dir(format!("/proc/{pid}/fd")).map_or(0, |d| d.count())
+}
+
 /// Waits until `rounds.jsonl` in `out` has a line (every agent has said hello), or `alive` is
 /// false.
 fn wait_first_update(out: &Path, mut alive: impl FnMut() -> bool) {
@@ -135,11 +140,17 @@ struct Row {
     updates: u64,
     unsafe_updates: u64,
     outcome: String,
+    /// Files the launch has open once every agent is up.
+    launch_files: usize,
+    /// The most files one `swarm host` has open then (0 on one host).
+    host_files: usize,
 }
 
-fn row(s: &Value, mem: &[(u64, u64)]) -> Row {
+fn row(s: &Value, mem: &[(u64, u64)], files: (usize, usize)) -> Row {
     let k = mem.len().max(1) as f64;
     Row {
+        launch_files: files.0,
+        host_files: files.1,
         startup_s: s["startup_seconds"].as_f64().unwrap_or(f64::NAN),
         rss_mb: mem.iter().map(|m| m.0).sum::<u64>() as f64 / k / 1024.0,
         pss_mb: mem.iter().map(|m| m.1).sum::<u64>() as f64 / k / 1024.0,
@@ -191,10 +202,11 @@ fn one_host(hosts: &Hosts, dir: &Path, a: &Args, i: usize) -> Result<Row, BoxErr
     wait_first_update(&out, || !l.exited());
     let marker = out.display().to_string();
     let mem = agents_memory(&marker);
+    let files = (open_files(l.pid()), 0);
     let exit = l.wait(LIMIT);
     let s = read_summary(&out, "one host", &exit)?;
     check(&s, a.updates, "one host", &exit.stderr)?;
-    Ok(row(&s, &mem))
+    Ok(row(&s, &mem, files))
 }
 
 /// `n` followers over `k` hosts.
@@ -222,11 +234,17 @@ fn over_hosts(
     // The hosts' agents read `<harness>/h<h>-runs/<run>/agent-config.json`.
     let marker = format!("{}/h", hosts.path().display());
     let mem = agents_memory(&marker);
+    let host_files = served
+        .iter()
+        .map(|h| open_files(h.pid()))
+        .max()
+        .unwrap_or(0);
+    let files = (open_files(l.pid()), host_files);
     let exit = l.wait(LIMIT);
     drop(served);
     let s = read_summary(&out, "over hosts", &exit)?;
     check(&s, a.updates, "over hosts", &exit.stderr)?;
-    Ok(row(&s, &mem))
+    Ok(row(&s, &mem, files))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -249,6 +267,8 @@ fn med(rows: &[Row]) -> Row {
             .map(|r| r.outcome.as_str())
             .collect::<Vec<_>>()
             .join(","),
+        launch_files: rows.iter().map(|r| r.launch_files).max().unwrap_or(0),
+        host_files: rows.iter().map(|r| r.host_files).max().unwrap_or(0),
     }
 }
 
@@ -272,11 +292,11 @@ fn bench(a: &Args) -> Result<(), BoxError> {
         a.runs
     );
     println!(
-        "| run | followers | agent processes (sampled) | start-up (s) | RSS per agent (MB) | PSS per agent (MB) | updates/s | safety violations | outcome |"
+        "| run | followers | agent processes (sampled) | start-up (s) | RSS per agent (MB) | PSS per agent (MB) | updates/s | safety violations | outcome | open files: launch / busiest `swarm host` |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|");
     println!(
-        "| one host (baseline) | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} | {} |",
+        "| one host (baseline) | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} | {} | {} / – |",
         a.base_n,
         a.base_n + 1,
         b.sampled,
@@ -285,10 +305,11 @@ fn bench(a: &Args) -> Result<(), BoxError> {
         b.pss_mb,
         b.rate,
         b.unsafe_updates,
-        b.outcome
+        b.outcome,
+        b.launch_files
     );
     println!(
-        "| {} hosts | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} | {} |",
+        "| {} hosts | {} | {} ({}) | {:.2} | {:.1} | {:.2} | {:.1} | {} | {} | {} / {} |",
         a.hosts,
         a.n,
         a.n + 1,
@@ -298,10 +319,12 @@ fn bench(a: &Args) -> Result<(), BoxError> {
         m.pss_mb,
         m.rate,
         m.unsafe_updates,
-        m.outcome
+        m.outcome,
+        m.launch_files,
+        m.host_files
     );
     println!(
-        "| ratio ({} hosts / one host) | {:.1}× | | {:.2}× | {:.2}× | {:.2}× | {:.2}× | | |",
+        "| ratio ({} hosts / one host) | {:.1}× | | {:.2}× | {:.2}× | {:.2}× | {:.2}× | | | |",
         a.hosts,
         a.n as f64 / a.base_n as f64,
         m.startup_s / b.startup_s,

@@ -140,6 +140,7 @@ impl Args {
             password: self.kv.get("password").and_then(|v| v.last().cloned()),
             dictionary_file: self.kv.get("dict").and_then(|v| v.last().map(Into::into)),
             multicast: false,
+            lease_ms: None,
         }
     }
 }
