@@ -250,6 +250,13 @@ fn a_host_whose_link_goes_down_mid_run_ends_the_run_and_is_reported_lost() {
         host_entry(&s, "h1")["reason"]
     );
     assert_lost(&s, "h1", &LOST);
+    assert_eq!(s["outcome"], "agent-crashed", "{s:#}");
+    assert!(
+        s["message"]
+            .as_str()
+            .is_some_and(|m| m.starts_with("host h1 was lost during round")),
+        "{s:#}"
+    );
     assert_rounds_intact(&t.out, &s);
     assert!(exit.status.code().is_some(), "{exit:?}");
     // The cut host notices the launch is gone (its Zenoh lease runs out), stops its agents
@@ -407,6 +414,9 @@ fn a_remote_agent_killed_mid_run_ends_the_run_naming_host_and_agent() {
                 && e["status"].as_str().is_some_and(|x| x.contains("SIGKILL"))),
         "{s:#}"
     );
+    // The driver ended the run on the host's report, naming the agent as on one host.
+    assert_eq!(s["outcome"], "agent-crashed", "{s:#}");
+    assert_eq!(s["failed_agent"].as_u64(), Some(id), "{s:#}");
     let message = s["message"].as_str().unwrap_or("");
     assert!(
         message.contains(&format!("host h1: agent {id}")),

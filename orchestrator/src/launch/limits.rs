@@ -1,18 +1,18 @@
-//! The open-file limits a run over hosts needs. A `swarm host` holds about 22 file descriptors
-//! per agent it runs (each agent's command topic: its own iceoryx2 node for the thread-safe
+//! The open-file limits a run over hosts needs. A `swarm host` holds about 28 file descriptors
+//! per agent it runs (1,853 for 65 agents) (each agent's command topic: its own iceoryx2 node for the thread-safe
 //! publisher of the forwarding from Zenoh, the shared memory of its ports, the stop publisher);
-//! 256 agents need about 6,000, more than a common default soft limit of 1,024, where iceoryx2
+//! 256 agents need about 7,300, more than a common default soft limit of 1,024, where iceoryx2
 //! fails mid-set-up with a bare `NodeListFailure::InternalError`. The launch sends every
-//! agent's commands on Zenoh itself and holds only a few descriptors per agent (measured by
-//! `benchmarks/scale_hosts.sh`, README "The `async` schedule across hosts"): it used to hold
-//! ~22 as well, with an iceoryx2 topic and a forwarding thread per agent, so 1,025 agents did
+//! agent's commands on Zenoh itself and holds few descriptors per agent (100 in all for 129
+//! agents over 2 hosts, measured by `benchmarks/scale_hosts.sh`, README "The `async` schedule
+//! across hosts"): it used to hold ~22 per agent, with an iceoryx2 topic and a forwarding thread per agent, so 1,025 agents did
 //! not fit this machine's limit of 20,000. Both raise their limit first; the launch refuses
 //! with the numbers when it cannot.
 
-/// File descriptors `swarm host` needs for `agents` agents (a margin above the measured ~22 per
+/// File descriptors `swarm host` needs for `agents` agents (a margin above the measured ~28 per
 /// agent, plus its own).
 pub fn open_files_needed_by_host(agents: u64) -> u64 {
-    24 * agents + 256
+    32 * agents + 256
 }
 
 /// File descriptors a launch over hosts needs for `agents` agents (a margin above what it
@@ -59,9 +59,10 @@ mod tests {
 
     #[test]
     fn the_needs_grow_with_the_agents_and_1025_agents_fit_a_20000_limit() {
-        // 2,805 descriptors were open in a launch of 129 agents over 2 hosts when it forwarded
-        // every command topic; a host of 256 agents holds as many per agent.
-        assert!(open_files_needed_by_host(129) > 2_805);
+        // A host of 65 agents held 1,853 descriptors; a launch of 129 agents over 2 hosts
+        // 100 (2,805 when it forwarded every command topic itself).
+        assert!(open_files_needed_by_host(65) > 1_853);
+        assert!(open_files_needed_over_hosts(129) > 100);
         assert!(open_files_needed_by_host(256) < 20_000);
         assert!(open_files_needed_over_hosts(1_025) < 20_000);
         assert!(open_files_needed_over_hosts(2) < 1_024);
