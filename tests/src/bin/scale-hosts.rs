@@ -242,9 +242,47 @@ fn over_hosts(
     let files = (open_files(l.pid()), host_files);
     let exit = l.wait(LIMIT);
     drop(served);
-    let s = read_summary(&out, "over hosts", &exit)?;
-    check(&s, a.updates, "over hosts", &exit.stderr)?;
-    Ok(row(&s, &mem, files))
+    let checked = read_summary(&out, "over hosts", &exit)
+        .and_then(|s| check(&s, a.updates, "over hosts", &exit.stderr).map(|()| s));
+    match checked {
+        Ok(s) => Ok(row(&s, &mem, files)),
+        // The harness's folder goes with it: keep the agents' logs of a failed run.
+        Err(e) => Err(format!(
+            "{e}\n(open files once every agent was up: the launch {}, the busiest swarm host {}; \
+             logs kept in {})",
+            files.0,
+            files.1,
+            keep_logs(hosts, a.hosts, &out)
+        )
+        .into()),
+    }
+}
+
+/// Copies the launch's folder (`summary.json`, `rounds.jsonl`, its logs) and every host's
+/// run folders (agent logs) to a folder outside the harness, and returns its path.
+fn keep_logs(hosts: &Hosts, k: usize, out: &Path) -> String {
+    let keep = std::env::temp_dir().join(format!("scale-hosts-logs-{}", std::process::id()));
+    if let Err(e) = std::fs::create_dir_all(&keep) {
+        eprintln!("scale-hosts: cannot make {}: {e}", keep.display());
+    }
+    let mut copy = vec![(out.to_path_buf(), keep.join("launch"))];
+    for h in 0..k {
+        copy.push((
+            hosts.path().join(format!("h{h}-runs")),
+            keep.join(format!("h{h}-runs")),
+        ));
+    }
+    for (from, to) in copy {
+        if let Err(e) = std::process::Command::new("cp")
+            .arg("-r")
+            .arg(&from)
+            .arg(&to)
+            .status()
+        {
+            eprintln!("scale-hosts: cannot copy {}: {e}", from.display());
+        }
+    }
+    keep.display().to_string()
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
