@@ -438,7 +438,7 @@ fn remote_end(fault: super::hosts::RemoteFault, round: u64) -> LoopEnd {
             e
         }
         // The summary's message goes on with the host's agents and why it was lost.
-        RemoteFault::HostLost { host, .. } => LoopEnd::new(
+        RemoteFault::HostLost { host } => LoopEnd::new(
             RunOutcome::AgentCrashed,
             format!("host {host} was lost during round {round}"),
         ),

@@ -507,12 +507,11 @@ pub enum RemoteFault {
         /// Its exit status, described by its host.
         status: String,
     },
-    /// A host's liveliness token dropped.
+    /// A host's liveliness token dropped (its agents and the reason go into the summary's
+    /// message at the stop, [`RemoteRun::annotate`]).
     HostLost {
         /// The host.
         host: String,
-        /// Its agents.
-        agents: Vec<u32>,
     },
 }
 
@@ -890,15 +889,8 @@ impl RemoteRun {
                 status: e.status,
             });
         }
-        let name = self.lost.lock().ok().and_then(|l| l.first().cloned())?;
-        let agents = self
-            .plan
-            .hosts
-            .iter()
-            .find(|h| h.name == name)
-            .map(|h| h.agents.clone())
-            .unwrap_or_default();
-        Some(RemoteFault::HostLost { host: name, agents })
+        let host = self.lost.lock().ok().and_then(|l| l.first().cloned())?;
+        Some(RemoteFault::HostLost { host })
     }
 
     /// The agents' command senders (Zenoh publishers, counted), once: the launch's
