@@ -205,23 +205,37 @@ fn an_agent_killed_mid_run_in_async_mode_ends_the_run_cleanly_naming_it() {
 #[test]
 fn an_agent_that_ignores_its_lock_is_caught_by_the_online_mutual_exclusion_monitor() {
     // Agent 3 grants lock requests while its own gossip's motion is in flight, so it takes part
-    // in two gossips at once; the orchestrator ends the run with an error naming it.
-    let l = launch(
-        "asynclock",
-        &scenario(6, 8.0, 0.0),
-        &["--fault", "3:ignore-lock", "--rounds", "100000"],
-    );
-    let s = l.summary();
-    assert_eq!(s["outcome"], "error", "{s:#}");
-    let msg = s["message"].as_str().expect("message");
-    assert!(
-        msg.contains("agent 3 took part in two gossips at once"),
-        "{msg}"
-    );
-    assert_eq!(l.out.status.code(), Some(2));
-    // What was recorded before is still consistent.
-    assert_no_agent_in_two_gossips(&l.rounds());
-    assert_clean(&l, &s);
+    // in two gossips at once; the orchestrator ends the run with an error naming it. Whether
+    // agent 2 asks while that motion is in flight is up to thread timing (at 5 m/s a motion
+    // lasts about a second; once the swarm has converged motions take no time and the fault
+    // cannot show), so a run that converges first is run again with the next seed, up to five
+    // times, each ending by itself (no `--rounds`: convergence ends it). A converged run must
+    // still have recorded no overlap (the offline check below).
+    let mut outcomes = Vec::new();
+    for seed in 21..26 {
+        let text = Scenario::line("async", seed, 6)
+            .perception("model = \"contract\"\ndelay_ms = 0")
+            .extra("schedule = \"async\"\ntick_hz = 16")
+            .toml();
+        let l = launch("asynclock", &text, &["--fault", "3:ignore-lock"]);
+        let s = l.summary();
+        assert_no_agent_in_two_gossips(&l.rounds());
+        assert_clean(&l, &s);
+        if s["outcome"] == "converged" {
+            assert!(l.out.status.success(), "{s:#}");
+            outcomes.push(format!("seed {seed}: converged before the fault showed"));
+            continue;
+        }
+        assert_eq!(s["outcome"], "error", "seed {seed}: {s:#}");
+        let msg = s["message"].as_str().expect("message");
+        assert!(
+            msg.contains("agent 3 took part in two gossips at once"),
+            "{msg}"
+        );
+        assert_eq!(l.out.status.code(), Some(2));
+        return;
+    }
+    panic!("the fault never showed: {outcomes:?}");
 }
 
 #[test]
