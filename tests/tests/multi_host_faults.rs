@@ -241,6 +241,9 @@ fn a_host_whose_link_goes_down_mid_run_ends_the_run_and_is_reported_lost() {
     let exit = launch.wait(LIMIT);
     let took = fault.elapsed();
     eprintln!("link cut: the launch ended {took:?} after the cut");
+    for line in exit.stderr.lines().filter(|l| l.contains("WARN")) {
+        eprintln!("link cut: the launch warned: {line}");
+    }
     assert_within_deadline(took, "a cut link");
     let s = summary(&t.out);
     eprintln!(

@@ -546,6 +546,9 @@ impl std::fmt::Debug for RemoteRun {
     }
 }
 
+/// How long a host whose liveliness token dropped has to answer a ping to count as alive.
+const LOST_CONFIRM: Duration = Duration::from_millis(500);
+
 fn get_json<T: serde::de::DeserializeOwned>(
     session: &zenoh::Session,
     key: &str,
@@ -755,29 +758,61 @@ impl RemoteRun {
             .map_err(declare("the launch's liveliness token"))?;
         let lost = Arc::new(Mutex::new(Vec::<String>::new()));
         let exits = Arc::new(Mutex::new(Vec::<Event>::new()));
-        let watch_lost = {
+        // A dropped token is confirmed before the host counts as lost: a host also drops it
+        // when it ends the run after the stop request, and that Delete can overtake its answer
+        // to the stop (the stop below then took a host that stopped for lost: the flaky
+        // multi_host_faults run of b38b31a). A host that still answers a ping is not lost. The
+        // confirmation thread ends when the subscriber's callback (the sender) is dropped.
+        let (dropped, confirm) = std::sync::mpsc::channel::<String>();
+        {
             let lost = lost.clone();
-            session
-                .liveliness()
-                .declare_subscriber(control::host_tokens(run.as_str()))
-                .callback(move |sample| {
-                    if sample.kind() == zenoh::sample::SampleKind::Delete {
-                        let name = sample
-                            .key_expr()
-                            .as_str()
-                            .rsplit('/')
-                            .next()
-                            .unwrap_or("")
-                            .to_owned();
+            let session = session.clone();
+            std::thread::Builder::new()
+                .name("host-lost".into())
+                .spawn(move || {
+                    while let Ok(name) = confirm.recv() {
+                        let alive = get_json::<Pong>(
+                            &session,
+                            &control::ping_key(&name),
+                            None,
+                            LOST_CONFIRM,
+                        )
+                        .is_some();
+                        if alive {
+                            tracing::warn!(
+                                host = %name,
+                                "the host's liveliness token dropped but it still answers: not lost"
+                            );
+                            continue;
+                        }
                         tracing::warn!(host = %name, "host lost");
                         if let Ok(mut l) = lost.lock() {
                             l.push(name);
                         }
                     }
                 })
-                .wait()
-                .map_err(declare("the hosts' liveliness subscriber"))?
-        };
+                .map_err(|e| HostsError::Declare {
+                    what: "the host-lost confirmation thread".into(),
+                    source: Box::new(e),
+                })?;
+        }
+        let watch_lost = session
+            .liveliness()
+            .declare_subscriber(control::host_tokens(run.as_str()))
+            .callback(move |sample| {
+                if sample.kind() == zenoh::sample::SampleKind::Delete {
+                    let name = sample
+                        .key_expr()
+                        .as_str()
+                        .rsplit('/')
+                        .next()
+                        .unwrap_or("")
+                        .to_owned();
+                    let _ = dropped.send(name);
+                }
+            })
+            .wait()
+            .map_err(declare("the hosts' liveliness subscriber"))?;
         let watch_exits = {
             let exits = exits.clone();
             session
