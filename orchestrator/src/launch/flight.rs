@@ -125,7 +125,7 @@ impl FlightWorld {
     }
 
     /// Samples the distances at `t` into the run's and every flying motion's record.
-    fn sample(&mut self, t: f64) {
+    fn sample(&mut self, t: f64) -> Clearance {
         let c = clearance(&self.positions_at(t), &[]);
         merge(&mut self.worst, &c);
         for m in &mut self.motions {
@@ -133,6 +133,7 @@ impl FlightWorld {
                 merge(&mut m.clearance, &c);
             }
         }
+        c
     }
 
     /// Samples the grid up to `now`, then ends the motions whose end has passed (each sampled
@@ -192,8 +193,7 @@ impl FlightWorld {
 
     /// The distances at `t` (an event), also merged into the records.
     pub fn check_at(&mut self, t: f64) -> Clearance {
-        self.sample(t);
-        clearance(&self.positions_at(t), &[])
+        self.sample(t)
     }
 }
 

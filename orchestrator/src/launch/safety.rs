@@ -61,6 +61,9 @@ pub fn min_distance_linear(r0: Vec2, v: Vec2) -> f64 {
 /// Distances between the agents at `start` (positions of agents `0..=N`) over the motion of
 /// `movers` (sorted by agent, at most one entry per agent). Needs at least two agents.
 pub fn clearance(start: &[Vec2], movers: &[MoverPath]) -> Clearance {
+    if movers.is_empty() {
+        return clearance_at(start);
+    }
     let all_straight = movers.iter().all(|m| m.kind == PathKind::Straight);
     if all_straight {
         // Total displacement of every agent at s = 1; positions are linear in s.
@@ -83,6 +86,47 @@ pub fn clearance(start: &[Vec2], movers: &[MoverPath]) -> Clearance {
     } else {
         sampled_clearance(start, movers)
     }
+}
+
+/// The distances between the agents at `q`, standing still: the same [`Clearance`] as the
+/// all-pairs loop of [`clearance`] (the same distances, and among equal smallest distances the
+/// same pair, the first in that loop's order), in `O(N log N)` for a spread-out swarm rather
+/// than `O(N²)`: the closest pair by a sweep over the agents sorted by `x` (a pair further apart
+/// in `x` than the closest distance so far cannot be closer). The flight world of an `async`
+/// run takes one at every position query and every 5 ms of motion, for 1,025 agents.
+pub fn clearance_at(q: &[Vec2]) -> Clearance {
+    let mut c = Clearance::empty();
+    for b in 1..q.len() {
+        let d = norm(q[b] - q[b - 1]);
+        c.consecutive(d, d);
+    }
+    let mut order: Vec<usize> = (0..q.len()).collect();
+    order.sort_by(|&i, &j| q[i].x.total_cmp(&q[j].x).then(i.cmp(&j)));
+    // The best (distance, b, a) so far, b > a: ties go to the smallest (b, a), as in the
+    // all-pairs loop, which keeps the first strictly smaller one in the order (b, a).
+    let mut best: Option<(f64, usize, usize)> = None;
+    for (k, &i) in order.iter().enumerate() {
+        for &j in &order[k + 1..] {
+            if let Some((d, _, _)) = best
+                && q[j].x - q[i].x > d
+            {
+                break;
+            }
+            let (a, b) = (i.min(j), i.max(j));
+            let d = norm(q[b] - q[a]);
+            let better = match best {
+                None => !d.is_nan(),
+                Some((bd, bb, ba)) => d < bd || (d == bd && (b, a) < (bb, ba)),
+            };
+            if better {
+                best = Some((d, b, a));
+            }
+        }
+    }
+    if let Some((d, b, a)) = best {
+        c.any(d, a, b);
+    }
+    c
 }
 
 impl Clearance {
@@ -200,6 +244,61 @@ mod tests {
                 norm(r0 + v * s)
             })
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The all-pairs loop [`clearance_at`] replaces.
+    fn clearance_at_all_pairs(q: &[Vec2]) -> Clearance {
+        let mut c = Clearance::empty();
+        for b in 1..q.len() {
+            for a in 0..b {
+                let d = norm(q[b] - q[a]);
+                if b == a + 1 {
+                    c.consecutive(d, d);
+                }
+                c.any(d, a, b);
+            }
+        }
+        c
+    }
+
+    proptest! {
+        /// The sweep gives the all-pairs loop's clearance bit for bit, the pair included, also
+        /// with ties (points on a coarse grid, repeated points).
+        #[test]
+        fn the_sweep_clearance_equals_the_all_pairs_one(
+            pts in proptest::collection::vec((-20i32..20, -20i32..20), 2..60),
+            scale in prop_oneof![Just(0.5f64), Just(1.0), Just(2.5), Just(0.1)],
+            jitter in proptest::collection::vec(-1e-3f64..1e-3, 60),
+            jittered in any::<bool>(),
+        ) {
+            let q: Vec<Vec2> = pts
+                .iter()
+                .zip(&jitter)
+                .map(|(&(x, y), j)| {
+                    let e = if jittered { *j } else { 0.0 };
+                    v(f64::from(x) * scale + e, f64::from(y) * scale - e)
+                })
+                .collect();
+            let fast = clearance_at(&q);
+            let slow = clearance_at_all_pairs(&q);
+            prop_assert_eq!(fast.min_any.to_bits(), slow.min_any.to_bits());
+            prop_assert_eq!(fast.min_any_pair, slow.min_any_pair);
+            prop_assert_eq!(fast.min_consecutive.to_bits(), slow.min_consecutive.to_bits());
+            prop_assert_eq!(fast.max_consecutive.to_bits(), slow.max_consecutive.to_bits());
+            prop_assert_eq!(clearance(&q, &[]), slow);
+        }
+    }
+
+    #[test]
+    fn a_line_of_1025_agents_has_its_closest_pair_found_by_the_sweep() {
+        // The formation of the 1,024-follower runs: 5 m apart along x, one pair 3 m apart.
+        let mut q: Vec<Vec2> = (0..1025)
+            .map(|k| v(-5.0 * k as f64, 0.1 * (k % 3) as f64))
+            .collect();
+        q[700].x += 2.0;
+        let c = clearance_at(&q);
+        assert_eq!(c, clearance_at_all_pairs(&q));
+        assert_eq!(c.min_any_pair, (699, 700));
     }
 
     #[test]
