@@ -667,7 +667,14 @@ mod tests {
         };
         let topic = Topic::new("test/counter").expect("valid");
         let sub = b.subscriber::<u64>(&topic, qos).expect("subscriber");
-        let wrong = b.subscriber::<u32>(&topic, qos).expect("subscriber");
+        // `wrong` is read only at the end, so it must hold every message sent: a full FIFO
+        // blocks the session's delivery to `sub` as well (under load the first loop below may
+        // send 1 up to 400 times; with a buffer of 64 that stalled the test in CI).
+        let hold_all = Qos {
+            buffer: 1024,
+            ..qos
+        };
+        let wrong = b.subscriber::<u32>(&topic, hold_all).expect("subscriber");
         let publisher = a.publisher::<u64>(&topic, qos).expect("publisher");
         // The subscription travels to `a` asynchronously: send until the first one arrives.
         let deadline = Instant::now() + Duration::from_secs(20);
