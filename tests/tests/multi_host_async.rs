@@ -19,7 +19,9 @@ const LIMIT: Duration = Duration::from_secs(400);
 const CREDENTIAL: &str = "swarm:right-password\n";
 
 /// 16 followers in a line inside the guarantees (`contract` perception, 5 ms capture delay),
-/// `async` at 8 ticks/s; the drones fly at 40 m/s so the run takes seconds of flight.
+/// `async` at 8 ticks/s. The 16-follower run raises the speed to 40 m/s (inside the guarantees
+/// with the skew, as `swarm check` confirms there), so it takes seconds of flight: at the
+/// default 5 m/s it needed 1,600-5,300 updates and 40-120 s.
 fn scenario(followers: usize) -> Scenario {
     Scenario::line("multi-host-async", 31, followers)
         .perception("model = \"contract\"\ndelay_ms = 5.0")
@@ -86,7 +88,11 @@ fn sixteen_async_followers_over_three_hosts_converge_with_every_update_valid() {
     };
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", CREDENTIAL);
-    let scenario = write_file(&dir, "scenario.toml", &scenario(16).toml());
+    let text = scenario(16)
+        .toml()
+        .replace("speed_mps = 5.0", "speed_mps = 40.0");
+    assert!(text.contains("speed_mps = 40.0"), "{text}");
+    let scenario = write_file(&dir, "scenario.toml", &text);
     let check = run(
         &bin("swarm"),
         &["check", scenario.to_str().expect("utf-8"), "--json"],
@@ -138,6 +144,21 @@ fn sixteen_async_followers_over_three_hosts_converge_with_every_update_valid() {
     );
     let lines = rounds(&out);
     assert!(!lines.is_empty());
+    // Diagnostics for a slow run: the updates, the run's flight time and its longest pause.
+    let mut starts: Vec<f64> = lines.iter().map(|l| f(l, "start_s")).collect();
+    starts.sort_by(f64::total_cmp);
+    let pause = starts
+        .windows(2)
+        .map(|w| (w[1] - w[0], w[0]))
+        .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a });
+    eprintln!(
+        "three hosts: {} updates over {:.1} s; longest pause {:.2} s after {:.2} s; wall {} s",
+        lines.len(),
+        starts.last().copied().unwrap_or(0.0),
+        pause.0,
+        pause.1,
+        s["wall_seconds"]
+    );
     // Sequence numbers: each once, and complete (a converged run has no motion in flight).
     let mut seqs: Vec<u64> = lines
         .iter()
