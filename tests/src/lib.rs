@@ -343,6 +343,7 @@ pub struct Scenario {
     name: String,
     seed: u64,
     followers: usize,
+    speed_mps: f64,
     sectors: u32,
     angle_update: String,
     initial: Option<String>,
@@ -362,6 +363,7 @@ impl Scenario {
             name: name.to_owned(),
             seed,
             followers,
+            speed_mps: 5.0,
             sectors: 16,
             angle_update: "shortest-arc".to_owned(),
             initial: None,
@@ -393,6 +395,12 @@ impl Scenario {
             .initial("kind = \"explicit\"\nz_radial = [0, 0]\nz_angular = [1, 7]")
             .perception("model = \"exact\"")
             .max_rounds(max_rounds)
+    }
+
+    /// `[swarm] speed_mps` (5 m/s unless given).
+    pub fn speed_mps(mut self, v: f64) -> Self {
+        self.speed_mps = v;
+        self
     }
 
     /// `[quantizer] sectors` (M).
@@ -452,7 +460,7 @@ seed = {seed}
 [swarm]
 followers = {followers}
 altitude_m = 12.0
-speed_mps = 5.0
+speed_mps = {speed:?}
 
 [quantizer]
 step_radius = 1.25
@@ -472,6 +480,7 @@ heading_deg = 180.0
             name = self.name,
             seed = self.seed,
             followers = self.followers,
+            speed = self.speed_mps,
             sectors = self.sectors,
             update = self.angle_update,
         );

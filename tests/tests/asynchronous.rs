@@ -18,8 +18,8 @@ fn scenario(followers: usize, tick_hz: f64, delay_ms: f64) -> String {
     Scenario::line("async", 21, followers)
         .perception(&format!("model = \"contract\"\ndelay_ms = {delay_ms}"))
         .extra(&format!("schedule = \"async\"\ntick_hz = {tick_hz}"))
+        .speed_mps(40.0)
         .toml()
-        .replace("speed_mps = 5.0", "speed_mps = 40.0")
 }
 
 fn launch(tag: &str, scenario: &str, extra: &[&str]) -> Launched {

@@ -88,11 +88,7 @@ fn sixteen_async_followers_over_three_hosts_converge_with_every_update_valid() {
     };
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", CREDENTIAL);
-    let text = scenario(16)
-        .toml()
-        .replace("speed_mps = 5.0", "speed_mps = 40.0");
-    assert!(text.contains("speed_mps = 40.0"), "{text}");
-    let scenario = write_file(&dir, "scenario.toml", &text);
+    let scenario = write_file(&dir, "scenario.toml", &scenario(16).speed_mps(40.0).toml());
     let check = run(
         &bin("swarm"),
         &["check", scenario.to_str().expect("utf-8"), "--json"],

@@ -70,8 +70,8 @@ fn scenario(n: usize, tick_hz: f64) -> String {
         .max_rounds(100_000_000)
         .round_timeout_ms(60_000)
         .extra(&format!("schedule = \"async\"\ntick_hz = {tick_hz}"))
+        .speed_mps(40.0)
         .toml()
-        .replace("speed_mps = 5.0", "speed_mps = 40.0")
 }
 
 /// (RSS, PSS) in kB of every `agent` process whose command line names `marker`.
