@@ -190,16 +190,38 @@ pub struct ForwardStats {
     pub send_failures: u64,
 }
 
+/// What a forwarding counts as it goes, shared between threads; also for a process that sends
+/// on another transport itself and reports it as a forwarding would ([`ForwardStats`]).
 #[derive(Debug, Default)]
-struct Counters {
+pub struct ForwardCounters {
     messages: AtomicU64,
     bytes: AtomicU64,
     refused: AtomicU64,
     send_failures: AtomicU64,
 }
 
-impl Counters {
-    fn snapshot(&self) -> ForwardStats {
+impl ForwardCounters {
+    /// Counts the outcome of sending one `T` on: a message and its bytes, or a send failure.
+    pub fn sent<T>(&self, outcome: &Result<usize, SendError>) {
+        match outcome {
+            Ok(_) => {
+                self.messages.fetch_add(1, Ordering::Relaxed);
+                self.bytes
+                    .fetch_add(size_of::<T>() as u64, Ordering::Relaxed);
+            }
+            Err(_) => {
+                self.send_failures.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Counts a message the source refused.
+    pub fn refused(&self) {
+        self.refused.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// What has been counted so far.
+    pub fn snapshot(&self) -> ForwardStats {
         ForwardStats {
             messages: self.messages.load(Ordering::Relaxed),
             bytes: self.bytes.load(Ordering::Relaxed),
@@ -228,7 +250,7 @@ impl std::fmt::Debug for Closer {
 pub struct Forwarding {
     topic: String,
     stop: Arc<AtomicBool>,
-    counters: Arc<Counters>,
+    counters: Arc<ForwardCounters>,
     thread: Option<JoinHandle<()>>,
     closer: std::sync::Mutex<Option<Closer>>,
 }
@@ -317,7 +339,7 @@ pub fn forward_to<T: Message>(
         .thread_handle(to_topic)
         .map_err(|e| handle_err("destination")(Box::new(e)))?;
     let stop = Arc::new(AtomicBool::new(false));
-    let counters = Arc::new(Counters::default());
+    let counters = Arc::new(ForwardCounters::default());
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), ForwardError>>(1);
     let thread = {
         let (topic, to_topic, inner) = (topic.clone(), to_topic.clone(), name.clone());
@@ -402,7 +424,7 @@ fn push_forward<T: Message>(
         return Ok(None);
     };
     let sink: SharedSink<T> = Arc::new(std::sync::Mutex::new(Some(sender?)));
-    let counters = Arc::new(Counters::default());
+    let counters = Arc::new(ForwardCounters::default());
     let deliver = {
         let (sink, counters, topic) = (sink.clone(), counters.clone(), name.to_owned());
         move |received: Result<T, ReceiveError>| match received {
@@ -411,21 +433,14 @@ fn push_forward<T: Message>(
                 let Some(sender) = guard.as_ref() else {
                     return; // stopped
                 };
-                match sender.send(&message) {
-                    Ok(_) => {
-                        counters.messages.fetch_add(1, Ordering::Relaxed);
-                        counters
-                            .bytes
-                            .fetch_add(size_of::<T>() as u64, Ordering::Relaxed);
-                    }
-                    Err(e) => {
-                        counters.send_failures.fetch_add(1, Ordering::Relaxed);
-                        log_send(&topic, &e);
-                    }
+                let outcome = sender.send(&message);
+                counters.sent::<T>(&outcome);
+                if let Err(e) = outcome {
+                    log_send(&topic, &e);
                 }
             }
             Err(e) => {
-                counters.refused.fetch_add(1, Ordering::Relaxed);
+                counters.refused();
                 log_receive(&topic, &e);
             }
         }
@@ -464,26 +479,21 @@ fn pump<T: Message, S: Receiver<T>, P: Sender<T>>(
     sub: &S,
     publisher: &P,
     stop: &AtomicBool,
-    counters: &Counters,
+    counters: &ForwardCounters,
     topic: &str,
 ) {
     while !stop.load(Ordering::Relaxed) {
         match sub.recv_timeout(STOP_POLL) {
-            Ok(Some(message)) => match publisher.send(&message) {
-                Ok(_) => {
-                    counters.messages.fetch_add(1, Ordering::Relaxed);
-                    counters
-                        .bytes
-                        .fetch_add(size_of::<T>() as u64, Ordering::Relaxed);
-                }
-                Err(e) => {
-                    counters.send_failures.fetch_add(1, Ordering::Relaxed);
+            Ok(Some(message)) => {
+                let outcome = publisher.send(&message);
+                counters.sent::<T>(&outcome);
+                if let Err(e) = outcome {
                     log_send(topic, &e);
                 }
-            },
+            }
             Ok(None) => {}
             Err(e) => {
-                counters.refused.fetch_add(1, Ordering::Relaxed);
+                counters.refused();
                 log_receive(topic, &e);
                 // A transport whose receive fails at once (not a bad message) would spin.
                 std::thread::sleep(Duration::from_millis(1));

@@ -25,12 +25,11 @@ use super::config::AgentConfig;
 use super::options::LaunchOptions;
 use super::summary::AgentEnd;
 use crate::host::control::{self, Answer, ClockReply, Event, Files, LaunchRequest, Pong};
-use broker_free_ipc::bridge::{self, Forwarding};
+use broker_free_ipc::bridge::{self, ForwardCounters, Forwarding};
 use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport};
 use broker_free_ipc::{Node, SendError, Sender};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarm_protocol::agent_to_agent::{FeatureChunk, GossipExchange};
@@ -445,6 +444,15 @@ pub enum HostsError {
         #[source]
         source: broker_free_ipc::PortOpenError,
     },
+    /// A thread of the launch could not be started.
+    #[error("cannot start the launch's {what} thread: {source}")]
+    Thread {
+        /// What the thread does.
+        what: &'static str,
+        /// The operating system's reason.
+        #[source]
+        source: std::io::Error,
+    },
     /// A Zenoh declaration failed.
     #[error("zenoh: cannot declare {what}: {source}")]
     Declare {
@@ -471,26 +479,28 @@ pub struct Relayed {
     pub send_failures: u64,
 }
 
-/// What the launch's command senders sent over Zenoh.
-#[derive(Debug, Default)]
-struct SentCounters {
-    messages: AtomicU64,
-    failures: AtomicU64,
+impl Relayed {
+    fn new(topic: String, st: bridge::ForwardStats) -> Self {
+        Self {
+            topic,
+            messages: st.messages,
+            bytes: st.bytes,
+            refused: st.refused,
+            send_failures: st.send_failures,
+        }
+    }
 }
 
 /// A command sender that counts what it sent, for `summary.json`'s `bridges`.
 struct Counted {
     inner: CommandSender,
-    sent: Arc<SentCounters>,
+    sent: Arc<ForwardCounters>,
 }
 
 impl Sender<Command> for Counted {
     fn send(&self, message: &Command) -> Result<usize, SendError> {
         let r = self.inner.send(message);
-        match &r {
-            Ok(_) => self.sent.messages.fetch_add(1, Ordering::Relaxed),
-            Err(_) => self.sent.failures.fetch_add(1, Ordering::Relaxed),
-        };
+        self.sent.sent::<Command>(&r);
         r
     }
 }
@@ -522,7 +532,7 @@ pub struct RemoteRun {
     run: String,
     forwardings: Vec<Forwarding>,
     commands: Option<Vec<CommandSender>>,
-    sent: Arc<SentCounters>,
+    sent: Arc<ForwardCounters>,
     started: Vec<bool>,
     pids: Vec<(u32, u32)>,
     lost: Arc<Mutex<Vec<String>>>,
@@ -681,7 +691,7 @@ impl RemoteRun {
         // Every agent's commands go onto Zenoh from the launch itself: an iceoryx2 topic and a
         // forwarding thread per agent would cost ~20 open files each (1,025 agents would not fit
         // a 20,000 limit).
-        let sent = Arc::new(SentCounters::default());
+        let sent = Arc::new(ForwardCounters::default());
         let commands = swarm_protocol::ports::command_senders(&zenoh, n)
             .map_err(|source| HostsError::Commands { source })?
             .into_iter()
@@ -791,9 +801,9 @@ impl RemoteRun {
                         }
                     }
                 })
-                .map_err(|e| HostsError::Declare {
-                    what: "the host-lost confirmation thread".into(),
-                    source: Box::new(e),
+                .map_err(|source| HostsError::Thread {
+                    what: "host-lost confirmation",
+                    source,
                 })?;
         }
         let watch_lost = session
@@ -1066,23 +1076,14 @@ impl RemoteRun {
                 fetch_problems,
             });
         }
-        self.relayed.push(Relayed {
-            topic: "o2a/command/agent-* (sent on zenoh by the launch)".into(),
-            messages: self.sent.messages.load(Ordering::Relaxed),
-            bytes: self.sent.messages.load(Ordering::Relaxed) * size_of::<Command>() as u64,
-            refused: 0,
-            send_failures: self.sent.failures.load(Ordering::Relaxed),
-        });
+        self.relayed.push(Relayed::new(
+            "o2a/command/agent-* (sent on zenoh by the launch)".into(),
+            self.sent.snapshot(),
+        ));
         for f in self.forwardings.drain(..) {
             let topic = f.topic().to_owned();
             match f.stop() {
-                Ok(st) => self.relayed.push(Relayed {
-                    topic,
-                    messages: st.messages,
-                    bytes: st.bytes,
-                    refused: st.refused,
-                    send_failures: st.send_failures,
-                }),
+                Ok(st) => self.relayed.push(Relayed::new(topic, st)),
                 Err(e) => tracing::warn!(error = %e, "a bridge of the launch did not stop"),
             }
         }

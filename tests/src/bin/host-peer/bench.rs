@@ -12,9 +12,22 @@ use crate::{Args, BoxError};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The paths `--only` may name, in the order they run.
+const PATHS: [&str; 5] = ["iceoryx2", "raw", "transport", "bridge", "pumped"];
+
+/// The median of `v`, `None` for a path that did not run.
+fn median(mut v: Vec<f64>) -> Option<f64> {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    v.get(v.len() / 2).copied()
+}
+
+/// A cell of the table: `-` for a path that did not run.
+fn cell(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "-".to_owned(), |v| format!("{v:.digits$}"))
+}
+
+fn ratio(a: Option<f64>, b: Option<f64>) -> String {
+    cell(a.zip(b).map(|(a, b)| a / b), 2)
 }
 
 fn parse_median(line: &str) -> Result<f64, BoxError> {
@@ -271,6 +284,14 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     if runs == 0 || count == 0 {
         return Err("--runs and --count must be at least 1".into());
     }
+    let only: Vec<String> = match args.get::<String>("only", Some(String::new()))? {
+        o if o.is_empty() => PATHS.iter().map(|p| (*p).to_owned()).collect(),
+        o => o.split(',').map(|p| p.trim().to_owned()).collect(),
+    };
+    if let Some(bad) = only.iter().find(|p| !PATHS.contains(&p.as_str())) {
+        return Err(format!("--only {bad:?}: expected a comma-separated list of {PATHS:?}").into());
+    }
+    let want = |path: &str| only.iter().any(|p| p == path);
     let hosts = Hosts::new(2).map_err(|e| format!("cannot make two hosts: {e}"))?;
     let me = std::env::current_exe()?;
     let mut port = 7400u16;
@@ -279,49 +300,60 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         let (mut raw, mut direct, mut ours) = (Vec::new(), Vec::new(), Vec::new());
         let (mut local, mut pumped) = (Vec::new(), Vec::new());
         for r in 0..runs {
-            local.push(iceoryx2_once(
-                &hosts,
-                &me,
-                &format!("benchl-{delay}-{r}-{}", std::process::id()),
-                count,
-            )?);
-            raw.push(raw_once(&hosts, &me, port, delay, count)?);
-            direct.push(transport_once(
-                &hosts,
-                &me,
-                &format!("benchz-{delay}-{r}-{}", std::process::id()),
-                port + 2,
-                delay,
-                count,
-            )?);
-            ours.push(bridge_once(
-                &hosts,
-                &me,
-                &format!("bench-{delay}-{r}-{}", std::process::id()),
-                port + 1,
-                delay,
-                count,
-                false,
-            )?);
-            pumped.push(bridge_once(
-                &hosts,
-                &me,
-                &format!("benchp-{delay}-{r}-{}", std::process::id()),
-                port + 3,
-                delay,
-                count,
-                true,
-            )?);
+            if want("iceoryx2") {
+                local.push(iceoryx2_once(
+                    &hosts,
+                    &me,
+                    &format!("benchl-{delay}-{r}-{}", std::process::id()),
+                    count,
+                )?);
+            }
+            if want("raw") {
+                raw.push(raw_once(&hosts, &me, port, delay, count)?);
+            }
+            if want("transport") {
+                direct.push(transport_once(
+                    &hosts,
+                    &me,
+                    &format!("benchz-{delay}-{r}-{}", std::process::id()),
+                    port + 2,
+                    delay,
+                    count,
+                )?);
+            }
+            if want("bridge") {
+                ours.push(bridge_once(
+                    &hosts,
+                    &me,
+                    &format!("bench-{delay}-{r}-{}", std::process::id()),
+                    port + 1,
+                    delay,
+                    count,
+                    false,
+                )?);
+            }
+            if want("pumped") {
+                pumped.push(bridge_once(
+                    &hosts,
+                    &me,
+                    &format!("benchp-{delay}-{r}-{}", std::process::id()),
+                    port + 3,
+                    delay,
+                    count,
+                    true,
+                )?);
+            }
             port += 4;
+            let last = |v: &Vec<f64>| cell(v.last().copied(), 1);
             eprintln!(
-                "delay {delay} ms, run {}: raw {:.1} µs, transport {:.1} µs, bridge {:.1} µs, \
-                 bridge with pumped imports {:.1} µs, iceoryx2 on one host {:.1} µs",
+                "delay {delay} ms, run {}: raw {} µs, transport {} µs, bridge {} µs, bridge with \
+                 pumped imports {} µs, iceoryx2 on one host {} µs",
                 r + 1,
-                raw[r],
-                direct[r],
-                ours[r],
-                pumped[r],
-                local[r]
+                last(&raw),
+                last(&direct),
+                last(&ours),
+                last(&pumped),
+                last(&local)
             );
         }
         rows.push((
@@ -352,11 +384,15 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
             format!("relay, {delay} ms each way")
         };
         println!(
-            "| {link} | {raw:.1} | {direct:.1} | {ours:.1} | {:.2} | {:.2} | {pumped:.1} | {:.2} \
-             | {local:.1} |",
-            direct / raw,
-            ours / raw,
-            pumped / raw
+            "| {link} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            cell(raw, 1),
+            cell(direct, 1),
+            cell(ours, 1),
+            ratio(direct, raw),
+            ratio(ours, raw),
+            cell(pumped, 1),
+            ratio(pumped, raw),
+            cell(local, 1)
         );
     }
     Ok(())

@@ -11,7 +11,7 @@
 //! host-peer ping   --run R --out T --in T2 --count N [--warmup W] [--listen EP | --connect EP]..
 //! host-peer zecho  [--listen EP].. [--connect EP].. --in KEY --out KEY2
 //! host-peer zping  [--listen EP].. [--connect EP].. --out KEY --in KEY2 --count N [--warmup W]
-//! host-peer bench  [--runs R] [--count N] [--delays-ms 0,1,5]
+//! host-peer bench  [--runs R] [--count N] [--delays-ms 0,1,5] [--only iceoryx2,raw,transport,bridge,pumped]
 //! host-peer vision-bytes [--runs R] [--rounds N] [--followers F] [--seed S]
 //! host-peer rounds [--runs R] [--rounds N] [--followers F] [--delays-ms 0,1,5] [--bin-dir D]
 //! ```
