@@ -435,6 +435,21 @@ impl Hosts {
         env: &[(&str, &str)],
         extra: &[&str],
     ) -> HostChild {
+        self.start_swarm_host_of(&crate::bin("swarm"), h, credentials, limit, env, extra)
+    }
+
+    /// [`Hosts::start_swarm_host_with`] for the `swarm` binary at `swarm` (a benchmark's
+    /// `--bin-dir`): `swarm host --listen tcp/<addr>:7447 --name h<h> --credentials
+    /// CREDENTIALS --folder <harness>/h<h>-runs EXTRA...` on host `h`, once it is listening.
+    pub fn start_swarm_host_of(
+        &self,
+        swarm: &Path,
+        h: usize,
+        credentials: &Path,
+        limit: Duration,
+        env: &[(&str, &str)],
+        extra: &[&str],
+    ) -> HostChild {
         let folder = self.path().join(format!("h{h}-runs"));
         let listen = format!("tcp/{}:7447", self.addr(h));
         let name = format!("h{h}");
@@ -452,7 +467,7 @@ impl Hosts {
             &folder,
         ];
         args.extend_from_slice(extra);
-        let mut child = self.spawn_env(h, &crate::bin("swarm"), &args, env);
+        let mut child = self.spawn_env(h, swarm, &args, env);
         child.wait_line("listening", limit);
         child
     }

@@ -57,34 +57,6 @@ fn bin_dir(args: &Args) -> Result<PathBuf, BoxError> {
     Ok(std::fs::canonicalize(&dir)?)
 }
 
-fn swarm_host(hosts: &Hosts, swarm: &Path, h: usize, creds: &Path) -> HostChild {
-    let listen = format!("tcp/{}:7447", hosts.addr(h));
-    let name = format!("h{h}");
-    let folder = hosts
-        .path()
-        .join(format!("h{h}-runs"))
-        .display()
-        .to_string();
-    let creds = creds.display().to_string();
-    let mut child = hosts.spawn(
-        h,
-        swarm,
-        &[
-            "host",
-            "--listen",
-            &listen,
-            "--name",
-            &name,
-            "--credentials",
-            &creds,
-            "--folder",
-            &folder,
-        ],
-    );
-    child.wait_line("listening", LIMIT);
-    child
-}
-
 /// One `swarm launch` on host 0 of `rounds` rounds; its rounds per second, after checking it
 /// ran all of them.
 fn launch(
@@ -158,7 +130,7 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         &Scenario::endless("hosts-rounds", followers, "exact").toml(),
     );
     let mut served: Vec<HostChild> = (0..2)
-        .map(|h| swarm_host(&hosts, &swarm, h, &creds))
+        .map(|h| hosts.start_swarm_host_of(&swarm, h, &creds, LIMIT, &[], &[]))
         .collect();
     let mut rows = Vec::new();
     for (i, &delay) in delays.iter().enumerate() {
