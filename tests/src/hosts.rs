@@ -340,7 +340,26 @@ impl Hosts {
         to: SocketAddr,
         delay: Duration,
     ) -> SocketAddr {
-        let relay = self.in_host(h, move || Relay::start(listen, to, delay));
+        self.relay_tapped(h, listen, to, delay, None)
+    }
+
+    /// [`Hosts::relay`] without delay that also keeps a copy of every byte it forwards, in
+    /// both directions: what a wiretap on the link between the hosts would see.
+    pub fn tap(&self, h: usize, listen: SocketAddr, to: SocketAddr) -> (SocketAddr, Tap) {
+        let tap = Tap::default();
+        let addr = self.relay_tapped(h, listen, to, Duration::ZERO, Some(tap.clone()));
+        (addr, tap)
+    }
+
+    fn relay_tapped(
+        &self,
+        h: usize,
+        listen: SocketAddr,
+        to: SocketAddr,
+        delay: Duration,
+        tap: Option<Tap>,
+    ) -> SocketAddr {
+        let relay = self.in_host(h, move || Relay::start_tapped(listen, to, delay, tap));
         let relay = relay.unwrap_or_else(|e| panic!("relay on host {h} at {listen}: {e}"));
         let addr = relay.addr;
         self.relays
@@ -450,8 +469,36 @@ impl Hosts {
         env: &[(&str, &str)],
         extra: &[&str],
     ) -> HostChild {
+        self.start_swarm_host_listening(swarm, "tcp", h, credentials, limit, env, extra)
+    }
+
+    /// [`Hosts::start_swarm_host`] listening on `tls/<addr>:7447` with the `swarm host`
+    /// arguments `tls` (`--tls-ca`, `--tls-cert`, `--tls-key`; see [`crate::tls::host_args`]).
+    pub fn start_swarm_host_tls(
+        &self,
+        h: usize,
+        credentials: &Path,
+        limit: Duration,
+        tls: &[String],
+    ) -> HostChild {
+        let tls: Vec<&str> = tls.iter().map(String::as_str).collect();
+        let swarm = crate::bin("swarm");
+        self.start_swarm_host_listening(&swarm, "tls", h, credentials, limit, &[], &tls)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn start_swarm_host_listening(
+        &self,
+        swarm: &Path,
+        protocol: &str,
+        h: usize,
+        credentials: &Path,
+        limit: Duration,
+        env: &[(&str, &str)],
+        extra: &[&str],
+    ) -> HostChild {
         let folder = self.path().join(format!("h{h}-runs"));
-        let listen = format!("tcp/{}:7447", self.addr(h));
+        let listen = format!("{protocol}/{}:7447", self.addr(h));
         let name = format!("h{h}");
         let creds = credentials.display().to_string();
         let folder = folder.display().to_string();
@@ -668,6 +715,24 @@ impl Drop for Hosts {
     }
 }
 
+/// The bytes a tapped relay forwarded ([`Hosts::tap`]), both directions in arrival order.
+#[derive(Debug, Clone, Default)]
+pub struct Tap(Arc<Mutex<Vec<u8>>>);
+
+impl Tap {
+    /// A copy of what passed so far.
+    pub fn bytes(&self) -> Vec<u8> {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    fn record(&self, chunk: &[u8]) {
+        self.0
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .extend_from_slice(chunk);
+    }
+}
+
 /// A TCP relay with a fixed delay per direction (see [`Hosts::relay`]).
 #[derive(Debug)]
 pub struct Relay {
@@ -681,6 +746,16 @@ pub struct Relay {
 impl Relay {
     /// Listens on `listen` (in the calling thread's network namespace) and forwards to `to`.
     pub fn start(listen: SocketAddr, to: SocketAddr, delay: Duration) -> std::io::Result<Self> {
+        Self::start_tapped(listen, to, delay, None)
+    }
+
+    /// [`Relay::start`] that copies every forwarded byte into `tap` too.
+    pub fn start_tapped(
+        listen: SocketAddr,
+        to: SocketAddr,
+        delay: Duration,
+        tap: Option<Tap>,
+    ) -> std::io::Result<Self> {
         let listener = TcpListener::bind(listen)?;
         listener.set_nonblocking(true)?;
         let addr = listener.local_addr()?;
@@ -693,7 +768,9 @@ impl Relay {
                 while !stop.load(Ordering::Relaxed) {
                     match listener.accept() {
                         Ok((inbound, _)) => {
-                            if let Err(e) = connect_pair(inbound, to, delay, &streams, &threads) {
+                            if let Err(e) =
+                                connect_pair(inbound, to, delay, tap.as_ref(), &streams, &threads)
+                            {
                                 eprintln!("relay {addr} -> {to}: {e}");
                             }
                         }
@@ -727,6 +804,7 @@ fn connect_pair(
     inbound: TcpStream,
     to: SocketAddr,
     delay: Duration,
+    tap: Option<&Tap>,
     streams: &Mutex<Vec<TcpStream>>,
     threads: &Mutex<Vec<JoinHandle<()>>>,
 ) -> std::io::Result<()> {
@@ -745,7 +823,7 @@ fn connect_pair(
         (inbound.try_clone()?, outbound.try_clone()?),
         (outbound, inbound),
     ] {
-        spawned.extend(delayed_copy(from, into, delay));
+        spawned.extend(delayed_copy(from, into, delay, tap.cloned()));
     }
     threads
         .lock()
@@ -756,7 +834,12 @@ fn connect_pair(
 
 /// Copies `from` to `into`, each chunk written `delay` after it was read: a reader thread
 /// stamps chunks into a queue, a writer thread sends each at its time.
-fn delayed_copy(mut from: TcpStream, mut into: TcpStream, delay: Duration) -> [JoinHandle<()>; 2] {
+fn delayed_copy(
+    mut from: TcpStream,
+    mut into: TcpStream,
+    delay: Duration,
+    tap: Option<Tap>,
+) -> [JoinHandle<()>; 2] {
     let (tx, rx) = std::sync::mpsc::channel::<(Instant, Vec<u8>)>();
     let reader = std::thread::spawn(move || {
         let mut buf = vec![0u8; 64 * 1024];
@@ -764,6 +847,9 @@ fn delayed_copy(mut from: TcpStream, mut into: TcpStream, delay: Duration) -> [J
             match from.read(&mut buf) {
                 Ok(0) | Err(_) => break,
                 Ok(n) => {
+                    if let Some(t) = &tap {
+                        t.record(&buf[..n]);
+                    }
                     if tx
                         .send((Instant::now() + delay, buf[..n].to_vec()))
                         .is_err()

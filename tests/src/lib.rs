@@ -26,6 +26,7 @@
 
 /// K network-namespace hosts on this machine, for tests between hosts.
 pub mod hosts;
+pub mod tls;
 
 use serde_json::Value;
 use std::collections::HashMap;

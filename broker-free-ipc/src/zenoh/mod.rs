@@ -73,6 +73,53 @@ pub struct ZenohConfig {
     /// liveliness tokens. `None`: Zenoh's default, 10,000 ms. Shorter notices a cut link
     /// sooner; too short drops a link whose process is starved of CPU for a moment.
     pub lease_ms: Option<u64>,
+    /// TLS on every link (endpoints `tls/ADDRESS:PORT`), with mutual certificates; `None`: plain
+    /// TCP, not encrypted.
+    pub tls: Option<TlsFiles>,
+}
+
+/// The PEM files of a session's TLS links. Every link is encrypted, and both ends must show a
+/// certificate that the deployment's certificate authority signed (mutual TLS): a listener
+/// refuses a peer without one, and a connecting side refuses a listener whose certificate does
+/// not name the address it connected to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TlsFiles {
+    /// The certificate authority's certificate, which both ends' certificates must chain to.
+    pub ca: PathBuf,
+    /// This session's certificate (for a listener: with the host's address or name in it).
+    pub certificate: PathBuf,
+    /// This certificate's private key.
+    pub private_key: PathBuf,
+}
+
+impl TlsFiles {
+    /// Checks that each file is readable and holds a PEM block of the expected kind, so a wrong
+    /// path is named before Zenoh opens (it says only that the TLS configuration failed).
+    pub fn check(&self) -> Result<(), ZenohConfigError> {
+        for (what, path, label) in [
+            ("ca", &self.ca, "CERTIFICATE"),
+            ("certificate", &self.certificate, "CERTIFICATE"),
+            ("private_key", &self.private_key, "PRIVATE KEY"),
+        ] {
+            let bad = |reason: String| ZenohConfigError::Tls {
+                what,
+                path: path.clone(),
+                reason,
+            };
+            let text =
+                std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
+            let begins = text.lines().any(|l| {
+                let l = l.trim();
+                l.starts_with("-----BEGIN ") && l.ends_with(&format!("{label}-----"))
+            });
+            if !begins {
+                return Err(bad(format!(
+                    "no PEM block `-----BEGIN ...{label}-----` in it"
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The shortest and longest [`ZenohConfig::lease_ms`] accepted.
@@ -96,6 +143,24 @@ pub enum ZenohConfigError {
         path: PathBuf,
         /// What is wrong with it.
         reason: String,
+    },
+    /// A TLS file is unreadable or not PEM of the expected kind.
+    #[error("zenoh TLS {what} file {path}: {reason}")]
+    Tls {
+        /// Which file (`ca`, `certificate`, `private_key`).
+        what: &'static str,
+        /// The file as given.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// An endpoint whose protocol does not match the session's TLS setting.
+    #[error("zenoh endpoint {endpoint:?}: {expected}")]
+    Endpoint {
+        /// The endpoint.
+        endpoint: String,
+        /// What was expected of it.
+        expected: &'static str,
     },
     /// A lease outside [`LEASE_MS`].
     #[error(
@@ -144,7 +209,7 @@ fn json_list(items: &[String]) -> String {
 impl ZenohConfig {
     /// The Zenoh configuration: peer mode, the endpoints as given, multicast scouting as
     /// [`ZenohConfig::multicast`] says, user/password authentication when credentials are
-    /// given, no timestamps.
+    /// given, mutual TLS when [`ZenohConfig::tls`] is, no timestamps.
     pub fn to_zenoh(&self) -> Result<::zenoh::Config, ZenohConfigError> {
         match (&self.user, &self.password) {
             (Some(_), None) => {
@@ -163,6 +228,26 @@ impl ZenohConfig {
         }
         if let Some(path) = &self.dictionary_file {
             check_dictionary(path)?;
+        }
+        if let Some(tls) = &self.tls {
+            tls.check()?;
+        }
+        for e in self.listen.iter().chain(&self.connect) {
+            match (&self.tls, e.starts_with("tls/")) {
+                (Some(_), false) => {
+                    return Err(ZenohConfigError::Endpoint {
+                        endpoint: e.clone(),
+                        expected: "a `tls/ADDRESS:PORT` endpoint: with TLS files every link is TLS",
+                    });
+                }
+                (None, true) => {
+                    return Err(ZenohConfigError::Endpoint {
+                        endpoint: e.clone(),
+                        expected: "TLS files (CA, certificate, private key) for a `tls/` endpoint",
+                    });
+                }
+                _ => {}
+            }
         }
         if let Some(ms) = self.lease_ms
             && !LEASE_MS.contains(&ms)
@@ -192,6 +277,27 @@ impl ZenohConfig {
                 "transport/auth/usrpwd/dictionary_file",
                 json_string(&path.to_string_lossy()),
             )?;
+        }
+        if let Some(tls) = &self.tls {
+            let path = |p: &PathBuf| json_string(&p.to_string_lossy());
+            set("transport/link/tls/root_ca_certificate", path(&tls.ca))?;
+            set(
+                "transport/link/tls/listen_certificate",
+                path(&tls.certificate),
+            )?;
+            set(
+                "transport/link/tls/listen_private_key",
+                path(&tls.private_key),
+            )?;
+            set(
+                "transport/link/tls/connect_certificate",
+                path(&tls.certificate),
+            )?;
+            set(
+                "transport/link/tls/connect_private_key",
+                path(&tls.private_key),
+            )?;
+            set("transport/link/tls/enable_mtls", "true".into())?;
         }
         Ok(config)
     }
@@ -591,6 +697,68 @@ mod tests {
         };
         let err = c.to_zenoh().expect_err("line 3 is broken");
         assert!(err.to_string().contains("line 3"), "{err}");
+    }
+
+    #[test]
+    fn tls_files_are_checked_and_every_endpoint_must_match_them() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let pem = |name: &str, label: &str| {
+            let path = dir.path().join(name);
+            std::fs::write(
+                &path,
+                format!("-----BEGIN {label}-----\nAAAA\n-----END {label}-----\n"),
+            )
+            .expect("write");
+            path
+        };
+        let files = TlsFiles {
+            ca: pem("ca.pem", "CERTIFICATE"),
+            certificate: pem("me.pem", "CERTIFICATE"),
+            private_key: pem("me.key", "PRIVATE KEY"),
+        };
+        let config = ZenohConfig {
+            listen: vec!["tls/127.0.0.1:7447".into()],
+            tls: Some(files.clone()),
+            ..ZenohConfig::default()
+        }
+        .to_zenoh()
+        .expect("valid");
+        assert_eq!(
+            config
+                .get_json("transport/link/tls/enable_mtls")
+                .ok()
+                .as_deref(),
+            Some("true")
+        );
+        let err = ZenohConfig {
+            connect: vec!["tcp/127.0.0.1:7447".into()],
+            tls: Some(files.clone()),
+            ..ZenohConfig::default()
+        }
+        .to_zenoh()
+        .expect_err("tcp with TLS files");
+        assert!(err.to_string().contains("tcp/127.0.0.1:7447"), "{err}");
+        let err = ZenohConfig {
+            listen: vec!["tls/127.0.0.1:7447".into()],
+            ..ZenohConfig::default()
+        }
+        .to_zenoh()
+        .expect_err("tls without files");
+        assert!(err.to_string().contains("TLS files"), "{err}");
+        let missing = TlsFiles {
+            private_key: dir.path().join("gone.key"),
+            ..files
+        };
+        let err = ZenohConfig {
+            tls: Some(missing),
+            ..ZenohConfig::default()
+        }
+        .to_zenoh()
+        .expect_err("no key file");
+        assert!(
+            err.to_string().contains("private_key") && err.to_string().contains("gone.key"),
+            "{err}"
+        );
     }
 
     #[test]

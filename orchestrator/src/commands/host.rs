@@ -3,6 +3,7 @@
 use super::CommandResult;
 use crate::host::{HostOptions, serve};
 use anyhow::Context;
+use broker_free_ipc::zenoh::TlsFiles;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -10,7 +11,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// Arguments of `swarm host`.
 #[derive(Debug, clap::Args)]
 pub struct HostArgs {
-    /// The Zenoh endpoint to listen on, e.g. `tcp/10.0.0.2:7447`.
+    /// The Zenoh endpoint to listen on, e.g. `tcp/10.0.0.2:7447`, or `tls/10.0.0.2:7447` with
+    /// the three `--tls-*` files.
     #[arg(long, value_name = "tcp/ADDR:PORT")]
     pub listen: String,
     /// The name the hosts file gives this host [default: the machine's host name].
@@ -31,6 +33,43 @@ pub struct HostArgs {
     /// [default: Zenoh's, 10000].
     #[arg(long, value_name = "MS")]
     pub lease_ms: Option<u64>,
+    /// TLS: the deployment's certificate authority (PEM). With `--tls-cert` and `--tls-key`,
+    /// every link is encrypted and a launch must show a certificate this authority signed.
+    #[arg(long, value_name = "FILE")]
+    pub tls_ca: Option<PathBuf>,
+    /// TLS: this host's certificate (PEM), signed by `--tls-ca`, naming the address (or DNS
+    /// name) of `--listen`.
+    #[arg(long, value_name = "FILE")]
+    pub tls_cert: Option<PathBuf>,
+    /// TLS: the private key of `--tls-cert` (PEM).
+    #[arg(long, value_name = "FILE")]
+    pub tls_key: Option<PathBuf>,
+}
+
+/// The three `--tls-*` files: all or none.
+fn tls_files(args: &HostArgs) -> anyhow::Result<Option<TlsFiles>> {
+    match (&args.tls_ca, &args.tls_cert, &args.tls_key) {
+        (None, None, None) => Ok(None),
+        (Some(ca), Some(certificate), Some(private_key)) => Ok(Some(TlsFiles {
+            ca: ca.clone(),
+            certificate: certificate.clone(),
+            private_key: private_key.clone(),
+        })),
+        _ => {
+            let missing: Vec<&str> = [
+                ("--tls-ca", args.tls_ca.is_none()),
+                ("--tls-cert", args.tls_cert.is_none()),
+                ("--tls-key", args.tls_key.is_none()),
+            ]
+            .into_iter()
+            .filter_map(|(flag, absent)| absent.then_some(flag))
+            .collect();
+            anyhow::bail!(
+                "TLS needs --tls-ca, --tls-cert and --tls-key together; missing {}",
+                missing.join(", ")
+            )
+        }
+    }
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -64,6 +103,7 @@ pub fn run(args: &HostArgs) -> CommandResult {
         Ok(_) => {}
         Err(e) => eprintln!("swarm host: warning: cannot read the open-file limit: {e}"),
     }
+    let tls = tls_files(args)?;
     let agent_bin = match &args.agent_bin {
         Some(p) => p.clone(),
         None => std::env::current_exe()
@@ -84,6 +124,7 @@ pub fn run(args: &HostArgs) -> CommandResult {
         credentials: args.credentials.clone(),
         agent_bin,
         lease_ms: args.lease_ms,
+        tls,
         folder: args
             .folder
             .clone()

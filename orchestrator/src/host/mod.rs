@@ -43,6 +43,8 @@ pub struct HostOptions {
     pub folder: PathBuf,
     /// The Zenoh link lease this host announces ([`ZenohConfig::lease_ms`]).
     pub lease_ms: Option<u64>,
+    /// TLS on its links ([`ZenohConfig::tls`]); `None`: plain TCP.
+    pub tls: Option<broker_free_ipc::zenoh::TlsFiles>,
 }
 
 /// `swarm host` could not serve.
@@ -109,6 +111,7 @@ pub fn serve(opts: &HostOptions, interrupt: &AtomicBool) -> Result<(), HostError
         dictionary_file: opts.credentials.clone(),
         multicast: false,
         lease_ms: opts.lease_ms,
+        tls: opts.tls.clone(),
     };
     let idle_run = RunId::new("swarm-host").unwrap_or_else(|_| RunId::unique("host"));
     let zenoh = ZenohTransport::open(&idle_run, &config)?;

@@ -26,6 +26,7 @@ use super::options::LaunchOptions;
 use super::summary::AgentEnd;
 use crate::host::control::{self, Answer, ClockReply, Event, Files, LaunchRequest, Pong};
 use broker_free_ipc::bridge::{self, ForwardCounters, Forwarding};
+use broker_free_ipc::zenoh::TlsFiles;
 use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport};
 use broker_free_ipc::{Node, SendError, Sender};
 use serde::{Deserialize, Serialize};
@@ -55,6 +56,9 @@ pub struct HostsPlan {
     /// The Zenoh link lease of the launch's session, in ms (`[zenoh] lease_ms`): how soon a
     /// host whose link is cut is counted lost. `None`: Zenoh's 10,000 ms.
     pub lease_ms: Option<u64>,
+    /// The launch's TLS files (`[tls]`, paths resolved against the hosts file's folder); every
+    /// endpoint is then `tls/`. `None`: plain TCP.
+    pub tls: Option<TlsFiles>,
 }
 
 /// One host of a [`HostsPlan`].
@@ -87,7 +91,16 @@ pub struct HostsFileError {
 struct RawFile {
     auth: Option<RawAuth>,
     zenoh: Option<RawZenoh>,
+    tls: Option<RawTls>,
     hosts: Option<Vec<RawHost>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTls {
+    ca: Option<PathBuf>,
+    certificate: Option<PathBuf>,
+    private_key: Option<PathBuf>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -131,9 +144,16 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
         err(
             "(file)",
             e.message().to_owned(),
-            "TOML with `[auth]` (user, password or password_file), `[zenoh]` (lease_ms) and `[[hosts]]` (name, endpoint, agents)",
+            "TOML with `[auth]` (user, password or password_file), `[zenoh]` (lease_ms), `[tls]` (ca, certificate, private_key) and `[[hosts]]` (name, endpoint, agents)",
         )
     })?;
+    let relative = |f: PathBuf| {
+        if f.is_relative() {
+            path.parent().unwrap_or(Path::new(".")).join(f)
+        } else {
+            f
+        }
+    };
     let auth = match raw.auth {
         None => None,
         Some(a) => {
@@ -150,11 +170,7 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
             let password = match (a.password, a.password_file) {
                 (Some(p), None) if !p.is_empty() => p,
                 (None, Some(f)) => {
-                    let f = if f.is_relative() {
-                        path.parent().unwrap_or(Path::new(".")).join(f)
-                    } else {
-                        f
-                    };
+                    let f = relative(f);
                     let p = std::fs::read_to_string(&f).map_err(|e| {
                         err(
                             "auth.password_file",
@@ -210,6 +226,34 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
             }
         }
     };
+    let tls = match raw.tls {
+        None => None,
+        Some(t) => {
+            let file = |key: &str, f: Option<PathBuf>| match f {
+                Some(f) if !f.as_os_str().is_empty() => Ok(relative(f)),
+                _ => Err(err(
+                    &format!("tls.{key}"),
+                    "missing".into(),
+                    "a PEM file (relative to the hosts file's folder)",
+                )),
+            };
+            let files = TlsFiles {
+                ca: file("ca", t.ca)?,
+                certificate: file("certificate", t.certificate)?,
+                private_key: file("private_key", t.private_key)?,
+            };
+            if let Err(e) = files.check() {
+                let (key, value) = match &e {
+                    broker_free_ipc::zenoh::ZenohConfigError::Tls { what, path, .. } => {
+                        (format!("tls.{what}"), path.display().to_string())
+                    }
+                    _ => ("tls".to_owned(), String::new()),
+                };
+                return Err(err(&key, value, &format!("a readable PEM file ({e})")));
+            }
+            Some(files)
+        }
+    };
     let raw_hosts = raw.hosts.unwrap_or_default();
     if raw_hosts.is_empty() {
         return Err(err("hosts", "[]".into(), "at least one [[hosts]] entry"));
@@ -257,13 +301,19 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                 "a name no other host has",
             ));
         }
+        let protocol = if tls.is_some() { "tls" } else { "tcp" };
         let endpoint = match raw.endpoint {
-            Some(e) if valid_endpoint(&e) => e,
+            Some(e) if valid_endpoint(&e, protocol) => e,
             other => {
+                let expected = if tls.is_some() {
+                    "a Zenoh TLS endpoint `tls/ADDRESS:PORT`, e.g. \"tls/10.0.0.2:7447\" (with `[tls]` every link is TLS)".to_owned()
+                } else {
+                    "a Zenoh TCP endpoint `tcp/ADDRESS:PORT`, e.g. \"tcp/10.0.0.2:7447\" (a `tls/` endpoint needs `[tls]`)".to_owned()
+                };
                 return Err(err(
                     &format!("hosts[{h}].endpoint"),
                     format!("{other:?}"),
-                    "a Zenoh TCP endpoint `tcp/ADDRESS:PORT`, e.g. \"tcp/10.0.0.2:7447\"",
+                    &expected,
                 ));
             }
         };
@@ -347,11 +397,15 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
         hosts,
         auth,
         lease_ms,
+        tls,
     })
 }
 
-fn valid_endpoint(e: &str) -> bool {
-    let Some(rest) = e.strip_prefix("tcp/") else {
+fn valid_endpoint(e: &str, protocol: &str) -> bool {
+    let Some(rest) = e
+        .strip_prefix(protocol)
+        .and_then(|rest| rest.strip_prefix('/'))
+    else {
         return false;
     };
     match rest.rsplit_once(':') {
@@ -407,7 +461,9 @@ pub enum HostsError {
     /// Some hosts did not answer within the start-up timeout; nothing was started anywhere.
     #[error(
         "hosts {hosts} did not answer within {waited:?} (from {file}): not running, not reachable, \
-         or they refused this launch's credential (auth.user/password); nothing was started on any host"
+         or they refused this launch's credential (auth.user/password) or TLS certificate ([tls]: \
+         signed by another authority, or a host's certificate does not name its endpoint's address); \
+         nothing was started on any host"
     )]
     Unreachable {
         /// `name (endpoint)` of each.
@@ -618,6 +674,7 @@ impl RemoteRun {
             dictionary_file: dict.clone(),
             multicast: false,
             lease_ms: plan.lease_ms,
+            tls: plan.tls.clone(),
         };
         let zenoh = ZenohTransport::open(&run, &zc);
         if let Some(d) = &dict {
@@ -1382,6 +1439,62 @@ mod tests {
         std::fs::remove_file(d.path().join("secret")).expect("rm");
         let e = read_hosts(&p, 2).expect_err("file gone").to_string();
         assert!(e.contains("auth.password_file"), "{e}");
+    }
+
+    #[test]
+    fn a_tls_table_needs_its_three_pem_files_and_tls_endpoints_everywhere() {
+        let tls = "[tls]\nca='ca.pem'\ncertificate='launch.pem'\nprivate_key='launch.key'\n";
+        let host = |e: &str| format!("[[hosts]]\nname='a'\nendpoint='{e}'\n");
+        let (d, p) = file(&format!("{tls}{}", host("tls/1.2.3.4:7447")));
+        let pem = |label: &str| format!("-----BEGIN {label}-----\nAAAA\n-----END {label}-----\n");
+        std::fs::write(d.path().join("ca.pem"), pem("CERTIFICATE")).expect("write");
+        std::fs::write(d.path().join("launch.pem"), pem("CERTIFICATE")).expect("write");
+        std::fs::write(d.path().join("launch.key"), pem("PRIVATE KEY")).expect("write");
+        let plan = read_hosts(&p, 2).expect("valid");
+        assert_eq!(
+            plan.tls,
+            Some(TlsFiles {
+                ca: d.path().join("ca.pem"),
+                certificate: d.path().join("launch.pem"),
+                private_key: d.path().join("launch.key"),
+            })
+        );
+        // With [tls] every endpoint is TLS; a tls/ endpoint needs [tls].
+        std::fs::write(&p, format!("{tls}{}", host("tcp/1.2.3.4:7447"))).expect("write");
+        let e = read_hosts(&p, 2).expect_err("tcp with tls").to_string();
+        assert!(
+            e.contains("hosts[0].endpoint") && e.contains("tls/ADDRESS:PORT"),
+            "{e}"
+        );
+        std::fs::write(&p, host("tls/1.2.3.4:7447")).expect("write");
+        let e = read_hosts(&p, 2)
+            .expect_err("tls without [tls]")
+            .to_string();
+        assert!(
+            e.contains("hosts[0].endpoint") && e.contains("needs `[tls]`"),
+            "{e}"
+        );
+        // A missing key, and a file that is not PEM, are named.
+        std::fs::write(
+            &p,
+            format!(
+                "[tls]\nca='ca.pem'\ncertificate='launch.pem'\n{}",
+                host("tls/1.2.3.4:7447")
+            ),
+        )
+        .expect("write");
+        let e = read_hosts(&p, 2).expect_err("no key").to_string();
+        assert!(
+            e.contains("tls.private_key") && e.contains("missing"),
+            "{e}"
+        );
+        std::fs::write(&p, format!("{tls}{}", host("tls/1.2.3.4:7447"))).expect("write");
+        std::fs::write(d.path().join("ca.pem"), "not a certificate").expect("write");
+        let e = read_hosts(&p, 2).expect_err("not PEM").to_string();
+        assert!(
+            e.contains("tls.ca") && e.contains("ca.pem") && e.contains("BEGIN"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -141,6 +141,7 @@ impl Args {
             dictionary_file: self.kv.get("dict").and_then(|v| v.last().map(Into::into)),
             multicast: false,
             lease_ms: None,
+            tls: None,
         }
     }
 }

@@ -1,0 +1,248 @@
+//! TLS between hosts: `swarm host --listen tls/... --tls-*` and a hosts file with `[tls]`. A
+//! launch over TLS records the same rounds as on one host, and a wiretap on the link between
+//! the hosts sees none of the run in plain text (while the same tap on a `tcp/` link does). A
+//! launch whose certificate another authority signed is refused with nothing spawned, and
+//! `swarm host` refuses half a TLS setup. Real processes in network-namespace hosts
+//! (tests/src/hosts.rs), real certificates (tests/src/tls.rs); skipped outside root unless
+//! CI=true.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use swarm_e2e::hosts::{HostChild, Hosts, Tap, write_hosts_toml};
+use swarm_e2e::tls::{self, Authority};
+use swarm_e2e::{Scenario, bin, run, seeded_rounds, summary, unique_run_id, write_file};
+
+/// A hang detector, not a speed assertion.
+const LIMIT: Duration = Duration::from_secs(240);
+
+const CREDENTIAL: &str = "swarm:right-password\n";
+
+/// What a tap must not see on a TLS link and does see on a TCP one: the key expression of the
+/// launch's requests to host 1, which Zenoh sends as text.
+const MARKER: &[u8] = b"swarm-ctl/host/h1";
+
+fn scenario(tag: &str) -> Scenario {
+    Scenario::line(tag, 21, 4)
+        .perception("model = \"exact\"")
+        .max_rounds(30)
+}
+
+fn contains(haystack: &[u8], needle: &[u8]) -> bool {
+    haystack.windows(needle.len()).any(|w| w == needle)
+}
+
+/// The scenario's rounds on one host (the reference).
+fn one_host(dir: &Path, scenario: &Path, tag: &str) -> Vec<serde_json::Value> {
+    let out = dir.join("one-host");
+    let r = run(
+        &bin("swarm"),
+        &[
+            "launch",
+            scenario.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--run-id",
+            &unique_run_id(tag),
+            "--quiet",
+        ],
+        LIMIT,
+    );
+    assert!(!r.stderr.contains("error:"), "{}", r.stderr);
+    seeded_rounds(&out)
+}
+
+/// Two hosts, TLS or not; the launch on host 0 reaches host 1 through a tap on host 0. Returns
+/// the launch's output folder and the tap.
+fn launch_over_two(
+    hosts: &Hosts,
+    scenario: &Path,
+    tls: Option<&Authority>,
+) -> (PathBuf, Tap, Vec<HostChild>) {
+    let dir = hosts.path().to_path_buf();
+    let creds = write_file(&dir, "credentials", CREDENTIAL);
+    let tap_at = SocketAddr::from((hosts.addr(0), 7600));
+    let served: Vec<HostChild> = (0..2)
+        .map(|h| match tls {
+            None => hosts.start_swarm_host(h, &creds, LIMIT),
+            Some(ca) => {
+                // Host 1 is reached through the tap's address too, so its certificate names both.
+                let mut names = vec![hosts.addr(h).to_string()];
+                if h == 1 {
+                    names.push(tap_at.ip().to_string());
+                }
+                let issued = ca.issue(&format!("h{h}"), &names);
+                hosts.start_swarm_host_tls(h, &creds, LIMIT, &tls::host_args(ca.ca(), &issued))
+            }
+        })
+        .collect();
+    let (tapped, tap) = hosts.tap(0, tap_at, SocketAddr::from((hosts.addr(1), 7447)));
+    let protocol = if tls.is_some() { "tls" } else { "tcp" };
+    let endpoints = vec![
+        format!("{protocol}/{}:7447", hosts.addr(0)),
+        format!("{protocol}/{tapped}"),
+    ];
+    let file = write_hosts_toml(&dir, &endpoints, Some("right-password"));
+    if let Some(ca) = tls {
+        let launch = ca.issue("launch", &[]);
+        let text = std::fs::read_to_string(&file).expect("hosts file");
+        std::fs::write(
+            &file,
+            format!("{text}{}", tls::hosts_table(ca.ca(), &launch)),
+        )
+        .expect("hosts file");
+    }
+    let out = dir.join("two-hosts");
+    let file_arg = file.display().to_string();
+    let mut launch = hosts.launch(0, scenario, &out, &["--hosts", &file_arg]);
+    let exit = launch.wait(LIMIT);
+    assert!(exit.status.success(), "launch: {}", exit.stderr);
+    (out, tap, served)
+}
+
+#[test]
+fn a_launch_over_tls_records_the_same_rounds_and_a_tap_between_the_hosts_reads_none_of_it() {
+    let Some(hosts) = Hosts::or_skip("multi_host_tls", 2) else {
+        return;
+    };
+    let dir = hosts.path().to_path_buf();
+    let scenario = write_file(&dir, "scenario.toml", &scenario("tls-rounds").toml());
+    let reference = one_host(&dir, &scenario, "tlsr");
+    let ca = Authority::new(&dir, "deployment");
+    let (out, tap, _served) = launch_over_two(&hosts, &scenario, Some(&ca));
+    let s = summary(&out);
+    let ended: Vec<&serde_json::Value> = s["hosts"]
+        .as_array()
+        .expect("summary names the hosts")
+        .iter()
+        .map(|h| &h["ended"])
+        .collect();
+    assert!(ended.iter().all(|e| *e == "stopped"), "{s:#}");
+    let rounds = seeded_rounds(&out);
+    assert!(!reference.is_empty());
+    assert_eq!(
+        rounds, reference,
+        "the rounds over TLS differ from those on one host"
+    );
+    // The tap carried the whole run of host 1 (its agents' reports and commands), encrypted.
+    let bytes = tap.bytes();
+    assert!(
+        bytes.len() > 10_000,
+        "only {} bytes passed the tap",
+        bytes.len()
+    );
+    for needle in [MARKER, b"right-password".as_slice(), b"swarm/".as_slice()] {
+        assert!(
+            !contains(&bytes, needle),
+            "{:?} crossed the TLS link in plain text",
+            String::from_utf8_lossy(needle)
+        );
+    }
+}
+
+#[test]
+fn without_tls_the_same_tap_reads_the_run_in_plain_text() {
+    let Some(hosts) = Hosts::or_skip("multi_host_tls", 2) else {
+        return;
+    };
+    let dir = hosts.path().to_path_buf();
+    let scenario = write_file(&dir, "scenario.toml", &scenario("tcp-rounds").toml());
+    let (out, tap, _served) = launch_over_two(&hosts, &scenario, None);
+    assert!(!seeded_rounds(&out).is_empty());
+    assert!(
+        contains(&tap.bytes(), MARKER),
+        "a tcp/ link should carry {:?} as text: the TLS test's check would prove nothing",
+        String::from_utf8_lossy(MARKER)
+    );
+}
+
+#[test]
+fn a_launch_whose_certificate_another_authority_signed_is_refused_and_nothing_is_spawned() {
+    let Some(hosts) = Hosts::or_skip("multi_host_tls", 2) else {
+        return;
+    };
+    let dir = hosts.path().to_path_buf();
+    let creds = write_file(&dir, "credentials", CREDENTIAL);
+    let scenario = write_file(&dir, "scenario.toml", &scenario("tls-rogue").toml());
+    let ca = Authority::new(&dir, "deployment");
+    let rogue = Authority::new(&dir, "rogue");
+    let mut served: Vec<HostChild> = (0..2)
+        .map(|h| {
+            let issued = ca.issue(&format!("h{h}"), &[hosts.addr(h).to_string()]);
+            hosts.start_swarm_host_tls(h, &creds, LIMIT, &tls::host_args(ca.ca(), &issued))
+        })
+        .collect();
+    // The right CA (so the launch trusts the hosts) but a certificate the rogue CA signed.
+    let launch = rogue.issue("launch", &[]);
+    let endpoints: Vec<String> = (0..2)
+        .map(|h| format!("tls/{}:7447", hosts.addr(h)))
+        .collect();
+    let file = write_hosts_toml(&dir, &endpoints, Some("right-password"));
+    let text = std::fs::read_to_string(&file).expect("hosts file");
+    std::fs::write(
+        &file,
+        format!("{text}{}", tls::hosts_table(ca.ca(), &launch)),
+    )
+    .expect("hosts file");
+    let out = dir.join("refused");
+    let file_arg = file.display().to_string();
+    let mut launch = hosts.launch(
+        0,
+        &scenario,
+        &out,
+        &["--hosts", &file_arg, "--startup-timeout-ms", "3000"],
+    );
+    let exit = launch.wait(LIMIT);
+    assert!(!exit.status.success(), "{exit:?}");
+    assert!(
+        exit.stderr.contains("did not answer") && exit.stderr.contains("TLS certificate"),
+        "the error should name the hosts and the certificate: {}",
+        exit.stderr
+    );
+    for (h, child) in served.iter_mut().enumerate() {
+        assert!(
+            !hosts.path().join(format!("h{h}-runs")).exists(),
+            "host {h} made a run folder"
+        );
+        let exit = child.wait(Duration::from_millis(500));
+        assert!(
+            !exit.stdout.iter().any(|l| l.starts_with("run ")),
+            "host {h} started a run: {:?}",
+            exit.stdout
+        );
+    }
+}
+
+#[test]
+fn swarm_host_refuses_half_a_tls_setup_naming_what_is_missing_or_wrong() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let ca = Authority::new(dir.path(), "deployment");
+    let me = ca.issue("me", &["127.0.0.1".to_owned()]);
+    let ca_path = ca.ca().display().to_string();
+    let folder = dir.path().join("runs").display().to_string();
+    let host = |args: &[&str]| {
+        let mut all = vec!["host", "--name", "h", "--folder", &folder];
+        all.extend_from_slice(args);
+        run(&bin("swarm"), &all, LIMIT)
+    };
+    let r = host(&["--listen", "tls/127.0.0.1:0", "--tls-ca", &ca_path]);
+    assert!(!r.status.success(), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("missing --tls-cert, --tls-key"),
+        "{}",
+        r.stderr
+    );
+    let mut args = vec!["--listen", "tcp/127.0.0.1:0"];
+    let tls = tls::host_args(ca.ca(), &me);
+    args.extend(tls.iter().map(String::as_str));
+    let r = host(&args);
+    assert!(!r.status.success(), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("tcp/127.0.0.1:0") && r.stderr.contains("tls/ADDRESS:PORT"),
+        "{}",
+        r.stderr
+    );
+    let r = host(&["--listen", "tls/127.0.0.1:0"]);
+    assert!(!r.status.success(), "{}", r.stderr);
+    assert!(r.stderr.contains("TLS files"), "{}", r.stderr);
+}
