@@ -69,6 +69,7 @@ pub struct Hosts {
     hosts: Vec<Host>,
     dir: Option<tempfile::TempDir>,
     relays: Mutex<Vec<Relay>>,
+    udp_relays: Mutex<Vec<UdpRelay>>,
 }
 
 fn ip(args: &[&str]) -> Result<(), String> {
@@ -196,6 +197,7 @@ impl Hosts {
             hosts: Vec::new(),
             dir: Some(dir),
             relays: Mutex::new(Vec::new()),
+            udp_relays: Mutex::new(Vec::new()),
         };
         // From here on, Drop removes whatever was made.
         ip(&["netns", "add", &hosts.bridge]).map_err(Unavailable)?;
@@ -351,6 +353,22 @@ impl Hosts {
         (addr, tap)
     }
 
+    /// [`Hosts::tap`] for UDP (QUIC links): a relay in host `h` that receives datagrams on
+    /// `listen`, sends each on to `to` from a socket of its own per sender, sends the answers
+    /// back, and keeps a copy of every datagram both ways.
+    pub fn tap_udp(&self, h: usize, listen: SocketAddr, to: SocketAddr) -> (SocketAddr, Tap) {
+        let tap = Tap::default();
+        let t = tap.clone();
+        let relay = self.in_host(h, move || UdpRelay::start(listen, to, t));
+        let relay = relay.unwrap_or_else(|e| panic!("UDP relay on host {h} at {listen}: {e}"));
+        let addr = relay.addr;
+        self.udp_relays
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(relay);
+        (addr, tap)
+    }
+
     fn relay_tapped(
         &self,
         h: usize,
@@ -472,8 +490,9 @@ impl Hosts {
         self.start_swarm_host_listening(swarm, "tcp", h, credentials, limit, env, extra)
     }
 
-    /// [`Hosts::start_swarm_host`] listening on `tls/<addr>:7447` with the `swarm host`
-    /// arguments `tls` (`--tls-ca`, `--tls-cert`, `--tls-key`; see [`crate::tls::host_args`]).
+    /// [`Hosts::start_swarm_host`] listening on `quic/<addr>:7447` (encrypted) with the `swarm
+    /// host` arguments `tls` (`--tls-ca`, `--tls-cert`, `--tls-key`; see
+    /// [`crate::tls::host_args`]).
     pub fn start_swarm_host_tls(
         &self,
         h: usize,
@@ -483,7 +502,7 @@ impl Hosts {
     ) -> HostChild {
         let tls: Vec<&str> = tls.iter().map(String::as_str).collect();
         let swarm = crate::bin("swarm");
-        self.start_swarm_host_listening(&swarm, "tls", h, credentials, limit, &[], &tls)
+        self.start_swarm_host_listening(&swarm, "quic", h, credentials, limit, &[], &tls)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -694,6 +713,10 @@ fn enter(netns: &str) {
 
 impl Drop for Hosts {
     fn drop(&mut self) {
+        self.udp_relays
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clear();
         for relay in self
             .relays
             .lock()
@@ -730,6 +753,94 @@ impl Tap {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .extend_from_slice(chunk);
+    }
+}
+
+/// A UDP relay that keeps what it forwards (see [`Hosts::tap_udp`]).
+#[derive(Debug)]
+struct UdpRelay {
+    addr: SocketAddr,
+    stop: Arc<AtomicBool>,
+    threads: Arc<Mutex<Vec<JoinHandle<()>>>>,
+}
+
+impl UdpRelay {
+    fn start(listen: SocketAddr, to: SocketAddr, tap: Tap) -> std::io::Result<Self> {
+        use std::collections::HashMap;
+        use std::net::UdpSocket;
+        let front = Arc::new(UdpSocket::bind(listen)?);
+        front.set_read_timeout(Some(Duration::from_millis(50)))?;
+        let addr = front.local_addr()?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let threads: Arc<Mutex<Vec<JoinHandle<()>>>> = Arc::default();
+        let main = {
+            let (stop, threads) = (stop.clone(), threads.clone());
+            std::thread::spawn(move || {
+                let mut backs: HashMap<SocketAddr, Arc<UdpSocket>> = HashMap::new();
+                let mut buf = vec![0u8; 65536];
+                while !stop.load(Ordering::Relaxed) {
+                    let Ok((n, peer)) = front.recv_from(&mut buf) else {
+                        continue;
+                    };
+                    tap.record(&buf[..n]);
+                    let back = match backs.get(&peer) {
+                        Some(b) => b.clone(),
+                        None => {
+                            // Created on this thread, so in the relay's namespace.
+                            let Ok(b) = UdpSocket::bind(SocketAddr::new(listen.ip(), 0)) else {
+                                continue;
+                            };
+                            if b.connect(to).is_err()
+                                || b.set_read_timeout(Some(Duration::from_millis(50))).is_err()
+                            {
+                                continue;
+                            }
+                            let b = Arc::new(b);
+                            backs.insert(peer, b.clone());
+                            let (b2, front, stop, tap) =
+                                (b.clone(), front.clone(), stop.clone(), tap.clone());
+                            let answers = std::thread::spawn(move || {
+                                let mut buf = vec![0u8; 65536];
+                                while !stop.load(Ordering::Relaxed) {
+                                    if let Ok(n) = b2.recv(&mut buf) {
+                                        tap.record(&buf[..n]);
+                                        let _ = front.send_to(&buf[..n], peer);
+                                    }
+                                }
+                            });
+                            threads
+                                .lock()
+                                .unwrap_or_else(|p| p.into_inner())
+                                .push(answers);
+                            b
+                        }
+                    };
+                    let _ = back.send(&buf[..n]);
+                }
+            })
+        };
+        threads.lock().unwrap_or_else(|p| p.into_inner()).push(main);
+        Ok(Self {
+            addr,
+            stop,
+            threads,
+        })
+    }
+}
+
+impl Drop for UdpRelay {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        // Each thread wakes within its 50 ms read timeout and sees the flag.
+        loop {
+            let next = self.threads.lock().unwrap_or_else(|p| p.into_inner()).pop();
+            match next {
+                Some(t) => {
+                    let _ = t.join();
+                }
+                None => break,
+            }
+        }
     }
 }
 

@@ -1,7 +1,7 @@
 //! A deployment's TLS certificates for the tests between hosts, as PEM files: a certificate
 //! authority, and the certificates it signs (a host's names the addresses it is reached at; the
 //! launch's is a client certificate). Real keys and certificates (rcgen, ECDSA P-256), read by
-//! Zenoh's TLS links (rustls) as a user's own would be.
+//! Zenoh's QUIC links (quinn, rustls) as a user's own would be.
 
 use std::path::{Path, PathBuf};
 
@@ -89,7 +89,7 @@ pub fn hosts_table(ca: &Path, launch: &Issued) -> String {
     )
 }
 
-/// The `swarm host` arguments for TLS with `ca` and `host`'s files.
+/// The `swarm host` arguments for encrypted links with `ca` and `host`'s files.
 pub fn host_args(ca: &Path, host: &Issued) -> Vec<String> {
     vec![
         "--tls-ca".into(),

@@ -1,10 +1,11 @@
-//! TLS between hosts: `swarm host --listen tls/... --tls-*` and a hosts file with `[tls]`. A
-//! launch over TLS records the same rounds as on one host, and a wiretap on the link between
-//! the hosts sees none of the run in plain text (while the same tap on a `tcp/` link does). A
-//! launch whose certificate another authority signed is refused with nothing spawned, and
-//! `swarm host` refuses half a TLS setup. Real processes in network-namespace hosts
-//! (tests/src/hosts.rs), real certificates (tests/src/tls.rs); skipped outside root unless
-//! CI=true.
+//! Encrypted links between hosts: `swarm host --listen quic/... --tls-*` and a hosts file with
+//! `[tls]` (QUIC, whose TLS 1.3 encrypts every link; both ends show a certificate of the
+//! deployment's authority). A launch over QUIC records the same rounds as on one host, and a
+//! wiretap on the link between the hosts sees none of the run in plain text (while the same
+//! kind of tap on a `tcp/` link does). A launch whose certificate another authority signed is
+//! refused with nothing spawned, and `swarm host` refuses half a TLS setup. Real processes in
+//! network-namespace hosts (tests/src/hosts.rs), real certificates (tests/src/tls.rs); skipped
+//! outside root unless CI=true.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -18,7 +19,7 @@ const LIMIT: Duration = Duration::from_secs(240);
 
 const CREDENTIAL: &str = "swarm:right-password\n";
 
-/// What a tap must not see on a TLS link and does see on a TCP one: the key expression of the
+/// What a tap must not see on a QUIC link and does see on a TCP one: the key expression of the
 /// launch's requests to host 1, which Zenoh sends as text.
 const MARKER: &[u8] = b"swarm-ctl/host/h1";
 
@@ -52,8 +53,8 @@ fn one_host(dir: &Path, scenario: &Path, tag: &str) -> Vec<serde_json::Value> {
     seeded_rounds(&out)
 }
 
-/// Two hosts, TLS or not; the launch on host 0 reaches host 1 through a tap on host 0. Returns
-/// the launch's output folder and the tap.
+/// Two hosts, QUIC with the authority's certificates or plain TCP; the launch on host 0 reaches
+/// host 1 through a tap on host 0. Returns the launch's output folder, the tap and the hosts.
 fn launch_over_two(
     hosts: &Hosts,
     scenario: &Path,
@@ -62,7 +63,7 @@ fn launch_over_two(
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", CREDENTIAL);
     let tap_at = SocketAddr::from((hosts.addr(0), 7600));
-    let served: Vec<HostChild> = (0..2)
+    let mut served: Vec<HostChild> = (0..2)
         .map(|h| match tls {
             None => hosts.start_swarm_host(h, &creds, LIMIT),
             Some(ca) => {
@@ -76,8 +77,13 @@ fn launch_over_two(
             }
         })
         .collect();
-    let (tapped, tap) = hosts.tap(0, tap_at, SocketAddr::from((hosts.addr(1), 7447)));
-    let protocol = if tls.is_some() { "tls" } else { "tcp" };
+    // QUIC runs over UDP, TCP over TCP: the tap relays whichever the link uses.
+    let to = SocketAddr::from((hosts.addr(1), 7447));
+    let (tapped, tap) = match tls {
+        Some(_) => hosts.tap_udp(0, tap_at, to),
+        None => hosts.tap(0, tap_at, to),
+    };
+    let protocol = if tls.is_some() { "quic" } else { "tcp" };
     let endpoints = vec![
         format!("{protocol}/{}:7447", hosts.addr(0)),
         format!("{protocol}/{tapped}"),
@@ -96,12 +102,20 @@ fn launch_over_two(
     let file_arg = file.display().to_string();
     let mut launch = hosts.launch(0, scenario, &out, &["--hosts", &file_arg]);
     let exit = launch.wait(LIMIT);
-    assert!(exit.status.success(), "launch: {}", exit.stderr);
+    if !exit.status.success() {
+        // What the hosts logged says why (a host that is lost, a link that closed).
+        let logs: Vec<String> = served
+            .iter_mut()
+            .enumerate()
+            .map(|(h, c)| format!("h{h}: {}", c.wait(Duration::from_millis(200)).stderr))
+            .collect();
+        panic!("launch: {}\n{}", exit.stderr, logs.join("\n"));
+    }
     (out, tap, served)
 }
 
 #[test]
-fn a_launch_over_tls_records_the_same_rounds_and_a_tap_between_the_hosts_reads_none_of_it() {
+fn a_launch_over_quic_records_the_same_rounds_and_a_tap_between_the_hosts_reads_none_of_it() {
     let Some(hosts) = Hosts::or_skip("multi_host_tls", 2) else {
         return;
     };
@@ -122,7 +136,7 @@ fn a_launch_over_tls_records_the_same_rounds_and_a_tap_between_the_hosts_reads_n
     assert!(!reference.is_empty());
     assert_eq!(
         rounds, reference,
-        "the rounds over TLS differ from those on one host"
+        "the rounds over QUIC differ from those on one host"
     );
     // The tap carried the whole run of host 1 (its agents' reports and commands), encrypted.
     let bytes = tap.bytes();
@@ -134,7 +148,7 @@ fn a_launch_over_tls_records_the_same_rounds_and_a_tap_between_the_hosts_reads_n
     for needle in [MARKER, b"right-password".as_slice(), b"swarm/".as_slice()] {
         assert!(
             !contains(&bytes, needle),
-            "{:?} crossed the TLS link in plain text",
+            "{:?} crossed the QUIC link in plain text",
             String::from_utf8_lossy(needle)
         );
     }
@@ -151,7 +165,7 @@ fn without_tls_the_same_tap_reads_the_run_in_plain_text() {
     assert!(!seeded_rounds(&out).is_empty());
     assert!(
         contains(&tap.bytes(), MARKER),
-        "a tcp/ link should carry {:?} as text: the TLS test's check would prove nothing",
+        "a tcp/ link should carry {:?} as text: the QUIC test's check would prove nothing",
         String::from_utf8_lossy(MARKER)
     );
 }
@@ -175,7 +189,7 @@ fn a_launch_whose_certificate_another_authority_signed_is_refused_and_nothing_is
     // The right CA (so the launch trusts the hosts) but a certificate the rogue CA signed.
     let launch = rogue.issue("launch", &[]);
     let endpoints: Vec<String> = (0..2)
-        .map(|h| format!("tls/{}:7447", hosts.addr(h)))
+        .map(|h| format!("quic/{}:7447", hosts.addr(h)))
         .collect();
     let file = write_hosts_toml(&dir, &endpoints, Some("right-password"));
     let text = std::fs::read_to_string(&file).expect("hosts file");
@@ -225,7 +239,7 @@ fn swarm_host_refuses_half_a_tls_setup_naming_what_is_missing_or_wrong() {
         all.extend_from_slice(args);
         run(&bin("swarm"), &all, LIMIT)
     };
-    let r = host(&["--listen", "tls/127.0.0.1:0", "--tls-ca", &ca_path]);
+    let r = host(&["--listen", "quic/127.0.0.1:0", "--tls-ca", &ca_path]);
     assert!(!r.status.success(), "{}", r.stderr);
     assert!(
         r.stderr.contains("missing --tls-cert, --tls-key"),
@@ -238,11 +252,11 @@ fn swarm_host_refuses_half_a_tls_setup_naming_what_is_missing_or_wrong() {
     let r = host(&args);
     assert!(!r.status.success(), "{}", r.stderr);
     assert!(
-        r.stderr.contains("tcp/127.0.0.1:0") && r.stderr.contains("tls/ADDRESS:PORT"),
+        r.stderr.contains("tcp/127.0.0.1:0") && r.stderr.contains("quic/ADDRESS:PORT"),
         "{}",
         r.stderr
     );
-    let r = host(&["--listen", "tls/127.0.0.1:0"]);
+    let r = host(&["--listen", "quic/127.0.0.1:0"]);
     assert!(!r.status.success(), "{}", r.stderr);
     assert!(r.stderr.contains("TLS files"), "{}", r.stderr);
 }

@@ -73,15 +73,18 @@ pub struct ZenohConfig {
     /// liveliness tokens. `None`: Zenoh's default, 10,000 ms. Shorter notices a cut link
     /// sooner; too short drops a link whose process is starved of CPU for a moment.
     pub lease_ms: Option<u64>,
-    /// TLS on every link (endpoints `tls/ADDRESS:PORT`), with mutual certificates; `None`: plain
-    /// TCP, not encrypted.
+    /// Encrypted links: every endpoint is `quic/ADDRESS:PORT` (QUIC, whose TLS 1.3 encrypts
+    /// the link), with mutual certificates; `None`: plain TCP, not encrypted. Zenoh's `tls/`
+    /// link is not offered: zenoh 1.10's TLS link reads and writes one rustls connection from
+    /// two threads at once (eclipse-zenoh/zenoh#2557), and here it broke a link in 5 of 10
+    /// two-host runs ("TX task failed: handshake not complete").
     pub tls: Option<TlsFiles>,
 }
 
-/// The PEM files of a session's TLS links. Every link is encrypted, and both ends must show a
-/// certificate that the deployment's certificate authority signed (mutual TLS): a listener
-/// refuses a peer without one, and a connecting side refuses a listener whose certificate does
-/// not name the address it connected to.
+/// The PEM files of a session's encrypted (QUIC) links. Every link is encrypted by TLS 1.3,
+/// and both ends must show a certificate that the deployment's certificate authority signed
+/// (mutual TLS): a listener refuses a peer without one, and a connecting side refuses a
+/// listener whose certificate does not name the address it connected to.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TlsFiles {
     /// The certificate authority's certificate, which both ends' certificates must chain to.
@@ -233,17 +236,17 @@ impl ZenohConfig {
             tls.check()?;
         }
         for e in self.listen.iter().chain(&self.connect) {
-            match (&self.tls, e.starts_with("tls/")) {
+            match (&self.tls, e.starts_with("quic/")) {
                 (Some(_), false) => {
                     return Err(ZenohConfigError::Endpoint {
                         endpoint: e.clone(),
-                        expected: "a `tls/ADDRESS:PORT` endpoint: with TLS files every link is TLS",
+                        expected: "a `quic/ADDRESS:PORT` endpoint: with TLS files every link is QUIC (TLS 1.3)",
                     });
                 }
                 (None, true) => {
                     return Err(ZenohConfigError::Endpoint {
                         endpoint: e.clone(),
-                        expected: "TLS files (CA, certificate, private key) for a `tls/` endpoint",
+                        expected: "TLS files (CA, certificate, private key) for a `quic/` endpoint",
                     });
                 }
                 _ => {}
@@ -717,7 +720,7 @@ mod tests {
             private_key: pem("me.key", "PRIVATE KEY"),
         };
         let config = ZenohConfig {
-            listen: vec!["tls/127.0.0.1:7447".into()],
+            listen: vec!["quic/127.0.0.1:7447".into()],
             tls: Some(files.clone()),
             ..ZenohConfig::default()
         }
@@ -739,11 +742,11 @@ mod tests {
         .expect_err("tcp with TLS files");
         assert!(err.to_string().contains("tcp/127.0.0.1:7447"), "{err}");
         let err = ZenohConfig {
-            listen: vec!["tls/127.0.0.1:7447".into()],
+            listen: vec!["quic/127.0.0.1:7447".into()],
             ..ZenohConfig::default()
         }
         .to_zenoh()
-        .expect_err("tls without files");
+        .expect_err("quic without files");
         assert!(err.to_string().contains("TLS files"), "{err}");
         let missing = TlsFiles {
             private_key: dir.path().join("gone.key"),

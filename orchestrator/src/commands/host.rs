@@ -11,8 +11,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// Arguments of `swarm host`.
 #[derive(Debug, clap::Args)]
 pub struct HostArgs {
-    /// The Zenoh endpoint to listen on, e.g. `tcp/10.0.0.2:7447`, or `tls/10.0.0.2:7447` with
-    /// the three `--tls-*` files.
+    /// The Zenoh endpoint to listen on, e.g. `tcp/10.0.0.2:7447`, or `quic/10.0.0.2:7447`
+    /// (UDP, encrypted) with the three `--tls-*` files.
     #[arg(long, value_name = "tcp/ADDR:PORT")]
     pub listen: String,
     /// The name the hosts file gives this host [default: the machine's host name].

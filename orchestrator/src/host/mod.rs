@@ -43,7 +43,7 @@ pub struct HostOptions {
     pub folder: PathBuf,
     /// The Zenoh link lease this host announces ([`ZenohConfig::lease_ms`]).
     pub lease_ms: Option<u64>,
-    /// TLS on its links ([`ZenohConfig::tls`]); `None`: plain TCP.
+    /// Encrypted (QUIC) links with these TLS files ([`ZenohConfig::tls`]); `None`: plain TCP.
     pub tls: Option<broker_free_ipc::zenoh::TlsFiles>,
 }
 

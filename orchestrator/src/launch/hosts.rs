@@ -57,7 +57,7 @@ pub struct HostsPlan {
     /// host whose link is cut is counted lost. `None`: Zenoh's 10,000 ms.
     pub lease_ms: Option<u64>,
     /// The launch's TLS files (`[tls]`, paths resolved against the hosts file's folder); every
-    /// endpoint is then `tls/`. `None`: plain TCP.
+    /// endpoint is then `quic/`. `None`: plain TCP.
     pub tls: Option<TlsFiles>,
 }
 
@@ -301,14 +301,14 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                 "a name no other host has",
             ));
         }
-        let protocol = if tls.is_some() { "tls" } else { "tcp" };
+        let protocol = if tls.is_some() { "quic" } else { "tcp" };
         let endpoint = match raw.endpoint {
             Some(e) if valid_endpoint(&e, protocol) => e,
             other => {
                 let expected = if tls.is_some() {
-                    "a Zenoh TLS endpoint `tls/ADDRESS:PORT`, e.g. \"tls/10.0.0.2:7447\" (with `[tls]` every link is TLS)".to_owned()
+                    "a Zenoh QUIC endpoint `quic/ADDRESS:PORT`, e.g. \"quic/10.0.0.2:7447\" (with `[tls]` every link is QUIC, encrypted by TLS 1.3)".to_owned()
                 } else {
-                    "a Zenoh TCP endpoint `tcp/ADDRESS:PORT`, e.g. \"tcp/10.0.0.2:7447\" (a `tls/` endpoint needs `[tls]`)".to_owned()
+                    "a Zenoh TCP endpoint `tcp/ADDRESS:PORT`, e.g. \"tcp/10.0.0.2:7447\" (a `quic/` endpoint needs `[tls]`)".to_owned()
                 };
                 return Err(err(
                     &format!("hosts[{h}].endpoint"),
@@ -1445,7 +1445,7 @@ mod tests {
     fn a_tls_table_needs_its_three_pem_files_and_tls_endpoints_everywhere() {
         let tls = "[tls]\nca='ca.pem'\ncertificate='launch.pem'\nprivate_key='launch.key'\n";
         let host = |e: &str| format!("[[hosts]]\nname='a'\nendpoint='{e}'\n");
-        let (d, p) = file(&format!("{tls}{}", host("tls/1.2.3.4:7447")));
+        let (d, p) = file(&format!("{tls}{}", host("quic/1.2.3.4:7447")));
         let pem = |label: &str| format!("-----BEGIN {label}-----\nAAAA\n-----END {label}-----\n");
         std::fs::write(d.path().join("ca.pem"), pem("CERTIFICATE")).expect("write");
         std::fs::write(d.path().join("launch.pem"), pem("CERTIFICATE")).expect("write");
@@ -1459,14 +1459,14 @@ mod tests {
                 private_key: d.path().join("launch.key"),
             })
         );
-        // With [tls] every endpoint is TLS; a tls/ endpoint needs [tls].
+        // With [tls] every endpoint is QUIC; a quic/ endpoint needs [tls].
         std::fs::write(&p, format!("{tls}{}", host("tcp/1.2.3.4:7447"))).expect("write");
         let e = read_hosts(&p, 2).expect_err("tcp with tls").to_string();
         assert!(
-            e.contains("hosts[0].endpoint") && e.contains("tls/ADDRESS:PORT"),
+            e.contains("hosts[0].endpoint") && e.contains("quic/ADDRESS:PORT"),
             "{e}"
         );
-        std::fs::write(&p, host("tls/1.2.3.4:7447")).expect("write");
+        std::fs::write(&p, host("quic/1.2.3.4:7447")).expect("write");
         let e = read_hosts(&p, 2)
             .expect_err("tls without [tls]")
             .to_string();
@@ -1479,7 +1479,7 @@ mod tests {
             &p,
             format!(
                 "[tls]\nca='ca.pem'\ncertificate='launch.pem'\n{}",
-                host("tls/1.2.3.4:7447")
+                host("quic/1.2.3.4:7447")
             ),
         )
         .expect("write");
@@ -1488,7 +1488,7 @@ mod tests {
             e.contains("tls.private_key") && e.contains("missing"),
             "{e}"
         );
-        std::fs::write(&p, format!("{tls}{}", host("tls/1.2.3.4:7447"))).expect("write");
+        std::fs::write(&p, format!("{tls}{}", host("quic/1.2.3.4:7447"))).expect("write");
         std::fs::write(d.path().join("ca.pem"), "not a certificate").expect("write");
         let e = read_hosts(&p, 2).expect_err("not PEM").to_string();
         assert!(
