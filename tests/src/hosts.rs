@@ -547,6 +547,47 @@ impl Hosts {
         write_hosts_toml(dir, &endpoints, Some(password))
     }
 
+    /// Launches `scenario` on host 0 over the hosts file `file` (start-up timeout 3 s) and
+    /// asserts it is refused: it fails, its error holds every one of `expect`, and no host of
+    /// `served` (hosts `0..`) made a run folder or started a run.
+    pub fn assert_launch_refused(
+        &self,
+        scenario: &Path,
+        file: &Path,
+        served: &mut [HostChild],
+        expect: &[&str],
+        limit: Duration,
+    ) {
+        let out = self.path().join("refused");
+        let file_arg = file.display().to_string();
+        let mut launch = self.launch(
+            0,
+            scenario,
+            &out,
+            &["--hosts", &file_arg, "--startup-timeout-ms", "3000"],
+        );
+        let exit = launch.wait(limit);
+        assert!(!exit.status.success(), "{exit:?}");
+        assert!(
+            expect.iter().all(|e| exit.stderr.contains(e)),
+            "the error should say {expect:?}: {}",
+            exit.stderr
+        );
+        for (h, child) in served.iter_mut().enumerate() {
+            assert!(
+                !self.path().join(format!("h{h}-runs")).exists(),
+                "host {h} made a run folder"
+            );
+            // The host serves until stopped; what it printed so far is what this reads.
+            let exit = child.wait(Duration::from_millis(500));
+            assert!(
+                !exit.stdout.iter().any(|l| l.starts_with("run ")),
+                "host {h} started a run: {:?}",
+                exit.stdout
+            );
+        }
+    }
+
     /// Starts `swarm launch SCENARIO --out OUT --run-id <unique> --quiet EXTRA...` on host `h`.
     pub fn launch(&self, h: usize, scenario: &Path, out: &Path, extra: &[&str]) -> HostChild {
         let run_id = crate::unique_run_id("mh");

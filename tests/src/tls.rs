@@ -79,6 +79,12 @@ impl Authority {
     }
 }
 
+/// Appends the `[tls]` table for the launch's files to the hosts file `file`.
+pub fn append_hosts_table(file: &Path, ca: &Path, launch: &Issued) {
+    let text = std::fs::read_to_string(file).expect("hosts file");
+    std::fs::write(file, format!("{text}{}", hosts_table(ca, launch))).expect("hosts file");
+}
+
 /// The `[tls]` table of a hosts file for the launch's files.
 pub fn hosts_table(ca: &Path, launch: &Issued) -> String {
     format!(

@@ -171,34 +171,13 @@ fn refused(tag: &str, password: Option<&str>) {
             write_hosts_toml(&dir, &endpoints, None)
         }
     };
-    let out = dir.join("refused");
-    let file_arg = file.display().to_string();
-    let mut launch = hosts.launch(
-        0,
+    hosts.assert_launch_refused(
         &scenario,
-        &out,
-        &["--hosts", &file_arg, "--startup-timeout-ms", "3000"],
+        &file,
+        &mut served,
+        &["did not answer", "credential"],
+        LIMIT,
     );
-    let exit = launch.wait(LIMIT);
-    assert!(!exit.status.success(), "{exit:?}");
-    assert!(
-        exit.stderr.contains("did not answer") && exit.stderr.contains("credential"),
-        "the error should name the hosts and the credential: {}",
-        exit.stderr
-    );
-    for (h, child) in served.iter_mut().enumerate() {
-        assert!(
-            !hosts.path().join(format!("h{h}-runs")).exists(),
-            "host {h} made a run folder"
-        );
-        // The host serves until stopped; what it printed so far is what this test reads.
-        let exit = child.wait(Duration::from_millis(500));
-        assert!(
-            !exit.stdout.iter().any(|l| l.starts_with("run ")),
-            "host {h} started a run: {:?}",
-            exit.stdout
-        );
-    }
 }
 
 #[test]

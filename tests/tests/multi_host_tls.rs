@@ -90,13 +90,7 @@ fn launch_over_two(
     ];
     let file = write_hosts_toml(&dir, &endpoints, Some("right-password"));
     if let Some(ca) = tls {
-        let launch = ca.issue("launch", &[]);
-        let text = std::fs::read_to_string(&file).expect("hosts file");
-        std::fs::write(
-            &file,
-            format!("{text}{}", tls::hosts_table(ca.ca(), &launch)),
-        )
-        .expect("hosts file");
+        tls::append_hosts_table(&file, ca.ca(), &ca.issue("launch", &[]));
     }
     let out = dir.join("two-hosts");
     let file_arg = file.display().to_string();
@@ -192,39 +186,14 @@ fn a_launch_whose_certificate_another_authority_signed_is_refused_and_nothing_is
         .map(|h| format!("quic/{}:7447", hosts.addr(h)))
         .collect();
     let file = write_hosts_toml(&dir, &endpoints, Some("right-password"));
-    let text = std::fs::read_to_string(&file).expect("hosts file");
-    std::fs::write(
-        &file,
-        format!("{text}{}", tls::hosts_table(ca.ca(), &launch)),
-    )
-    .expect("hosts file");
-    let out = dir.join("refused");
-    let file_arg = file.display().to_string();
-    let mut launch = hosts.launch(
-        0,
+    tls::append_hosts_table(&file, ca.ca(), &launch);
+    hosts.assert_launch_refused(
         &scenario,
-        &out,
-        &["--hosts", &file_arg, "--startup-timeout-ms", "3000"],
+        &file,
+        &mut served,
+        &["did not answer", "TLS certificate"],
+        LIMIT,
     );
-    let exit = launch.wait(LIMIT);
-    assert!(!exit.status.success(), "{exit:?}");
-    assert!(
-        exit.stderr.contains("did not answer") && exit.stderr.contains("TLS certificate"),
-        "the error should name the hosts and the certificate: {}",
-        exit.stderr
-    );
-    for (h, child) in served.iter_mut().enumerate() {
-        assert!(
-            !hosts.path().join(format!("h{h}-runs")).exists(),
-            "host {h} made a run folder"
-        );
-        let exit = child.wait(Duration::from_millis(500));
-        assert!(
-            !exit.stdout.iter().any(|l| l.starts_with("run ")),
-            "host {h} started a run: {:?}",
-            exit.stdout
-        );
-    }
 }
 
 #[test]
