@@ -12,6 +12,29 @@ use crate::{Args, BoxError};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
+/// `--secure true`: the folder of the certificates every Zenoh session of the benchmark uses
+/// (`quic/` links with mutual TLS); unset: `tcp/` links.
+static SECURE: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+
+/// The link protocol of the endpoints: `quic` with `--secure true`, else `tcp`.
+fn protocol() -> &'static str {
+    if SECURE.get().is_some() {
+        "quic"
+    } else {
+        "tcp"
+    }
+}
+
+/// [`Hosts::spawn`] with `--tls-dir` added under `--secure true`.
+fn spawn(hosts: &Hosts, h: usize, me: &Path, args: &[&str]) -> HostChild {
+    let mut all: Vec<&str> = args.to_vec();
+    let dir = SECURE.get().map(|d| d.display().to_string());
+    if let Some(d) = &dir {
+        all.extend(["--tls-dir", d.as_str()]);
+    }
+    hosts.spawn(h, me, &all)
+}
+
 /// The paths `--only` may name, in the order they run.
 const PATHS: [&str; 5] = ["iceoryx2", "raw", "transport", "bridge", "pumped"];
 
@@ -43,7 +66,7 @@ fn parse_median(line: &str) -> Result<f64, BoxError> {
 fn endpoint(hosts: &Hosts, port: u16, delay_ms: u64) -> String {
     let b = std::net::SocketAddr::from((hosts.addr(1), port));
     if delay_ms == 0 {
-        return format!("tcp/{b}");
+        return format!("{}/{b}", protocol());
     }
     let listen = std::net::SocketAddr::from((hosts.addr(0), port + 1000));
     let relay = hosts.relay(0, listen, b, Duration::from_millis(delay_ms));
@@ -68,8 +91,9 @@ fn raw_once(
     delay_ms: u64,
     count: u64,
 ) -> Result<f64, BoxError> {
-    let listen = format!("tcp/{}:{port}", hosts.addr(1));
-    let mut pong = hosts.spawn(
+    let listen = format!("{}/{}:{port}", protocol(), hosts.addr(1));
+    let mut pong = spawn(
+        hosts,
         1,
         me,
         &[
@@ -79,7 +103,8 @@ fn raw_once(
     pong.wait_line("ready", LIMIT);
     let connect = endpoint(hosts, port, delay_ms);
     let n = count.to_string();
-    let mut ping = hosts.spawn(
+    let mut ping = spawn(
+        hosts,
         0,
         me,
         &[
@@ -107,8 +132,9 @@ fn transport_once(
     delay_ms: u64,
     count: u64,
 ) -> Result<f64, BoxError> {
-    let listen = format!("tcp/{}:{port}", hosts.addr(1));
-    let mut pong = hosts.spawn(
+    let listen = format!("{}/{}:{port}", protocol(), hosts.addr(1));
+    let mut pong = spawn(
+        hosts,
         1,
         me,
         &[
@@ -126,7 +152,8 @@ fn transport_once(
     pong.wait_line("ready", LIMIT);
     let connect = endpoint(hosts, port, delay_ms);
     let n = count.to_string();
-    let mut ping = hosts.spawn(
+    let mut ping = spawn(
+        hosts,
         0,
         me,
         &[
@@ -150,7 +177,8 @@ fn transport_once(
 /// The iceoryx2 round trip alone: `ping` and `echo` on one host, no Zenoh. The bridge path
 /// has twice its hops (ping → bridge and bridge → echo, and back) on top of the Zenoh trip.
 fn iceoryx2_once(hosts: &Hosts, me: &Path, run: &str, count: u64) -> Result<f64, BoxError> {
-    let mut echo = hosts.spawn(
+    let mut echo = spawn(
+        hosts,
         1,
         me,
         &[
@@ -165,7 +193,8 @@ fn iceoryx2_once(hosts: &Hosts, me: &Path, run: &str, count: u64) -> Result<f64,
     );
     echo.wait_line("ready", LIMIT);
     let n = count.to_string();
-    let mut ping = hosts.spawn(
+    let mut ping = spawn(
+        hosts,
         1,
         me,
         &[
@@ -195,8 +224,9 @@ fn bridge_once(
     pump: bool,
 ) -> Result<f64, BoxError> {
     let pump = if pump { "true" } else { "false" };
-    let listen = format!("tcp/{}:{port}", hosts.addr(1));
-    let mut bridge_b = hosts.spawn(
+    let listen = format!("{}/{}:{port}", protocol(), hosts.addr(1));
+    let mut bridge_b = spawn(
+        hosts,
         1,
         me,
         &[
@@ -214,7 +244,8 @@ fn bridge_once(
         ],
     );
     bridge_b.wait_line("ready", LIMIT);
-    let mut echo = hosts.spawn(
+    let mut echo = spawn(
+        hosts,
         1,
         me,
         &[
@@ -229,7 +260,8 @@ fn bridge_once(
     );
     echo.wait_line("ready", LIMIT);
     let connect = endpoint(hosts, port, delay_ms);
-    let mut bridge_a = hosts.spawn(
+    let mut bridge_a = spawn(
+        hosts,
         0,
         me,
         &[
@@ -250,7 +282,8 @@ fn bridge_once(
     );
     bridge_a.wait_line("ready", LIMIT);
     let n = count.to_string();
-    let mut ping = hosts.spawn(
+    let mut ping = spawn(
+        hosts,
         0,
         me,
         &[
@@ -292,7 +325,27 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         return Err(format!("--only {bad:?}: expected a comma-separated list of {PATHS:?}").into());
     }
     let want = |path: &str| only.iter().any(|p| p == path);
+    let secure: bool = args.get("secure", Some(false))?;
+    if secure && delays.iter().any(|&d| d != 0) {
+        return Err(
+            "--secure true: the delay relay forwards TCP and QUIC runs over UDP; use --delays-ms 0"
+                .into(),
+        );
+    }
     let hosts = Hosts::new(2).map_err(|e| format!("cannot make two hosts: {e}"))?;
+    if secure {
+        let dir = hosts.path().join("certificates");
+        std::fs::create_dir_all(&dir)?;
+        let ca = swarm_e2e::tls::Authority::new(&dir, "bench");
+        let peer = ca.issue(
+            "peer",
+            &[hosts.addr(0).to_string(), hosts.addr(1).to_string()],
+        );
+        std::fs::copy(ca.ca(), dir.join("ca.pem"))?;
+        std::fs::copy(&peer.certificate, dir.join("peer.pem"))?;
+        std::fs::copy(&peer.private_key, dir.join("peer.key"))?;
+        let _ = SECURE.set(dir);
+    }
     let me = std::env::current_exe()?;
     let mut port = 7400u16;
     let mut rows = Vec::new();
@@ -366,9 +419,10 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         ));
     }
     println!(
-        "round trip between two namespace hosts, 64-byte message ({} bytes on Zenoh), median of \
-         {runs} runs x {count} round trips",
-        64 + broker_free_ipc::zenoh::wire::HEADER_LEN
+        "round trip between two namespace hosts, 64-byte message ({} bytes on Zenoh), {} links, \
+         median of {runs} runs x {count} round trips",
+        64 + broker_free_ipc::zenoh::wire::HEADER_LEN,
+        if secure { "QUIC (TLS 1.3)" } else { "TCP" }
     );
     println!();
     println!(

@@ -11,7 +11,7 @@
 //! host-peer ping   --run R --out T --in T2 --count N [--warmup W] [--listen EP | --connect EP]..
 //! host-peer zecho  [--listen EP].. [--connect EP].. --in KEY --out KEY2
 //! host-peer zping  [--listen EP].. [--connect EP].. --out KEY --in KEY2 --count N [--warmup W]
-//! host-peer bench  [--runs R] [--count N] [--delays-ms 0,1,5] [--only iceoryx2,raw,transport,bridge,pumped]
+//! host-peer bench  [--runs R] [--count N] [--delays-ms 0,1,5] [--only iceoryx2,raw,transport,bridge,pumped] [--secure true]
 //! host-peer vision-bytes [--runs R] [--rounds N] [--followers F] [--seed S]
 //! host-peer rounds [--runs R] [--rounds N] [--followers F] [--delays-ms 0,1,5] [--bin-dir D]
 //! ```
@@ -141,7 +141,15 @@ impl Args {
             dictionary_file: self.kv.get("dict").and_then(|v| v.last().map(Into::into)),
             multicast: false,
             lease_ms: None,
-            tls: None,
+            // `--tls-dir D`: D/ca.pem, D/peer.pem, D/peer.key (`bench --secure true`).
+            tls: self.kv.get("tls-dir").and_then(|v| v.last()).map(|d| {
+                let d = std::path::Path::new(d);
+                broker_free_ipc::zenoh::TlsFiles {
+                    ca: d.join("ca.pem"),
+                    certificate: d.join("peer.pem"),
+                    private_key: d.join("peer.key"),
+                }
+            }),
         }
     }
 }
