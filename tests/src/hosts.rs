@@ -600,6 +600,25 @@ impl Hosts {
     }
 }
 
+/// The reference run of a test between hosts: `swarm launch SCENARIO --out OUT --run-id
+/// <unique TAG> --quiet` on this machine, asserted to print no error.
+pub fn launch_one_host(scenario: &Path, out: &Path, tag: &str, limit: Duration) {
+    let r = crate::run(
+        &crate::bin("swarm"),
+        &[
+            "launch",
+            scenario.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--run-id",
+            &crate::unique_run_id(tag),
+            "--quiet",
+        ],
+        limit,
+    );
+    assert!(!r.stderr.contains("error:"), "{}", r.stderr);
+}
+
 /// Writes `<dir>/hosts.toml` naming hosts `h0, h1, ...` at `endpoints` (e.g. a relay's), with
 /// the credential `swarm:<password>` when given and no `[auth]` otherwise.
 pub fn write_hosts_toml(dir: &Path, endpoints: &[String], password: Option<&str>) -> PathBuf {

@@ -7,8 +7,8 @@ use serde_json::Value;
 use std::net::SocketAddr;
 use std::path::Path;
 use std::time::Duration;
-use swarm_e2e::hosts::{HostChild, Hosts, write_hosts_toml};
-use swarm_e2e::{Scenario, bin, run, seeded_rounds, summary, unique_run_id, write_file};
+use swarm_e2e::hosts::{HostChild, Hosts, launch_one_host, write_hosts_toml};
+use swarm_e2e::{Scenario, seeded_rounds, summary, write_file};
 
 /// A hang detector, not a speed assertion.
 const LIMIT: Duration = Duration::from_secs(240);
@@ -30,20 +30,7 @@ fn one_host_and_three(
     let creds = write_file(&dir, "credentials", CREDENTIAL);
     let scenario = write_file(&dir, "scenario.toml", &scenario.toml());
     let one = dir.join("one-host");
-    let reference = run(
-        &bin("swarm"),
-        &[
-            "launch",
-            scenario.to_str().expect("utf-8"),
-            "--out",
-            one.to_str().expect("utf-8"),
-            "--run-id",
-            &unique_run_id(tag),
-            "--quiet",
-        ],
-        LIMIT,
-    );
-    assert!(!reference.stderr.contains("error:"), "{}", reference.stderr);
+    launch_one_host(&scenario, &one, tag, LIMIT);
     let mut served: Vec<HostChild> = (0..3)
         .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
         .collect();

@@ -10,9 +10,9 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use swarm_e2e::hosts::{HostChild, Hosts, Tap, write_hosts_toml};
+use swarm_e2e::hosts::{HostChild, Hosts, Tap, launch_one_host, write_hosts_toml};
 use swarm_e2e::tls::{self, Authority};
-use swarm_e2e::{Scenario, bin, run, seeded_rounds, summary, unique_run_id, write_file};
+use swarm_e2e::{Scenario, bin, run, seeded_rounds, summary, write_file};
 
 /// A hang detector, not a speed assertion.
 const LIMIT: Duration = Duration::from_secs(240);
@@ -36,20 +36,7 @@ fn contains(haystack: &[u8], needle: &[u8]) -> bool {
 /// The scenario's rounds on one host (the reference).
 fn one_host(dir: &Path, scenario: &Path, tag: &str) -> Vec<serde_json::Value> {
     let out = dir.join("one-host");
-    let r = run(
-        &bin("swarm"),
-        &[
-            "launch",
-            scenario.to_str().expect("utf-8"),
-            "--out",
-            out.to_str().expect("utf-8"),
-            "--run-id",
-            &unique_run_id(tag),
-            "--quiet",
-        ],
-        LIMIT,
-    );
-    assert!(!r.stderr.contains("error:"), "{}", r.stderr);
+    launch_one_host(scenario, &out, tag, LIMIT);
     seeded_rounds(&out)
 }
 

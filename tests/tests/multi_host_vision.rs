@@ -7,8 +7,8 @@
 
 use serde_json::Value;
 use std::time::Duration;
-use swarm_e2e::hosts::{HostChild, Hosts};
-use swarm_e2e::{Scenario, bin, run, seeded_rounds, summary, unique_run_id, write_file};
+use swarm_e2e::hosts::{HostChild, Hosts, launch_one_host};
+use swarm_e2e::{Scenario, seeded_rounds, summary, write_file};
 
 /// A hang detector, not a speed assertion.
 const LIMIT: Duration = Duration::from_secs(300);
@@ -35,20 +35,7 @@ fn three_hosts_record_the_same_rounds_as_one_host_for_vision_perception() {
         .toml();
     let scenario = write_file(&dir, "scenario.toml", &text);
     let one = dir.join("one-host");
-    let reference = run(
-        &bin("swarm"),
-        &[
-            "launch",
-            scenario.to_str().expect("utf-8"),
-            "--out",
-            one.to_str().expect("utf-8"),
-            "--run-id",
-            &unique_run_id("mhv1"),
-            "--quiet",
-        ],
-        LIMIT,
-    );
-    assert!(!reference.stderr.contains("error:"), "{}", reference.stderr);
+    launch_one_host(&scenario, &one, "mhv1", LIMIT);
     let mut served: Vec<HostChild> = (0..3)
         .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
         .collect();
