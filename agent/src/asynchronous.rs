@@ -544,6 +544,17 @@ impl<'a> AsyncRun<'a> {
         if m.phase == Phase::Capturing
             && let (Some((_, own)), Some((_, pred))) = (m.own, m.pred)
         {
+            // An estimate whose captures are too far apart is discarded ([run] max_skew_ms):
+            // `swarm check` bounds the error a skew injects by this bound (docs/model.md §7).
+            let (t_own, t_pred) = (m.own.map_or(0.0, |o| o.0), m.pred.map_or(0.0, |p| p.0));
+            if let Some(max) = self.spec.max_skew_ms
+                && (t_own - t_pred).abs() * 1e3 > max
+            {
+                if let Some(mm) = self.mine.as_mut() {
+                    mm.seen = Some((Err(Miss::Skew), None));
+                }
+                return self.exchange();
+            }
             let truth = own - pred;
             let mut cmd = self.command_for(m.g, m.g.pair(), own);
             cmd.truth = Maybe::Some(truth.into());

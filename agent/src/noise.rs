@@ -25,6 +25,9 @@ pub enum Miss {
     /// The predecessor's frame did not arrive within the peer deadline.
     #[error("the predecessor's frame did not arrive in time")]
     FrameTimeout,
+    /// `async`: the two captures were further apart than `run.max_skew_ms`.
+    #[error("the two captures were further apart than run.max_skew_ms")]
+    Skew,
 }
 
 impl Miss {
@@ -34,6 +37,7 @@ impl Miss {
             Self::Dropout => WireMiss::Dropout,
             Self::Failed | Self::Degenerate => WireMiss::Failed,
             Self::FrameTimeout => WireMiss::FrameTimeout,
+            Self::Skew => WireMiss::Skew,
         }
     }
 }

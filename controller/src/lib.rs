@@ -18,12 +18,18 @@
 
 /// The `async` schedule: per-follower Poisson clocks, locks and contention, in continuous time.
 pub mod asynchronous;
+/// Distances between drones over one motion (closed form for straight paths, sampled and
+/// refined for log-polar ones): the launch's safety monitor and the verifier use it.
+pub mod clearance;
 /// Perception-contract inference from calibration samples.
 pub mod contract;
-/// Capture skew inside the perception contract: the largest change of a relative position.
-pub mod delay;
+/// Safety of the motion that is flown: chords between reachable cells, any two drones, and the
+/// capture skew of the schedule (what `swarm check` decides beyond the paper's cells).
+pub mod flown;
 /// The gossip law (eq. 4) for one pair, on cells and on real values.
 pub mod gossip;
+/// Motion paths of a mover's relative position (`straight`, `log-polar`).
+pub mod motion;
 /// The log-polar quantizer, rounding, `ω` and the angular update variants.
 pub mod quantizer;
 /// Gossip schedules: one pair per round, or a random set of non-disturbing pairs.

@@ -6,6 +6,7 @@
 //! angular condition (docs/model.md §2; Theorem 1's angular condition is reported but flagged
 //! as insufficient), a safe target and `S_0` membership (Theorem 2).
 
+use crate::flown::{FlightSpec, FlownReport, Lattice, check_flight};
 use crate::quantizer::{AngleUpdate, Cell, LogPolarQuantizer, Omega};
 use crate::zsystem::{ZState, lift_angular};
 use serde::Serialize;
@@ -31,6 +32,10 @@ pub struct CheckInput<'a> {
     /// For each target given off the lattice, the distance it was moved when snapped (metres);
     /// empty when the targets were given as cells.
     pub snap_displacements_m: &'a [f64],
+    /// The motion the runtime flies: with it, `guaranteed` also needs the flown paths, every
+    /// pair of drones and the schedule's capture skew to be safe ([`crate::flown`]); `None`
+    /// decides the paper's statement about cells only.
+    pub flight: Option<FlightSpec<'a>>,
 }
 
 /// The single verdict of a [`CheckReport`]: `guaranteed` only if every required check holds.
@@ -154,6 +159,9 @@ pub struct CheckReport {
     pub z_angular: Vec<u32>,
     /// The lift of the angular errors used by the sound condition, if it exists.
     pub z_angular_lifted: Option<Vec<i64>>,
+    /// The checks of the flown motion (absent when the input had no [`FlightSpec`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flight: Option<FlownReport>,
 }
 
 impl CheckReport {
@@ -210,6 +218,7 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
             z_radial: Vec::new(),
             z_angular: Vec::new(),
             z_angular_lifted: None,
+            flight: None,
         };
     }
     let z = ZState::from_cells(&q, input.initial, input.targets);
@@ -442,6 +451,59 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
         },
     });
 
+    // The flown motion, on the reachable box of the windows (docs/model.md §7).
+    let mut flight = None;
+    if let Some(spec) = &input.flight {
+        let angular = match (input.update, &lifted) {
+            (AngleUpdate::ShortestArc, Some(l)) => Some((
+                l.iter().copied().min().unwrap_or(0),
+                l.iter().copied().max().unwrap_or(0),
+            )),
+            (AngleUpdate::Paper, _) if all_zero => Some((0, 0)),
+            _ => None,
+        };
+        match angular {
+            Some(angular) => {
+                let radial = (
+                    z.radial.iter().copied().min().unwrap_or(0),
+                    z.radial.iter().copied().max().unwrap_or(0),
+                );
+                let f = check_flight(
+                    &Lattice {
+                        quantizer: q,
+                        omega: input.omega,
+                        d_min: input.d_min,
+                        d_max: input.d_max,
+                        targets: input.targets,
+                        radial,
+                        angular,
+                    },
+                    spec,
+                );
+                for c in &f.checks {
+                    theorems.push(TheoremResult {
+                        id: c.id,
+                        title: c.title,
+                        holds: c.holds,
+                        required: true,
+                        detail: c.detail.clone(),
+                    });
+                    if let Some(r) = &c.reason {
+                        reasons.push(r.clone());
+                    }
+                }
+                flight = Some(f);
+            }
+            None => theorems.push(TheoremResult {
+                id: "motion_consecutive",
+                title: "the flown motion keeps the drones in the safe set",
+                holds: false,
+                required: false,
+                detail: "not decided: without the sound angular condition the angular offsets have no window".to_string(),
+            }),
+        }
+    }
+
     let verdict = if reasons.is_empty() {
         Verdict::Guaranteed
     } else {
@@ -459,6 +521,7 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
         z_radial: z.radial,
         z_angular: z.angular,
         z_angular_lifted: lifted,
+        flight,
     }
 }
 
@@ -481,6 +544,7 @@ mod tests {
             targets,
             initial,
             snap_displacements_m: &[],
+            flight: None,
         }
     }
 

@@ -15,6 +15,8 @@ pub enum Miss {
     Failed,
     /// The predecessor's frame did not arrive within the peer deadline.
     FrameTimeout,
+    /// `async`: the two captures of the estimate were further apart than `run.max_skew_ms`.
+    Skew,
 }
 
 /// Why a mover did not move.

@@ -69,6 +69,11 @@ pub struct AsyncSpec {
     /// Each capture is delayed by a seeded uniform draw in `[0, delay_ms]` milliseconds
     /// (`[perception] delay_ms`).
     pub capture_delay_ms: f64,
+    /// An estimate whose two captures are further apart than this (milliseconds, the
+    /// orchestrator's clock) is discarded: the mover exchanges no estimate and the pair stays
+    /// (`[run] max_skew_ms`; `None`: no bound).
+    #[serde(default)]
+    pub max_skew_ms: Option<f64>,
 }
 
 /// Where and how often the follower of the active pair records the two frames it estimated

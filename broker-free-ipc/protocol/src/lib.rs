@@ -27,8 +27,9 @@ pub mod agent_to_orchestrator;
 pub mod config;
 /// The `async` schedule's lock protocol, captures and reports.
 pub mod gossip;
-/// Motion paths of a mover's relative position.
-pub mod motion;
+/// Motion paths of a mover's relative position (defined in `controller`, where `swarm check`
+/// and `swarm verify` decide safety on the same paths the agents fly).
+pub use controller::motion;
 /// Messages from the orchestrator to the agents.
 pub mod orchestrator_to_agent;
 /// The agent's and the orchestrator's ports.

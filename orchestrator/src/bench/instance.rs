@@ -272,6 +272,10 @@ impl Instance {
             targets: &self.targets,
             initial: &cells,
             snap_displacements_m: &displacements,
+            flight: Some(
+                self.scenario
+                    .flight_spec(self.scenario.run.schedule, &[]),
+            ),
         })
     }
 

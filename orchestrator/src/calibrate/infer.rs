@@ -156,6 +156,8 @@ pub fn remark1(q: LogPolarQuantizer, safety: &SafetySpec) -> Option<Remark1> {
         targets: &targets,
         initial: &targets,
         snap_displacements_m: &[],
+        // Remark 1 is about cells; the motion is a scenario's, not a contract's.
+        flight: None,
     });
     let r = report.get("remark1_nonempty")?;
     Some(Remark1 {

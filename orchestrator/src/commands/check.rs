@@ -5,9 +5,7 @@
 use super::CommandResult;
 use crate::scenario::Scenario;
 use anyhow::Context;
-use controller::delay::{InflatedCells, SkewBound, SkewError, inflate, skew_bound};
-use controller::theorems::{CheckInput, CheckReport, TheoremResult, Verdict, check};
-use controller::{Cell, Polar};
+use controller::theorems::{CheckInput, CheckReport, Verdict, check};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -25,12 +23,8 @@ pub struct CheckArgs {
 /// Runs `swarm check`.
 pub fn run(args: &CheckArgs) -> CommandResult {
     let scenario = load(args.scenario.as_deref())?;
-    let mut report = check_scenario(&scenario);
+    let report = check_scenario(&scenario);
     let large = large_snaps(&scenario);
-    let delay = delay_check(&scenario);
-    if let Some(d) = &delay {
-        d.apply(&mut report);
-    }
     if args.json {
         let mut v = check_scenario_json(&scenario);
         merge(
@@ -46,16 +40,13 @@ pub fn run(args: &CheckArgs) -> CommandResult {
                 "fraction": l.fraction(),
             })).collect::<Vec<_>>() }),
         );
-        if let Some(d) = &delay {
-            merge(&mut v, json!({ "delay": d.to_json() }));
-        }
         println!(
             "{}",
             serde_json::to_string_pretty(&v).context("encoding the report as JSON")?
         );
     } else {
         print!("{}", scenario_text(&scenario));
-        print!("{}", check_text(&report, &large, delay.as_ref()));
+        print!("{}", check_text(&report, &large));
     }
     Ok(match report.verdict {
         Verdict::Guaranteed => ExitCode::SUCCESS,
@@ -69,8 +60,16 @@ pub(crate) fn load(path: Option<&std::path::Path>) -> anyhow::Result<Scenario> {
 }
 
 /// The theorem checks (Theorems 1 and 2, the safe target) on the scenario's snapped targets
-/// and initial cells: what `swarm check` prints and `verify`/`simulate` include.
+/// and initial cells, and the checks of the motion the runtime flies under the scenario's
+/// schedule (chords, any two drones, capture skew: docs/model.md §7): what `swarm check`
+/// prints and `verify`/`simulate` include.
 pub fn check_scenario(s: &Scenario) -> CheckReport {
+    check_scenario_under(s, s.run.schedule)
+}
+
+/// [`check_scenario`] under `schedule` instead of the scenario's own (`--schedule`).
+pub fn check_scenario_under(s: &Scenario, schedule: controller::Schedule) -> CheckReport {
+    let offsets = s.initial_offsets();
     let targets = s.target_cells();
     let displacements: Vec<f64> = s
         .formation
@@ -87,6 +86,7 @@ pub fn check_scenario(s: &Scenario) -> CheckReport {
         targets: &targets,
         initial: &s.initial.cells,
         snap_displacements_m: &displacements,
+        flight: Some(s.flight_spec(schedule, &offsets)),
     })
 }
 
@@ -262,7 +262,7 @@ pub(crate) fn theorem3_text(t3: &controller::theorems::Theorem3) -> String {
     o
 }
 
-fn check_text(r: &CheckReport, large: &[LargeSnap], delay: Option<&DelayCheck>) -> String {
+fn check_text(r: &CheckReport, large: &[LargeSnap]) -> String {
     use std::fmt::Write;
     let mut o = String::new();
     let _ = writeln!(o, "checks");
@@ -274,9 +274,6 @@ fn check_text(r: &CheckReport, large: &[LargeSnap], delay: Option<&DelayCheck>) 
         };
         let _ = writeln!(o, "  [{mark}] {}", t.title);
         let _ = writeln!(o, "         {}", t.detail);
-    }
-    if let Some(d) = delay {
-        o.push_str(&d.text());
     }
     o.push_str(&theorem3_text(&r.theorem3));
     let snaps = if large.is_empty() {
@@ -383,214 +380,5 @@ mod tests {
         );
         assert_eq!(v["s0_interval"].as_array().map(Vec::len), Some(2));
         Ok(())
-    }
-}
-
-/// `swarm check` with a capture skew (`perception.delay_ms > 0`): the contract widened by the
-/// largest change of a relative position over the skew ([`controller::delay`]), and Theorem 2
-/// and Remark 1 decided again on the quantizer of the widened cells. `guaranteed` needs both to
-/// hold there too.
-#[derive(Debug, Clone)]
-pub struct DelayCheck {
-    /// `perception.delay_ms`.
-    pub delay_ms: f64,
-    /// `swarm.speed_mps`.
-    pub speed_mps: f64,
-    /// The bound, or why there is none.
-    pub bound: Result<SkewBound, SkewError>,
-    /// The widened cells (when bounded).
-    pub cells: Option<InflatedCells>,
-    /// Theorem 2 and Remark 1 on the widened cells (empty when there is no such quantizer).
-    pub theorems: Vec<TheoremResult>,
-    /// Why the skew breaks the guarantee; empty when it does not.
-    pub reasons: Vec<String>,
-}
-
-/// The delay check of `s`; `None` when `perception.delay_ms = 0` (the report is then exactly
-/// the one without a delay).
-pub fn delay_check(s: &Scenario) -> Option<DelayCheck> {
-    let delay_ms = s.perception.delay_ms;
-    if delay_ms <= 0.0 {
-        return None;
-    }
-    let speed_mps = s.swarm.speed_mps;
-    let keys = format!("perception.delay_ms = {delay_ms} at swarm.speed_mps = {speed_mps}");
-    let bound = skew_bound(delay_ms / 1000.0, speed_mps, s.safety.d_min);
-    let mut out = DelayCheck {
-        delay_ms,
-        speed_mps,
-        bound,
-        cells: None,
-        theorems: Vec::new(),
-        reasons: Vec::new(),
-    };
-    let b = match bound {
-        Ok(b) => b,
-        Err(e) => {
-            out.reasons.push(format!(
-                "with {keys} (safety.d_min = {}): {e}",
-                s.safety.d_min
-            ));
-            return Some(out);
-        }
-    };
-    let cells = inflate(&s.quantizer, &b);
-    out.cells = Some(cells);
-    let Some(q) = cells.quantizer() else {
-        out.reasons.push(format!(
-            "with {keys} the angular cell widens to θ_b' = {:.2}° > 180°: no quantizer of at least 2 sectors holds the contract",
-            cells.step_angle_inflated_rad.to_degrees()
-        ));
-        return Some(out);
-    };
-    // The same targets and initial positions, quantized on the widened cells.
-    let requantize = |p: Polar| q.cell(p).ok();
-    let targets: Option<Vec<Cell>> = s
-        .formation
-        .targets
-        .iter()
-        .map(|t| requantize(t.snapped))
-        .collect();
-    let initial: Option<Vec<Cell>> = match &s.initial.positions {
-        Some(ps) => ps.iter().map(|p| requantize(*p)).collect(),
-        None => s
-            .initial
-            .cells
-            .iter()
-            .map(|c| {
-                requantize(Polar {
-                    r: s.quantizer.radial_value(c.k),
-                    theta: s.quantizer.angular_value(c.s),
-                })
-            })
-            .collect(),
-    };
-    let (Some(targets), Some(initial)) = (targets, initial) else {
-        out.reasons.push(format!(
-            "with {keys} a target or initial position cannot be quantized on the widened cells"
-        ));
-        return Some(out);
-    };
-    let again = check(&CheckInput {
-        quantizer: q,
-        omega: s.omega,
-        update: s.angle_update,
-        d_min: s.safety.d_min,
-        d_max: s.safety.d_max,
-        targets: &targets,
-        initial: &initial,
-        snap_displacements_m: &[],
-    });
-    // As without a delay: an empty S_0 is the reason, not that no state lies in it.
-    let s0_empty = again
-        .theorems
-        .iter()
-        .any(|t| t.id == "remark1_nonempty" && !t.holds);
-    for id in ["theorem2_s0", "remark1_nonempty"] {
-        if let Some(t) = again.theorems.iter().find(|t| t.id == id) {
-            let mut t = t.clone();
-            let shadowed = s0_empty && id == "theorem2_s0";
-            if !t.holds && !shadowed {
-                out.reasons.push(format!(
-                    "with {keys} the contract widens to a' = {:.4}, M' = {} (ε = {:.3} m at d_min = {} m): {} fails on the widened cells: {}",
-                    cells.step_radius_inflated,
-                    q.sectors(),
-                    b.displacement_m,
-                    b.d_min,
-                    if id == "theorem2_s0" { "Theorem 2" } else { "Remark 1" },
-                    t.detail
-                ));
-            }
-            t.id = match id {
-                "theorem2_s0" => "delay_theorem2_s0",
-                _ => "delay_remark1_nonempty",
-            };
-            out.theorems.push(t);
-        }
-    }
-    Some(out)
-}
-
-impl DelayCheck {
-    /// Whether the guarantee survives the skew.
-    pub fn holds(&self) -> bool {
-        self.reasons.is_empty()
-    }
-
-    /// Folds the result into the report: `guaranteed` only if it held there and holds here.
-    pub fn apply(&self, report: &mut CheckReport) {
-        if !self.holds() {
-            report.verdict = Verdict::NotGuaranteed;
-            report.theorem3.applies = false;
-            report.reasons.extend(self.reasons.iter().cloned());
-        }
-    }
-
-    /// The `delay` object of `swarm check --json`.
-    pub fn to_json(&self) -> Value {
-        let (bound, unbounded) = match &self.bound {
-            Ok(b) => (serde_json::to_value(b).unwrap_or(Value::Null), Value::Null),
-            Err(e) => (Value::Null, Value::String(e.to_string())),
-        };
-        json!({
-            "delay_ms": self.delay_ms,
-            "speed_mps": self.speed_mps,
-            "bound": bound,
-            "unbounded": unbounded,
-            "cells": self.cells.map(|c| json!({
-                "step_radius": c.step_radius,
-                "step_radius_inflated": c.step_radius_inflated,
-                "step_angle_deg": c.step_angle_rad.to_degrees(),
-                "step_angle_inflated_deg": c.step_angle_inflated_rad.to_degrees(),
-                "sectors_inflated": c.sectors_inflated,
-            })),
-            "theorems": self.theorems,
-            "holds": self.holds(),
-            "reasons": self.reasons,
-        })
-    }
-
-    /// The `delay` lines of the readable report.
-    pub fn text(&self) -> String {
-        use std::fmt::Write;
-        let mut o = String::new();
-        let _ = write!(
-            o,
-            "delay      perception.delay_ms = {} at swarm.speed_mps = {}: ",
-            self.delay_ms, self.speed_mps
-        );
-        match &self.bound {
-            Ok(b) => {
-                let _ = writeln!(
-                    o,
-                    "relative positions move by up to ε = 2vτ = {:.3} m; at d_min = {} m that is {:.4} in ln r and {:.3}° in bearing",
-                    b.displacement_m,
-                    b.d_min,
-                    b.radial_log,
-                    b.angular_rad.to_degrees()
-                );
-            }
-            Err(e) => {
-                let _ = writeln!(o, "{e}");
-            }
-        }
-        if let Some(c) = &self.cells {
-            let _ = writeln!(
-                o,
-                "           inflated cells: a = {} -> a' = {:.4}, θ_b = {:.3}° -> θ_b' = {:.3}° (M' = {})",
-                c.step_radius,
-                c.step_radius_inflated,
-                c.step_angle_rad.to_degrees(),
-                c.step_angle_inflated_rad.to_degrees(),
-                c.sectors_inflated
-                    .map_or_else(|| "none: wider than 180°".to_string(), |m| m.to_string())
-            );
-        }
-        for t in &self.theorems {
-            let mark = if t.holds { "ok  " } else { "FAIL" };
-            let _ = writeln!(o, "  [{mark}] {} (inflated cells)", t.title);
-            let _ = writeln!(o, "         {}", t.detail);
-        }
-        o
     }
 }

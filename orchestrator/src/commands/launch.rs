@@ -206,6 +206,21 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         }};
     }
     let m = &s.monitors;
+    if !s.safe {
+        outln!(
+            o,
+            "SAFETY VIOLATED:      {} recorded rounds left the safe set (closest consecutive {:.3} m, farthest {:.3} m, closest any two {:.3} m: agents {} and {}, against d_min = {} m, d_max = {} m); exit code {}",
+            m.safety_violations,
+            m.worst_min_consecutive_m,
+            m.worst_max_consecutive_m,
+            m.worst_min_any_m,
+            m.worst_pair.0,
+            m.worst_pair.1,
+            opts.scenario.safety.d_min,
+            opts.scenario.safety.d_max,
+            s.exit_code
+        );
+    }
     outln!(
         o,
         "outcome:              {} ({})",
@@ -299,7 +314,13 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     ) {
         eprintln!("swarm launch: {}", s.message);
     }
-    Ok(ExitCode::from(s.outcome.exit_code()))
+    if !s.safe {
+        eprintln!(
+            "swarm launch: the run broke safety: {} recorded rounds left the safe set (see rounds.jsonl, \"safe\": false)",
+            s.safety_violations
+        );
+    }
+    Ok(ExitCode::from(s.exit_code))
 }
 
 /// What `frames.jsonl` holds: the pairs recorded and what recording them cost (the round's

@@ -173,6 +173,7 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
             targets: &targets,
             initial: &cells,
             snap_displacements_m: &[],
+            flight: Some(s.flight_spec(args.schedule.unwrap_or(s.run.schedule), &[])),
         });
         if c.verdict == controller::theorems::Verdict::Guaranteed {
             guaranteed += 1;

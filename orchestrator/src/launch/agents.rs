@@ -213,6 +213,7 @@ pub fn agent_config(
             super::config::AsyncSpec {
                 tick_hz: s.run.tick_hz,
                 capture_delay_ms: s.perception.delay_ms,
+                max_skew_ms: s.run.max_skew_ms,
             },
         ),
         hosted: None,

@@ -36,7 +36,7 @@ pub mod record;
 /// One launched run.
 pub mod run;
 /// Distances between agents over a round's motion.
-pub mod safety;
+pub use controller::clearance as safety;
 /// Which pair `(i, i+1)` gossips in each round, drawn from the scenario's seed.
 pub mod scheduler;
 /// The staged stop and the removal of the run's resources.

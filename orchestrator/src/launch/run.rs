@@ -255,9 +255,13 @@ pub fn launch_on(
         }
     }
     let rounds = log.lines();
+    let violations = world.totals().safety_violations;
     let summary = Summary {
         run_id: run,
         outcome: end.outcome,
+        safe: violations == 0,
+        safety_violations: violations,
+        exit_code: Summary::exit_code_of(end.outcome, violations),
         message: match &remote {
             Some(r) => r.annotate(end.message),
             None => end.message,

@@ -36,8 +36,13 @@ pub enum RunOutcome {
     Diverged,
 }
 
+/// The exit code of `swarm launch` for a run whose recorded rounds left the safe set, unless
+/// the run itself failed (codes 2, 3 and 130 win): a run that broke safety never exits 0.
+pub const EXIT_UNSAFE: u8 = 4;
+
 impl RunOutcome {
-    /// The exit code of `swarm launch` for this outcome.
+    /// The exit code of `swarm launch` for this outcome when no recorded round left the safe
+    /// set ([`Summary::exit_code`] is the code of a run).
     pub fn exit_code(self) -> u8 {
         match self {
             RunOutcome::Converged | RunOutcome::RoundsDone => 0,
@@ -48,6 +53,17 @@ impl RunOutcome {
             RunOutcome::Error => 2,
             RunOutcome::AgentCrashed | RunOutcome::AgentHung | RunOutcome::StartupFailed => 3,
             RunOutcome::Interrupted => 130,
+        }
+    }
+}
+
+impl Summary {
+    /// The exit code of `swarm launch`: the outcome's, except that a run whose recorded rounds
+    /// left the safe set exits [`EXIT_UNSAFE`] unless the run itself failed (2, 3, 130).
+    pub fn exit_code_of(outcome: RunOutcome, safety_violations: u64) -> u8 {
+        match outcome.exit_code() {
+            0 | 1 if safety_violations > 0 => EXIT_UNSAFE,
+            code => code,
         }
     }
 }
@@ -85,8 +101,17 @@ pub struct AgentEnd {
 pub struct Summary {
     /// The run id the run's resources carried (`--run-id` or a generated one).
     pub run_id: String,
-    /// How the run ended; it fixes the exit code of `swarm launch`.
+    /// How the run ended; with `safe` it fixes the exit code of `swarm launch`
+    /// ([`Summary::exit_code`]).
     pub outcome: RunOutcome,
+    /// No recorded round left the safe set (consecutive drones within `(d_min, d_max)`, any
+    /// two drones more than `d_min` apart, over every motion). `false` makes the exit code
+    /// [`EXIT_UNSAFE`] whatever the outcome and `run.on_unsafe`, unless the run failed.
+    pub safe: bool,
+    /// Recorded rounds (updates) that left the safe set.
+    pub safety_violations: u64,
+    /// The exit code of `swarm launch` for this run.
+    pub exit_code: u8,
     /// What happened, in words (names the agent and its exit status on a failure).
     pub message: String,
     /// The agent that failed, if any.

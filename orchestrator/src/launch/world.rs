@@ -502,6 +502,7 @@ pub(super) fn miss_reason_of(estimate: Estimate, action: Action) -> Option<Strin
     };
     let reason = match (estimate, stay) {
         (Estimate::Missed(Miss::FrameTimeout), _) => "frame-timeout",
+        (Estimate::Missed(Miss::Skew), _) => "skew-too-large",
         (_, Stay::GossipTimeout) => "gossip-timeout",
         (Estimate::Missed(_), _) | (_, Stay::NoEstimate) => "estimate-failed",
         (_, Stay::PartnerHasNoEstimate) => "partner-estimate-failed",

@@ -208,6 +208,11 @@ pub struct Run {
     pub schedule: controller::Schedule,
     /// Under `async`: the rate of each follower's Poisson clock, ticks per second of flight.
     pub tick_hz: f64,
+    /// Under `async`: the largest capture skew an estimate may have, milliseconds; an estimate
+    /// whose two captures are further apart is discarded (the pair stays). `None`: no bound,
+    /// and `swarm check` cannot guarantee an `async` swarm whose other pairs can move while a
+    /// gossip captures (docs/model.md §7).
+    pub max_skew_ms: Option<f64>,
 }
 
 /// The default of `run.tick_hz`.
@@ -323,6 +328,52 @@ impl Scenario {
     /// Target cells `y*`, one per follower.
     pub fn target_cells(&self) -> Vec<Cell> {
         self.formation.targets.iter().map(|t| t.cell).collect()
+    }
+
+    /// Per follower, the true initial relative position minus the value of its initial cell
+    /// (metres); empty when the initial state was given as cells (every follower starts at its
+    /// cell's value).
+    pub fn initial_offsets(&self) -> Vec<controller::motion::Vec2> {
+        let Some(ps) = &self.initial.positions else {
+            return Vec::new();
+        };
+        ps.iter()
+            .zip(&self.initial.cells)
+            .map(|(p, c)| {
+                let (x, y) = p.to_cartesian();
+                let (cx, cy) = self.quantizer.cartesian(*c);
+                controller::motion::Vec2::new(x - cx, y - cy)
+            })
+            .collect()
+    }
+
+    /// The motion the runtime flies for this scenario, under `schedule` (the scenario's own
+    /// or an override), with the initial `offsets` ([`Scenario::initial_offsets`]): what
+    /// `swarm check` decides beyond the cells (docs/model.md §7).
+    pub fn flight_spec<'a>(
+        &self,
+        schedule: controller::Schedule,
+        offsets: &'a [controller::motion::Vec2],
+    ) -> controller::flown::FlightSpec<'a> {
+        use controller::flown::{PerceptionClass, SkewSpec};
+        controller::flown::FlightSpec {
+            path: self.motion,
+            schedule,
+            offsets,
+            skew: match (schedule, self.run.max_skew_ms) {
+                (controller::Schedule::Async, Some(ms)) => SkewSpec::Bounded {
+                    max_skew_s: ms / 1e3,
+                },
+                (controller::Schedule::Async, None) => SkewSpec::Unbounded,
+                _ => SkewSpec::AtRest,
+            },
+            perception: match self.perception.model {
+                PerceptionModel::Exact => PerceptionClass::Exact,
+                PerceptionModel::Contract => PerceptionClass::Contract,
+                _ => PerceptionClass::Assumed,
+            },
+            speed_mps: self.swarm.speed_mps,
+        }
     }
 
     /// Initial cells, one per follower.

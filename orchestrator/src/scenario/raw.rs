@@ -168,4 +168,5 @@ pub(super) struct RawRun {
     pub(super) max_failed_rounds: Option<i64>,
     pub(super) schedule: Option<String>,
     pub(super) tick_hz: Option<Num>,
+    pub(super) max_skew_ms: Option<Num>,
 }

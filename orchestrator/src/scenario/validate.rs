@@ -382,6 +382,23 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
         |x| x > 0.0 && x <= 1e6,
         "a number > 0 and at most 1e6 (ticks per second of each follower's clock)",
     )?;
+    let max_skew_ms = match r.max_skew_ms {
+        None => None,
+        Some(v) => Some(keys.num(
+            "run.max_skew_ms",
+            Some(v),
+            0.0,
+            |x| x > 0.0 && x <= 60_000.0,
+            "a number > 0 and at most 60000 (milliseconds between the two captures of an estimate; under async an estimate whose captures are further apart is discarded)",
+        )?),
+    };
+    if max_skew_ms.is_some() && schedule != controller::Schedule::Async {
+        return Err(keys.err(
+            "run.max_skew_ms",
+            max_skew_ms.unwrap_or_default(),
+            "no run.max_skew_ms unless run.schedule = \"async\" (lock-step rounds capture with the drones at rest)",
+        ));
+    }
     if frames_every > 0 && !vision {
         return Err(keys.err(
             "run.frames_every",
@@ -397,6 +414,7 @@ fn run(keys: &Keys<'_>, r: RawRun, model: PerceptionModel) -> Result<Run, Scenar
         max_failed_rounds,
         schedule,
         tick_hz,
+        max_skew_ms,
     })
 }
 

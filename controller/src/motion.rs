@@ -6,7 +6,7 @@
 //! The agent computes its displacement with these functions and the orchestrator's world and
 //! safety monitor follow every agent through the motion with them, so both agree on the path.
 
-use controller::wrap_pm_pi;
+use crate::wrap_pm_pi;
 use serde::{Deserialize, Serialize};
 
 /// A point or vector in the plane, world-aligned axes, metres.

@@ -4,13 +4,13 @@
 //! common normalised time, and every agent behind a mover follows it: agent `k` is at
 //! `q_k + Σ_{m <= k} d_m(s)`. For `straight` paths every `d_m(s) = s δ_m` is linear, so the
 //! distance of two agents is `|r0 + s v|` and its minimum over the move has a closed form
-//! ([`min_distance_linear`](crate::launch::safety::min_distance_linear)). For `log-polar` paths the distances are sampled at
-//! [`LOG_POLAR_SAMPLES`](crate::launch::safety::LOG_POLAR_SAMPLES)` + 1` evenly spaced times and the smallest sample is refined by a
+//! ([`min_distance_linear`](crate::clearance::min_distance_linear)). For `log-polar` paths the distances are sampled at
+//! [`LOG_POLAR_SAMPLES`](crate::clearance::LOG_POLAR_SAMPLES)` + 1` evenly spaced times and the smallest sample is refined by a
 //! golden-section search on its two neighbouring intervals (the distance is smooth there), so the
 //! reported minimum is within ~1e-9 m of the exact one unless two separate local minima fall
 //! into one sampling interval of 1/128 of the round.
 
-use super::motion::{PathKind, Vec2, norm};
+use crate::motion::{PathKind, Vec2, norm};
 
 /// Samples per round for log-polar motion (see the module docs).
 pub const LOG_POLAR_SAMPLES: usize = 128;
