@@ -228,6 +228,59 @@ fn golden_min(mut lo: f64, mut hi: f64, f: impl Fn(f64) -> f64) -> f64 {
     f1.min(f2)
 }
 
+/// `min |c + Σ s_i g_i|` over `s` in `[0, 1]^k`: the distance from the origin to the zonotope
+/// spanned by `gens` at `c`, exactly (the zonotope is a convex polygon with up to `2k`
+/// vertices). Several motions that started at independent times (`async`) move two drones'
+/// difference vector by `s_i g_i` each, at independent phases `s_i`.
+pub fn zonotope_min_norm(c: Vec2, gens: &[Vec2]) -> f64 {
+    let mut base = c;
+    let mut g: Vec<Vec2> = Vec::with_capacity(gens.len());
+    for &v in gens {
+        if v.norm_squared() == 0.0 {
+            continue;
+        }
+        // Point every generator into the upper half plane: s v = v + (1 - s)(-v).
+        if v.y < 0.0 || (v.y == 0.0 && v.x < 0.0) {
+            base += v;
+            g.push(-v);
+        } else {
+            g.push(v);
+        }
+    }
+    if g.is_empty() {
+        return norm(base);
+    }
+    if g.len() == 1 {
+        return min_distance_linear(base, g[0]);
+    }
+    g.sort_by(|a, b| a.y.atan2(a.x).total_cmp(&b.y.atan2(b.x)));
+    // Counter-clockwise: the lower chain adds the generators by angle, the upper chain
+    // subtracts them in the same order.
+    let mut verts = Vec::with_capacity(2 * g.len());
+    let mut p = base;
+    for v in &g {
+        verts.push(p);
+        p += v;
+    }
+    for v in &g {
+        verts.push(p);
+        p -= v;
+    }
+    let k = verts.len();
+    let mut inside = true;
+    let mut best = f64::INFINITY;
+    for i in 0..k {
+        let (a, b) = (verts[i], verts[(i + 1) % k]);
+        let e = b - a;
+        // The origin is on the left of every edge of a counter-clockwise polygon iff inside.
+        if e.x * (-a.y) - e.y * (-a.x) < 0.0 {
+            inside = false;
+        }
+        best = best.min(min_distance_linear(a, e));
+    }
+    if inside { 0.0 } else { best }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -384,6 +437,36 @@ mod tests {
             prop_assert_eq!(shift[0], Vec2::zeros());
             prop_assert_eq!(shift[2], shift[3]);
             prop_assert_eq!(shift[1], shift[2]);
+        }
+    }
+
+    proptest! {
+        /// The zonotope's distance is the minimum over a fine grid of phases, never above it.
+        #[test]
+        fn the_zonotope_distance_is_the_minimum_over_the_phases(
+            cx in -5.0f64..5.0, cy in -5.0f64..5.0,
+            gs in proptest::collection::vec((-4.0f64..4.0, -4.0f64..4.0), 1..4),
+        ) {
+            let c = v(cx, cy);
+            let gens: Vec<Vec2> = gs.iter().map(|&(x, y)| v(x, y)).collect();
+            let exact = zonotope_min_norm(c, &gens);
+            let steps = 24usize;
+            let mut sampled = f64::INFINITY;
+            let k = gens.len();
+            let total = (steps + 1).pow(k as u32);
+            for idx in 0..total {
+                let mut rest = idx;
+                let mut p = c;
+                for g in &gens {
+                    let s = (rest % (steps + 1)) as f64 / steps as f64;
+                    rest /= steps + 1;
+                    p += g * s;
+                }
+                sampled = sampled.min(norm(p));
+            }
+            let span: f64 = gens.iter().map(|g| norm(*g)).sum();
+            prop_assert!(exact <= sampled + 1e-9, "{} > {}", exact, sampled);
+            prop_assert!(exact >= sampled - span / steps as f64 - 1e-9, "{} << {}", exact, sampled);
         }
     }
 }

@@ -551,6 +551,7 @@ mod tests {
                 initial: vec![s.clone()],
                 max_states: DEFAULT_MAX_STATES,
                 schedule: Default::default(),
+                motion: None,
             })?
             .expected_steps
             .ok_or("expected steps are finite")?;

@@ -12,6 +12,8 @@
 //!
 //! State spaces beyond [`VerifyProblem::max_states`] are refused with [`VerifyError::TooManyStates`].
 
+use crate::flown::state_motions;
+use crate::motion::{PathKind, Vec2};
 use crate::quantizer::{Cell, LogPolarQuantizer};
 use crate::schedule::{Schedule, parallel_sets};
 use crate::zsystem::{ZState, ZSystem};
@@ -42,6 +44,36 @@ pub struct VerifyProblem<'a> {
     /// set drawn by [`crate::schedule::ParallelSampler`] with the probabilities of
     /// [`crate::schedule::parallel_sets`] (`parallel`).
     pub schedule: Schedule,
+    /// The motion flown: with it, a state is also unsafe when a motion that starts in it
+    /// brings two consecutive drones within `d_min` (or beyond `d_max`) or any two drones
+    /// within `d_min` ([`crate::flown::state_motions`]); `None` decides on cells only.
+    pub motion: Option<VerifyMotion<'a>>,
+}
+
+/// The motion the verifier flies between the cells of every transition.
+#[derive(Debug, Clone, Copy)]
+pub struct VerifyMotion<'a> {
+    /// How a mover's relative position travels.
+    pub path: PathKind,
+    /// Per follower, the true initial position minus its initial cell's value (empty: 0).
+    pub offsets: &'a [Vec2],
+}
+
+/// What the motions of the reachable states did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MotionFindings {
+    /// Smallest distance of a follower to its predecessor over every reachable motion.
+    pub closest_consecutive_m: f64,
+    /// Largest such distance.
+    pub farthest_consecutive_m: f64,
+    /// Smallest distance of any two drones over every reachable motion.
+    pub closest_any_m: f64,
+    /// The two drones at `closest_any_m`.
+    pub closest_any_pair: (usize, usize),
+    /// Reachable states from which a motion leaves the safe set.
+    pub unsafe_states: usize,
+    /// One of them, if any.
+    pub example: Option<ZState>,
 }
 
 /// Why verification could not be done.
@@ -135,6 +167,9 @@ pub struct VerifyReport {
     pub example_unsafe: Option<ZState>,
     /// Per initial state.
     pub per_initial: Vec<InitialVerdict>,
+    /// The motions flown between the reachable cells (absent without [`VerifyProblem::motion`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionFindings>,
 }
 
 struct Codec {
@@ -348,6 +383,70 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
             .zip(&zrange)
             .any(|(&z, &(lo, hi))| (z as f64) < lo || (z as f64) > hi);
     }
+    // Safety of the motions that start in each state.
+    let motion = problem.motion.map(|mo| {
+        let mut f = MotionFindings {
+            closest_consecutive_m: f64::INFINITY,
+            farthest_consecutive_m: 0.0,
+            closest_any_m: f64::INFINITY,
+            closest_any_pair: (0, 0),
+            unsafe_states: 0,
+            example: None,
+        };
+        let independent = problem.schedule == Schedule::Async;
+        let (mut r2, mut a2) = (vec![0i64; n], vec![0u32; n]);
+        for id in 0..count {
+            codec.decode(keys[id], &mut radial, &mut angular);
+            let before = ZState {
+                radial: radial.clone(),
+                angular: angular.clone(),
+            }
+            .to_cells(&problem.quantizer, problem.targets);
+            let afters: Vec<Vec<Cell>> = (0..width)
+                .map(|c| {
+                    codec.decode(keys[succ[id * width + c] as usize], &mut r2, &mut a2);
+                    ZState {
+                        radial: r2.clone(),
+                        angular: a2.clone(),
+                    }
+                    .to_cells(&problem.quantizer, problem.targets)
+                })
+                .collect();
+            let moves: Vec<(&[usize], &[Cell])> = choices
+                .iter()
+                .zip(&afters)
+                .map(|(c, a)| (c.0.as_slice(), a.as_slice()))
+                .collect();
+            let m = state_motions(
+                &problem.quantizer,
+                mo.path,
+                mo.offsets,
+                &before,
+                &moves,
+                independent,
+            );
+            f.closest_consecutive_m = f.closest_consecutive_m.min(m.min_consecutive);
+            f.farthest_consecutive_m = f.farthest_consecutive_m.max(m.max_consecutive);
+            if m.min_any < f.closest_any_m {
+                f.closest_any_m = m.min_any;
+                f.closest_any_pair = m.min_any_pair;
+            }
+            let bad = m.min_consecutive <= problem.d_min
+                || m.max_consecutive >= problem.d_max
+                || m.min_any <= problem.d_min;
+            if bad {
+                f.unsafe_states += 1;
+                unsafe_flag[id] = true;
+                if f.example.is_none() {
+                    f.example = Some(ZState {
+                        radial: radial.clone(),
+                        angular: angular.clone(),
+                    });
+                }
+            }
+        }
+        f
+    });
 
     // Reverse edges (CSR).
     let mut indeg = vec![0u32; count + 1];
@@ -437,6 +536,7 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
         example_stuck: stuck.iter().position(|&s| s).map(decode_state),
         example_unsafe: unsafe_flag.iter().position(|&u| u).map(decode_state),
         per_initial,
+        motion,
     })
 }
 
@@ -713,7 +813,37 @@ mod tests {
             initial,
             max_states: DEFAULT_MAX_STATES,
             schedule: Default::default(),
+            motion: None,
         }
+    }
+
+    #[test]
+    fn the_issue_chord_is_an_unsafe_motion_for_straight_paths_and_safe_for_log_polar()
+    -> Result<(), Box<dyn std::error::Error>> {
+        // Targets (7, 0) x3 at a = 1.25, M = 16, z_r = (-3, -2, 5), z_θ = (13, 3, 0): every
+        // reachable cell is safe, but a straight chord passes 1.906 m from its predecessor.
+        let q = LogPolarQuantizer::new(1.25, 16)?;
+        let t = [Cell::new(7, 0); 3];
+        let s = ZState {
+            radial: vec![-3, -2, 5],
+            angular: vec![13, 3, 0],
+        };
+        let mut p = problem(&t, q, AngleUpdate::ShortestArc, vec![s.clone()]);
+        let cells_only = verify(&p)?;
+        assert!(cells_only.safe && cells_only.motion.is_none());
+        for (path, safe) in [(PathKind::Straight, false), (PathKind::LogPolar, true)] {
+            p.motion = Some(VerifyMotion { path, offsets: &[] });
+            let r = verify(&p)?;
+            let m = r.motion.as_ref().ok_or("motion findings")?;
+            assert_eq!(r.safe, safe, "{path:?}: {m:?}");
+            assert_eq!(m.unsafe_states > 0, !safe);
+            if !safe {
+                assert!(m.closest_consecutive_m < 1.907, "{m:?}");
+            } else {
+                assert!(m.closest_consecutive_m > 2.0, "{m:?}");
+            }
+        }
+        Ok(())
     }
 
     #[test]
@@ -884,6 +1014,7 @@ mod tests {
                 targets: &targets,
                 initial: &cells,
                 snap_displacements_m: &[],
+                flight: None,
             });
             if c.verdict == Verdict::Guaranteed {
                 found.guaranteed += 1;

@@ -149,6 +149,8 @@ pub fn exact_inside(inst: &Instance, limit: usize) -> Result<Exact, ExactError> 
         // The reachable set of the window equals the initial set; leave head room.
         max_states: limit.saturating_mul(2).max(16),
         schedule: Default::default(),
+        // The expected steps of the z-system: the motion plays no part.
+        motion: None,
     })
     .map_err(|source| ExactError::Verify {
         followers: n,

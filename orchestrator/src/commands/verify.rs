@@ -8,7 +8,7 @@
 
 use super::CommandResult;
 use super::check::{
-    check_scenario, check_scenario_json, load, merge, scenario_text, theorem3_text,
+    check_scenario_json, check_scenario_under, load, merge, scenario_text, theorem3_text,
 };
 use anyhow::Context;
 use controller::verify::{DEFAULT_MAX_STATES, VerifyProblem, VerifyReport, verify};
@@ -49,6 +49,7 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
     let targets = s.target_cells();
     let initial = ZState::from_cells(&s.quantizer, &s.initial.cells, &targets);
     let schedule = args.schedule.unwrap_or(s.run.schedule);
+    let offsets = s.initial_offsets();
     let started = std::time::Instant::now();
     let report = verify(&VerifyProblem {
         system: ZSystem::new(s.omega, s.angle_update, s.quantizer.sectors()),
@@ -59,10 +60,14 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
         initial: vec![initial],
         max_states: args.max_states,
         schedule,
+        motion: Some(controller::verify::VerifyMotion {
+            path: s.motion,
+            offsets: &offsets,
+        }),
     })
     .with_context(|| format!("{}: exact verification", s.origin))?;
     let elapsed = started.elapsed().as_secs_f64();
-    let check = check_scenario(&s);
+    let check = check_scenario_under(&s, schedule);
     if args.json {
         let mut v = check_scenario_json(&s);
         merge(&mut v, report_json(&report, elapsed));
@@ -148,6 +153,10 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
         targets: &targets,
         initial: states,
         max_states: args.max_states,
+        motion: Some(controller::verify::VerifyMotion {
+            path: s.motion,
+            offsets: &[],
+        }),
         schedule: args.schedule.unwrap_or(s.run.schedule),
     })
     .with_context(|| format!("{}: exact verification of the box ±{radius}", s.origin))?;
