@@ -164,6 +164,9 @@ pub struct FlownReport {
     pub min_any_example: Option<(Vec<Cell>, f64)>,
     /// `ε_m` per follower: the largest error the capture skew adds to its estimate, metres.
     pub skew_error_m: Vec<f64>,
+    /// When the box bound failed and `check` explored the reachable states exactly instead,
+    /// their number (the checks' details then give the exact distances).
+    pub exact_states: Option<usize>,
 }
 
 impl FlownReport {
@@ -219,6 +222,7 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
         min_any_pair: None,
         min_any_example: None,
         skew_error_m: vec![0.0; n],
+        exact_states: None,
     };
     if rhi - rlo > MAX_WINDOW || ahi - alo > MAX_WINDOW {
         checks.push(FlownCheck {
@@ -645,6 +649,10 @@ pub struct StateMotions {
     pub min_any: f64,
     /// The two drones at `min_any`.
     pub min_any_pair: (usize, usize),
+    /// Smallest distance of two drones that are not consecutive (`b >= a + 2`).
+    pub min_nonconsecutive: f64,
+    /// The two drones at `min_nonconsecutive`.
+    pub min_nonconsecutive_pair: (usize, usize),
 }
 
 /// The distances over every motion that can start in the state whose follower cells are
@@ -674,6 +682,8 @@ pub fn state_motions(
         max_consecutive: 0.0,
         min_any: f64::INFINITY,
         min_any_pair: (0, 0),
+        min_nonconsecutive: f64::INFINITY,
+        min_nonconsecutive_pair: (0, 0),
     };
     let movers_of = |set: &[usize], after: &[Cell]| -> Vec<MoverPath> {
         set.iter()
@@ -695,6 +705,37 @@ pub fn state_motions(
         if c.min_any < out.min_any {
             out.min_any = c.min_any;
             out.min_any_pair = c.min_any_pair;
+        }
+        // Non-consecutive drones: exactly for straight paths (positions linear in the common
+        // phase), from the all-pairs minimum otherwise (never larger than theirs).
+        match path {
+            PathKind::Straight => {
+                let mut shift = vec![Vec2::zeros(); n + 1];
+                let mut acc = Vec2::zeros();
+                let mut next = 0;
+                for (k, slot) in shift.iter_mut().enumerate() {
+                    while next < movers.len() && movers[next].agent <= k {
+                        acc += movers[next].to - movers[next].from;
+                        next += 1;
+                    }
+                    *slot = acc;
+                }
+                for b in 2..=n {
+                    for a in 0..b - 1 {
+                        let d = min_distance_linear(start[b] - start[a], shift[b] - shift[a]);
+                        if d < out.min_nonconsecutive {
+                            out.min_nonconsecutive = d;
+                            out.min_nonconsecutive_pair = (a, b);
+                        }
+                    }
+                }
+            }
+            PathKind::LogPolar => {
+                if c.min_any < out.min_nonconsecutive {
+                    out.min_nonconsecutive = c.min_any;
+                    out.min_nonconsecutive_pair = c.min_any_pair;
+                }
+            }
         }
         if set.len() == 1 {
             singles.push((set[0], movers));
@@ -759,6 +800,10 @@ pub fn state_motions(
                 if d < out.min_any {
                     out.min_any = d;
                     out.min_any_pair = (a, b);
+                }
+                if d < out.min_nonconsecutive {
+                    out.min_nonconsecutive = d;
+                    out.min_nonconsecutive_pair = (a, b);
                 }
             }
         }

@@ -480,6 +480,7 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
                     },
                     spec,
                 );
+                let f = exact_motion(input, spec, &z, f);
                 for c in &f.checks {
                     theorems.push(TheoremResult {
                         id: c.id,
@@ -523,6 +524,101 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
         z_angular_lifted: lifted,
         flight,
     }
+}
+
+/// Reachable states up to which `check` replaces a failed box bound by the exact exploration.
+pub const EXACT_MOTION_STATES: usize = 100_000;
+
+/// When the box bound of [`crate::flown`] fails for the chords or for two non-consecutive
+/// drones, the reachable states of the actual initial state are explored (as `swarm verify`
+/// does) and every motion that can start in one of them is flown exactly: for `straight`
+/// paths the distance over one motion has a closed form, and motions of disjoint pairs at
+/// independent phases (`async`) an exact zonotope distance, so the result replaces the bound.
+/// `log-polar` paths keep the bound (their distances between non-consecutive drones are
+/// sampled, not exact), and so do state spaces above [`EXACT_MOTION_STATES`].
+fn exact_motion(
+    input: &CheckInput<'_>,
+    spec: &FlightSpec<'_>,
+    z: &ZState,
+    mut f: FlownReport,
+) -> FlownReport {
+    use crate::verify::{VerifyMotion, VerifyProblem, verify};
+    use crate::zsystem::ZSystem;
+    let failed = |id: &str| f.checks.iter().any(|c| c.id == id && !c.holds);
+    if spec.path != crate::motion::PathKind::Straight
+        || !(failed("motion_consecutive") || failed("motion_any_pair"))
+    {
+        return f;
+    }
+    let q = input.quantizer;
+    let problem = VerifyProblem {
+        system: ZSystem::new(input.omega, input.update, q.sectors()),
+        quantizer: q,
+        d_min: input.d_min,
+        d_max: input.d_max,
+        targets: input.targets,
+        initial: vec![z.clone()],
+        max_states: EXACT_MOTION_STATES,
+        schedule: spec.schedule,
+        motion: Some(VerifyMotion {
+            path: spec.path,
+            offsets: spec.offsets,
+        }),
+    };
+    let Ok(r) = verify(&problem) else {
+        for c in f.checks.iter_mut() {
+            if !c.holds && (c.id == "motion_consecutive" || c.id == "motion_any_pair") {
+                c.detail.push_str(&format!(
+                    "; the exact exploration of the reachable states exceeds {EXACT_MOTION_STATES} states, so the bound decides"
+                ));
+            }
+        }
+        return f;
+    };
+    let Some(m) = r.motion else { return f };
+    let example = m
+        .example
+        .as_ref()
+        .map(|s| format!(" (e.g. from z_r = {:?}, z_θ = {:?})", s.radial, s.angular))
+        .unwrap_or_default();
+    for c in f.checks.iter_mut() {
+        match c.id {
+            "motion_consecutive" if !c.holds => {
+                let ok = m.closest_consecutive_m > input.d_min && m.farthest_consecutive_m < input.d_max;
+                c.holds = ok;
+                c.detail = format!(
+                    "exact over the {} reachable states and every motion that can start in them: closest {:.3} m, farthest {:.3} m (the box bound alone allowed {:.3} m)",
+                    r.states, m.closest_consecutive_m, m.farthest_consecutive_m, f.min_consecutive_m
+                );
+                c.reason = (!ok).then(|| {
+                    format!(
+                        "a reachable straight-line motion brings a follower within {:.3} m of its predecessor (d_min = {}){example}: use motion.path = \"log-polar\", whose radius stays between the two cells' radii, or a d_min with more margin",
+                        m.closest_consecutive_m, input.d_min
+                    )
+                });
+            }
+            "motion_any_pair" if !c.holds => {
+                let ok = m.closest_nonconsecutive_m > input.d_min;
+                let (a, b) = m.closest_nonconsecutive_pair;
+                c.holds = ok;
+                c.detail = format!(
+                    "exact over the {} reachable states and every motion that can start in them: closest non-consecutive drones {:.3} m (drones {a} and {b}; the box bound alone allowed {:.3} m)",
+                    r.states,
+                    m.closest_nonconsecutive_m,
+                    f.min_any_lower_bound_m.unwrap_or(0.0).max(0.0)
+                );
+                c.reason = (!ok).then(|| {
+                    format!(
+                        "drones {a} and {b} (not consecutive) come within {:.3} m of each other in a reachable motion{example}: the paper's safety covers consecutive drones only; choose a formation whose non-consecutive drones stay farther apart (a larger spacing_m), smaller initial errors, or a larger d_min margin",
+                        m.closest_nonconsecutive_m
+                    )
+                });
+            }
+            _ => {}
+        }
+    }
+    f.exact_states = Some(r.states);
+    f
 }
 
 #[cfg(test)]

@@ -70,6 +70,10 @@ pub struct MotionFindings {
     pub closest_any_m: f64,
     /// The two drones at `closest_any_m`.
     pub closest_any_pair: (usize, usize),
+    /// Smallest distance of two drones that are not consecutive.
+    pub closest_nonconsecutive_m: f64,
+    /// The two drones at `closest_nonconsecutive_m`.
+    pub closest_nonconsecutive_pair: (usize, usize),
     /// Reachable states from which a motion leaves the safe set.
     pub unsafe_states: usize,
     /// One of them, if any.
@@ -390,6 +394,8 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
             farthest_consecutive_m: 0.0,
             closest_any_m: f64::INFINITY,
             closest_any_pair: (0, 0),
+            closest_nonconsecutive_m: f64::INFINITY,
+            closest_nonconsecutive_pair: (0, 0),
             unsafe_states: 0,
             example: None,
         };
@@ -430,6 +436,10 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
             if m.min_any < f.closest_any_m {
                 f.closest_any_m = m.min_any;
                 f.closest_any_pair = m.min_any_pair;
+            }
+            if m.min_nonconsecutive < f.closest_nonconsecutive_m {
+                f.closest_nonconsecutive_m = m.min_nonconsecutive;
+                f.closest_nonconsecutive_pair = m.min_nonconsecutive_pair;
             }
             let bad = m.min_consecutive <= problem.d_min
                 || m.max_consecutive >= problem.d_max

@@ -193,6 +193,17 @@ pub fn json_file(path: &Path) -> Value {
 }
 
 /// `summary.json` of a run folder.
+/// The exit code `swarm launch` documents for an outcome whose own code is `code`: 4 when the
+/// run broke safety (`summary.json` `"safe": false`) and the outcome's code is 0 or 1.
+pub fn exit_code_for(summary: &Value, code: i32) -> i32 {
+    if summary["safe"] == Value::Bool(false) && matches!(code, 0 | 1) {
+        4
+    } else {
+        code
+    }
+}
+
+/// `summary.json` of the run folder `dir`.
 pub fn summary(dir: &Path) -> Value {
     json_file(&dir.join("summary.json"))
 }

@@ -98,9 +98,30 @@ fn assert_no_agent_in_two_gossips(lines: &[Value]) -> usize {
 
 #[test]
 fn an_async_swarm_of_16_converges_inside_the_guarantees_and_no_agent_is_in_two_gossips() {
-    // Inside the guarantees also with the contract inflated by the capture skew (docs/model.md
-    // §4): 5 ms at 40 m/s.
-    let text = scenario(16, 8.0, 5.0);
+    // Inside the guarantees also under the capture skew (docs/model.md §7): captures at most
+    // 1 ms apart (run.max_skew_ms, enforced by the agents), up to 7 motions ahead at 40 m/s,
+    // so an estimate is off by up to 0.28 m, which every reachable cell holds. Without the
+    // bound the same swarm is not guaranteed.
+    let unbounded = scenario(16, 8.0, 0.0);
+    let sb = swarm_e2e::Sandbox::new("async16-check");
+    let path = sb.write("unbounded.toml", &unbounded);
+    let check = run(
+        &bin("swarm"),
+        &["check", path.to_str().expect("utf-8"), "--json"],
+        WATCHDOG,
+    );
+    let verdict: Value = serde_json::from_str(&check.stdout).expect("check --json");
+    assert_eq!(verdict["verdict"], "not-guaranteed", "{verdict:#}");
+    assert!(
+        verdict["reasons"]
+            .as_array()
+            .expect("reasons")
+            .iter()
+            .any(|r| r.as_str().is_some_and(|r| r.contains("run.max_skew_ms"))),
+        "{verdict:#}"
+    );
+    let text = unbounded.replace("schedule = \"async\"", "schedule = \"async\"\nmax_skew_ms = 1.0");
+    assert_ne!(text, unbounded);
     let l = launch("async16", &text, &[]);
     let path = l.sandbox.path().join("scenario.toml");
     let check = run(

@@ -109,11 +109,21 @@ fn golden_with(name: &str, scenario: &str, extra: &[&str], tol: Tolerance) {
     let sandbox = Sandbox::new(&format!("golden-{name}"));
     let out = sandbox.out_dir();
     let f = run_launch(Some(&scenario), &out, sandbox.run_id(), extra, WATCHDOG);
+    // 4: the run broke safety (summary.json says so); the rounds are compared all the same.
     assert!(
-        matches!(f.status.code(), Some(0 | 1)),
+        matches!(f.status.code(), Some(0 | 1 | 4)),
         "{name}: swarm launch exited with {:?}\n{}",
         f.status,
         f.stderr
+    );
+    let summary: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("summary.json")).expect("summary.json"),
+    )
+    .expect("summary.json is JSON");
+    assert_eq!(
+        f.status.code() == Some(4),
+        summary["safe"] == Value::Bool(false),
+        "{name}: exit code 4 exactly when summary.json says the run broke safety: {summary}"
     );
     let got = seeded_rounds(&out);
     assert!(!got.is_empty(), "{name}: no round recorded");

@@ -71,7 +71,9 @@ fn leaves_safe_set(r: &Value) -> bool {
 fn assert_ends_at_first_unsafe_round(l: &Launched, outcome: &str) {
     let s = l.summary();
     assert_eq!(s["outcome"], outcome, "{s:#}\n{}", l.out.stderr);
-    assert_eq!(l.out.status.code(), Some(1), "{}", l.out.stderr);
+    // The run broke safety: exit code 4 whatever run.on_unsafe did about it.
+    assert_eq!(l.out.status.code(), Some(4), "{}", l.out.stderr);
+    assert_eq!(s["safe"], false, "{s:#}");
     let rounds = l.rounds();
     let first = rounds
         .iter()

@@ -131,7 +131,13 @@ fn lognormal_perception_with_large_sigma_counts_violations_and_says_whether_it_c
         "{s:#}"
     );
     let code = l.out.status.code();
-    assert_eq!(code, Some(if outcome == "converged" { 0 } else { 1 }));
+    assert_eq!(
+        code,
+        Some(swarm_e2e::exit_code_for(
+            &s,
+            if outcome == "converged" { 0 } else { 1 }
+        ))
+    );
     let violations = s["monitors"]["contract_violations"]
         .as_u64()
         .expect("violations");
@@ -157,7 +163,9 @@ fn the_angular_counterexample_with_paper_updates_does_not_reach_the_target() {
     let l = launch("cexp", Some(&counterexample("paper", 300)), &[]);
     let s = l.summary();
     assert_eq!(s["outcome"], "not-converged", "{s:#}");
-    assert_eq!(l.out.status.code(), Some(1));
+    // One of its straight moves passes through the mover's predecessor: the run broke safety.
+    assert_eq!(s["safe"], false, "{s:#}");
+    assert_eq!(l.out.status.code(), Some(4));
     assert_eq!(s["rounds"], 300);
     let z = s["final_z"].as_array().expect("z");
     assert!(

@@ -236,15 +236,15 @@ fn a_run_id_launched_again_after_every_process_was_killed_starts_and_cleans_up()
     // The same run id again: it starts, runs, and leaves nothing, the stale files included.
     let again = sb.path().join("again");
     let f = run_launch(Some(&sc), &again, sb.run_id(), &["--rounds", "5"], WATCHDOG);
+    let s = summary(&again);
+    assert_eq!(s["outcome"], "rounds-done", "{s:#}");
     assert_eq!(
         f.status.code(),
-        Some(0),
+        Some(swarm_e2e::exit_code_for(&s, 0)),
         "stdout: {}\nstderr: {}",
         f.stdout,
         f.stderr
     );
-    let s = summary(&again);
-    assert_eq!(s["outcome"], "rounds-done", "{s:#}");
     assert_eq!(rounds(&again).len(), 5);
     assert_nothing_left(&sb, &s);
 }

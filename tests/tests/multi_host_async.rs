@@ -95,7 +95,13 @@ fn sixteen_async_followers_over_three_hosts_converge_with_every_update_valid() {
         LIMIT,
     );
     let verdict: Value = serde_json::from_str(&check.stdout).expect("check --json");
-    assert_eq!(verdict["verdict"], "guaranteed", "{verdict:#}");
+    // Other pairs can move a predecessor while a gossip captures, and nothing bounds the
+    // capture skew of this scenario (no run.max_skew_ms): not guaranteed, and it says why.
+    assert_eq!(verdict["verdict"], "not-guaranteed", "{verdict:#}");
+    assert!(
+        verdict["reasons"].to_string().contains("run.max_skew_ms"),
+        "{verdict:#}"
+    );
     let mut served: Vec<HostChild> = (0..3)
         .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
         .collect();

@@ -298,6 +298,7 @@ fn report_json(r: &VerifyReport, elapsed_s: f64) -> serde_json::Value {
         "unsafe_states": r.unsafe_states,
         "example_stuck": r.example_stuck,
         "example_unsafe": r.example_unsafe,
+        "motion": r.motion,
         "elapsed_s": elapsed_s,
     })
 }
@@ -334,11 +335,29 @@ fn report_text(r: &VerifyReport, elapsed_s: f64) -> String {
         );
     }
     let _ = writeln!(o, "safe       {}", if r.safe { "yes" } else { "NO" });
+    if let Some(m) = &r.motion {
+        let _ = writeln!(
+            o,
+            "motion     over every reachable transition as flown: closest consecutive {:.3} m, farthest {:.3} m, closest any two {:.3} m (drones {} and {})",
+            m.closest_consecutive_m,
+            m.farthest_consecutive_m,
+            m.closest_any_m,
+            m.closest_any_pair.0,
+            m.closest_any_pair.1
+        );
+        if let Some(s) = &m.example {
+            let _ = writeln!(
+                o,
+                "           {} reachable states start a motion that leaves the safe set, e.g. z_r = {:?}, z_θ = {:?}",
+                m.unsafe_states, s.radial, s.angular
+            );
+        }
+    }
     if let Some(s) = &r.example_unsafe {
         let _ = writeln!(
             o,
-            "           {} reachable states have a cell outside (d_min, d_max), e.g. z_r = {:?}",
-            r.unsafe_states, s.radial
+            "           {} reachable states are unsafe (a cell outside (d_min, d_max) or a motion that leaves the safe set), e.g. z_r = {:?}, z_θ = {:?}",
+            r.unsafe_states, s.radial, s.angular
         );
     }
     match r.expected_steps {
