@@ -59,7 +59,10 @@ fn check_calls_the_embedded_default_scenario_guaranteed() {
             "angular_sound",
             "theorem2_s0",
             "remark1_nonempty",
-            "omega_ties"
+            "omega_ties",
+            "motion_consecutive",
+            "motion_any_pair",
+            "capture_skew"
         ]
     );
     // Guaranteed: every required condition holds.
@@ -72,16 +75,27 @@ fn check_calls_the_embedded_default_scenario_guaranteed() {
 }
 
 #[test]
-fn the_formation_examples_are_guaranteed() {
-    for name in [
-        "line.toml",
-        "v.toml",
-        "circle.toml",
-        "inside-guarantees.toml",
-    ] {
+fn the_formation_examples_get_the_verdict_of_the_motion_they_fly() {
+    for name in ["line.toml", "inside-guarantees.toml", "default.toml"] {
         let out = swarm(&["check", "--json", &example(name)]);
         assert_eq!(out.status.code(), Some(0), "{name}: {}", stderr(&out));
         assert_eq!(json(&out)["verdict"], "guaranteed", "{name}");
+    }
+    // The V and the circle keep consecutive drones safe, but two drones that are not
+    // consecutive can meet (the V: exactly, in a reachable motion; the circle's last drone
+    // closes the ring next to the leader): not guaranteed, and the reason says so.
+    for name in ["v.toml", "circle.toml"] {
+        let out = swarm(&["check", "--json", &example(name)]);
+        assert_eq!(out.status.code(), Some(1), "{name}: {}", stderr(&out));
+        let v = json(&out);
+        assert_eq!(v["verdict"], "not-guaranteed", "{name}");
+        assert_eq!(theorem(&v, "motion_consecutive")["holds"], true, "{name}");
+        assert_eq!(theorem(&v, "motion_any_pair")["holds"], false, "{name}");
+        assert!(
+            v["reasons"].to_string().contains("not consecutive"),
+            "{name}: {:#}",
+            v["reasons"]
+        );
     }
 }
 
@@ -380,7 +394,9 @@ fn initial_radial_errors_at_the_open_ends_of_s0_are_refused_and_just_inside_acce
             let reason = format!(
                 "Theorem 2 fails: radial errors of followers [1] lie outside S_0 = ({lo}, {hi})"
             );
-            assert_eq!(v["reasons"], serde_json::json!([reason]), "z_r = {z:?}");
+            // The first reason is Theorem 2's; a cell on the edge of S_0 may also let a
+            // straight chord cut inside d_min (a reason of its own).
+            assert_eq!(v["reasons"][0], serde_json::json!(reason), "z_r = {z:?}");
         }
     }
 }

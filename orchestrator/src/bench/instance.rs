@@ -253,8 +253,20 @@ impl Instance {
         Ok(inst)
     }
 
-    /// The theorem checks of the initial errors `z` on this instance.
+    /// The theorem checks of the initial errors `z` on this instance, on cells only: the
+    /// convergence guarantee (and Theorem 3) that the z-system studies (`simulate`, `exact`)
+    /// measure, where nothing flies.
     pub fn check(&self, z: &ZState) -> CheckReport {
+        self.check_with(z, false)
+    }
+
+    /// [`Instance::check`] with the motion the runtime flies (`launch` studies): the verdict of
+    /// `swarm check` for this initial state.
+    pub fn check_flown(&self, z: &ZState) -> CheckReport {
+        self.check_with(z, true)
+    }
+
+    fn check_with(&self, z: &ZState, flown: bool) -> CheckReport {
         let cells = z.to_cells(&self.scenario.quantizer, &self.targets);
         let displacements: Vec<f64> = self
             .scenario
@@ -272,10 +284,10 @@ impl Instance {
             targets: &self.targets,
             initial: &cells,
             snap_displacements_m: &displacements,
-            flight: Some(
+            flight: flown.then(|| {
                 self.scenario
-                    .flight_spec(self.scenario.run.schedule, &[]),
-            ),
+                    .flight_spec(self.scenario.run.schedule, &[])
+            }),
         })
     }
 
@@ -362,7 +374,11 @@ mod tests {
             let z = inst.draw(Variant::Inside, t);
             assert_eq!(z.radial.iter().sum::<i64>(), 0);
             let r = inst.check(&z);
-            assert_eq!(r.verdict, Verdict::Guaranteed, "{z:?}: {:?}", r.reasons);
+            // Theorems 1 and 2 and the angular condition (the flown motion is a further
+            // condition of the verdict: docs/model.md §7).
+            for id in ["theorem1_radial", "angular_sound", "theorem2_s0", "remark1_nonempty"] {
+                assert!(r.get(id).is_some_and(|t| t.holds), "{z:?}: {id}: {:?}", r.reasons);
+            }
             let o = inst.draw(Variant::Outside, t);
             if inst.check(&o).verdict == Verdict::Guaranteed {
                 outside_guaranteed += 1;

@@ -122,7 +122,7 @@ pub fn launch_row(
         .enumerate()
     {
         let z = inst.draw(variant, s);
-        let guaranteed = inst.check(&z).verdict == Verdict::Guaranteed;
+        let guaranteed = inst.check_flown(&z).verdict == Verdict::Guaranteed;
         let mut sc = inst.scenario.clone();
         sc.name = format!("bench-n{n}-{}-t{t}", variant.name());
         sc.seed = s;

@@ -350,6 +350,7 @@ mod tests {
         assert_eq!(
             keys(&v),
             [
+                "flight",
                 "i_d_max",
                 "i_d_min",
                 "reasons",
