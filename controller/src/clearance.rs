@@ -269,14 +269,22 @@ pub fn zonotope_min_norm(c: Vec2, gens: &[Vec2]) -> f64 {
     let k = verts.len();
     let mut inside = true;
     let mut best = f64::INFINITY;
+    let (mut area2, mut perimeter) = (0.0, 0.0);
     for i in 0..k {
         let (a, b) = (verts[i], verts[(i + 1) % k]);
         let e = b - a;
+        area2 += a.x * b.y - a.y * b.x;
+        perimeter += norm(e);
         // The origin is on the left of every edge of a counter-clockwise polygon iff inside.
         if e.x * (-a.y) - e.y * (-a.x) < 0.0 {
             inside = false;
         }
         best = best.min(min_distance_linear(a, e));
+    }
+    // Parallel generators span a segment, not an area: rounding decides the signs above, so
+    // the origin is "inside" only a polygon with an area.
+    if area2.abs() <= 1e-9 * perimeter * perimeter {
+        inside = false;
     }
     if inside { 0.0 } else { best }
 }
@@ -438,6 +446,17 @@ mod tests {
             prop_assert_eq!(shift[2], shift[3]);
             prop_assert_eq!(shift[1], shift[2]);
         }
+    }
+
+    #[test]
+    fn collinear_generators_with_the_origin_on_their_line_but_outside_keep_their_distance() {
+        // Two drones of a line formation whose two moves both run along the line: the zonotope
+        // is a segment on the line through the origin, 5 m away from it.
+        let dir = v((170f64).to_radians().cos(), (170f64).to_radians().sin());
+        let c = dir * 7.0;
+        let d = zonotope_min_norm(c, &[dir * -1.0, dir * -1.0000001, dir * 0.5]);
+        assert!((d - 5.0).abs() < 1e-6, "{d}");
+        assert_eq!(zonotope_min_norm(c, &[dir * -8.0, v(0.0, 1e-3)]), 0.0);
     }
 
     proptest! {

@@ -24,6 +24,8 @@
 //! assert!(text.contains("followers = 4") && text.contains("max_rounds = 400"));
 //! ```
 
+/// The falsification campaign: random scenarios, and every guaranteed one flown for real.
+pub mod falsify;
 /// K network-namespace hosts on this machine, for tests between hosts.
 pub mod hosts;
 pub mod tls;
