@@ -111,9 +111,51 @@ pub struct Theorem3 {
     pub proven_bound_steps: f64,
     /// Whether the bounds apply (the verdict is `guaranteed`).
     pub applies: bool,
+    /// `N = 2`: the bounds are the exact worst case of the one pair's deterministic steps, not
+    /// `B(Δ)` (the transcribed Lemma 7 gives `B(2) = 0.75` steps for `z = (1, -1)`, which takes
+    /// exactly 1).
+    pub exact_two_followers: bool,
+}
+
+/// Steps of the two-follower chain (one pair, drawn every step) from offsets `(d/2, -d/2)`:
+/// the difference `d` becomes `d - 2 round(ω d)` each step; `None` if it never reaches 0.
+pub fn two_follower_steps(omega: Omega, d: i64) -> Option<u64> {
+    let mut d = d;
+    for steps in 0..=64 {
+        if d == 0 {
+            return Some(steps);
+        }
+        d -= 2 * omega.round_times(d);
+    }
+    None
 }
 
 impl Theorem3 {
+    /// Theorem 3 for two followers: the one pair is drawn every step, so the chain is
+    /// deterministic; each coordinate's bound is the most steps any difference within its span
+    /// takes ([`two_follower_steps`]), and the swarm's `T = max(T_r, T_θ)` is at most the larger.
+    pub fn two_followers(radial_span: i64, angular_span: i64, omega: Omega) -> Self {
+        let worst = |span: i64| -> f64 {
+            (0..=span.clamp(0, 1 << 20))
+                .step_by(2)
+                .map(|d| two_follower_steps(omega, d).map_or(f64::INFINITY, |s| s as f64))
+                .fold(0.0, f64::max)
+        };
+        let (r, a) = (worst(radial_span), worst(angular_span));
+        Self {
+            delta: radial_span.max(angular_span),
+            radial_span,
+            angular_span,
+            followers: 2,
+            bound_steps: r.max(a),
+            radial_bound_steps: r,
+            angular_bound_steps: a,
+            proven_bound_steps: r.max(a),
+            applies: false,
+            exact_two_followers: true,
+        }
+    }
+
     /// Theorem 3 for spans `Δ_r`, `Δ_θ` and `n` followers (`applies` false).
     pub fn new(radial_span: i64, angular_span: i64, n: usize) -> Self {
         let delta = radial_span.max(angular_span);
@@ -129,6 +171,7 @@ impl Theorem3 {
             angular_bound_steps,
             proven_bound_steps: radial_bound_steps + angular_bound_steps,
             applies: false,
+            exact_two_followers: false,
         }
     }
 }
@@ -199,7 +242,11 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
         .unwrap_or(i64::MAX / 4);
     let radial_span = i_d_max - i_d_min;
     let angular_span = i64::from(m) - 1;
-    let mut theorem3 = Theorem3::new(radial_span, angular_span, n);
+    let mut theorem3 = if n == 2 {
+        Theorem3::two_followers(radial_span, angular_span, input.omega)
+    } else {
+        Theorem3::new(radial_span, angular_span, n)
+    };
 
     if n != input.initial.len() || n < 2 {
         reasons.push(format!(
@@ -656,6 +703,37 @@ mod tests {
         // Δ = max(I(20) - I(2), 15) = max(13 - 3, 15) = 15.
         assert_eq!(r.theorem3.delta, 15);
         assert!((r.theorem3.bound_steps - 225.0 / 8.0 * (3.0 * 8.0 * 2.0) / 4.0).abs() < 1e-9);
+        Ok(())
+    }
+
+    #[test]
+    fn two_followers_get_the_exact_steps_not_the_transcribed_bound() -> Result<(), Box<dyn std::error::Error>> {
+        let omega = Omega::new(0.6)?;
+        // z = (1, -1): d = 2, one step (round(1.2) = 1 each); B(2) = 4/8 · 2·3·1/4 = 0.75.
+        assert_eq!(two_follower_steps(omega, 2), Some(1));
+        assert!((theorem3_bound(2, 2) - 0.75).abs() < 1e-12);
+        // d = 6: round(3.6) = 4 each way, d = -2, then 0: two steps.
+        assert_eq!(two_follower_steps(omega, 6), Some(2));
+        let q = LogPolarQuantizer::new(1.25, 16)?;
+        let t = [Cell::new(7, 0); 2];
+        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &t));
+        let t3 = &r.theorem3;
+        assert!(t3.exact_two_followers);
+        // Every even difference within the spans reaches 0, the worst in 2 steps (checked by
+        // iterating eq. 5 on the pair).
+        for span in [t3.radial_span, t3.angular_span] {
+            for d in (0..=span).step_by(2) {
+                let (mut a, mut b) = (d / 2, -(d / 2));
+                let mut steps = 0;
+                while a != 0 || b != 0 {
+                    let step = omega.round_times(b - a);
+                    (a, b) = (a + step, b - step);
+                    steps += 1;
+                    assert!(steps < 100);
+                }
+                assert!(steps as f64 <= t3.proven_bound_steps, "d = {d}: {steps}");
+            }
+        }
         Ok(())
     }
 

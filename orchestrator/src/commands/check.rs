@@ -235,9 +235,22 @@ pub(crate) fn scenario_text(s: &Scenario) -> String {
 pub(crate) fn theorem3_text(t3: &controller::theorems::Theorem3) -> String {
     use std::fmt::Write;
     let mut o = String::new();
+    if t3.exact_two_followers {
+        let _ = writeln!(
+            o,
+            "Theorem 3  N = 2: the one pair gossips every step, so the steps are exact, not a bound in expectation: at most {:.0} radial (Δ_r = {}) and {:.0} angular (Δ_θ = {}); the swarm takes at most {:.0} gossip steps{} (the transcribed B(Δ) = Δ²/8 · N(N²-1)(N-1)/4 does not hold for N = 2: B(2) = 0.75 where z = (1, -1) takes 1 step)",
+            t3.radial_bound_steps,
+            t3.radial_span,
+            t3.angular_bound_steps,
+            t3.angular_span,
+            t3.proven_bound_steps,
+            if t3.applies { "" } else { " (does not apply: not guaranteed)" }
+        );
+        return o;
+    }
     let _ = writeln!(
         o,
-        "Theorem 3  B(Δ) = Δ²/8 · N(N²-1)(N-1)/4 gossip steps, N = {}; per coordinate: E[T_r] <= B(Δ_r = I(d_max) - I(d_min) = {}) = {:.1}, E[T_θ] <= B(Δ_θ = M - 1 = {}) = {:.1}",
+        "Theorem 3  given Kashyap, Başar and Srikant's Lemma 7 as the paper transcribes it, B(Δ) = Δ²/8 · N(N²-1)(N-1)/4 gossip steps, N = {}; per coordinate: E[T_r] <= B(Δ_r = I(d_max) - I(d_min) = {}) = {:.1}, E[T_θ] <= B(Δ_θ = M - 1 = {}) = {:.1}",
         t3.followers,
         t3.radial_span,
         t3.radial_bound_steps,
@@ -246,7 +259,7 @@ pub(crate) fn theorem3_text(t3: &controller::theorems::Theorem3) -> String {
     );
     let _ = writeln!(
         o,
-        "           swarm (both coordinates): E[T] = E[max(T_r, T_θ)] <= E[T_r] + E[T_θ] <= {:.1} gossip steps (proven){}",
+        "           swarm (both coordinates): E[T] = E[max(T_r, T_θ)] <= E[T_r] + E[T_θ] <= {:.1} gossip steps (proven, given Lemma 7){}",
         t3.proven_bound_steps,
         if t3.applies {
             ""
@@ -369,6 +382,7 @@ mod tests {
                 "applies",
                 "bound_steps",
                 "delta",
+                "exact_two_followers",
                 "followers",
                 "proven_bound_steps",
                 "radial_bound_steps",
