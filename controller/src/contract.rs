@@ -119,6 +119,64 @@ pub struct Contract {
     pub usable: usize,
     /// Unusable samples, by cause.
     pub unusable: Unusable,
+    /// What `p` promises beyond the samples ([`CoverageBound`]).
+    pub bound: CoverageBound,
+}
+
+/// The confidence of [`CoverageBound`].
+pub const COVERAGE_CONFIDENCE: f64 = 0.95;
+
+/// A finite-sample lower bound on the coverage of an inferred contract.
+///
+/// `p` is an in-sample fraction: at least `p` of *these* samples fall inside the bands. It says
+/// nothing by itself about the next estimate. If the samples are independent draws from the
+/// distribution the runtime's estimates come from (same scenes, distances, weather and
+/// pipeline), the one-sided Dvoretzky–Kiefer–Wolfowitz inequality (Massart's constant) bounds
+/// the true probability that an error falls in a band, uniformly over bands, so also for the
+/// data-chosen ones: with confidence `1 − α`, `F(x) >= F_n(x) − ε` for every `x`, with
+/// `ε = sqrt(ln(1/α) / (2n))`. Taking `α/2` per coordinate, the probability that both errors
+/// fall in their bands is at least `cov_r + cov_θ − 1` of the two per-coordinate bounds. It
+/// promises nothing for conditions the samples did not cover (another environment, fog,
+/// distance range or attitude), nor about the truth lying near a cell's edge (the band
+/// condition is about the error only, docs/model.md §4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CoverageBound {
+    /// The confidence `1 − α`.
+    pub confidence: f64,
+    /// `ε` per coordinate (at `α/2`).
+    pub epsilon: f64,
+    /// In-sample fraction of radial errors inside the radial band (`>= p`).
+    pub radial_in_sample: f64,
+    /// In-sample fraction of angular errors inside the angular band (`>= p`).
+    pub angular_in_sample: f64,
+    /// Lower bound on the probability that a radial error is inside the band.
+    pub radial_lower: f64,
+    /// Lower bound on the probability that an angular error is inside the band.
+    pub angular_lower: f64,
+    /// Lower bound on the probability that both are (the contract's coverage).
+    pub joint_lower: f64,
+}
+
+impl CoverageBound {
+    /// The bound for `n` samples with in-sample fractions `radial`, `angular`.
+    pub fn new(n: usize, radial: f64, angular: f64, confidence: f64) -> Self {
+        let alpha = (1.0 - confidence).clamp(1e-12, 1.0);
+        let epsilon = if n == 0 {
+            1.0
+        } else {
+            ((2.0 / alpha).ln() / (2.0 * n as f64)).sqrt()
+        };
+        let (r, a) = ((radial - epsilon).max(0.0), (angular - epsilon).max(0.0));
+        Self {
+            confidence,
+            epsilon,
+            radial_in_sample: radial,
+            angular_in_sample: angular,
+            radial_lower: r,
+            angular_lower: a,
+            joint_lower: (r + a - 1.0).max(0.0),
+        }
+    }
 }
 
 /// The `⌈p·n⌉`-th smallest value (1-based) of `values`.
@@ -145,6 +203,13 @@ pub fn infer(samples: &[Sample], p: f64) -> Result<Contract, ContractError> {
         });
     };
     let theta_b_p = 2.0 * qa;
+    let within = |v: &[f64], q: f64| v.iter().filter(|&&x| x <= q).count() as f64 / v.len() as f64;
+    let bound = CoverageBound::new(
+        e.radial.len(),
+        within(&e.radial, qr),
+        within(&e.angular, qa),
+        COVERAGE_CONFIDENCE,
+    );
     Ok(Contract {
         p,
         a_p: (2.0 * qr).exp(),
@@ -156,6 +221,7 @@ pub fn infer(samples: &[Sample], p: f64) -> Result<Contract, ContractError> {
         },
         usable: e.radial.len(),
         unusable: e.unusable,
+        bound,
     })
 }
 
@@ -311,5 +377,42 @@ mod tests {
             let smaller = radial_band_coverage(&e.radial, c.a_p * (1.0 - 1e-9));
             prop_assert!(smaller < p, "a slightly smaller a covers {smaller} >= p = {p}");
         }
+    }
+
+    #[test]
+    fn the_coverage_bound_is_below_the_in_sample_fraction_and_tightens_with_more_samples() {
+        let b = CoverageBound::new(1000, 0.99, 0.99, 0.95);
+        // ε = sqrt(ln(40) / 2000) = 0.0429.
+        assert!((b.epsilon - (40f64.ln() / 2000.0).sqrt()).abs() < 1e-12);
+        assert!(b.radial_lower < 0.99 && b.joint_lower < b.radial_lower);
+        let big = CoverageBound::new(100_000, 0.99, 0.99, 0.95);
+        assert!(big.joint_lower > b.joint_lower && big.joint_lower > 0.97);
+        assert_eq!(CoverageBound::new(0, 1.0, 1.0, 0.95).joint_lower, 0.0);
+    }
+
+    /// The bound holds in repeated experiments: over 400 draws of 300 samples from a known
+    /// error distribution, the true coverage of the inferred band is below the bound in at most
+    /// about 5 % of them (here: at most 10 %, a loose margin for the test's own randomness).
+    #[test]
+    fn the_coverage_bound_holds_in_at_least_95_percent_of_repeated_experiments() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+        let mut misses = 0;
+        for _ in 0..400 {
+            // |ln r̂/r| uniform in [0, 0.2): the true coverage of a band q is q / 0.2.
+            let samples: Vec<Sample> = (0..300)
+                .map(|_| {
+                    let e: f64 = rng.random_range(-0.2..0.2);
+                    let t: f64 = rng.random_range(-0.1..0.1);
+                    Sample { r: 5.0, theta: 0.0, estimate: Some((5.0 * e.exp(), t)) }
+                })
+                .collect();
+            let c = infer(&samples, 0.9).expect("contract");
+            let true_radial = (0.5 * c.a_p.ln() / 0.2).min(1.0);
+            if true_radial < c.bound.radial_lower {
+                misses += 1;
+            }
+        }
+        assert!(misses <= 40, "{misses} of 400");
     }
 }

@@ -98,6 +98,10 @@ pub struct ContractSummary {
     pub pc_holds_all: f64,
     /// Remark 1 for `(a_p, M_p)`.
     pub remark1: Remark1,
+    /// `p` is an in-sample fraction; this is a lower bound on the probability that a new
+    /// estimate's errors fall in both bands, at 95 % confidence (DKW, for samples drawn like
+    /// the runtime's estimates: `controller::contract::CoverageBound`).
+    pub coverage_lower_95: f64,
 }
 
 /// Everything inferred from one (environment, fog) group.
@@ -235,6 +239,7 @@ pub fn summarize(
                     angular_realisable: c.m_p.is_none_or(|m| m >= 2),
                     pc_holds_estimated: est,
                     pc_holds_all: all,
+                    coverage_lower_95: c.bound.joint_lower,
                     remark1: rem.unwrap_or(Remark1 {
                         sectors: 0,
                         s0_interval: (0, 0),

@@ -160,8 +160,8 @@ fn print_report(report: &StudyReport) {
         s.d_min, s.d_max, s.target
     );
     println!(
-        "{:<13} {:>7} {:>7} {:>7}  {:>5} {:>10} {:>9} {:>6} {:>8}  S_0 (Remark 1)",
-        "env", "fog", "samples", "failed", "p", "a_p", "θ_b,p(°)", "M_p", "PC held"
+        "{:<13} {:>7} {:>7} {:>7}  {:>5} {:>10} {:>9} {:>6} {:>8} {:>10}  S_0 (Remark 1)",
+        "env", "fog", "samples", "failed", "p", "a_p", "θ_b,p(°)", "M_p", "PC held", "p >= (95%)"
     );
     for g in &report.groups {
         let s = &g.summary;
@@ -177,7 +177,7 @@ fn print_report(report: &StudyReport) {
         }
         for c in &s.contracts {
             println!(
-                "{:<13} {:>7} {:>7} {:>7}  {:>5} {:>10.4} {:>9.3} {:>6} {:>7.1}%  {}",
+                "{:<13} {:>7} {:>7} {:>7}  {:>5} {:>10.4} {:>9.3} {:>6} {:>7.1}% {:>9.1}%  {}",
                 s.env,
                 s.fog,
                 s.samples,
@@ -187,6 +187,7 @@ fn print_report(report: &StudyReport) {
                 c.theta_b_p_deg,
                 c.m_p.map_or("any".to_string(), |m| m.to_string()),
                 c.pc_holds_all * 100.0,
+                c.coverage_lower_95 * 100.0,
                 if c.remark1.s0_nonempty {
                     format!("non-empty {:?}", c.remark1.s0_interval)
                 } else {
@@ -212,7 +213,7 @@ fn print_report(report: &StudyReport) {
         }
     }
     println!(
-        "(PC held: Q(ŷ) = Q(y) for the inferred (a_p, M_p), over all samples, a failure counting as a violation)"
+        "(PC held: Q(ŷ) = Q(y) for the inferred (a_p, M_p), over all samples, a failure counting as a violation;\n p is the fraction of these samples inside the bands; p >= (95%): the probability that a new estimate's errors fall in both bands is at least this, with 95 % confidence, for estimates drawn like these samples (DKW))"
     );
     for f in &report.figures {
         println!("figure: {}", f.display());
