@@ -2,7 +2,7 @@
 """Speed benchmark of `swarm calibrate` (issue #6: 10,000 samples in at most 5 minutes on this
 2-core machine).
 
-Runs `swarm calibrate --samples N --no-fig6` (neighborhood, fog 0, the study's seed) `--runs`
+Runs `swarm calibrate --samples N --no-fig5` (neighborhood, fog 0, the study's seed) `--runs`
 times and prints, per run and as the median: the wall-clock time of the whole command and of
 the sampling alone (the command's own "sampled in" line), the process's CPU time (user + sys,
 all threads, from wait4), samples per wall-second, CPU-milliseconds per sample, the load
@@ -42,7 +42,7 @@ def loadavg():
 
 
 def run_once(swarm, samples, jobs, seed, out):
-    cmd = [swarm, "calibrate", "--samples", str(samples), "--no-fig6", "--seed", str(seed),
+    cmd = [swarm, "calibrate", "--samples", str(samples), "--no-fig5", "--seed", str(seed),
            "--jobs", str(jobs), "--out", out]
     load_before = loadavg()
     start = time.monotonic()
@@ -126,7 +126,7 @@ def main():
         shutil.rmtree(tmp, ignore_errors=True)
 
     threads = results["current"][0]["threads"]
-    print(f"swarm calibrate --samples {args.samples} --no-fig6 (neighborhood, fog 0, seed "
+    print(f"swarm calibrate --samples {args.samples} --no-fig5 (neighborhood, fog 0, seed "
           f"{args.seed}), {threads} threads, {args.runs} runs, {os.cpu_count()} cores; "
           f"load average now {open('/proc/loadavg').read().split()[:3]}")
     print()

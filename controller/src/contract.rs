@@ -404,7 +404,11 @@ mod tests {
                 .map(|_| {
                     let e: f64 = rng.random_range(-0.2..0.2);
                     let t: f64 = rng.random_range(-0.1..0.1);
-                    Sample { r: 5.0, theta: 0.0, estimate: Some((5.0 * e.exp(), t)) }
+                    Sample {
+                        r: 5.0,
+                        theta: 0.0,
+                        estimate: Some((5.0 * e.exp(), t)),
+                    }
                 })
                 .collect();
             let c = infer(&samples, 0.9).expect("contract");

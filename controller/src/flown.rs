@@ -359,7 +359,8 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
         let _ = t;
     }
     report.min_consecutive_m = worst_min.0;
-    report.min_consecutive_at = (worst_min.1 > 0).then_some((worst_min.1, worst_min.2, worst_min.3));
+    report.min_consecutive_at =
+        (worst_min.1 > 0).then_some((worst_min.1, worst_min.2, worst_min.3));
     report.max_consecutive_m = worst_max;
     let cons_ok = worst_min.0 > l.d_min && worst_max < l.d_max;
     let path_name = if straight { "straight" } else { "log-polar" };
@@ -440,17 +441,17 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
             .fold(zero, |acc, (j, c)| acc + pos(j, *c));
         if (rhi - rlo + 1) * (ahi - alo + 1) <= 10_000 {
             for _ in 0..4 {
-                for j in 0..cells_at.len() {
-                    let rest = sum - pos(j, cells_at[j]);
+                for (j, at) in cells_at.iter_mut().enumerate() {
+                    let rest = sum - pos(j, *at);
                     for zr in rlo..=rhi {
                         for za in alo..=ahi {
                             let c = cell(a + j, zr, za);
-                            if norm(rest + pos(j, c)) < norm(rest + pos(j, cells_at[j])) {
-                                cells_at[j] = c;
+                            if norm(rest + pos(j, c)) < norm(rest + pos(j, *at)) {
+                                *at = c;
                             }
                         }
                     }
-                    sum = rest + pos(j, cells_at[j]);
+                    sum = rest + pos(j, *at);
                 }
             }
         }
@@ -508,7 +509,8 @@ fn skew_check(
 ) -> FlownCheck {
     let q = l.quantizer;
     let n = l.targets.len();
-    let title = "the capture skew of the schedule keeps the perception contract of the flown quantizer";
+    let title =
+        "the capture skew of the schedule keeps the perception contract of the flown quantizer";
     let c_max = (1..=n).map(|m| concurrent_ahead(m, n)).max().unwrap_or(0);
     let tau = match (spec.schedule, spec.skew) {
         (Schedule::Sequential | Schedule::Parallel, _) | (_, SkewSpec::AtRest) => {
@@ -576,9 +578,17 @@ fn skew_check(
                 let m_out = (hi / r).ln();
                 let th = p.y.atan2(p.x);
                 let m_ang = q.step_angle() / 2.0 - wrap_pm_pi(th - q.angular_value(c.s)).abs();
-                let need_in = if eps < r { -(-eps / r).ln_1p() } else { f64::INFINITY };
+                let need_in = if eps < r {
+                    -(-eps / r).ln_1p()
+                } else {
+                    f64::INFINITY
+                };
                 let need_out = (eps / r).ln_1p();
-                let need_ang = if eps < r { (eps / r).asin() } else { f64::INFINITY };
+                let need_ang = if eps < r {
+                    (eps / r).asin()
+                } else {
+                    f64::INFINITY
+                };
                 budget.0 = budget.0.min(m_in.min(m_out) - need_in.max(need_out));
                 budget.1 = budget.1.min(m_ang - need_ang);
                 for (what, need, have) in [
@@ -747,7 +757,12 @@ pub fn state_motions(
     // Every set of two or more disjoint pairs, each at its own phase.
     singles.sort_by_key(|s| s.0);
     let mut combos: Vec<Vec<usize>> = Vec::new();
-    fn extend(from: usize, singles: &[(usize, Vec<MoverPath>)], cur: &mut Vec<usize>, out: &mut Vec<Vec<usize>>) {
+    fn extend(
+        from: usize,
+        singles: &[(usize, Vec<MoverPath>)],
+        cur: &mut Vec<usize>,
+        out: &mut Vec<Vec<usize>>,
+    ) {
         for j in from..singles.len() {
             if cur.last().is_some_and(|&l| singles[j].0 < singles[l].0 + 2) {
                 continue;
@@ -768,13 +783,22 @@ pub fn state_motions(
                 // The part of each motion that changes the difference of drones a and b.
                 let parts: Vec<Vec<&MoverPath>> = combo
                     .iter()
-                    .map(|&j| singles[j].1.iter().filter(|m| a < m.agent && m.agent <= b).collect())
+                    .map(|&j| {
+                        singles[j]
+                            .1
+                            .iter()
+                            .filter(|m| a < m.agent && m.agent <= b)
+                            .collect()
+                    })
                     .collect();
                 let d = match path {
                     PathKind::Straight => {
                         let gens: Vec<Vec2> = parts
                             .iter()
-                            .map(|ms| ms.iter().fold(Vec2::zeros(), |acc, m| acc + (m.to - m.from)))
+                            .map(|ms| {
+                                ms.iter()
+                                    .fold(Vec2::zeros(), |acc, m| acc + (m.to - m.from))
+                            })
                             .collect();
                         zonotope_min_norm(c0, &gens)
                     }
@@ -868,8 +892,8 @@ fn any_pair_bound(sectors: &[SectorRegion], d_min: f64) -> (usize, usize, f64, f
     };
     let best = |h: &[Vec<f64>], a: usize, b: usize| -> (f64, usize) {
         let mut m = (f64::NEG_INFINITY, 0);
-        for j in 0..h[0].len() {
-            let v = h[b][j] - h[a][j];
+        for (j, (hb, ha)) in h[b].iter().zip(&h[a]).enumerate() {
+            let v = hb - ha;
             if v > m.0 {
                 m = (v, j);
             }
@@ -902,7 +926,12 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    fn lattice<'a>(q: LogPolarQuantizer, targets: &'a [Cell], r: (i64, i64), a: (i64, i64)) -> Lattice<'a> {
+    fn lattice<'a>(
+        q: LogPolarQuantizer,
+        targets: &'a [Cell],
+        r: (i64, i64),
+        a: (i64, i64),
+    ) -> Lattice<'a> {
         Lattice {
             quantizer: q,
             omega: Omega::new(0.6).expect("omega"),
@@ -932,13 +961,27 @@ mod tests {
         let q = LogPolarQuantizer::new(1.25, 16).expect("q");
         let t = [Cell::new(7, 0); 3];
         let l = lattice(q, &t, (-3, 5), (-3, 3));
-        let r = check_flight(&l, &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest));
-        let c = r.checks.iter().find(|c| c.id == "motion_consecutive").expect("check");
+        let r = check_flight(
+            &l,
+            &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest),
+        );
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.id == "motion_consecutive")
+            .expect("check");
         assert!(!c.holds, "{c:?}");
         assert!(r.min_consecutive_m < 1.907, "{}", r.min_consecutive_m);
         assert!(c.reason.as_deref().is_some_and(|s| s.contains("log-polar")));
-        let r = check_flight(&l, &spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest));
-        let c = r.checks.iter().find(|c| c.id == "motion_consecutive").expect("check");
+        let r = check_flight(
+            &l,
+            &spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest),
+        );
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.id == "motion_consecutive")
+            .expect("check");
         assert!(c.holds, "{c:?}");
         assert!((r.min_consecutive_m - q.radial_value(4)).abs() < 1e-9);
     }
@@ -948,7 +991,10 @@ mod tests {
         let q = LogPolarQuantizer::new(1.3, 12).expect("q");
         let t = [Cell::new(6, 3), Cell::new(5, 9)];
         let l = lattice(q, &t, (-2, 1), (-2, 2));
-        let r = check_flight(&l, &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest));
+        let r = check_flight(
+            &l,
+            &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest),
+        );
         let mut sampled = f64::INFINITY;
         let omega = l.omega;
         for (i, tc) in t.iter().enumerate() {
@@ -966,7 +1012,11 @@ mod tests {
             }
         }
         assert!(r.min_consecutive_m <= sampled + 1e-12);
-        assert!(r.min_consecutive_m >= sampled - 1e-3, "{} vs {sampled}", r.min_consecutive_m);
+        assert!(
+            r.min_consecutive_m >= sampled - 1e-3,
+            "{} vs {sampled}",
+            r.min_consecutive_m
+        );
     }
 
     proptest! {
@@ -1007,14 +1057,30 @@ mod tests {
     fn a_v_formation_lets_two_non_consecutive_drones_meet() {
         // Followers alternate left and right of the leader's line: 1 and 3 can coincide.
         let q = LogPolarQuantizer::new(1.25, 16).expect("q");
-        let t = [Cell::new(5, 6), Cell::new(7, 12), Cell::new(7, 4), Cell::new(7, 12)];
+        let t = [
+            Cell::new(5, 6),
+            Cell::new(7, 12),
+            Cell::new(7, 4),
+            Cell::new(7, 12),
+        ];
         let l = lattice(q, &t, (-2, 2), (-1, 1));
-        let r = check_flight(&l, &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest));
-        let c = r.checks.iter().find(|c| c.id == "motion_any_pair").expect("check");
+        let r = check_flight(
+            &l,
+            &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest),
+        );
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.id == "motion_any_pair")
+            .expect("check");
         assert!(!c.holds, "{c:?}");
         let (a, b) = r.min_any_pair.expect("pair");
         assert!(b >= a + 2);
-        assert!(c.reason.as_deref().is_some_and(|s| s.contains(&format!("drones {a} and {b}"))));
+        assert!(
+            c.reason
+                .as_deref()
+                .is_some_and(|s| s.contains(&format!("drones {a} and {b}")))
+        );
     }
 
     #[test]
@@ -1028,18 +1094,59 @@ mod tests {
         assert_eq!(concurrent_ahead(5, 6), 2);
         let t = [Cell::new(7, 8); 6];
         let l = lattice(q, &t, (-1, 1), (-1, 1));
-        let r = check_flight(&l, &spec(PathKind::Straight, Schedule::Async, SkewSpec::Unbounded));
-        let c = r.checks.iter().find(|c| c.id == "capture_skew").expect("check");
-        assert!(!c.holds && c.reason.as_deref().is_some_and(|s| s.contains("run.max_skew_ms")));
-        let r = check_flight(&l, &spec(PathKind::Straight, Schedule::Async, SkewSpec::Bounded { max_skew_s: 0.01 }));
-        let c = r.checks.iter().find(|c| c.id == "capture_skew").expect("check");
+        let r = check_flight(
+            &l,
+            &spec(PathKind::Straight, Schedule::Async, SkewSpec::Unbounded),
+        );
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.id == "capture_skew")
+            .expect("check");
+        assert!(
+            !c.holds
+                && c.reason
+                    .as_deref()
+                    .is_some_and(|s| s.contains("run.max_skew_ms"))
+        );
+        let r = check_flight(
+            &l,
+            &spec(
+                PathKind::Straight,
+                Schedule::Async,
+                SkewSpec::Bounded { max_skew_s: 0.01 },
+            ),
+        );
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.id == "capture_skew")
+            .expect("check");
         assert!(c.holds, "{c:?}");
         // 2 motions ahead x 5 m/s x 10 ms = 0.1 m for follower 5.
         assert!((r.skew_error_m[4] - 0.1).abs() < 1e-12);
-        let r = check_flight(&l, &spec(PathKind::Straight, Schedule::Async, SkewSpec::Bounded { max_skew_s: 0.5 }));
-        let c = r.checks.iter().find(|c| c.id == "capture_skew").expect("check");
+        let r = check_flight(
+            &l,
+            &spec(
+                PathKind::Straight,
+                Schedule::Async,
+                SkewSpec::Bounded { max_skew_s: 0.5 },
+            ),
+        );
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.id == "capture_skew")
+            .expect("check");
         assert!(!c.holds, "{c:?}");
-        let r = check_flight(&l, &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::Unbounded));
+        let r = check_flight(
+            &l,
+            &spec(
+                PathKind::Straight,
+                Schedule::Sequential,
+                SkewSpec::Unbounded,
+            ),
+        );
         assert!(r.checks.iter().all(|c| c.id != "capture_skew" || c.holds));
     }
 
@@ -1051,14 +1158,28 @@ mod tests {
         // 0.4 m outward at r = 4.77 m is ln(5.17/4.77) = 0.08 < ½ ln 1.25 = 0.11 in (7, 0), but at
         // k = 6 (3.81 m) it is ln(4.21/3.81) = 0.1, and tangentially 0.6 m is 9° > 11.25°/...
         let off = [Vec2::new(0.0, 0.9), Vec2::zeros()];
-        let s = FlightSpec { offsets: &off, ..spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest) };
+        let s = FlightSpec {
+            offsets: &off,
+            ..spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest)
+        };
         let r = check_flight(&l, &s);
-        let c = r.checks.iter().find(|c| c.id == "initial_offsets").expect("check");
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.id == "initial_offsets")
+            .expect("check");
         assert!(!c.holds, "{c:?}");
         let off = [Vec2::new(0.0, 0.05), Vec2::zeros()];
-        let s = FlightSpec { offsets: &off, ..spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest) };
+        let s = FlightSpec {
+            offsets: &off,
+            ..spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest)
+        };
         let r = check_flight(&l, &s);
-        let c = r.checks.iter().find(|c| c.id == "initial_offsets").expect("check");
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.id == "initial_offsets")
+            .expect("check");
         assert!(c.holds, "{c:?}");
     }
 }

@@ -631,11 +631,15 @@ fn exact_motion(
     for c in f.checks.iter_mut() {
         match c.id {
             "motion_consecutive" if !c.holds => {
-                let ok = m.closest_consecutive_m > input.d_min && m.farthest_consecutive_m < input.d_max;
+                let ok =
+                    m.closest_consecutive_m > input.d_min && m.farthest_consecutive_m < input.d_max;
                 c.holds = ok;
                 c.detail = format!(
                     "exact over the {} reachable states and every motion that can start in them: closest {:.3} m, farthest {:.3} m (the box bound alone allowed {:.3} m)",
-                    r.states, m.closest_consecutive_m, m.farthest_consecutive_m, f.min_consecutive_m
+                    r.states,
+                    m.closest_consecutive_m,
+                    m.farthest_consecutive_m,
+                    f.min_consecutive_m
                 );
                 c.reason = (!ok).then(|| {
                     format!(
@@ -707,7 +711,8 @@ mod tests {
     }
 
     #[test]
-    fn two_followers_get_the_exact_steps_not_the_transcribed_bound() -> Result<(), Box<dyn std::error::Error>> {
+    fn two_followers_get_the_exact_steps_not_the_transcribed_bound()
+    -> Result<(), Box<dyn std::error::Error>> {
         let omega = Omega::new(0.6)?;
         // z = (1, -1): d = 2, one step (round(1.2) = 1 each); B(2) = 4/8 · 2·3·1/4 = 0.75.
         assert_eq!(two_follower_steps(omega, 2), Some(1));

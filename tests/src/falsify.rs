@@ -42,7 +42,10 @@ pub struct Spec {
 impl Spec {
     /// The scenario file for `seed`.
     pub fn toml(&self, seed: u64) -> String {
-        format!("name = \"falsify-{}\"\nseed = {seed}\n{}", self.index, self.body)
+        format!(
+            "name = \"falsify-{}\"\nseed = {seed}\n{}",
+            self.index, self.body
+        )
     }
 }
 
@@ -70,7 +73,10 @@ pub fn draw(campaign: u64, index: usize) -> Spec {
     let perception = pick(&mut rng, &["exact", "contract"]);
     let delay_ms = pick(&mut rng, &[0.0, 0.0, 2.0, 5.0, 10.0, 20.0]);
     let max_skew_ms = if schedule == "async" {
-        pick(&mut rng, &[None, Some(1.0), Some(2.0), Some(5.0), Some(20.0)])
+        pick(
+            &mut rng,
+            &[None, Some(1.0), Some(2.0), Some(5.0), Some(20.0)],
+        )
     } else {
         None
     };
@@ -107,13 +113,21 @@ pub fn draw(campaign: u64, index: usize) -> Spec {
             z
         };
         let (zr, za) = if rng.random_bool(0.5) {
-            (zero_sum(&mut rng, lo.min(0), hi.max(0)), zero_sum(&mut rng, -w, w))
+            (
+                zero_sum(&mut rng, lo.min(0), hi.max(0)),
+                zero_sum(&mut rng, -w, w),
+            )
         } else {
             // Neighbours at the lowest cells, turned as far apart as the window allows: the
             // issue's chord (z_r = (-3, -2, 5), z_θ = (-3, 3, 0)) is of this kind.
             let mut zr: Vec<i64> = (0..followers).map(|i| lo.min(0) + (i % 2) as i64).collect();
-            let mut za: Vec<i64> = (0..followers).map(|i| if i % 2 == 0 { -w } else { w }).collect();
-            let (sr, sa): (i64, i64) = (zr[..followers - 1].iter().sum(), za[..followers - 1].iter().sum());
+            let mut za: Vec<i64> = (0..followers)
+                .map(|i| if i % 2 == 0 { -w } else { w })
+                .collect();
+            let (sr, sa): (i64, i64) = (
+                zr[..followers - 1].iter().sum(),
+                za[..followers - 1].iter().sum(),
+            );
             zr[followers - 1] = -sr;
             za[followers - 1] = -sa;
             (zr, za)

@@ -120,7 +120,10 @@ fn an_async_swarm_of_16_converges_inside_the_guarantees_and_no_agent_is_in_two_g
             .any(|r| r.as_str().is_some_and(|r| r.contains("run.max_skew_ms"))),
         "{verdict:#}"
     );
-    let text = unbounded.replace("schedule = \"async\"", "schedule = \"async\"\nmax_skew_ms = 1.0");
+    let text = unbounded.replace(
+        "schedule = \"async\"",
+        "schedule = \"async\"\nmax_skew_ms = 1.0",
+    );
     assert_ne!(text, unbounded);
     let l = launch("async16", &text, &[]);
     let path = l.sandbox.path().join("scenario.toml");

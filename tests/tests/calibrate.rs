@@ -191,11 +191,11 @@ fn calibrate_writes_a_row_per_sample_and_infers_the_contract_from_them() {
     for f in [
         "calib-fig4-neighborhood-fog0.png",
         "calib-fig4-neighborhood-fog0.svg",
-        "calib-fig7-fog.png",
-        "calib-fig7-fog.svg",
-        "calib-fig8-a-vs-fog.png",
-        "calib-fig8-a-vs-fog.svg",
-        "calib-fig6-matches.png",
+        "calib-fig6-fog.png",
+        "calib-fig6-fog.svg",
+        "calib-fig7-a-vs-fog.png",
+        "calib-fig7-a-vs-fog.svg",
+        "calib-fig5-matches.png",
     ] {
         let bytes = std::fs::read(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         if f.ends_with(".png") {
@@ -260,7 +260,7 @@ fn a_killed_calibration_leaves_a_valid_csv_of_the_rows_it_finished() {
         &[
             "calibrate",
             "--replot",
-            "--no-fig6",
+            "--no-fig5",
             "--seed",
             "3",
             "--out",

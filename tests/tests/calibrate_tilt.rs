@@ -77,8 +77,8 @@ fn the_tilt_study_tabulates_both_pipelines_per_tilt_and_de_rotation_wins_at_five
     let (_, a0) = read_csv(&out.join("tilt-attitudes-neighborhood-fog0-tilt0.csv"));
     assert!(a0.iter().all(|r| num(r, "pred_pitch_deg") == 0.0));
     for f in [
-        "calib-fig7-tilt.png",
-        "calib-fig7-tilt.svg",
+        "calib-fig6-tilt.png",
+        "calib-fig6-tilt.svg",
         "tilt-table.md",
         "tilt-summary.json",
     ] {

@@ -77,7 +77,10 @@ fn a_lock_step_delay_gets_one_verdict_on_the_flown_quantizer() {
                 .is_some_and(|d| d.contains("at rest")),
             "{skew:#}"
         );
-        assert_eq!(v20["flight"]["skew_error_m"], serde_json::json!([0.0, 0.0, 0.0]));
+        assert_eq!(
+            v20["flight"]["skew_error_m"],
+            serde_json::json!([0.0, 0.0, 0.0])
+        );
     }
 }
 
@@ -101,7 +104,10 @@ fn async_without_a_skew_bound_is_not_guaranteed_where_other_pairs_can_move() {
     assert_eq!(code, Some(0), "{v:#}");
     assert_eq!(theorem(&v, "capture_skew")["holds"], true);
     let eps = v["flight"]["skew_error_m"].as_array().expect("eps");
-    assert!((eps[4].as_f64().expect("f64") - 0.05).abs() < 1e-9, "{eps:?}");
+    assert!(
+        (eps[4].as_f64().expect("f64") - 0.05).abs() < 1e-9,
+        "{eps:?}"
+    );
     // A bound too loose for the cells: 500 ms, 2.5 m at followers 3 to 5.
     let (code, v) = check_json(&sb, "a5c.toml", &five("\nmax_skew_ms = 500"));
     assert_eq!(code, Some(1), "{v:#}");
@@ -133,7 +139,9 @@ fn a_skew_bound_under_a_lock_step_schedule_is_refused_naming_the_key() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("key run.max_skew_ms = 5: expected no run.max_skew_ms unless run.schedule = \"async\""),
+        err.contains(
+            "key run.max_skew_ms = 5: expected no run.max_skew_ms unless run.schedule = \"async\""
+        ),
         "{err}"
     );
 }

@@ -68,8 +68,16 @@ fn the_issue_counterexamples_are_not_guaranteed_or_fly_clean() {
     for t in &trials {
         assert_eq!(t.verdict, "not-guaranteed", "{t:?}");
     }
-    assert!(trials[..4].iter().all(|t| t.failed_checks.iter().any(|c| c == "motion_consecutive")));
-    assert!(trials[4..].iter().all(|t| t.failed_checks.iter().any(|c| c == "motion_any_pair")));
+    assert!(
+        trials[..4]
+            .iter()
+            .all(|t| t.failed_checks.iter().any(|c| c == "motion_consecutive"))
+    );
+    assert!(
+        trials[4..]
+            .iter()
+            .all(|t| t.failed_checks.iter().any(|c| c == "motion_any_pair"))
+    );
 }
 
 #[test]

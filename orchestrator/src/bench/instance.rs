@@ -284,10 +284,7 @@ impl Instance {
             targets: &self.targets,
             initial: &cells,
             snap_displacements_m: &displacements,
-            flight: flown.then(|| {
-                self.scenario
-                    .flight_spec(self.scenario.run.schedule, &[])
-            }),
+            flight: flown.then(|| self.scenario.flight_spec(self.scenario.run.schedule, &[])),
         })
     }
 
@@ -376,8 +373,17 @@ mod tests {
             let r = inst.check(&z);
             // Theorems 1 and 2 and the angular condition (the flown motion is a further
             // condition of the verdict: docs/model.md §7).
-            for id in ["theorem1_radial", "angular_sound", "theorem2_s0", "remark1_nonempty"] {
-                assert!(r.get(id).is_some_and(|t| t.holds), "{z:?}: {id}: {:?}", r.reasons);
+            for id in [
+                "theorem1_radial",
+                "angular_sound",
+                "theorem2_s0",
+                "remark1_nonempty",
+            ] {
+                assert!(
+                    r.get(id).is_some_and(|t| t.holds),
+                    "{z:?}: {id}: {:?}",
+                    r.reasons
+                );
             }
             let o = inst.draw(Variant::Outside, t);
             if inst.check(&o).verdict == Verdict::Guaranteed {

@@ -1,4 +1,4 @@
-//! Fig. 6: the inlier feature matches of one fixed relative position, for each environment
+//! Fig. 5: the inlier feature matches of one fixed relative position, for each environment
 //! (grid rows) and fog level (grid columns). Each tile is vision's [`vision::draw_matches`] image
 //! (predecessor's frame left, follower's right, a line per inlier) at half size, or the two plain
 //! frames when the estimate failed.
@@ -81,7 +81,7 @@ fn draw_overlay<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.draw(&Text::new(
-        "Fig. 6 — inlier feature matches, one relative position (r = 6 m, θ = 30°)",
+        "Fig. 5 — inlier feature matches, one relative position (r = 6 m, θ = 30°)",
         (12, 6),
         ("sans-serif", 20).into_font(),
     ))
@@ -127,8 +127,8 @@ fn draw_overlay<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Draws Fig. 6 into `<base>.png` (PNG only: the tiles are photographs).
-pub fn fig6(
+/// Draws Fig. 5 into `<base>.png` (PNG only: the tiles are photographs).
+pub fn fig5(
     base: &Path,
     tiles: &[MatchTile],
     envs: &[String],
@@ -137,7 +137,7 @@ pub fn fig6(
     register_font()?;
     let Some(first) = tiles.first() else {
         return Err(PlotError::NoData {
-            figure: "Fig. 6",
+            figure: "Fig. 5",
             reason: "no tile".into(),
         });
     };
@@ -153,7 +153,7 @@ pub fn fig6(
             };
             if t.composite.width() / SCALE != tile_w || t.composite.height() / SCALE != tile_h {
                 return Err(PlotError::NoData {
-                    figure: "Fig. 6",
+                    figure: "Fig. 5",
                     reason: "tiles of different sizes".into(),
                 });
             }

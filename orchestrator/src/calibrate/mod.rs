@@ -20,7 +20,7 @@
 pub mod data;
 /// Contract inference per group and the Remark 1 check.
 pub mod infer;
-/// Fig. 6: feature matches per environment and fog level.
+/// Fig. 5: feature matches per environment and fog level.
 pub mod matches;
 /// Fig. 4, 7, 8 with plotters.
 pub mod plots;

@@ -103,7 +103,7 @@ pub enum StudyError {
     /// A figure failed.
     #[error(transparent)]
     Plot(#[from] PlotError),
-    /// Vision could not draw the matches of a Fig. 6 tile.
+    /// Vision could not draw the matches of a Fig. 5 tile.
     #[error("cannot draw the matches of {env} at fog {fog}")]
     Draw {
         /// The tile's environment.
@@ -215,8 +215,8 @@ pub fn sample_all(
     Ok(runs)
 }
 
-/// The fog levels Fig. 6 shows: all when there are at most four, else four spread over them.
-pub fn fig6_fogs(fogs: &[f64]) -> Vec<f64> {
+/// The fog levels Fig. 5 shows: all when there are at most four, else four spread over them.
+pub fn fig5_fogs(fogs: &[f64]) -> Vec<f64> {
     if fogs.len() <= 4 {
         return fogs.to_vec();
     }
@@ -226,13 +226,13 @@ pub fn fig6_fogs(fogs: &[f64]) -> Vec<f64> {
     idx.into_iter().map(|i| fogs[i]).collect()
 }
 
-/// Renders and estimates the fixed Fig. 6 position for every environment and shown fog level.
+/// Renders and estimates the fixed Fig. 5 position for every environment and shown fog level.
 pub fn match_tiles(config: &StudyConfig) -> Result<Vec<MatchTile>, StudyError> {
     let (r, theta) = (6.0f64, 30f64.to_radians());
     let mut tiles = Vec::new();
     for env in &config.envs {
         let renderer = sample::renderer(env, config.seed)?;
-        for fog in fig6_fogs(&config.fogs) {
+        for fog in fig5_fogs(&config.fogs) {
             let group = Group::new(&renderer, &config.spec(fog))?;
             let (cur, est) = group.estimate_at(0, r * theta.cos(), r * theta.sin())?;
             let pred = group.pred_frame();
@@ -362,7 +362,7 @@ pub fn analyse(
             Err(e) => return Err(e.into()),
         }
     }
-    let fig7 = plots::Fig7 {
+    let fig6 = plots::Fig6 {
         groups: groups
             .iter()
             .zip(&all_rows)
@@ -372,11 +372,11 @@ pub fn analyse(
         fogs: config.fogs.clone(),
         r_range,
     };
-    figures.extend(plots::fig7(&config.out.join("calib-fig7-fog"), &fig7)?);
+    figures.extend(plots::fig6(&config.out.join("calib-fig6-fog"), &fig6)?);
     let summaries: Vec<GroupSummary> = groups.iter().map(|g| g.summary.clone()).collect();
-    match plots::fig8(
-        &config.out.join("calib-fig8-a-vs-fog"),
-        &plots::Fig8 {
+    match plots::fig7(
+        &config.out.join("calib-fig7-a-vs-fog"),
+        &plots::Fig7 {
             groups: &summaries,
             envs: envs.clone(),
         },
@@ -388,11 +388,11 @@ pub fn analyse(
         Err(e) => return Err(e.into()),
     }
     if !tiles.is_empty() {
-        figures.push(matches::fig6(
-            &config.out.join("calib-fig6-matches"),
+        figures.push(matches::fig5(
+            &config.out.join("calib-fig5-matches"),
             tiles,
             &envs,
-            &fig6_fogs(&config.fogs),
+            &fig5_fogs(&config.fogs),
         )?);
     }
     let report = StudyReport {
@@ -414,10 +414,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn fig6_shows_four_spread_fog_levels_including_both_ends() {
+    fn fig5_shows_four_spread_fog_levels_including_both_ends() {
         let f = [0.0, 0.0125, 0.025, 0.0375, 0.05];
-        assert_eq!(fig6_fogs(&f), vec![0.0, 0.025, 0.0375, 0.05]);
-        assert_eq!(fig6_fogs(&f[..3]), f[..3].to_vec());
+        assert_eq!(fig5_fogs(&f), vec![0.0, 0.025, 0.0375, 0.05]);
+        assert_eq!(fig5_fogs(&f[..3]), f[..3].to_vec());
     }
 
     #[test]

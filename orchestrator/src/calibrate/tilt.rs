@@ -10,7 +10,7 @@
 //! points de-rotated by the true attitudes). Each (tilt, mode) is one CSV of
 //! [`Row`]s (`tilt-samples-{env}-fog{fog}-tilt{σ}-{mode}.csv`), the attitudes one CSV per tilt
 //! (`tilt-attitudes-…-tilt{σ}.csv`); the contracts are inferred as for the fog groups and
-//! written as `tilt-table.csv`, `tilt-table.md` and the figure `calib-fig7-tilt.png`.
+//! written as `tilt-table.csv`, `tilt-table.md` and the figure `calib-fig6-tilt.png`.
 
 use super::data::{Row, RowWriter, WriteCsvError};
 use super::infer::{self, GroupSummary, SafetySpec};
@@ -368,7 +368,7 @@ pub fn run(config: &TiltConfig, progress: &ProgressBar) -> Result<TiltReport, Ti
         fog: config.fog,
     };
     files.extend(plots::tilt::fig_tilt(
-        &config.out.join("calib-fig7-tilt"),
+        &config.out.join("calib-fig6-tilt"),
         &fig,
     )?);
     let report = TiltReport {

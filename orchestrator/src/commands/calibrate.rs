@@ -61,13 +61,13 @@ pub struct CalibrateArgs {
     /// Do not sample: read the CSVs already in --out and redraw the figures and summary.
     #[arg(long)]
     pub replot: bool,
-    /// Skip Fig. 6 (the match grid renders and estimates one pair per tile).
+    /// Skip Fig. 5 (the match grid renders and estimates one pair per tile).
     #[arg(long)]
-    pub no_fig6: bool,
+    pub no_fig5: bool,
     /// Tilt study instead of the fog study: camera roll and pitch ~ N(0, σ) per drone for each
     /// σ given (degrees, e.g. 0,1,2,5), in the first --env at the first --fog, --samples per
     /// level; every sample is estimated both level and de-rotated by the IMU attitude. Writes
-    /// tilt-table.{csv,md}, calib-fig7-tilt.{png,svg} and tilt-summary.json.
+    /// tilt-table.{csv,md}, calib-fig6-tilt.{png,svg} and tilt-summary.json.
     #[arg(long, value_delimiter = ',', num_args = 1..)]
     pub tilt: Vec<f64>,
 }
@@ -349,10 +349,10 @@ pub fn run(args: &CalibrateArgs) -> CommandResult {
         bar.finish_and_clear();
         runs
     };
-    let tiles = if args.no_fig6 {
+    let tiles = if args.no_fig5 {
         Vec::new()
     } else {
-        study::match_tiles(&config).context("Fig. 6 (feature matches)")?
+        study::match_tiles(&config).context("Fig. 5 (feature matches)")?
     };
     let report = study::analyse(&config, &runs, &tiles).context("analysis failed")?;
     print_report(&report);

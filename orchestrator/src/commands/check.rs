@@ -244,7 +244,11 @@ pub(crate) fn theorem3_text(t3: &controller::theorems::Theorem3) -> String {
             t3.angular_bound_steps,
             t3.angular_span,
             t3.proven_bound_steps,
-            if t3.applies { "" } else { " (does not apply: not guaranteed)" }
+            if t3.applies {
+                ""
+            } else {
+                " (does not apply: not guaranteed)"
+            }
         );
         return o;
     }

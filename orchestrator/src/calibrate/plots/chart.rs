@@ -481,7 +481,7 @@ pub(super) fn grid(lo: f64, hi: f64, n: usize, log: bool) -> Vec<f64> {
         .collect()
 }
 
-/// One panel of Fig. 7 and of the tilt figure: perceived against true `r` of one group's
+/// One panel of Fig. 6 and of the tilt figure: perceived against true `r` of one group's
 /// estimates, with its contracts' radial bounds, titled `label: a90 .., a99 .., F % failed`.
 pub(super) fn radial_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,

@@ -1,6 +1,6 @@
 //! The paper's §IV figures drawn with plotters from the calibration rows (PNG and SVG):
-//! Fig. 4 (perceived vs true distance and angle with the 99 % / 90 % contract bounds), Fig. 7
-//! (perceived distances and bounds per fog level) and Fig. 8 (inferred `a` against fog).
+//! Fig. 4 (perceived vs true distance and angle with the 99 % / 90 % contract bounds), Fig. 6
+//! (perceived distances and bounds per fog level) and Fig. 7 (inferred `a` against fog).
 
 mod chart;
 /// The contract-vs-tilt figure.
@@ -186,10 +186,10 @@ pub fn fig4(base: &Path, d: &Fig4<'_>) -> Result<Vec<PathBuf>, PlotError> {
     png_and_svg(base, (1600, 1250), d)
 }
 
-/// The data of Fig. 7: for each environment (rows of the grid) and fog level (columns) the
+/// The data of Fig. 6: for each environment (rows of the grid) and fog level (columns) the
 /// rows and contracts.
 #[derive(Debug)]
-pub struct Fig7<'a> {
+pub struct Fig6<'a> {
     /// `(rows, summary)` per group, environments in order, fog levels in order.
     pub groups: Vec<(&'a [Row], &'a GroupSummary)>,
     /// Environments in order.
@@ -200,16 +200,16 @@ pub struct Fig7<'a> {
     pub r_range: (f64, f64),
 }
 
-impl Figure for Fig7<'_> {
+impl Figure for Fig6<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        draw_fig7(root, self)
+        draw_fig6(root, self)
     }
 }
 
-fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) -> DrawResult {
+fn draw_fig6<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig6<'_>) -> DrawResult {
     let body = with_header(
         root,
-        "Fig. 7 — perceived against true distance per fog level: 99 % bound solid, 90 % dashed; failed estimates not drawn",
+        "Fig. 6 — perceived against true distance per fog level: 99 % bound solid, 90 % dashed; failed estimates not drawn",
         22,
     )?;
     let areas = body.split_evenly((d.envs.len(), d.fogs.len()));
@@ -231,11 +231,11 @@ fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) ->
     Ok(())
 }
 
-/// Writes Fig. 7 to `<base>.png` and `<base>.svg`.
-pub fn fig7(base: &Path, d: &Fig7<'_>) -> Result<Vec<PathBuf>, PlotError> {
+/// Writes Fig. 6 to `<base>.png` and `<base>.svg`.
+pub fn fig6(base: &Path, d: &Fig6<'_>) -> Result<Vec<PathBuf>, PlotError> {
     if d.envs.is_empty() || d.fogs.is_empty() {
         return Err(PlotError::NoData {
-            figure: "Fig. 7",
+            figure: "Fig. 6",
             reason: "no environment or fog level".into(),
         });
     }
@@ -246,22 +246,22 @@ pub fn fig7(base: &Path, d: &Fig7<'_>) -> Result<Vec<PathBuf>, PlotError> {
     png_and_svg(base, size, d)
 }
 
-/// The data of Fig. 8: the summaries of every group.
+/// The data of Fig. 7: the summaries of every group.
 #[derive(Debug)]
-pub struct Fig8<'a> {
+pub struct Fig7<'a> {
     /// Every group.
     pub groups: &'a [GroupSummary],
     /// Environments in order.
     pub envs: Vec<String>,
 }
 
-impl Figure for Fig8<'_> {
+impl Figure for Fig7<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        draw_fig8(root, self)
+        draw_fig7(root, self)
     }
 }
 
-impl Fig8<'_> {
+impl Fig7<'_> {
     /// The groups of `env`, by increasing fog.
     fn of_env(&self, env: &str) -> Vec<&GroupSummary> {
         let mut gs: Vec<&GroupSummary> = self.groups.iter().filter(|g| g.env == env).collect();
@@ -270,7 +270,7 @@ impl Fig8<'_> {
     }
 }
 
-fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) -> DrawResult {
+fn draw_fig7<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig7<'_>) -> DrawResult {
     const SIZE: u32 = 20;
     root.fill(&WHITE).map_err(err)?;
     let (left, right) = root.split_horizontally(root.dim_in_pixel().0 * 3 / 5);
@@ -291,7 +291,7 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
         ((a_lo / 1.05).min(1.0), (a_hi * 1.5).max(a_lo * 1.2))
     };
     let axes = Axes {
-        caption: "Fig. 8 — inferred step radius a against fog",
+        caption: "Fig. 7 — inferred step radius a against fog",
         x_desc: "fog level (vision Weather::fog)",
         y_desc: "step radius a (log scale, dimensionless)",
         font: SIZE,
@@ -393,11 +393,11 @@ fn draw_fig8<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Fig8<'_>) ->
     legend(&mut chart, SIZE)
 }
 
-/// Writes Fig. 8 to `<base>.png` and `<base>.svg`.
-pub fn fig8(base: &Path, d: &Fig8<'_>) -> Result<Vec<PathBuf>, PlotError> {
+/// Writes Fig. 7 to `<base>.png` and `<base>.svg`.
+pub fn fig7(base: &Path, d: &Fig7<'_>) -> Result<Vec<PathBuf>, PlotError> {
     if d.groups.iter().all(|g| g.contracts.is_empty()) {
         return Err(PlotError::NoData {
-            figure: "Fig. 8",
+            figure: "Fig. 7",
             reason: "no group has an inferred contract".into(),
         });
     }

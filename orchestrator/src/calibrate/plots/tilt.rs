@@ -1,4 +1,4 @@
-//! The tilt figure (`calib-fig7-tilt`), drawn as Fig. 7 is: perceived against true distance
+//! The tilt figure (`calib-fig6-tilt`), drawn as Fig. 6 is: perceived against true distance
 //! with the 99 % and 90 % contract bounds, one column per tilt level and one row per pipeline
 //! (level, IMU de-rotated).
 
