@@ -314,3 +314,40 @@ fn an_async_vision_swarm_renders_at_the_queried_poses_and_its_frames_carry_the_g
     );
     assert_clean(&l, &s);
 }
+
+#[test]
+fn the_agents_discard_every_estimate_whose_captures_are_further_apart_than_max_skew_ms() {
+    // Captures delayed by up to 8 ms each, estimates allowed 2 ms of skew: about half of them
+    // are discarded (the pair stays), and no estimate with a larger skew is used.
+    let text = scenario(5, 8.0, 8.0).replace(
+        "schedule = \"async\"",
+        "schedule = \"async\"\nmax_skew_ms = 2.0",
+    );
+    assert!(text.contains("max_skew_ms = 2.0"));
+    let l = launch("asyncskew", &text, &["--rounds", "60"]);
+    let s = l.summary();
+    assert_eq!(s["outcome"], "rounds-done", "{s:#}\n{}", l.out.stderr);
+    let (mut discarded, mut used) = (0, 0);
+    for line in &l.rounds() {
+        for m in line["movers"].as_array().expect("movers") {
+            let Some(skew) = m["skew_ms"].as_f64() else {
+                continue;
+            };
+            if m["miss"] == "skew-too-large" {
+                assert!(skew > 2.0, "discarded at {skew} ms: {m}");
+                discarded += 1;
+            } else if !m["perceived"].is_null() {
+                assert!(
+                    skew <= 2.0,
+                    "an estimate with a skew of {skew} ms was used: {m}"
+                );
+                used += 1;
+            }
+        }
+    }
+    assert!(
+        discarded > 0 && used > 0,
+        "{discarded} discarded, {used} used"
+    );
+    assert_clean(&l, &s);
+}

@@ -723,3 +723,44 @@ fn a_parallel_swarm_of_16_converges_inside_the_guarantees_with_no_safety_violati
         lines.len()
     );
 }
+
+#[test]
+fn a_run_that_breaks_safety_says_so_first_and_exits_4_though_it_converged() {
+    // The chord of issue 24: with seed 1 a straight chord passes 1.906 m from the predecessor
+    // (d_min = 2 m), and the run converges.
+    let text = "name = \"chord\"\nseed = 1\n[swarm]\nfollowers = 3\nspeed_mps = 5.0\n[quantizer]\nstep_radius = 1.25\nsectors = 16\nomega = 0.6\n[safety]\nd_min = 2.0\nd_max = 20.0\n[formation]\nshape = \"explicit\"\ntargets = [{ k = 7, s = 0 }, { k = 7, s = 0 }, { k = 7, s = 0 }]\n[initial]\nkind = \"explicit\"\nz_radial = [-3, -2, 5]\nz_angular = [13, 3, 0]\n[perception]\nmodel = \"exact\"\n[motion]\npath = \"straight\"\n";
+    let l = Launched::run("unsafe4", Some(text), &[], WATCHDOG);
+    let s = l.summary();
+    assert_eq!(s["outcome"], "converged", "{s:#}");
+    assert_eq!(s["safe"], false, "{s:#}");
+    assert!(
+        s["safety_violations"].as_u64().is_some_and(|v| v >= 1),
+        "{s:#}"
+    );
+    assert_eq!(s["exit_code"], 4);
+    assert_eq!(l.out.status.code(), Some(4), "{}", l.out.stderr);
+    let first = l.out.stdout.lines().next().unwrap_or_default();
+    assert!(
+        first.starts_with("SAFETY VIOLATED:") && first.contains("1.906"),
+        "first line: {first}"
+    );
+    assert!(
+        l.out.stderr.contains("the run broke safety"),
+        "{}",
+        l.out.stderr
+    );
+    // The same scenario on log-polar paths stays safe and exits 0.
+    let l = Launched::run(
+        "safe0",
+        Some(&text.replace("\"straight\"", "\"log-polar\"")),
+        &[],
+        WATCHDOG,
+    );
+    let s = l.summary();
+    assert_eq!(
+        (s["outcome"].as_str(), s["safe"].as_bool()),
+        (Some("converged"), Some(true)),
+        "{s:#}"
+    );
+    assert_eq!(l.out.status.code(), Some(0));
+}
