@@ -574,7 +574,11 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
 }
 
 /// Reachable states up to which `check` replaces a failed box bound by the exact exploration.
-pub const EXACT_MOTION_STATES: usize = 100_000;
+pub const EXACT_MOTION_STATES: usize = 20_000;
+
+/// Followers up to which `check` explores exactly (under `async` every set of disjoint pairs
+/// is flown at independent phases, and their number grows quickly with `N`).
+pub const EXACT_MOTION_FOLLOWERS: usize = 8;
 
 /// When the box bound of [`crate::flown`] fails for the chords or for two non-consecutive
 /// drones, the reachable states of the actual initial state are explored (as `swarm verify`
@@ -597,6 +601,16 @@ fn exact_motion(
     {
         return f;
     }
+    if input.targets.len() > EXACT_MOTION_FOLLOWERS {
+        for c in f.checks.iter_mut() {
+            if !c.holds && (c.id == "motion_consecutive" || c.id == "motion_any_pair") {
+                c.detail.push_str(&format!(
+                    "; the exact exploration is done for up to {EXACT_MOTION_FOLLOWERS} followers, so the bound decides"
+                ));
+            }
+        }
+        return f;
+    }
     let q = input.quantizer;
     let problem = VerifyProblem {
         system: ZSystem::new(input.omega, input.update, q.sectors()),
@@ -610,6 +624,7 @@ fn exact_motion(
         motion: Some(VerifyMotion {
             path: spec.path,
             offsets: spec.offsets,
+            stop_at_first_unsafe: true,
         }),
     };
     let Ok(r) = verify(&problem) else {
@@ -628,42 +643,61 @@ fn exact_motion(
         .as_ref()
         .map(|s| format!(" (e.g. from z_r = {:?}, z_θ = {:?})", s.radial, s.angular))
         .unwrap_or_default();
+    // The flight stops at the first unsafe motion: a check whose own condition was not
+    // violated by then is not decided by it and keeps the bound's verdict.
+    let stopped = m.unsafe_states > 0;
+    let undecided = " (the exact exploration stopped at the first unsafe motion, of another kind, so the bound decides this one)";
     for c in f.checks.iter_mut() {
         match c.id {
             "motion_consecutive" if !c.holds => {
-                let ok =
-                    m.closest_consecutive_m > input.d_min && m.farthest_consecutive_m < input.d_max;
-                c.holds = ok;
-                c.detail = format!(
-                    "exact over the {} reachable states and every motion that can start in them: closest {:.3} m, farthest {:.3} m (the box bound alone allowed {:.3} m)",
-                    r.states,
-                    m.closest_consecutive_m,
-                    m.farthest_consecutive_m,
-                    f.min_consecutive_m
-                );
-                c.reason = (!ok).then(|| {
-                    format!(
+                let bad = m.closest_consecutive_m <= input.d_min
+                    || m.farthest_consecutive_m >= input.d_max;
+                if bad {
+                    c.detail = format!(
+                        "exact exploration of the {} reachable states: a motion brings a follower within {:.3} m of its predecessor{example} (farthest {:.3} m)",
+                        r.states, m.closest_consecutive_m, m.farthest_consecutive_m
+                    );
+                    c.reason = Some(format!(
                         "a reachable straight-line motion brings a follower within {:.3} m of its predecessor (d_min = {}){example}: use motion.path = \"log-polar\", whose radius stays between the two cells' radii, or a d_min with more margin",
                         m.closest_consecutive_m, input.d_min
-                    )
-                });
+                    ));
+                } else if stopped {
+                    c.detail.push_str(undecided);
+                } else {
+                    c.holds = true;
+                    c.reason = None;
+                    c.detail = format!(
+                        "exact over the {} reachable states and every motion that can start in them: closest {:.3} m, farthest {:.3} m (the box bound alone allowed {:.3} m)",
+                        r.states,
+                        m.closest_consecutive_m,
+                        m.farthest_consecutive_m,
+                        f.min_consecutive_m
+                    );
+                }
             }
             "motion_any_pair" if !c.holds => {
-                let ok = m.closest_nonconsecutive_m > input.d_min;
                 let (a, b) = m.closest_nonconsecutive_pair;
-                c.holds = ok;
-                c.detail = format!(
-                    "exact over the {} reachable states and every motion that can start in them: closest non-consecutive drones {:.3} m (drones {a} and {b}; the box bound alone allowed {:.3} m)",
-                    r.states,
-                    m.closest_nonconsecutive_m,
-                    f.min_any_lower_bound_m.unwrap_or(0.0).max(0.0)
-                );
-                c.reason = (!ok).then(|| {
-                    format!(
+                if m.closest_nonconsecutive_m <= input.d_min {
+                    c.detail = format!(
+                        "exact exploration of the {} reachable states: drones {a} and {b} come within {:.3} m{example}",
+                        r.states, m.closest_nonconsecutive_m
+                    );
+                    c.reason = Some(format!(
                         "drones {a} and {b} (not consecutive) come within {:.3} m of each other in a reachable motion{example}: the paper's safety covers consecutive drones only; choose a formation whose non-consecutive drones stay farther apart (a larger spacing_m), smaller initial errors, or a larger d_min margin",
                         m.closest_nonconsecutive_m
-                    )
-                });
+                    ));
+                } else if stopped {
+                    c.detail.push_str(undecided);
+                } else {
+                    c.holds = true;
+                    c.reason = None;
+                    c.detail = format!(
+                        "exact over the {} reachable states and every motion that can start in them: closest non-consecutive drones {:.3} m (drones {a} and {b}; the box bound alone allowed {:.3} m)",
+                        r.states,
+                        m.closest_nonconsecutive_m,
+                        f.min_any_lower_bound_m.unwrap_or(0.0).max(0.0)
+                    );
+                }
             }
             _ => {}
         }

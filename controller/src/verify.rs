@@ -57,6 +57,9 @@ pub struct VerifyMotion<'a> {
     pub path: PathKind,
     /// Per follower, the true initial position minus its initial cell's value (empty: 0).
     pub offsets: &'a [Vec2],
+    /// Stop flying at the first state that starts an unsafe motion (`swarm check` needs one
+    /// witness, not the statistics): the findings then cover the states flown until then.
+    pub stop_at_first_unsafe: bool,
 }
 
 /// What the motions of the reachable states did.
@@ -453,6 +456,9 @@ pub fn verify(problem: &VerifyProblem<'_>) -> Result<VerifyReport, VerifyError> 
                         angular: angular.clone(),
                     });
                 }
+                if mo.stop_at_first_unsafe {
+                    break;
+                }
             }
         }
         f
@@ -842,7 +848,11 @@ mod tests {
         let cells_only = verify(&p)?;
         assert!(cells_only.safe && cells_only.motion.is_none());
         for (path, safe) in [(PathKind::Straight, false), (PathKind::LogPolar, true)] {
-            p.motion = Some(VerifyMotion { path, offsets: &[] });
+            p.motion = Some(VerifyMotion {
+                path,
+                offsets: &[],
+                stop_at_first_unsafe: false,
+            });
             let r = verify(&p)?;
             let m = r.motion.as_ref().ok_or("motion findings")?;
             assert_eq!(r.safe, safe, "{path:?}: {m:?}");

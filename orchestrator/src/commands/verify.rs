@@ -63,6 +63,7 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
         motion: Some(controller::verify::VerifyMotion {
             path: s.motion,
             offsets: &offsets,
+            stop_at_first_unsafe: false,
         }),
     })
     .with_context(|| format!("{}: exact verification", s.origin))?;
@@ -156,6 +157,7 @@ fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> Com
         motion: Some(controller::verify::VerifyMotion {
             path: s.motion,
             offsets: &[],
+            stop_at_first_unsafe: false,
         }),
         schedule: args.schedule.unwrap_or(s.run.schedule),
     })
