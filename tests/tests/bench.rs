@@ -72,17 +72,25 @@ fn small_swarms_agree_with_the_verifier_and_the_bound_column_is_theorem_3() {
         assert_eq!(num(row, "n"), n);
         assert_eq!(num(row, "trials"), 4000.0);
         assert_eq!(num(row, "seed"), 11.0);
-        // The bound column is Theorem 3's formula, and applies (every draw is guaranteed).
+        // The bound column is Theorem 3's formula, and applies (every draw is guaranteed);
+        // for N = 2 it is the exact worst case of the deterministic one-pair chain (the
+        // transcribed formula gives less than the 1 step z = (1, -1) takes).
         let bound = num(row, "bound_theorem3");
-        assert!(
-            (bound - theorem3(n)).abs() <= 1e-9 * bound,
-            "N {n}: {bound}"
-        );
         let proven = num(row, "bound_proven");
-        assert!(
-            (proven - theorem3_proven(n)).abs() <= 1e-9 * proven,
-            "N {n}: {proven}"
-        );
+        if n == 2.0 {
+            assert_eq!(bound, proven, "N 2");
+            assert!((1.0..=4.0).contains(&bound), "N 2: {bound}");
+            assert!(num(row, "mean") <= bound, "N 2: {row:?}");
+        } else {
+            assert!(
+                (bound - theorem3(n)).abs() <= 1e-9 * bound,
+                "N {n}: {bound}"
+            );
+            assert!(
+                (proven - theorem3_proven(n)).abs() <= 1e-9 * proven,
+                "N {n}: {proven}"
+            );
+        }
         assert_eq!(row["bound_applies"], "true");
         assert_eq!(num(row, "frac_guaranteed"), 1.0);
         assert_eq!(num(row, "frac_target"), 1.0);
