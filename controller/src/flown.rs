@@ -146,6 +146,9 @@ pub struct FlownReport {
     pub path: PathKind,
     /// The schedule.
     pub schedule: Schedule,
+    /// How the perception model relates to the contract (the verdict assumes the contract
+    /// for [`PerceptionClass::Assumed`]).
+    pub perception: PerceptionClass,
     /// The checks, in order.
     pub checks: Vec<FlownCheck>,
     /// Smallest distance of a follower to its predecessor over every reachable transition.
@@ -214,6 +217,7 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
     let mut report = FlownReport {
         path: spec.path,
         schedule: spec.schedule,
+        perception: spec.perception,
         checks: Vec::new(),
         min_consecutive_m: f64::INFINITY,
         min_consecutive_at: None,

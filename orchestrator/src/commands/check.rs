@@ -317,7 +317,16 @@ fn check_text(r: &CheckReport, large: &[LargeSnap]) -> String {
                 .join("; ")
         )
     };
-    let _ = writeln!(o, "verdict    {}{snaps}", r.verdict.name());
+    let assumed = r.flight.as_ref().is_some_and(|f| {
+        f.perception == controller::flown::PerceptionClass::Assumed
+            && r.verdict == Verdict::Guaranteed
+    });
+    let given = if assumed {
+        ", given the perception contract (this perception model does not keep it by construction; `swarm launch` monitors it)"
+    } else {
+        ""
+    };
+    let _ = writeln!(o, "verdict    {}{given}{snaps}", r.verdict.name());
     for reason in &r.reasons {
         let _ = writeln!(o, "  - {reason}");
     }

@@ -139,6 +139,11 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
     }
     let followers = scenario.swarm.followers;
+    if args.move_from == MoveFrom::Estimate {
+        eprintln!(
+            "swarm launch: --move-from estimate turns perception error into actuation error: `swarm check` does not cover it (docs/model.md §3), whatever its verdict"
+        );
+    }
     let opts = LaunchOptions {
         scenario,
         run_id,
