@@ -177,6 +177,11 @@ impl FlownReport {
     pub fn holds(&self) -> bool {
         self.checks.iter().all(|c| c.holds)
     }
+
+    /// The check with this [`FlownCheck::id`], `None` when it was not made.
+    pub fn get(&self, id: &str) -> Option<&FlownCheck> {
+        self.checks.iter().find(|c| c.id == id)
+    }
 }
 
 /// `(z, z + round(ω (w - z)))` for every `z`, `w` in `[lo, hi]`.
@@ -969,11 +974,7 @@ mod tests {
             &l,
             &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest),
         );
-        let c = r
-            .checks
-            .iter()
-            .find(|c| c.id == "motion_consecutive")
-            .expect("check");
+        let c = r.get("motion_consecutive").expect("check");
         assert!(!c.holds, "{c:?}");
         assert!(r.min_consecutive_m < 1.907, "{}", r.min_consecutive_m);
         assert!(c.reason.as_deref().is_some_and(|s| s.contains("log-polar")));
@@ -981,11 +982,7 @@ mod tests {
             &l,
             &spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest),
         );
-        let c = r
-            .checks
-            .iter()
-            .find(|c| c.id == "motion_consecutive")
-            .expect("check");
+        let c = r.get("motion_consecutive").expect("check");
         assert!(c.holds, "{c:?}");
         assert!((r.min_consecutive_m - q.radial_value(4)).abs() < 1e-9);
     }
@@ -1072,11 +1069,7 @@ mod tests {
             &l,
             &spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest),
         );
-        let c = r
-            .checks
-            .iter()
-            .find(|c| c.id == "motion_any_pair")
-            .expect("check");
+        let c = r.get("motion_any_pair").expect("check");
         assert!(!c.holds, "{c:?}");
         let (a, b) = r.min_any_pair.expect("pair");
         assert!(b >= a + 2);
@@ -1102,11 +1095,7 @@ mod tests {
             &l,
             &spec(PathKind::Straight, Schedule::Async, SkewSpec::Unbounded),
         );
-        let c = r
-            .checks
-            .iter()
-            .find(|c| c.id == "capture_skew")
-            .expect("check");
+        let c = r.get("capture_skew").expect("check");
         assert!(
             !c.holds
                 && c.reason
@@ -1121,11 +1110,7 @@ mod tests {
                 SkewSpec::Bounded { max_skew_s: 0.01 },
             ),
         );
-        let c = r
-            .checks
-            .iter()
-            .find(|c| c.id == "capture_skew")
-            .expect("check");
+        let c = r.get("capture_skew").expect("check");
         assert!(c.holds, "{c:?}");
         // 2 motions ahead x 5 m/s x 10 ms = 0.1 m for follower 5.
         assert!((r.skew_error_m[4] - 0.1).abs() < 1e-12);
@@ -1137,11 +1122,7 @@ mod tests {
                 SkewSpec::Bounded { max_skew_s: 0.5 },
             ),
         );
-        let c = r
-            .checks
-            .iter()
-            .find(|c| c.id == "capture_skew")
-            .expect("check");
+        let c = r.get("capture_skew").expect("check");
         assert!(!c.holds, "{c:?}");
         let r = check_flight(
             &l,
@@ -1167,11 +1148,7 @@ mod tests {
             ..spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest)
         };
         let r = check_flight(&l, &s);
-        let c = r
-            .checks
-            .iter()
-            .find(|c| c.id == "initial_offsets")
-            .expect("check");
+        let c = r.get("initial_offsets").expect("check");
         assert!(!c.holds, "{c:?}");
         let off = [Vec2::new(0.0, 0.05), Vec2::zeros()];
         let s = FlightSpec {
@@ -1179,11 +1156,7 @@ mod tests {
             ..spec(PathKind::Straight, Schedule::Sequential, SkewSpec::AtRest)
         };
         let r = check_flight(&l, &s);
-        let c = r
-            .checks
-            .iter()
-            .find(|c| c.id == "initial_offsets")
-            .expect("check");
+        let c = r.get("initial_offsets").expect("check");
         assert!(c.holds, "{c:?}");
     }
 }
