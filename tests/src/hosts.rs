@@ -249,7 +249,12 @@ impl Hosts {
                 panic!("{test}: cannot make {k} network-namespace hosts under CI=true: {why}")
             }
             Err(why) => {
-                eprintln!("{test}: skipped, cannot make {k} network-namespace hosts: {why}");
+                crate::record_skip(
+                    test,
+                    &format!(
+                        "cannot make {k} network-namespace hosts (needs root and iproute2; CI=true makes this a failure): {why}"
+                    ),
+                );
                 None
             }
         }

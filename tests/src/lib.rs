@@ -60,6 +60,39 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// The folder where skipped tests leave their reason: `target/test-skips/` (beside
+/// `target/<profile>/`). `scripts/test.sh` empties it before the tests and lists it after
+/// them, so a green run that skipped tests says how many and why.
+pub fn skips_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test binary path");
+    let mut dir = exe
+        .parent()
+        .expect("target/<profile> directory")
+        .to_path_buf();
+    if dir.file_name().is_some_and(|n| n == "deps") {
+        dir.pop();
+    }
+    dir.pop();
+    dir.join("test-skips")
+}
+
+/// Records that `test` skipped and why (one file per test under [`skips_dir`]), and says it
+/// on stderr.
+pub fn record_skip(test: &str, why: &str) {
+    // cargo's test harness names each test's thread after the test.
+    let test = match std::thread::current().name() {
+        Some(name) if name != "main" => format!("{test}::{name}"),
+        _ => test.to_owned(),
+    };
+    eprintln!("{test}: skipped: {why}");
+    let dir = skips_dir();
+    let written = std::fs::create_dir_all(&dir)
+        .and_then(|()| std::fs::write(dir.join(format!("{test}.txt")), format!("{test}: {why}\n")));
+    if let Err(e) = written {
+        eprintln!("{test}: cannot record the skip in {}: {e}", dir.display());
+    }
+}
+
 /// A run id unique to this test process and tag, safe to use as an IPC name.
 pub fn unique_run_id(tag: &str) -> String {
     use std::sync::atomic::{AtomicU32, Ordering};
