@@ -26,6 +26,8 @@
 
 /// The falsification campaign: random scenarios, and every guaranteed one flown for real.
 pub mod falsify;
+/// The golden seeded runs: their cases, launching one, reading and recording its file.
+pub mod golden;
 /// K network-namespace hosts on this machine, for tests between hosts.
 pub mod hosts;
 pub mod tls;

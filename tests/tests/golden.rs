@@ -14,15 +14,11 @@
 //!   `vision` estimates are compared to [`VISION_ESTIMATE_TOLERANCE_M`] (their cells, contract
 //!   verdicts and everything else still exactly).
 //!
-//! To record the files again (only when a change of behaviour is intended and said in the
-//! commit): `GOLDEN_RECORD=1 cargo test -p swarm-e2e --test golden`.
+//! The test only compares. To record the files again (only when a change of behaviour is
+//! intended and said in the commit): `cargo run -p swarm-e2e --bin golden-record [NAME ...]`.
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::time::Duration;
-use swarm_e2e::{Sandbox, WALL_CLOCK_KEYS, run_launch, seeded_rounds};
-
-const WATCHDOG: Duration = Duration::from_secs(600);
+use swarm_e2e::WALL_CLOCK_KEYS;
 
 /// Floats (metres, seconds) may differ by this much, absolute plus relative.
 const TOLERANCE: f64 = 1e-9;
@@ -40,10 +36,6 @@ struct Tolerance {
 const EXACT: Tolerance = Tolerance {
     perceived: TOLERANCE,
 };
-
-fn golden_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("golden")
-}
 
 /// Compares `got` with `want` at `path`: integers, booleans, strings and nulls exactly, floats
 /// to [`TOLERANCE`]; every difference is pushed to `diffs`.
@@ -95,53 +87,16 @@ fn compare_with(path: &str, got: &Value, want: &Value, tol: Tolerance, diffs: &m
     }
 }
 
-/// Launches `tests/golden/<name>.toml` and checks (or, with `GOLDEN_RECORD=1`, records) its
-/// rounds.
+/// Launches `tests/golden/<name>.toml` and compares its rounds with `<name>.jsonl`.
 fn golden(name: &str) {
     golden_with(name, name, &[], EXACT);
 }
 
-/// Launches `tests/golden/<scenario>.toml` with `extra` arguments and checks (or records) its
-/// rounds against `tests/golden/<name>.jsonl`.
+/// Launches `tests/golden/<scenario>.toml` with `extra` arguments and compares its rounds with
+/// `tests/golden/<name>.jsonl`. It never records: `golden-record` does.
 fn golden_with(name: &str, scenario: &str, extra: &[&str], tol: Tolerance) {
-    let dir = golden_dir();
-    let scenario = dir.join(format!("{scenario}.toml"));
-    let sandbox = Sandbox::new(&format!("golden-{name}"));
-    let out = sandbox.out_dir();
-    let f = run_launch(Some(&scenario), &out, sandbox.run_id(), extra, WATCHDOG);
-    // 4: the run broke safety (summary.json says so); the rounds are compared all the same.
-    assert!(
-        matches!(f.status.code(), Some(0 | 1 | 4)),
-        "{name}: swarm launch exited with {:?}\n{}",
-        f.status,
-        f.stderr
-    );
-    let summary: Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("summary.json")).expect("summary.json"),
-    )
-    .expect("summary.json is JSON");
-    assert_eq!(
-        f.status.code() == Some(4),
-        summary["safe"] == Value::Bool(false),
-        "{name}: exit code 4 exactly when summary.json says the run broke safety: {summary}"
-    );
-    let got = seeded_rounds(&out);
-    assert!(!got.is_empty(), "{name}: no round recorded");
-    let file = dir.join(format!("{name}.jsonl"));
-    if std::env::var_os("GOLDEN_RECORD").is_some() {
-        let text: String = got.iter().map(|r| format!("{r}\n")).collect();
-        std::fs::write(&file, text).expect("write the golden file");
-        return;
-    }
-    let text = std::fs::read_to_string(&file)
-        .unwrap_or_else(|e| panic!("{}: {e} (record with GOLDEN_RECORD=1)", file.display()));
-    let want: Vec<Value> = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| {
-            serde_json::from_str(l).unwrap_or_else(|e| panic!("{}:{}: {e}", file.display(), i + 1))
-        })
-        .collect();
+    let got = swarm_e2e::golden::launch(name, scenario, extra);
+    let want = swarm_e2e::golden::recorded(name);
     let mut diffs = Vec::new();
     compare_with(
         "rounds",
@@ -152,11 +107,34 @@ fn golden_with(name: &str, scenario: &str, extra: &[&str], tol: Tolerance) {
     );
     assert!(
         diffs.is_empty(),
-        "{name}: {} differences from {}, the first:\n{}",
+        "{name}: {} differences from tests/golden/{name}.jsonl, the first:\n{}",
         diffs.len(),
-        file.display(),
         diffs[..diffs.len().min(20)].join("\n")
     );
+}
+
+#[test]
+fn every_golden_case_is_compared_by_a_test_and_has_its_file() {
+    // The recorder's cases are the test's: a case added to one is not missed by the other.
+    let tested = [
+        "exact",
+        "contract",
+        "lognormal",
+        "lognormal-move-from-estimate",
+        "dropout",
+        "vision",
+        "v",
+        "circle",
+    ];
+    let cases: Vec<&str> = swarm_e2e::golden::CASES.iter().map(|c| c.name).collect();
+    assert_eq!(cases, tested);
+    for c in swarm_e2e::golden::CASES {
+        assert!(
+            !swarm_e2e::golden::recorded(c.name).is_empty(),
+            "{}",
+            c.name
+        );
+    }
 }
 
 #[test]
