@@ -327,8 +327,15 @@ fn a_host_unreachable_at_launch_is_named_and_nothing_runs_on_the_others() {
         exit.stderr
     );
     assert!(!exit.stderr.contains("panicked"), "{}", exit.stderr);
-    // A hang detector only: the start-up timeout is 3 s.
-    assert!(started.elapsed() < LIMIT);
+    // The launch gives up when its start-up timeout (3 s) has passed, not at the watchdog:
+    // bounded by that timeout plus the stop grace and the documented slack (`launch.wait`
+    // kills at LIMIT, so `elapsed < LIMIT` could never fail).
+    let startup = Duration::from_millis(3000);
+    assert!(
+        started.elapsed() <= startup + STOP_GRACE + SLACK,
+        "the refused launch took {:?}, past its start-up timeout {startup:?} + stop grace {STOP_GRACE:?} + slack {SLACK:?}",
+        started.elapsed()
+    );
     let host = t.host(0);
     let seen = host.wait(Duration::from_millis(500));
     assert!(
