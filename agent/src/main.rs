@@ -77,6 +77,10 @@ fn run(cli: &Cli) -> anyhow::Result<Exit> {
         .with_context(|| format!("cannot read {}", cli.config.display()))?;
     let config: AgentConfig = serde_json::from_str(&text)
         .with_context(|| format!("{}: not a valid agent configuration", cli.config.display()))?;
+    anyhow::ensure!(
+        cli.fault.is_none() || swarm_protocol::config::TEST_AIDS,
+        "--fault breaks the agent on purpose for the supervision tests: a release build refuses it (run a debug build)"
+    );
     if cli.fault == Some(Fault::IgnoreStop) {
         // SAFETY: setting SIGTERM to SIG_IGN installs no handler code; done before any thread
         // of ours starts.

@@ -8,6 +8,13 @@ use crate::motion::PathKind;
 use controller::{AngleUpdate, Cell};
 use serde::{Deserialize, Serialize};
 
+/// Whether this build accepts the test aids: `--fault` (of `swarm launch` and `agent`, which
+/// breaks a run on purpose) and `SWARM_TEST_CLOCK_SKEW_US` (`crate::trace::CLOCK_SKEW_ENV`,
+/// which makes a process read its clock off). Debug builds, which the tests run, accept them;
+/// release builds, which users fly, refuse `--fault` with an error and ignore the variable with
+/// a warning.
+pub const TEST_AIDS: bool = cfg!(debug_assertions);
+
 /// Everything an agent needs besides its id and initial position.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -90,6 +90,12 @@ fn clock_skew_us() -> f64 {
     static SKEW: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
     *SKEW.get_or_init(|| match std::env::var(CLOCK_SKEW_ENV) {
         Err(_) => 0.0,
+        Ok(v) if !crate::config::TEST_AIDS => {
+            eprintln!(
+                "{CLOCK_SKEW_ENV}={v:?}: a test aid, ignored in a release build (the clock is not skewed)"
+            );
+            0.0
+        }
         Ok(v) => match v.trim().parse::<f64>() {
             Ok(s) if s.is_finite() => s,
             _ => {

@@ -127,6 +127,10 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         "the agent binary {} does not exist (build it: cargo build --bins, or pass --agent-bin)",
         agent_bin.display()
     );
+    anyhow::ensure!(
+        args.faults.is_empty() || crate::launch::config::TEST_AIDS,
+        "--fault breaks agents on purpose for the supervision tests: a release build refuses it (run a debug build)"
+    );
     for (agent, _) in &args.faults {
         anyhow::ensure!(
             (*agent as usize) <= scenario.swarm.followers,
