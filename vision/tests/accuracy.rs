@@ -6,8 +6,9 @@
 //! The contract lives on the 90 and 99 % quantiles of the errors (DESIGN.md §1:
 //! `a_p = exp(2 · quantile_p |ln(r̂/r)|)`, `θ_b,p = 2 · quantile_p |Δθ|`), so each case checks,
 //! besides the number of failed estimates and of estimates outside the contract, the median,
-//! the 90 % and the 99 % quantile (the largest of 16) of `|ln(r̂/r)|` and `|Δθ|` over the
-//! estimates inside the contract. Each bound is about three times what this test measured
+//! the 90 % and the 99 % quantile (the largest of 16) of `|ln(r̂/r)|` and `|Δθ|` over every
+//! estimate, those outside the contract included (a tail taken over the estimates inside alone
+//! could never exceed the contract's edge). Each bound is about three times what this test measured
 //! (debug build, the figures are in a comment next to it), so a regression of a few times
 //! fails; a gross outlier (an estimate outside the contract) is counted, never averaged away.
 //! The measured figures read: failed pairs, estimates outside the contract; the 50, 90 and 99 %
@@ -59,14 +60,17 @@ fn check(
     let mut pipeline = Pipeline::new(options).expect("pipeline");
     let out = common::run(&env, seed, &pairs, weather, &mut pipeline);
     let (half_ln_a, half_sector) = (0.5 * 1.25f64.ln(), std::f64::consts::PI / 16.0);
-    let (mut r, mut theta) = (Vec::new(), Vec::new());
-    for (l, t) in out.ln_ratio.iter().zip(&out.theta_err) {
-        if l.abs() <= half_ln_a && t.abs() <= half_sector {
-            r.push(100.0 * l.abs());
-            theta.push(t.abs().to_degrees());
-        }
-    }
-    let outside = out.ln_ratio.len() - r.len();
+    // The quantiles are over every estimate, those outside the contract included: an outlier
+    // is counted and it moves the tail (over the ones inside alone, a bound at the contract's
+    // edge could never fail).
+    let r: Vec<f64> = out.ln_ratio.iter().map(|l| 100.0 * l.abs()).collect();
+    let theta: Vec<f64> = out.theta_err.iter().map(|t| t.abs().to_degrees()).collect();
+    let outside = out
+        .ln_ratio
+        .iter()
+        .zip(&out.theta_err)
+        .filter(|(l, t)| !(l.abs() <= half_ln_a && t.abs() <= half_sector))
+        .count();
     let what = format!(
         "{env} at {d_min}-{d_max} m, fog {}, {:?}",
         weather.fog, options.detector
@@ -161,12 +165,14 @@ fn mountain_pairs_at_2_to_10_m_are_estimated_with_a_tight_tail() {
 
 #[test]
 fn karst_pairs_at_2_to_10_m_are_estimated_with_a_tight_tail_but_two_gross_outliers() {
-    // Measured: 0 failed, 2 outside (r 9.59 m seen as 15.38 m, 9.81 m as 6.32 m); |ln| % 0.125
-    // 0.551 0.753; |Δθ|° 0.0276 0.1417 0.1447.
+    // Measured over every estimate: 0 failed, 2 outside (r 9.59 m seen as 15.38 m, 9.81 m as
+    // 6.32 m); |ln| % 0.137 44.010 47.251 (the two largest of 16 are the outliers); |Δθ|° 0.0281
+    // 0.1417 0.1447. The outliers' tail is held at 1.2 times its measured size, the rest at
+    // about three times.
     let b = Bounds {
         failures: 0,
         outside_contract: 2,
-        r: [0.4, 1.7, 2.3],
+        r: [0.42, 53.0, 57.0],
         theta: [0.09, 0.43, 0.45],
     };
     check(
@@ -325,12 +331,13 @@ fn mountain_pairs_in_light_fog_are_estimated_with_a_tight_tail() {
 
 #[test]
 fn karst_pairs_in_light_fog_are_estimated_with_a_tight_tail_but_one_gross_outlier() {
-    // Measured: 1 failed, 1 outside (r 9.56 m seen as 94.04 m); |ln| % 0.109 0.389 0.622; |Δθ|°
-    // 0.0336 0.1214 0.2127.
+    // Measured over every estimate: 1 failed, 1 outside (r 9.56 m seen as 94.04 m); |ln| %
+    // 0.118 0.622 228.606 (the largest of 15 is the outlier); |Δθ|° 0.0336 0.1214 0.2127. The
+    // outlier's tail is held at 1.2 times its measured size, the rest at about three times.
     let b = Bounds {
         failures: 1,
         outside_contract: 1,
-        r: [0.33, 1.2, 1.9],
+        r: [0.36, 1.9, 275.0],
         theta: [0.1, 0.37, 0.64],
     };
     check(
