@@ -189,3 +189,30 @@ fn an_unknown_on_unsafe_policy_is_an_error_naming_the_key() {
     assert!(l.out.stderr.contains("run.on_unsafe"), "{}", l.out.stderr);
     assert!(l.out.stderr.contains("panic"), "{}", l.out.stderr);
 }
+
+#[test]
+fn under_async_on_unsafe_stop_ends_the_run_at_the_first_unsafe_update() {
+    // The same swarm gossiping on its own clocks: the guard checks every update as it is
+    // recorded (at its motion's end), ends the run there and names it; the run broke safety,
+    // so it exits 4.
+    let text = unstable(
+        "on_unsafe = \"stop\"\nschedule = \"async\"\ntick_hz = 8.0",
+        "",
+    )
+    .replace("followers = 6", "followers = 6\nspeed_mps = 40.0");
+    let l = launch("g-async-stop", &text);
+    let s = l.summary();
+    assert_eq!(s["outcome"], "unsafe", "{s:#}\n{}", l.out.stderr);
+    assert_eq!(l.out.status.code(), Some(4), "{}", l.out.stderr);
+    let rounds = l.rounds();
+    let last = rounds.last().expect("an update was recorded");
+    assert!(leaves_safe_set(last), "the last update is safe: {last:#}");
+    // Updates are recorded in the order their motions end: the guard ended the run at the
+    // first recorded update that left the safe set.
+    assert!(
+        rounds[..rounds.len() - 1].iter().all(|r| !leaves_safe_set(r)),
+        "an earlier update already left the safe set"
+    );
+    assert_eq!(s["event"]["round"], last["seq"], "{s:#}");
+    assert_eq!(s["event"]["pair"], last["pair"]);
+}
