@@ -210,7 +210,9 @@ fn under_async_on_unsafe_stop_ends_the_run_at_the_first_unsafe_update() {
     // Updates are recorded in the order their motions end: the guard ended the run at the
     // first recorded update that left the safe set.
     assert!(
-        rounds[..rounds.len() - 1].iter().all(|r| !leaves_safe_set(r)),
+        rounds[..rounds.len() - 1]
+            .iter()
+            .all(|r| !leaves_safe_set(r)),
         "an earlier update already left the safe set"
     );
     assert_eq!(s["event"]["round"], last["seq"], "{s:#}");
