@@ -44,16 +44,7 @@ use std::time::{Duration, Instant};
 ///
 /// The README's test command builds the binaries first (`cargo build --workspace --bins`).
 pub fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test binary path");
-    // target/<profile>/deps/<test> -> target/<profile>/<name>; a binary of this crate
-    // (target/<profile>/<bin>, e.g. a benchmark) finds its siblings.
-    let parent = exe.parent().expect("target/<profile> directory");
-    let dir = if parent.file_name().is_some_and(|n| n == "deps") {
-        parent.parent().expect("target/<profile> directory")
-    } else {
-        parent
-    };
-    let path = dir.join(name);
+    let path = profile_dir().join(name);
     assert!(
         path.exists(),
         "binary {} not found: run `cargo build --workspace --bins` first",
@@ -66,16 +57,24 @@ pub fn bin(name: &str) -> PathBuf {
 /// `target/<profile>/`). `scripts/test.sh` empties it before the tests and lists it after
 /// them, so a green run that skipped tests says how many and why.
 pub fn skips_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("test binary path");
-    let mut dir = exe
-        .parent()
-        .expect("target/<profile> directory")
-        .to_path_buf();
-    if dir.file_name().is_some_and(|n| n == "deps") {
-        dir.pop();
-    }
+    let mut dir = profile_dir();
     dir.pop();
     dir.join("test-skips")
+}
+
+/// `target/<profile>/`: from a test (`target/<profile>/deps/<test>`) or from a binary of this
+/// crate (`target/<profile>/<bin>`, e.g. a benchmark).
+fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test binary path");
+    let parent = exe.parent().expect("target/<profile> directory");
+    if parent.file_name().is_some_and(|n| n == "deps") {
+        parent
+            .parent()
+            .expect("target/<profile> directory")
+            .to_path_buf()
+    } else {
+        parent.to_path_buf()
+    }
 }
 
 /// Records that `test` skipped and why (one file per test under [`skips_dir`]), and says it

@@ -322,7 +322,6 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
     for i in 0..n {
         let e = offset(i);
         let en = norm(e);
-        let t = l.targets[i];
         let exact_offsets = en > 0.0 && tr.len() * ta.len() <= MAX_EXACT_TRANSITIONS;
         if exact_offsets {
             for &(zr, zr2) in &tr {
@@ -375,7 +374,6 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
                 worst_max = worst_max.max(dmax);
             }
         }
-        let _ = t;
     }
     report.min_consecutive_m = worst_min.0;
     report.min_consecutive_at =
