@@ -16,7 +16,7 @@ import re
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-CRATES = ["controller/src", "vision/src", "broker-free-ipc/src", "broker-free-ipc/protocol/src",
+CRATES = ["controller/src", "vision/src", "broker-free-ipc/src", "agent/protocol/src",
           "agent/src", "orchestrator/src", "tests/src"]
 
 
