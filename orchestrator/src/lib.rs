@@ -1,12 +1,5 @@
-//! The orchestrator behind the `swarm` CLI: scenario files, the commands (check, verify,
-//! simulate, render, perceive, launch, calibrate, bench, view), supervision of agent
-//! processes, recording and figures.
+//! The `swarm` CLI: one module per subcommand ([`commands`]). The work is done by the crates
+//! beside it: `swarm-scenario` (the files), `swarm-runtime` (launch and host), `swarm-studies`
+//! (calibrate and bench) and `swarm-viewer` (view and replay).
 
-pub mod bench;
-pub mod calibrate;
 pub mod commands;
-pub mod host;
-pub mod launch;
-pub mod plot;
-pub mod scenario;
-pub mod viewer;

@@ -6,13 +6,6 @@
 //! Exit code 0 after a run (whatever the outcomes), 2 on bad input or a failed launch.
 
 use super::CommandResult;
-use crate::bench::exact::{ExactError, exact_inside};
-use crate::bench::instance::{Instance, ScenarioSource, Variant};
-use crate::bench::launch::{LaunchSettings, launch_row};
-use crate::bench::plot::plot;
-use crate::bench::report::{Mode, Row, fits, table_text, write_csv, write_json};
-use crate::bench::simulate::{budget, simulate_row};
-use crate::scenario::{PerceptionModel, Scenario};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::json;
@@ -20,6 +13,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use swarm_scenario::{PerceptionModel, Scenario};
+use swarm_studies::bench::exact::{ExactError, exact_inside};
+use swarm_studies::bench::instance::{Instance, ScenarioSource, Variant};
+use swarm_studies::bench::launch::{LaunchSettings, launch_row};
+use swarm_studies::bench::plot::plot;
+use swarm_studies::bench::report::{Mode, Row, fits, table_text, write_csv, write_json};
+use swarm_studies::bench::simulate::{budget, simulate_row};
 
 /// Which modes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -366,7 +366,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     let elapsed = started.elapsed().as_secs_f64();
     let doc = json!({
         "seed": seed,
-        "scenario": crate::launch::summary_scenario_json(s),
+        "scenario": swarm_runtime::summary_scenario_json(s),
         "scenario_origin": source.origin(),
         "rule": {
             "formation": "the scenario re-read with swarm.followers = N (same shape, spacing, heading, quantizer, safety set); an explicit target list is repeated cyclically",
@@ -416,7 +416,9 @@ fn run_flight(
     sizes: &[usize],
     started: Instant,
 ) -> CommandResult {
-    use crate::bench::flight::{flight_csv, flight_fits, flight_plot, flight_row, flight_table};
+    use swarm_studies::bench::flight::{
+        flight_csv, flight_fits, flight_plot, flight_row, flight_table,
+    };
     let mut schedules = args.schedule.clone();
     schedules.dedup();
     std::fs::create_dir_all(&args.out)
@@ -485,8 +487,8 @@ fn run_flight(
         "threads": threads,
         "elapsed_s": elapsed,
         "fits": fits,
-        "factors": crate::bench::flight::flight_factors(&rows),
-        "factors_async": crate::bench::flight::flight_factors_of(&rows, controller::Schedule::Async),
+        "factors": swarm_studies::bench::flight::flight_factors(&rows),
+        "factors_async": swarm_studies::bench::flight::flight_factors_of(&rows, controller::Schedule::Async),
         "rows": rows,
     });
     write_json(&json_path, &doc)?;

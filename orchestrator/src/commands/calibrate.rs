@@ -1,13 +1,13 @@
 //! `swarm calibrate`: the paper's §IV perception-contract study (see [`crate::calibrate`]).
 
 use super::CommandResult;
-use crate::calibrate::infer::SafetySpec;
-use crate::calibrate::study::{self, StudyConfig, StudyReport};
-use crate::calibrate::tilt::{self, TiltConfig, TiltReport};
 use anyhow::{Context, bail, ensure};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use swarm_studies::calibrate::infer::SafetySpec;
+use swarm_studies::calibrate::study::{self, StudyConfig, StudyReport};
+use swarm_studies::calibrate::tilt::{self, TiltConfig, TiltReport};
 use vision::{Camera, Detector, Environment, PipelineOptions};
 
 /// Arguments of `swarm calibrate`.

@@ -3,12 +3,12 @@
 //! Exit code 0 when the verdict is `guaranteed`, 1 when `not-guaranteed`, 2 on bad input.
 
 use super::CommandResult;
-use crate::scenario::Scenario;
 use anyhow::Context;
 use controller::theorems::{CheckInput, CheckReport, Verdict, check};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use swarm_scenario::Scenario;
 
 /// Arguments of `swarm check`.
 #[derive(Debug, clap::Args)]
@@ -140,7 +140,7 @@ fn polar_json(p: controller::Polar) -> Value {
 
 /// The scenario keys of `swarm check`, `verify` and `simulate --json`: `scenario` (flat),
 /// `targets`, `initial`, `z_radial`, `z_angular`. `summary.json` nests its `scenario` by
-/// section instead: [`crate::launch::summary_scenario_json`].
+/// section instead: [`swarm_runtime::summary_scenario_json`].
 pub(crate) fn check_scenario_json(s: &Scenario) -> Value {
     json!({
         "scenario": {

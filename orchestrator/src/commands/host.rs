@@ -1,12 +1,12 @@
 //! `swarm host`: serve launches on this machine (see [`crate::host`]).
 
 use super::CommandResult;
-use crate::host::{HostOptions, serve};
 use anyhow::Context;
 use broker_free_ipc::zenoh::TlsFiles;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
+use swarm_runtime::host::{HostOptions, serve};
 
 /// Arguments of `swarm host`.
 #[derive(Debug, clap::Args)]
@@ -90,11 +90,11 @@ pub fn run(args: &HostArgs) -> CommandResult {
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_'),
         "--name {name:?}: expected letters, digits, `-` and `_`"
     );
-    // Room for the ports and bridges of the most agents a host runs (crate::launch::limits).
-    let want = crate::launch::limits::open_files_needed_by_host(
+    // Room for the ports and bridges of the most agents a host runs (swarm_runtime::limits).
+    let want = swarm_runtime::limits::open_files_needed_by_host(
         swarm_protocol::topics::MAX_AGENTS_PER_HOST as u64,
     );
-    match crate::launch::limits::raise_open_files(want) {
+    match swarm_runtime::limits::raise_open_files(want) {
         Ok(limit) if limit < want => eprintln!(
             "swarm host: warning: the open-file limit (RLIMIT_NOFILE) is {limit}, below the \
              {want} that {} agents need; a large launch may fail (raise it with `ulimit -n`)",

@@ -1,16 +1,16 @@
 //! `swarm launch`: a real multi-process swarm, one `agent` process per drone.
 
 use super::CommandResult;
-use crate::launch::config::{Fault, MoveFrom};
-use crate::launch::options::{default_startup_timeout, default_stop_grace};
-use crate::launch::{LaunchOptions, RunOutcome, describe_endings};
-use crate::scenario::Scenario;
 use anyhow::Context;
 use broker_free_ipc::RunId;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+use swarm_runtime::config::{Fault, MoveFrom};
+use swarm_runtime::options::{default_startup_timeout, default_stop_grace};
+use swarm_runtime::{LaunchOptions, RunOutcome, describe_endings};
+use swarm_scenario::Scenario;
 
 /// Arguments of `swarm launch`.
 #[derive(Debug, clap::Args)]
@@ -59,8 +59,8 @@ pub struct LaunchArgs {
     /// starts a viewer (`--view=spawn:PORT`: listening on PORT), `--view=PORT` serves for
     /// `rerun --connect`, `--view=FILE.rrd` records.
     #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "spawn",
-          value_name = "spawn[:PORT]|PORT|FILE.rrd", value_parser = crate::viewer::hook::ViewMode::parse)]
-    pub view: Option<crate::viewer::hook::ViewMode>,
+          value_name = "spawn[:PORT]|PORT|FILE.rrd", value_parser = swarm_viewer::hook::ViewMode::parse)]
+    pub view: Option<swarm_viewer::hook::ViewMode>,
     /// With `--view` (spawn): the viewer program to start instead of `rerun` on PATH (as
     /// `swarm view --viewer-bin`).
     #[arg(long, value_name = "PATH", requires = "view")]
@@ -101,7 +101,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     }
     if let Some(k) = args.frames_every {
         anyhow::ensure!(
-            k == 0 || scenario.perception.model == crate::scenario::PerceptionModel::Vision,
+            k == 0 || scenario.perception.model == swarm_scenario::PerceptionModel::Vision,
             "--frames-every {k}: camera frames are recorded only with perception.model = \"vision\" ({} has {:?})",
             scenario.origin,
             scenario.perception.model.name()
@@ -128,7 +128,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         agent_bin.display()
     );
     anyhow::ensure!(
-        args.faults.is_empty() || crate::launch::config::TEST_AIDS,
+        args.faults.is_empty() || swarm_runtime::config::TEST_AIDS,
         "--fault breaks agents on purpose for the supervision tests: a release build refuses it (run a debug build)"
     );
     for (agent, _) in &args.faults {
@@ -175,7 +175,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         out_dir.display()
     );
     // For viewers (`swarm view`, `--view`): the run's static facts, before any round.
-    crate::viewer::header::RunHeader::from_scenario(
+    swarm_viewer::header::RunHeader::from_scenario(
         &opts.scenario,
         opts.run_id.as_str(),
         std::process::id(),
@@ -184,7 +184,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     .context("writing the viewer header")?;
     let view = match &args.view {
         Some(mode) => Some(
-            crate::viewer::hook::spawn_view(
+            swarm_viewer::hook::spawn_view(
                 &std::env::current_exe()?,
                 &out_dir,
                 mode,
@@ -197,12 +197,12 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     let plan = match &args.hosts {
         Some(path) => {
             let n = u32::try_from(opts.scenario.swarm.followers).unwrap_or(u32::MAX);
-            let plan = crate::launch::hosts::read_hosts(path, n)?;
+            let plan = swarm_scenario::hosts::read_hosts(path, n)?;
             Some(plan)
         }
         None => None,
     };
-    let s = crate::launch::launch_on(&opts, plan.as_ref(), &INTERRUPTED);
+    let s = swarm_runtime::launch_on(&opts, plan.as_ref(), &INTERRUPTED);
     if let Some(v) = view {
         v.finish(s.is_err(), opts.stop_grace);
     }

@@ -37,15 +37,15 @@ pub struct ReplayArgs {
 /// Runs `swarm replay`.
 #[cfg(not(feature = "rerun"))]
 pub fn run(_args: &ReplayArgs) -> CommandResult {
-    anyhow::bail!("{}", crate::viewer::NOT_BUILT)
+    anyhow::bail!("{}", swarm_viewer::NOT_BUILT)
 }
 
 /// Runs `swarm replay`.
 #[cfg(feature = "rerun")]
 pub fn run(args: &ReplayArgs) -> CommandResult {
-    use crate::viewer::follow::Mode;
-    use crate::viewer::rerun_sink::Target;
     use anyhow::Context;
+    use swarm_viewer::follow::Mode;
+    use swarm_viewer::rerun_sink::Target;
     anyhow::ensure!(
         args.values.is_empty() || args.inspect.is_some() || args.receive.is_some(),
         "--values is for --inspect and --receive"
@@ -57,7 +57,7 @@ pub fn run(args: &ReplayArgs) -> CommandResult {
             let _ =
                 ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::SeqCst));
         }
-        let contents = crate::viewer::rrd::receive(port, &args.values, &stop, || {
+        let contents = swarm_viewer::rrd::receive(port, &args.values, &stop, || {
             eprintln!("swarm replay: listening on 127.0.0.1:{port}");
         })?;
         println!(
@@ -68,10 +68,10 @@ pub fn run(args: &ReplayArgs) -> CommandResult {
     }
     if let Some(file) = &args.inspect {
         let contents = match file.to_str().filter(|f| f.starts_with("rerun")) {
-            Some(url) => crate::viewer::rrd::inspect_served(url, &args.values, || {
+            Some(url) => swarm_viewer::rrd::inspect_served(url, &args.values, || {
                 eprintln!("swarm replay: receiving from {url}");
             })?,
-            None => crate::viewer::rrd::inspect_values(file, &args.values)?,
+            None => swarm_viewer::rrd::inspect_values(file, &args.values)?,
         };
         println!(
             "{}",

@@ -2,7 +2,7 @@
 //! [--json]`: many seeded trials of the quantized formation (the z-system) in-process.
 //!
 //! Under `--schedule async` the trials run on cells with the scenario's geometry
-//! ([`crate::bench::flight::async_trial`]): every follower's seeded Poisson clock (rate
+//! ([`swarm_studies::bench::flight::async_trial`]): every follower's seeded Poisson clock (rate
 //! `run.tick_hz`) starts gossips, each holding its pair for the longest path of its two movers
 //! over `swarm.speed_mps`; the report adds the dropped ticks (contention) and the flight time to
 //! converge of every trial.
@@ -11,8 +11,6 @@
 
 use super::CommandResult;
 use super::check::{check_scenario_json, load, merge, scenario_text};
-use crate::bench::flight::{AsyncTrial, async_trial};
-use crate::scenario::Scenario;
 use anyhow::Context;
 use controller::simulate::{SimulationReport, Simulator, Trial};
 use controller::zsystem::{ZState, ZSystem};
@@ -21,6 +19,8 @@ use rayon::prelude::*;
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use swarm_scenario::Scenario;
+use swarm_studies::bench::flight::{AsyncTrial, async_trial};
 
 /// Arguments of `swarm simulate`.
 #[derive(Debug, clap::Args)]
@@ -356,7 +356,7 @@ mod tests {
 
     #[test]
     fn the_default_scenario_converges_to_the_target_in_every_trial() -> anyhow::Result<()> {
-        let s = crate::scenario::Scenario::default_embedded()?;
+        let s = swarm_scenario::Scenario::default_embedded()?;
         let targets = s.target_cells();
         let initial = ZState::from_cells(&s.quantizer, &s.initial.cells, &targets);
         let sim = Simulator::new(

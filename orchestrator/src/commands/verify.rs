@@ -130,7 +130,7 @@ fn chain_of(schedule: controller::Schedule) -> &'static str {
 }
 
 /// `--box R`: every state of the box, each compared with the theorem checks.
-fn run_box(s: &crate::scenario::Scenario, radius: i64, args: &VerifyArgs) -> CommandResult {
+fn run_box(s: &swarm_scenario::Scenario, radius: i64, args: &VerifyArgs) -> CommandResult {
     if !(0..=64).contains(&radius) {
         anyhow::bail!("--box {radius}: expected a radius in 0..=64");
     }

@@ -83,7 +83,7 @@ fn restore_cpu_priority() {
 
 /// The run folder named by `run` (a path or a run id), or the only running swarm.
 pub fn resolve_run(run: Option<&str>, runs_dir: &Path) -> anyhow::Result<PathBuf> {
-    use crate::viewer::follow::running_swarms;
+    use swarm_viewer::follow::running_swarms;
     match run {
         Some(r) => {
             let as_path = PathBuf::from(r);
@@ -131,13 +131,13 @@ fn describe(runs: &[PathBuf]) -> String {
 /// Runs `swarm view`.
 #[cfg(not(feature = "rerun"))]
 pub fn run(_args: &ViewArgs) -> CommandResult {
-    anyhow::bail!("{}", crate::viewer::NOT_BUILT)
+    anyhow::bail!("{}", swarm_viewer::NOT_BUILT)
 }
 
 /// Runs `swarm view`.
 #[cfg(feature = "rerun")]
 pub fn run(args: &ViewArgs) -> CommandResult {
-    use crate::viewer::rerun_sink::Target;
+    use swarm_viewer::rerun_sink::Target;
     // Before the recording stream starts its threads, so that they inherit it.
     if !args.normal_priority {
         lower_cpu_priority();
@@ -156,7 +156,7 @@ pub fn run(args: &ViewArgs) -> CommandResult {
     show(
         &dir,
         &target,
-        crate::viewer::follow::Mode::Follow,
+        swarm_viewer::follow::Mode::Follow,
         args.exit_at_end,
     )
 }
@@ -165,17 +165,17 @@ pub fn run(args: &ViewArgs) -> CommandResult {
 #[cfg(feature = "rerun")]
 pub(crate) fn show(
     dir: &Path,
-    target: &crate::viewer::rerun_sink::Target,
-    mode: crate::viewer::follow::Mode,
+    target: &swarm_viewer::rerun_sink::Target,
+    mode: swarm_viewer::follow::Mode,
     exit_at_end: bool,
 ) -> CommandResult {
-    use crate::viewer::follow::{Ending, Mode, drive};
-    use crate::viewer::header::RunHeader;
-    use crate::viewer::rerun_sink::{RerunSink, Target, connect_url, open};
     use anyhow::Context;
     use std::process::ExitCode;
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
+    use swarm_viewer::follow::{Ending, Mode, drive};
+    use swarm_viewer::header::RunHeader;
+    use swarm_viewer::rerun_sink::{RerunSink, Target, connect_url, open};
 
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -186,7 +186,7 @@ pub(crate) fn show(
     // The header names the run (the recording id) and says whether it has camera frames, which
     // the first layout needs: a viewer started before the launch wrote it waits for it.
     let mode = match mode {
-        Mode::Follow if !dir.join(crate::viewer::header::HEADER_FILE).exists() => {
+        Mode::Follow if !dir.join(swarm_viewer::header::HEADER_FILE).exists() => {
             Mode::FollowFromStart
         }
         m => m,
@@ -196,12 +196,12 @@ pub(crate) fn show(
         // test) knows this viewer is there and follows the run from its first round.
         eprintln!(
             "swarm view: waiting for a launch to write {}",
-            dir.join(crate::viewer::header::HEADER_FILE).display()
+            dir.join(swarm_viewer::header::HEADER_FILE).display()
         );
     }
     let header = match mode {
         Mode::Follow | Mode::FollowFromStart => {
-            crate::viewer::follow::wait_for_header(dir, std::time::Duration::from_secs(30), &stop)
+            swarm_viewer::follow::wait_for_header(dir, std::time::Duration::from_secs(30), &stop)
                 .map_err(anyhow::Error::from)
         }
         Mode::Replay => RunHeader::read(dir).map_err(anyhow::Error::from),
@@ -219,7 +219,7 @@ pub(crate) fn show(
         } => format!("cannot start the viewer {}", v.display()),
         Target::Spawn { viewer: None, .. } => format!(
             "cannot start the Rerun viewer `rerun`: install it with {}",
-            crate::viewer::INSTALL_VIEWER
+            swarm_viewer::INSTALL_VIEWER
         ),
         Target::Save(p) => format!("cannot write {}", p.display()),
     })?;

@@ -1,0 +1,58 @@
+//! The launched swarm: spawning and supervising agent processes, driving the rounds, the world
+//! that owns the true positions and checks every round, and recording.
+//!
+//! [`launch`] runs one swarm ([`run`]): it writes the agents' configuration ([`agents`]),
+//! spawns `agent` processes `0..=N` (agent 0 is the leader), drives lock-step rounds
+//! (docs/model.md §3) with pairs drawn by the [`scheduler`] ([`driver`]), checks and applies every
+//! round in the [`world`] (perception contract, eq. 4, the true positions, safety over the
+//! motion, convergence), records `rounds.jsonl` ([`record`]), stops the agents in stages
+//! ([`stop`], [`supervise`]) and writes `summary.json` ([`summary`]).
+//!
+//! Modules, each using only those listed before it: `clock`, `supervise`, `scheduler`, `safety`,
+//! `record`, `world`, `flight`, `options`, `agents`, `summary`, `driver`, `asynchronous`, `stop`,
+//! `run`.
+
+/// The protocol's run configuration, motion paths and trace layer, as the agents read them.
+pub use swarm_protocol::{config, motion, trace};
+
+/// The agents' run configuration, built from the scenario.
+pub mod agents;
+/// The `async` schedule: answering queries, checking and timing every gossip's update.
+pub mod asynchronous;
+/// A host's clock offset, estimated NTP-style at registration.
+pub mod clock;
+/// The control messages between a launch and its hosts, and which topics cross hosts.
+pub mod control;
+/// One round after another: command the pair, wait for its reports, check and record them.
+pub mod driver;
+/// The continuous-time world of an `async` run.
+pub mod flight;
+/// `swarm host`: the process on every machine of a multi-host swarm.
+pub mod host;
+/// A launch over several hosts: the hosts file and the launch's side of the run.
+pub mod hosts;
+/// The open-file limit a launch needs, raised before anything is opened.
+pub mod limits;
+/// What a launch is asked to do, and its errors.
+pub mod options;
+/// Recording: `rounds.jsonl`.
+pub mod record;
+/// One launched run.
+pub mod run;
+/// Distances between agents over a round's motion.
+pub use controller::clearance as safety;
+/// Which pair `(i, i+1)` gossips in each round, drawn from the scenario's seed.
+pub mod scheduler;
+/// The staged stop and the removal of the run's resources.
+pub mod stop;
+/// How a run ended, and `summary.json`.
+pub mod summary;
+/// Spawning, watching and stopping agent processes.
+pub mod supervise;
+/// The world: the true positions and the monitors.
+pub mod world;
+
+pub use agents::{agent_config, initial_relative_positions, read_empirical};
+pub use options::{LaunchError, LaunchOptions};
+pub use run::{launch, launch_on};
+pub use summary::{AgentEnd, RunOutcome, Summary, describe_endings, summary_scenario_json};
