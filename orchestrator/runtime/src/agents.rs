@@ -11,39 +11,6 @@ use broker_free_ipc::RunId;
 use std::path::Path;
 use swarm_scenario::{PerceptionModel, Scenario};
 
-/// The follower count as `u32` (the wire's agent ids), refused above the one-host limit
-/// [`swarm_protocol::topics::MAX_FOLLOWERS`], or with `over_hosts` (`swarm launch --hosts`)
-/// above [`swarm_protocol::topics::MAX_FOLLOWERS_OVER_HOSTS`].
-pub(crate) fn followers_u32(s: &Scenario, over_hosts: bool) -> Result<u32, LaunchError> {
-    use swarm_protocol::topics::{MAX_AGENTS_PER_HOST, MAX_FOLLOWERS, MAX_FOLLOWERS_OVER_HOSTS};
-    let max = if over_hosts {
-        MAX_FOLLOWERS_OVER_HOSTS
-    } else {
-        MAX_FOLLOWERS
-    };
-    match u32::try_from(s.swarm.followers) {
-        Ok(n) if (2..=max).contains(&s.swarm.followers) => Ok(n),
-        _ => Err(LaunchError::Scenario {
-            origin: s.origin.clone(),
-            reason: if over_hosts {
-                format!(
-                    "swarm.followers = {}: a swarm launched over hosts has 2..={max} followers \
-                     (at most {MAX_AGENTS_PER_HOST} agents on each host)",
-                    s.swarm.followers
-                )
-            } else {
-                format!(
-                    "swarm.followers = {}: a launched swarm has 2..={max} followers on one host \
-                     (over several hosts, `swarm launch --hosts`, up to {MAX_FOLLOWERS_OVER_HOSTS}; \
-                     `swarm simulate` and `swarm bench --mode simulate` take up to {})",
-                    s.swarm.followers,
-                    Scenario::MAX_FOLLOWERS
-                )
-            },
-        }),
-    }
-}
-
 /// The initial relative positions: the given positions, else the initial cells' values.
 pub fn initial_relative_positions(s: &Scenario) -> Vec<Vec2> {
     match &s.initial.positions {
@@ -142,9 +109,8 @@ pub fn agent_config(
     s: &Scenario,
     run_id: &RunId,
     move_from: MoveFrom,
-    over_hosts: bool,
+    followers: u32,
 ) -> Result<AgentConfig, LaunchError> {
-    let followers = followers_u32(s, over_hosts)?;
     let p = &s.perception;
     let model = match p.model {
         PerceptionModel::Exact => ModelSpec::Exact,

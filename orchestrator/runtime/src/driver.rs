@@ -4,12 +4,12 @@
 //! positions, waits for the pair's reports while watching for crashes, hangs and Ctrl-C, lets
 //! the [`World`](crate::world::World) check and apply them, and records the round.
 
+use super::fleet::{Fault, Fleet};
 use super::options::LaunchOptions;
 use super::record::RoundLog;
 use super::record::RoundRecord;
 use super::scheduler::Scheduler;
 use super::summary::{EndEvent, RunOutcome};
-use super::supervise::{Supervisor, describe_status};
 use super::world::{World, WorldError};
 use broker_free_ipc::{ReceiveError, SendError};
 use std::io::IsTerminal;
@@ -61,7 +61,8 @@ impl LoopEnd {
 pub struct RoundDriver<'a> {
     pub(super) opts: &'a LaunchOptions,
     pub(super) ports: &'a OrchestratorPorts,
-    pub(super) sup: &'a mut Supervisor,
+    /// Where the agents run: watched for agents that exited and for lost hosts.
+    pub(super) fleet: &'a mut dyn Fleet,
     pub(super) world: &'a mut World,
     pub(super) log: &'a mut RoundLog,
     pub(super) interrupt: &'a AtomicBool,
@@ -69,9 +70,6 @@ pub struct RoundDriver<'a> {
     pub(super) logs: &'a Path,
     /// The `async` schedule's port (`None`: lock-step rounds).
     pub(super) async_ports: Option<&'a AsyncOrchestratorPorts>,
-    /// The hosts of a launch over hosts, watched for their agents' exits and for lost hosts
-    /// as the supervisor watches the agents of a launch on one host.
-    pub(super) remote: Option<&'a super::hosts::RemoteRun>,
 }
 
 /// What waiting for the round's reports gave.
@@ -85,12 +83,8 @@ impl RoundDriver<'_> {
     /// An agent that exited (on this machine or on a host) or a lost host, as the end of the
     /// run in `round` (`during round N`; the caller rewords it for start-up and `async`).
     pub(super) fn failure(&mut self, round: u64) -> Option<LoopEnd> {
-        if let Some((id, status)) = self.sup.poll_exits().first() {
-            return Some(crashed(*id, *status, round, self.logs));
-        }
-        self.remote
-            .and_then(|r| r.fault())
-            .map(|f| remote_end(f, round))
+        let fault = self.fleet.fault()?;
+        Some(fault_end(fault, round, self.logs))
     }
 
     /// Waits until every agent `0..=N` said hello; `Some` when the start failed.
@@ -104,16 +98,6 @@ impl RoundDriver<'_> {
                     RunOutcome::Interrupted,
                     "interrupted during start-up",
                 ));
-            }
-            if let Some((id, status)) = self.sup.poll_exits().first() {
-                let mut e = crashed(*id, *status, 0, self.logs);
-                e.outcome = RunOutcome::StartupFailed;
-                e.message = format!(
-                    "agent {id} exited during start-up with {}{}",
-                    describe_status(*status),
-                    log_tail(self.logs, *id)
-                );
-                return Some(e);
             }
             if let Some(mut e) = self.failure(0) {
                 e.outcome = RunOutcome::StartupFailed;
@@ -420,14 +404,18 @@ impl RoundDriver<'_> {
     }
 }
 
-/// The end of the run for a fault on a host in `round`.
-fn remote_end(fault: super::hosts::RemoteFault, round: u64) -> LoopEnd {
-    use super::hosts::RemoteFault;
+/// The end of the run for a fault of the fleet in `round`.
+fn fault_end(fault: Fault, round: u64, logs: &Path) -> LoopEnd {
     match fault {
-        RemoteFault::AgentExited {
-            host,
+        Fault::AgentExited {
             agent,
             status,
+            host: None,
+        } => crashed(agent, status, round, logs),
+        Fault::AgentExited {
+            agent,
+            status,
+            host: Some(host),
         } => {
             let mut e = LoopEnd::new(
                 RunOutcome::AgentCrashed,
@@ -438,7 +426,7 @@ fn remote_end(fault: super::hosts::RemoteFault, round: u64) -> LoopEnd {
             e
         }
         // The summary's message goes on with the host's agents and why it was lost.
-        RemoteFault::HostLost { host } => LoopEnd::new(
+        Fault::HostLost { host } => LoopEnd::new(
             RunOutcome::AgentCrashed,
             format!("host {host} was lost during round {round}"),
         ),
@@ -457,13 +445,8 @@ fn log_tail(logs: &Path, id: u32) -> String {
     }
 }
 
-pub(super) fn crashed(
-    id: u32,
-    status: std::process::ExitStatus,
-    round: u64,
-    logs: &Path,
-) -> LoopEnd {
-    let st = describe_status(status);
+/// The end of the run for agent `id` of this machine that exited with `st` in `round`.
+pub(super) fn crashed(id: u32, st: String, round: u64, logs: &Path) -> LoopEnd {
     LoopEnd {
         outcome: RunOutcome::AgentCrashed,
         message: format!(

@@ -25,12 +25,12 @@ pub mod clock;
 pub mod control;
 /// One round after another: command the pair, wait for its reports, check and record them.
 pub mod driver;
+/// Where the agents run: on this machine or over hosts ([`fleet::Placement`], [`fleet::Fleet`]).
+pub mod fleet;
 /// The continuous-time world of an `async` run.
 pub mod flight;
 /// `swarm host`: the process on every machine of a multi-host swarm.
 pub mod host;
-/// A launch over several hosts: the hosts file and the launch's side of the run.
-pub mod hosts;
 /// The open-file limit a launch needs, raised before anything is opened.
 pub mod limits;
 /// What a launch is asked to do, and its errors.
@@ -53,6 +53,7 @@ pub mod supervise;
 pub mod world;
 
 pub use agents::{agent_config, initial_relative_positions, read_empirical};
+pub use fleet::Placement;
 pub use options::{LaunchError, LaunchOptions};
 pub use run::{launch, launch_on};
 pub use summary::{AgentEnd, RunOutcome, Summary, describe_endings, summary_scenario_json};

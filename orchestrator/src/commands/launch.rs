@@ -202,7 +202,11 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         }
         None => None,
     };
-    let s = swarm_runtime::launch_on(&opts, plan.as_ref(), &INTERRUPTED);
+    let placement = plan.as_ref().map_or(
+        swarm_runtime::Placement::ThisMachine,
+        swarm_runtime::Placement::Hosts,
+    );
+    let s = swarm_runtime::launch_on(&opts, placement, &INTERRUPTED);
     if let Some(v) = view {
         v.finish(s.is_err(), opts.stop_grace);
     }

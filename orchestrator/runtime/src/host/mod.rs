@@ -7,7 +7,7 @@
 //! (the launch asks, the launch's liveliness token goes away, or Ctrl-C) stops them, removes the
 //! run's iceoryx2 resources and waits for the next launch.
 
-use crate::config::{Fault, ModelSpec};
+use crate::config::{Fault, ModelSpec, VisionSpec};
 use crate::control::{self, Answer, ClockReply, Event, Files, LaunchRequest, Pong};
 use crate::record::write_json_atomic;
 use crate::stop::{clean_up_run, leftovers};
@@ -307,7 +307,6 @@ impl ActiveRun {
                 opts.name
             ));
         }
-        let asynchronous = req.config.asynchronous.is_some();
         let local = control::local_run(&run, req.host_index);
         let folder = opts.folder.join(run.as_str());
         let logs = folder.join("logs");
@@ -332,119 +331,7 @@ impl ActiveRun {
                 .map_err(|e| format!("iceoryx2: {e}"))?;
             stops.push((a, p));
         }
-        let zr = zenoh.with_run(&run);
-        let mut forwardings = Vec::new();
-        let fwd_err = |e: bridge::ForwardError| format!("bridge: {e}");
-        for &a in &req.agents {
-            let route = topics::command(a);
-            forwardings.push(
-                bridge::forward::<Command>(&zr, &node, route.topic(), route.qos())
-                    .map_err(fwd_err)?,
-            );
-        }
-        let hellos = topics::hellos(n);
-        forwardings.push(
-            bridge::forward::<swarm_protocol::agent_to_orchestrator::Hello>(
-                &node,
-                &zr,
-                hellos.topic(),
-                hellos.qos(),
-            )
-            .map_err(fwd_err)?,
-        );
-        let reports = topics::reports(n);
-        forwardings.push(
-            bridge::forward::<swarm_protocol::agent_to_orchestrator::RoundReport>(
-                &node,
-                &zr,
-                reports.topic(),
-                reports.qos(),
-            )
-            .map_err(fwd_err)?,
-        );
-        // Every agent not listed here is on another host: the owner table needs only "here or
-        // not", so the others are put on a host index of their own.
-        let h = req.host_index as usize;
-        let owner: Vec<usize> = (0..=n)
-            .map(|a| if req.agents.contains(&a) { h } else { h + 1 })
-            .collect();
-        // `vision`: a predecessor whose successor is on another host sends its frames' feature
-        // packets, relayed by the launch; frames between agents of this host stay zero-copy.
-        if let Some(spec) = &vision {
-            let crossing = control::features_crossing(&owner);
-            if spec.pipeline.subpixel && !crossing.is_empty() {
-                return Err(format!(
-                    "`vision` with `subpixel = true`: the pairs ({}) straddle hosts, and sub-pixel refinement needs the predecessor's pixels, which do not cross hosts; set `subpixel = false` or put each pair on one host",
-                    crossing
-                        .iter()
-                        .map(|a| format!("{a}, {}", a + 1))
-                        .collect::<Vec<_>>()
-                        .join("; ")
-                ));
-            }
-            for a in crossing {
-                let route = topics::features(a);
-                if owner[a as usize] == h {
-                    forwardings.push(
-                        bridge::forward::<FeatureChunk>(&node, &zr, route.topic(), route.qos())
-                            .map_err(fwd_err)?,
-                    );
-                } else {
-                    forwardings.push(
-                        bridge::forward_to::<FeatureChunk>(
-                            &zr,
-                            &node,
-                            &control::relay_features(a),
-                            route.topic(),
-                            route.qos(),
-                        )
-                        .map_err(fwd_err)?,
-                    );
-                }
-            }
-        }
-        if asynchronous {
-            let reports = topics::async_reports(n);
-            forwardings.push(
-                bridge::forward::<AsyncReport>(&node, &zr, reports.topic(), reports.qos())
-                    .map_err(fwd_err)?,
-            );
-        }
-        for a in control::boundary(&owner) {
-            if owner[a as usize] != h {
-                continue;
-            }
-            let f = if asynchronous {
-                let route = topics::peer(a);
-                bridge::forward::<PeerMessage>(&node, &zr, route.topic(), route.qos())
-            } else {
-                let route = topics::gossip(a);
-                bridge::forward::<GossipExchange>(&node, &zr, route.topic(), route.qos())
-            };
-            forwardings.push(f.map_err(fwd_err)?);
-        }
-        for a in control::gossip_in(&owner, h) {
-            let f = if asynchronous {
-                let route = topics::peer(a);
-                bridge::forward_to::<PeerMessage>(
-                    &zr,
-                    &node,
-                    &control::relay_of(route.topic()),
-                    route.topic(),
-                    route.qos(),
-                )
-            } else {
-                let route = topics::gossip(a);
-                bridge::forward_to::<GossipExchange>(
-                    &zr,
-                    &node,
-                    &control::relay(a),
-                    route.topic(),
-                    route.qos(),
-                )
-            };
-            forwardings.push(f.map_err(fwd_err)?);
-        }
+        let forwardings = host_bridges(&zenoh.with_run(&run), &node, &req, vision.as_ref())?;
         let session = zenoh.session().clone();
         let token = session
             .liveliness()
@@ -470,6 +357,24 @@ impl ActiveRun {
             launcher,
             _token: token,
         };
+        let pids = active.spawn_agents(opts, &req, &config_path, &logs, &trace_dir)?;
+        let answer = Answer::Started {
+            local_run: local.as_str().to_owned(),
+            folder: folder.display().to_string(),
+            pids,
+        };
+        Ok((active, answer))
+    }
+
+    /// Spawns the host's agents of the run; on an error the ones started so far are stopped.
+    fn spawn_agents(
+        &mut self,
+        opts: &HostOptions,
+        req: &LaunchRequest,
+        config_path: &Path,
+        logs: &Path,
+        trace_dir: &Path,
+    ) -> Result<Vec<(u32, u32)>, String> {
         let config_arg = config_path.display().to_string();
         let mut pids = Vec::new();
         for &id in &req.agents {
@@ -490,20 +395,15 @@ impl ActiveRun {
                 ));
             }
             let log = logs.join(format!("agent-{id}.log"));
-            match active.sup.spawn(id, &opts.agent_bin, &args, Some(&log)) {
+            match self.sup.spawn(id, &opts.agent_bin, &args, Some(&log)) {
                 Ok(pid) => pids.push((id, pid)),
                 Err(e) => {
-                    active.stop();
+                    self.stop();
                     return Err(format!("{e}"));
                 }
             }
         }
-        let answer = Answer::Started {
-            local_run: local.as_str().to_owned(),
-            folder: folder.display().to_string(),
-            pids,
-        };
-        Ok((active, answer))
+        Ok(pids)
     }
 
     /// Serves the run until it ends; returns why it ended.
@@ -619,4 +519,128 @@ fn clean_up_launch(run: &RunId) {
     if let Err(e) = remove_run_leftovers(run) {
         tracing::debug!(error = %e, "leftovers of the launch's run");
     }
+}
+
+/// The host's bridges of one run: the commands of its agents from Zenoh, their hellos and
+/// reports onto Zenoh, and the topics that cross to and from the other hosts.
+fn host_bridges(
+    zr: &ZenohTransport,
+    node: &Node,
+    req: &LaunchRequest,
+    vision: Option<&VisionSpec>,
+) -> Result<Vec<Forwarding>, String> {
+    let n = req.config.followers;
+    let asynchronous = req.config.asynchronous.is_some();
+    let mut forwardings = Vec::new();
+    let fwd_err = |e: bridge::ForwardError| format!("bridge: {e}");
+    for &a in &req.agents {
+        let route = topics::command(a);
+        forwardings.push(
+            bridge::forward::<Command>(zr, node, route.topic(), route.qos()).map_err(fwd_err)?,
+        );
+    }
+    let hellos = topics::hellos(n);
+    forwardings.push(
+        bridge::forward::<swarm_protocol::agent_to_orchestrator::Hello>(
+            node,
+            zr,
+            hellos.topic(),
+            hellos.qos(),
+        )
+        .map_err(fwd_err)?,
+    );
+    let reports = topics::reports(n);
+    forwardings.push(
+        bridge::forward::<swarm_protocol::agent_to_orchestrator::RoundReport>(
+            node,
+            zr,
+            reports.topic(),
+            reports.qos(),
+        )
+        .map_err(fwd_err)?,
+    );
+    // Every agent not listed here is on another host: the owner table needs only "here or
+    // not", so the others are put on a host index of their own.
+    let h = req.host_index as usize;
+    let owner: Vec<usize> = (0..=n)
+        .map(|a| if req.agents.contains(&a) { h } else { h + 1 })
+        .collect();
+    // `vision`: a predecessor whose successor is on another host sends its frames' feature
+    // packets, relayed by the launch; frames between agents of this host stay zero-copy.
+    if let Some(spec) = vision {
+        let crossing = control::features_crossing(&owner);
+        if spec.pipeline.subpixel && !crossing.is_empty() {
+            return Err(format!(
+                "`vision` with `subpixel = true`: the pairs ({}) straddle hosts, and sub-pixel refinement needs the predecessor's pixels, which do not cross hosts; set `subpixel = false` or put each pair on one host",
+                crossing
+                    .iter()
+                    .map(|a| format!("{a}, {}", a + 1))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ));
+        }
+        for a in crossing {
+            let route = topics::features(a);
+            if owner[a as usize] == h {
+                forwardings.push(
+                    bridge::forward::<FeatureChunk>(node, zr, route.topic(), route.qos())
+                        .map_err(fwd_err)?,
+                );
+            } else {
+                forwardings.push(
+                    bridge::forward_to::<FeatureChunk>(
+                        zr,
+                        node,
+                        &control::relay_features(a),
+                        route.topic(),
+                        route.qos(),
+                    )
+                    .map_err(fwd_err)?,
+                );
+            }
+        }
+    }
+    if asynchronous {
+        let reports = topics::async_reports(n);
+        forwardings.push(
+            bridge::forward::<AsyncReport>(node, zr, reports.topic(), reports.qos())
+                .map_err(fwd_err)?,
+        );
+    }
+    for a in control::boundary(&owner) {
+        if owner[a as usize] != h {
+            continue;
+        }
+        let f = if asynchronous {
+            let route = topics::peer(a);
+            bridge::forward::<PeerMessage>(node, zr, route.topic(), route.qos())
+        } else {
+            let route = topics::gossip(a);
+            bridge::forward::<GossipExchange>(node, zr, route.topic(), route.qos())
+        };
+        forwardings.push(f.map_err(fwd_err)?);
+    }
+    for a in control::gossip_in(&owner, h) {
+        let f = if asynchronous {
+            let route = topics::peer(a);
+            bridge::forward_to::<PeerMessage>(
+                zr,
+                node,
+                &control::relay_of(route.topic()),
+                route.topic(),
+                route.qos(),
+            )
+        } else {
+            let route = topics::gossip(a);
+            bridge::forward_to::<GossipExchange>(
+                zr,
+                node,
+                &control::relay(a),
+                route.topic(),
+                route.qos(),
+            )
+        };
+        forwardings.push(f.map_err(fwd_err)?);
+    }
+    Ok(forwardings)
 }
