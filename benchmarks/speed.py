@@ -68,8 +68,9 @@ def main():
     ratio = rm / pm if pm > 0 else float("inf")
     ratio_wall = rw / pw if pw > 0 else float("inf")
     sc = check["scenario"]
-    print(f"scenario {sc['name']}: {sc['followers']} followers, M = {sc['sectors']}, omega = {sc['omega']}, "
-          f"{sc['angle_update']}; {args.runs} runs each, medians")
+    q = sc["quantizer"]
+    print(f"scenario {sc['name']}: {sc['swarm']['followers']} followers, M = {q['sectors']}, omega = {q['omega']}, "
+          f"{q['angle_update']}; {args.runs} runs each, medians")
     print()
     print("| implementation | trials per run | mean steps per trial | steps per CPU-second | ratio | steps per wall-second | ratio |")
     print("|---|---:|---:|---:|---:|---:|---:|")

@@ -107,8 +107,8 @@ def main():
     args = ap.parse_args()
     src = sys.stdin if args.check_json == "-" else open(args.check_json)
     c = json.load(src)
-    sc = c["scenario"]
-    m, w, update = sc["sectors"], sc["omega"], sc["angle_update"]
+    q = c["scenario"]["quantizer"]
+    m, w, update = q["sectors"], q["omega"], q["angle_update"]
     outcomes = {"target": 0, "equilibrium": 0, "budget": 0}
     steps_all = []
     start = time.perf_counter()

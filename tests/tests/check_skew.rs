@@ -64,8 +64,8 @@ fn a_lock_step_delay_gets_one_verdict_on_the_flown_quantizer() {
         assert_eq!(v0["verdict"], v20["verdict"]);
         assert_eq!(v20["verdict"], "guaranteed", "{v20:#}");
         // The flown quantizer's numbers, not a widened one's.
-        assert_eq!(v20["scenario"]["step_radius"], 1.25);
-        assert_eq!(v20["scenario"]["sectors"], 16);
+        assert_eq!(v20["scenario"]["quantizer"]["step_radius"], 1.25);
+        assert_eq!(v20["scenario"]["quantizer"]["sectors"], 16);
         assert_eq!(v0["i_d_min"], v20["i_d_min"]);
         assert_eq!(v0["s0_interval"], v20["s0_interval"]);
         assert!(v20.get("delay").is_none(), "{v20:#}");

@@ -40,7 +40,7 @@ fn check_calls_the_embedded_default_scenario_guaranteed() {
     let v = json(&swarm(&["check", "--json"]));
     assert_eq!(v["verdict"], "guaranteed");
     assert_eq!(v["reasons"].as_array().map(Vec::len), Some(0));
-    assert_eq!(v["scenario"]["followers"], 8);
+    assert_eq!(v["scenario"]["swarm"]["followers"], 8);
     // Δ = max(I(20) − I(2), M − 1) = max(13 − 3, 15) = 15, N = 8: Δ²/8 · N(N²−1)(N−1)/4.
     assert_eq!(v["theorem3"]["delta"], 15);
     assert_eq!(
@@ -794,7 +794,7 @@ fn simulate_async_takes_a_swarm_of_1024_followers() {
     ]);
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     let v = json(&out);
-    assert_eq!(v["scenario"]["followers"], 1024);
+    assert_eq!(v["scenario"]["swarm"]["followers"], 1024);
     assert_eq!(v["schedule"], "async");
     // Far from convergence (~1e9 gossips): both trials end on the budget, with contention and
     // a positive, finite flight time.

@@ -94,6 +94,6 @@ fn simulate_takes_a_swarm_of_1024_followers() {
     // having taken every step.
     assert_eq!(trial["steps"], 20_000, "{v:#}");
     assert_eq!(trial["outcome"], "budget", "{v:#}");
-    assert_eq!(v["scenario"]["followers"], 1024);
+    assert_eq!(v["scenario"]["swarm"]["followers"], 1024);
     assert_eq!(v["initial"].as_array().map(Vec::len), Some(1024));
 }

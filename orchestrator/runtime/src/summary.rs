@@ -196,32 +196,10 @@ pub struct AsyncStats {
     pub max_concurrent_motions: usize,
 }
 
-/// The scenario as run, nested by section, for `summary.json` and the bench report (the flat
-/// keys of `swarm check --json` are `commands::check::check_scenario_json`).
+/// The scenario as run, nested by section with every default filled in, for `summary.json`
+/// and the bench report: the scenario's own serialization (`swarm check --json` holds the same).
 pub fn summary_scenario_json(s: &Scenario) -> serde_json::Value {
-    serde_json::json!({
-        "name": s.name,
-        "origin": s.origin,
-        "seed": s.seed,
-        "swarm": {"followers": s.swarm.followers, "altitude_m": s.swarm.altitude_m, "speed_mps": s.swarm.speed_mps},
-        "quantizer": {"step_radius": s.quantizer.step_radius(), "sectors": s.quantizer.sectors(),
-                      "omega": s.omega.get(), "angle_update": s.angle_update.name()},
-        "safety": {"d_min": s.safety.d_min, "d_max": s.safety.d_max,
-                   "geofence_m": s.safety.geofence_m},
-        "formation": {"shape": s.formation.shape.name(), "spacing_m": s.formation.spacing_m,
-                      "heading_deg": s.formation.heading_deg, "target_cells": s.target_cells()},
-        "initial": {"kind": s.initial.kind.name(), "cells": s.initial.cells},
-        "perception": {"model": s.perception.model.name(), "dropout": s.perception.dropout,
-                       "sigma_r0": s.perception.sigma_r0, "sigma_r_slope": s.perception.sigma_r_slope,
-                       "sigma_theta_deg": s.perception.sigma_theta_deg,
-                       "file": s.perception.file, "detector": s.perception.detector.name()},
-        "environment": {"kind": s.environment.kind.name(), "fog": s.environment.fog},
-        "motion": {"path": s.motion},
-        "run": {"max_rounds": s.run.max_rounds, "round_timeout_ms": s.run.round_timeout_ms,
-                "frames_every": s.run.frames_every, "on_unsafe": s.run.on_unsafe,
-                "max_failed_rounds": s.run.max_failed_rounds,
-                "schedule": s.run.schedule.name()},
-    })
+    serde_json::to_value(s).unwrap_or_else(|e| serde_json::json!({ "error": e.to_string() }))
 }
 
 /// What the supervisor did to each agent, as text (for the final report).

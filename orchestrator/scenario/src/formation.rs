@@ -7,7 +7,8 @@ use controller::{Cell, LogPolarQuantizer, Polar};
 use std::f64::consts::PI;
 
 /// How `[formation]` places the targets: `shape` in the scenario file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Shape {
     /// All followers in a straight line.
     Line,
@@ -48,7 +49,7 @@ pub struct SnappedTarget {
 }
 
 /// `[formation]`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Formation {
     /// How the targets were given.
     pub shape: Shape,

@@ -63,43 +63,64 @@ pub struct HostsFileError {
     pub expected: String,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
+#[schemars(title = "swarm hosts file")]
 struct RawFile {
+    /// The deployment's credential: every host and the launch log in with it.
     auth: Option<RawAuth>,
+    /// The Zenoh links of the launch.
     zenoh: Option<RawZenoh>,
+    /// Mutual TLS (QUIC) on every link: the launch's files; every endpoint is then `quic/...`.
     tls: Option<RawTls>,
+    /// The hosts, each running a `swarm host --name NAME --listen ENDPOINT`.
     hosts: Option<Vec<RawHost>>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawTls {
+    /// The certificate authority's certificate (PEM), relative to the hosts file's folder.
     ca: Option<PathBuf>,
+    /// The launch's certificate (PEM), signed by that authority.
     certificate: Option<PathBuf>,
+    /// The launch certificate's private key (PEM).
     private_key: Option<PathBuf>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawZenoh {
+    /// How soon a host whose link is cut is counted lost, ms (default: Zenoh's 10,000).
     lease_ms: Option<i64>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawAuth {
+    /// The user name.
     user: Option<String>,
+    /// The password (or `password_file`).
     password: Option<String>,
+    /// A file holding the password, relative to the hosts file's folder.
     password_file: Option<PathBuf>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct RawHost {
+    /// Its `swarm host --name`.
     name: Option<String>,
+    /// Its `swarm host --listen` endpoint, e.g. `tcp/10.0.0.1:7447` (`quic/...` with `[tls]`).
     endpoint: Option<String>,
+    /// The agents it runs (by default the agents are split in contiguous blocks).
     agents: Option<Vec<i64>>,
+}
+
+/// The JSON Schema of the hosts file (`docs/schema/hosts.schema.json`), from the types it is
+/// read into.
+pub fn hosts_schema() -> serde_json::Value {
+    serde_json::to_value(schemars::schema_for!(RawFile)).unwrap_or_default()
 }
 
 /// Reads and validates a hosts file for a swarm of `followers` followers (agents `0..=N`).

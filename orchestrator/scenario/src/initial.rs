@@ -11,7 +11,8 @@ use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// How the initial state was given.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum InitialKind {
     /// Random index errors inside `S_0`, reproducible from the seed.
     Random,
@@ -40,7 +41,7 @@ impl InitialKind {
 }
 
 /// `[initial]`: the initial relative positions, as cells.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Initial {
     /// How it was given.
     pub kind: InitialKind,

@@ -21,6 +21,8 @@ pub use formation::{Formation, Shape, SnappedTarget};
 pub use initial::{Initial, InitialKind};
 
 use controller::{AngleUpdate, Cell, GossipLaw, LogPolarQuantizer, Omega};
+use serde::Serialize;
+use serde::ser::SerializeStruct;
 use std::path::{Path, PathBuf};
 use swarm_protocol::motion::PathKind;
 
@@ -68,7 +70,7 @@ pub enum ScenarioError {
 }
 
 /// `[swarm]`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SwarmSection {
     /// Number of followers `N` (agents `1..=N`; agent 0 is the leader).
     pub followers: usize,
@@ -82,7 +84,7 @@ pub struct SwarmSection {
 }
 
 /// `[safety]`: the safe set `d_min < |y_i| < d_max`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Safety {
     /// Minimum safe distance, metres.
     pub d_min: f64,
@@ -111,7 +113,8 @@ pub enum OnUnsafe {
 /// (`swarm_protocol::config::ModelSpec`). The scenario keeps the kind and the parameters apart
 /// because a `ModelSpec` holds what only a launch assembles: the empirical samples read from
 /// the CSV, the vision model's world, weather and pipeline from other sections.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum PerceptionModel {
     /// `ŷ = y`.
     Exact,
@@ -153,7 +156,7 @@ impl PerceptionModel {
 }
 
 /// `[perception]`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Perception {
     /// Which model the agents run.
     pub model: PerceptionModel,
@@ -179,17 +182,18 @@ pub struct Perception {
 }
 
 /// `[environment]`: what the cameras of a `vision` run look at.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EnvironmentSection {
     /// The rendered ground; an `image` ground carries its file (resolved against the scenario
     /// file's folder) and `metres_per_pixel`.
+    #[serde(flatten)]
     pub kind: vision::Environment,
     /// Fog density per metre (`>= 0`; 0..0.05 typical).
     pub fog: f64,
 }
 
 /// `[run]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Run {
     /// Maximum number of gossip rounds (steps) before giving up.
     pub max_rounds: u64,
@@ -228,7 +232,8 @@ pub const DEFAULT_GEOFENCE_PER_D_MAX: f64 = 10.0;
 /// The default of `run.frames_every`: every 10th round with `vision` perception, else never.
 pub const DEFAULT_FRAMES_EVERY_VISION: u64 = 10;
 
-/// A validated scenario.
+/// A validated scenario. It serializes as the file is written, nested by section, with every
+/// default filled in (`summary.json`'s and `swarm check --json`'s `scenario`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
     /// Where it came from (file path or `<embedded default scenario>`).
@@ -261,6 +266,66 @@ pub struct Scenario {
     pub motion: PathKind,
     /// `[run]`.
     pub run: Run,
+}
+
+/// The JSON Schema of the scenario file (`docs/schema/scenario.schema.json`), from the types it
+/// is read into: editors complete and check its keys.
+pub fn scenario_schema() -> serde_json::Value {
+    serde_json::to_value(schemars::schema_for!(raw::RawScenario)).unwrap_or_default()
+}
+
+/// The schema files under `docs/schema/`, by name, as they are written (pretty JSON and a
+/// final newline): `scenario.schema.json` and `hosts.schema.json`.
+pub fn schema_files() -> Vec<(&'static str, String)> {
+    let pretty = |v: serde_json::Value| {
+        let mut s = serde_json::to_string_pretty(&v).unwrap_or_default();
+        s.push('\n');
+        s
+    };
+    vec![
+        ("scenario.schema.json", pretty(scenario_schema())),
+        ("hosts.schema.json", pretty(hosts::hosts_schema())),
+    ]
+}
+
+impl Serialize for Scenario {
+    /// Every section derives its own form; only `[quantizer]` (three controller types) and
+    /// `[motion]` are assembled here.
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct QuantizerSection {
+            step_radius: f64,
+            sectors: u32,
+            omega: f64,
+            angle_update: AngleUpdate,
+        }
+        #[derive(Serialize)]
+        struct MotionSection {
+            path: PathKind,
+        }
+        let mut st = ser.serialize_struct("Scenario", 12)?;
+        st.serialize_field("name", &self.name)?;
+        st.serialize_field("origin", &self.origin)?;
+        st.serialize_field("seed", &self.seed)?;
+        st.serialize_field("swarm", &self.swarm)?;
+        st.serialize_field(
+            "quantizer",
+            &QuantizerSection {
+                step_radius: self.quantizer.step_radius(),
+                sectors: self.quantizer.sectors(),
+                omega: self.omega.get(),
+                angle_update: self.angle_update,
+            },
+        )?;
+        st.serialize_field("safety", &self.safety)?;
+        st.serialize_field("formation", &self.formation)?;
+        st.serialize_field("initial", &self.initial)?;
+        st.serialize_field("perception", &self.perception)?;
+        st.serialize_field("environment", &self.environment)?;
+        st.serialize_field("motion", &MotionSection { path: self.motion })?;
+        st.serialize_field("run", &self.run)?;
+        st.end()
+    }
 }
 
 impl Scenario {

@@ -138,25 +138,12 @@ fn polar_json(p: controller::Polar) -> Value {
     json!({ "r": p.r, "theta_deg": p.theta.to_degrees() })
 }
 
-/// The scenario keys of `swarm check`, `verify` and `simulate --json`: `scenario` (flat),
-/// `targets`, `initial`, `z_radial`, `z_angular`. `summary.json` nests its `scenario` by
-/// section instead: [`swarm_runtime::summary_scenario_json`].
+/// The scenario keys of `swarm check`, `verify` and `simulate --json`: `scenario` (the
+/// scenario's own serialization, nested by section as in `summary.json`), `targets`,
+/// `initial`, `z_radial`, `z_angular`.
 pub(crate) fn check_scenario_json(s: &Scenario) -> Value {
     json!({
-        "scenario": {
-            "name": s.name,
-            "origin": s.origin,
-            "seed": s.seed,
-            "followers": s.swarm.followers,
-            "step_radius": s.quantizer.step_radius(),
-            "sectors": s.quantizer.sectors(),
-            "omega": s.omega.get(),
-            "angle_update": s.angle_update.name(),
-            "d_min": s.safety.d_min,
-            "d_max": s.safety.d_max,
-            "shape": s.formation.shape.name(),
-            "initial_kind": s.initial.kind.name(),
-        },
+        "scenario": swarm_runtime::summary_scenario_json(s),
         "targets": s.formation.targets.iter().enumerate().map(|(i, t)| json!({
             "follower": i + 1,
             "given": polar_json(t.given),

@@ -158,6 +158,8 @@ impl RunHeader {
                 .as_array()
                 .ok_or_else(|| bad(format!("{key}: expected a list of cells")))?
                 .iter()
+                // A target is `{given, cell: {k, s}, snapped, ...}`; an initial cell is `{k, s}`.
+                .map(|c| c.get("cell").unwrap_or(c))
                 .enumerate()
                 .map(|(i, c)| match (c["k"].as_i64(), c["s"].as_i64()) {
                     (Some(k), Some(s)) => Ok([k, s]),
@@ -172,7 +174,7 @@ impl RunHeader {
             let t = c[1] as f64 * std::f64::consts::TAU / f64::from(m.max(1));
             [r * t.cos(), r * t.sin()]
         };
-        let target_cells = cells("scenario.formation.target_cells")?;
+        let target_cells = cells("scenario.formation.targets")?;
         let initial_cells = cells("scenario.initial.cells")?;
         let text = |key: &str| get(key).map(|v| v.as_str().unwrap_or("").to_owned());
         Ok(Self {
