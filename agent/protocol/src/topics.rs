@@ -16,7 +16,7 @@ use std::marker::PhantomData;
 ///
 /// iceoryx2 itself has no such limit: every service's limits are configuration, and the topics
 /// every agent shares ([`reports`], [`hellos`]) are sized from the run's follower count. This
-/// bound is what has been measured to start, run and stop cleanly on one host (README, "Scale").
+/// bound is what has been measured to start, run and stop cleanly on one host (guide, docs/guide/src/performance.md, "Scale on one host").
 pub const MAX_FOLLOWERS: usize = 256;
 
 /// The most agents one host runs in a launch over several hosts (`swarm launch --hosts`): the

@@ -4,8 +4,8 @@
 //! 256 agents need about 7,300, more than a common default soft limit of 1,024, where iceoryx2
 //! fails mid-set-up with a bare `NodeListFailure::InternalError`. The launch sends every
 //! agent's commands on Zenoh itself and holds few descriptors per agent (100 in all for 129
-//! agents over 2 hosts, measured by `benchmarks/scale_hosts.sh`, README "The `async` schedule
-//! across hosts"): it used to hold ~22 per agent, with an iceoryx2 topic and a forwarding thread per agent, so 1,025 agents did
+//! agents over 2 hosts, measured by `benchmarks/scale_hosts.sh`; docs/guide/src/performance.md,
+//! "Scale over hosts"): it used to hold ~22 per agent, with an iceoryx2 topic and a forwarding thread per agent, so 1,025 agents did
 //! not fit this machine's limit of 20,000. Both raise their limit first; the launch refuses
 //! with the numbers when it cannot.
 

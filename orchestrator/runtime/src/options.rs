@@ -38,7 +38,7 @@ pub struct LaunchOptions {
 
 /// The default start-up deadline of a swarm of `followers` followers: 30 s up to 64 followers
 /// (as it always was), and 0.5 s more for every agent beyond: the agents start at once, and on
-/// two busy cores opening each agent's ports is what takes the time (README, "Scale").
+/// two busy cores opening each agent's ports is what takes the time (guide, docs/guide/src/performance.md, "Scale on one host").
 pub fn default_startup_timeout(followers: usize) -> Duration {
     Duration::from_millis(30_000 + 500 * followers.saturating_sub(64) as u64)
 }
@@ -46,7 +46,7 @@ pub fn default_startup_timeout(followers: usize) -> Duration {
 /// The default grace of each stage of the staged stop for `followers` followers: 2 s up to 64
 /// followers (as it always was), and 250 ms more for every agent beyond. The agents close their
 /// ports at once when asked to stop, and on two busy cores 81 debug-build agents take 3–5 s to
-/// do so (README, "Scale"); a stage also lasts as long as agents keep exiting.
+/// do so (guide, docs/guide/src/performance.md, "Scale on one host"); a stage also lasts as long as agents keep exiting.
 pub fn default_stop_grace(followers: usize) -> Duration {
     Duration::from_millis(2_000 + 250 * followers.saturating_sub(64) as u64)
 }

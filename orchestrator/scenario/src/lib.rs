@@ -4,7 +4,8 @@
 //! [`Scenario::default_embedded`] is the built-in scenario (`examples/default.toml`).
 //! Raw structs (`deny_unknown_fields`) are turned into a validated [`Scenario`] before any
 //! logic sees them; every error names the file, the key, the value and what was expected.
-//! The README section `docs/readme/controller.md` documents every key, unit and range.
+//! The guide's page `docs/guide/src/scenario.md` documents every key, unit and range, and
+//! `docs/schema/scenario.schema.json` is the schema of the file ([`scenario_schema`]).
 //!
 //! The modules: `raw` (the serde form), `keys` (reading one key), `formation` and `initial`
 //! (the two sections with geometry and random draws), `validate` (the other sections and the

@@ -15,7 +15,7 @@ use swarm_scenario::Scenario;
 pub struct CheckArgs {
     /// Scenario file (TOML); the embedded default scenario when omitted.
     pub scenario: Option<PathBuf>,
-    /// Print one JSON object (stable field names, see the README) instead of the report.
+    /// Print one JSON object (stable field names: docs/guide/src/json-output.md) instead of the report.
     #[arg(long)]
     pub json: bool,
 }

@@ -39,7 +39,7 @@ pub struct SimulateArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Print one JSON object (stable field names, see the README) instead of the report.
+    /// Print one JSON object (stable field names: docs/guide/src/json-output.md) instead of the report.
     #[arg(long)]
     pub json: bool,
     /// Which pairs gossip: `sequential` (one pair per round), `parallel` (a seeded random set of

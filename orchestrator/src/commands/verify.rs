@@ -22,7 +22,7 @@ use std::process::ExitCode;
 pub struct VerifyArgs {
     /// Scenario file (TOML); the embedded default scenario when omitted.
     pub scenario: Option<PathBuf>,
-    /// Print one JSON object (stable field names, see the README) instead of the report.
+    /// Print one JSON object (stable field names: docs/guide/src/json-output.md) instead of the report.
     #[arg(long)]
     pub json: bool,
     /// Refuse state spaces larger than this.

@@ -27,7 +27,7 @@ pub enum PlotError {
     /// There is nothing to draw.
     #[error("cannot draw {figure}: {reason}")]
     NoData {
-        /// The figure, as the paper or the README names it (`Fig. 4`, `the bench plot`).
+        /// The figure, as the paper or the guide names it (`Fig. 4`, `the bench plot`).
         figure: &'static str,
         /// What the data lacks.
         reason: String,

@@ -411,7 +411,7 @@ fn sig(x: f64) -> String {
     }
 }
 
-/// The table printed at the end (also the README's table).
+/// The table printed at the end (also the table of the guide's bench page).
 pub fn table_text(rows: &[Row], fits: &[SeriesFit]) -> String {
     let mut o = String::new();
     let _ = writeln!(
