@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # benchmarks/async_delay.py with every launch over two network-namespace hosts on this machine
-# (tests/src/hosts.rs): makes the hosts, starts `swarm host` on each and runs the script on the
+# (tests/src/netlab/): makes the hosts, starts `swarm host` on each and runs the script on the
 # first with `--hosts-file` (the pairs that straddle the hosts gossip through the launch's
 # relay). Needs root and iproute2. Extra arguments go to async_delay.py (not --jobs).
 set -euo pipefail

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Round trips between two network-namespace hosts on this machine (tests/src/hosts.rs): through
+# Round trips between two network-namespace hosts on this machine (tests/src/netlab/): through
 # our bridge (iceoryx2 -> bridge -> Zenoh -> bridge -> iceoryx2 and back) against raw Zenoh
 # pub/sub of the same bytes between the same two hosts, on a direct link and through the
 # harness's delay relay. Needs root and iproute2. Prints a Markdown table (README, "Between

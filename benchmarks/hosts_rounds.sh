@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Rounds per second of one swarm (8 followers, exact perception) over two network-namespace
-# hosts on this machine (tests/src/hosts.rs: `swarm host` on each, `swarm launch --hosts` on
+# hosts on this machine (tests/src/netlab/ and tests/src/swarm_host.rs: `swarm host` on each, `swarm launch --hosts` on
 # host 0) with 0, 1 and 5 ms added to every link from the launch to a host, against the same
 # swarm launched on one host in the same run; median of several runs, Markdown table. Needs
 # root and iproute2. Extra arguments go to `host-peer rounds` (--runs R --rounds N

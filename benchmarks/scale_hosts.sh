@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# An `async` swarm over network-namespace hosts on this machine (tests/src/hosts.rs): N
+# An `async` swarm over network-namespace hosts on this machine (tests/src/netlab/): N
 # followers over K hosts (`swarm host` on each, `swarm launch --hosts` on host 0) against a
 # baseline on one host measured in the same run: start-up time, memory per agent process (RSS,
 # PSS) and updates/s. Needs root and iproute2. Prints a Markdown table (README,

@@ -28,8 +28,10 @@
 pub mod falsify;
 /// The golden seeded runs: their cases, launching one, reading and recording its file.
 pub mod golden;
-/// K network-namespace hosts on this machine, for tests between hosts.
-pub mod hosts;
+/// A network lab on this machine: K network-namespace hosts on a bridge, relays and taps.
+pub mod netlab;
+/// `swarm host` and `swarm launch --hosts` on a [`netlab::Lab`]: the swarm-host builder.
+pub mod swarm_host;
 pub mod tls;
 
 use serde_json::Value;

@@ -1,13 +1,13 @@
 //! Between hosts: typed messages go from iceoryx2 on one network-namespace host to iceoryx2 on
 //! another through two bridges over Zenoh (`host-peer bridge`), a peer with a wrong or missing
 //! credential is refused, and two runs on the same hosts stay apart. Each host has its own
-//! `/dev/shm` and `/tmp/iceoryx2` (swarm_e2e::hosts), so nothing crosses but what the bridges
+//! `/dev/shm` and `/tmp/iceoryx2` (swarm_e2e::netlab), so nothing crosses but what the bridges
 //! carry. Without root and iproute2 the tests print why and pass; under `CI=true` they fail.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use swarm_e2e::hosts::{HostChild, Hosts};
+use swarm_e2e::netlab::{HostChild, Lab};
 use swarm_e2e::unique_run_id;
 
 /// Hang detector for one process step (start-up, a handshake), not a speed assertion.
@@ -17,12 +17,12 @@ fn peer() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_host-peer"))
 }
 
-fn endpoint(hosts: &Hosts, h: usize, port: u16) -> String {
+fn endpoint(hosts: &Lab, h: usize, port: u16) -> String {
     format!("tcp/{}:{port}", hosts.addr(h))
 }
 
 /// A bridge on host `h`; waits for its `ready` line.
-fn bridge(hosts: &Hosts, h: usize, args: &[&str]) -> HostChild {
+fn bridge(hosts: &Lab, h: usize, args: &[&str]) -> HostChild {
     let mut all = vec!["bridge"];
     all.extend_from_slice(args);
     let mut b = hosts.spawn(h, &peer(), &all);
@@ -30,7 +30,7 @@ fn bridge(hosts: &Hosts, h: usize, args: &[&str]) -> HostChild {
     b
 }
 
-fn started(hosts: &Hosts, h: usize, args: &[&str]) -> HostChild {
+fn started(hosts: &Lab, h: usize, args: &[&str]) -> HostChild {
     let mut p = hosts.spawn(h, &peer(), args);
     p.wait_line("ready", LIMIT);
     p
@@ -54,7 +54,7 @@ fn forwarded(lines: &[String], topic: &str) -> (u64, u64) {
 
 #[test]
 fn a_message_sent_on_host_a_arrives_on_host_b_through_two_bridges_and_not_without_them() {
-    let Some(hosts) = Hosts::or_skip("between_hosts", 2) else {
+    let Some(hosts) = Lab::or_skip("between_hosts", 2) else {
         return;
     };
     let run = unique_run_id("xh");
@@ -160,7 +160,7 @@ fn dictionary(dir: &Path) -> String {
 
 #[test]
 fn a_peer_with_a_wrong_or_missing_password_is_refused() {
-    let Some(hosts) = Hosts::or_skip("between_hosts", 2) else {
+    let Some(hosts) = Lab::or_skip("between_hosts", 2) else {
         return;
     };
     let run = unique_run_id("xa");
@@ -280,7 +280,7 @@ fn a_peer_with_a_wrong_or_missing_password_is_refused() {
 
 #[test]
 fn two_runs_on_the_same_hosts_and_zenoh_network_do_not_see_each_other() {
-    let Some(hosts) = Hosts::or_skip("between_hosts", 2) else {
+    let Some(hosts) = Lab::or_skip("between_hosts", 2) else {
         return;
     };
     let runs = [unique_run_id("xr"), unique_run_id("xr")];

@@ -1,13 +1,17 @@
 //! `swarm host` on K network-namespace hosts and `swarm launch --hosts`: the same rounds as on
 //! one host (for `exact`, `contract` and `lognormal` perception, and with 5 ms added between the
 //! hosts), and a wrong or missing credential refused with nothing spawned. Real processes in
-//! real namespaces (tests/src/hosts.rs); skipped outside root unless CI=true.
+//! real namespaces (tests/src/netlab, tests/src/swarm_host.rs); skipped outside root unless CI=true.
 
 use serde_json::Value;
 use std::net::SocketAddr;
 use std::path::Path;
 use std::time::Duration;
-use swarm_e2e::hosts::{HostChild, Hosts, launch_one_host, write_hosts_toml};
+use swarm_e2e::netlab::Lab;
+use swarm_e2e::swarm_host::{
+    SwarmHost, assert_launch_refused, launch_on, launch_one_host, write_hosts_file,
+    write_hosts_toml,
+};
 use swarm_e2e::{Scenario, seeded_rounds, summary, write_file};
 
 /// A hang detector, not a speed assertion.
@@ -25,17 +29,17 @@ fn one_host_and_three(
     scenario: Scenario,
     delay: Option<Duration>,
 ) -> Option<(Vec<Value>, Vec<Value>)> {
-    let hosts = Hosts::or_skip("multi_host", 3)?;
+    let hosts = Lab::or_skip("multi_host", 3)?;
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", CREDENTIAL);
     let scenario = write_file(&dir, "scenario.toml", &scenario.toml());
     let one = dir.join("one-host");
     launch_one_host(&scenario, &one, tag, LIMIT);
-    let mut served: Vec<HostChild> = (0..3)
-        .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
+    let mut served: Vec<SwarmHost> = (0..3)
+        .map(|h| SwarmHost::builder(&hosts, h, &creds).limit(LIMIT).start())
         .collect();
     let file = match delay {
-        None => hosts.write_hosts_file(&dir, 3, "right-password"),
+        None => write_hosts_file(&hosts, &dir, 3, "right-password"),
         Some(d) => {
             let endpoints: Vec<String> = (0..3)
                 .map(|h| {
@@ -49,7 +53,7 @@ fn one_host_and_three(
     };
     let three = dir.join("three-hosts");
     let file_arg = file.display().to_string();
-    let mut launch = hosts.launch(0, &scenario, &three, &["--hosts", &file_arg]);
+    let mut launch = launch_on(&hosts, 0, &scenario, &three, &["--hosts", &file_arg]);
     let exit = launch.wait(LIMIT);
     let s = summary(&three);
     assert_eq!(
@@ -139,18 +143,18 @@ fn with_5_ms_added_between_hosts_the_run_converges_to_the_same_rounds() {
 /// file without `[auth]`); asserts the launch is refused naming the credential and that no host
 /// started a run or made a run folder.
 fn refused(tag: &str, password: Option<&str>) {
-    let Some(hosts) = Hosts::or_skip("multi_host", 2) else {
+    let Some(hosts) = Lab::or_skip("multi_host", 2) else {
         return;
     };
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", CREDENTIAL);
     let scenario = Scenario::line(tag, 3, 3).perception("model = \"exact\"");
     let scenario = write_file(&dir, "scenario.toml", &scenario.toml());
-    let mut served: Vec<HostChild> = (0..2)
-        .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
+    let mut served: Vec<SwarmHost> = (0..2)
+        .map(|h| SwarmHost::builder(&hosts, h, &creds).limit(LIMIT).start())
         .collect();
     let file = match password {
-        Some(p) => hosts.write_hosts_file(&dir, 2, p),
+        Some(p) => write_hosts_file(&hosts, &dir, 2, p),
         None => {
             let endpoints: Vec<String> = (0..2)
                 .map(|h| format!("tcp/{}:7447", hosts.addr(h)))
@@ -158,7 +162,8 @@ fn refused(tag: &str, password: Option<&str>) {
             write_hosts_toml(&dir, &endpoints, None)
         }
     };
-    hosts.assert_launch_refused(
+    assert_launch_refused(
+        &hosts,
         &scenario,
         &file,
         &mut served,

@@ -3,14 +3,15 @@
 //! gossips at once, the sequence numbers are complete and the pairs that straddle two hosts
 //! gossip too (their lock protocol is relayed through the launch). And the limits of a launch
 //! over hosts (agents per host, followers in all) are refused with errors that say which and
-//! where, before anything is started. Real processes in real namespaces (tests/src/hosts.rs);
+//! where, before anything is started. Real processes in real namespaces (tests/src/netlab, tests/src/swarm_host.rs);
 //! the namespace tests are skipped outside root unless CI=true.
 
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
-use swarm_e2e::hosts::{HostChild, Hosts, write_hosts_toml};
+use swarm_e2e::netlab::Lab;
+use swarm_e2e::swarm_host::{SwarmHost, launch_on, write_hosts_file, write_hosts_toml};
 use swarm_e2e::{Scenario, bin, rounds, run, summary, write_file};
 
 /// A hang detector, not a speed assertion.
@@ -83,7 +84,7 @@ fn assert_no_run_files(shm: &Path, h: usize) {
 
 #[test]
 fn sixteen_async_followers_over_three_hosts_converge_with_every_update_valid() {
-    let Some(hosts) = Hosts::or_skip("multi_host_async", 3) else {
+    let Some(hosts) = Lab::or_skip("multi_host_async", 3) else {
         return;
     };
     let dir = hosts.path().to_path_buf();
@@ -102,13 +103,13 @@ fn sixteen_async_followers_over_three_hosts_converge_with_every_update_valid() {
         verdict["reasons"].to_string().contains("run.max_skew_ms"),
         "{verdict:#}"
     );
-    let mut served: Vec<HostChild> = (0..3)
-        .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
+    let mut served: Vec<SwarmHost> = (0..3)
+        .map(|h| SwarmHost::builder(&hosts, h, &creds).limit(LIMIT).start())
         .collect();
-    let file = hosts.write_hosts_file(&dir, 3, "right-password");
+    let file = write_hosts_file(&hosts, &dir, 3, "right-password");
     let out = dir.join("three-hosts");
     let file_arg = file.display().to_string();
-    let mut launch = hosts.launch(0, &scenario, &out, &["--hosts", &file_arg]);
+    let mut launch = launch_on(&hosts, 0, &scenario, &out, &["--hosts", &file_arg]);
     let exit = launch.wait(LIMIT);
     assert!(
         exit.status.success(),

@@ -3,13 +3,14 @@
 //! mid-run, and a remote agent killed mid-run. For each: the run ends, `summary.json` names the
 //! host, its agents and the reason, `rounds.jsonl` is intact up to the last round, and no
 //! process or shared-memory file of the run is left on any host. Real processes in real
-//! namespaces (tests/src/hosts.rs); skipped outside root unless CI=true. Each test has its own
+//! namespaces (tests/src/netlab, tests/src/swarm_host.rs); skipped outside root unless CI=true. Each test has its own
 //! hosts and run ids, so they can run in parallel.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use swarm_e2e::hosts::{HostChild, Hosts};
+use swarm_e2e::netlab::{HostChild, Lab};
+use swarm_e2e::swarm_host::{SwarmHost, launch_on, write_hosts_file};
 use swarm_e2e::{Scenario, alive, children, rounds, summary, wait_for_rounds, write_file};
 
 /// A hang detector, not a speed assertion.
@@ -33,15 +34,15 @@ const SLACK: Duration = Duration::from_millis(3000);
 /// `k` namespace hosts, each serving `swarm host` (those in `serve`), a scenario that runs
 /// until stopped (`--rounds` far beyond the test) and the hosts file.
 struct Setup {
-    hosts: Hosts,
-    served: Vec<Option<HostChild>>,
+    hosts: Lab,
+    served: Vec<Option<SwarmHost>>,
     scenario: PathBuf,
     file: PathBuf,
     out: PathBuf,
 }
 
 fn setup(test: &str, tag: &str, k: usize, serve: &[usize]) -> Option<Setup> {
-    let hosts = Hosts::or_skip(test, k)?;
+    let hosts = Lab::or_skip(test, k)?;
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", CREDENTIAL);
     let scenario = Scenario::line(tag, 21, 4)
@@ -52,11 +53,14 @@ fn setup(test: &str, tag: &str, k: usize, serve: &[usize]) -> Option<Setup> {
     let served = (0..k)
         .map(|h| {
             serve.contains(&h).then(|| {
-                hosts.start_swarm_host_with(h, &creds, LIMIT, &[], &["--lease-ms", LEASE_MS])
+                SwarmHost::builder(&hosts, h, &creds)
+                    .limit(LIMIT)
+                    .args(&["--lease-ms", LEASE_MS])
+                    .start()
             })
         })
         .collect();
-    let file = hosts.write_hosts_file(&dir, k, "right-password");
+    let file = write_hosts_file(&hosts, &dir, k, "right-password");
     // The launch's session announces the same short lease (`[zenoh]` may follow `[[hosts]]`).
     let mut text = std::fs::read_to_string(&file).expect("hosts file");
     text.push_str(&format!("\n[zenoh]\nlease_ms = {LEASE_MS}\n"));
@@ -78,7 +82,7 @@ impl Setup {
         let grace = STOP_GRACE.as_millis().to_string();
         let mut args = vec!["--hosts", &file, "--stop-grace-ms", &grace];
         args.extend_from_slice(extra);
-        self.hosts.launch(0, &self.scenario, out, &args)
+        launch_on(&self.hosts, 0, &self.scenario, out, &args)
     }
 
     /// Starts an endless run and returns once it recorded some rounds.
@@ -88,7 +92,7 @@ impl Setup {
         launch
     }
 
-    fn host(&mut self, h: usize) -> &mut HostChild {
+    fn host(&mut self, h: usize) -> &mut SwarmHost {
         self.served[h].as_mut().expect("a served host")
     }
 

@@ -4,13 +4,16 @@
 //! wiretap on the link between the hosts sees none of the run in plain text (while the same
 //! kind of tap on a `tcp/` link does). A launch whose certificate another authority signed is
 //! refused with nothing spawned, and `swarm host` refuses half a TLS setup. Real processes in
-//! network-namespace hosts (tests/src/hosts.rs), real certificates (tests/src/tls.rs); skipped
+//! network-namespace hosts (tests/src/netlab), real certificates (tests/src/tls.rs); skipped
 //! outside root unless CI=true.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use swarm_e2e::hosts::{HostChild, Hosts, Tap, launch_one_host, write_hosts_toml};
+use swarm_e2e::netlab::{Lab, Tap};
+use swarm_e2e::swarm_host::{
+    SwarmHost, assert_launch_refused, launch_on, launch_one_host, write_hosts_toml,
+};
 use swarm_e2e::tls::{self, Authority};
 use swarm_e2e::{Scenario, bin, run, seeded_rounds, summary, write_file};
 
@@ -43,16 +46,16 @@ fn one_host(dir: &Path, scenario: &Path, tag: &str) -> Vec<serde_json::Value> {
 /// Two hosts, QUIC with the authority's certificates or plain TCP; the launch on host 0 reaches
 /// host 1 through a tap on host 0. Returns the launch's output folder, the tap and the hosts.
 fn launch_over_two(
-    hosts: &Hosts,
+    hosts: &Lab,
     scenario: &Path,
     tls: Option<&Authority>,
-) -> (PathBuf, Tap, Vec<HostChild>) {
+) -> (PathBuf, Tap, Vec<SwarmHost>) {
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", CREDENTIAL);
     let tap_at = SocketAddr::from((hosts.addr(0), 7600));
-    let mut served: Vec<HostChild> = (0..2)
+    let mut served: Vec<SwarmHost> = (0..2)
         .map(|h| match tls {
-            None => hosts.start_swarm_host(h, &creds, LIMIT),
+            None => SwarmHost::builder(hosts, h, &creds).limit(LIMIT).start(),
             Some(ca) => {
                 // Host 1 is reached through the tap's address too, so its certificate names both.
                 let mut names = vec![hosts.addr(h).to_string()];
@@ -60,7 +63,10 @@ fn launch_over_two(
                     names.push(tap_at.ip().to_string());
                 }
                 let issued = ca.issue(&format!("h{h}"), &names);
-                hosts.start_swarm_host_tls(h, &creds, LIMIT, &tls::host_args(ca.ca(), &issued))
+                SwarmHost::builder(hosts, h, &creds)
+                    .limit(LIMIT)
+                    .tls(&tls::host_args(ca.ca(), &issued))
+                    .start()
             }
         })
         .collect();
@@ -81,7 +87,7 @@ fn launch_over_two(
     }
     let out = dir.join("two-hosts");
     let file_arg = file.display().to_string();
-    let mut launch = hosts.launch(0, scenario, &out, &["--hosts", &file_arg]);
+    let mut launch = launch_on(hosts, 0, scenario, &out, &["--hosts", &file_arg]);
     let exit = launch.wait(LIMIT);
     if !exit.status.success() {
         // What the hosts logged says why (a host that is lost, a link that closed).
@@ -97,7 +103,7 @@ fn launch_over_two(
 
 #[test]
 fn a_launch_over_quic_records_the_same_rounds_and_a_tap_between_the_hosts_reads_none_of_it() {
-    let Some(hosts) = Hosts::or_skip("multi_host_tls", 2) else {
+    let Some(hosts) = Lab::or_skip("multi_host_tls", 2) else {
         return;
     };
     let dir = hosts.path().to_path_buf();
@@ -137,7 +143,7 @@ fn a_launch_over_quic_records_the_same_rounds_and_a_tap_between_the_hosts_reads_
 
 #[test]
 fn without_tls_the_same_tap_reads_the_run_in_plain_text() {
-    let Some(hosts) = Hosts::or_skip("multi_host_tls", 2) else {
+    let Some(hosts) = Lab::or_skip("multi_host_tls", 2) else {
         return;
     };
     let dir = hosts.path().to_path_buf();
@@ -153,7 +159,7 @@ fn without_tls_the_same_tap_reads_the_run_in_plain_text() {
 
 #[test]
 fn a_launch_whose_certificate_another_authority_signed_is_refused_and_nothing_is_spawned() {
-    let Some(hosts) = Hosts::or_skip("multi_host_tls", 2) else {
+    let Some(hosts) = Lab::or_skip("multi_host_tls", 2) else {
         return;
     };
     let dir = hosts.path().to_path_buf();
@@ -161,10 +167,13 @@ fn a_launch_whose_certificate_another_authority_signed_is_refused_and_nothing_is
     let scenario = write_file(&dir, "scenario.toml", &scenario("tls-rogue").toml());
     let ca = Authority::new(&dir, "deployment");
     let rogue = Authority::new(&dir, "rogue");
-    let mut served: Vec<HostChild> = (0..2)
+    let mut served: Vec<SwarmHost> = (0..2)
         .map(|h| {
             let issued = ca.issue(&format!("h{h}"), &[hosts.addr(h).to_string()]);
-            hosts.start_swarm_host_tls(h, &creds, LIMIT, &tls::host_args(ca.ca(), &issued))
+            SwarmHost::builder(&hosts, h, &creds)
+                .limit(LIMIT)
+                .tls(&tls::host_args(ca.ca(), &issued))
+                .start()
         })
         .collect();
     // The right CA (so the launch trusts the hosts) but a certificate the rogue CA signed.
@@ -174,7 +183,8 @@ fn a_launch_whose_certificate_another_authority_signed_is_refused_and_nothing_is
         .collect();
     let file = write_hosts_toml(&dir, &endpoints, Some("right-password"));
     tls::append_hosts_table(&file, ca.ca(), &launch);
-    hosts.assert_launch_refused(
+    assert_launch_refused(
+        &hosts,
         &scenario,
         &file,
         &mut served,

@@ -15,7 +15,8 @@
 use serde_json::Value;
 use std::collections::HashMap;
 use std::time::Duration;
-use swarm_e2e::hosts::{HostChild, Hosts};
+use swarm_e2e::netlab::Lab;
+use swarm_e2e::swarm_host::{SwarmHost, launch_on, write_hosts_file};
 use swarm_e2e::{Scenario, bin, run, summary, trace_events, write_file};
 
 /// A hang detector, not a speed assertion.
@@ -130,7 +131,7 @@ fn check(
 
 #[test]
 fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
-    let Some(hosts) = Hosts::or_skip("multi_host_trace", 3) else {
+    let Some(hosts) = Lab::or_skip("multi_host_trace", 3) else {
         return;
     };
     let dir = hosts.path().to_path_buf();
@@ -140,25 +141,23 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
         .perception("model = \"exact\"")
         .max_rounds(40);
     let scenario = write_file(&dir, "scenario.toml", &scenario.toml());
-    let skews: Vec<String> = SKEW_US.iter().map(|s| format!("{s}")).collect();
-    let mut served: Vec<HostChild> = (0..3)
+    let mut served: Vec<SwarmHost> = (0..3)
         .map(|h| {
-            hosts.start_swarm_host_env(
-                h,
-                &creds,
-                LIMIT,
-                &[("SWARM_TEST_CLOCK_SKEW_US", skews[h].as_str())],
-            )
+            SwarmHost::builder(&hosts, h, &creds)
+                .limit(LIMIT)
+                .clock_skew_us(SKEW_US[h])
+                .start()
         })
         .collect();
-    let file = hosts.write_hosts_file(&dir, 3, "right-password");
+    let file = write_hosts_file(&hosts, &dir, 3, "right-password");
     let out = dir.join("traced");
     let trace_path = out.join("trace.json");
     let (file_arg, trace_arg) = (file.display().to_string(), trace_path.display().to_string());
     // The live viewer of the launch, recording to a file.
     let live = dir.join("live.rrd");
     let view_arg = format!("--view={}", live.display());
-    let mut launch = hosts.launch(
+    let mut launch = launch_on(
+        &hosts,
         0,
         &scenario,
         &out,

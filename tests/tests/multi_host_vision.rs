@@ -3,11 +3,12 @@
 //! the launch) instead of its 921,600-byte frame, and the run records the same seeded rounds
 //! (pairs, cells, estimates, true positions) as the same launch on one host, where frames stay
 //! zero-copy. Real processes, real shared memory, real namespaces, real OpenCV
-//! (tests/src/hosts.rs); skipped outside root unless CI=true.
+//! (tests/src/netlab, tests/src/swarm_host.rs); skipped outside root unless CI=true.
 
 use serde_json::Value;
 use std::time::Duration;
-use swarm_e2e::hosts::{HostChild, Hosts, launch_one_host};
+use swarm_e2e::netlab::Lab;
+use swarm_e2e::swarm_host::{SwarmHost, launch_on, launch_one_host, write_hosts_file};
 use swarm_e2e::{Scenario, seeded_rounds, summary, write_file};
 
 /// A hang detector, not a speed assertion.
@@ -20,7 +21,7 @@ const RAW_FRAME: u64 = 640 * 480 * 3;
 
 #[test]
 fn three_hosts_record_the_same_rounds_as_one_host_for_vision_perception() {
-    let Some(hosts) = Hosts::or_skip("multi_host_vision", 3) else {
+    let Some(hosts) = Lab::or_skip("multi_host_vision", 3) else {
         return;
     };
     let dir = hosts.path().to_path_buf();
@@ -36,13 +37,13 @@ fn three_hosts_record_the_same_rounds_as_one_host_for_vision_perception() {
     let scenario = write_file(&dir, "scenario.toml", &text);
     let one = dir.join("one-host");
     launch_one_host(&scenario, &one, "mhv1", LIMIT);
-    let mut served: Vec<HostChild> = (0..3)
-        .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
+    let mut served: Vec<SwarmHost> = (0..3)
+        .map(|h| SwarmHost::builder(&hosts, h, &creds).limit(LIMIT).start())
         .collect();
-    let file = hosts.write_hosts_file(&dir, 3, "right-password");
+    let file = write_hosts_file(&hosts, &dir, 3, "right-password");
     let three = dir.join("three-hosts");
     let file_arg = file.display().to_string();
-    let mut launch = hosts.launch(0, &scenario, &three, &["--hosts", &file_arg]);
+    let mut launch = launch_on(&hosts, 0, &scenario, &three, &["--hosts", &file_arg]);
     let exit = launch.wait(LIMIT);
     let s = summary(&three);
     assert_eq!(

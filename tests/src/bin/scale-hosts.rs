@@ -13,7 +13,8 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-use swarm_e2e::hosts::{HostChild, HostExit, Hosts};
+use swarm_e2e::netlab::{HostExit, Lab};
+use swarm_e2e::swarm_host::{SwarmHost, launch_on, write_hosts_file};
 use swarm_e2e::{Scenario, write_file};
 
 type BoxError = Box<dyn std::error::Error>;
@@ -190,7 +191,7 @@ fn check(s: &Value, want: u64, what: &str, stderr: &str) -> Result<(), BoxError>
 }
 
 /// The baseline: `n` followers on one host (host 0, no `swarm host`).
-fn one_host(hosts: &Hosts, dir: &Path, a: &Args, i: usize) -> Result<Row, BoxError> {
+fn one_host(hosts: &Lab, dir: &Path, a: &Args, i: usize) -> Result<Row, BoxError> {
     let sc = write_file(
         dir,
         &format!("one-{i}.toml"),
@@ -198,7 +199,7 @@ fn one_host(hosts: &Hosts, dir: &Path, a: &Args, i: usize) -> Result<Row, BoxErr
     );
     let out = dir.join(format!("one-{i}"));
     let updates = a.updates.to_string();
-    let mut l = hosts.launch(0, &sc, &out, &["--rounds", &updates, STARTUP]);
+    let mut l = launch_on(hosts, 0, &sc, &out, &["--rounds", &updates, STARTUP]);
     wait_first_update(&out, || !l.exited());
     let marker = out.display().to_string();
     let mem = agents_memory(&marker);
@@ -210,21 +211,16 @@ fn one_host(hosts: &Hosts, dir: &Path, a: &Args, i: usize) -> Result<Row, BoxErr
 }
 
 /// `n` followers over `k` hosts.
-fn over_hosts(
-    hosts: &Hosts,
-    dir: &Path,
-    creds: &Path,
-    a: &Args,
-    i: usize,
-) -> Result<Row, BoxError> {
-    let served: Vec<HostChild> = (0..a.hosts)
-        .map(|h| hosts.start_swarm_host(h, creds, LIMIT))
+fn over_hosts(hosts: &Lab, dir: &Path, creds: &Path, a: &Args, i: usize) -> Result<Row, BoxError> {
+    let served: Vec<SwarmHost> = (0..a.hosts)
+        .map(|h| SwarmHost::builder(hosts, h, creds).limit(LIMIT).start())
         .collect();
     let sc = write_file(dir, &format!("hosts-{i}.toml"), &scenario(a.n, a.tick_hz));
     let out = dir.join(format!("hosts-{i}"));
-    let file = hosts.write_hosts_file(dir, a.hosts, "bench-password");
+    let file = write_hosts_file(hosts, dir, a.hosts, "bench-password");
     let (file, updates) = (file.display().to_string(), a.updates.to_string());
-    let mut l = hosts.launch(
+    let mut l = launch_on(
+        hosts,
         0,
         &sc,
         &out,
@@ -260,7 +256,7 @@ fn over_hosts(
 
 /// Copies the launch's folder (`summary.json`, `rounds.jsonl`, its logs) and every host's
 /// run folders (agent logs) to a folder outside the harness, and returns its path.
-fn keep_logs(hosts: &Hosts, k: usize, out: &Path) -> String {
+fn keep_logs(hosts: &Lab, k: usize, out: &Path) -> String {
     let keep = std::env::temp_dir().join(format!("scale-hosts-logs-{}", std::process::id()));
     if let Err(e) = std::fs::create_dir_all(&keep) {
         eprintln!("scale-hosts: cannot make {}: {e}", keep.display());
@@ -311,7 +307,7 @@ fn med(rows: &[Row]) -> Row {
 }
 
 fn bench(a: &Args) -> Result<(), BoxError> {
-    let hosts = Hosts::new(a.hosts).map_err(|e| format!("cannot make {} hosts: {e}", a.hosts))?;
+    let hosts = Lab::new(a.hosts).map_err(|e| format!("cannot make {} hosts: {e}", a.hosts))?;
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", "swarm:bench-password\n");
     let (mut base, mut multi) = (Vec::new(), Vec::new());
@@ -389,13 +385,13 @@ fn serve(args: &[String]) -> Result<ExitCode, BoxError> {
     let (program, rest) = args[split + 1..]
         .split_first()
         .ok_or("serve: no PROGRAM after --")?;
-    let hosts = Hosts::new(k).map_err(|e| format!("cannot make {k} hosts: {e}"))?;
+    let hosts = Lab::new(k).map_err(|e| format!("cannot make {k} hosts: {e}"))?;
     let dir = hosts.path().to_path_buf();
     let creds = write_file(&dir, "credentials", "swarm:bench-password\n");
-    let served: Vec<HostChild> = (0..k)
-        .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
+    let served: Vec<SwarmHost> = (0..k)
+        .map(|h| SwarmHost::builder(&hosts, h, &creds).limit(LIMIT).start())
         .collect();
-    let file = hosts.write_hosts_file(&dir, k, "bench-password");
+    let file = write_hosts_file(&hosts, &dir, k, "bench-password");
     let file = file.display().to_string();
     let rest: Vec<String> = rest.iter().map(|a| a.replace("{hosts}", &file)).collect();
     let status = hosts

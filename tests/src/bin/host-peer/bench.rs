@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use swarm_e2e::hosts::{HostChild, Hosts};
+use swarm_e2e::netlab::{HostChild, Lab};
 
 use crate::{Args, BoxError};
 
@@ -25,8 +25,8 @@ fn protocol() -> &'static str {
     }
 }
 
-/// [`Hosts::spawn`] with `--tls-dir` added under `--secure true`.
-fn spawn(hosts: &Hosts, h: usize, me: &Path, args: &[&str]) -> HostChild {
+/// [`Lab::spawn`] with `--tls-dir` added under `--secure true`.
+fn spawn(hosts: &Lab, h: usize, me: &Path, args: &[&str]) -> HostChild {
     let mut all: Vec<&str> = args.to_vec();
     let dir = SECURE.get().map(|d| d.display().to_string());
     if let Some(d) = &dir {
@@ -63,7 +63,7 @@ fn parse_median(line: &str) -> Result<f64, BoxError> {
 
 /// The endpoint host A connects to for host B's `port`: B itself, or a relay on A holding each
 /// chunk `delay_ms`.
-fn endpoint(hosts: &Hosts, port: u16, delay_ms: u64) -> String {
+fn endpoint(hosts: &Lab, port: u16, delay_ms: u64) -> String {
     let b = std::net::SocketAddr::from((hosts.addr(1), port));
     if delay_ms == 0 {
         return format!("{}/{b}", protocol());
@@ -84,13 +84,7 @@ fn finish_rtt(mut pinger: HostChild, others: Vec<HostChild>) -> Result<f64, BoxE
     parse_median(&line)
 }
 
-fn raw_once(
-    hosts: &Hosts,
-    me: &Path,
-    port: u16,
-    delay_ms: u64,
-    count: u64,
-) -> Result<f64, BoxError> {
+fn raw_once(hosts: &Lab, me: &Path, port: u16, delay_ms: u64, count: u64) -> Result<f64, BoxError> {
     let listen = format!("{}/{}:{port}", protocol(), hosts.addr(1));
     let mut pong = spawn(
         hosts,
@@ -125,7 +119,7 @@ fn raw_once(
 
 /// `ZenohTransport` used directly by the pinger and the echo: our transport without a bridge.
 fn transport_once(
-    hosts: &Hosts,
+    hosts: &Lab,
     me: &Path,
     run: &str,
     port: u16,
@@ -176,7 +170,7 @@ fn transport_once(
 
 /// The iceoryx2 round trip alone: `ping` and `echo` on one host, no Zenoh. The bridge path
 /// has twice its hops (ping → bridge and bridge → echo, and back) on top of the Zenoh trip.
-fn iceoryx2_once(hosts: &Hosts, me: &Path, run: &str, count: u64) -> Result<f64, BoxError> {
+fn iceoryx2_once(hosts: &Lab, me: &Path, run: &str, count: u64) -> Result<f64, BoxError> {
     let mut echo = spawn(
         hosts,
         1,
@@ -215,7 +209,7 @@ fn iceoryx2_once(hosts: &Hosts, me: &Path, run: &str, count: u64) -> Result<f64,
 
 /// The bridge path; `pump`: both bridges' imports pumped by a thread (`bridge --pump true`).
 fn bridge_once(
-    hosts: &Hosts,
+    hosts: &Lab,
     me: &Path,
     run: &str,
     port: u16,
@@ -332,7 +326,7 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
                 .into(),
         );
     }
-    let hosts = Hosts::new(2).map_err(|e| format!("cannot make two hosts: {e}"))?;
+    let hosts = Lab::new(2).map_err(|e| format!("cannot make two hosts: {e}"))?;
     if secure {
         let dir = hosts.path().join("certificates");
         std::fs::create_dir_all(&dir)?;

@@ -1,5 +1,5 @@
 //! `host-peer`: the process the tests between hosts run on each network-namespace host
-//! (`swarm_e2e::hosts`), and the driver of the between-hosts benchmark.
+//! (`swarm_e2e::netlab`), and the driver of the between-hosts benchmark.
 //!
 //! ```text
 //! host-peer bridge --run R [--listen EP].. [--connect EP].. [--user U --password P] [--dict F]

@@ -10,7 +10,8 @@ use std::time::Duration;
 
 use serde_json::Value;
 use swarm_e2e::Scenario;
-use swarm_e2e::hosts::{HostChild, Hosts, write_hosts_toml};
+use swarm_e2e::netlab::Lab;
+use swarm_e2e::swarm_host::{SwarmHost, write_hosts_toml};
 
 use crate::{Args, BoxError};
 
@@ -60,7 +61,7 @@ fn bin_dir(args: &Args) -> Result<PathBuf, BoxError> {
 /// One `swarm launch` on host 0 of `rounds` rounds; its rounds per second, after checking it
 /// ran all of them.
 fn launch(
-    hosts: &Hosts,
+    hosts: &Lab,
     swarm: &Path,
     scenario: &Path,
     out: &Path,
@@ -121,7 +122,7 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     }
     let bins = bin_dir(args)?;
     let swarm = bins.join("swarm");
-    let hosts = Hosts::new(2).map_err(|e| format!("cannot make two hosts: {e}"))?;
+    let hosts = Lab::new(2).map_err(|e| format!("cannot make two hosts: {e}"))?;
     let dir = hosts.path().to_path_buf();
     let creds = swarm_e2e::write_file(&dir, "credentials", &format!("swarm:{PASSWORD}\n"));
     let scenario = swarm_e2e::write_file(
@@ -129,8 +130,13 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         "scenario.toml",
         &Scenario::endless("hosts-rounds", followers, "exact").toml(),
     );
-    let mut served: Vec<HostChild> = (0..2)
-        .map(|h| hosts.start_swarm_host_of(&swarm, h, &creds, LIMIT, &[], &[]))
+    let mut served: Vec<SwarmHost> = (0..2)
+        .map(|h| {
+            SwarmHost::builder(&hosts, h, &creds)
+                .swarm_bin(&swarm)
+                .limit(LIMIT)
+                .start()
+        })
         .collect();
     let mut rows = Vec::new();
     for (i, &delay) in delays.iter().enumerate() {
@@ -178,7 +184,7 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
         }
         rows.push((delay, median(one), median(two)));
     }
-    // `swarm host` serves until killed (HostChild's drop); one that ended early failed.
+    // `swarm host` serves until killed (its HostChild's drop); one that ended early failed.
     for (h, s) in served.iter_mut().enumerate() {
         if s.exited() {
             let exit = s.wait(Duration::from_secs(5));

@@ -12,7 +12,8 @@
 use std::time::Duration;
 
 use serde_json::Value;
-use swarm_e2e::hosts::{HostChild, Hosts};
+use swarm_e2e::netlab::Lab;
+use swarm_e2e::swarm_host::{SwarmHost, launch_on, write_hosts_file};
 use swarm_e2e::{Scenario, rounds, summary, write_file};
 
 use crate::{Args, BoxError};
@@ -42,7 +43,7 @@ fn topic_sum(bridges: &[Value], prefix: &str, field: &str) -> u64 {
         .sum()
 }
 
-fn one_run(hosts: &Hosts, file: &str, seed: u64, args: &Args) -> Result<Moved, BoxError> {
+fn one_run(hosts: &Lab, file: &str, seed: u64, args: &Args) -> Result<Moved, BoxError> {
     let followers: usize = args.get("followers", Some(5))?;
     let max_rounds: u64 = args.get("rounds", Some(20))?;
     let dir = hosts.path().join(format!("seed-{seed}"));
@@ -55,7 +56,7 @@ fn one_run(hosts: &Hosts, file: &str, seed: u64, args: &Args) -> Result<Moved, B
         .toml();
     let scenario = write_file(&dir, "scenario.toml", &text);
     let out = dir.join("out");
-    let mut launch = hosts.launch(0, &scenario, &out, &["--hosts", file]);
+    let mut launch = launch_on(hosts, 0, &scenario, &out, &["--hosts", file]);
     let exit = launch.wait(LIMIT);
     let s = summary(&out);
     let bridges = s["bridges"]
@@ -98,12 +99,12 @@ pub(crate) fn run(args: &Args) -> Result<(), BoxError> {
     let runs: u64 = args.get("runs", Some(3))?;
     let seed: u64 = args.get("seed", Some(31))?;
     let frame_bytes: u64 = 640 * 480 * 3;
-    let hosts = Hosts::new(HOSTS).map_err(|e| format!("cannot make {HOSTS} hosts: {e}"))?;
+    let hosts = Lab::new(HOSTS).map_err(|e| format!("cannot make {HOSTS} hosts: {e}"))?;
     let creds = write_file(hosts.path(), "credentials", "swarm:bench-password\n");
-    let mut served: Vec<HostChild> = (0..HOSTS)
-        .map(|h| hosts.start_swarm_host(h, &creds, LIMIT))
+    let mut served: Vec<SwarmHost> = (0..HOSTS)
+        .map(|h| SwarmHost::builder(&hosts, h, &creds).limit(LIMIT).start())
         .collect();
-    let file = hosts.write_hosts_file(hosts.path(), HOSTS, "bench-password");
+    let file = write_hosts_file(&hosts, hosts.path(), HOSTS, "bench-password");
     let file = file.display().to_string();
     let mut per_round_features = Vec::new();
     let mut per_round_raw = Vec::new();
