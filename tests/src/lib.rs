@@ -24,6 +24,8 @@
 //! assert!(text.contains("followers = 4") && text.contains("max_rounds = 400"));
 //! ```
 
+/// `swarm check`, `verify` and `simulate` run to their end, and their output read back.
+pub mod cli;
 /// The falsification campaign: random scenarios, and every guaranteed one flown for real.
 pub mod falsify;
 /// The golden seeded runs: their cases, launching one, reading and recording its file.
@@ -33,6 +35,8 @@ pub mod netlab;
 /// `swarm host` and `swarm launch --hosts` on a [`netlab::Lab`]: the swarm-host builder.
 pub mod swarm_host;
 pub mod tls;
+/// `swarm` processes under a watchdog: started, waited for, read line by line, interrupted.
+pub mod watchdog;
 
 use serde_json::Value;
 use std::collections::HashMap;

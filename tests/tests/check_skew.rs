@@ -6,6 +6,7 @@
 
 use serde_json::Value;
 use std::process::{Command, Output};
+use swarm_e2e::cli::json;
 use swarm_e2e::{Sandbox, Scenario};
 
 fn check(args: &[&str]) -> Output {
@@ -14,15 +15,6 @@ fn check(args: &[&str]) -> Output {
         .args(args)
         .output()
         .expect("the swarm binary starts")
-}
-
-fn json(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "stdout is not one JSON object ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
 }
 
 fn check_json(sb: &Sandbox, name: &str, text: &str) -> (Option<i32>, Value) {

@@ -1,36 +1,9 @@
 //! End-to-end: the real `swarm` binary's `check`, `verify` and `simulate` on the shipped
 //! examples and on broken scenarios.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn examples() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples")
-}
-
-fn swarm(args: &[&str]) -> Output {
-    Command::new(swarm_e2e::bin("swarm"))
-        .args(args)
-        .output()
-        .expect("the swarm binary starts")
-}
-
-fn example(name: &str) -> String {
-    examples().join(name).display().to_string()
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "stdout is not one JSON object ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
+use std::path::Path;
+use std::process::Command;
+use swarm_e2e::cli::{example, json, stderr, swarm};
 
 #[test]
 fn check_calls_the_embedded_default_scenario_guaranteed() {

@@ -14,6 +14,7 @@
 
 use serde_json::Value;
 use std::collections::HashMap;
+use std::path::Path;
 use std::time::Duration;
 use swarm_e2e::netlab::Lab;
 use swarm_e2e::swarm_host::{SwarmHost, launch_on, write_hosts_file};
@@ -172,8 +173,34 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
     );
     let hosts_part = s["hosts"].as_array().expect("summary names the hosts");
     assert_eq!(hosts_part.len(), 3, "{s:#}");
+    let (owner, slack, offsets) = offsets(hosts_part, &exit.stdout, followers);
+    assert_fetched(&out, &owner, &s);
+    let events = trace_events(&trace_path);
+    assert_tracks(&events, &s, &owner);
+    assert_causal(&events, &s, &owner, &slack, &offsets);
 
-    // The offsets: printed at launch, in summary.json, within rtt/2 of the true skew.
+    for (h, child) in served.iter_mut().enumerate() {
+        child.wait_line("run ", LIMIT);
+        let ended = child.wait_line("run ", LIMIT);
+        assert!(ended.contains("stopped by the launch"), "host {h}: {ended}");
+    }
+
+    assert!(
+        std::fs::metadata(&live).is_ok_and(|m| m.len() > 0),
+        "--view={} recorded nothing; launch stderr: {}",
+        live.display(),
+        exit.stderr
+    );
+    assert_view_reads(&dir, &out);
+}
+
+/// The offsets: printed at launch, in summary.json, within rtt/2 of the true skew. Returns each
+/// agent's host, each host's slack (rtt/2 + 1 µs) and its offset.
+fn offsets(
+    hosts_part: &[Value],
+    stdout: &[String],
+    followers: usize,
+) -> (Vec<usize>, Vec<f64>, Vec<f64>) {
     let mut owner = vec![usize::MAX; followers + 1];
     let mut slack = Vec::new();
     let mut offsets = Vec::new();
@@ -189,11 +216,10 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
             rtt / 2.0,
             SKEW_US[h]
         );
-        let printed = exit
-            .stdout
+        let printed = stdout
             .iter()
             .find(|l| l.starts_with(&format!("host h{h}: clock offset ")))
-            .unwrap_or_else(|| panic!("no offset line for h{h} in {:?}", exit.stdout));
+            .unwrap_or_else(|| panic!("no offset line for h{h} in {stdout:?}"));
         assert!(
             printed.contains(&format!("{:+.3} ms", offset / 1000.0)),
             "{printed} vs {offset}"
@@ -205,8 +231,11 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
         offsets.push(offset);
     }
     assert!(owner.iter().all(|&o| o < 3), "{owner:?}");
+    (owner, slack, offsets)
+}
 
-    // Every host's agent logs and trace events were fetched.
+/// Every host's agent logs and trace events were fetched.
+fn assert_fetched(out: &Path, owner: &[usize], s: &Value) {
     for (a, &h) in owner.iter().enumerate() {
         let host_dir = out.join("hosts").join(format!("h{h}"));
         for f in [
@@ -220,9 +249,10 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
             );
         }
     }
+}
 
-    // One timeline with every agent of every host, tracks named with the remote pids.
-    let events = trace_events(&trace_path);
+/// One timeline with every agent of every host, tracks named with the remote pids.
+fn assert_tracks(events: &[Value], s: &Value, owner: &[usize]) {
     let pids: HashMap<u64, u64> = s["agents"]
         .as_array()
         .expect("agents")
@@ -264,17 +294,19 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
             "{process}"
         );
     }
+}
 
-    // Causality holds after the correction, and not without it.
-    let spans = spans(&events);
+/// Causality holds after the correction, and not without it.
+fn assert_causal(events: &[Value], s: &Value, owner: &[usize], slack: &[f64], offsets: &[f64]) {
+    let spans = spans(events);
     let rounds = s["rounds"].as_u64().expect("rounds");
-    let (checked, violated, crossing) = check(&spans, rounds, &owner, &slack, &[0.0; 3]);
+    let (checked, violated, crossing) = check(&spans, rounds, owner, slack, &[0.0; 3]);
     assert!(
         checked > 2 * rounds as usize && crossing > 0,
         "{checked} constraints, {crossing} pairs across hosts"
     );
     assert!(violated.is_empty(), "{violated:#?}");
-    let (_, raw, _) = check(&spans, rounds, &owner, &slack, &offsets);
+    let (_, raw, _) = check(&spans, rounds, owner, slack, offsets);
     eprintln!(
         "offsets (µs) {offsets:?}, slack rtt/2 (µs) {slack:?}; {checked} constraints hold ({crossing} pairs across hosts); uncorrected, {} break",
         raw.len()
@@ -283,22 +315,11 @@ fn three_hosts_with_skewed_clocks_give_one_causal_timeline_with_every_agent() {
         !raw.is_empty(),
         "without the correction the skewed hosts should break causality"
     );
+}
 
-    for (h, child) in served.iter_mut().enumerate() {
-        child.wait_line("run ", LIMIT);
-        let ended = child.wait_line("run ", LIMIT);
-        assert!(ended.contains("stopped by the launch"), "host {h}: {ended}");
-    }
-
-    assert!(
-        std::fs::metadata(&live).is_ok_and(|m| m.len() > 0),
-        "--view={} recorded nothing; launch stderr: {}",
-        live.display(),
-        exit.stderr
-    );
-
-    // `swarm view` reads the run folder of a launch over hosts like any other (headless: an
-    // .rrd recording of every round).
+/// `swarm view` reads the run folder of a launch over hosts like any other (headless: an
+/// .rrd recording of every round).
+fn assert_view_reads(dir: &Path, out: &Path) {
     let rrd = dir.join("view.rrd");
     let view = run(
         &bin("swarm"),

@@ -9,11 +9,12 @@
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
+use swarm_e2e::watchdog::{
+    UNENDING, WATCHDOG, Watched, interrupt_launch, launch_args, lines, ok, signal, spawn, swarm,
+    wait, wait_rounds,
+};
 use swarm_e2e::{Scenario, bin, unique_run_id, write_file};
-
-const WATCHDOG: Duration = Duration::from_secs(240);
 
 /// A line of `followers` followers inside the guarantees, `exact` perception.
 fn scenario(dir: &Path, followers: usize) -> std::path::PathBuf {
@@ -38,90 +39,6 @@ fn vision_scenario(dir: &Path, every: u64) -> std::path::PathBuf {
     write_file(dir, "vision.toml", &text)
 }
 
-fn spawn(args: &[&str]) -> Child {
-    Command::new(bin("swarm"))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start swarm")
-}
-
-/// Waits for `child` under the watchdog (a hang detector, not a speed assertion), reading its
-/// output as it comes (a full pipe would block it).
-fn wait(mut child: Child, what: &str) -> Output {
-    use std::io::Read;
-    let drain = |pipe: Option<Box<dyn Read + Send>>| {
-        std::thread::spawn(move || {
-            let mut buf = Vec::new();
-            if let Some(mut p) = pipe {
-                let _ = p.read_to_end(&mut buf);
-            }
-            buf
-        })
-    };
-    let out = drain(
-        child
-            .stdout
-            .take()
-            .map(|p| Box::new(p) as Box<dyn Read + Send>),
-    );
-    let err = drain(
-        child
-            .stderr
-            .take()
-            .map(|p| Box::new(p) as Box<dyn Read + Send>),
-    );
-    let deadline = Instant::now() + WATCHDOG;
-    let status = loop {
-        if let Some(st) = child.try_wait().expect("try_wait") {
-            break st;
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            let stderr = err.join().unwrap_or_default();
-            panic!(
-                "watchdog: {what} still running after {WATCHDOG:?}; stderr:\n{}",
-                String::from_utf8_lossy(&stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    Output {
-        status,
-        stdout: out.join().unwrap_or_default(),
-        stderr: err.join().unwrap_or_default(),
-    }
-}
-
-fn swarm(args: &[&str]) -> Output {
-    wait(spawn(args), &format!("swarm {args:?}"))
-}
-
-fn ok(out: &Output, what: &str) -> String {
-    assert!(
-        out.status.success(),
-        "{what} failed with {}:\nstdout:\n{}\nstderr:\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn launch_args<'a>(
-    scenario: &'a str,
-    out: &'a str,
-    run_id: &'a str,
-    rounds: &'a str,
-) -> Vec<&'a str> {
-    vec![
-        "launch", scenario, "--out", out, "--run-id", run_id, "--rounds", rounds, "--quiet",
-    ]
-}
-
 fn inspect(rrd: &Path) -> Value {
     let out = swarm(&["replay", "--inspect", rrd.to_str().expect("utf-8")]);
     serde_json::from_str(&ok(&out, "swarm replay --inspect")).expect("inspect prints JSON")
@@ -133,175 +50,6 @@ fn set(v: &Value) -> BTreeSet<i64> {
         .iter()
         .map(|x| x.as_i64().expect("an integer"))
         .collect()
-}
-
-/// Sends a signal with kill(1) (this test package has no signal library).
-fn signal(sig: &str, pid: u32) {
-    let st = Command::new("kill")
-        .args([sig, &pid.to_string()])
-        .status()
-        .expect("kill(1)");
-    assert!(st.success(), "kill {sig} {pid} failed");
-}
-
-fn lines(path: &Path) -> usize {
-    std::fs::read_to_string(path)
-        .map(|t| t.lines().count())
-        .unwrap_or(0)
-}
-
-/// Polls until `rounds.jsonl` in `run_dir` has at least `n` lines (a handshake with the run,
-/// under the watchdog).
-fn wait_rounds(run_dir: &Path, n: usize, what: &str) {
-    let jsonl = run_dir.join("rounds.jsonl");
-    let deadline = Instant::now() + WATCHDOG;
-    while lines(&jsonl) < n {
-        assert!(
-            Instant::now() < deadline,
-            "{what}: the run never got to round {n}"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-/// More rounds than any test lets a run get to: the run goes on until the test stops it
-/// (Ctrl-C), so that it cannot end before the test has done what it is about.
-const UNENDING: &str = "100000000";
-
-/// A process whose stdout and stderr lines are read as they come, so that a test can wait for
-/// a line (a handshake) and still get all the output at the end.
-struct Watched {
-    child: Child,
-    what: String,
-    lines: std::sync::mpsc::Receiver<String>,
-    seen: Vec<String>,
-    readers: Vec<std::thread::JoinHandle<String>>,
-}
-
-impl Watched {
-    fn start(args: &[&str]) -> Self {
-        use std::io::BufRead;
-        let mut child = spawn(args);
-        let (tx, rx) = std::sync::mpsc::channel();
-        let mut readers = Vec::new();
-        let pipes: [Box<dyn std::io::Read + Send>; 2] = [
-            Box::new(child.stdout.take().expect("stdout")),
-            Box::new(child.stderr.take().expect("stderr")),
-        ];
-        for pipe in pipes {
-            let tx = tx.clone();
-            readers.push(std::thread::spawn(move || {
-                let mut all = String::new();
-                for line in std::io::BufReader::new(pipe).lines() {
-                    let Ok(line) = line else { break };
-                    all.push_str(&line);
-                    all.push('\n');
-                    let _ = tx.send(line);
-                }
-                all
-            }));
-        }
-        Self {
-            child,
-            what: format!("swarm {args:?}"),
-            lines: rx,
-            seen: Vec::new(),
-            readers,
-        }
-    }
-
-    /// The first line (of stdout or stderr) `pick` accepts, waiting for it under the watchdog.
-    fn wait_line<T>(&mut self, mut pick: impl FnMut(&str) -> Option<T>) -> T {
-        let deadline = Instant::now() + WATCHDOG;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match self.lines.recv_timeout(left) {
-                Ok(line) => {
-                    let got = pick(&line);
-                    self.seen.push(line);
-                    if let Some(t) = got {
-                        return t;
-                    }
-                }
-                Err(e) => {
-                    // Dropping `self` on the way out stops the process.
-                    panic!(
-                        "{}: the line waited for never came ({e:?}); it printed:\n{}",
-                        self.what,
-                        self.seen.join("\n")
-                    );
-                }
-            }
-        }
-    }
-
-    fn pid(&self) -> u32 {
-        self.child.id()
-    }
-
-    /// Waits for the process under the watchdog: its status, stdout and stderr.
-    fn finish(mut self) -> (std::process::ExitStatus, String, String) {
-        let deadline = Instant::now() + WATCHDOG;
-        let status = loop {
-            if let Some(st) = self.child.try_wait().expect("try_wait") {
-                break st;
-            }
-            if Instant::now() > deadline {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                panic!("watchdog: {} still running after {WATCHDOG:?}", self.what);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        };
-        let mut out = self.readers.drain(..).map(|r| r.join().unwrap_or_default());
-        let (stdout, stderr) = (
-            out.next().unwrap_or_default(),
-            out.next().unwrap_or_default(),
-        );
-        (status, stdout, stderr)
-    }
-}
-
-impl Drop for Watched {
-    /// A test that fails half-way must not leave a process (an unending launch and its agents)
-    /// behind: Ctrl-C (a launch then stops its agents), then SIGKILL.
-    fn drop(&mut self) {
-        if matches!(self.child.try_wait(), Ok(None)) {
-            let _ = Command::new("kill")
-                .args(["-INT", &self.child.id().to_string()])
-                .status();
-            let deadline = Instant::now() + Duration::from_secs(30);
-            while matches!(self.child.try_wait(), Ok(None)) && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-/// Stops a launch with Ctrl-C (SIGINT) and checks that it stopped as an interrupted run:
-/// exit code 130, every agent stopped, a summary. Returns the rounds it ran.
-fn interrupt_launch(launch: Watched, run_dir: &Path) -> u64 {
-    signal("-INT", launch.pid());
-    let (status, stdout, stderr) = launch.finish();
-    assert_eq!(
-        status.code(),
-        Some(130),
-        "an interrupted launch exits with 130:\nstdout:\n{stdout}\nstderr:\n{stderr}"
-    );
-    let summary: Value = serde_json::from_str(
-        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary"),
-    )
-    .expect("json");
-    assert_eq!(summary["outcome"], "interrupted", "{summary:#}");
-    let rounds = summary["rounds"].as_u64().expect("rounds");
-    assert_eq!(
-        lines(&run_dir.join("rounds.jsonl")) as u64,
-        rounds,
-        "summary.json counts every line of rounds.jsonl"
-    );
-    rounds
 }
 
 /// `swarm replay --inspect` with the numbers of the agents' positions and of `z`.
@@ -856,6 +604,119 @@ fn png_size(path: &Path) -> (u32, u32) {
     (be(16), be(20))
 }
 
+/// One record of `frames.jsonl` against the round it was written in (`rounds`: `rounds.jsonl`):
+/// the active pair, written by its follower, both PNGs of the recorded size, the true relative
+/// position, matches inside the images, and an estimate (returns `true`) near the truth and
+/// equal to the round's report, or the reason it missed.
+fn assert_frame_record(f: &Value, rounds: &[Value], run_dir: &Path) -> bool {
+    let round = f["round"].as_u64().expect("round") as usize;
+    let r = &rounds[round - 1];
+    assert_eq!(f["pair"], r["pair"], "round {round}: the active pair");
+    let hi = r["pair"][1].as_u64().expect("hi");
+    assert_eq!(f["agent"], hi, "written by the pair's follower");
+    let (w, h) = (
+        f["width"].as_u64().expect("width") as u32,
+        f["height"].as_u64().expect("height") as u32,
+    );
+    for key in ["pred", "cur"] {
+        let file = run_dir.join(f[key].as_str().expect("a path"));
+        assert_eq!(png_size(&file), (w, h), "{}", file.display());
+    }
+    // The truth recorded with the frames is the monitor's true relative position.
+    let mover = r["movers"]
+        .as_array()
+        .expect("movers")
+        .iter()
+        .find(|m| m["agent"] == hi)
+        .expect("the follower's mover record");
+    for c in 0..2 {
+        let (a, b) = (
+            f["truth"][c].as_f64().expect("truth"),
+            mover["true_before"][c].as_f64().expect("true_before"),
+        );
+        assert!((a - b).abs() < 1e-6, "round {round}: truth {a} vs {b}");
+    }
+    let matches = f["matches"].as_array().expect("matches");
+    for m in matches {
+        let m: Vec<f64> = m
+            .as_array()
+            .expect("a match")
+            .iter()
+            .map(|x| x.as_f64().expect("px"))
+            .collect();
+        assert!(
+            m[0] >= 0.0 && m[0] <= f64::from(w) && m[1] >= 0.0 && m[1] <= f64::from(h),
+            "{m:?}"
+        );
+        assert!(
+            m[2] >= 0.0 && m[2] <= f64::from(w) && m[3] >= 0.0 && m[3] <= f64::from(h),
+            "{m:?}"
+        );
+    }
+    let estimated = if let Some(e) = f["estimate"].as_array() {
+        assert!(
+            matches.len() >= 8,
+            "an estimate from {} inliers",
+            matches.len()
+        );
+        let err = (e[0].as_f64().expect("x") - f["truth"][0].as_f64().expect("x"))
+            .hypot(e[1].as_f64().expect("y") - f["truth"][1].as_f64().expect("y"));
+        assert!(
+            err < 1.0,
+            "round {round}: estimate {e:?} vs truth {}",
+            f["truth"]
+        );
+        // The same estimate as the round's report (which went through polar form).
+        for c in 0..2 {
+            let (a, b) = (
+                e[c].as_f64().expect("estimate"),
+                mover["perceived"][c].as_f64().expect("perceived"),
+            );
+            assert!((a - b).abs() < 1e-6, "round {round}: estimate {a} vs {b}");
+        }
+        true
+    } else {
+        assert!(f["miss"].is_string(), "{f}");
+        false
+    };
+    assert!(f["copy_ms"].as_f64().expect("copy_ms") > 0.0); // 0 = never measured
+    assert!(f["write_ms"].as_f64().expect("write_ms") > 0.0);
+    estimated
+}
+
+/// A recording of the vision run: the camera entities at the recorded rounds (4, 8, 12), the
+/// previous frame an image, the time per round at every round.
+fn assert_camera_entities(rrd: &Path) {
+    let rec = inspect(rrd);
+    let e = &rec["entities"];
+    let at: BTreeSet<i64> = [4, 8, 12].into();
+    for name in [
+        "camera/pred",
+        "camera/cur",
+        "camera/pred/matches",
+        "camera/cur/matches",
+        "camera/matches",
+        "camera/frames",
+    ] {
+        assert_eq!(set(&e[name]["rounds"]), at, "{}: {name}", rrd.display());
+    }
+    let comps: BTreeSet<&str> = e["camera/pred"]["components"]
+        .as_array()
+        .expect("components")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert!(
+        comps.iter().any(|c| c.starts_with("EncodedImage:")),
+        "camera/pred is an image: {comps:?}"
+    );
+    assert_eq!(
+        set(&e["time/round_ms"]["rounds"]),
+        (1..=12).collect(),
+        "time per round at every round"
+    );
+}
+
 #[test]
 fn a_vision_run_records_the_pairs_frames_every_k_rounds_and_both_views_show_them() {
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -895,77 +756,9 @@ fn a_vision_run_records_the_pairs_frames_every_k_rounds_and_both_views_show_them
     assert_eq!(recorded, vec![4, 8, 12]);
     let mut estimated = 0;
     for f in &frames {
-        let round = f["round"].as_u64().expect("round") as usize;
-        let r = &rounds[round - 1];
-        assert_eq!(f["pair"], r["pair"], "round {round}: the active pair");
-        let hi = r["pair"][1].as_u64().expect("hi");
-        assert_eq!(f["agent"], hi, "written by the pair's follower");
-        let (w, h) = (
-            f["width"].as_u64().expect("width") as u32,
-            f["height"].as_u64().expect("height") as u32,
-        );
-        for key in ["pred", "cur"] {
-            let file = run_dir.join(f[key].as_str().expect("a path"));
-            assert_eq!(png_size(&file), (w, h), "{}", file.display());
-        }
-        // The truth recorded with the frames is the monitor's true relative position.
-        let mover = r["movers"]
-            .as_array()
-            .expect("movers")
-            .iter()
-            .find(|m| m["agent"] == hi)
-            .expect("the follower's mover record");
-        for c in 0..2 {
-            let (a, b) = (
-                f["truth"][c].as_f64().expect("truth"),
-                mover["true_before"][c].as_f64().expect("true_before"),
-            );
-            assert!((a - b).abs() < 1e-6, "round {round}: truth {a} vs {b}");
-        }
-        let matches = f["matches"].as_array().expect("matches");
-        for m in matches {
-            let m: Vec<f64> = m
-                .as_array()
-                .expect("a match")
-                .iter()
-                .map(|x| x.as_f64().expect("px"))
-                .collect();
-            assert!(
-                m[0] >= 0.0 && m[0] <= f64::from(w) && m[1] >= 0.0 && m[1] <= f64::from(h),
-                "{m:?}"
-            );
-            assert!(
-                m[2] >= 0.0 && m[2] <= f64::from(w) && m[3] >= 0.0 && m[3] <= f64::from(h),
-                "{m:?}"
-            );
-        }
-        if let Some(e) = f["estimate"].as_array() {
+        if assert_frame_record(f, &rounds, &run_dir) {
             estimated += 1;
-            assert!(
-                matches.len() >= 8,
-                "an estimate from {} inliers",
-                matches.len()
-            );
-            let err = (e[0].as_f64().expect("x") - f["truth"][0].as_f64().expect("x"))
-                .hypot(e[1].as_f64().expect("y") - f["truth"][1].as_f64().expect("y"));
-            assert!(
-                err < 1.0,
-                "round {round}: estimate {e:?} vs truth {}",
-                f["truth"]
-            );
-            // The same estimate as the round's report (which went through polar form).
-            for c in 0..2 {
-                let (a, b) = (
-                    e[c].as_f64().expect("estimate"),
-                    mover["perceived"][c].as_f64().expect("perceived"),
-                );
-                assert!((a - b).abs() < 1e-6, "round {round}: estimate {a} vs {b}");
-            }
-        } else {
-            assert!(f["miss"].is_string(), "{f}");
         }
-        assert!(f["copy_ms"].as_f64().expect("copy_ms") > 0.0); // 0 = never measured
-        assert!(f["write_ms"].as_f64().expect("write_ms") > 0.0);
     }
     assert!(
         estimated > 0,
@@ -978,33 +771,6 @@ fn a_vision_run_records_the_pairs_frames_every_k_rounds_and_both_views_show_them
         "swarm replay",
     );
     for rrd in [&live, &replayed] {
-        let rec = inspect(rrd);
-        let e = &rec["entities"];
-        let at: BTreeSet<i64> = [4, 8, 12].into();
-        for name in [
-            "camera/pred",
-            "camera/cur",
-            "camera/pred/matches",
-            "camera/cur/matches",
-            "camera/matches",
-            "camera/frames",
-        ] {
-            assert_eq!(set(&e[name]["rounds"]), at, "{}: {name}", rrd.display());
-        }
-        let comps: BTreeSet<&str> = e["camera/pred"]["components"]
-            .as_array()
-            .expect("components")
-            .iter()
-            .filter_map(Value::as_str)
-            .collect();
-        assert!(
-            comps.iter().any(|c| c.starts_with("EncodedImage:")),
-            "camera/pred is an image: {comps:?}"
-        );
-        assert_eq!(
-            set(&e["time/round_ms"]["rounds"]),
-            (1..=12).collect(),
-            "time per round at every round"
-        );
+        assert_camera_entities(rrd);
     }
 }
