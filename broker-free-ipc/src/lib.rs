@@ -94,6 +94,8 @@ pub mod liveness;
 pub mod names;
 /// One process's node on a run.
 pub mod node;
+/// The command line and stdin/stdout line protocol of the tests' helper processes.
+pub mod peer;
 /// The [`Transport`] trait a protocol opens its ports through, so it can run on [`Node`] or a
 /// test double.
 pub mod transport;

@@ -20,7 +20,7 @@ use broker_free_ipc::names::{self, Topic};
 use broker_free_ipc::{FrameGeometry, Node, PixelFormat, RunId, WaitMode};
 use iceoryx2::prelude::{AllocationStrategy, ipc};
 
-use super::{Args, BoxError, say};
+use broker_free_ipc::peer::{Args, BoxError, say};
 
 /// Wall-clock nanoseconds (the same clock in both processes of one machine).
 fn now_ns() -> u64 {

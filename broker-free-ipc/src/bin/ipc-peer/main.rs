@@ -17,12 +17,14 @@
 //! `test/echo/<name>` topics, prints `ready` once its ports are open, and exits after echoing a
 //! [`Control::Stop`](messages::Control::Stop) (or after `--timeout-ms`).
 
-use std::collections::HashMap;
-use std::io::{BufRead, Write};
 use std::process::ExitCode;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use broker_free_ipc::frame::{FRAME_MAGIC, FRAME_VERSION, pixel_checksum};
+use broker_free_ipc::peer::{
+    self, Args, BoxError, next_line, say, stdin_closed, wait_for_stdin_eof,
+};
 use broker_free_ipc::wait::{Waitable, wait_any};
 use broker_free_ipc::{FrameGeometry, FrameHeader, Message, Node, PixelFormat, RunId};
 
@@ -31,59 +33,7 @@ use messages::{CONTROL, COUNTERS, Control, PROBES, Probe, QOS, SHAPES, Shape};
 mod bench;
 mod messages;
 
-type BoxError = Box<dyn std::error::Error>;
-
 const SUBCOMMANDS: &str = "frames-pub, frames-bad, echo, hello-and-exit, bench-send, bench-recv";
-
-struct Args {
-    command: String,
-    kv: HashMap<String, String>,
-    flags: Vec<String>,
-}
-
-impl Args {
-    fn parse() -> Result<Self, BoxError> {
-        let mut it = std::env::args().skip(1);
-        let command = it
-            .next()
-            .ok_or(format!("missing subcommand ({SUBCOMMANDS})"))?;
-        let (mut kv, mut flags) = (HashMap::new(), Vec::new());
-        let rest: Vec<String> = it.collect();
-        let mut i = 0;
-        while i < rest.len() {
-            let key = rest[i]
-                .strip_prefix("--")
-                .ok_or_else(|| format!("unexpected argument {:?}", rest[i]))?
-                .to_owned();
-            if key == "hold" {
-                flags.push(key);
-                i += 1;
-            } else {
-                let value = rest
-                    .get(i + 1)
-                    .ok_or_else(|| format!("--{key} needs a value"))?;
-                kv.insert(key, value.clone());
-                i += 2;
-            }
-        }
-        Ok(Self { command, kv, flags })
-    }
-
-    fn get<T: std::str::FromStr>(&self, key: &str, default: Option<T>) -> Result<T, BoxError>
-    where
-        T::Err: std::fmt::Display,
-    {
-        match (self.kv.get(key), default) {
-            (Some(v), _) => v.parse().map_err(|e| format!("--{key} {v:?}: {e}").into()),
-            (None, Some(d)) => Ok(d),
-            (None, None) => Err(format!("missing --{key}").into()),
-        }
-    }
-
-    fn hold(&self) -> bool {
-        self.flags.iter().any(|f| f == "hold")
-    }
-}
 
 /// A deterministic, non-trivial test pattern (xorshift64* per 8 bytes).
 fn fill_pattern(buf: &mut [u8], seed: u64, sequence: u64) {
@@ -109,21 +59,6 @@ fn format_of(name: &str) -> Result<PixelFormat, BoxError> {
     })
 }
 
-fn say(line: &str) {
-    let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{line}");
-    let _ = out.flush();
-}
-
-fn wait_for_stdin_eof() {
-    let stdin = std::io::stdin();
-    for line in stdin.lock().lines() {
-        if line.is_err() {
-            break;
-        }
-    }
-}
-
 fn frames_pub(args: &Args) -> Result<(), BoxError> {
     let run = RunId::new(&args.get::<String>("run", None)?)?;
     let camera: u32 = args.get("camera", None)?;
@@ -145,16 +80,9 @@ fn frames_pub(args: &Args) -> Result<(), BoxError> {
         node.cleaned_on_open().removed.len()
     ));
     // forever mode (--count 0) ends cleanly when stdin closes
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    if count == 0 {
-        let stop = stop.clone();
-        std::thread::spawn(move || {
-            wait_for_stdin_eof();
-            stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        });
-    }
+    let stop = (count == 0).then(stdin_closed);
     let mut n = 0;
-    while (count == 0 && !stop.load(std::sync::atomic::Ordering::Relaxed)) || n < count {
+    while stop.as_ref().is_some_and(|s| !s.load(Ordering::Relaxed)) || n < count {
         let mut loan = publisher.loan(geometry)?;
         let sequence = loan.header().sequence;
         loan.header_mut().round = round;
@@ -174,16 +102,10 @@ fn frames_pub(args: &Args) -> Result<(), BoxError> {
             std::thread::sleep(interval);
         }
     }
-    if args.hold() && count != 0 {
+    if args.flag("hold") && count != 0 {
         wait_for_stdin_eof();
     }
     Ok(())
-}
-
-/// Blocks until the test writes a line (or closes stdin: then `false`).
-fn next_line() -> bool {
-    let mut line = String::new();
-    matches!(std::io::stdin().lock().read_line(&mut line), Ok(n) if n > 0)
 }
 
 fn frames_bad(args: &Args) -> Result<(), BoxError> {
@@ -264,7 +186,7 @@ fn frames_bad(args: &Args) -> Result<(), BoxError> {
         publisher.send_raw_for_fault_injection(header, payload)?;
     }
     say(&format!("sent 5 {}", pixel_checksum(&pixels)));
-    if args.hold() {
+    if args.flag("hold") {
         wait_for_stdin_eof();
     }
     Ok(())
@@ -338,26 +260,14 @@ fn hello_and_exit(args: &Args) -> Result<(), BoxError> {
 }
 
 fn main() -> ExitCode {
-    let result = Args::parse().and_then(|args| match args.command.as_str() {
+    let result = Args::parse(SUBCOMMANDS, &["hold"]).and_then(|args| match args.command() {
         "frames-pub" => frames_pub(&args),
         "frames-bad" => frames_bad(&args),
         "echo" => echo(&args),
         "hello-and-exit" => hello_and_exit(&args),
         "bench-send" => bench::send(&args),
         "bench-recv" => bench::recv(&args),
-        other => Err(format!("unknown subcommand {other:?} ({SUBCOMMANDS})").into()),
+        _ => Err(args.unknown(SUBCOMMANDS)),
     });
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            let mut msg = format!("ipc-peer: error: {e}");
-            let mut source = e.source();
-            while let Some(s) = source {
-                msg.push_str(&format!(": {s}"));
-                source = s.source();
-            }
-            eprintln!("{msg}");
-            ExitCode::from(2)
-        }
-    }
+    peer::exit("ipc-peer", result)
 }

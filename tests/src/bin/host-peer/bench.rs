@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use swarm_e2e::netlab::{HostChild, Lab};
 
-use crate::{Args, BoxError};
+use broker_free_ipc::peer::{Args, BoxError};
 
 const LIMIT: Duration = Duration::from_secs(120);
 

@@ -25,13 +25,11 @@
 //! closes. `echo` and `ping` use iceoryx2, or `ZenohTransport` when given endpoints (the transport
 //! without a bridge). `ping`/`zping` print one line `rtt_us median=<m> p90=<p> n=<n>`.
 
-use std::collections::HashMap;
-use std::io::{BufRead, Write};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use broker_free_ipc::peer::{self, Args, BoxError, say, stdin_closed};
 use broker_free_ipc::zenoh::{ZenohConfig, ZenohTransport, wire};
 use broker_free_ipc::{
     Message, Node, Qos, Receiver, RunId, Sender, Topic, Transport, ZeroCopySend, bridge,
@@ -41,7 +39,8 @@ mod bench;
 mod rounds;
 mod vision;
 
-type BoxError = Box<dyn std::error::Error>;
+const SUBCOMMANDS: &str =
+    "bridge, send, recv, echo, ping, zecho, zping, bench, vision-bytes, rounds";
 
 /// The message of every topic here: 64 bytes whose `data` is a function of `seq`, so a receiver
 /// can tell a message that arrived whole from one that did not.
@@ -84,46 +83,20 @@ pub(crate) const QOS: Qos = Qos {
     buffer: 256,
 };
 
-struct Args {
-    command: String,
-    kv: HashMap<String, Vec<String>>,
+/// What the subcommands read off [`Args`] beyond its plain values.
+trait PeerArgs {
+    /// `--run`.
+    fn run(&self) -> Result<RunId, BoxError>;
+    /// The topic named by `--<key>`.
+    fn topic(&self, key: &str) -> Result<Topic, BoxError>;
+    /// The Zenoh session of `--listen`, `--connect`, `--user`, `--password`, `--dict`,
+    /// `--tls-dir`.
+    fn zenoh(&self) -> ZenohConfig;
+    /// Whether the command was given Zenoh endpoints (else it is on iceoryx2).
+    fn has_endpoints(&self) -> bool;
 }
 
-impl Args {
-    fn parse() -> Result<Self, BoxError> {
-        let mut it = std::env::args().skip(1);
-        let command = it.next().ok_or("missing subcommand")?;
-        let mut kv: HashMap<String, Vec<String>> = HashMap::new();
-        let rest: Vec<String> = it.collect();
-        let mut i = 0;
-        while i < rest.len() {
-            let key = rest[i]
-                .strip_prefix("--")
-                .ok_or_else(|| format!("unexpected argument {:?}", rest[i]))?;
-            let value = rest
-                .get(i + 1)
-                .ok_or_else(|| format!("--{key} needs a value"))?;
-            kv.entry(key.to_owned()).or_default().push(value.clone());
-            i += 2;
-        }
-        Ok(Self { command, kv })
-    }
-
-    fn all(&self, key: &str) -> Vec<String> {
-        self.kv.get(key).cloned().unwrap_or_default()
-    }
-
-    fn get<T: std::str::FromStr>(&self, key: &str, default: Option<T>) -> Result<T, BoxError>
-    where
-        T::Err: std::fmt::Display,
-    {
-        match (self.kv.get(key).and_then(|v| v.last()), default) {
-            (Some(v), _) => v.parse().map_err(|e| format!("--{key} {v:?}: {e}").into()),
-            (None, Some(d)) => Ok(d),
-            (None, None) => Err(format!("missing --{key}").into()),
-        }
-    }
-
+impl PeerArgs for Args {
     fn run(&self) -> Result<RunId, BoxError> {
         Ok(RunId::new(&self.get::<String>("run", None)?)?)
     }
@@ -136,13 +109,13 @@ impl Args {
         ZenohConfig {
             listen: self.all("listen"),
             connect: self.all("connect"),
-            user: self.kv.get("user").and_then(|v| v.last().cloned()),
-            password: self.kv.get("password").and_then(|v| v.last().cloned()),
-            dictionary_file: self.kv.get("dict").and_then(|v| v.last().map(Into::into)),
+            user: self.last("user").map(str::to_owned),
+            password: self.last("password").map(str::to_owned),
+            dictionary_file: self.last("dict").map(Into::into),
             multicast: false,
             lease_ms: None,
             // `--tls-dir D`: D/ca.pem, D/peer.pem, D/peer.key (`bench --secure true`).
-            tls: self.kv.get("tls-dir").and_then(|v| v.last()).map(|d| {
+            tls: self.last("tls-dir").map(|d| {
                 let d = std::path::Path::new(d);
                 broker_free_ipc::zenoh::TlsFiles {
                     ca: d.join("ca.pem"),
@@ -152,27 +125,10 @@ impl Args {
             }),
         }
     }
-}
 
-fn say(line: &str) {
-    let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{line}");
-    let _ = out.flush();
-}
-
-/// A flag set when stdin closes (the parent's way to stop this process).
-fn stdin_closed() -> Arc<AtomicBool> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    std::thread::spawn(move || {
-        for line in std::io::stdin().lock().lines() {
-            if line.is_err() {
-                break;
-            }
-        }
-        f.store(true, Ordering::Relaxed);
-    });
-    flag
+    fn has_endpoints(&self) -> bool {
+        self.has("listen") || self.has("connect")
+    }
 }
 
 /// A [`ZenohTransport`] that does not push (`bridge --pump true`): its imports are pumped by a
@@ -308,7 +264,7 @@ fn recv(args: &Args) -> Result<(), BoxError> {
 }
 
 fn echo(args: &Args) -> Result<(), BoxError> {
-    if args.kv.contains_key("listen") || args.kv.contains_key("connect") {
+    if args.has_endpoints() {
         echo_on(&ZenohTransport::open(&args.run()?, &args.zenoh())?, args)
     } else {
         echo_on(&Node::open(&args.run()?, "echo")?, args)
@@ -381,7 +337,7 @@ fn report(rtts: &mut [f64]) {
 }
 
 fn ping(args: &Args) -> Result<(), BoxError> {
-    if args.kv.contains_key("listen") || args.kv.contains_key("connect") {
+    if args.has_endpoints() {
         ping_on(&ZenohTransport::open(&args.run()?, &args.zenoh())?, args)
     } else {
         ping_on(&Node::open(&args.run()?, "ping")?, args)
@@ -476,7 +432,7 @@ fn main() -> ExitCode {
     if std::env::var_os("RUST_LOG").is_some() {
         zenoh::try_init_log_from_env();
     }
-    let result = Args::parse().and_then(|args| match args.command.as_str() {
+    let result = Args::parse(SUBCOMMANDS, &[]).and_then(|args| match args.command() {
         "bridge" => bridge_cmd(&args),
         "send" => send(&args),
         "recv" => recv(&args),
@@ -487,22 +443,7 @@ fn main() -> ExitCode {
         "bench" => bench::run(&args),
         "vision-bytes" => vision::run(&args),
         "rounds" => rounds::run(&args),
-        other => Err(format!(
-            "unknown subcommand {other:?} (bridge, send, recv, echo, ping, zecho, zping, bench, vision-bytes, rounds)"
-        )
-        .into()),
+        _ => Err(args.unknown(SUBCOMMANDS)),
     });
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            let mut msg = format!("host-peer: error: {e}");
-            let mut source = e.source();
-            while let Some(s) = source {
-                msg.push_str(&format!(": {s}"));
-                source = s.source();
-            }
-            eprintln!("{msg}");
-            ExitCode::from(2)
-        }
-    }
+    peer::exit("host-peer", result)
 }

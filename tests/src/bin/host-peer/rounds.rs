@@ -13,7 +13,7 @@ use swarm_e2e::Scenario;
 use swarm_e2e::netlab::Lab;
 use swarm_e2e::swarm_host::{SwarmHost, write_hosts_toml};
 
-use crate::{Args, BoxError};
+use broker_free_ipc::peer::{Args, BoxError};
 
 /// A hang detector, not a speed assertion.
 const LIMIT: Duration = Duration::from_secs(600);
@@ -28,7 +28,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// The directory holding `swarm` and `agent`: `--bin-dir`, else this binary's own directory
 /// when they are there, else `target/debug` beside it.
 fn bin_dir(args: &Args) -> Result<PathBuf, BoxError> {
-    let dir = match args.kv.get("bin-dir").and_then(|v| v.last()) {
+    let dir = match args.last("bin-dir") {
         Some(d) => PathBuf::from(d),
         None => {
             let me = std::env::current_exe()?;

@@ -16,7 +16,7 @@ use swarm_e2e::netlab::Lab;
 use swarm_e2e::swarm_host::{SwarmHost, launch_on, write_hosts_file};
 use swarm_e2e::{Scenario, rounds, summary, write_file};
 
-use crate::{Args, BoxError};
+use broker_free_ipc::peer::{Args, BoxError};
 
 const LIMIT: Duration = Duration::from_secs(600);
 const HOSTS: usize = 3;
