@@ -16,8 +16,11 @@ cargo test --workspace --locked --lib --bins --tests
 doc_tmp="${CARGO_TARGET_DIR:-$PWD/target}/doctest-tmp"
 mkdir -p "$doc_tmp"
 TMPDIR="$doc_tmp" cargo test --workspace --locked --doc
-# No import circle between the modules of any crate (docs/ARCHITECTURE.md).
+# No import circle between the modules of any crate, the architecture page true (its crates,
+# their dependencies, every path it names), no file over 800 lines nor function over 150.
 python3 scripts/module-cycles.py
+python3 scripts/check-architecture.py
+python3 scripts/check-sizes.py
 # A green run that skipped tests says so: how many, and why (under CI=true they fail instead).
 if [ -d "$skips" ] && [ -n "$(ls -A "$skips")" ]; then
   n=$(ls "$skips" | wc -l)

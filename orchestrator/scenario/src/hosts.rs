@@ -125,12 +125,8 @@ pub fn hosts_schema() -> serde_json::Value {
 
 /// Reads and validates a hosts file for a swarm of `followers` followers (agents `0..=N`).
 pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileError> {
-    let err = |key: &str, value: String, expected: &str| HostsFileError {
-        path: path.to_owned(),
-        key: key.to_owned(),
-        value,
-        expected: expected.to_owned(),
-    };
+    let cx = Context { path };
+    let err = |key: &str, value: String, expected: &str| cx.err(key, value, expected);
     let text = std::fs::read_to_string(path).map_err(|e| {
         err(
             "(file)",
@@ -145,20 +141,55 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
             "TOML with `[auth]` (user, password or password_file), `[zenoh]` (lease_ms), `[tls]` (ca, certificate, private_key) and `[[hosts]]` (name, endpoint, agents)",
         )
     })?;
-    let relative = |f: PathBuf| {
+    let auth = read_auth(&cx, raw.auth)?;
+    let lease_ms = read_lease(&cx, raw.zenoh.and_then(|z| z.lease_ms))?;
+    let tls = read_tls(&cx, raw.tls)?;
+    let hosts = read_host_list(&cx, raw.hosts.unwrap_or_default(), followers, tls.is_some())?;
+    Ok(HostsPlan {
+        path: path.to_owned(),
+        hosts,
+        auth,
+        lease_ms,
+        tls,
+    })
+}
+
+/// The hosts file being read: its path names every error, its folder resolves relative paths.
+struct Context<'a> {
+    path: &'a Path,
+}
+
+impl Context<'_> {
+    fn err(&self, key: &str, value: String, expected: &str) -> HostsFileError {
+        HostsFileError {
+            path: self.path.to_owned(),
+            key: key.to_owned(),
+            value,
+            expected: expected.to_owned(),
+        }
+    }
+
+    fn relative(&self, f: PathBuf) -> PathBuf {
         if f.is_relative() {
-            path.parent().unwrap_or(Path::new(".")).join(f)
+            self.path.parent().unwrap_or(Path::new(".")).join(f)
         } else {
             f
         }
-    };
-    let auth = match raw.auth {
+    }
+}
+
+/// `[auth]`: the user and the password (given, or read from `password_file`).
+fn read_auth(
+    cx: &Context<'_>,
+    raw: Option<RawAuth>,
+) -> Result<Option<(String, String)>, HostsFileError> {
+    let auth = match raw {
         None => None,
         Some(a) => {
             let user = match a.user {
                 Some(u) if !u.is_empty() && !u.contains(':') => u,
                 other => {
-                    return Err(err(
+                    return Err(cx.err(
                         "auth.user",
                         format!("{other:?}"),
                         "a non-empty user name without `:`",
@@ -168,9 +199,9 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
             let password = match (a.password, a.password_file) {
                 (Some(p), None) if !p.is_empty() => p,
                 (None, Some(f)) => {
-                    let f = relative(f);
+                    let f = cx.relative(f);
                     let p = std::fs::read_to_string(&f).map_err(|e| {
-                        err(
+                        cx.err(
                             "auth.password_file",
                             format!("{} (unreadable: {e})", f.display()),
                             "a readable file holding the password",
@@ -178,7 +209,7 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                     })?;
                     let p = p.trim().to_owned();
                     if p.is_empty() {
-                        return Err(err(
+                        return Err(cx.err(
                             "auth.password_file",
                             f.display().to_string(),
                             "a file holding a non-empty password",
@@ -187,14 +218,14 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                     p
                 }
                 (Some(_), Some(_)) => {
-                    return Err(err(
+                    return Err(cx.err(
                         "auth",
                         "both password and password_file".into(),
                         "one of password, password_file",
                     ));
                 }
                 _ => {
-                    return Err(err(
+                    return Err(cx.err(
                         "auth.password",
                         "missing or empty".into(),
                         "a non-empty password, or password_file",
@@ -204,14 +235,19 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
             Some((user, password))
         }
     };
-    let lease_ms = match raw.zenoh.and_then(|z| z.lease_ms) {
+    Ok(auth)
+}
+
+/// `[zenoh] lease_ms`.
+fn read_lease(cx: &Context<'_>, raw: Option<i64>) -> Result<Option<u64>, HostsFileError> {
+    let lease_ms = match raw {
         None => None,
         Some(ms) => {
             let range = broker_free_ipc::zenoh::LEASE_MS;
             match u64::try_from(ms).ok().filter(|ms| range.contains(ms)) {
                 Some(ms) => Some(ms),
                 None => {
-                    return Err(err(
+                    return Err(cx.err(
                         "zenoh.lease_ms",
                         ms.to_string(),
                         &format!(
@@ -224,12 +260,17 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
             }
         }
     };
-    let tls = match raw.tls {
+    Ok(lease_ms)
+}
+
+/// `[tls]`: the three PEM files, each checked.
+fn read_tls(cx: &Context<'_>, raw: Option<RawTls>) -> Result<Option<TlsFiles>, HostsFileError> {
+    let tls = match raw {
         None => None,
         Some(t) => {
             let file = |key: &str, f: Option<PathBuf>| match f {
-                Some(f) if !f.as_os_str().is_empty() => Ok(relative(f)),
-                _ => Err(err(
+                Some(f) if !f.as_os_str().is_empty() => Ok(cx.relative(f)),
+                _ => Err(cx.err(
                     &format!("tls.{key}"),
                     "missing".into(),
                     "a PEM file (relative to the hosts file's folder)",
@@ -247,18 +288,28 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                     }
                     _ => ("tls".to_owned(), String::new()),
                 };
-                return Err(err(&key, value, &format!("a readable PEM file ({e})")));
+                return Err(cx.err(&key, value, &format!("a readable PEM file ({e})")));
             }
             Some(files)
         }
     };
-    let raw_hosts = raw.hosts.unwrap_or_default();
+    Ok(tls)
+}
+
+/// `[[hosts]]`: every host with its agents, each agent on exactly one host.
+fn read_host_list(
+    cx: &Context<'_>,
+    raw: Vec<RawHost>,
+    followers: u32,
+    tls: bool,
+) -> Result<Vec<HostSpec>, HostsFileError> {
+    let raw_hosts = raw;
     if raw_hosts.is_empty() {
-        return Err(err("hosts", "[]".into(), "at least one [[hosts]] entry"));
+        return Err(cx.err("hosts", "[]".into(), "at least one [[hosts]] entry"));
     }
     let agents = followers as usize + 1;
     if raw_hosts.len() > agents {
-        return Err(err(
+        return Err(cx.err(
             "hosts",
             format!("{} hosts", raw_hosts.len()),
             &format!("at most one host per agent ({agents} agents)"),
@@ -266,7 +317,7 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
     }
     let given = raw_hosts.iter().filter(|h| h.agents.is_some()).count();
     if given != 0 && given != raw_hosts.len() {
-        return Err(err(
+        return Err(cx.err(
             "hosts[].agents",
             format!("given for {given} of {} hosts", raw_hosts.len()),
             "agents for every host, or for none (contiguous blocks)",
@@ -285,7 +336,7 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                 n
             }
             other => {
-                return Err(err(
+                return Err(cx.err(
                     &format!("hosts[{h}].name"),
                     format!("{other:?}"),
                     "a non-empty name of letters, digits, `-` and `_` (the host's --name)",
@@ -293,22 +344,22 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
             }
         };
         if hosts.iter().any(|x: &HostSpec| x.name == name) {
-            return Err(err(
+            return Err(cx.err(
                 &format!("hosts[{h}].name"),
                 format!("{name:?}"),
                 "a name no other host has",
             ));
         }
-        let protocol = if tls.is_some() { "quic" } else { "tcp" };
+        let protocol = if tls { "quic" } else { "tcp" };
         let endpoint = match raw.endpoint {
             Some(e) if valid_endpoint(&e, protocol) => e,
             other => {
-                let expected = if tls.is_some() {
+                let expected = if tls {
                     "a Zenoh QUIC endpoint `quic/ADDRESS:PORT`, e.g. \"quic/10.0.0.2:7447\" (with `[tls]` every link is QUIC, encrypted by TLS 1.3)".to_owned()
                 } else {
                     "a Zenoh TCP endpoint `tcp/ADDRESS:PORT`, e.g. \"tcp/10.0.0.2:7447\" (a `quic/` endpoint needs `[tls]`)".to_owned()
                 };
-                return Err(err(
+                return Err(cx.err(
                     &format!("hosts[{h}].endpoint"),
                     format!("{other:?}"),
                     &expected,
@@ -320,14 +371,14 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                 let mut out = Vec::new();
                 for a in list {
                     let Some(id) = u32::try_from(a).ok().filter(|&a| a <= followers) else {
-                        return Err(err(
+                        return Err(cx.err(
                             &format!("hosts[{h}].agents"),
                             a.to_string(),
                             &format!("agent ids 0..={followers}"),
                         ));
                     };
                     if let Some(o) = owner[id as usize] {
-                        return Err(err(
+                        return Err(cx.err(
                             &format!("hosts[{h}].agents"),
                             id.to_string(),
                             &format!("each agent on one host (agent {id} is on hosts[{o}] too)"),
@@ -337,7 +388,7 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                     out.push(id);
                 }
                 if out.is_empty() {
-                    return Err(err(
+                    return Err(cx.err(
                         &format!("hosts[{h}].agents"),
                         "[]".into(),
                         "at least one agent",
@@ -369,7 +420,7 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
                     ),
                 )
             };
-            return Err(err(
+            return Err(cx.err(
                 &key,
                 format!("{} agents on hosts[{h}] ({name})", list.len()),
                 &expected,
@@ -384,19 +435,13 @@ pub fn read_hosts(path: &Path, followers: u32) -> Result<HostsPlan, HostsFileErr
     if given != 0
         && let Some(missing) = owner.iter().position(Option::is_none)
     {
-        return Err(err(
+        return Err(cx.err(
             "hosts[].agents",
             format!("no host runs agent {missing}"),
             &format!("every agent 0..={followers} on exactly one host"),
         ));
     }
-    Ok(HostsPlan {
-        path: path.to_owned(),
-        hosts,
-        auth,
-        lease_ms,
-        tls,
-    })
+    Ok(hosts)
 }
 
 fn valid_endpoint(e: &str, protocol: &str) -> bool {
