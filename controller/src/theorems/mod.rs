@@ -11,6 +11,8 @@ use crate::quantizer::{AngleUpdate, Cell, LogPolarQuantizer, Omega};
 use crate::zsystem::{ZState, lift_angular};
 use serde::Serialize;
 
+mod checks;
+
 /// What the checks look at.
 #[derive(Debug, Clone)]
 pub struct CheckInput<'a> {
@@ -270,246 +272,77 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
     }
     let z = ZState::from_cells(&q, input.initial, input.targets);
 
-    // Targets on the lattice.
-    let snapped = input
-        .snap_displacements_m
-        .iter()
-        .filter(|d| **d > 1e-9)
-        .count();
-    let largest = input
-        .snap_displacements_m
-        .iter()
-        .copied()
-        .fold(0.0f64, f64::max);
-    theorems.push(TheoremResult {
-        id: "targets_on_lattice",
-        title: "targets y* lie on the lattice W",
-        holds: true,
-        required: false,
-        detail: if snapped == 0 {
-            "every target is a lattice cell".to_string()
-        } else {
-            format!(
-                "{snapped} of {n} targets were snapped to the nearest cell (largest move {largest:.3} m); the controller converges to the snapped targets"
-            )
-        },
-    });
-
-    // Target in the safe set (Theorem 2's precondition), per cell value.
-    let unsafe_targets: Vec<usize> = input
-        .targets
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| {
-            let r = q.radial_value(c.k);
-            !(input.d_min < r && r < input.d_max)
-        })
-        .map(|(i, _)| i + 1)
-        .collect();
-    let target_safe = unsafe_targets.is_empty();
-    theorems.push(TheoremResult {
-        id: "target_safe",
-        title: "target y* in the safe set (d_min < r_i* < d_max)",
-        holds: target_safe,
-        required: true,
-        detail: if target_safe {
-            format!(
-                "every target radius a^k* lies in ({}, {}) m",
-                input.d_min, input.d_max
-            )
-        } else {
-            format!("targets of followers {unsafe_targets:?} lie outside the safe set")
-        },
-    });
-    if !target_safe {
-        reasons.push(format!(
-            "the target is not in the safe set: followers {unsafe_targets:?} have target radii outside ({}, {}) m",
-            input.d_min, input.d_max
-        ));
-    }
-
-    // Theorem 1, radial.
-    let sum_r: i64 = z.radial.iter().sum();
-    let t1r = sum_r == 0;
-    theorems.push(TheoremResult {
-        id: "theorem1_radial",
-        title: "Theorem 1 (radial): Σ I(r_i) = Σ I(r_i*)",
-        holds: t1r,
-        required: true,
-        detail: format!("Σ z_r = {sum_r}"),
-    });
-    if !t1r {
-        reasons.push(format!(
-            "Theorem 1 radial condition fails: Σ z_r = {sum_r} ≠ 0, so the radial errors settle in ξ = {{L, L+1}} with L = {} instead of 0",
-            sum_r.div_euclid(n as i64)
-        ));
-    }
-
-    // Theorem 1, angular, as the paper states it.
-    let mm = i64::from(m);
-    let sum_a: i64 = z.angular.iter().map(|&v| i64::from(v)).sum();
-    let t1a = sum_a.rem_euclid(mm) == 0;
-    theorems.push(TheoremResult {
-        id: "theorem1_angular_paper",
-        title: "Theorem 1 (angular, paper): Σ z_θ ≡ 0 (mod M) — NOT sufficient (docs/model.md §2)",
-        holds: t1a,
-        required: false,
-        detail: format!(
-            "Σ z_θ = {sum_a} ≡ {} (mod {m}); this condition alone does not imply convergence",
-            sum_a.rem_euclid(mm)
-        ),
-    });
-
+    checks::targets_on_lattice(input, n, &mut theorems);
+    checks::target_safe(input, &mut theorems, &mut reasons);
+    checks::theorem1_radial(&z, n, &mut theorems, &mut reasons);
+    let t1a = checks::theorem1_angular_paper(&z, m, &mut theorems);
     // The sound angular condition.
     let lifted = lift_angular(&z.angular, m);
     let all_zero = z.angular.iter().all(|&v| v == 0);
-    let (sound, detail) = match input.update {
-        AngleUpdate::ShortestArc => match &lifted {
-            Some(l) => (
-                true,
-                format!(
-                    "lifted errors {l:?}: window narrower than M/2 = {}, sum 0",
-                    f64::from(m) / 2.0
-                ),
-            ),
-            None => (
-                false,
-                "no lift of the angular errors into a window narrower than M/2 with sum exactly 0"
-                    .to_string(),
-            ),
-        },
-        AngleUpdate::Paper => (
-            all_zero,
-            if all_zero {
-                "every angular error is 0 (nothing moves)".to_string()
-            } else {
-                "the `paper` update does not keep Σ z_θ (mod M); only all-zero angular errors are known to be safe".to_string()
-            },
-        ),
+    checks::angular_sound(
+        input,
+        &z,
+        &lifted,
+        all_zero,
+        t1a,
+        &mut theorems,
+        &mut reasons,
+    );
+    let (lo, hi) = checks::theorem2(input, &z, (i_d_min, i_d_max), &mut theorems, &mut reasons);
+    checks::omega_ties(input, radial_span, &mut theorems);
+    let flight = input.flight.as_ref().and_then(|spec| {
+        flown_motion(
+            input,
+            spec,
+            &z,
+            (&lifted, all_zero),
+            &mut theorems,
+            &mut reasons,
+        )
+    });
+
+    let verdict = if reasons.is_empty() {
+        Verdict::Guaranteed
+    } else {
+        Verdict::NotGuaranteed
     };
-    theorems.push(TheoremResult {
-        id: "angular_sound",
-        title: match input.update {
-            AngleUpdate::ShortestArc => {
-                "sound angular condition (shortest-arc): a lift in a window < M/2 with sum 0"
-            }
-            AngleUpdate::Paper => "sound angular condition (paper update): all angular errors 0",
-        },
-        holds: sound,
-        required: true,
-        detail: detail.clone(),
-    });
-    if !sound {
-        reasons.push(match input.update {
-            AngleUpdate::ShortestArc => format!(
-                "angular errors {:?} (mod {m}) cannot be lifted into a window narrower than M/2 with sum 0{}",
-                z.angular,
-                if t1a { " (Theorem 1's angular condition holds but is not sufficient)" } else { "" }
-            ),
-            AngleUpdate::Paper => format!(
-                "angle_update = \"paper\" with angular errors {:?}: the paper's update does not keep Σ z_θ (mod M), so Theorem 1's angular condition is not sufficient (docs/model.md §2)",
-                z.angular
-            ),
-        });
+    theorem3.applies = verdict == Verdict::Guaranteed;
+    CheckReport {
+        verdict,
+        reasons,
+        theorems,
+        theorem3,
+        i_d_min,
+        i_d_max,
+        s0_interval: (lo, hi),
+        z_radial: z.radial,
+        z_angular: z.angular,
+        z_angular_lifted: lifted,
+        flight,
     }
+}
 
-    // Theorem 2: S_0.
-    let min_t = input
-        .targets
-        .iter()
-        .map(|c| i64::from(c.k))
-        .min()
-        .unwrap_or(0);
-    let max_t = input
-        .targets
-        .iter()
-        .map(|c| i64::from(c.k))
-        .max()
-        .unwrap_or(0);
-    let lo = i_d_min - min_t;
-    let hi = i_d_max - max_t;
-    let outside: Vec<usize> = z
-        .radial
-        .iter()
-        .enumerate()
-        .filter(|(_, zi)| !(lo < **zi && **zi < hi))
-        .map(|(i, _)| i + 1)
-        .collect();
-    let in_s0 = outside.is_empty();
-    theorems.push(TheoremResult {
-        id: "theorem2_s0",
-        title: "Theorem 2: initial state in S_0 (I(d_min) - min I(r*) < z_r,i < I(d_max) - max I(r*))",
-        holds: in_s0,
-        required: true,
-        detail: format!(
-            "z_r = {:?} must lie in the open interval ({lo}, {hi}){}",
-            z.radial,
-            if in_s0 { String::new() } else { format!("; followers {outside:?} do not") }
-        ),
-    });
-    // Remark 1.
-    let nonempty = hi - lo >= 2;
-    theorems.push(TheoremResult {
-        id: "remark1_nonempty",
-        title: "Remark 1: S_0 is not empty",
-        holds: nonempty,
-        required: true,
-        detail: if nonempty {
-            format!("integers {}..={} are allowed", lo + 1, hi - 1)
-        } else {
-            format!(
-                "S_0 IS EMPTY: no integer lies strictly between {lo} and {hi}; the quantizer (a = {}) is too coarse for d_min = {}, d_max = {} and these targets, so no initial state is known to be safe",
-                q.step_radius(),
-                input.d_min,
-                input.d_max
-            )
-        },
-    });
-    if !nonempty {
-        reasons.push(format!(
-            "S_0 is empty (Remark 1): no integer lies strictly between {lo} and {hi}; choose a smaller step radius or targets further from d_min and d_max"
-        ));
-    } else if !in_s0 {
-        reasons.push(format!(
-            "Theorem 2 fails: radial errors of followers {outside:?} lie outside S_0 = ({lo}, {hi})"
-        ));
-    }
-
-    // Ties of ω (information: the runtime's rule handles them, docs/model.md §1).
-    let max_d = radial_span.max(i64::from(m)).clamp(1, 1 << 16);
-    let tie = input.omega.first_tie(max_d);
-    theorems.push(TheoremResult {
-        id: "omega_ties",
-        title: "ω gives no ties (ω·d never a half-integer for a difference d this scenario can have)",
-        holds: tie.is_none(),
-        required: false,
-        detail: match tie {
-            None => format!(
-                "ω = {} · d is never a half-integer for d in 1..={max_d}",
-                input.omega
-            ),
-            Some(d) => format!(
-                "ω = {w} has ties: ω · {d} = {} is a half-integer (d in 1..={max_d} = max(I(d_max) - I(d_min), M)); every step is rounded from the agent's own cell, halves away from zero (round(±{}) = ±{}), which keeps Σ z; eq. 4 read as rounding the new position would differ there (docs/model.md §1)",
-                input.omega.get() * d as f64,
-                input.omega.get() * d as f64,
-                input.omega.round_times(d),
-                w = input.omega,
-            ),
-        },
-    });
-
-    // The flown motion, on the reachable box of the windows (docs/model.md §7).
+/// The flown motion, on the reachable box of the windows (docs/model.md §7): its checks are
+/// appended (required), or one undecided check when the angular offsets have no window.
+fn flown_motion(
+    input: &CheckInput<'_>,
+    spec: &FlightSpec<'_>,
+    z: &ZState,
+    (lifted, all_zero): (&Option<Vec<i64>>, bool),
+    theorems: &mut Vec<TheoremResult>,
+    reasons: &mut Vec<String>,
+) -> Option<FlownReport> {
+    let q = input.quantizer;
     let mut flight = None;
-    if let Some(spec) = &input.flight {
-        let angular = match (input.update, &lifted) {
-            (AngleUpdate::ShortestArc, Some(l)) => Some((
-                l.iter().copied().min().unwrap_or(0),
-                l.iter().copied().max().unwrap_or(0),
-            )),
-            (AngleUpdate::Paper, _) if all_zero => Some((0, 0)),
-            _ => None,
-        };
-        match angular {
+    let angular = match (input.update, lifted) {
+        (AngleUpdate::ShortestArc, Some(l)) => Some((
+            l.iter().copied().min().unwrap_or(0),
+            l.iter().copied().max().unwrap_or(0),
+        )),
+        (AngleUpdate::Paper, _) if all_zero => Some((0, 0)),
+        _ => None,
+    };
+    match angular {
             Some(angular) => {
                 let radial = (
                     z.radial.iter().copied().min().unwrap_or(0),
@@ -527,7 +360,7 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
                     },
                     spec,
                 );
-                let f = exact_motion(input, spec, &z, f);
+                let f = exact_motion(input, spec, z, f);
                 for c in &f.checks {
                     theorems.push(TheoremResult {
                         id: c.id,
@@ -550,27 +383,7 @@ pub fn check(input: &CheckInput<'_>) -> CheckReport {
                 detail: "not decided: without the sound angular condition the angular offsets have no window".to_string(),
             }),
         }
-    }
-
-    let verdict = if reasons.is_empty() {
-        Verdict::Guaranteed
-    } else {
-        Verdict::NotGuaranteed
-    };
-    theorem3.applies = verdict == Verdict::Guaranteed;
-    CheckReport {
-        verdict,
-        reasons,
-        theorems,
-        theorem3,
-        i_d_min,
-        i_d_max,
-        s0_interval: (lo, hi),
-        z_radial: z.radial,
-        z_angular: z.angular,
-        z_angular_lifted: lifted,
-        flight,
-    }
+    flight
 }
 
 /// Reachable states up to which `check` replaces a failed box bound by the exact exploration.
@@ -707,167 +520,4 @@ fn exact_motion(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn input<'a>(
-        q: LogPolarQuantizer,
-        update: AngleUpdate,
-        targets: &'a [Cell],
-        initial: &'a [Cell],
-    ) -> CheckInput<'a> {
-        CheckInput {
-            quantizer: q,
-            omega: Omega::new(0.6).expect("valid"),
-            update,
-            d_min: 2.0,
-            d_max: 20.0,
-            targets,
-            initial,
-            snap_displacements_m: &[],
-            flight: None,
-        }
-    }
-
-    #[test]
-    fn a_zero_sum_state_inside_s0_is_guaranteed() -> Result<(), crate::QuantizerError> {
-        let q = LogPolarQuantizer::new(1.25, 16)?;
-        let t = [Cell::new(7, 0); 3];
-        let i = [Cell::new(8, 1), Cell::new(6, 15), Cell::new(7, 0)];
-        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &i));
-        assert_eq!(r.verdict, Verdict::Guaranteed, "{:?}", r.reasons);
-        assert!(r.reasons.is_empty());
-        assert!(r.theorem3.applies);
-        // Δ = max(I(20) - I(2), 15) = max(13 - 3, 15) = 15.
-        assert_eq!(r.theorem3.delta, 15);
-        assert!((r.theorem3.bound_steps - 225.0 / 8.0 * (3.0 * 8.0 * 2.0) / 4.0).abs() < 1e-9);
-        Ok(())
-    }
-
-    #[test]
-    fn two_followers_get_the_exact_steps_not_the_transcribed_bound()
-    -> Result<(), Box<dyn std::error::Error>> {
-        let omega = Omega::new(0.6)?;
-        // z = (1, -1): d = 2, one step (round(1.2) = 1 each); B(2) = 4/8 · 2·3·1/4 = 0.75.
-        assert_eq!(two_follower_steps(omega, 2), Some(1));
-        assert!((theorem3_bound(2, 2) - 0.75).abs() < 1e-12);
-        // d = 6: round(3.6) = 4 each way, d = -2, then 0: two steps.
-        assert_eq!(two_follower_steps(omega, 6), Some(2));
-        let q = LogPolarQuantizer::new(1.25, 16)?;
-        let t = [Cell::new(7, 0); 2];
-        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &t));
-        let t3 = &r.theorem3;
-        assert!(t3.exact_two_followers);
-        // Every even difference within the spans reaches 0, the worst in 2 steps (checked by
-        // iterating eq. 5 on the pair).
-        for span in [t3.radial_span, t3.angular_span] {
-            for d in (0..=span).step_by(2) {
-                let (mut a, mut b) = (d / 2, -(d / 2));
-                let mut steps = 0;
-                while a != 0 || b != 0 {
-                    let step = omega.round_times(b - a);
-                    (a, b) = (a + step, b - step);
-                    steps += 1;
-                    assert!(steps < 100);
-                }
-                assert!(steps as f64 <= t3.proven_bound_steps, "d = {d}: {steps}");
-            }
-        }
-        Ok(())
-    }
-
-    #[test]
-    fn the_proven_theorem3_bound_is_the_sum_of_the_two_coordinates_bounds()
-    -> Result<(), crate::QuantizerError> {
-        let q = LogPolarQuantizer::new(1.25, 16)?;
-        let t = [Cell::new(7, 0); 3];
-        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &t));
-        let t3 = &r.theorem3;
-        // Δ_r = 10, Δ_θ = 15, N = 3: N(N²-1)(N-1)/4 = 12.
-        assert_eq!((t3.radial_span, t3.angular_span), (10, 15));
-        assert!((t3.radial_bound_steps - 100.0 / 8.0 * 12.0).abs() < 1e-9);
-        assert!((t3.angular_bound_steps - 225.0 / 8.0 * 12.0).abs() < 1e-9);
-        assert!((t3.proven_bound_steps - 325.0 / 8.0 * 12.0).abs() < 1e-9);
-        assert!(t3.proven_bound_steps > t3.bound_steps);
-        Ok(())
-    }
-
-    #[test]
-    fn an_omega_with_ties_is_mentioned_and_one_without_is_not()
-    -> Result<(), Box<dyn std::error::Error>> {
-        let q = LogPolarQuantizer::new(1.25, 16)?;
-        let t = [Cell::new(7, 0); 2];
-        let mut i = input(q, AngleUpdate::ShortestArc, &t, &t);
-        let r = check(&i);
-        assert!(
-            r.get("omega_ties").is_some_and(|t| t.holds),
-            "ω = 0.6 has no ties"
-        );
-        i.omega = Omega::new(0.625)?;
-        let r = check(&i);
-        let ties = r.get("omega_ties").ok_or("no omega_ties check")?;
-        assert!(!ties.holds && !ties.required);
-        assert!(ties.detail.contains("ω · 4 = 2.5"), "{}", ties.detail);
-        assert_eq!(
-            r.verdict,
-            Verdict::Guaranteed,
-            "ties do not change the verdict"
-        );
-        Ok(())
-    }
-
-    #[test]
-    fn the_angular_counterexample_is_not_guaranteed_though_the_papers_condition_holds()
-    -> Result<(), crate::QuantizerError> {
-        let q = LogPolarQuantizer::new(1.25, 8)?;
-        let t = [Cell::new(7, 0); 2];
-        let i = [Cell::new(7, 1), Cell::new(7, 7)];
-        let r = check(&input(q, AngleUpdate::Paper, &t, &i));
-        assert_eq!(r.verdict, Verdict::NotGuaranteed);
-        assert!(r.get("theorem1_angular_paper").is_some_and(|t| t.holds));
-        assert!(r.get("angular_sound").is_some_and(|t| !t.holds));
-        assert!(r.reasons.iter().any(|s| s.contains("paper")));
-        Ok(())
-    }
-
-    #[test]
-    fn a_coarse_quantizer_makes_s0_empty_and_says_so() -> Result<(), crate::QuantizerError> {
-        let q = LogPolarQuantizer::new(4.0, 8)?;
-        let t = [Cell::new(1, 0); 2];
-        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &t));
-        assert_eq!(r.verdict, Verdict::NotGuaranteed);
-        assert!(r.get("remark1_nonempty").is_some_and(|t| !t.holds));
-        assert!(r.reasons.iter().any(|s| s.contains("S_0 is empty")));
-        Ok(())
-    }
-
-    #[test]
-    fn every_failing_condition_is_a_reason() -> Result<(), crate::QuantizerError> {
-        let q = LogPolarQuantizer::new(1.25, 16)?;
-        let t = [Cell::new(7, 0); 2];
-        // z_r = (13, -19): radial sum -6; angular (4, 4) not liftable with sum 0; both
-        // followers beyond S_0 = (I(2) - 7, I(20) - 7) = (-4, 6). Exactly these three reasons,
-        // in the order the checks run, each naming its numbers.
-        let i = [Cell::new(20, 4), Cell::new(-12, 4)];
-        let r = check(&input(q, AngleUpdate::ShortestArc, &t, &i));
-        assert_eq!(r.verdict, Verdict::NotGuaranteed);
-        assert_eq!(r.reasons.len(), 3, "{:?}", r.reasons);
-        assert!(
-            r.reasons[0].starts_with("Theorem 1 radial condition fails: Σ z_r = -6 ≠ 0")
-                && r.reasons[0].contains("L = -3"),
-            "{:?}",
-            r.reasons
-        );
-        assert!(
-            r.reasons[1].starts_with("angular errors [4, 4] (mod 16) cannot be lifted"),
-            "{:?}",
-            r.reasons
-        );
-        assert!(
-            r.reasons[2].contains("followers [1, 2] lie outside S_0 = (-4, 6)"),
-            "{:?}",
-            r.reasons
-        );
-        Ok(())
-    }
-}
+mod tests;
