@@ -2,7 +2,7 @@
 //! exploration) fly on every transition.
 
 use super::vec_of;
-use crate::clearance::min_distance_linear;
+use crate::clearance::{MoverPath, clearance, min_distance_linear, zonotope_min_norm};
 use crate::motion::{PathKind, Vec2, norm};
 use crate::quantizer::{Cell, LogPolarQuantizer};
 use serde::Serialize;
@@ -40,7 +40,6 @@ pub fn state_motions(
     moves: &[(&[usize], &[Cell])],
     independent: bool,
 ) -> StateMotions {
-    use crate::clearance::{MoverPath, clearance, zonotope_min_norm};
     let n = cells.len();
     let off = |i: usize| offsets.get(i).copied().unwrap_or_else(Vec2::zeros);
     let mut start = vec![Vec2::zeros(); n + 1];
@@ -79,27 +78,7 @@ pub fn state_motions(
         // Non-consecutive drones: exactly for straight paths (positions linear in the common
         // phase), from the all-pairs minimum otherwise (never larger than theirs).
         match path {
-            PathKind::Straight => {
-                let mut shift = vec![Vec2::zeros(); n + 1];
-                let mut acc = Vec2::zeros();
-                let mut next = 0;
-                for (k, slot) in shift.iter_mut().enumerate() {
-                    while next < movers.len() && movers[next].agent <= k {
-                        acc += movers[next].to - movers[next].from;
-                        next += 1;
-                    }
-                    *slot = acc;
-                }
-                for b in 2..=n {
-                    for a in 0..b - 1 {
-                        let d = min_distance_linear(start[b] - start[a], shift[b] - shift[a]);
-                        if d < out.min_nonconsecutive {
-                            out.min_nonconsecutive = d;
-                            out.min_nonconsecutive_pair = (a, b);
-                        }
-                    }
-                }
-            }
+            PathKind::Straight => nonconsecutive_straight(&start, &movers, &mut out),
             PathKind::LogPolar => {
                 if c.min_any < out.min_nonconsecutive {
                     out.min_nonconsecutive = c.min_any;
@@ -114,8 +93,37 @@ pub fn state_motions(
     if !independent || singles.len() < 2 {
         return out;
     }
-    // Every set of two or more disjoint pairs, each at its own phase.
-    singles.sort_by_key(|s| s.0);
+    overlapping(path, &start, &mut singles, &mut out);
+    out
+}
+
+/// The exact smallest distance of two non-consecutive drones over one motion of `movers`
+/// flown along straight paths at a common phase, from the drones' `start` positions.
+fn nonconsecutive_straight(start: &[Vec2], movers: &[MoverPath], out: &mut StateMotions) {
+    let n = start.len() - 1;
+    let mut shift = vec![Vec2::zeros(); n + 1];
+    let mut acc = Vec2::zeros();
+    let mut next = 0;
+    for (k, slot) in shift.iter_mut().enumerate() {
+        while next < movers.len() && movers[next].agent <= k {
+            acc += movers[next].to - movers[next].from;
+            next += 1;
+        }
+        *slot = acc;
+    }
+    for b in 2..=n {
+        for a in 0..b - 1 {
+            let d = min_distance_linear(start[b] - start[a], shift[b] - shift[a]);
+            if d < out.min_nonconsecutive {
+                out.min_nonconsecutive = d;
+                out.min_nonconsecutive_pair = (a, b);
+            }
+        }
+    }
+}
+
+/// Every set of two or more disjoint pairs of `singles` (sorted by pair), as indices into it.
+fn disjoint_sets(singles: &[(usize, Vec<MoverPath>)]) -> Vec<Vec<usize>> {
     let mut combos: Vec<Vec<usize>> = Vec::new();
     fn extend(
         from: usize,
@@ -135,7 +143,21 @@ pub fn state_motions(
             cur.pop();
         }
     }
-    extend(0, &singles, &mut Vec::new(), &mut combos);
+    extend(0, singles, &mut Vec::new(), &mut combos);
+    combos
+}
+
+/// Every set of two or more disjoint pairs of the single-pair moves, each at its own phase
+/// (`async`): the smallest distance of any two drones `a`, `b >= a + 2` over them.
+fn overlapping(
+    path: PathKind,
+    start: &[Vec2],
+    singles: &mut [(usize, Vec<MoverPath>)],
+    out: &mut StateMotions,
+) {
+    let n = start.len() - 1;
+    singles.sort_by_key(|s| s.0);
+    let combos = disjoint_sets(singles);
     for combo in combos {
         for a in 0..n.saturating_sub(1) {
             for b in a + 2..=n {
@@ -151,36 +173,7 @@ pub fn state_motions(
                             .collect()
                     })
                     .collect();
-                let d = match path {
-                    PathKind::Straight => {
-                        let gens: Vec<Vec2> = parts
-                            .iter()
-                            .map(|ms| {
-                                ms.iter()
-                                    .fold(Vec2::zeros(), |acc, m| acc + (m.to - m.from))
-                            })
-                            .collect();
-                        zonotope_min_norm(c0, &gens)
-                    }
-                    PathKind::LogPolar => {
-                        let grid = 9usize;
-                        let k = parts.len();
-                        let mut best = f64::INFINITY;
-                        for idx in 0..grid.pow(k as u32) {
-                            let mut rest = idx;
-                            let mut p = c0;
-                            for ms in &parts {
-                                let s = (rest % grid) as f64 / (grid - 1) as f64;
-                                rest /= grid;
-                                for m in ms {
-                                    p += m.displacement(s);
-                                }
-                            }
-                            best = best.min(norm(p));
-                        }
-                        best
-                    }
-                };
+                let d = phased_distance(path, c0, &parts);
                 if d < out.min_any {
                     out.min_any = d;
                     out.min_any_pair = (a, b);
@@ -192,5 +185,39 @@ pub fn state_motions(
             }
         }
     }
-    out
+}
+
+/// The smallest norm of `c0` plus the `parts` (each one motion's movers) flown at independent
+/// phases: exactly for straight paths (a zonotope), on a grid of 9 phases per motion otherwise.
+fn phased_distance(path: PathKind, c0: Vec2, parts: &[Vec<&MoverPath>]) -> f64 {
+    match path {
+        PathKind::Straight => {
+            let gens: Vec<Vec2> = parts
+                .iter()
+                .map(|ms| {
+                    ms.iter()
+                        .fold(Vec2::zeros(), |acc, m| acc + (m.to - m.from))
+                })
+                .collect();
+            zonotope_min_norm(c0, &gens)
+        }
+        PathKind::LogPolar => {
+            let grid = 9usize;
+            let k = parts.len();
+            let mut best = f64::INFINITY;
+            for idx in 0..grid.pow(k as u32) {
+                let mut rest = idx;
+                let mut p = c0;
+                for ms in parts {
+                    let s = (rest % grid) as f64 / (grid - 1) as f64;
+                    rest /= grid;
+                    for m in ms {
+                        p += m.displacement(s);
+                    }
+                }
+                best = best.min(norm(p));
+            }
+            best
+        }
+    }
 }
