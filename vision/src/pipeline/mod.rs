@@ -19,10 +19,11 @@
 //!
 //! Module layers, each using only those before it: `options` (what the caller chooses),
 //! `error`, `score` (ORB-SLAM's model scores), `plane` (the ground plane fitted to
-//! triangulated points), `geometry` (the two-view models and their decompositions), and this
-//! module (the [`Pipeline`] itself). `wire`, the wire encoding of [`Features`] (what a
-//! predecessor on another host sends instead of its frame), is this module's child: it reads and
-//! builds the private fields of `Features`.
+//! triangulated points), `geometry` (the two-view models and their decompositions), `solve`
+//! (choosing, solving and checking a model for the [`Pipeline`]: a child that implements some
+//! of its methods), and this module (the [`Pipeline`] itself). `wire`, the wire encoding of
+//! [`Features`] (what a predecessor on another host sends instead of its frame), is this
+//! module's child: it reads and builds the private fields of `Features`.
 
 mod attitude;
 mod error;
@@ -30,11 +31,12 @@ mod geometry;
 mod options;
 mod plane;
 mod score;
+mod solve;
 pub mod wire;
 
 use std::fmt;
 
-use nalgebra::{Matrix3, Rotation2, Vector2};
+use nalgebra::Matrix3;
 use opencv::core::{self, DMatch, Mat, Point2f, Ptr, Vector};
 use opencv::features2d::{self, AKAZE, BFMatcher, FlannBasedMatcher, ORB, SIFT};
 use opencv::flann;
@@ -51,8 +53,7 @@ pub use options::{
 };
 
 use error::cv;
-use geometry::{fit_essential, fit_homography, rotation_z, solve_essential, solve_homography};
-use score::{fundamental_from_essential, score_fundamental, score_homography};
+use solve::Points;
 pub use wire::DecodeError;
 
 use crate::camera::Camera;
@@ -135,21 +136,6 @@ impl fmt::Debug for Pipeline {
             .field("options", &self.options)
             .finish()
     }
-}
-
-/// The fits `Auto` made to choose (`None` for a model fitted only when it is solved).
-struct Fits {
-    homography: Option<Option<geometry::Fit>>,
-    essential: Option<Option<geometry::Fit>>,
-}
-
-/// The matched points, as OpenCV vectors and as slices.
-#[derive(Clone, Copy)]
-struct Points<'a> {
-    v1: &'a Vector<Point2f>,
-    v2: &'a Vector<Point2f>,
-    p1: &'a [Point2f],
-    p2: &'a [Point2f],
 }
 
 /// The features of one frame: keypoints, descriptors and, when detected here, the grey levels
@@ -515,38 +501,6 @@ impl Pipeline {
         let kk = Matrix3::from_row_slice(camera.intrinsics().as_flattened());
         let v1: Vector<Point2f> = p1.iter().copied().collect();
         let v2: Vector<Point2f> = p2.iter().copied().collect();
-
-        // `Auto` fits both models to choose; the chosen fit is then used as it is (OpenCV's
-        // RANSAC is seeded per call, so fitting again would give the same model).
-        let (model, score_ratio, fitted_h, fitted_e) = match self.options.model {
-            ModelChoice::Homography => (Model::Homography, None, None, None),
-            ModelChoice::Essential => (Model::Essential, None, None, None),
-            ModelChoice::Auto => {
-                let h = fit_homography(&v1, &v2, self.options.homography_ransac_px)?;
-                let e = fit_essential(&v1, &v2, &k, self.options.essential_ransac_px)?;
-                let s_h = h
-                    .as_ref()
-                    .map_or(0.0, |h| score_homography(&h.matrix, &p1, &p2));
-                let s_f = e.as_ref().map_or(0.0, |e| {
-                    score_fundamental(&fundamental_from_essential(&e.matrix, &kk), &p1, &p2)
-                });
-                let ratio = if s_h + s_f > 0.0 {
-                    s_h / (s_h + s_f)
-                } else {
-                    0.5
-                };
-                let model = if ratio > self.options.homography_score_threshold {
-                    Model::Homography
-                } else {
-                    Model::Essential
-                };
-                (model, Some(ratio), Some(h), Some(e))
-            }
-        };
-        let fits = Fits {
-            homography: fitted_h,
-            essential: fitted_e,
-        };
         let points = Points {
             v1: &v1,
             v2: &v2,
@@ -554,31 +508,9 @@ impl Pipeline {
             p2: &p2,
         };
         let camera_k = (&k, kk);
-        // `Auto`: the model the score ratio chose first; when its solution fails one of its own
-        // checks (too few inliers, degenerate geometry, a rotation contradicting the headings),
-        // the other model, already fitted, is solved before giving up.
-        let first = self.solve_model(model, &fits, points, camera_k, altitude, headings);
-        let (model, (solved, dx, dy), rejected) = match first {
-            Ok(accepted) => (model, accepted, None),
-            Err(e) => match (self.options.model, Rejected::of(&e)) {
-                (ModelChoice::Auto, Some(first)) => {
-                    let other = model.other();
-                    match self.solve_model(other, &fits, points, camera_k, altitude, headings) {
-                        Ok(accepted) => {
-                            tracing::debug!(first = %first, used = %other, "model fell back");
-                            (other, accepted, Some(first))
-                        }
-                        Err(e2) => {
-                            return Err(match Rejected::of(&e2) {
-                                Some(second) => EstimateError::BothModelsRejected { first, second },
-                                None => e2,
-                            });
-                        }
-                    }
-                }
-                _ => return Err(e),
-            },
-        };
+        let (model, score_ratio, fits) = self.choose_model(points, camera_k)?;
+        let (model, (solved, dx, dy), rejected) =
+            self.solve_chosen(model, &fits, points, camera_k, altitude, headings)?;
         let r = dx.hypot(dy);
         let inlier_pairs: Vec<[f32; 4]> = p1
             .iter()
@@ -608,123 +540,6 @@ impl Pipeline {
                 inlier_pairs,
             },
         })
-    }
-
-    /// Solves one model from its fit (fitted here unless `Auto` fitted it already) and applies
-    /// its checks: enough inliers, a physical decomposition, a rotation agreeing with the
-    /// headings, a finite non-zero translation. Returns the solution and `(dx, dy)` in world
-    /// axes.
-    fn solve_model(
-        &self,
-        model: Model,
-        fits: &Fits,
-        pts: Points<'_>,
-        (k, kk): (&Mat, Matrix3<f64>),
-        altitude: f64,
-        headings: Headings,
-    ) -> Result<(geometry::Solved, f64, f64), EstimateError> {
-        let expected_yaw = wrap_pi(headings.cur_rad - headings.pred_rad);
-        let known = self
-            .options
-            .known_rotation
-            .then(|| (rotation_z(expected_yaw), kk));
-        let no_model = EstimateError::Degenerate {
-            model,
-            reason: Degeneracy::NoModel,
-        };
-        let solved = match model {
-            Model::Homography => {
-                let fitted;
-                let h = match &fits.homography {
-                    Some(h) => h.as_ref(),
-                    None => {
-                        fitted = fit_homography(pts.v1, pts.v2, self.options.homography_ransac_px)?;
-                        fitted.as_ref()
-                    }
-                }
-                .ok_or(no_model)?;
-                self.check_inliers(
-                    model,
-                    h.inliers.iter().filter(|&&b| b).count(),
-                    pts.p1.len(),
-                )?;
-                solve_homography(h, (pts.p1, pts.p2), k, altitude, expected_yaw, known)?
-            }
-            Model::Essential => {
-                let fitted;
-                let e = match &fits.essential {
-                    Some(e) => e.as_ref(),
-                    None => {
-                        fitted =
-                            fit_essential(pts.v1, pts.v2, k, self.options.essential_ransac_px)?;
-                        fitted.as_ref()
-                    }
-                }
-                .ok_or(no_model)?;
-                self.check_inliers(
-                    model,
-                    e.inliers.iter().filter(|&&b| b).count(),
-                    pts.p1.len(),
-                )?;
-                solve_essential(
-                    e,
-                    pts.v1,
-                    pts.v2,
-                    (pts.p1, pts.p2),
-                    k,
-                    altitude,
-                    self.options.min_inliers,
-                    known,
-                )?
-            }
-        };
-        let yaw_err = wrap_pi(solved.yaw - expected_yaw).abs();
-        if yaw_err > self.options.max_rotation_error_rad {
-            return Err(EstimateError::Degenerate {
-                model,
-                reason: Degeneracy::RotationDisagrees {
-                    estimated_rad: solved.yaw,
-                    expected_rad: expected_yaw,
-                },
-            });
-        }
-        // Camera-1 frame: x right, y back, z down. Body: forward = -y, right = x, so the body
-        // offset is (forward, left) = (-y, -x), and the predecessor's heading turns it into
-        // world axes.
-        let body = Vector2::new(-solved.centre.y, -solved.centre.x);
-        let world = Rotation2::new(headings.pred_rad) * body;
-        let (dx, dy) = (world.x, world.y);
-        if !(dx.is_finite() && dy.is_finite() && solved.centre.z.is_finite()) {
-            return Err(EstimateError::Degenerate {
-                model,
-                reason: Degeneracy::NotFinite,
-            });
-        }
-        if dx.hypot(dy) < 1e-6 {
-            return Err(EstimateError::Degenerate {
-                model,
-                reason: Degeneracy::NoTranslation,
-            });
-        }
-        Ok((solved, dx, dy))
-    }
-
-    fn check_inliers(
-        &self,
-        model: Model,
-        found: usize,
-        matches: usize,
-    ) -> Result<(), EstimateError> {
-        let needed = self.options.min_inliers.max(5);
-        if found < needed {
-            return Err(EstimateError::TooFewInliers {
-                model,
-                found,
-                matches,
-                needed,
-            });
-        }
-        Ok(())
     }
 }
 
