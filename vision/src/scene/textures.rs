@@ -122,6 +122,25 @@ const BLOCK: f64 = 46.0;
 const ROAD_HALF: f64 = 3.5;
 const WALK: f64 = 1.6;
 
+/// A ground point of the neighborhood, in world and block coordinates.
+#[derive(Clone, Copy)]
+struct Spot {
+    seed: u64,
+    x: f64,
+    y: f64,
+    /// The block's indices (floored `x / BLOCK`, `y / BLOCK`).
+    bx: f64,
+    by: f64,
+    /// The position inside the block, `0..BLOCK`.
+    lx: f64,
+    ly: f64,
+    /// Distances to the nearest road centre lines (roads run along the block edges).
+    dxr: f64,
+    dyr: f64,
+    /// Fine grain noise at the point.
+    grain: f64,
+}
+
 pub(super) fn neighborhood_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
     let (bx, by) = ((x / BLOCK).floor(), (y / BLOCK).floor());
     let (lx, ly) = (x - bx * BLOCK, y - by * BLOCK);
@@ -129,39 +148,20 @@ pub(super) fn neighborhood_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
     let dxr = lx.min(BLOCK - lx);
     let dyr = ly.min(BLOCK - ly);
     let grain = value(seed ^ 0xA5, x * 9.0, y * 9.0);
+    let p = Spot {
+        seed,
+        x,
+        y,
+        bx,
+        by,
+        lx,
+        ly,
+        dxr,
+        dyr,
+        grain,
+    };
     if dxr < ROAD_HALF || dyr < ROAD_HALF {
-        let mut c = 78.0 + 22.0 * grain + 10.0 * value(seed ^ 0xA6, x * 0.7, y * 0.7);
-        // Dashed centre lines, not inside crossings.
-        let on_x_road = dxr < ROAD_HALF && dyr >= ROAD_HALF + WALK;
-        let on_y_road = dyr < ROAD_HALF && dxr >= ROAD_HALF + WALK;
-        if (on_x_road && dxr < 0.08 && (y.rem_euclid(6.0)) < 3.0)
-            || (on_y_road && dyr < 0.08 && (x.rem_euclid(6.0)) < 3.0)
-        {
-            return [215.0, 190.0, 70.0];
-        }
-        // Crosswalk stripes at the crossings' edges.
-        let near_crossing_x = (ROAD_HALF..ROAD_HALF + 1.2).contains(&dyr) && dxr < ROAD_HALF - 0.3;
-        let near_crossing_y = (ROAD_HALF..ROAD_HALF + 1.2).contains(&dxr) && dyr < ROAD_HALF - 0.3;
-        if (near_crossing_x && (lx.rem_euclid(0.8)) < 0.4)
-            || (near_crossing_y && (ly.rem_euclid(0.8)) < 0.4)
-        {
-            c = 220.0;
-        }
-        // Manholes.
-        let h = hash2(
-            seed ^ 0x3A11,
-            (x / 11.0).floor() as i64,
-            (y / 11.0).floor() as i64,
-        );
-        let (mx, my) = (
-            (x / 11.0).floor() * 11.0 + 1.0 + 9.0 * unit(h),
-            (y / 11.0).floor() * 11.0 + 1.0 + 9.0 * unit(mix(h)),
-        );
-        let dm = (x - mx).hypot(y - my);
-        if dm < 0.35 {
-            c = if dm > 0.28 { 45.0 } else { 60.0 + 20.0 * grain };
-        }
-        return [c, c, c * 1.02];
+        return road_rgb(&p);
     }
     if dxr < ROAD_HALF + WALK || dyr < ROAD_HALF + WALK {
         // Sidewalk with slab joints.
@@ -169,6 +169,69 @@ pub(super) fn neighborhood_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
         let c = if joint { 120.0 } else { 168.0 + 18.0 * grain };
         return [c, c * 0.98, c * 0.94];
     }
+    lot_rgb(&p)
+}
+
+/// A road: asphalt, dashed centre lines, crosswalk stripes and manholes.
+fn road_rgb(p: &Spot) -> [f64; 3] {
+    let Spot {
+        seed,
+        x,
+        y,
+        lx,
+        ly,
+        dxr,
+        dyr,
+        grain,
+        ..
+    } = *p;
+    let mut c = 78.0 + 22.0 * grain + 10.0 * value(seed ^ 0xA6, x * 0.7, y * 0.7);
+    // Dashed centre lines, not inside crossings.
+    let on_x_road = dxr < ROAD_HALF && dyr >= ROAD_HALF + WALK;
+    let on_y_road = dyr < ROAD_HALF && dxr >= ROAD_HALF + WALK;
+    if (on_x_road && dxr < 0.08 && (y.rem_euclid(6.0)) < 3.0)
+        || (on_y_road && dyr < 0.08 && (x.rem_euclid(6.0)) < 3.0)
+    {
+        return [215.0, 190.0, 70.0];
+    }
+    // Crosswalk stripes at the crossings' edges.
+    let near_crossing_x = (ROAD_HALF..ROAD_HALF + 1.2).contains(&dyr) && dxr < ROAD_HALF - 0.3;
+    let near_crossing_y = (ROAD_HALF..ROAD_HALF + 1.2).contains(&dxr) && dyr < ROAD_HALF - 0.3;
+    if (near_crossing_x && (lx.rem_euclid(0.8)) < 0.4)
+        || (near_crossing_y && (ly.rem_euclid(0.8)) < 0.4)
+    {
+        c = 220.0;
+    }
+    // Manholes.
+    let h = hash2(
+        seed ^ 0x3A11,
+        (x / 11.0).floor() as i64,
+        (y / 11.0).floor() as i64,
+    );
+    let (mx, my) = (
+        (x / 11.0).floor() * 11.0 + 1.0 + 9.0 * unit(h),
+        (y / 11.0).floor() * 11.0 + 1.0 + 9.0 * unit(mix(h)),
+    );
+    let dm = (x - mx).hypot(y - my);
+    if dm < 0.35 {
+        c = if dm > 0.28 { 45.0 } else { 60.0 + 20.0 * grain };
+    }
+    [c, c, c * 1.02]
+}
+
+/// Inside the block, on one of its 2x2 lots: trees, the house, the driveway and the lawn.
+fn lot_rgb(p: &Spot) -> [f64; 3] {
+    let Spot {
+        seed,
+        x,
+        y,
+        bx,
+        by,
+        lx,
+        ly,
+        grain,
+        ..
+    } = *p;
     // Inside the block: 2x2 lots.
     let inner = BLOCK / 2.0;
     let (lot_x, lot_y) = ((lx / inner).floor(), (ly / inner).floor());
@@ -178,6 +241,44 @@ pub(super) fn neighborhood_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
         (by as i64) * 2 + lot_y as i64,
     );
     let (ox, oy) = (lx - lot_x * inner, ly - lot_y * inner); // 0..inner within the lot
+    if let Some(c) = tree_rgb(p, lot_id, lot_x, (ox, oy)) {
+        return c;
+    }
+    // The house.
+    let hw = 8.0 + 5.0 * unit(mix(lot_id ^ 1));
+    let hd = 7.0 + 4.0 * unit(mix(lot_id ^ 2));
+    let hcx = inner / 2.0 + 2.0 * (unit(mix(lot_id ^ 3)) - 0.5);
+    let hcy = inner / 2.0 + 2.0 * (unit(mix(lot_id ^ 4)) - 0.5);
+    let (rx, ry) = (ox - hcx, oy - hcy);
+    if rx.abs() < hw / 2.0 && ry.abs() < hd / 2.0 {
+        return roof_rgb(lot_id, grain, (hw, hd), (rx, ry));
+    }
+    // Driveway from the house to the nearest road side (towards the block edge in y).
+    let toward_low_y = lot_y == 0.0;
+    let dw_x = hcx + hw / 2.0 - 2.0;
+    let in_driveway = (ox - dw_x).abs() < 1.5 && if toward_low_y { oy < hcy } else { oy > hcy };
+    if in_driveway {
+        let c = 150.0 + 20.0 * grain;
+        return [c, c * 0.97, c * 0.93];
+    }
+    // Lawn: mown grass with patches and stripes.
+    let patch = fbm(seed ^ 0x6A55, x, y, 4.0, 3, 0.5);
+    let stripe = if ((ox / 1.2).floor() as i64) % 2 == 0 {
+        1.06
+    } else {
+        0.95
+    };
+    let fine = value(seed ^ 0x6A56, x * 12.0, y * 12.0);
+    let k = (0.7 + 0.6 * patch) * stripe * (0.85 + 0.3 * fine);
+    let dry = smoothstep(0.6, 0.8, fbm(seed ^ 0xD7, x, y, 9.0, 2, 0.5));
+    scale3(lerp3([80.0, 140.0, 55.0], [140.0, 140.0, 70.0], dry), k)
+}
+
+/// The lot's trees (drawn over everything on the lot), at `(ox, oy)` within the lot; `None`
+/// off every canopy.
+fn tree_rgb(p: &Spot, lot_id: u64, lot_x: f64, (ox, oy): (f64, f64)) -> Option<[f64; 3]> {
+    let Spot { x, y, .. } = *p;
+    let inner = BLOCK / 2.0;
     // Trees (drawn over everything on the lot).
     let tree_count = 2 + (lot_id % 5) as usize;
     for t in 0..tree_count {
@@ -209,74 +310,53 @@ pub(super) fn neighborhood_rgb(seed: u64, x: f64, y: f64) -> [f64; 3] {
             } else {
                 [70.0, 110.0, 48.0]
             };
-            return scale3(base, k);
+            return Some(scale3(base, k));
         }
     }
-    // The house.
-    let hw = 8.0 + 5.0 * unit(mix(lot_id ^ 1));
-    let hd = 7.0 + 4.0 * unit(mix(lot_id ^ 2));
-    let hcx = inner / 2.0 + 2.0 * (unit(mix(lot_id ^ 3)) - 0.5);
-    let hcy = inner / 2.0 + 2.0 * (unit(mix(lot_id ^ 4)) - 0.5);
-    let (rx, ry) = (ox - hcx, oy - hcy);
-    if rx.abs() < hw / 2.0 && ry.abs() < hd / 2.0 {
-        let palette = [
-            [150.0, 70.0, 50.0],
-            [85.0, 85.0, 92.0],
-            [120.0, 90.0, 60.0],
-            [70.0, 90.0, 110.0],
-            [160.0, 150.0, 140.0],
-            [95.0, 110.0, 80.0],
-        ];
-        let roof = palette[(mix(lot_id ^ 5) % palette.len() as u64) as usize];
-        // Pitched roof: the ridge runs along the longer side; the two halves are lit differently.
-        let (along, across, half) = if hw >= hd {
-            (rx, ry, hd / 2.0)
-        } else {
-            (ry, rx, hw / 2.0)
-        };
-        let _ = along;
-        let side = if across > 0.0 { 1.0 } else { -1.0 };
-        let sun_side = if hw >= hd { -SUN[1] } else { -SUN[0] };
-        let lit = if side * sun_side > 0.0 { 0.75 } else { 1.15 };
-        let shingle = if (across.abs() * 4.0).fract() < 0.12 {
-            0.85
-        } else {
-            1.0
-        };
-        let edge = if half - across.abs() < 0.25 || across.abs() < 0.08 {
-            0.7
-        } else {
-            1.0
-        };
-        // A chimney or skylight.
-        let (chx, chy) = (
-            hw * (unit(mix(lot_id ^ 6)) - 0.5) * 0.6,
-            hd * (unit(mix(lot_id ^ 7)) - 0.5) * 0.6,
-        );
-        if (rx - chx).abs() < 0.45 && (ry - chy).abs() < 0.45 {
-            return [60.0, 55.0, 52.0];
-        }
-        return scale3(roof, lit * shingle * edge * (0.9 + 0.2 * grain));
-    }
-    // Driveway from the house to the nearest road side (towards the block edge in y).
-    let toward_low_y = lot_y == 0.0;
-    let dw_x = hcx + hw / 2.0 - 2.0;
-    let in_driveway = (ox - dw_x).abs() < 1.5 && if toward_low_y { oy < hcy } else { oy > hcy };
-    if in_driveway {
-        let c = 150.0 + 20.0 * grain;
-        return [c, c * 0.97, c * 0.93];
-    }
-    // Lawn: mown grass with patches and stripes.
-    let patch = fbm(seed ^ 0x6A55, x, y, 4.0, 3, 0.5);
-    let stripe = if ((ox / 1.2).floor() as i64) % 2 == 0 {
-        1.06
+    None
+}
+
+/// The house's pitched roof, with a chimney or skylight, at `(rx, ry)` from the centre of a
+/// house `hw` × `hd`.
+fn roof_rgb(lot_id: u64, grain: f64, (hw, hd): (f64, f64), (rx, ry): (f64, f64)) -> [f64; 3] {
+    let palette = [
+        [150.0, 70.0, 50.0],
+        [85.0, 85.0, 92.0],
+        [120.0, 90.0, 60.0],
+        [70.0, 90.0, 110.0],
+        [160.0, 150.0, 140.0],
+        [95.0, 110.0, 80.0],
+    ];
+    let roof = palette[(mix(lot_id ^ 5) % palette.len() as u64) as usize];
+    // Pitched roof: the ridge runs along the longer side; the two halves are lit differently.
+    let (along, across, half) = if hw >= hd {
+        (rx, ry, hd / 2.0)
     } else {
-        0.95
+        (ry, rx, hw / 2.0)
     };
-    let fine = value(seed ^ 0x6A56, x * 12.0, y * 12.0);
-    let k = (0.7 + 0.6 * patch) * stripe * (0.85 + 0.3 * fine);
-    let dry = smoothstep(0.6, 0.8, fbm(seed ^ 0xD7, x, y, 9.0, 2, 0.5));
-    scale3(lerp3([80.0, 140.0, 55.0], [140.0, 140.0, 70.0], dry), k)
+    let _ = along;
+    let side = if across > 0.0 { 1.0 } else { -1.0 };
+    let sun_side = if hw >= hd { -SUN[1] } else { -SUN[0] };
+    let lit = if side * sun_side > 0.0 { 0.75 } else { 1.15 };
+    let shingle = if (across.abs() * 4.0).fract() < 0.12 {
+        0.85
+    } else {
+        1.0
+    };
+    let edge = if half - across.abs() < 0.25 || across.abs() < 0.08 {
+        0.7
+    } else {
+        1.0
+    };
+    // A chimney or skylight.
+    let (chx, chy) = (
+        hw * (unit(mix(lot_id ^ 6)) - 0.5) * 0.6,
+        hd * (unit(mix(lot_id ^ 7)) - 0.5) * 0.6,
+    );
+    if (rx - chx).abs() < 0.45 && (ry - chy).abs() < 0.45 {
+        return [60.0, 55.0, 52.0];
+    }
+    scale3(roof, lit * shingle * edge * (0.9 + 0.2 * grain))
 }
 
 // ---------------------------------------------------------------------------------------------
