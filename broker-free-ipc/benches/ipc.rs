@@ -223,25 +223,69 @@ fn human(size: usize) -> String {
     }
 }
 
-fn main() {
-    // `cargo bench` passes `--bench`; anything else (e.g. a filter) is ignored.
-    let dir = tempfile::tempdir().expect("temp dir");
-    let configs: [(&str, Wait); 5] = [
-        ("wrapper", Wait::Event),
-        ("raw", Wait::Event),
-        ("wrapper", Wait::Busy),
-        ("raw", Wait::Busy),
-        ("uds", Wait::Event),
-    ];
-    println!("machine: {}", machine());
-    println!("repetitions per configuration: {REPS} (interleaved); table = median over them");
-    println!("load average (1 min) at start: {}\n", load());
+/// Every repetition's measurements, keyed by (payload size, configuration index).
+struct Measured {
+    /// Latency (median, p99) in µs per repetition; configurations as in [`CONFIGS`].
+    lat: std::collections::HashMap<(usize, usize), Vec<(f64, f64)>>,
+    /// Throughput (messages per second, dropped) per repetition; configurations as in
+    /// [`THROUGHPUT`].
+    thr: std::collections::HashMap<(usize, usize), Vec<(f64, u64)>>,
+}
+
+/// The latency configurations: transport and wait.
+const CONFIGS: [(&str, Wait); 5] = [
+    ("wrapper", Wait::Event),
+    ("raw", Wait::Event),
+    ("wrapper", Wait::Busy),
+    ("raw", Wait::Busy),
+    ("uds", Wait::Event),
+];
+
+/// The throughput configurations: transport.
+const THROUGHPUT: [&str; 3] = ["wrapper", "raw", "uds"];
+
+impl Measured {
+    /// The latency row: medians over the repetitions.
+    fn row(&self, size: usize, ci: usize) -> Row {
+        let v = &self.lat[&(size, ci)];
+        let mut m: Vec<f64> = v.iter().map(|x| x.0).collect();
+        let mut p: Vec<f64> = v.iter().map(|x| x.1).collect();
+        Row {
+            median_us: median(&mut m),
+            p99_us: median(&mut p),
+            ..Row::default()
+        }
+    }
+
+    /// The throughput row: the median rate, the drops summed.
+    fn trow(&self, size: usize, ci: usize) -> Row {
+        let v = &self.thr[&(size, ci)];
+        let mut r: Vec<f64> = v.iter().map(|x| x.0).collect();
+        let msgs = median(&mut r);
+        Row {
+            msgs_per_s: msgs,
+            mb_per_s: msgs * size as f64 / 1e6,
+            dropped: v.iter().map(|x| x.1).sum(),
+            ..Row::default()
+        }
+    }
+
+    /// Ratios paired per repetition (both measured back to back), then the median.
+    fn paired(&self, size: usize, a: usize, b: usize) -> f64 {
+        let (va, vb) = (&self.lat[&(size, a)], &self.lat[&(size, b)]);
+        let mut r: Vec<f64> = va.iter().zip(vb).map(|(x, y)| x.0 / y.0).collect();
+        median(&mut r)
+    }
+}
+
+/// Every configuration and size, [`REPS`] times, interleaved.
+fn measure(dir: &std::path::Path) -> Measured {
     let mut lat: std::collections::HashMap<(usize, usize), Vec<(f64, f64)>> = Default::default();
     let mut thr: std::collections::HashMap<(usize, usize), Vec<(f64, u64)>> = Default::default();
     for rep in 0..REPS {
         for &size in &SIZES {
-            for (ci, (t, w)) in configs.iter().enumerate() {
-                let l = latency(t, size, *w, dir.path());
+            for (ci, (t, w)) in CONFIGS.iter().enumerate() {
+                let l = latency(t, size, *w, dir);
                 eprintln!(
                     "rep {rep} {t:>7} {w:?} {:>9}: median {:.1} us p99 {:.1} us",
                     human(size),
@@ -250,8 +294,8 @@ fn main() {
                 );
                 lat.entry((size, ci)).or_default().push(l);
             }
-            for (ci, t) in ["wrapper", "raw", "uds"].iter().enumerate() {
-                let r = throughput(t, size, dir.path());
+            for (ci, t) in THROUGHPUT.iter().enumerate() {
+                let r = throughput(t, size, dir);
                 eprintln!(
                     "rep {rep} {t:>7} throughput {:>9}: {:.0} msg/s dropped {}",
                     human(size),
@@ -262,27 +306,11 @@ fn main() {
             }
         }
     }
-    let row = |size: usize, ci: usize| -> Row {
-        let v = &lat[&(size, ci)];
-        let mut m: Vec<f64> = v.iter().map(|x| x.0).collect();
-        let mut p: Vec<f64> = v.iter().map(|x| x.1).collect();
-        Row {
-            median_us: median(&mut m),
-            p99_us: median(&mut p),
-            ..Row::default()
-        }
-    };
-    let trow = |size: usize, ci: usize| -> Row {
-        let v = &thr[&(size, ci)];
-        let mut r: Vec<f64> = v.iter().map(|x| x.0).collect();
-        let msgs = median(&mut r);
-        Row {
-            msgs_per_s: msgs,
-            mb_per_s: msgs * size as f64 / 1e6,
-            dropped: v.iter().map(|x| x.1).sum(),
-            ..Row::default()
-        }
-    };
+    Measured { lat, thr }
+}
+
+/// The latency table.
+fn print_latency(m: &Measured) {
     println!("### One-way latency (µs), median / p99");
     println!();
     println!(
@@ -290,7 +318,7 @@ fn main() {
     );
     println!("|---|---|---|---|---|---|---|---|");
     for &size in &SIZES {
-        let r: Vec<Row> = (0..5).map(|ci| row(size, ci)).collect();
+        let r: Vec<Row> = (0..5).map(|ci| m.row(size, ci)).collect();
         println!(
             "| {} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.2}x, {:.2}x | {:.1}x, {:.1}x |",
             human(size),
@@ -310,6 +338,10 @@ fn main() {
             r[4].median_us / r[2].median_us,
         );
     }
+}
+
+/// The throughput table.
+fn print_throughput(m: &Measured) {
     println!();
     println!(
         "### Throughput (sender as fast as it can, receiver woken by events; payloads delivered per second)"
@@ -320,7 +352,7 @@ fn main() {
     );
     println!("|---|---|---|---|---|---|---|");
     for &size in &SIZES {
-        let r: Vec<Row> = (0..3).map(|ci| trow(size, ci)).collect();
+        let r: Vec<Row> = (0..3).map(|ci| m.trow(size, ci)).collect();
         println!(
             "| {} | {:.0} ({:.0}) | {:.0} ({:.0}) | {:.0} ({:.0}) | {:.2}x | {:.1}x | {}, {} |",
             human(size),
@@ -336,12 +368,10 @@ fn main() {
             r[1].dropped,
         );
     }
-    // ratios paired per repetition (both measured back to back), then the median
-    let paired = |size: usize, a: usize, b: usize| -> f64 {
-        let (va, vb) = (&lat[&(size, a)], &lat[&(size, b)]);
-        let mut r: Vec<f64> = va.iter().zip(vb).map(|(x, y)| x.0 / y.0).collect();
-        median(&mut r)
-    };
+}
+
+/// The table of paired ratios.
+fn print_paired(m: &Measured) {
     println!();
     println!("### Paired ratios (median over repetitions of the per-repetition ratio of medians)");
     println!();
@@ -352,10 +382,10 @@ fn main() {
     let mut worst_paired = 0.0f64;
     for &size in &SIZES {
         let (we, wb, se, sb) = (
-            paired(size, 0, 1),
-            paired(size, 2, 3),
-            paired(size, 4, 0),
-            paired(size, 4, 2),
+            m.paired(size, 0, 1),
+            m.paired(size, 2, 3),
+            m.paired(size, 4, 0),
+            m.paired(size, 4, 2),
         );
         worst_paired = worst_paired.max(we).max(wb);
         println!(
@@ -363,15 +393,19 @@ fn main() {
             human(size)
         );
     }
-    let w = row(921_600, 0);
-    let wb = row(921_600, 2);
-    let s = row(921_600, 4);
+}
+
+/// The targets, met or not.
+fn print_targets(m: &Measured) {
+    let w = m.row(921_600, 0);
+    let wb = m.row(921_600, 2);
+    let s = m.row(921_600, 4);
     println!();
     println!("load average (1 min) at end: {}", load());
     println!("targets:");
     let worst_ratio = SIZES
         .iter()
-        .flat_map(|&z| [(0, 1), (2, 3)].map(|(a, b)| row(z, a).median_us / row(z, b).median_us))
+        .flat_map(|&z| [(0, 1), (2, 3)].map(|(a, b)| m.row(z, a).median_us / m.row(z, b).median_us))
         .fold(0.0f64, f64::max);
     println!(
         "  wrapper within 1.2x of raw iceoryx2 (median latency, worst over sizes and modes): {worst_ratio:.2}x -> {}",
@@ -384,10 +418,23 @@ fn main() {
     );
     let worst_event = SIZES
         .iter()
-        .map(|&z| row(z, 0).median_us)
+        .map(|&z| m.row(z, 0).median_us)
         .fold(0.0f64, f64::max);
     println!(
         "  event wake-up median one-way latency < 50 us (worst over sizes): {worst_event:.1} us -> {}",
         if worst_event < 50.0 { "met" } else { "NOT met" }
     );
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; anything else (e.g. a filter) is ignored.
+    let dir = tempfile::tempdir().expect("temp dir");
+    println!("machine: {}", machine());
+    println!("repetitions per configuration: {REPS} (interleaved); table = median over them");
+    println!("load average (1 min) at start: {}\n", load());
+    let m = measure(dir.path());
+    print_latency(&m);
+    print_throughput(&m);
+    print_paired(&m);
+    print_targets(&m);
 }
