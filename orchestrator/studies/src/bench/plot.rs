@@ -6,6 +6,8 @@ use super::report::{Mode, Row, SeriesFit};
 use super::stats::n3_log_n;
 use crate::plot::{Figure, PlotError, write_png_svg};
 use plotters::coord::Shift;
+use plotters::coord::cartesian::Cartesian2d;
+use plotters::coord::combinators::{LogCoord, WithKeyPoints};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -61,20 +63,58 @@ fn slope_text(fits: &[SeriesFit], mode: Mode, variant: Variant) -> String {
         .unwrap_or_else(|| "one size: no slope".into())
 }
 
+/// The chart's axes: N (log scale, a tick at each size) against steps (log scale).
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<WithKeyPoints<LogCoord<f64>>, LogCoord<f64>>>;
+
+const BLUE: RGBColor = RGBColor(31, 119, 180);
+const ORANGE: RGBColor = RGBColor(255, 127, 14);
+const GREEN: RGBColor = RGBColor(44, 160, 44);
+const RED: RGBColor = RGBColor(214, 39, 40);
+const GREY: RGBColor = RGBColor(110, 110, 110);
+
+/// A plotters error, as the text [`Figure::draw`] returns.
+fn e(x: &dyn std::fmt::Display) -> String {
+    x.to_string()
+}
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     rows: &[Row],
     fits: &[SeriesFit],
 ) -> Result<(), String> {
-    let e = |x: &dyn std::fmt::Display| x.to_string();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let plotted: Vec<&Row> = rows.iter().filter(|r| r.stats.mean > 0.0).collect();
     let n_min = plotted.iter().map(|r| r.n).min().unwrap_or(2) as f64;
     let n_max = plotted.iter().map(|r| r.n).max().unwrap_or(4) as f64;
+    let mut chart = axes(root, title, &plotted, n_min, n_max)?;
+    draw_bounds(&mut chart, &plotted, fits)?;
+    draw_measured(&mut chart, rows, fits)?;
+    draw_exact(&mut chart, rows)?;
+    draw_reference(&mut chart, fits, n_min, n_max)?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("sans-serif", 17))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// The chart with its mesh drawn: N from `n_min / 1.3` to `n_max * 1.3`, steps from a third of
+/// the smallest positive plotted value to three times the largest.
+fn axes<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    plotted: &[&Row],
+    n_min: f64,
+    n_max: f64,
+) -> Result<Chart<'a, DB>, String> {
     let mut y_min = f64::INFINITY;
     let mut y_max = 0.0f64;
-    for r in &plotted {
+    for r in plotted {
         for v in [
             r.stats.mean,
             r.stats.p95,
@@ -112,82 +152,94 @@ fn draw<DB: DrawingBackend>(
         .y_label_formatter(&|y| format!("{y:.0e}"))
         .draw()
         .map_err(|x| e(&x))?;
+    Ok(chart)
+}
 
-    let blue = RGBColor(31, 119, 180);
-    let orange = RGBColor(255, 127, 14);
-    let green = RGBColor(44, 160, 44);
-    let red = RGBColor(214, 39, 40);
-    let grey = RGBColor(110, 110, 110);
-
-    // Theorem 3 (over every N with an inside row): the bound proven for the swarm,
-    // B(Δ_r) + B(Δ_θ), solid; the paper's B(max(Δ_r, Δ_θ)), which bounds each coordinate's time
-    // but is not proven for both together, dashed.
+/// Theorem 3 (over every N with an inside row): the bound proven for the swarm,
+/// B(Δ_r) + B(Δ_θ), solid; the paper's B(max(Δ_r, Δ_θ)), which bounds each coordinate's time
+/// but is not proven for both together, dashed.
+fn draw_bounds<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    plotted: &[&Row],
+    fits: &[SeriesFit],
+) -> Result<(), String> {
     let mut inside: Vec<&&Row> = plotted
         .iter()
         .filter(|r| r.variant == Variant::Inside)
         .collect();
     inside.sort_by_key(|r| r.n);
     inside.dedup_by_key(|r| r.n);
-    if let Some(first) = inside.first() {
-        let slope = fits
-            .iter()
-            .find(|f| f.variant == Variant::Inside)
-            .and_then(|f| f.bound)
-            .map(|b| format!(", slope {:.2}", b.slope))
-            .unwrap_or_default();
-        let proven: Vec<(f64, f64)> = inside
-            .iter()
-            .map(|r| (r.n as f64, r.bound_proven))
-            .collect();
-        let paper: Vec<(f64, f64)> = inside.iter().map(|r| (r.n as f64, r.bound)).collect();
-        chart
-            .draw_series(LineSeries::new(proven, red.stroke_width(3)))
-            .map_err(|x| e(&x))?
-            .label(format!(
-                "Theorem 3, proven for the swarm: E[T] ≤ E[T_r] + E[T_θ] ≤ B(Δ_r) + B(Δ_θ), Δ_r = {}, Δ_θ = {}{slope}",
-                first.radial_span, first.angular_span
-            ))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], red.stroke_width(3)));
-        chart
-            .draw_series(DashedLineSeries::new(paper, 10, 7, red.stroke_width(2)))
-            .map_err(|x| e(&x))?
-            .label(format!(
-                "paper's B(Δ) = Δ²/8 · N(N²−1)(N−1)/4, Δ = max = {}: per coordinate, not proven for both",
-                first.delta
-            ))
-            .legend(move |(x, y)| {
-                plotters::element::DashedPathElement::new(
-                    vec![(x, y), (x + 30, y)],
-                    6,
-                    4,
-                    red.stroke_width(2),
-                )
-            });
-    }
+    let Some(first) = inside.first() else {
+        return Ok(());
+    };
+    let slope = fits
+        .iter()
+        .find(|f| f.variant == Variant::Inside)
+        .and_then(|f| f.bound)
+        .map(|b| format!(", slope {:.2}", b.slope))
+        .unwrap_or_default();
+    let proven: Vec<(f64, f64)> = inside
+        .iter()
+        .map(|r| (r.n as f64, r.bound_proven))
+        .collect();
+    let paper: Vec<(f64, f64)> = inside.iter().map(|r| (r.n as f64, r.bound)).collect();
+    chart
+        .draw_series(LineSeries::new(proven, RED.stroke_width(3)))
+        .map_err(|x| e(&x))?
+        .label(format!(
+            "Theorem 3, proven for the swarm: E[T] ≤ E[T_r] + E[T_θ] ≤ B(Δ_r) + B(Δ_θ), Δ_r = {}, Δ_θ = {}{slope}",
+            first.radial_span, first.angular_span
+        ))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], RED.stroke_width(3)));
+    chart
+        .draw_series(DashedLineSeries::new(paper, 10, 7, RED.stroke_width(2)))
+        .map_err(|x| e(&x))?
+        .label(format!(
+            "paper's B(Δ) = Δ²/8 · N(N²−1)(N−1)/4, Δ = max = {}: per coordinate, not proven for both",
+            first.delta
+        ))
+        .legend(move |(x, y)| {
+            plotters::element::DashedPathElement::new(
+                vec![(x, y), (x + 30, y)],
+                6,
+                4,
+                RED.stroke_width(2),
+            )
+        });
+    Ok(())
+}
 
+/// The measured means of each (mode, variant) series with its fitted slope in the legend:
+/// simulated ones as lines with dots and their 95th percentiles as triangles, launched ones as
+/// squares.
+fn draw_measured<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    rows: &[Row],
+    fits: &[SeriesFit],
+) -> Result<(), String> {
     let styles = [
         (
             Mode::Simulate,
             Variant::Inside,
-            blue,
+            BLUE,
             "simulated mean, inside Theorems 1–2",
         ),
         (
             Mode::Simulate,
             Variant::Outside,
-            orange,
+            ORANGE,
             "simulated mean, outside them (steps until settled)",
         ),
         (
             Mode::Launch,
             Variant::Inside,
-            green,
+            GREEN,
             "launched swarms, inside",
         ),
         (
             Mode::Launch,
             Variant::Outside,
-            grey,
+            GREY,
             "launched swarms, outside",
         ),
     ];
@@ -240,10 +292,13 @@ fn draw<DB: DrawingBackend>(
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
             .map_err(|x| e(&x))?
             .label("triangles: 95th percentile of the same trials")
-            .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 5, blue.stroke_width(1)));
+            .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 5, BLUE.stroke_width(1)));
     }
+    Ok(())
+}
 
-    // Exact values.
+/// The verifier's exact values, as crosses.
+fn draw_exact<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, rows: &[Row]) -> Result<(), String> {
     let exact: Vec<(f64, f64)> = rows
         .iter()
         .filter(|r| r.mode == Mode::Simulate)
@@ -260,8 +315,16 @@ fn draw<DB: DrawingBackend>(
             .label("exact E[T] of the inside distribution (verifier)")
             .legend(|(x, y)| Cross::new((x + 15, y), 7, BLACK.stroke_width(2)));
     }
+    Ok(())
+}
 
-    // c · N³ ln N through the inside simulate means.
+/// c · N³ ln N through the inside simulate means.
+fn draw_reference<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    fits: &[SeriesFit],
+    n_min: f64,
+    n_max: f64,
+) -> Result<(), String> {
     if let Some(c) = fits
         .iter()
         .find(|f| f.mode == Mode::Simulate && f.variant == Variant::Inside)
@@ -273,23 +336,14 @@ fn draw<DB: DrawingBackend>(
             .map(|n| (n, c * n3_log_n(n)))
             .collect();
         chart
-            .draw_series(LineSeries::new(pts, grey.stroke_width(1)))
+            .draw_series(LineSeries::new(pts, GREY.stroke_width(1)))
             .map_err(|x| e(&x))?
             .label(format!(
                 "c · N³ ln N, the shape of Etesami–Başar's O(N³ log N) (c = {c:.3})"
             ))
             .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 30, y)], grey.stroke_width(1))
+                PathElement::new(vec![(x, y), (x + 30, y)], GREY.stroke_width(1))
             });
     }
-
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("sans-serif", 17))
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|x| e(&x))?;
     Ok(())
 }
