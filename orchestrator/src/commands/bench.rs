@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use swarm_scenario::{PerceptionModel, Scenario};
-use swarm_studies::bench::exact::{ExactError, exact_inside};
+use swarm_studies::bench::exact::{Exact, ExactError, exact_inside};
 use swarm_studies::bench::instance::{Instance, ScenarioSource, Variant};
 use swarm_studies::bench::launch::{LaunchSettings, launch_row};
 use swarm_studies::bench::plot::plot;
@@ -139,23 +139,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     let started = Instant::now();
     let source = ScenarioSource::load(args.scenario.as_deref())?;
     let seed = args.seed.unwrap_or(source.base.seed);
-    let mut sizes = args.n.clone();
-    sizes.sort_unstable();
-    sizes.dedup();
-    if sizes.is_empty() {
-        anyhow::bail!("--n: expected at least one swarm size");
-    }
-    for &n in &sizes {
-        if !(2..=Scenario::MAX_FOLLOWERS).contains(&n) {
-            anyhow::bail!(
-                "--n {n}: expected swarm sizes in 2..={}",
-                Scenario::MAX_FOLLOWERS
-            );
-        }
-    }
-    if args.trials == 0 {
-        anyhow::bail!("--trials 0: expected at least one trial");
-    }
+    let sizes = checked_sizes(args)?;
     if !args.schedule.is_empty() {
         return run_flight(args, &source, seed, &sizes, started);
     }
@@ -173,24 +157,88 @@ pub fn run(args: &BenchArgs) -> CommandResult {
         .map(parse_perception)
         .transpose()?;
     if launching {
-        if args.launch_trials == 0 {
-            anyhow::bail!("--launch-trials 0: expected at least one trial");
-        }
-        if args.launch_max_n > swarm_protocol::topics::MAX_FOLLOWERS {
+        check_launch_args(args, &sizes, simulate)?;
+    }
+    let agent_bin = agent_binary(args, launching)?;
+    let variants: Vec<Variant> = match args.variant {
+        VariantArg::Inside => vec![Variant::Inside],
+        VariantArg::Outside => vec![Variant::Outside],
+        VariantArg::Both => vec![Variant::Inside, Variant::Outside],
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+    let plans = plan(args, &source, &sizes, &variants, simulate, launching)?;
+    let total: u64 = plans
+        .iter()
+        .flat_map(|p| p.rows.iter().map(|r| r.2 as u64))
+        .sum();
+
+    if launching && let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
+        tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
+    }
+    let pool = worker_pool(args.threads)?;
+    let threads = pool.current_num_threads();
+    let bar = progress_bar(args.quiet, total)?;
+    let settings = LaunchSettings {
+        perception,
+        agent_bin,
+        out_dir: args.out.join("launch"),
+        max_rounds: args.launch_max_rounds,
+        startup_timeout: args.startup_timeout_ms.map(Duration::from_millis),
+        stop_grace: Duration::from_millis(2000),
+    };
+    let rows = run_plans(args, &plans, seed, &pool, &bar, &settings)?;
+    bar.finish_and_clear();
+    write_report(args, &source, seed, &sizes, &rows, threads, started)
+}
+
+/// `--n` sorted and deduplicated, each size in `2..=MAX_FOLLOWERS`; and `--trials` at least 1.
+fn checked_sizes(args: &BenchArgs) -> anyhow::Result<Vec<usize>> {
+    let mut sizes = args.n.clone();
+    sizes.sort_unstable();
+    sizes.dedup();
+    if sizes.is_empty() {
+        anyhow::bail!("--n: expected at least one swarm size");
+    }
+    for &n in &sizes {
+        if !(2..=Scenario::MAX_FOLLOWERS).contains(&n) {
             anyhow::bail!(
-                "--launch-max-n {}: a launched swarm has at most {} followers on one host",
-                args.launch_max_n,
-                swarm_protocol::topics::MAX_FOLLOWERS
-            );
-        }
-        if !sizes.iter().any(|&n| n <= args.launch_max_n) {
-            anyhow::bail!(
-                "--mode {}: no size in --n is at most --launch-max-n {}",
-                if simulate { "both" } else { "launch" },
-                args.launch_max_n
+                "--n {n}: expected swarm sizes in 2..={}",
+                Scenario::MAX_FOLLOWERS
             );
         }
     }
+    if args.trials == 0 {
+        anyhow::bail!("--trials 0: expected at least one trial");
+    }
+    Ok(sizes)
+}
+
+/// The launched rows' arguments: at least one trial, at most a host's followers, and some size
+/// in `--n` small enough to launch.
+fn check_launch_args(args: &BenchArgs, sizes: &[usize], simulate: bool) -> anyhow::Result<()> {
+    if args.launch_trials == 0 {
+        anyhow::bail!("--launch-trials 0: expected at least one trial");
+    }
+    if args.launch_max_n > swarm_protocol::topics::MAX_FOLLOWERS {
+        anyhow::bail!(
+            "--launch-max-n {}: a launched swarm has at most {} followers on one host",
+            args.launch_max_n,
+            swarm_protocol::topics::MAX_FOLLOWERS
+        );
+    }
+    if !sizes.iter().any(|&n| n <= args.launch_max_n) {
+        anyhow::bail!(
+            "--mode {}: no size in --n is at most --launch-max-n {}",
+            if simulate { "both" } else { "launch" },
+            args.launch_max_n
+        );
+    }
+    Ok(())
+}
+
+/// `--agent-bin`, or the `agent` next to `swarm`; it must exist when `launching`.
+fn agent_binary(args: &BenchArgs, launching: bool) -> anyhow::Result<PathBuf> {
     let agent_bin = match &args.agent_bin {
         Some(p) => p.clone(),
         None => std::env::current_exe()
@@ -203,21 +251,24 @@ pub fn run(args: &BenchArgs) -> CommandResult {
             agent_bin.display()
         );
     }
-    let variants: Vec<Variant> = match args.variant {
-        VariantArg::Inside => vec![Variant::Inside],
-        VariantArg::Outside => vec![Variant::Outside],
-        VariantArg::Both => vec![Variant::Inside, Variant::Outside],
-    };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+    Ok(agent_bin)
+}
 
-    // The plan: every (mode, variant, N) row and its trial count.
+/// The plan: every (mode, variant, N) row and its trial count.
+fn plan(
+    args: &BenchArgs,
+    source: &ScenarioSource,
+    sizes: &[usize],
+    variants: &[Variant],
+    simulate: bool,
+    launching: bool,
+) -> anyhow::Result<Vec<Plan>> {
     let mut plans = Vec::new();
-    for &n in &sizes {
-        let inst = Instance::new(&source, n)
+    for &n in sizes {
+        let inst = Instance::new(source, n)
             .with_context(|| format!("building the instance with {n} followers"))?;
         let mut rows = Vec::new();
-        for &v in &variants {
+        for &v in variants {
             if v == Variant::Outside && n > args.outside_max_n {
                 continue;
             }
@@ -230,68 +281,55 @@ pub fn run(args: &BenchArgs) -> CommandResult {
         }
         plans.push(Plan { inst, rows });
     }
-    let total: u64 = plans
-        .iter()
-        .flat_map(|p| p.rows.iter().map(|r| r.2 as u64))
-        .sum();
+    Ok(plans)
+}
 
-    if launching && let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
-        tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
-    }
+/// The simulator's threads: `--threads` of them (at least 1), or all cores.
+fn worker_pool(threads: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
     let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = args.threads {
+    if let Some(t) = threads {
         if t == 0 {
             anyhow::bail!("--threads 0: expected at least one thread");
         }
         builder = builder.num_threads(t);
     }
-    let pool = builder.build().context("starting the worker threads")?;
-    let threads = pool.current_num_threads();
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
-        b.set_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:40.cyan/blue}] {pos}/{len} trials  {msg}",
-            )
-            .context("progress bar template")?
-            .progress_chars("=> "),
-        );
-        b.enable_steady_tick(Duration::from_millis(200));
-        b
-    };
-    let settings = LaunchSettings {
-        perception,
-        agent_bin,
-        out_dir: args.out.join("launch"),
-        max_rounds: args.launch_max_rounds,
-        startup_timeout: args.startup_timeout_ms.map(Duration::from_millis),
-        stop_grace: Duration::from_millis(2000),
-    };
+    builder.build().context("starting the worker threads")
+}
 
+/// A progress bar over `total` trials on stderr, hidden when `quiet`.
+fn progress_bar(quiet: bool, total: u64) -> anyhow::Result<ProgressBar> {
+    if quiet {
+        return Ok(ProgressBar::hidden());
+    }
+    let b = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+    b.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40.cyan/blue}] {pos}/{len} trials  {msg}",
+        )
+        .context("progress bar template")?
+        .progress_chars("=> "),
+    );
+    b.enable_steady_tick(Duration::from_millis(200));
+    Ok(b)
+}
+
+/// Runs every planned row, in order, with the verifier's exact value (or why there is none)
+/// on the inside rows and, on a launched row, the share of its trials that agree with the
+/// simulator's.
+fn run_plans(
+    args: &BenchArgs,
+    plans: &[Plan],
+    seed: u64,
+    pool: &rayon::ThreadPool,
+    bar: &ProgressBar,
+    settings: &LaunchSettings,
+) -> anyhow::Result<Vec<Row>> {
     let mut rows: Vec<Row> = Vec::new();
-    for plan in &plans {
+    for plan in plans {
         let inst = &plan.inst;
         let n = inst.followers;
         let b = budget(inst, args.budget_factor, args.max_steps);
-        let exact = if plan.rows.iter().any(|r| r.1 == Variant::Inside) {
-            if args.exact_max_states == 0 {
-                Err("exact values disabled (--exact-max-states 0)".to_string())
-            } else {
-                bar.set_message(format!("N = {n}: exact expectation"));
-                match exact_inside(inst, args.exact_max_states) {
-                    Ok(e) => Ok(e),
-                    Err(e @ ExactError::TooLarge { .. }) => Err(e.to_string()),
-                    Err(e) => {
-                        tracing::warn!(followers = n, error = %e, "no exact value");
-                        Err(format!("{e:#}"))
-                    }
-                }
-            }
-        } else {
-            Err("outside variant: the verifier gives E[T] to the target only".into())
-        };
+        let exact = exact_value(plan, args.exact_max_states, bar);
         for &(mode, variant, trials) in &plan.rows {
             if INTERRUPTED.load(Ordering::SeqCst) {
                 anyhow::bail!("interrupted");
@@ -308,7 +346,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
                     trials,
                     seed,
                     b,
-                    &settings,
+                    settings,
                     &INTERRUPTED,
                     &tick,
                 )?,
@@ -345,14 +383,49 @@ pub fn run(args: &BenchArgs) -> CommandResult {
             rows.push(row);
         }
     }
-    bar.finish_and_clear();
-    let fit = fits(&rows);
+    Ok(rows)
+}
+
+/// The verifier's exact expectation for a plan with an inside row, or why there is none.
+fn exact_value(plan: &Plan, exact_max_states: usize, bar: &ProgressBar) -> Result<Exact, String> {
+    let n = plan.inst.followers;
+    if plan.rows.iter().any(|r| r.1 == Variant::Inside) {
+        if exact_max_states == 0 {
+            Err("exact values disabled (--exact-max-states 0)".to_string())
+        } else {
+            bar.set_message(format!("N = {n}: exact expectation"));
+            match exact_inside(&plan.inst, exact_max_states) {
+                Ok(e) => Ok(e),
+                Err(e @ ExactError::TooLarge { .. }) => Err(e.to_string()),
+                Err(e) => {
+                    tracing::warn!(followers = n, error = %e, "no exact value");
+                    Err(format!("{e:#}"))
+                }
+            }
+        }
+    } else {
+        Err("outside variant: the verifier gives E[T] to the target only".into())
+    }
+}
+
+/// Writes `bench.csv`, `bench.png`, `bench.svg` and `bench.json`, then prints the table and
+/// the files written.
+fn write_report(
+    args: &BenchArgs,
+    source: &ScenarioSource,
+    seed: u64,
+    sizes: &[usize],
+    rows: &[Row],
+    threads: usize,
+    started: Instant,
+) -> CommandResult {
+    let fit = fits(rows);
 
     let csv = args.out.join("bench.csv");
     let json_path = args.out.join("bench.json");
     let png = args.out.join("bench.png");
     let svg = args.out.join("bench.svg");
-    write_csv(&csv, &rows)?;
+    write_csv(&csv, rows)?;
     let s = &source.base;
     let title = format!(
         "{}: gossip steps to convergence vs N (a = {}, M = {}, ω = {}, {} trials/size, seed {seed})",
@@ -362,7 +435,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
         s.omega,
         args.trials
     );
-    plot(&png, &svg, &title, &rows, &fit)?;
+    plot(&png, &svg, &title, rows, &fit)?;
     let elapsed = started.elapsed().as_secs_f64();
     let doc = json!({
         "seed": seed,
@@ -397,7 +470,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
         "files": { "csv": csv, "json": json_path, "png": png, "svg": svg },
     });
     write_json(&json_path, &doc)?;
-    print!("{}", table_text(&rows, &fit));
+    print!("{}", table_text(rows, &fit));
     println!(
         "\nwrote {}, {}, {}, {} ({elapsed:.1} s, {threads} threads, seed {seed})",
         csv.display(),
@@ -423,14 +496,7 @@ fn run_flight(
     schedules.dedup();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
-    let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = args.threads {
-        if t == 0 {
-            anyhow::bail!("--threads 0: expected at least one thread");
-        }
-        builder = builder.num_threads(t);
-    }
-    let pool = builder.build().context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     let threads = pool.current_num_threads();
     let mut rows = Vec::new();
     for &n in sizes {
