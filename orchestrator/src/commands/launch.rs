@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use swarm_runtime::config::{Fault, MoveFrom};
 use swarm_runtime::options::{default_startup_timeout, default_stop_grace};
-use swarm_runtime::{LaunchOptions, RunOutcome, describe_endings};
+use swarm_runtime::{LaunchOptions, RunOutcome, Summary, describe_endings};
 use swarm_scenario::Scenario;
 
 /// Arguments of `swarm launch`.
@@ -95,19 +95,7 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 /// Runs `swarm launch`.
 pub fn run(args: &LaunchArgs) -> CommandResult {
-    let mut scenario = Scenario::load_or_default(args.scenario.as_deref())?;
-    if let Some(schedule) = args.schedule {
-        scenario.run.schedule = schedule;
-    }
-    if let Some(k) = args.frames_every {
-        anyhow::ensure!(
-            k == 0 || scenario.perception.model == swarm_scenario::PerceptionModel::Vision,
-            "--frames-every {k}: camera frames are recorded only with perception.model = \"vision\" ({} has {:?})",
-            scenario.origin,
-            scenario.perception.model.name()
-        );
-        scenario.run.frames_every = k;
-    }
+    let scenario = scenario_of(args)?;
     let run_id = match &args.run_id {
         Some(r) => RunId::new(r).with_context(|| format!("--run-id {r:?}"))?,
         None => RunId::unique(&scenario.name),
@@ -116,55 +104,18 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(run_id.as_str()));
-    let agent_bin = match &args.agent_bin {
-        Some(p) => p.clone(),
-        None => std::env::current_exe()
-            .context("cannot locate the swarm binary")?
-            .with_file_name("agent"),
-    };
-    anyhow::ensure!(
-        agent_bin.exists(),
-        "the agent binary {} does not exist (build it: cargo build --bins, or pass --agent-bin)",
-        agent_bin.display()
-    );
-    anyhow::ensure!(
-        args.faults.is_empty() || swarm_runtime::config::TEST_AIDS,
-        "--fault breaks agents on purpose for the supervision tests: a release build refuses it (run a debug build)"
-    );
-    for (agent, _) in &args.faults {
-        anyhow::ensure!(
-            (*agent as usize) <= scenario.swarm.followers,
-            "--fault {agent}:...: there are only agents 0..={}",
-            scenario.swarm.followers
-        );
-    }
+    let agent_bin = agent_binary(args)?;
+    check_faults(args, &scenario)?;
     // Ctrl-C and SIGTERM: stop the swarm in stages; the agents are in their own process group.
     if let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
         tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
     }
-    let followers = scenario.swarm.followers;
     if args.move_from == MoveFrom::Estimate {
         eprintln!(
             "swarm launch: --move-from estimate turns perception error into actuation error: `swarm check` does not cover it (docs/model.md §3), whatever its verdict"
         );
     }
-    let opts = LaunchOptions {
-        scenario,
-        run_id,
-        out_dir: out_dir.clone(),
-        agent_bin,
-        trace: args.trace.clone(),
-        move_from: args.move_from,
-        faults: args.faults.clone(),
-        rounds: args.rounds,
-        live: !args.quiet,
-        startup_timeout: args
-            .startup_timeout_ms
-            .map_or_else(|| default_startup_timeout(followers), Duration::from_millis),
-        stop_grace: args
-            .stop_grace_ms
-            .map_or_else(|| default_stop_grace(followers), Duration::from_millis),
-    };
+    let opts = launch_options(args, scenario, run_id, out_dir.clone(), agent_bin);
     eprintln!(
         "swarm launch: {} ({} followers, {} perception, seed {}), run {}, recording to {}",
         opts.scenario.name,
@@ -182,18 +133,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     )
     .write(&out_dir)
     .context("writing the viewer header")?;
-    let view = match &args.view {
-        Some(mode) => Some(
-            swarm_viewer::hook::spawn_view(
-                &std::env::current_exe()?,
-                &out_dir,
-                mode,
-                args.viewer_bin.as_deref(),
-            )
-            .context("cannot start `swarm view`")?,
-        ),
-        None => None,
-    };
+    let view = start_view(args, &out_dir)?;
     let plan = match &args.hosts {
         Some(path) => {
             let n = u32::try_from(opts.scenario.swarm.followers).unwrap_or(u32::MAX);
@@ -207,13 +147,143 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         v.finish(s.is_err(), opts.stop_grace);
     }
     let s = s.with_context(|| format!("swarm launch of {}", opts.scenario.origin))?;
-    let mut o = String::new();
-    macro_rules! outln {
-        ($o:expr, $($arg:tt)*) => {{
-            use std::fmt::Write as _;
-            let _ = writeln!($o, $($arg)*);
-        }};
+    let o = report_text(args, &opts, &s, &out_dir)?;
+    // A closed stdout (`| head`) must not turn a finished run into a panic.
+    {
+        use std::io::Write as _;
+        let _ = std::io::stdout().lock().write_all(o.as_bytes());
     }
+    if matches!(
+        s.outcome,
+        RunOutcome::AgentCrashed | RunOutcome::AgentHung | RunOutcome::StartupFailed
+    ) {
+        eprintln!("swarm launch: {}", s.message);
+    }
+    if !s.safe {
+        eprintln!(
+            "swarm launch: the run broke safety: {} recorded rounds left the safe set (see rounds.jsonl, \"safe\": false)",
+            s.safety_violations
+        );
+    }
+    Ok(ExitCode::from(s.exit_code))
+}
+
+/// The scenario file (or the embedded default) with `--schedule` and `--frames-every` applied;
+/// frames are recorded only with `vision` perception.
+fn scenario_of(args: &LaunchArgs) -> anyhow::Result<Scenario> {
+    let mut scenario = Scenario::load_or_default(args.scenario.as_deref())?;
+    if let Some(schedule) = args.schedule {
+        scenario.run.schedule = schedule;
+    }
+    if let Some(k) = args.frames_every {
+        anyhow::ensure!(
+            k == 0 || scenario.perception.model == swarm_scenario::PerceptionModel::Vision,
+            "--frames-every {k}: camera frames are recorded only with perception.model = \"vision\" ({} has {:?})",
+            scenario.origin,
+            scenario.perception.model.name()
+        );
+        scenario.run.frames_every = k;
+    }
+    Ok(scenario)
+}
+
+/// `--agent-bin`, or the `agent` next to `swarm`; it must exist.
+fn agent_binary(args: &LaunchArgs) -> anyhow::Result<PathBuf> {
+    let agent_bin = match &args.agent_bin {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .context("cannot locate the swarm binary")?
+            .with_file_name("agent"),
+    };
+    anyhow::ensure!(
+        agent_bin.exists(),
+        "the agent binary {} does not exist (build it: cargo build --bins, or pass --agent-bin)",
+        agent_bin.display()
+    );
+    Ok(agent_bin)
+}
+
+/// `--fault`: only in a build with the test aids, and only on agents of the swarm.
+fn check_faults(args: &LaunchArgs, scenario: &Scenario) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.faults.is_empty() || swarm_runtime::config::TEST_AIDS,
+        "--fault breaks agents on purpose for the supervision tests: a release build refuses it (run a debug build)"
+    );
+    for (agent, _) in &args.faults {
+        anyhow::ensure!(
+            (*agent as usize) <= scenario.swarm.followers,
+            "--fault {agent}:...: there are only agents 0..={}",
+            scenario.swarm.followers
+        );
+    }
+    Ok(())
+}
+
+/// The run's options from the arguments, with the default startup timeout and stop grace of
+/// the swarm's size.
+fn launch_options(
+    args: &LaunchArgs,
+    scenario: Scenario,
+    run_id: RunId,
+    out_dir: PathBuf,
+    agent_bin: PathBuf,
+) -> LaunchOptions {
+    let followers = scenario.swarm.followers;
+    LaunchOptions {
+        scenario,
+        run_id,
+        out_dir,
+        agent_bin,
+        trace: args.trace.clone(),
+        move_from: args.move_from,
+        faults: args.faults.clone(),
+        rounds: args.rounds,
+        live: !args.quiet,
+        startup_timeout: args
+            .startup_timeout_ms
+            .map_or_else(|| default_startup_timeout(followers), Duration::from_millis),
+        stop_grace: args
+            .stop_grace_ms
+            .map_or_else(|| default_stop_grace(followers), Duration::from_millis),
+    }
+}
+
+/// `--view`: the `swarm view` process watching `out_dir`, if asked for.
+fn start_view(
+    args: &LaunchArgs,
+    out_dir: &std::path::Path,
+) -> anyhow::Result<Option<swarm_viewer::hook::ViewChild>> {
+    Ok(match &args.view {
+        Some(mode) => Some(
+            swarm_viewer::hook::spawn_view(
+                &std::env::current_exe()?,
+                out_dir,
+                mode,
+                args.viewer_bin.as_deref(),
+            )
+            .context("cannot start `swarm view`")?,
+        ),
+        None => None,
+    })
+}
+
+/// Appends a line to a `String` (writing to a `String` cannot fail).
+macro_rules! outln {
+    ($o:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        let _ = writeln!($o, $($arg)*);
+    }};
+}
+
+/// The report printed after the run: outcome, rounds, how it ended, perception and safety
+/// monitors, the agents' endings and the files written.
+fn report_text(
+    args: &LaunchArgs,
+    opts: &LaunchOptions,
+    s: &Summary,
+    out_dir: &std::path::Path,
+) -> anyhow::Result<String> {
+    let mut o = String::new();
     let m = &s.monitors;
     if !s.safe {
         outln!(
@@ -305,31 +375,14 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     if !s.leftover_resources.is_empty() {
         outln!(o, "leftover resources:   {:?}", s.leftover_resources);
     }
-    if let Some(line) = frames_line(&out_dir) {
+    if let Some(line) = frames_line(out_dir) {
         outln!(o, "camera frames:        {line}");
     }
     outln!(o, "recorded:             {}", out_dir.display());
     if let Some(t) = &args.trace {
         outln!(o, "trace:                {}", t.display());
     }
-    // A closed stdout (`| head`) must not turn a finished run into a panic.
-    {
-        use std::io::Write as _;
-        let _ = std::io::stdout().lock().write_all(o.as_bytes());
-    }
-    if matches!(
-        s.outcome,
-        RunOutcome::AgentCrashed | RunOutcome::AgentHung | RunOutcome::StartupFailed
-    ) {
-        eprintln!("swarm launch: {}", s.message);
-    }
-    if !s.safe {
-        eprintln!(
-            "swarm launch: the run broke safety: {} recorded rounds left the safe set (see rounds.jsonl, \"safe\": false)",
-            s.safety_violations
-        );
-    }
-    Ok(ExitCode::from(s.exit_code))
+    Ok(o)
 }
 
 /// What `frames.jsonl` holds: the pairs recorded and what recording them cost (the round's
