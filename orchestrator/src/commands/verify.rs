@@ -163,128 +163,199 @@ fn run_box(s: &swarm_scenario::Scenario, radius: i64, args: &VerifyArgs) -> Comm
     })
     .with_context(|| format!("{}: exact verification of the box ±{radius}", s.origin))?;
     let elapsed = started.elapsed().as_secs_f64();
-    let (mut guaranteed, mut failing, mut converging, mut safe) = (0usize, 0usize, 0usize, 0usize);
-    let mut first_failing = None;
-    // Theorem 3 on the guaranteed states: the exact E[T] (to z = 0 in both coordinates) against
-    // the proven B(Δ_r) + B(Δ_θ) and the paper's B(max(Δ_r, Δ_θ)).
-    let (mut both_active, mut above_proven, mut above_paper) = (0usize, 0usize, 0usize);
-    let (mut first_above_proven, mut first_above_paper) = (None, None);
-    let mut worst: Option<(f64, ZState)> = None;
-    let mut theorem3 = None;
-    for v in &report.per_initial {
-        converging += usize::from(v.converges);
-        safe += usize::from(v.safe);
-        let cells = v.state.to_cells(&s.quantizer, &targets);
-        let c = controller::theorems::check(&controller::theorems::CheckInput {
-            quantizer: s.quantizer,
-            omega: s.omega,
-            update: s.angle_update,
-            d_min: s.safety.d_min,
-            d_max: s.safety.d_max,
-            targets: &targets,
-            initial: &cells,
-            snap_displacements_m: &[],
-            flight: Some(s.flight_spec(args.schedule.unwrap_or(s.run.schedule), &[])),
-        });
-        if c.verdict == controller::theorems::Verdict::Guaranteed {
-            guaranteed += 1;
-            both_active += usize::from(
-                v.state.radial.iter().any(|&r| r != 0) && v.state.angular.iter().any(|&a| a != 0),
-            );
-            let e = v.expected_steps.unwrap_or(f64::INFINITY);
-            let t3 = &c.theorem3;
-            let over_proven = e > t3.proven_bound_steps;
-            if over_proven {
-                above_proven += 1;
-                first_above_proven.get_or_insert_with(|| v.state.clone());
-            }
-            if e > t3.bound_steps {
-                above_paper += 1;
-                first_above_paper.get_or_insert_with(|| v.state.clone());
-            }
-            if worst.as_ref().is_none_or(|(w, _)| e > *w) {
-                worst = Some((e, v.state.clone()));
-            }
-            theorem3.get_or_insert_with(|| c.theorem3.clone());
-            if !(v.converges && v.safe) || over_proven {
-                failing += 1;
-                first_failing.get_or_insert_with(|| v.state.clone());
-            }
-        }
-    }
-    let initial_states = report.per_initial.len();
+    let t = BoxTally::of(s, &targets, &report, args);
     if args.json {
-        let mut v = check_scenario_json(s);
-        merge(
-            &mut v,
-            json!({
-                "box": {
-                    "radius": radius,
-                    "initial_states": initial_states,
-                    "converging": converging,
-                    "safe": safe,
-                    "guaranteed": guaranteed,
-                    "guaranteed_failing": failing,
-                    "example_guaranteed_failing": first_failing,
-                    "guaranteed_both_coordinates_active": both_active,
-                    "max_expected_steps_guaranteed": worst.as_ref().map(|(e, _)| *e),
-                    "example_max_expected_steps": worst.as_ref().map(|(_, s)| s),
-                    "theorem3_proven_bound_steps": theorem3.as_ref().map(|t| t.proven_bound_steps),
-                    "theorem3_bound_steps": theorem3.as_ref().map(|t| t.bound_steps),
-                    "above_proven_bound": above_proven,
-                    "example_above_proven_bound": first_above_proven,
-                    "above_paper_bound": above_paper,
-                    "example_above_paper_bound": first_above_paper,
-                },
-                "states": report.states,
-                "transitions": report.transitions,
-                "elapsed_s": elapsed,
-            }),
-        );
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&v).context("encoding the report as JSON")?
-        );
+        print_box_json(s, radius, &report, &t, elapsed)?;
     } else {
-        print!("{}", scenario_text(s));
-        println!(
-            "box        radial errors in ±{radius}, every angular residue: {initial_states} initial states, {} reachable states explored in {elapsed:.3} s",
-            report.states
-        );
-        println!(
-            "converge   {converging} of {initial_states} almost surely; safe {safe} of {initial_states}"
-        );
-        println!(
-            "check      {guaranteed} called guaranteed ({both_active} with both coordinates away from the target); {failing} of them fail to converge, to stay safe or to meet Theorem 3's proven bound{}",
-            first_failing
-                .as_ref()
-                .map(|f| format!(" (e.g. z_r = {:?}, z_θ = {:?})", f.radial, f.angular))
-                .unwrap_or_default()
-        );
-        if let (Some(t3), Some((e, w))) = (&theorem3, &worst) {
-            println!(
-                "Theorem 3  exact E[T] to the target in both coordinates, guaranteed states: at most {e:.3} (z_r = {:?}, z_θ = {:?})",
-                w.radial, w.angular
-            );
-            println!(
-                "           proven B(Δ_r) + B(Δ_θ) = {:.1}: {above_proven} states above it",
-                t3.proven_bound_steps
-            );
-            println!(
-                "           paper's B(max(Δ_r, Δ_θ)) = {:.1} (not proven for the swarm): {above_paper} states above it{}",
-                t3.bound_steps,
-                first_above_paper
-                    .as_ref()
-                    .map(|f| format!(" (e.g. z_r = {:?}, z_θ = {:?})", f.radial, f.angular))
-                    .unwrap_or_else(|| " on this box".into())
-            );
-        }
+        print_box_text(s, radius, &report, &t, elapsed);
     }
-    Ok(if failing == 0 {
+    Ok(if t.failing == 0 {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
     })
+}
+
+/// The box's verdicts counted, with `swarm check`'s verdict on each state.
+struct BoxTally {
+    converging: usize,
+    safe: usize,
+    guaranteed: usize,
+    /// Guaranteed states that fail to converge, to stay safe or to meet the proven bound.
+    failing: usize,
+    first_failing: Option<ZState>,
+    // Theorem 3 on the guaranteed states: the exact E[T] (to z = 0 in both coordinates) against
+    // the proven B(Δ_r) + B(Δ_θ) and the paper's B(max(Δ_r, Δ_θ)).
+    both_active: usize,
+    above_proven: usize,
+    above_paper: usize,
+    first_above_proven: Option<ZState>,
+    first_above_paper: Option<ZState>,
+    worst: Option<(f64, ZState)>,
+    theorem3: Option<controller::theorems::Theorem3>,
+}
+
+impl BoxTally {
+    /// Counts `report`'s initial states, each checked by the theorems under the scenario.
+    fn of(
+        s: &swarm_scenario::Scenario,
+        targets: &[controller::Cell],
+        report: &VerifyReport,
+        args: &VerifyArgs,
+    ) -> BoxTally {
+        let (mut guaranteed, mut failing, mut converging, mut safe) =
+            (0usize, 0usize, 0usize, 0usize);
+        let mut first_failing = None;
+        let (mut both_active, mut above_proven, mut above_paper) = (0usize, 0usize, 0usize);
+        let (mut first_above_proven, mut first_above_paper) = (None, None);
+        let mut worst: Option<(f64, ZState)> = None;
+        let mut theorem3 = None;
+        for v in &report.per_initial {
+            converging += usize::from(v.converges);
+            safe += usize::from(v.safe);
+            let cells = v.state.to_cells(&s.quantizer, targets);
+            let c = controller::theorems::check(&controller::theorems::CheckInput {
+                quantizer: s.quantizer,
+                omega: s.omega,
+                update: s.angle_update,
+                d_min: s.safety.d_min,
+                d_max: s.safety.d_max,
+                targets,
+                initial: &cells,
+                snap_displacements_m: &[],
+                flight: Some(s.flight_spec(args.schedule.unwrap_or(s.run.schedule), &[])),
+            });
+            if c.verdict == controller::theorems::Verdict::Guaranteed {
+                guaranteed += 1;
+                both_active += usize::from(
+                    v.state.radial.iter().any(|&r| r != 0)
+                        && v.state.angular.iter().any(|&a| a != 0),
+                );
+                let e = v.expected_steps.unwrap_or(f64::INFINITY);
+                let t3 = &c.theorem3;
+                let over_proven = e > t3.proven_bound_steps;
+                if over_proven {
+                    above_proven += 1;
+                    first_above_proven.get_or_insert_with(|| v.state.clone());
+                }
+                if e > t3.bound_steps {
+                    above_paper += 1;
+                    first_above_paper.get_or_insert_with(|| v.state.clone());
+                }
+                if worst.as_ref().is_none_or(|(w, _)| e > *w) {
+                    worst = Some((e, v.state.clone()));
+                }
+                theorem3.get_or_insert_with(|| c.theorem3.clone());
+                if !(v.converges && v.safe) || over_proven {
+                    failing += 1;
+                    first_failing.get_or_insert_with(|| v.state.clone());
+                }
+            }
+        }
+        BoxTally {
+            converging,
+            safe,
+            guaranteed,
+            failing,
+            first_failing,
+            both_active,
+            above_proven,
+            above_paper,
+            first_above_proven,
+            first_above_paper,
+            worst,
+            theorem3,
+        }
+    }
+}
+
+/// `--box R --json`: the scenario's check JSON with the box's counts merged in.
+fn print_box_json(
+    s: &swarm_scenario::Scenario,
+    radius: i64,
+    report: &VerifyReport,
+    t: &BoxTally,
+    elapsed: f64,
+) -> anyhow::Result<()> {
+    let initial_states = report.per_initial.len();
+    let mut v = check_scenario_json(s);
+    merge(
+        &mut v,
+        json!({
+            "box": {
+                "radius": radius,
+                "initial_states": initial_states,
+                "converging": t.converging,
+                "safe": t.safe,
+                "guaranteed": t.guaranteed,
+                "guaranteed_failing": t.failing,
+                "example_guaranteed_failing": t.first_failing,
+                "guaranteed_both_coordinates_active": t.both_active,
+                "max_expected_steps_guaranteed": t.worst.as_ref().map(|(e, _)| *e),
+                "example_max_expected_steps": t.worst.as_ref().map(|(_, s)| s),
+                "theorem3_proven_bound_steps": t.theorem3.as_ref().map(|t| t.proven_bound_steps),
+                "theorem3_bound_steps": t.theorem3.as_ref().map(|t| t.bound_steps),
+                "above_proven_bound": t.above_proven,
+                "example_above_proven_bound": t.first_above_proven,
+                "above_paper_bound": t.above_paper,
+                "example_above_paper_bound": t.first_above_paper,
+            },
+            "states": report.states,
+            "transitions": report.transitions,
+            "elapsed_s": elapsed,
+        }),
+    );
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&v).context("encoding the report as JSON")?
+    );
+    Ok(())
+}
+
+/// `--box R`: the scenario, then the box's counts and Theorem 3 on its guaranteed states.
+fn print_box_text(
+    s: &swarm_scenario::Scenario,
+    radius: i64,
+    report: &VerifyReport,
+    t: &BoxTally,
+    elapsed: f64,
+) {
+    let initial_states = report.per_initial.len();
+    let (converging, safe, guaranteed, failing) = (t.converging, t.safe, t.guaranteed, t.failing);
+    let (both_active, above_proven, above_paper) = (t.both_active, t.above_proven, t.above_paper);
+    print!("{}", scenario_text(s));
+    println!(
+        "box        radial errors in ±{radius}, every angular residue: {initial_states} initial states, {} reachable states explored in {elapsed:.3} s",
+        report.states
+    );
+    println!(
+        "converge   {converging} of {initial_states} almost surely; safe {safe} of {initial_states}"
+    );
+    println!(
+        "check      {guaranteed} called guaranteed ({both_active} with both coordinates away from the target); {failing} of them fail to converge, to stay safe or to meet Theorem 3's proven bound{}",
+        t.first_failing
+            .as_ref()
+            .map(|f| format!(" (e.g. z_r = {:?}, z_θ = {:?})", f.radial, f.angular))
+            .unwrap_or_default()
+    );
+    if let (Some(t3), Some((e, w))) = (&t.theorem3, &t.worst) {
+        println!(
+            "Theorem 3  exact E[T] to the target in both coordinates, guaranteed states: at most {e:.3} (z_r = {:?}, z_θ = {:?})",
+            w.radial, w.angular
+        );
+        println!(
+            "           proven B(Δ_r) + B(Δ_θ) = {:.1}: {above_proven} states above it",
+            t3.proven_bound_steps
+        );
+        println!(
+            "           paper's B(max(Δ_r, Δ_θ)) = {:.1} (not proven for the swarm): {above_paper} states above it{}",
+            t3.bound_steps,
+            t.first_above_paper
+                .as_ref()
+                .map(|f| format!(" (e.g. z_r = {:?}, z_θ = {:?})", f.radial, f.angular))
+                .unwrap_or_else(|| " on this box".into())
+        );
+    }
 }
 
 fn report_json(r: &VerifyReport, elapsed_s: f64) -> serde_json::Value {
