@@ -6,6 +6,7 @@
 use super::header::RunHeader;
 use super::rounds::RoundLine;
 use std::collections::VecDeque;
+use swarm_runtime::record::RoundRecord;
 
 /// Positions kept per agent for its trail.
 pub const TRAIL_LEN: usize = 64;
@@ -213,6 +214,54 @@ impl WorldState {
         let n = self.relative.len();
         let before = self.positions();
         let mut events = Vec::new();
+        self.move_agents(r, &mut events);
+        let after = self.positions();
+        self.extend_trails(&after);
+        let moves = r
+            .movers
+            .iter()
+            .filter(|m| (1..=n).contains(&(m.agent as usize)))
+            .map(|m| (before[m.agent as usize], after[m.agent as usize]))
+            .collect();
+        let lattice = self.lattice(r, &after);
+        self.violations_total += u64::from(r.contract_violations);
+        self.round_events(r, &mut events);
+        self.converged = r.converged;
+        let sim_dt_s = r.sim_time_s - self.sim_time_s;
+        // The recorded round time if there is one, else the difference of the wall times.
+        let wall_dt_s = match (line.round_ms, line.wall_time_s, self.wall_time) {
+            (Some(ms), _, _) if ms.is_finite() => Some(ms / 1e3),
+            (_, Some(now), Some(prev)) => Some(now - prev),
+            (_, Some(now), None) => Some(now),
+            _ => None,
+        };
+        self.sim_time_s = r.sim_time_s;
+        self.wall_time = line.wall_time_s;
+        self.round = r.round;
+        Frame {
+            round: r.round,
+            sim_time_s: r.sim_time_s,
+            positions: after,
+            pair: Some(r.pair),
+            moves,
+            lattice,
+            z: r.z.clone(),
+            violations: r.contract_violations,
+            violations_total: self.violations_total,
+            min_any: r.clearance.min_any,
+            min_consecutive: r.clearance.min_consecutive,
+            max_consecutive: r.clearance.max_consecutive,
+            sim_dt_s,
+            wall_dt_s,
+            events,
+        }
+    }
+
+    /// Moves each of the round's movers to its recorded position: an error event for a mover
+    /// that is no follower (ignored), a warning when the recorded start differs from the
+    /// rebuilt position.
+    fn move_agents(&mut self, r: &RoundRecord, events: &mut Vec<Event>) {
+        let n = self.relative.len();
         for m in &r.movers {
             let i = m.agent as usize;
             if i == 0 || i > n {
@@ -237,8 +286,12 @@ impl WorldState {
             }
             self.relative[i - 1] = m.true_after;
         }
-        let after = self.positions();
-        for (trail, p) in self.trails.iter_mut().zip(&after) {
+    }
+
+    /// Appends each drone's new position to its trail (when it moved), keeping the last
+    /// `TRAIL_LEN`.
+    fn extend_trails(&mut self, after: &[[f64; 2]]) {
+        for (trail, p) in self.trails.iter_mut().zip(after) {
             if trail.back().is_none_or(|last| dist(*last, *p) > 1e-9) {
                 trail.push_back(*p);
                 if trail.len() > TRAIL_LEN {
@@ -246,14 +299,14 @@ impl WorldState {
                 }
             }
         }
-        let moves = r
-            .movers
-            .iter()
-            .filter(|m| (1..=n).contains(&(m.agent as usize)))
-            .map(|m| (before[m.agent as usize], after[m.agent as usize]))
-            .collect();
+    }
+
+    /// The log-polar lattice of the pair's lower agent, around its predecessor, with the cell
+    /// it moved to.
+    fn lattice(&self, r: &RoundRecord, after: &[[f64; 2]]) -> Option<Lattice> {
+        let n = self.relative.len();
         let lo = r.pair[0] as usize;
-        let lattice = (lo >= 1 && lo <= n).then(|| {
+        (lo >= 1 && lo <= n).then(|| {
             let center = after[lo - 1];
             let cell = r.movers.iter().find(|m| m.agent as usize == lo).map(|m| {
                 let rr = self.header.step_radius.powf(m.new_cell.k as f64);
@@ -271,8 +324,12 @@ impl WorldState {
                     .collect(),
                 cell,
             }
-        });
-        self.violations_total += u64::from(r.contract_violations);
+        })
+    }
+
+    /// The round's events: perception contract violations, a skipped pair, leaving the safe
+    /// set, and convergence (the first round of it).
+    fn round_events(&self, r: &RoundRecord, events: &mut Vec<Event>) {
         for m in &r.movers {
             if m.contract_ok == Some(false) {
                 events.push(Event {
@@ -329,35 +386,6 @@ impl WorldState {
                     r.round, r.sim_time_s
                 ),
             });
-        }
-        self.converged = r.converged;
-        let sim_dt_s = r.sim_time_s - self.sim_time_s;
-        // The recorded round time if there is one, else the difference of the wall times.
-        let wall_dt_s = match (line.round_ms, line.wall_time_s, self.wall_time) {
-            (Some(ms), _, _) if ms.is_finite() => Some(ms / 1e3),
-            (_, Some(now), Some(prev)) => Some(now - prev),
-            (_, Some(now), None) => Some(now),
-            _ => None,
-        };
-        self.sim_time_s = r.sim_time_s;
-        self.wall_time = line.wall_time_s;
-        self.round = r.round;
-        Frame {
-            round: r.round,
-            sim_time_s: r.sim_time_s,
-            positions: after,
-            pair: Some(r.pair),
-            moves,
-            lattice,
-            z: r.z.clone(),
-            violations: r.contract_violations,
-            violations_total: self.violations_total,
-            min_any: r.clearance.min_any,
-            min_consecutive: r.clearance.min_consecutive,
-            max_consecutive: r.clearance.max_consecutive,
-            sim_dt_s,
-            wall_dt_s,
-            events,
         }
     }
 }
