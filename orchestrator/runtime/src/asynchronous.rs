@@ -68,9 +68,78 @@ struct AsyncLoop {
     converged_at: Option<(u64, f64)>,
 }
 
+/// How far apart in time and space the two captures of one mover's estimate were (its own and
+/// its predecessor's), when both were answered with the neighbours' positions.
+#[derive(Debug, Default, Clone, Copy)]
+struct Skew {
+    /// The time between the two captures, milliseconds.
+    ms: Option<f64>,
+    /// Whether the mover was in motion between them.
+    in_motion: Option<bool>,
+    /// How much the relative position moved between them, metres.
+    drift_m: Option<f64>,
+    /// How far the skewed truth (own capture's predecessor against the predecessor's own
+    /// position) is off, metres.
+    error_m: Option<f64>,
+}
+
 impl AsyncLoop {
     fn now(&self) -> f64 {
         self.clock.elapsed().as_secs_f64()
+    }
+
+    /// Mutual exclusion, online: no agent of the pair of gossip `g` is in another update's
+    /// interval; then update `seq` opens the interval of both.
+    fn claim(&mut self, g: GossipId, seq: u64, first_capture: f64) -> Flow {
+        let pair = g.pair();
+        for a in pair {
+            let (prev_seq, prev_end) = self.last_end[a as usize];
+            let overlap = match self.open[a as usize] {
+                Some(other) => Some(format!("update {other} is still in flight")),
+                None if prev_end > first_capture => Some(format!(
+                    "update {prev_seq} ended at {prev_end:.6} s, after this update's first \
+                     capture at {first_capture:.6} s"
+                )),
+                None => None,
+            };
+            if let Some(why) = overlap {
+                return Err(ended(
+                    RunOutcome::Error,
+                    format!(
+                        "monitor: agent {a} took part in two gossips at once: update {seq} \
+                         (gossip {g}) and {why}"
+                    ),
+                ));
+            }
+        }
+        self.stats.exclusion_checked += 1;
+        for a in pair {
+            self.open[a as usize] = Some(seq);
+        }
+        Ok(())
+    }
+
+    /// Takes the two captures of mover `m`'s estimate in gossip `g` and measures their skew,
+    /// adding it to the run's skew statistics.
+    fn capture_skew(&mut self, g: GossipId, m: usize) -> Skew {
+        let own = self.captures.remove(&(g.key(), m as u32, true));
+        let pred = self.captures.remove(&(g.key(), m as u32 - 1, false));
+        let mut skew = Skew::default();
+        if let (Some(o), Some(p)) = (own, pred)
+            && let (Some(op), Some(pn)) = (o.prev, p.next)
+        {
+            let ms = (o.t - p.t).abs() * 1e3;
+            let drift = norm((o.own - op) - (pn - p.own));
+            let error = norm(op - p.own);
+            self.stats.skew_error_max_m = self.stats.skew_error_max_m.max(error);
+            skew.error_m = Some(error);
+            let moving = self.fw.in_motion_between(m, o.t.min(p.t), o.t.max(p.t));
+            self.skews.push(ms);
+            self.in_motion += u64::from(moving);
+            self.stats.skew_drift_max_m = self.stats.skew_drift_max_m.max(drift);
+            (skew.ms, skew.in_motion, skew.drift_m) = (Some(ms), Some(moving), Some(drift));
+        }
+        skew
     }
 }
 
@@ -314,31 +383,7 @@ impl RoundDriver<'_> {
         let first_capture = times.iter().copied().fold(t, f64::min);
         st.seq += 1;
         let seq = st.seq;
-        // Mutual exclusion, online: no agent of the pair is in another update's interval.
-        for a in pair {
-            let (prev_seq, prev_end) = st.last_end[a as usize];
-            let overlap = match st.open[a as usize] {
-                Some(other) => Some(format!("update {other} is still in flight")),
-                None if prev_end > first_capture => Some(format!(
-                    "update {prev_seq} ended at {prev_end:.6} s, after this update's first \
-                     capture at {first_capture:.6} s"
-                )),
-                None => None,
-            };
-            if let Some(why) = overlap {
-                return Err(ended(
-                    RunOutcome::Error,
-                    format!(
-                        "monitor: agent {a} took part in two gossips at once: update {seq} \
-                         (gossip {g}) and {why}"
-                    ),
-                ));
-            }
-        }
-        st.stats.exclusion_checked += 1;
-        for a in pair {
-            st.open[a as usize] = Some(seq);
-        }
+        st.claim(g, seq, first_capture)?;
         let q_start = st.fw.positions_at(t);
         let q = &law.quantizer;
         let perceived: Vec<Option<(Vec2, Cell)>> = rs
@@ -364,24 +409,7 @@ impl RoundDriver<'_> {
             if contract_ok == Some(false) {
                 violations += 1;
             }
-            let own = st.captures.remove(&(g.key(), m as u32, true));
-            let pred = st.captures.remove(&(g.key(), m as u32 - 1, false));
-            let (mut skew_ms, mut skew_in_motion, mut skew_drift_m, mut skew_error_m) =
-                (None, None, None, None);
-            if let (Some(o), Some(p)) = (own, pred)
-                && let (Some(op), Some(pn)) = (o.prev, p.next)
-            {
-                let skew = (o.t - p.t).abs() * 1e3;
-                let drift = norm((o.own - op) - (pn - p.own));
-                let error = norm(op - p.own);
-                st.stats.skew_error_max_m = st.stats.skew_error_max_m.max(error);
-                skew_error_m = Some(error);
-                let moving = st.fw.in_motion_between(m, o.t.min(p.t), o.t.max(p.t));
-                st.skews.push(skew);
-                st.in_motion += u64::from(moving);
-                st.stats.skew_drift_max_m = st.stats.skew_drift_max_m.max(drift);
-                (skew_ms, skew_in_motion, skew_drift_m) = (Some(skew), Some(moving), Some(drift));
-            }
+            let skew = st.capture_skew(g, m);
             let cell_before = st.cells[m - 1];
             let (new_cell, displacement) = match r.action {
                 Action::Moved { to, by } => {
@@ -428,10 +456,10 @@ impl RoundDriver<'_> {
                 agent: m as u32,
                 own_capture_s: (r.own_capture_s >= 0.0).then_some(r.own_capture_s),
                 pred_capture_s: (r.pred_capture_s >= 0.0).then_some(r.pred_capture_s),
-                skew_ms,
-                skew_in_motion,
-                skew_drift_m,
-                skew_error_m,
+                skew_ms: skew.ms,
+                skew_in_motion: skew.in_motion,
+                skew_drift_m: skew.drift_m,
+                skew_error_m: skew.error_m,
                 perceived: seen.map(|(e, _)| e.into()),
                 perceived_cell: seen.map(|(_, c)| c),
                 true_before: truth.into(),
