@@ -355,11 +355,23 @@ impl Simulator {
 
     /// Runs `trials` independent trials in parallel (on the current rayon pool).
     pub fn simulate(&self, trials: usize, seed: u64) -> SimulationReport {
+        self.simulate_observed(trials, seed, &|| {})
+    }
+
+    /// [`Simulator::simulate`], calling `done` after each trial (from the worker that ran it):
+    /// a progress bar's hook. The trials and their results are the same.
+    pub fn simulate_observed(
+        &self,
+        trials: usize,
+        seed: u64,
+        done: &(dyn Fn() + Sync),
+    ) -> SimulationReport {
         let results: Vec<Trial> = (0..trials)
             .into_par_iter()
             .map(|t| {
                 let s = trial_seed(seed, t);
                 let (outcome, steps, rounds) = self.run_trial_rounds(s);
+                done();
                 Trial {
                     trial: t,
                     seed: s,

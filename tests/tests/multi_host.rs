@@ -167,7 +167,7 @@ fn refused(tag: &str, password: Option<&str>) {
         &scenario,
         &file,
         &mut served,
-        &["did not answer", "credential"],
+        &["refused this launch", "credential"],
         LIMIT,
     );
 }

@@ -46,3 +46,9 @@ pub use pipeline::{
     RelativeEstimate, bearing, estimate_relative, wrap_pi,
 };
 pub use scene::{Environment, RenderError, Renderer, Weather};
+
+/// The version of the OpenCV library the pipeline runs on (e.g. `4.6.0`), as OpenCV reports it;
+/// `unknown` when it cannot say.
+pub fn opencv_library_version() -> String {
+    opencv::core::get_version_string().unwrap_or_else(|_| "unknown".to_owned())
+}

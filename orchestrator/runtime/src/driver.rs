@@ -172,8 +172,7 @@ impl RoundDriver<'_> {
         let mut scheduler = Scheduler::new(s.seed, n);
         let timeout = Duration::from_millis(s.run.round_timeout_ms.max(1));
         let budget = self.opts.rounds.unwrap_or(s.run.max_rounds);
-        let live = self.opts.live && std::io::stderr().is_terminal();
-        let mut last_live = Instant::now();
+        let mut live = Live::new(self.opts.live, budget);
         let mut failed_streak = 0u64;
         if self.world.converged() && self.opts.rounds.is_none() {
             *converged_at = Some((0, 0.0));
@@ -227,32 +226,23 @@ impl RoundDriver<'_> {
                 return LoopEnd::new(RunOutcome::Error, format!("recording failed: {e}"));
             }
             if let Some(end) = self.guard(&record, &mut failed_streak) {
-                if live {
-                    live_line(round, self.world);
-                    eprint!("  {}", end.message);
-                }
+                live.finish(round, self.world, &end.message);
                 return end;
             }
-            if live && last_live.elapsed() >= Duration::from_millis(100) {
-                last_live = Instant::now();
-                live_line(round, self.world);
-            }
+            live.update(round, self.world);
             if record.converged && converged_at.is_none() {
                 *converged_at = Some((round, self.world.sim_time_s()));
                 if self.opts.rounds.is_none() {
-                    if live {
-                        live_line(round, self.world);
-                    }
-                    return LoopEnd::new(
+                    let end = LoopEnd::new(
                         RunOutcome::Converged,
                         format!("converged after {round} rounds"),
                     );
+                    live.finish(round, self.world, &end.message);
+                    return end;
                 }
             }
         }
-        if live {
-            live_line(budget, self.world);
-        }
+        live.finish(budget, self.world, "round budget spent");
         match self.opts.rounds {
             Some(r) => LoopEnd::new(RunOutcome::RoundsDone, format!("ran {r} rounds")),
             None => LoopEnd::new(
@@ -461,14 +451,57 @@ pub(super) fn crashed(id: u32, st: String, round: u64, logs: &Path) -> LoopEnd {
     }
 }
 
-fn live_line(round: u64, world: &World) {
-    let t = world.totals();
-    eprint!(
-        "\r\x1b[2Kround {round:>8}  z-spread {:>3}  contract violations {:>5}  safety violations {:>4}  skipped {:>5}  sim {:>8.1} s",
-        world.z_spread(),
-        t.contract_violations,
-        t.safety_violations,
-        t.skipped_rounds,
-        world.sim_time_s()
-    );
+/// The live line of a launch on a terminal: a progress bar over the round budget (with its rate
+/// and ETA) and the world's monitors; nothing when stderr is not a terminal or with `--quiet`.
+struct Live {
+    bar: Option<indicatif::ProgressBar>,
+    last: Instant,
+}
+
+impl Live {
+    fn new(enabled: bool, budget: u64) -> Self {
+        let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
+            let bar = indicatif::ProgressBar::new(budget);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "round {pos}/{len} [{bar:24}] {per_sec} ETA {eta}  {msg}",
+            ) {
+                bar.set_style(style.progress_chars("=> "));
+            }
+            bar
+        });
+        Self {
+            bar,
+            last: Instant::now(),
+        }
+    }
+
+    fn message(world: &World) -> String {
+        let t = world.totals();
+        format!(
+            "z-spread {:>3}  contract violations {:>5}  safety violations {:>4}  skipped {:>5}  sim {:>8.1} s",
+            world.z_spread(),
+            t.contract_violations,
+            t.safety_violations,
+            t.skipped_rounds,
+            world.sim_time_s()
+        )
+    }
+
+    /// Moves the bar to `round`; the monitors are redrawn at most ten times a second.
+    fn update(&mut self, round: u64, world: &World) {
+        let Some(bar) = &self.bar else { return };
+        bar.set_position(round);
+        if self.last.elapsed() >= Duration::from_millis(100) {
+            self.last = Instant::now();
+            bar.set_message(Self::message(world));
+        }
+    }
+
+    /// Leaves the bar at `round` with the monitors and why the run ended.
+    fn finish(&mut self, round: u64, world: &World, why: &str) {
+        if let Some(bar) = self.bar.take() {
+            bar.set_position(round);
+            bar.abandon_with_message(format!("{}  {why}", Self::message(world)));
+        }
+    }
 }

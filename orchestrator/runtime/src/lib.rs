@@ -57,3 +57,40 @@ pub use fleet::Placement;
 pub use options::{LaunchError, LaunchOptions};
 pub use run::{launch, launch_on};
 pub use summary::{AgentEnd, RunOutcome, Summary, describe_endings, summary_scenario_json};
+
+/// What this build is: the version, the git commit it was built from and its profile, and the
+/// versions of the main dependencies (`swarm --version`, `summary.json`'s `versions`).
+pub mod build_info {
+    /// The crate version.
+    pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+    /// The git commit (12 hex digits, `-dirty` when the work tree had changes), or `unknown`.
+    pub const COMMIT: &str = env!("SWARM_GIT_COMMIT");
+    /// The cargo profile: `debug`, `release`.
+    pub const PROFILE: &str = env!("SWARM_BUILD_PROFILE");
+    /// `name=version` of iceoryx2, zenoh, opencv (the crate) and rerun, as Cargo.lock resolved
+    /// them for this build.
+    pub const DEPENDENCIES: &str = env!("SWARM_DEP_VERSIONS");
+
+    /// `0.1.0 (commit 1a2b3c4d5e6f, release build)`.
+    pub fn long_version() -> String {
+        format!("{VERSION} (commit {COMMIT}, {PROFILE} build)")
+    }
+
+    /// The `versions` object of `summary.json`: these facts, with the OpenCV library the
+    /// vision pipeline runs on.
+    pub fn versions_json() -> serde_json::Value {
+        let mut v = serde_json::json!({
+            "swarm": VERSION,
+            "commit": COMMIT,
+            "profile": PROFILE,
+            "opencv_library": vision::opencv_library_version(),
+            "rustc_edition": "2024",
+        });
+        for pair in DEPENDENCIES.split(',') {
+            if let Some((name, version)) = pair.split_once('=') {
+                v[name] = serde_json::Value::String(version.to_owned());
+            }
+        }
+        v
+    }
+}

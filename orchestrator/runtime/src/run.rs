@@ -13,7 +13,6 @@ use super::stop::{clean_up_run, leftovers};
 use super::summary::{Summary, summary_scenario_json};
 use super::world::{Flight, World};
 use broker_free_ipc::Node;
-use std::io::IsTerminal;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
@@ -91,9 +90,6 @@ pub fn launch_on(
         async_ports: async_ports.as_ref(),
     };
     let (end, startup_seconds, wall) = drive(&mut driver, spawning, orchestrator_trace.as_ref());
-    if opts.live && std::io::stderr().is_terminal() {
-        eprintln!();
-    }
     let agents = fleet.stop(&ports, opts.stop_grace);
     drop(async_ports);
     drop(ports);
@@ -264,11 +260,7 @@ fn summarize(
         leftover_resources,
         seed: s.seed,
         scenario: summary_scenario_json(s),
-        versions: serde_json::json!({
-            "swarm": env!("CARGO_PKG_VERSION"),
-            "iceoryx2": "0.10",
-            "rustc_edition": "2024",
-        }),
+        versions: super::build_info::versions_json(),
         asynchronous: end.async_stats.map(|b| *b),
         hosts: fleet.hosts_json(),
         bridges: fleet.bridges_json(),

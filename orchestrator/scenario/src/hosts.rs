@@ -191,7 +191,7 @@ fn read_auth(
                 other => {
                     return Err(cx.err(
                         "auth.user",
-                        format!("{other:?}"),
+                        shown(other.as_deref()),
                         "a non-empty user name without `:`",
                     ));
                 }
@@ -338,7 +338,7 @@ fn read_host_list(
             other => {
                 return Err(cx.err(
                     &format!("hosts[{h}].name"),
-                    format!("{other:?}"),
+                    shown(other.as_deref()),
                     "a non-empty name of letters, digits, `-` and `_` (the host's --name)",
                 ));
             }
@@ -346,7 +346,7 @@ fn read_host_list(
         if hosts.iter().any(|x: &HostSpec| x.name == name) {
             return Err(cx.err(
                 &format!("hosts[{h}].name"),
-                format!("{name:?}"),
+                format!("\"{name}\""),
                 "a name no other host has",
             ));
         }
@@ -361,7 +361,7 @@ fn read_host_list(
                 };
                 return Err(cx.err(
                     &format!("hosts[{h}].endpoint"),
-                    format!("{other:?}"),
+                    shown(other.as_deref()),
                     &expected,
                 ));
             }
@@ -442,6 +442,11 @@ fn read_host_list(
         ));
     }
     Ok(hosts)
+}
+
+/// A value as the hosts file wrote it, quoted, or `missing`.
+fn shown(v: Option<&str>) -> String {
+    v.map_or_else(|| "missing".to_owned(), |s| format!("\"{s}\""))
 }
 
 fn valid_endpoint(e: &str, protocol: &str) -> bool {

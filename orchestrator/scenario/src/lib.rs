@@ -15,6 +15,7 @@ mod formation;
 pub mod hosts;
 mod initial;
 mod keys;
+pub mod overrides;
 mod raw;
 mod validate;
 
@@ -35,6 +36,14 @@ pub const DEFAULT_ORIGIN: &str = "<embedded default scenario>";
 /// Why a scenario could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
+    /// A `--set KEY=VALUE` override is malformed or names a key the scenario file does not have.
+    #[error("--set {arg}: {reason}")]
+    Override {
+        /// The override as given.
+        arg: String,
+        /// What is wrong, with what was expected.
+        reason: String,
+    },
     /// The file could not be read.
     #[error("{path}: cannot read the scenario file")]
     Read {
@@ -267,6 +276,8 @@ pub struct Scenario {
     pub motion: PathKind,
     /// `[run]`.
     pub run: Run,
+    /// The `--set KEY=VALUE` overrides applied to the file, in order (empty: none).
+    pub overrides: Vec<String>,
 }
 
 /// The JSON Schema of the scenario file (`docs/schema/scenario.schema.json`), from the types it
@@ -304,7 +315,7 @@ impl Serialize for Scenario {
         struct MotionSection {
             path: PathKind,
         }
-        let mut st = ser.serialize_struct("Scenario", 12)?;
+        let mut st = ser.serialize_struct("Scenario", 13)?;
         st.serialize_field("name", &self.name)?;
         st.serialize_field("origin", &self.origin)?;
         st.serialize_field("seed", &self.seed)?;
@@ -325,6 +336,7 @@ impl Serialize for Scenario {
         st.serialize_field("environment", &self.environment)?;
         st.serialize_field("motion", &MotionSection { path: self.motion })?;
         st.serialize_field("run", &self.run)?;
+        st.serialize_field("overrides", &self.overrides)?;
         st.end()
     }
 }
@@ -354,6 +366,58 @@ impl Scenario {
             PathBuf::from("."),
             None,
         )
+    }
+
+    /// [`Scenario::load_or_default`] with `--set` overrides applied before validation; every
+    /// error names the file and the overrides, and the scenario records them
+    /// ([`Scenario::overrides`]).
+    pub fn load_with(path: Option<&Path>, overrides: &[String]) -> Result<Self, ScenarioError> {
+        if overrides.is_empty() {
+            return Self::load_or_default(path);
+        }
+        let parsed = overrides
+            .iter()
+            .map(|o| overrides::Override::parse(o))
+            .collect::<Result<Vec<_>, _>>()?;
+        let (text, origin, base, stem) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|source| ScenarioError::Read {
+                    path: p.to_path_buf(),
+                    source,
+                })?,
+                p.display().to_string(),
+                p.parent()
+                    .map(Path::to_path_buf)
+                    .unwrap_or_else(|| PathBuf::from(".")),
+                p.file_stem(),
+            ),
+            None => (
+                DEFAULT_SCENARIO_TOML.to_owned(),
+                DEFAULT_ORIGIN.to_owned(),
+                PathBuf::from("."),
+                None,
+            ),
+        };
+        let text = overrides::apply(&text, &origin, &parsed)?;
+        let named = format!("{origin} with --set {}", overrides.join(" --set "));
+        let mut s = Self::parse(&text, &named, base, stem).map_err(|e| match e {
+            // Lines of the rewritten text are not lines of the file.
+            ScenarioError::Parse {
+                origin,
+                key,
+                message,
+                ..
+            } => ScenarioError::Parse {
+                origin,
+                line: None,
+                key,
+                message,
+            },
+            other => other,
+        })?;
+        s.origin = origin;
+        s.overrides = overrides.to_vec();
+        Ok(s)
     }
 
     /// Loads `path`, or the embedded default scenario when `None`.
@@ -489,6 +553,12 @@ fn key_at(text: &str, pos: usize) -> Option<String> {
     let pos = pos.min(text.len());
     let line_start = text[..pos].rfind('\n').map(|i| i + 1).unwrap_or(0);
     let line = text[line_start..].lines().next().unwrap_or("");
+    // An error at a table header (an unknown `[vehicle]`) is about that table, not the one
+    // before it.
+    if line.trim_start().starts_with('[') {
+        let name = line.trim().trim_matches(|c| c == '[' || c == ']').trim();
+        return (!name.is_empty()).then(|| name.to_string());
+    }
     let header = text[..line_start]
         .lines()
         .rev()

@@ -53,6 +53,7 @@ pub(super) fn scenario(
         environment,
         motion,
         run,
+        overrides: Vec::new(),
     })
 }
 

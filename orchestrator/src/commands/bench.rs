@@ -7,7 +7,7 @@
 
 use super::CommandResult;
 use anyhow::Context;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::ProgressBar;
 use serde_json::json;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -49,6 +49,10 @@ pub struct BenchArgs {
     /// Scenario file (TOML) giving the shape, quantizer and safety set; the embedded default
     /// scenario when omitted.
     pub scenario: Option<PathBuf>,
+    /// Override a scenario key before validation, e.g. `--set swarm.followers=12` or
+    /// `--set run.schedule=parallel` (repeatable; recorded in the output).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Swarm sizes (followers), comma-separated.
     #[arg(
         long,
@@ -107,15 +111,12 @@ pub struct BenchArgs {
     /// 30000, and 500 more per follower beyond 64].
     #[arg(long)]
     pub startup_timeout_ms: Option<u64>,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
     /// Instead of the step study: flight time to converge (simulated seconds in the air) and
     /// gossip steps against N for these schedules, comma-separated
     /// (`sequential,parallel,async`),
     /// `--trials` trials per size from the `inside` distribution; writes `flight.csv`,
     /// `flight.json`, `flight.png` and `flight.svg`.
-    #[arg(long, value_delimiter = ',', value_name = "SCHEDULES")]
+    #[arg(long, value_delimiter = ',', value_name = "SCHEDULES", value_parser = super::cli::schedule())]
     pub schedule: Vec<controller::Schedule>,
 }
 
@@ -137,7 +138,7 @@ struct Plan {
 /// Runs `swarm bench`.
 pub fn run(args: &BenchArgs) -> CommandResult {
     let started = Instant::now();
-    let source = ScenarioSource::load(args.scenario.as_deref())?;
+    let source = ScenarioSource::load_with(args.scenario.as_deref(), &args.set)?;
     let seed = args.seed.unwrap_or(source.base.seed);
     let sizes = checked_sizes(args)?;
     if !args.schedule.is_empty() {
@@ -178,7 +179,7 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     }
     let pool = worker_pool(args.threads)?;
     let threads = pool.current_num_threads();
-    let bar = progress_bar(args.quiet, total)?;
+    let bar = progress_bar(total)?;
     let settings = LaunchSettings {
         perception,
         agent_bin,
@@ -296,21 +297,10 @@ fn worker_pool(threads: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
     builder.build().context("starting the worker threads")
 }
 
-/// A progress bar over `total` trials on stderr, hidden when `quiet`.
-fn progress_bar(quiet: bool, total: u64) -> anyhow::Result<ProgressBar> {
-    if quiet {
-        return Ok(ProgressBar::hidden());
-    }
-    let b = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
-    b.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40.cyan/blue}] {pos}/{len} trials  {msg}",
-        )
-        .context("progress bar template")?
-        .progress_chars("=> "),
-    );
-    b.enable_steady_tick(Duration::from_millis(200));
-    Ok(b)
+/// A progress bar over `total` trials on stderr, with its ETA; hidden with `--quiet` or when
+/// stderr is not a terminal.
+fn progress_bar(total: u64) -> anyhow::Result<ProgressBar> {
+    Ok(super::cli::progress(Some(total), "trials"))
 }
 
 /// Runs every planned row, in order, with the verifier's exact value (or why there is none)
@@ -506,7 +496,7 @@ fn run_flight(
         for &schedule in &schedules {
             let t0 = Instant::now();
             let row = pool.install(|| flight_row(&inst, schedule, args.trials, seed, b));
-            if !args.quiet {
+            if !super::cli::global().quiet {
                 eprintln!(
                     "N = {n:>5} {:<10} {:>12.1} s flight, {:>12.1} steps, {:>10.1} dropped ticks ({:.1} s)",
                     schedule.name(),

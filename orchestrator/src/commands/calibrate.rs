@@ -14,7 +14,8 @@ use vision::{Camera, Detector, Environment, PipelineOptions};
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
     /// Environments (`neighborhood`, `mountains`, `karst`); repeat or separate with commas.
-    #[arg(long = "env", value_delimiter = ',', num_args = 1.., default_value = "neighborhood")]
+    #[arg(long = "env", value_delimiter = ',', num_args = 1.., default_value = "neighborhood",
+          value_parser = ["neighborhood", "mountains", "karst"])]
     pub envs: Vec<String>,
     /// Fog levels (0 clear; the paper's range is 0..0.05); repeat or separate with commas.
     #[arg(long = "fog", value_delimiter = ',', num_args = 1.., default_value = "0")]
@@ -49,8 +50,8 @@ pub struct CalibrateArgs {
     /// Target distance of the followers, metres (default: sqrt(d_min · d_max)).
     #[arg(long)]
     pub target: Option<f64>,
-    /// Feature detector: orb, sift or akaze.
-    #[arg(long, default_value = "orb")]
+    /// Feature detector.
+    #[arg(long, default_value = "orb", value_parser = super::cli::DETECTORS.to_vec())]
     pub detector: String,
     /// Worker threads (0: all cores).
     #[arg(long, default_value_t = 0)]
@@ -141,8 +142,13 @@ fn config(args: &CalibrateArgs) -> anyhow::Result<StudyConfig> {
     })
 }
 
+/// The samples' progress bar with its ETA; hidden with `--quiet` or when stderr is not a
+/// terminal.
 fn progress_bar(total: u64) -> anyhow::Result<ProgressBar> {
     let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+    if super::cli::global().quiet || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
     bar.set_style(
         ProgressStyle::with_template(
             "{elapsed_precise} [{wide_bar}] {pos}/{len} samples, {per_sec}, ETA {eta_precise} {msg}",

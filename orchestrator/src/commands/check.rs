@@ -15,6 +15,10 @@ use swarm_scenario::Scenario;
 pub struct CheckArgs {
     /// Scenario file (TOML); the embedded default scenario when omitted.
     pub scenario: Option<PathBuf>,
+    /// Override a scenario key before validation, e.g. `--set swarm.followers=12` or
+    /// `--set run.schedule=parallel` (repeatable; recorded in the output).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Print one JSON object (stable field names: docs/guide/src/json-output.md) instead of the report.
     #[arg(long)]
     pub json: bool,
@@ -22,7 +26,7 @@ pub struct CheckArgs {
 
 /// Runs `swarm check`.
 pub fn run(args: &CheckArgs) -> CommandResult {
-    let scenario = load(args.scenario.as_deref())?;
+    let scenario = load(args.scenario.as_deref(), &args.set)?;
     let report = check_scenario(&scenario);
     let large = large_snaps(&scenario);
     if args.json {
@@ -55,8 +59,8 @@ pub fn run(args: &CheckArgs) -> CommandResult {
 }
 
 /// Loads the scenario or the embedded default, with context for the error message.
-pub(crate) fn load(path: Option<&std::path::Path>) -> anyhow::Result<Scenario> {
-    Ok(Scenario::load_or_default(path)?)
+pub(crate) fn load(path: Option<&std::path::Path>, set: &[String]) -> anyhow::Result<Scenario> {
+    Ok(Scenario::load_with(path, set)?)
 }
 
 /// The theorem checks (Theorems 1 and 2, the safe target) on the scenario's snapped targets

@@ -3,6 +3,7 @@
 use super::CommandResult;
 use anyhow::Context;
 use broker_free_ipc::RunId;
+use clap::builder::TypedValueParser as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -17,6 +18,10 @@ use swarm_scenario::Scenario;
 pub struct LaunchArgs {
     /// Scenario file (TOML); without one, the embedded default (8 followers, `contract`).
     pub scenario: Option<PathBuf>,
+    /// Override a scenario key before validation, e.g. `--set swarm.followers=12` or
+    /// `--set run.schedule=parallel` (repeatable; recorded in the output).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Output folder for `rounds.jsonl`, `summary.json` and the agents' logs
     /// [default: ./runs/<run id>].
     #[arg(long)]
@@ -39,11 +44,8 @@ pub struct LaunchArgs {
     /// What a mover's displacement starts from: `cell` (the value of its perceived cell, the
     /// paper's model) or `estimate` (its raw estimate ŷ: step 4 of docs/model.md §3 read
     /// literally).
-    #[arg(long, default_value = "cell", value_parser = MoveFrom::parse)]
+    #[arg(long, default_value = "cell", value_parser = clap::builder::PossibleValuesParser::new(["cell", "estimate"]).try_map(|s| MoveFrom::parse(&s)))]
     pub move_from: MoveFrom,
-    /// No live line.
-    #[arg(long)]
-    pub quiet: bool,
     /// The `agent` binary [default: next to `swarm`].
     #[arg(long)]
     pub agent_bin: Option<PathBuf>,
@@ -70,9 +72,10 @@ pub struct LaunchArgs {
     /// [default: the scenario's `run.frames_every`, itself 10 for `vision`].
     #[arg(long, value_name = "K")]
     pub frames_every: Option<u64>,
-    /// Which pairs gossip in one round: `sequential` (one pair) or `parallel` (a seeded random
-    /// set of pairs three or more apart) [default: the scenario's `run.schedule`].
-    #[arg(long, value_name = "SCHEDULE")]
+    /// Which pairs gossip: `sequential` (one pair per round), `parallel` (a seeded random set
+    /// of pairs three or more apart per round) or `async` (every follower's own Poisson clock)
+    /// [default: the scenario's `run.schedule`].
+    #[arg(long, value_name = "SCHEDULE", value_parser = super::cli::schedule())]
     pub schedule: Option<controller::Schedule>,
     /// Run the agents on other machines: a hosts file (TOML: `[auth]` user and password or
     /// password_file, `[[hosts]]` name, endpoint, optional agents), each host running
@@ -175,7 +178,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
 /// The scenario file (or the embedded default) with `--schedule` and `--frames-every` applied;
 /// frames are recorded only with `vision` perception.
 fn scenario_of(args: &LaunchArgs) -> anyhow::Result<Scenario> {
-    let mut scenario = Scenario::load_or_default(args.scenario.as_deref())?;
+    let mut scenario = Scenario::load_with(args.scenario.as_deref(), &args.set)?;
     if let Some(schedule) = args.schedule {
         scenario.run.schedule = schedule;
     }
@@ -242,7 +245,7 @@ fn launch_options(
         move_from: args.move_from,
         faults: args.faults.clone(),
         rounds: args.rounds,
-        live: !args.quiet,
+        live: !super::cli::global().quiet,
         startup_timeout: args
             .startup_timeout_ms
             .map_or_else(|| default_startup_timeout(followers), Duration::from_millis),

@@ -11,6 +11,8 @@ pub mod bench;
 pub mod calibrate;
 /// `swarm check`.
 pub mod check;
+/// What the subcommands share on their command lines.
+pub mod cli;
 /// `swarm host`.
 pub mod host;
 /// `swarm launch`.

@@ -25,14 +25,14 @@ pub struct PerceiveArgs {
     /// Heading of the current drone, degrees (default: --heading).
     #[arg(long, allow_hyphen_values = true)]
     pub cur_heading: Option<f64>,
-    /// Feature detector: orb, sift or akaze.
-    #[arg(long, default_value = "orb")]
+    /// Feature detector.
+    #[arg(long, default_value = "orb", value_parser = super::cli::DETECTORS.to_vec())]
     pub detector: String,
-    /// Matcher: bf or flann.
-    #[arg(long, default_value = "bf")]
+    /// Matcher: brute force or FLANN.
+    #[arg(long, default_value = "bf", value_parser = ["bf", "flann"])]
     pub matcher: String,
-    /// Model: auto, homography or essential.
-    #[arg(long, default_value = "auto")]
+    /// Two-view model (`auto` picks by the scene).
+    #[arg(long, default_value = "auto", value_parser = ["auto", "homography", "essential"])]
     pub model: String,
     /// Solve the camera rotation from the frames instead of fixing it to the headings' level
     /// turn (for photographs whose cameras are not level; the headings still check its yaw).

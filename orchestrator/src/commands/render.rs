@@ -11,8 +11,8 @@ use super::CommandResult;
 /// Arguments of `swarm render`.
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
-    /// Environment: neighborhood, mountains, karst, or image (then give --image and --mpp).
-    #[arg(long, default_value = "neighborhood")]
+    /// Environment (`image`: then give --image and --mpp).
+    #[arg(long, default_value = "neighborhood", value_parser = super::cli::ENVIRONMENTS.to_vec())]
     pub env: String,
     /// Orthophoto of the `image` environment.
     #[arg(long)]

@@ -27,6 +27,10 @@ use swarm_studies::bench::flight::{AsyncTrial, async_trial};
 pub struct SimulateArgs {
     /// Scenario file (TOML); the embedded default scenario when omitted.
     pub scenario: Option<PathBuf>,
+    /// Override a scenario key before validation, e.g. `--set swarm.followers=12` or
+    /// `--set run.schedule=parallel` (repeatable; recorded in the output).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Number of independent trials.
     #[arg(long, default_value_t = 1000)]
     pub trials: usize,
@@ -45,13 +49,13 @@ pub struct SimulateArgs {
     /// Which pairs gossip: `sequential` (one pair per round), `parallel` (a seeded random set of
     /// pairs three or more apart per round) or `async` (per-follower Poisson clocks, timed by
     /// the scenario's geometry) [default: the scenario's `run.schedule`].
-    #[arg(long, value_name = "SCHEDULE")]
+    #[arg(long, value_name = "SCHEDULE", value_parser = super::cli::schedule())]
     pub schedule: Option<controller::Schedule>,
 }
 
 /// Runs `swarm simulate`.
 pub fn run(args: &SimulateArgs) -> CommandResult {
-    let s = load(args.scenario.as_deref())?;
+    let s = load(args.scenario.as_deref(), &args.set)?;
     if args.trials == 0 {
         anyhow::bail!("--trials 0: expected at least one trial");
     }
@@ -85,7 +89,10 @@ pub fn run(args: &SimulateArgs) -> CommandResult {
         let (r, a) = pool.install(|| simulate_async(&s, args.trials, seed, max_steps))?;
         (r, Some(a))
     } else {
-        (pool.install(|| sim.simulate(args.trials, seed)), None)
+        let bar = super::cli::progress(Some(args.trials as u64), "trials");
+        let report = pool.install(|| sim.simulate_observed(args.trials, seed, &|| bar.inc(1)));
+        bar.finish_and_clear();
+        (report, None)
     };
     let elapsed = started.elapsed().as_secs_f64();
     // CPU time of every thread of the process (the pool is still alive): speed per core that

@@ -22,6 +22,10 @@ use std::process::ExitCode;
 pub struct VerifyArgs {
     /// Scenario file (TOML); the embedded default scenario when omitted.
     pub scenario: Option<PathBuf>,
+    /// Override a scenario key before validation, e.g. `--set swarm.followers=12` or
+    /// `--set run.schedule=parallel` (repeatable; recorded in the output).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Print one JSON object (stable field names: docs/guide/src/json-output.md) instead of the report.
     #[arg(long)]
     pub json: bool,
@@ -36,13 +40,13 @@ pub struct VerifyArgs {
     /// Which pairs gossip in one round: `sequential` (one pair), `parallel` (a seeded random
     /// set of pairs three or more apart) or `async` (verified as its embedded chain, the
     /// sequential one: docs/model.md §5) [default: the scenario's `run.schedule`].
-    #[arg(long, value_name = "SCHEDULE")]
+    #[arg(long, value_name = "SCHEDULE", value_parser = super::cli::schedule())]
     pub schedule: Option<controller::Schedule>,
 }
 
 /// Runs `swarm verify`.
 pub fn run(args: &VerifyArgs) -> CommandResult {
-    let s = load(args.scenario.as_deref())?;
+    let s = load(args.scenario.as_deref(), &args.set)?;
     if let Some(radius) = args.r#box {
         return run_box(&s, radius, args);
     }
@@ -51,6 +55,7 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
     let schedule = args.schedule.unwrap_or(s.run.schedule);
     let offsets = s.initial_offsets();
     let started = std::time::Instant::now();
+    let spinner = super::cli::progress(None, "exploring the reachable states");
     let report = verify(&VerifyProblem {
         system: ZSystem::new(s.omega, s.angle_update, s.quantizer.sectors()),
         quantizer: s.quantizer,
@@ -66,7 +71,9 @@ pub fn run(args: &VerifyArgs) -> CommandResult {
             stop_at_first_unsafe: false,
         }),
     })
-    .with_context(|| format!("{}: exact verification", s.origin))?;
+    .with_context(|| format!("{}: exact verification", s.origin));
+    spinner.finish_and_clear();
+    let report = report?;
     let elapsed = started.elapsed().as_secs_f64();
     let check = check_scenario_under(&s, schedule);
     if args.json {
@@ -146,6 +153,7 @@ fn run_box(s: &swarm_scenario::Scenario, radius: i64, args: &VerifyArgs) -> Comm
     let targets = s.target_cells();
     let states = controller::verify::box_states(n, radius, m, false);
     let started = std::time::Instant::now();
+    let spinner = super::cli::progress(None, "exploring the reachable states");
     let report = verify(&VerifyProblem {
         system: ZSystem::new(s.omega, s.angle_update, m),
         quantizer: s.quantizer,
@@ -161,7 +169,9 @@ fn run_box(s: &swarm_scenario::Scenario, radius: i64, args: &VerifyArgs) -> Comm
         }),
         schedule: args.schedule.unwrap_or(s.run.schedule),
     })
-    .with_context(|| format!("{}: exact verification of the box ±{radius}", s.origin))?;
+    .with_context(|| format!("{}: exact verification of the box ±{radius}", s.origin));
+    spinner.finish_and_clear();
+    let report = report?;
     let elapsed = started.elapsed().as_secs_f64();
     let t = BoxTally::of(s, &targets, &report, args);
     if args.json {
@@ -455,6 +465,7 @@ mod tests {
     fn an_oversized_state_space_is_an_error_naming_the_limit() {
         let e = run(&VerifyArgs {
             scenario: None,
+            set: Vec::new(),
             json: false,
             max_states: 10,
             r#box: None,

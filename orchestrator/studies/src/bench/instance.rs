@@ -99,7 +99,13 @@ pub struct ScenarioSource {
 impl ScenarioSource {
     /// Reads `path` (or the embedded default scenario) and validates it.
     pub fn load(path: Option<&Path>) -> Result<Self, ScaleError> {
-        let base = Scenario::load_or_default(path)?;
+        Self::load_with(path, &[])
+    }
+
+    /// [`ScenarioSource::load`] with `--set` overrides applied before validation (and to every
+    /// scaled scenario).
+    pub fn load_with(path: Option<&Path>, overrides: &[String]) -> Result<Self, ScaleError> {
+        let base = Scenario::load_with(path, overrides)?;
         let (text, origin, base_dir) = match path {
             Some(p) => {
                 let text = std::fs::read_to_string(p).map_err(|source| ScenarioError::Read {
@@ -118,6 +124,15 @@ impl ScenarioSource {
                 DEFAULT_ORIGIN.to_string(),
                 PathBuf::from("."),
             ),
+        };
+        let text = if overrides.is_empty() {
+            text
+        } else {
+            let parsed = overrides
+                .iter()
+                .map(|o| swarm_scenario::overrides::Override::parse(o))
+                .collect::<Result<Vec<_>, _>>()?;
+            swarm_scenario::overrides::apply(&text, &origin, &parsed)?
         };
         Ok(Self {
             text,

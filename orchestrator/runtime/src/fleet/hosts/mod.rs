@@ -21,6 +21,7 @@
 //! ```
 
 mod clock;
+pub mod handshake;
 mod start;
 mod stop;
 
@@ -106,6 +107,21 @@ pub enum HostsError {
         hosts: String,
         /// How long the launch waited.
         waited: Duration,
+        /// The hosts file.
+        file: String,
+    },
+    /// A host closed the Zenoh handshake: it refused this launch's credential or certificate.
+    #[error(
+        "host {host} ({endpoint}) refused this launch: {what} (from {file}); nothing was started \
+         on any host"
+    )]
+    HandshakeRefused {
+        /// The host.
+        host: String,
+        /// Its endpoint.
+        endpoint: String,
+        /// What it refused, in words.
+        what: String,
         /// The hosts file.
         file: String,
     },

@@ -192,6 +192,7 @@ fn wait_for_hosts(
         if up.iter().all(|u| *u) {
             break;
         }
+        refused_handshake(plan, &up)?;
         if Instant::now() >= deadline {
             let hosts: Vec<String> = plan
                 .hosts
@@ -207,6 +208,33 @@ fn wait_for_hosts(
             });
         }
         std::thread::sleep(Duration::from_millis(100));
+    }
+    Ok(())
+}
+
+/// An error for the first host that has not answered yet and refused this launch's handshake
+/// ([`handshake`]): its credential or its certificate.
+fn refused_handshake(plan: &HostsPlan, up: &[bool]) -> Result<(), HostsError> {
+    for (host, _) in plan.hosts.iter().zip(up).filter(|(_, u)| !**u) {
+        let Some(why) = handshake::refused(&host.endpoint) else {
+            continue;
+        };
+        let what = match why {
+            handshake::Refusal::Credential => "it closed the Zenoh handshake, so it does not \
+                accept this launch's credential (auth.user/password; or the hosts file has no \
+                [auth])"
+                .to_owned(),
+            handshake::Refusal::Certificate(w) => format!(
+                "the TLS handshake failed on a certificate ({w}): [tls] signed by another \
+                 authority, or the host's certificate does not name its endpoint's address"
+            ),
+        };
+        return Err(HostsError::HandshakeRefused {
+            host: host.name.clone(),
+            endpoint: host.endpoint.clone(),
+            what,
+            file: plan.path.display().to_string(),
+        });
     }
     Ok(())
 }
@@ -357,7 +385,8 @@ fn watch(session: &zenoh::Session, run: &RunId) -> Result<Watch, HostsError> {
                         get_json::<Pong>(&session, &control::ping_key(&name), None, LOST_CONFIRM)
                             .is_some();
                     if alive {
-                        tracing::warn!(
+                        // A host drops its token at every normal end of a run, too.
+                        tracing::debug!(
                             host = %name,
                             "the host's liveliness token dropped but it still answers: not lost"
                         );
