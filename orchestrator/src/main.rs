@@ -7,7 +7,7 @@ use std::process::ExitCode;
 #[command(
     name = "swarm",
     version,
-    about = "Vision-based swarm formation: check, verify, simulate, launch, calibrate, bench"
+    about = "Vision-based swarm formation: check, verify, simulate, launch, calibrate, bench, plot"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -34,6 +34,8 @@ enum Command {
     Calibrate(commands::calibrate::CalibrateArgs),
     /// Benchmark convergence time against the swarm size.
     Bench(commands::bench::BenchArgs),
+    /// Draw a launched run: formation error, z per follower, distances, contract verdicts.
+    Plot(commands::plot::PlotArgs),
     /// Attach a Rerun viewer to a running swarm.
     View(commands::view::ViewArgs),
     /// Turn a recorded run into a Rerun recording.
@@ -41,14 +43,19 @@ enum Command {
 }
 
 impl Command {
-    /// Whether the command only writes a report to stdout and owns no process or resource: such
+    /// Whether the command only writes a report to stdout and owns no process or resource (`plot`
+    /// prints after its files are written): such
     /// a command ends quietly when its reader goes away (`swarm check --json | head`), as `cat`
     /// does. `launch`, `calibrate`, `bench` and `view` keep SIGPIPE ignored (Rust's default), so
     /// a closed stdout never kills them before they stop their agents and write their files.
     fn only_reports(&self) -> bool {
         matches!(
             self,
-            Command::Check(_) | Command::Verify(_) | Command::Simulate(_) | Command::Perceive(_)
+            Command::Check(_)
+                | Command::Verify(_)
+                | Command::Simulate(_)
+                | Command::Perceive(_)
+                | Command::Plot(_)
         )
     }
 }
@@ -85,6 +92,7 @@ fn main() -> ExitCode {
         Command::Launch(a) => commands::launch::run(&a),
         Command::Calibrate(a) => commands::calibrate::run(&a),
         Command::Bench(a) => commands::bench::run(&a),
+        Command::Plot(a) => commands::plot::run(&a),
         Command::View(a) => commands::view::run(&a),
         Command::Replay(a) => commands::replay::run(&a),
     };

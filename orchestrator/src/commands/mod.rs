@@ -17,6 +17,8 @@ pub mod host;
 pub mod launch;
 /// `swarm perceive`.
 pub mod perceive;
+/// `swarm plot`.
+pub mod plot;
 /// `swarm render`.
 pub mod render;
 /// `swarm replay`.
