@@ -1,5 +1,6 @@
-//! The log-log plot (PNG and SVG): measured steps against N, Theorem 3's bounds, the exact
-//! values, a `c · N³ ln N` reference, with the fitted slopes in the legend.
+//! The log-log plot (PNG and SVG): measured steps against N with ± 1 standard error bars,
+//! Theorem 3's bounds, the exact values, a `c · N³ ln N` reference, with the fitted slopes in
+//! the legend.
 
 use super::instance::Variant;
 use super::report::{Mode, Row, SeriesFit};
@@ -285,6 +286,23 @@ fn draw_measured<DB: DrawingBackend>(
                     });
             }
         }
+        // On top of the markers, in black, so that a bar shorter than a marker still shows its caps.
+        draw_error_bars(chart, &s)?;
+    }
+    // The error bars' legend entry (drawn once, off the data).
+    if !rows.iter().all(|r| r.stats.se == 0.0) {
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+            .map_err(|x| e(&x))?
+            .label(ERROR_BAR_LABEL)
+            .legend(move |(x, y)| {
+                // An I: top cap, bar, bottom cap, in one path.
+                let pts = [(9, -8), (21, -8), (15, -8), (15, 8), (9, 8), (21, 8)];
+                PathElement::new(
+                    pts.map(|(dx, dy)| (x + dx, y + dy)).to_vec(),
+                    BLACK.stroke_width(1),
+                )
+            });
     }
     // The p95 markers' legend entry (drawn once, off the data).
     if !series(rows, Mode::Simulate, Variant::Inside).is_empty() {
@@ -294,6 +312,40 @@ fn draw_measured<DB: DrawingBackend>(
             .label("triangles: 95th percentile of the same trials")
             .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 5, BLUE.stroke_width(1)));
     }
+    Ok(())
+}
+
+/// The legend text of the error bars (the report's `se` column).
+pub const ERROR_BAR_LABEL: &str = "error bars: mean ± 1 standard error (std / √trials); where shorter than a marker, only the caps show";
+
+/// Each row's mean ± one standard error, as a black vertical bar with caps 14 px wide, wider
+/// than the markers (on the log axis the bar's foot is kept above zero).
+fn draw_error_bars<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    rows: &[&Row],
+) -> Result<(), String> {
+    let style = BLACK.stroke_width(1);
+    let bars: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .filter(|r| r.stats.se > 0.0)
+        .map(|r| {
+            let (mean, se) = (r.stats.mean, r.stats.se);
+            (r.n as f64, (mean - se).max(mean / 100.0), mean + se)
+        })
+        .collect();
+    chart
+        .draw_series(
+            bars.iter()
+                .map(|&(x, lo, hi)| PathElement::new(vec![(x, lo), (x, hi)], style)),
+        )
+        .map_err(|x| e(&x))?;
+    let cap = |y: (f64, f64)| EmptyElement::at(y) + PathElement::new(vec![(-7, 0), (7, 0)], style);
+    chart
+        .draw_series(
+            bars.iter()
+                .flat_map(|&(x, lo, hi)| [cap((x, lo)), cap((x, hi))]),
+        )
+        .map_err(|x| e(&x))?;
     Ok(())
 }
 
