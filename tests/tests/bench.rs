@@ -365,3 +365,49 @@ fn the_schedule_study_runs_async_beside_the_others_and_every_schedule_reaches_10
         );
     }
 }
+
+/// The horizontal black segments 14 px long in an SVG: the error bars' caps (the axes' ticks
+/// are 5 px, the legend's sample is one path of six points).
+fn error_bar_caps(svg: &str) -> usize {
+    svg.split("<polyline")
+        .skip(1)
+        .filter(|p| p.contains(r##"stroke="#000000" stroke-width="1""##))
+        .filter_map(|p| p.split("points=\"").nth(1)?.split('"').next())
+        .filter(|pts| {
+            let xy: Vec<(i64, i64)> = pts
+                .split_whitespace()
+                .filter_map(|q| {
+                    let (x, y) = q.split_once(',')?;
+                    Some((x.parse().ok()?, y.parse().ok()?))
+                })
+                .collect();
+            xy.len() == 2 && xy[0].1 == xy[1].1 && (xy[1].0 - xy[0].0).abs() == 14
+        })
+        .count()
+}
+
+#[test]
+fn the_bench_plot_draws_a_standard_error_bar_on_every_measured_mean() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("b");
+    let args = [
+        "--n",
+        "2,3,4,8",
+        "--trials",
+        "64",
+        "--seed",
+        "11",
+        "--variant",
+        "inside",
+    ];
+    let (_, rows) = bench_rows(&out, &args);
+    let with_se = rows.iter().filter(|r| num(r, "se") > 0.0).count();
+    assert_eq!(with_se, 4, "{rows:?}");
+    let svg = std::fs::read_to_string(out.join("bench.svg")).expect("bench.svg");
+    assert!(
+        svg.contains("error bars: mean ± 1 standard error (std / √trials)"),
+        "the legend does not say what the error bars are"
+    );
+    // Two caps per bar, one bar per row with a standard error.
+    assert_eq!(error_bar_caps(&svg), 2 * with_se);
+}
