@@ -161,26 +161,35 @@ impl<'a> Ctx<'a> {
         y_desc: &str,
         integer_y: bool,
     ) -> Result<Chart<'b, DB>, String> {
-        let mut chart = self.build(area, caption, y_range)?;
+        let mut chart = self.build(area, caption, y_range, false)?;
         self.mesh(&mut chart, y_desc, integer_y)?;
         Ok(chart)
     }
 
     /// The chart without its mesh, with room on the right for a secondary axis in every panel
-    /// (so that the panels' x axes line up); with a secondary axis, draw the mesh with
-    /// [`Ctx::mesh`] after setting it, or the primary labels take both sides.
+    /// (so that the panels' x axes line up; `right_axis`: a label area for one); with a
+    /// secondary axis, draw the mesh with [`Ctx::mesh`] after setting it, or the primary
+    /// labels take both sides.
     fn build<'b, DB: DrawingBackend>(
         &self,
         area: &'b DrawingArea<DB, Shift>,
         caption: &str,
         y_range: Range<f64>,
+        right_axis: bool,
     ) -> Result<Chart<'b, DB>, String> {
-        ChartBuilder::on(area)
+        let mut builder = ChartBuilder::on(area);
+        builder
             .caption(caption, ("sans-serif", 24))
             .margin(14)
             .x_label_area_size(48)
-            .y_label_area_size(80)
-            .right_y_label_area_size(90)
+            .y_label_area_size(80);
+        if right_axis {
+            builder.right_y_label_area_size(RIGHT_AXIS_W);
+        } else {
+            // The same width as a margin, so that the panels' x axes line up.
+            builder.margin_right(14 + RIGHT_AXIS_W);
+        }
+        builder
             .build_cartesian_2d(self.x_range.clone(), y_range)
             .map_err(err)
     }
@@ -233,6 +242,9 @@ enum Mark {
     Boxed(RGBColor),
     Cross(RGBColor),
 }
+
+/// Width of the secondary axis right of the contract chart (a margin in the others).
+const RIGHT_AXIS_W: u32 = 90;
 
 /// Width of the key column right of every chart.
 const KEY_W: u32 = 340;
@@ -490,7 +502,7 @@ fn contract<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, ctx: &Ctx) -> Dra
     );
     let y_desc = format!("estimates in the {}", run.kind.unit());
     let mut chart = ctx
-        .build(&plot, &caption, 0.0..per_round * 1.1)?
+        .build(&plot, &caption, 0.0..per_round * 1.1, true)?
         .set_secondary_coord(ctx.x_range.clone(), 0.0..(violations.max(1) as f64 * 1.1));
     ctx.mesh(&mut chart, &y_desc, true)?;
     chart
