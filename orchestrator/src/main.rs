@@ -95,7 +95,7 @@ impl Command {
                 | Command::Perceive(_)
                 | Command::Plot(_)
                 | Command::Completions { .. }
-                | Command::Man { out: None }
+                | Command::Man { .. }
         )
     }
 }
