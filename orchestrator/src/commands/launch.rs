@@ -57,9 +57,10 @@ pub struct LaunchArgs {
     pub startup_timeout_ms: Option<u64>,
     /// Show the run in Rerun from its start, in a separate `swarm view` process: `--view`
     /// starts a viewer (`--view=spawn:PORT`: listening on PORT), `--view=PORT` serves for
-    /// `rerun --connect`, `--view=FILE.rrd` records.
+    /// `rerun --connect`, `--view=FILE.rrd` records, `--view=web[:WEB_PORT[:GRPC_PORT]]` serves
+    /// Rerun's web viewer (and goes on serving after the run until Ctrl-C).
     #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "spawn",
-          value_name = "spawn[:PORT]|PORT|FILE.rrd", value_parser = swarm_viewer::hook::ViewMode::parse)]
+          value_name = "spawn[:PORT]|PORT|FILE.rrd|web", value_parser = swarm_viewer::hook::ViewMode::parse)]
     pub view: Option<swarm_viewer::hook::ViewMode>,
     /// With `--view` (spawn): the viewer program to start instead of `rerun` on PATH (as
     /// `swarm view --viewer-bin`).

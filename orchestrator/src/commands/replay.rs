@@ -16,8 +16,18 @@ pub struct ReplayArgs {
     #[arg(long, conflicts_with = "port")]
     pub spawn: bool,
     /// Serve the recording on 127.0.0.1:PORT for `rerun --connect` until Ctrl-C.
-    #[arg(long)]
+    #[arg(long, visible_alias = "grpc-port")]
     pub port: Option<u16>,
+    /// Serve it with Rerun's web viewer (on --web-port) until Ctrl-C, and print the URL to
+    /// open in a browser (the gRPC server on --port, 9876 by default).
+    #[arg(long, conflicts_with_all = ["save", "spawn"])]
+    pub web: bool,
+    /// With --web: the port of the web viewer [default: 9090].
+    #[arg(long, value_name = "PORT", requires = "web")]
+    pub web_port: Option<u16>,
+    /// When serving: the address to listen on [default: 127.0.0.1].
+    #[arg(long, value_name = "ADDR", conflicts_with_all = ["save", "spawn"])]
+    pub bind: Option<String>,
     /// Instead: read FILE.rrd back and print, as JSON, its entities, their `round` time steps
     /// and components. A URL `rerun+http://HOST:PORT/proxy` reads what a serving `swarm view`
     /// (`--port`, or `swarm launch --view=PORT`) sends a viewer instead, until it stops serving.
@@ -90,8 +100,12 @@ pub fn run(args: &ReplayArgs) -> CommandResult {
             port: 9876,
             viewer: None,
         },
-        (None, false, Some(port)) => Target::Serve { port },
-        (None, false, None) => Target::Save(dir.join("recording.rrd")),
+        (None, false, port) if port.is_some() || args.web => Target::Serve {
+            bind: args.bind.clone().unwrap_or_else(|| "127.0.0.1".into()),
+            port: port.unwrap_or(9876),
+            web: args.web.then(|| args.web_port.unwrap_or(9090)),
+        },
+        (None, false, _) => Target::Save(dir.join("recording.rrd")),
     };
     super::view::show(dir, &target, Mode::Replay, false)
 }

@@ -14,8 +14,19 @@ pub struct ViewArgs {
     pub runs_dir: PathBuf,
     /// Serve the recording on 127.0.0.1:PORT for `rerun --connect` (the default, port 9876);
     /// with --spawn, the port the started viewer listens on.
-    #[arg(long, conflicts_with = "save")]
+    #[arg(long, visible_alias = "grpc-port", conflicts_with = "save")]
     pub port: Option<u16>,
+    /// Also serve Rerun's web viewer (on --web-port) and print the URL to open in a browser;
+    /// the browser connects to the recording's gRPC server (--port) itself.
+    #[arg(long, conflicts_with_all = ["save", "spawn"])]
+    pub web: bool,
+    /// With --web: the port of the web viewer [default: 9090].
+    #[arg(long, value_name = "PORT", requires = "web")]
+    pub web_port: Option<u16>,
+    /// When serving: the address to listen on, for the gRPC server and the web viewer (e.g.
+    /// 0.0.0.0 for every interface) [default: 127.0.0.1].
+    #[arg(long, value_name = "ADDR", conflicts_with_all = ["save", "spawn"])]
+    pub bind: Option<String>,
     /// Start a Rerun viewer (`rerun` on PATH, or --viewer-bin) and stream to it.
     #[arg(long, conflicts_with = "save")]
     pub spawn: bool,
@@ -134,6 +145,10 @@ pub fn run(_args: &ViewArgs) -> CommandResult {
     anyhow::bail!("{}", swarm_viewer::NOT_BUILT)
 }
 
+/// The web viewer's port by default (Rerun's).
+#[cfg(feature = "rerun")]
+const DEFAULT_WEB_PORT: u16 = 9090;
+
 /// Runs `swarm view`.
 #[cfg(feature = "rerun")]
 pub fn run(args: &ViewArgs) -> CommandResult {
@@ -141,6 +156,9 @@ pub fn run(args: &ViewArgs) -> CommandResult {
     // Before the recording stream starts its threads, so that they inherit it.
     if !args.normal_priority {
         lower_cpu_priority();
+    }
+    if args.web && !cfg!(feature = "web") {
+        anyhow::bail!("{}", swarm_viewer::WEB_NOT_BUILT);
     }
     let dir = resolve_run(args.run.as_deref(), &args.runs_dir)?;
     let target = match (&args.save, args.spawn, args.port) {
@@ -150,7 +168,9 @@ pub fn run(args: &ViewArgs) -> CommandResult {
             viewer: args.viewer_bin.clone(),
         },
         (None, false, p) => Target::Serve {
+            bind: args.bind.clone().unwrap_or_else(|| "127.0.0.1".into()),
             port: p.unwrap_or(9876),
+            web: args.web.then(|| args.web_port.unwrap_or(DEFAULT_WEB_PORT)),
         },
     };
     show(
@@ -159,6 +179,42 @@ pub fn run(args: &ViewArgs) -> CommandResult {
         swarm_viewer::follow::Mode::Follow,
         args.exit_at_end,
     )
+}
+
+/// The web viewer of a [`Target::Serve`] with a web port, started and announced.
+#[cfg(feature = "web")]
+fn serve_web(
+    target: &swarm_viewer::rerun_sink::Target,
+    run_id: &str,
+) -> anyhow::Result<Option<swarm_viewer::web::WebViewer>> {
+    use anyhow::Context;
+    let swarm_viewer::rerun_sink::Target::Serve {
+        bind,
+        port,
+        web: Some(web_port),
+    } = target
+    else {
+        return Ok(None);
+    };
+    let web = swarm_viewer::web::serve(bind, *web_port, *port).with_context(|| {
+        format!("cannot serve the web viewer on {bind}:{web_port} (port in use?)")
+    })?;
+    eprintln!("swarm view: web viewer of run {run_id}: open {}", web.url());
+    Ok(Some(web))
+}
+
+/// Without the `web` feature there is no web viewer to serve (`--web` is refused before).
+#[cfg(all(feature = "rerun", not(feature = "web")))]
+fn serve_web(
+    target: &swarm_viewer::rerun_sink::Target,
+    _run_id: &str,
+) -> anyhow::Result<Option<()>> {
+    match target {
+        swarm_viewer::rerun_sink::Target::Serve { web: Some(_), .. } => {
+            anyhow::bail!("{}", swarm_viewer::WEB_NOT_BUILT)
+        }
+        _ => Ok(None),
+    }
 }
 
 /// Shows the run in `dir` on `target`; shared by `swarm view` (follow) and `swarm replay`.
@@ -175,7 +231,7 @@ pub(crate) fn show(
     use std::sync::atomic::{AtomicBool, Ordering};
     use swarm_viewer::follow::{Ending, Mode, drive};
     use swarm_viewer::header::RunHeader;
-    use swarm_viewer::rerun_sink::{RerunSink, Target, connect_url, open};
+    use swarm_viewer::rerun_sink::{RerunSink, Target, connect_url_on, open};
 
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -213,7 +269,7 @@ pub(crate) fn show(
         header.perception == "vision",
     );
     let rec = open(target, &run_id, followers, vision).with_context(|| match target {
-        Target::Serve { port } => format!("cannot serve on 127.0.0.1:{port} (port in use?)"),
+        Target::Serve { bind, port, .. } => format!("cannot serve on {bind}:{port} (port in use?)"),
         Target::Spawn {
             viewer: Some(v), ..
         } => format!("cannot start the viewer {}", v.display()),
@@ -223,10 +279,11 @@ pub(crate) fn show(
         ),
         Target::Save(p) => format!("cannot write {}", p.display()),
     })?;
+    let _web = serve_web(target, &run_id)?;
     match target {
-        Target::Serve { port } => eprintln!(
-            "swarm view: serving run {run_id} on 127.0.0.1:{port}; see it with: rerun --connect {}",
-            connect_url(*port)
+        Target::Serve { bind, port, .. } => eprintln!(
+            "swarm view: serving run {run_id} on {bind}:{port}; see it with: rerun --connect {}",
+            connect_url_on(bind, *port)
         ),
         Target::Spawn { port, .. } => {
             eprintln!("swarm view: streaming run {run_id} to a Rerun viewer on 127.0.0.1:{port}")
@@ -270,13 +327,13 @@ pub(crate) fn show(
         );
         std::thread::sleep(SERVE_AFTER_END);
     }
-    if let Target::Serve { port } = target
+    if let Target::Serve { bind, port, .. } = target
         && !exit_at_end
         && report.ending != Ending::Interrupted
     {
         eprintln!(
-            "swarm view: still serving on 127.0.0.1:{port} ({}); Ctrl-C to stop",
-            connect_url(*port)
+            "swarm view: still serving on {bind}:{port} ({}); Ctrl-C to stop",
+            connect_url_on(bind, *port)
         );
         while !stop.load(Ordering::Relaxed) {
             std::thread::sleep(std::time::Duration::from_millis(100));

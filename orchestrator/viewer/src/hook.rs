@@ -16,6 +16,15 @@ pub enum ViewMode {
     Serve(u16),
     /// `--view=FILE.rrd`: record to a file.
     Save(PathBuf),
+    /// `--view=web`, `--view=web:WEB_PORT` or `--view=web:WEB_PORT:GRPC_PORT`: serve Rerun's
+    /// web viewer (9090 by default) and the recording (9876) on 127.0.0.1, and go on serving
+    /// after the run until Ctrl-C, so that a browser opened late still gets the whole run.
+    Web {
+        /// The web viewer's port.
+        web: Option<u16>,
+        /// The gRPC server's port.
+        grpc: Option<u16>,
+    },
 }
 
 impl ViewMode {
@@ -33,11 +42,23 @@ impl ViewMode {
         if let Ok(port) = s.parse::<u16>() {
             return Ok(Self::Serve(port));
         }
+        if s == "web" || s.starts_with("web:") {
+            let mut ports = s.split(':').skip(1).map(|p| {
+                p.parse::<u16>()
+                    .map_err(|e| format!("--view={s:?}: {p:?} is not a port number ({e})"))
+            });
+            let web = ports.next().transpose()?;
+            let grpc = ports.next().transpose()?;
+            if ports.next().is_some() {
+                return Err(format!("--view={s:?}: expected web[:WEB_PORT[:GRPC_PORT]]"));
+            }
+            return Ok(Self::Web { web, grpc });
+        }
         if s.ends_with(".rrd") {
             return Ok(Self::Save(PathBuf::from(s)));
         }
         Err(format!(
-            "--view={s:?}: expected `spawn`, `spawn:PORT`, a port number (serve for `rerun --connect`) or a FILE.rrd"
+            "--view={s:?}: expected `spawn`, `spawn:PORT`, a port number (serve for `rerun --connect`), `web[:WEB_PORT[:GRPC_PORT]]` or a FILE.rrd"
         ))
     }
 
@@ -48,6 +69,17 @@ impl ViewMode {
             // Serving ends with the run, so that `swarm launch` does not wait for a Ctrl-C.
             Self::Serve(p) => vec!["--port".into(), p.to_string(), "--exit-at-end".into()],
             Self::Save(f) => vec!["--save".into(), f.display().to_string()],
+            // Serving goes on after the run (a browser is opened by hand, maybe late).
+            Self::Web { web, grpc } => {
+                let mut a = vec!["--web".to_owned()];
+                if let Some(w) = web {
+                    a.extend(["--web-port".to_owned(), w.to_string()]);
+                }
+                if let Some(g) = grpc {
+                    a.extend(["--port".to_owned(), g.to_string()]);
+                }
+                a
+            }
         }
     }
 }
@@ -130,6 +162,22 @@ mod tests {
             ViewMode::parse("out/run.rrd"),
             Ok(ViewMode::Save("out/run.rrd".into()))
         );
+        assert_eq!(
+            ViewMode::parse("web"),
+            Ok(ViewMode::Web {
+                web: None,
+                grpc: None
+            })
+        );
+        assert_eq!(
+            ViewMode::parse("web:9091:9877"),
+            Ok(ViewMode::Web {
+                web: Some(9091),
+                grpc: Some(9877)
+            })
+        );
+        assert!(ViewMode::parse("web:x").is_err());
+        assert!(ViewMode::parse("web:1:2:3").is_err());
         let e = ViewMode::parse("nope").expect_err("bad");
         assert!(e.contains("expected `spawn`"), "{e}");
     }

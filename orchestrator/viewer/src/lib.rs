@@ -42,9 +42,15 @@ pub mod rrd;
 pub mod state;
 /// Following a growing JSON-lines file.
 pub mod tail;
+/// Rerun's web viewer served beside the gRPC server (`swarm view --web`).
+#[cfg(feature = "web")]
+pub mod web;
 
 /// How to get the viewer when this binary was built without it.
 pub const NOT_BUILT: &str = "this swarm was built without the `rerun` feature; rebuild with it (it is on by default): cargo build -p orchestrator --features rerun";
+
+/// What `--web` says when this binary was built without the web viewer.
+pub const WEB_NOT_BUILT: &str = "this swarm was built without the `web` feature (the web viewer); rebuild with it (it is on by default): cargo build -p orchestrator --features web";
 
 /// How to install the matching viewer.
 pub const INSTALL_VIEWER: &str = "pip install rerun-sdk==0.36.3 (the viewer must match the SDK version 0.36.3; headless it also needs a Vulkan driver, e.g. Debian's mesa-vulkan-drivers)";

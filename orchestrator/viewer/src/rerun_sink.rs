@@ -621,10 +621,15 @@ impl FrameSink for RerunSink {
 /// Where a recording goes.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Target {
-    /// Serve over gRPC on `127.0.0.1:port` for `rerun --connect`.
+    /// Serve over gRPC on `bind:port` for `rerun --connect` (and for the web viewer).
     Serve {
-        /// The local TCP port (`swarm view --port`, 9876 by default).
+        /// The address the server listens on (`swarm view --bind`, 127.0.0.1 by default).
+        bind: String,
+        /// The TCP port (`swarm view --port`, 9876 by default).
         port: u16,
+        /// The port of the web viewer served beside it (`swarm view --web --web-port`), if
+        /// any: a browser on another host is then allowed to read the stream (CORS).
+        web: Option<u16>,
     },
     /// Start a Rerun viewer listening on `127.0.0.1:port` and stream to it (if something
     /// already listens there, Rerun takes it for a viewer and streams to it instead).
@@ -639,9 +644,38 @@ pub enum Target {
     Save(std::path::PathBuf),
 }
 
-/// The URL a viewer connects to for [`Target::Serve`].
+/// The URL a viewer connects to for [`Target::Serve`] on the loopback address.
 pub fn connect_url(port: u16) -> String {
-    format!("rerun+http://127.0.0.1:{port}/proxy")
+    connect_url_on("127.0.0.1", port)
+}
+
+/// The URL a viewer connects to for [`Target::Serve`] bound to `bind`: a wildcard or loopback
+/// address is reached as `127.0.0.1` (through an SSH tunnel from another machine).
+pub fn connect_url_on(bind: &str, port: u16) -> String {
+    format!("rerun+http://{}:{port}/proxy", reach_host(bind))
+}
+
+/// The host a local client reaches a server bound to `bind` at.
+pub fn reach_host(bind: &str) -> &str {
+    match bind.parse::<std::net::IpAddr>() {
+        Ok(ip) if ip.is_unspecified() || ip.is_loopback() => "127.0.0.1",
+        _ => bind,
+    }
+}
+
+/// The browser origins, besides Rerun's defaults (`localhost`, `127.0.0.1`), allowed to read
+/// the stream: with a web viewer on a non-loopback address, pages of that viewer's port on any
+/// host name (`*` when the port is picked by the system).
+fn cors_origins(bind: &str, web: Option<u16>) -> Vec<String> {
+    let loopback = bind
+        .parse::<std::net::IpAddr>()
+        .is_ok_and(|ip| ip.is_loopback());
+    match web {
+        Some(_) if loopback => Vec::new(),
+        Some(0) => vec!["*".to_owned()],
+        Some(p) => vec![format!("*://*:{p}")],
+        None => Vec::new(),
+    }
 }
 
 /// Opens a recording stream of run `run_id` (its recording id, so a replay and a live view of
@@ -658,13 +692,14 @@ pub fn open(
         .recording_name(run_id)
         .with_blueprint(blueprint(followers, vision));
     match target {
-        Target::Serve { port } => builder.serve_grpc_opts(
-            "127.0.0.1",
+        Target::Serve { bind, port, web } => builder.serve_grpc_opts(
+            bind,
             *port,
             rerun::ServerOptions {
                 // The server keeps everything for viewers that connect late, up to this much;
                 // beyond it the oldest data is dropped (static data never is).
                 memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
+                cors_allowed_origins: cors_origins(bind, *web),
                 ..Default::default()
             },
         ),
