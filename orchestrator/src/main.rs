@@ -29,7 +29,7 @@ static LONG_VERSION: LazyLock<String> = LazyLock::new(|| {
 struct Cli {
     #[command(subcommand)]
     command: Command,
-    /// No progress bars, no live line; only warnings and errors in the log.
+    /// No progress bars and no live line (warnings and errors are still logged).
     #[arg(short, long, global = true)]
     quiet: bool,
     /// More log on stderr: -v info, -vv debug, -vvv trace (`RUST_LOG` overrides it).
@@ -129,12 +129,13 @@ fn color_arg() -> clap::ColorChoice {
 /// The log filter: `RUST_LOG` when set, else by `-q` / `-v`.
 fn log_filter(quiet: bool, verbose: u8) -> tracing_subscriber::EnvFilter {
     tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        let level = match (quiet, verbose) {
-            (true, _) => "error",
+        // `-q` hides progress, not warnings.
+        let _ = quiet;
+        let level = match verbose {
             // Zenoh logs every refused handshake retry as an error; the launch reports it once.
-            (false, 0) => "warn,zenoh_transport::unicast::establishment::open=off",
-            (false, 1) => "info",
-            (false, 2) => "debug",
+            0 => "warn,zenoh_transport::unicast::establishment::open=off",
+            1 => "info",
+            2 => "debug",
             _ => "trace",
         };
         tracing_subscriber::EnvFilter::new(level)
@@ -198,7 +199,10 @@ fn main() -> ExitCode {
             tracing_subscriber::filter::Targets::new()
                 .with_target("zenoh", tracing::Level::WARN)
                 .with_target("zenoh_transport", tracing::Level::WARN)
-                .with_target("zenoh_link_quic", tracing::Level::WARN),
+                .with_target("zenoh_link_quic", tracing::Level::WARN)
+                // Why a configured peer could not be connected (once per attempt, not per
+                // message).
+                .with_target("zenoh::net::runtime::orchestrator", tracing::Level::DEBUG),
         );
         tracing_subscriber::registry().with(log).with(watch).init();
     }

@@ -64,6 +64,12 @@ fn one_host_and_three(
     );
     let hosts_part = s["hosts"].as_array().expect("summary names the hosts");
     assert_eq!(hosts_part.len(), 3, "{s:#}");
+    // Every host drops its liveliness token at the normal end of a run: not a warning.
+    assert!(
+        !exit.stderr.contains("not lost") && !exit.stderr.contains("WARN"),
+        "a normal end logged warnings: {}",
+        exit.stderr
+    );
     assert!(
         hosts_part.iter().all(|h| h["ended"] == "stopped"),
         "{hosts_part:?}"

@@ -188,7 +188,7 @@ fn a_launch_whose_certificate_another_authority_signed_is_refused_and_nothing_is
         &scenario,
         &file,
         &mut served,
-        &["did not answer", "TLS certificate"],
+        &["refused this launch", "certificate"],
         LIMIT,
     );
 }

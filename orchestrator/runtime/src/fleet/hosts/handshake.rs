@@ -53,23 +53,23 @@ pub fn classify(message: &str) -> Option<(String, Refusal)> {
     if message.contains("Received a close message") && message.contains("OpenSyn") {
         return Some((destination(message)?, Refusal::Credential));
     }
-    let lower = message.to_ascii_lowercase();
-    if lower.contains("certificate") && (lower.contains("quic/") || lower.contains("dst: ")) {
-        let at = destination(message).or_else(|| {
-            let i = message.find("quic/")?;
-            let rest = &message[i..];
-            Some(rest[..rest.find([',', ' ', '}', ')']).unwrap_or(rest.len())].to_owned())
-        })?;
-        let why = [
-            "UnknownIssuer",
-            "BadCertificate",
-            "NotValidForName",
-            "CertificateRequired",
-        ]
-        .into_iter()
-        .find(|w| message.contains(w))
-        .unwrap_or("certificate refused");
-        return Some((at, Refusal::Certificate(why.to_owned())));
+    // zenoh's connection orchestrator: "Unable to connect to configured peer ENDPOINT! WHY".
+    let rest = message
+        .split_once("Unable to connect to configured peer ")?
+        .1;
+    let (endpoint, why) = rest.split_once('!')?;
+    let lower = why.to_ascii_lowercase();
+    if lower.contains("certificate") || lower.contains("unknownca") || lower.contains("alert") {
+        let reason = why
+            .split(" at /")
+            .next()
+            .unwrap_or(why)
+            .rsplit(": ")
+            .next()
+            .unwrap_or("certificate refused")
+            .trim()
+            .to_owned();
+        return Some((endpoint.trim().to_owned(), Refusal::Certificate(reason)));
     }
     None
 }
@@ -113,6 +113,24 @@ mod tests {
         );
         assert_eq!(
             classify("Unable to connect to tcp/10.0.0.9:7447: Connection refused"),
+            None
+        );
+    }
+
+    #[test]
+    fn a_failed_tls_handshake_on_a_certificate_is_a_refused_certificate_at_its_endpoint() {
+        let m = "Unable to connect to configured peer quic/127.0.0.1:17448! Cannot create a new \
+                 QUIC client on 127.0.0.1:17448: Bad certificate/key: invalid peer certificate: \
+                 UnknownIssuer at /root/.cargo/registry/src/x.rs:1.";
+        assert_eq!(
+            classify(m),
+            Some((
+                "quic/127.0.0.1:17448".to_owned(),
+                Refusal::Certificate("UnknownIssuer".to_owned())
+            ))
+        );
+        assert_eq!(
+            classify("Unable to connect to configured peer tcp/10.0.0.9:7447! Connection refused"),
             None
         );
     }
