@@ -258,6 +258,31 @@ fn progress_is_drawn_on_a_terminal_and_not_with_quiet_or_into_a_pipe() {
 }
 
 #[test]
+fn launch_bench_and_verify_draw_their_progress_on_a_terminal() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let run_id = swarm_e2e::unique_run_id("cli-live");
+    // The launch's live line: rounds against the budget, with the monitors.
+    let drawn = on_a_terminal(&format!(
+        "launch --set swarm.followers=3 --out {} --run-id {run_id}",
+        out.display()
+    ));
+    assert!(drawn.contains("round ") && drawn.contains("ETA"), "{drawn}");
+    assert!(
+        drawn.contains("z-spread") && drawn.contains("converged"),
+        "{drawn}"
+    );
+    let bench = dir.path().join("bench");
+    let drawn = on_a_terminal(&format!(
+        "bench --n 2,3 --trials 40 --out {}",
+        bench.display()
+    ));
+    assert!(drawn.contains("trials") && drawn.contains("ETA"), "{drawn}");
+    let drawn = on_a_terminal("verify --set swarm.followers=3");
+    assert!(drawn.contains("exploring the reachable states"), "{drawn}");
+}
+
+#[test]
 fn errors_show_values_not_rust_syntax_and_name_an_unknown_table_as_itself() {
     let dir = tempfile::tempdir().expect("temp dir");
     let file = dir.path().join("v.toml");

@@ -93,6 +93,8 @@ pub fn progress(total: Option<u64>, what: &str) -> ProgressBar {
         bar.set_style(style.progress_chars("=> "));
     }
     bar.set_message(what.to_owned());
+    // Drawn at once, so a short task shows it too; then redrawn five times a second.
+    bar.tick();
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     bar
 }
