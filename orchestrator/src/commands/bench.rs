@@ -97,9 +97,8 @@ pub struct BenchArgs {
     /// Launched trials per size (the first trial seeds of the simulate rows).
     #[arg(long, default_value_t = 3)]
     pub launch_trials: usize,
-    /// Perception model of the launched swarms: exact, contract, lognormal, empirical, vision
-    /// [default: the scenario's].
-    #[arg(long)]
+    /// Perception model of the launched swarms [default: the scenario's].
+    #[arg(long, value_parser = ["exact", "contract", "lognormal", "empirical", "vision"])]
     pub perception: Option<String>,
     /// Most rounds of one launched run.
     #[arg(long, default_value_t = 200_000)]
