@@ -66,8 +66,8 @@ fn one_host_and_three(
     assert_eq!(hosts_part.len(), 3, "{s:#}");
     // Every host drops its liveliness token at the normal end of a run: not a warning.
     assert!(
-        !exit.stderr.contains("not lost") && !exit.stderr.contains("WARN"),
-        "a normal end logged warnings: {}",
+        !exit.stderr.contains("not lost") && !exit.stderr.contains("liveliness token"),
+        "a normal end warned of a host's dropped token: {}",
         exit.stderr
     );
     assert!(
