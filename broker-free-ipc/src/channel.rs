@@ -22,11 +22,12 @@ pub(crate) type IoxNode = iceoryx2::node::Node<ipc::Service>;
 /// A message type that can travel on a channel: fixed size, `#[repr(C)]`, no pointers.
 ///
 /// Implement it with an empty `impl Message for MyType {}` after
-/// `#[repr(C)] #[derive(Debug, Clone, Copy, ZeroCopySend)]`. Every process of a run must be
+/// `#[repr(C)] #[derive(Debug, Clone, Copy, ZeroCopySend, zerocopy::TryFromBytes)]`. Every
+/// process of a run must be
 /// built from the same definition: iceoryx2 checks the type's name, size and alignment when a
 /// topic is opened, not its field layout, and an enum read from shared memory must carry a
 /// discriminant its reader knows.
-pub trait Message: ZeroCopySend + Copy + Debug + 'static {}
+pub trait Message: ZeroCopySend + zerocopy::TryFromBytes + Copy + Debug + 'static {}
 
 impl Message for u32 {}
 impl Message for u64 {}

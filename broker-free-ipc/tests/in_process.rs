@@ -18,7 +18,7 @@ const QOS: Qos = Qos {
 
 /// A message of this test only (the transport knows no swarm message).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 struct Note {
     round: u64,
     sender: u32,

@@ -6,7 +6,7 @@ use broker_free_ipc::{Message, ZeroCopySend};
 /// One side of the pair's gossip: the sender's quantized estimate `Q(ŷ)` (none when its
 /// perception failed) and its target cell `Q(y*)`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct GossipExchange {
     /// The round number (from 1) this exchange belongs to; a receiver skips other rounds'.
     pub round: u64,
@@ -33,7 +33,7 @@ pub const MAX_FEATURE_CHUNKS: u16 = 64;
 /// [`FEATURE_CHUNK_BYTES`] bytes, the others are full. Messages are fixed-size, so a packet of
 /// `k` chunks costs `k` × `size_of::<FeatureChunk>()` on the wire.
 #[repr(C)]
-#[derive(Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct FeatureChunk {
     /// The round the frame was captured in.
     pub round: u64,

@@ -5,7 +5,7 @@ use broker_free_ipc::{Message, ZeroCopySend};
 
 /// Why a mover has no estimate.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum Miss {
     /// The injected dropout (probability `dropout` of the run's perception) removed the
     /// estimate.
@@ -21,7 +21,7 @@ pub enum Miss {
 
 /// Why a mover did not move.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum Stay {
     /// It has no estimate of its own.
     NoEstimate,
@@ -33,7 +33,7 @@ pub enum Stay {
 
 /// An estimate `ŷ = q_k - q_{k-1}` (world metres), or why there is none.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum Estimate {
     /// The estimated `ŷ`, world metres.
     Seen([f64; 2]),
@@ -53,7 +53,7 @@ impl Estimate {
 
 /// What a mover did in its round.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum Action {
     /// Moved to the cell `to` (eq. 4) by the displacement `by` (world metres) computed from its
     /// belief: `value(to) - start`, `start` being `Q(ŷ)` or `ŷ` (the run's `move_from`).
@@ -69,7 +69,7 @@ pub enum Action {
 
 /// A mover's report at the end of a round.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct RoundReport {
     /// The number (from 1) of the command's round this reports on.
     pub round: u64,
@@ -87,7 +87,7 @@ impl Message for RoundReport {}
 
 /// An agent has opened its ports and is ready for rounds.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct Hello {
     /// Id of the agent that is ready (its `--id`).
     pub agent: u32,

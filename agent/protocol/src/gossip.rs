@@ -12,7 +12,19 @@ use broker_free_ipc::{Message, ZeroCopySend};
 /// A gossip of the pair `(initiator, initiator + 1)`: the initiator's id and its own count of
 /// the gossips it started (from 1). Unique in a run.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    Default,
+    ZeroCopySend,
+    zerocopy::TryFromBytes,
+)]
 pub struct GossipId {
     /// The follower whose clock ticked, `i` of the pair `(i, i+1)`.
     pub initiator: u32,
@@ -47,7 +59,7 @@ impl std::fmt::Display for GossipId {
 
 /// What one agent tells a neighbour.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum PeerBody {
     /// The initiator asks its successor to join the gossip (the initiator holds itself).
     LockRequest,
@@ -77,7 +89,7 @@ pub enum PeerBody {
 
 /// One message between neighbours.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct PeerMessage {
     /// The sender.
     pub from: u32,
@@ -93,7 +105,7 @@ impl Message for PeerMessage {}
 
 /// Why an agent asks the orchestrator where it is.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum CaptureFor {
     /// Its own capture as a mover of the gossip.
     Own,
@@ -103,7 +115,7 @@ pub enum CaptureFor {
 
 /// A mover's part of a finished gossip: its two capture times, its estimate and what it did.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct GossipReport {
     /// The gossip.
     pub gossip: GossipId,
@@ -123,7 +135,7 @@ pub struct GossipReport {
 
 /// What an agent of an `async` run tells the orchestrator.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum AsyncReport {
     /// "My true position now": answered at once with [`crate::orchestrator_to_agent::Command::Position`].
     Query {

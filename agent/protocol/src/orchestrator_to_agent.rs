@@ -7,7 +7,7 @@ use broker_free_ipc::{Message, ZeroCopySend};
 /// A command to one agent (each agent has its own command topic, so a round wakes only the
 /// agents it needs).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum Command {
     /// Take part in one gossip round.
     Round(RoundCommand),
@@ -27,7 +27,7 @@ pub enum Command {
 /// The orchestrator's answer to an agent's position query (`async`): the time of the capture
 /// in the orchestrator's one clock, and where the agent truly is at that time.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct PositionAnswer {
     /// The query's tag.
     pub tag: u64,
@@ -47,7 +47,7 @@ impl Message for Command {}
 /// perturb; reported beside the estimate for evaluation). The agent's control acts on its
 /// estimate only.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct RoundCommand {
     /// The round number, from 1.
     pub round: u64,

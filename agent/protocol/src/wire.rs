@@ -8,7 +8,7 @@ use controller::Cell;
 /// A lattice cell on the wire: radius `a^k`, angle `s·θ_b`. The same index types as
 /// [`controller::Cell`], so no conversion can clamp or wrap an index.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, zerocopy::TryFromBytes)]
 pub struct WireCell {
     /// Radial index `k`.
     pub k: i32,
@@ -30,7 +30,7 @@ impl From<WireCell> for Cell {
 
 /// `Option<T>` for shared memory (Rust's `Option` has no stable layout).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, zerocopy::TryFromBytes)]
 pub enum Maybe<T: ZeroCopySend + Copy> {
     /// No value.
     #[default]

@@ -606,6 +606,114 @@ mod tests {
         assert!(err.to_string().contains(&a.key(&topic)), "{err}");
     }
 
+    use iceoryx2::prelude::ZeroCopySend;
+
+    /// A message whose type has an enum and a bool: what a forged or corrupt message can break.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
+    #[type_name("zenoh-test/Tagged")]
+    struct Tagged {
+        kind: Kind,
+        flag: bool,
+        value: u32,
+    }
+
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
+    #[type_name("zenoh-test/Kind")]
+    enum Kind {
+        A = 0,
+        B = 1,
+    }
+
+    impl Message for Tagged {}
+
+    #[test]
+    fn a_forged_message_across_a_real_link_is_a_wire_error_naming_the_topic_and_the_next_one_arrives()
+     {
+        let run = RunId::unique("zenoh-forged");
+        let port = free_port();
+        let listen = ZenohConfig {
+            listen: vec![format!("tcp/127.0.0.1:{port}")],
+            ..ZenohConfig::default()
+        };
+        let connect = ZenohConfig {
+            connect: vec![format!("tcp/127.0.0.1:{port}")],
+            ..ZenohConfig::default()
+        };
+        let a = ZenohTransport::open(&run, &listen).expect("listening session");
+        let b = ZenohTransport::open(&run, &connect).expect("connecting session");
+        b.wait_for_peers(1, Duration::from_secs(20))
+            .expect("the sessions connect");
+        let qos = Qos {
+            max_publishers: 1,
+            max_subscribers: 1,
+            max_nodes: 2,
+            buffer: 1024,
+        };
+        let topic = Topic::new("test/tagged").expect("valid");
+        let sub = b.subscriber::<Tagged>(&topic, qos).expect("subscriber");
+        let publisher = a.publisher::<Tagged>(&topic, qos).expect("publisher");
+        let good = |value| Tagged {
+            kind: Kind::B,
+            flag: true,
+            value,
+        };
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            publisher.send(&good(0)).expect("send");
+            if sub
+                .recv_timeout(Duration::from_millis(50))
+                .expect("recv")
+                .is_some()
+            {
+                break;
+            }
+            assert!(Instant::now() < deadline, "no message within 20 s");
+        }
+        // Drain the repeats of the first message.
+        while sub
+            .recv_timeout(Duration::from_millis(200))
+            .expect("recv")
+            .is_some()
+        {}
+        // A valid header in front of a discriminant `Kind` does not have, then a `bool` of 2.
+        let key = a.key(&topic);
+        let mut bad_kind = wire::encode(&good(1));
+        bad_kind[wire::HEADER_LEN..wire::HEADER_LEN + 4].copy_from_slice(&7u32.to_ne_bytes());
+        let mut bad_flag = wire::encode(&good(2));
+        bad_flag[wire::HEADER_LEN + 4] = 2;
+        for bytes in [bad_kind, bad_flag] {
+            a.session().put(&key, bytes).wait().expect("put");
+            let err = sub
+                .recv_timeout(Duration::from_secs(10))
+                .expect_err("a forged message is an error");
+            assert!(
+                matches!(
+                    &err,
+                    ReceiveError::Wire {
+                        source: wire::WireError::Invalid { .. },
+                        ..
+                    }
+                ),
+                "{err}"
+            );
+            assert!(err.to_string().contains(&key), "{err}");
+        }
+        // The receiver goes on: the next valid message arrives whole.
+        let next_one = Tagged {
+            kind: Kind::A,
+            flag: false,
+            value: 3,
+        };
+        publisher.send(&next_one).expect("send");
+        let next = sub
+            .recv_timeout(Duration::from_secs(10))
+            .expect("recv")
+            .expect("the next message arrives");
+        assert_eq!(next, next_one);
+    }
+
     fn free_port() -> u16 {
         std::net::TcpListener::bind("127.0.0.1:0")
             .and_then(|l| l.local_addr())

@@ -20,9 +20,9 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// A type whose bytes are its whole value: what every message type is (the crate's `Message`
 /// asks for more; it is not named here because the channel module names this module's error).
-pub trait Plain: ZeroCopySend + Copy {}
+pub trait Plain: ZeroCopySend + zerocopy::TryFromBytes + Copy {}
 
-impl<T: ZeroCopySend + Copy> Plain for T {}
+impl<T: ZeroCopySend + zerocopy::TryFromBytes + Copy> Plain for T {}
 
 /// `"SWZ1"`, written in the sender's byte order.
 pub(crate) const MAGIC: u32 = u32::from_be_bytes(*b"SWZ1");
@@ -54,6 +54,16 @@ impl std::fmt::Display for WireType {
 /// Why received bytes are not a message of the expected type.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum WireError {
+    /// The bytes are not a valid value of the type: an enum discriminant it does not have, a
+    /// `bool` that is neither 0 nor 1.
+    #[error(
+        "the bytes are not a valid {type_name}: an enum discriminant or a bool out of range \
+         (a corrupt or forged message)"
+    )]
+    Invalid {
+        /// The receiver's type name.
+        type_name: &'static str,
+    },
     /// Fewer bytes than a header.
     #[error("{len} bytes, shorter than the {HEADER_LEN}-byte message header")]
     Short {
@@ -178,10 +188,12 @@ pub fn decode<T: Plain>(bytes: &[u8]) -> Result<T, WireError> {
             size: expected.size,
         });
     }
-    // SAFETY: the header says the sender's type has T's name, size and alignment, the check
-    // iceoryx2 relies on for shared memory; `body` holds exactly size_of::<T>() bytes of such a
-    // value, read unaligned (the network buffer has no alignment).
-    Ok(unsafe { std::ptr::read_unaligned(body.as_ptr().cast::<T>()) })
+    // Bytes from another host are input, not a value: every enum discriminant and `bool` is
+    // checked (zerocopy's `TryFromBytes`) before they become a `T`; read unaligned (the network
+    // buffer has no alignment).
+    T::try_read_from_bytes(body).map_err(|_| WireError::Invalid {
+        type_name: type_name::<T>(),
+    })
 }
 
 #[cfg(test)]
@@ -189,7 +201,7 @@ mod tests {
     use super::*;
 
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
     #[type_name("wire-test/Pair")]
     struct Pair {
         a: u32,
@@ -197,7 +209,7 @@ mod tests {
     }
 
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
     #[type_name("wire-test/Other")]
     struct Other {
         a: u32,
@@ -252,5 +264,60 @@ mod tests {
             decode::<Pair>(&foreign),
             Err(WireError::Magic { .. })
         ));
+    }
+
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
+    #[type_name("wire-test/Mode")]
+    enum Mode {
+        Off = 0,
+        On = 1,
+    }
+
+    #[test]
+    fn an_out_of_range_discriminant_or_bool_is_invalid_not_a_value() {
+        let ok = encode(&Mode::On);
+        assert_eq!(decode::<Mode>(&ok), Ok(Mode::On));
+        let mut bad = ok.clone();
+        bad[HEADER_LEN..HEADER_LEN + 4].copy_from_slice(&9u32.to_ne_bytes());
+        assert_eq!(
+            decode::<Mode>(&bad),
+            Err(WireError::Invalid {
+                type_name: "wire-test/Mode"
+            })
+        );
+        let mut flag = encode(&true);
+        assert_eq!(decode::<bool>(&flag), Ok(true));
+        flag[HEADER_LEN] = 2;
+        assert!(matches!(
+            decode::<bool>(&flag),
+            Err(WireError::Invalid { .. })
+        ));
+        let _ = Mode::Off;
+    }
+
+    proptest::proptest! {
+        /// Any bytes behind a valid header decode to a value or a typed error, never a panic.
+        #[test]
+        fn arbitrary_bytes_behind_a_valid_header_never_panic(
+            body in proptest::collection::vec(proptest::num::u8::ANY, 0..12),
+            small in 0u32..4,
+        ) {
+            let mut bytes = encode(&Mode::Off);
+            bytes.truncate(HEADER_LEN);
+            // Half the cases hold a small discriminant, so valid and invalid values both occur.
+            let mut body = body;
+            if body.len() == 4 && small < 2 {
+                body.copy_from_slice(&small.to_ne_bytes());
+            }
+            bytes.extend_from_slice(&body);
+            let as_u32 = (body.len() == 4).then(|| u32::from_ne_bytes([body[0], body[1], body[2], body[3]]));
+            match decode::<Mode>(&bytes) {
+                Ok(m) => proptest::prop_assert_eq!(Some(m as u32), as_u32),
+                Err(WireError::Length { .. }) => proptest::prop_assert!(body.len() != 4),
+                Err(WireError::Invalid { .. }) => proptest::prop_assert!(as_u32.is_some_and(|d| d > 1)),
+                Err(e) => proptest::prop_assert!(false, "unexpected {}", e),
+            }
+        }
     }
 }

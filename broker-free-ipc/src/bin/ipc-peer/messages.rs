@@ -52,7 +52,7 @@ pub(crate) fn camera_node(camera: u32) -> String {
 // The echo peer only passes shapes on; the tests build them.
 #[allow(dead_code)]
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 #[type_name("ipc-peer/Shape")]
 pub(crate) enum Shape {
     /// No data.
@@ -74,7 +74,7 @@ impl Message for Shape {}
 
 /// A struct with every field type, an enum among them.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 #[type_name("ipc-peer/Probe")]
 pub(crate) struct Probe {
     pub(crate) id: u32,
@@ -90,7 +90,7 @@ impl Message for Probe {}
 
 /// What a peer says about itself.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, zerocopy::TryFromBytes)]
 #[type_name("ipc-peer/Control")]
 pub(crate) enum Control {
     /// A peer is up: its id and process id.

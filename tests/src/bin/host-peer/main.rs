@@ -45,7 +45,7 @@ const SUBCOMMANDS: &str =
 /// The message of every topic here: 64 bytes whose `data` is a function of `seq`, so a receiver
 /// can tell a message that arrived whole from one that did not.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, zerocopy::TryFromBytes)]
 #[type_name("host-peer/Ping")]
 pub(crate) struct Ping {
     /// Which sender (and run) it is from.
