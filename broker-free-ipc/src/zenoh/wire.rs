@@ -131,13 +131,8 @@ pub fn wire_type<T: Plain>() -> WireType {
 
 /// The header and the bytes of `message`.
 pub fn encode<T: Plain>(message: &T) -> Vec<u8> {
-    let t = wire_type::<T>();
     let mut out = Vec::with_capacity(HEADER_LEN + size_of::<T>());
-    out.extend_from_slice(&MAGIC.to_ne_bytes());
-    out.extend_from_slice(&t.size.to_ne_bytes());
-    out.extend_from_slice(&t.align.to_ne_bytes());
-    out.extend_from_slice(&0u32.to_ne_bytes());
-    out.extend_from_slice(&t.name_hash.to_ne_bytes());
+    out.extend_from_slice(&header_for::<T>());
     // SAFETY: `T: Plain` is `Copy`, `#[repr(C)]` and holds no pointers (ZeroCopySend), so its
     // bytes are its whole value; this is the copy iceoryx2 makes into shared memory.
     let bytes =
@@ -170,7 +165,19 @@ pub fn header(bytes: &[u8]) -> Result<WireType, WireError> {
     })
 }
 
-/// The message in `bytes`, if its header names `T` and its length is `T`'s size.
+/// The header of a `T` message (what [`encode`] puts in front of its bytes).
+pub fn header_for<T: Plain>() -> [u8; HEADER_LEN] {
+    let t = wire_type::<T>();
+    let mut out = [0u8; HEADER_LEN];
+    out[0..4].copy_from_slice(&MAGIC.to_ne_bytes());
+    out[4..8].copy_from_slice(&t.size.to_ne_bytes());
+    out[8..12].copy_from_slice(&t.align.to_ne_bytes());
+    out[16..24].copy_from_slice(&t.name_hash.to_ne_bytes());
+    out
+}
+
+/// The message in `bytes`, if its header names `T`, its length is `T`'s size and its bytes are
+/// a valid `T`.
 pub fn decode<T: Plain>(bytes: &[u8]) -> Result<T, WireError> {
     let found = header(bytes)?;
     let expected = wire_type::<T>();
