@@ -26,12 +26,14 @@
 //! chunk for a fixed time in each direction.
 
 mod child;
+mod impair;
 mod ns;
 mod relay;
 #[cfg(test)]
 mod tests;
 
 pub use child::{HostChild, HostExit};
+pub use impair::{ImpairStats, Impairment};
 pub use ns::netns_list;
 pub use relay::{Relay, Tap};
 
@@ -44,6 +46,7 @@ use std::time::Duration;
 
 use ns::{PREFIX, check_tools, enter, ip, kill_and_delete, remove_stale};
 use relay::UdpRelay;
+use std::sync::Arc;
 
 /// Why no hosts could be made.
 #[derive(Debug)]
@@ -79,6 +82,7 @@ pub struct Lab {
     dir: Option<tempfile::TempDir>,
     relays: Mutex<Vec<Relay>>,
     udp_relays: Mutex<Vec<UdpRelay>>,
+    impaired: Mutex<Vec<impair::ImpairedRelay>>,
 }
 
 impl Lab {
@@ -107,6 +111,7 @@ impl Lab {
             dir: Some(dir),
             relays: Mutex::new(Vec::new()),
             udp_relays: Mutex::new(Vec::new()),
+            impaired: Mutex::new(Vec::new()),
         };
         // From here on, Drop removes whatever was made.
         ip(&["netns", "add", &hosts.bridge]).map_err(Unavailable)?;
@@ -283,6 +288,30 @@ impl Lab {
         (addr, tap)
     }
 
+    /// An impaired UDP link (for QUIC) in host `h`: a relay on `listen` that forwards each
+    /// datagram to `to` and back, dropping a seeded share and delaying the others by
+    /// `delay ± jitter` (so they arrive reordered too). Returns its address and what it did.
+    pub fn impaired_udp(
+        &self,
+        h: usize,
+        listen: SocketAddr,
+        to: SocketAddr,
+        impairment: Impairment,
+    ) -> (SocketAddr, Arc<ImpairStats>) {
+        let stats = Arc::new(ImpairStats::default());
+        let s = stats.clone();
+        let relay = self.in_host(h, move || {
+            impair::ImpairedRelay::start(listen, to, impairment, s)
+        });
+        let relay = relay.unwrap_or_else(|e| panic!("impaired relay on host {h} at {listen}: {e}"));
+        let addr = relay.addr;
+        self.impaired
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(relay);
+        (addr, stats)
+    }
+
     fn relay_tapped(
         &self,
         h: usize,
@@ -305,6 +334,10 @@ impl Lab {
 impl Drop for Lab {
     fn drop(&mut self) {
         self.udp_relays
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clear();
+        self.impaired
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clear();
