@@ -162,3 +162,72 @@ fn an_async_run_check_guarantees_keeps_the_contract_and_the_safe_set_over_the_im
     let forwarded = stats.forwarded.load(Ordering::Relaxed);
     assert!(forwarded > 0, "nothing crossed the impaired link");
 }
+
+#[test]
+fn vision_over_a_50_kb_per_second_link_keeps_up_or_ends_with_a_clear_outcome() {
+    let Some(hosts) = Lab::or_skip("multi_host_impaired", 2) else {
+        return;
+    };
+    let dir = hosts.path().to_path_buf();
+    let creds = write_file(&dir, "credentials", CREDENTIAL);
+    // Five agents in blocks [0, 1, 2] [3, 4]: the pair (2, 3) straddles the hosts, so its
+    // feature packets cross the capped link.
+    let text = Scenario::line("impaired-vision", 21, 4)
+        .perception("model = \"vision\"")
+        .environment("neighborhood")
+        .max_rounds(12)
+        .round_timeout_ms(30_000)
+        .toml();
+    let scenario = write_file(&dir, "scenario.toml", &text);
+    let one = dir.join("one-host");
+    launch_one_host(&scenario, &one, "impv1", LIMIT);
+    let _served: Vec<SwarmHost> = (0..2)
+        .map(|h| SwarmHost::builder(&hosts, h, &creds).limit(LIMIT).start())
+        .collect();
+    const CAP: u64 = 50_000;
+    let (capped, tap) = hosts.relay_capped(
+        0,
+        SocketAddr::from((hosts.addr(0), 7602)),
+        SocketAddr::from((hosts.addr(1), 7447)),
+        CAP,
+    );
+    let endpoints = vec![
+        format!("tcp/{}:7447", hosts.addr(0)),
+        format!("tcp/{capped}"),
+    ];
+    let file = write_hosts_toml(&dir, &endpoints, Some("right-password"));
+    let out = dir.join("two-hosts");
+    let file_arg = file.display().to_string();
+    let started = std::time::Instant::now();
+    let mut launch = launch_on(&hosts, 0, &scenario, &out, &["--hosts", &file_arg]);
+    let exit = launch.wait(LIMIT);
+    let elapsed = started.elapsed().as_secs_f64();
+    let s = summary(&out);
+    let reference = summary(&one);
+    if s["outcome"] == reference["outcome"] {
+        // It kept up: the same rounds as on one host.
+        assert_eq!(seeded_rounds(&out), seeded_rounds(&one), "{s:#}");
+    } else {
+        // It did not: a clear outcome, named in the summary and in the exit code.
+        assert_ne!(s["exit_code"], 0, "{s:#}");
+        assert!(
+            s["message"].as_str().is_some_and(|m| m.contains("round")),
+            "{s:#}\nlaunch: {}",
+            exit.stderr
+        );
+    }
+    // The cap held: never more than CAP bytes per second each way.
+    let bytes = tap.bytes().len() as f64;
+    assert!(
+        bytes > 10_000.0,
+        "only {bytes} bytes crossed the capped link"
+    );
+    assert!(
+        bytes <= 2.0 * CAP as f64 * (elapsed + 1.0),
+        "{bytes} bytes in {elapsed:.1} s through a {CAP} B/s link"
+    );
+    eprintln!(
+        "capped link: {bytes} bytes in {elapsed:.1} s, outcome {} (one host: {})",
+        s["outcome"], reference["outcome"]
+    );
+}

@@ -312,6 +312,27 @@ impl Lab {
         (addr, stats)
     }
 
+    /// [`Lab::relay`] without delay that sends at most `bytes_per_second` in each direction
+    /// (a bandwidth cap), and keeps a copy of what it forwards.
+    pub fn relay_capped(
+        &self,
+        h: usize,
+        listen: SocketAddr,
+        to: SocketAddr,
+        bytes_per_second: u64,
+    ) -> (SocketAddr, Tap) {
+        let tap = Tap::default();
+        let addr = self.relay_with(
+            h,
+            listen,
+            to,
+            Duration::ZERO,
+            Some(tap.clone()),
+            Some(bytes_per_second),
+        );
+        (addr, tap)
+    }
+
     fn relay_tapped(
         &self,
         h: usize,
@@ -320,7 +341,19 @@ impl Lab {
         delay: Duration,
         tap: Option<Tap>,
     ) -> SocketAddr {
-        let relay = self.in_host(h, move || Relay::start_tapped(listen, to, delay, tap));
+        self.relay_with(h, listen, to, delay, tap, None)
+    }
+
+    fn relay_with(
+        &self,
+        h: usize,
+        listen: SocketAddr,
+        to: SocketAddr,
+        delay: Duration,
+        tap: Option<Tap>,
+        rate: Option<u64>,
+    ) -> SocketAddr {
+        let relay = self.in_host(h, move || Relay::start_tapped(listen, to, delay, tap, rate));
         let relay = relay.unwrap_or_else(|e| panic!("relay on host {h} at {listen}: {e}"));
         let addr = relay.addr;
         self.relays

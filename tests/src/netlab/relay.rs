@@ -127,15 +127,17 @@ pub struct Relay {
 impl Relay {
     /// Listens on `listen` (in the calling thread's network namespace) and forwards to `to`.
     pub fn start(listen: SocketAddr, to: SocketAddr, delay: Duration) -> std::io::Result<Self> {
-        Self::start_tapped(listen, to, delay, None)
+        Self::start_tapped(listen, to, delay, None, None)
     }
 
-    /// [`Relay::start`] that copies every forwarded byte into `tap` too.
+    /// [`Relay::start`] that copies every forwarded byte into `tap` too, and with `rate` sends
+    /// at most that many bytes per second in each direction (a bandwidth cap).
     pub fn start_tapped(
         listen: SocketAddr,
         to: SocketAddr,
         delay: Duration,
         tap: Option<Tap>,
+        rate: Option<u64>,
     ) -> std::io::Result<Self> {
         let listener = TcpListener::bind(listen)?;
         listener.set_nonblocking(true)?;
@@ -149,9 +151,14 @@ impl Relay {
                 while !stop.load(Ordering::Relaxed) {
                     match listener.accept() {
                         Ok((inbound, _)) => {
-                            if let Err(e) =
-                                connect_pair(inbound, to, delay, tap.as_ref(), &streams, &threads)
-                            {
+                            if let Err(e) = connect_pair(
+                                inbound,
+                                to,
+                                (delay, rate),
+                                tap.as_ref(),
+                                &streams,
+                                &threads,
+                            ) {
                                 eprintln!("relay {addr} -> {to}: {e}");
                             }
                         }
@@ -184,7 +191,7 @@ impl Relay {
 fn connect_pair(
     inbound: TcpStream,
     to: SocketAddr,
-    delay: Duration,
+    (delay, rate): (Duration, Option<u64>),
     tap: Option<&Tap>,
     streams: &Mutex<Vec<TcpStream>>,
     threads: &Mutex<Vec<JoinHandle<()>>>,
@@ -204,7 +211,7 @@ fn connect_pair(
         (inbound.try_clone()?, outbound.try_clone()?),
         (outbound, inbound),
     ] {
-        spawned.extend(delayed_copy(from, into, delay, tap.cloned()));
+        spawned.extend(delayed_copy(from, into, (delay, rate), tap.cloned()));
     }
     threads
         .lock()
@@ -214,11 +221,12 @@ fn connect_pair(
 }
 
 /// Copies `from` to `into`, each chunk written `delay` after it was read: a reader thread
-/// stamps chunks into a queue, a writer thread sends each at its time.
+/// stamps chunks into a queue, a writer thread sends each at its time, and with a `rate` no
+/// sooner than that many bytes per second allow.
 fn delayed_copy(
     mut from: TcpStream,
     mut into: TcpStream,
-    delay: Duration,
+    (delay, rate): (Duration, Option<u64>),
     tap: Option<Tap>,
 ) -> [JoinHandle<()>; 2] {
     let (tx, rx) = std::sync::mpsc::channel::<(Instant, Vec<u8>)>();
@@ -242,7 +250,13 @@ fn delayed_copy(
         }
     });
     let writer = std::thread::spawn(move || {
+        let started = Instant::now();
+        let mut sent = 0u64;
         for (due, chunk) in rx {
+            // Under a cap, the link is free again once the bytes sent so far had their time.
+            let free =
+                rate.map(|r| started + Duration::from_secs_f64(sent as f64 / r.max(1) as f64));
+            let due = free.map_or(due, |f| f.max(due));
             let now = Instant::now();
             if due > now {
                 std::thread::sleep(due - now);
@@ -250,6 +264,7 @@ fn delayed_copy(
             if into.write_all(&chunk).is_err() {
                 break;
             }
+            sent += chunk.len() as u64;
         }
         let _ = into.shutdown(std::net::Shutdown::Write);
     });
