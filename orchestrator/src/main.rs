@@ -126,11 +126,9 @@ fn color_arg() -> clap::ColorChoice {
     }
 }
 
-/// The log filter: `RUST_LOG` when set, else by `-q` / `-v`.
-fn log_filter(quiet: bool, verbose: u8) -> tracing_subscriber::EnvFilter {
+/// The log filter: `RUST_LOG` when set, else by `-v` (`-q` hides progress, not warnings).
+fn log_filter(verbose: u8) -> tracing_subscriber::EnvFilter {
     tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        // `-q` hides progress, not warnings.
-        let _ = quiet;
         let level = match verbose {
             // Zenoh logs every refused handshake retry as an error; the launch reports it once.
             0 => "warn,zenoh_transport::unicast::establishment::open=off",
@@ -190,7 +188,7 @@ fn main() -> ExitCode {
         let log = fmt::layer()
             .with_ansi(commands::cli::colored())
             .with_writer(std::io::stderr)
-            .with_filter(log_filter(cli.quiet, cli.verbose));
+            .with_filter(log_filter(cli.verbose));
         // Reads Zenoh's refused handshakes, whatever the log shows (a launch over hosts reports
         // a refused credential or certificate at once).
         let watch = swarm_runtime::fleet::hosts::handshake::HandshakeWatch.with_filter(

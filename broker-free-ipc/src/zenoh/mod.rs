@@ -536,19 +536,7 @@ mod tests {
     #[test]
     fn a_message_crosses_two_sessions_on_loopback_and_a_wrong_type_is_refused() {
         let run = RunId::unique("zenoh-unit");
-        let port = free_port();
-        let listen = ZenohConfig {
-            listen: vec![format!("tcp/127.0.0.1:{port}")],
-            ..ZenohConfig::default()
-        };
-        let connect = ZenohConfig {
-            connect: vec![format!("tcp/127.0.0.1:{port}")],
-            ..ZenohConfig::default()
-        };
-        let a = ZenohTransport::open(&run, &listen).expect("listening session");
-        let b = ZenohTransport::open(&run, &connect).expect("connecting session");
-        b.wait_for_peers(1, Duration::from_secs(20))
-            .expect("the sessions connect");
+        let (a, b) = two_sessions(&run);
         let qos = Qos {
             max_publishers: 1,
             max_subscribers: 1,
@@ -632,19 +620,7 @@ mod tests {
     fn a_forged_message_across_a_real_link_is_a_wire_error_naming_the_topic_and_the_next_one_arrives()
      {
         let run = RunId::unique("zenoh-forged");
-        let port = free_port();
-        let listen = ZenohConfig {
-            listen: vec![format!("tcp/127.0.0.1:{port}")],
-            ..ZenohConfig::default()
-        };
-        let connect = ZenohConfig {
-            connect: vec![format!("tcp/127.0.0.1:{port}")],
-            ..ZenohConfig::default()
-        };
-        let a = ZenohTransport::open(&run, &listen).expect("listening session");
-        let b = ZenohTransport::open(&run, &connect).expect("connecting session");
-        b.wait_for_peers(1, Duration::from_secs(20))
-            .expect("the sessions connect");
+        let (a, b) = two_sessions(&run);
         let qos = Qos {
             max_publishers: 1,
             max_subscribers: 1,
@@ -712,6 +688,24 @@ mod tests {
             .expect("recv")
             .expect("the next message arrives");
         assert_eq!(next, next_one);
+    }
+
+    /// Two sessions of `run` on loopback, `a` listening and `b` connected to it.
+    fn two_sessions(run: &RunId) -> (ZenohTransport, ZenohTransport) {
+        let port = free_port();
+        let listen = ZenohConfig {
+            listen: vec![format!("tcp/127.0.0.1:{port}")],
+            ..ZenohConfig::default()
+        };
+        let connect = ZenohConfig {
+            connect: vec![format!("tcp/127.0.0.1:{port}")],
+            ..ZenohConfig::default()
+        };
+        let a = ZenohTransport::open(run, &listen).expect("listening session");
+        let b = ZenohTransport::open(run, &connect).expect("connecting session");
+        b.wait_for_peers(1, Duration::from_secs(20))
+            .expect("the sessions connect");
+        (a, b)
     }
 
     fn free_port() -> u16 {

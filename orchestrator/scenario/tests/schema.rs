@@ -79,15 +79,7 @@ fn the_scenario_schema_names_every_key_of_every_example_and_refuses_others() {
     assert!(checked > 40, "only {checked} keys checked");
     // A key the parser refuses is not in the schema either.
     assert!(property(&schema, &schema["properties"]["swarm"], "follower").is_none());
-    assert!(Swarm::refuses("[swarm]\nfollower = 3\n"));
-}
-
-struct Swarm;
-
-impl Swarm {
-    fn refuses(text: &str) -> bool {
-        swarm_scenario::Scenario::from_toml_str(text, "x.toml").is_err()
-    }
+    assert!(swarm_scenario::Scenario::from_toml_str("[swarm]\nfollower = 3\n", "x.toml").is_err());
 }
 
 #[test]
