@@ -39,6 +39,9 @@ pub mod simulate;
 /// The paper's theorems checked on one scenario, ending in a single `guaranteed` or
 /// `not-guaranteed` verdict.
 pub mod theorems;
+/// The vehicles that fly the formation: the seam (`Vehicle`), the kinematic default and a
+/// quadrotor with Dryden wind.
+pub mod vehicle;
 /// The exact verifier for small swarms (reachable states, absorbing Markov chain).
 pub mod verify;
 /// The z-system (eq. 5): index errors and quantized averaging.
