@@ -31,6 +31,12 @@ pub fn attitude_seed(round_seed: u64, agent: u32) -> u64 {
     splitmix64(round_seed ^ splitmix64(u64::from(agent).wrapping_add(0x7417_A771_7D00)))
 }
 
+/// The default seed of a run's wind (`vehicle.wind_seed`) when the scenario is seeded `seed`:
+/// each drone's gusts mix in its index ([`controller::vehicle::wind_seed`]).
+pub fn wind_seed(seed: u64) -> u64 {
+    splitmix64(seed ^ 0x5717_AD00_5EED_0001)
+}
+
 /// The seed of follower `agent`'s Poisson clock in an `async` run seeded with `seed`: the
 /// simulation's ([`controller::asynchronous::clock_seed`]), so a launched follower's clock
 /// draws the same tick times as the simulated one.

@@ -18,9 +18,11 @@ mod keys;
 pub mod overrides;
 mod raw;
 mod validate;
+mod vehicle;
 
 pub use formation::{Formation, Shape, SnappedTarget};
 pub use initial::{Initial, InitialKind};
+pub use vehicle::VehicleSection;
 
 use controller::{AngleUpdate, Cell, GossipLaw, LogPolarQuantizer, Omega};
 use serde::Serialize;
@@ -276,6 +278,8 @@ pub struct Scenario {
     pub motion: PathKind,
     /// `[run]`.
     pub run: Run,
+    /// `[vehicle]`.
+    pub vehicle: VehicleSection,
     /// The `--set KEY=VALUE` overrides applied to the file, in order (empty: none).
     pub overrides: Vec<String>,
 }
@@ -315,7 +319,7 @@ impl Serialize for Scenario {
         struct MotionSection {
             path: PathKind,
         }
-        let mut st = ser.serialize_struct("Scenario", 13)?;
+        let mut st = ser.serialize_struct("Scenario", 14)?;
         st.serialize_field("name", &self.name)?;
         st.serialize_field("origin", &self.origin)?;
         st.serialize_field("seed", &self.seed)?;
@@ -336,6 +340,7 @@ impl Serialize for Scenario {
         st.serialize_field("environment", &self.environment)?;
         st.serialize_field("motion", &MotionSection { path: self.motion })?;
         st.serialize_field("run", &self.run)?;
+        st.serialize_field("vehicle", &self.vehicle)?;
         st.serialize_field("overrides", &self.overrides)?;
         st.end()
     }

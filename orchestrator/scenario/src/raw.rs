@@ -78,6 +78,9 @@ pub(super) struct RawScenario {
     /// `[run]`: the budget, the schedule and the guards of a run.
     #[serde(default)]
     pub(super) run: RawRun,
+    /// `[vehicle]`: how a drone moves (kinematic or a quadrotor with wind).
+    #[serde(default)]
+    pub(super) vehicle: RawVehicle,
 }
 
 #[derive(Debug, Default, Deserialize, JsonSchema)]
@@ -288,4 +291,52 @@ pub(super) struct RawRun {
     /// "skew-too-large"`); without it `check` cannot guarantee an `async` swarm of four or more
     /// followers. (unit: ms; valid: (0, 60000], `async` only; default: none)
     pub(super) max_skew_ms: Option<Num>,
+}
+
+#[derive(Debug, Default, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawVehicle {
+    /// How the drones move when told to go somewhere: exactly along the commanded path at
+    /// `swarm.speed_mps` (perfect tracking, level), or a quadrotor with inertia, limits and wind
+    /// that tracks that path (lock-step schedules only; [Vehicles and wind](vehicles.md)). (valid:
+    /// `"kinematic"`, `"quadrotor"`; default: `"kinematic"`)
+    pub(super) model: Option<String>,
+    /// Quadrotor: mass. (unit: kg; valid: > 0; default: 1.5)
+    pub(super) mass_kg: Option<Num>,
+    /// Quadrotor: linear drag on the airspeed (ground velocity minus wind). (unit: N·s/m; valid: ≥
+    /// 0; default: 0.3)
+    pub(super) drag_ns_per_m: Option<Num>,
+    /// Quadrotor: largest total thrust. (unit: N; valid: > mass_kg · 9.80665; default: twice the
+    /// weight)
+    pub(super) max_thrust_n: Option<Num>,
+    /// Quadrotor: largest tilt of the thrust axis (and the camera) from vertical. (unit: degrees;
+    /// valid: (0, 90], 90 = no limit; default: 35)
+    pub(super) max_tilt_deg: Option<Num>,
+    /// Quadrotor: the position loop's gain `k_p`: `ω_n = √k_p`. (unit: 1/s²; valid: > 0; default:
+    /// 4.0)
+    pub(super) position_gain: Option<Num>,
+    /// Quadrotor: the position loop's velocity gain `k_d`: `ζ = k_d / (2 √k_p)`. (unit: 1/s;
+    /// valid: > 0; default: 2.8)
+    pub(super) velocity_gain: Option<Num>,
+    /// Quadrotor: time constant of the attitude loop (the tilt follows its command as a first-order
+    /// lag). (unit: s; valid: [0, 10], 0 = at once; default: 0.05)
+    pub(super) attitude_time_constant_s: Option<Num>,
+    /// Quadrotor: the fixed RK4 integration step, also the safety monitor's sampling interval.
+    /// (unit: s; valid: (0, 0.1] and ≤ attitude_time_constant_s; default: 0.005)
+    pub(super) step_s: Option<Num>,
+    /// Quadrotor: mean wind 6.096 m (20 ft) above ground, `W20`; the Dryden turbulence intensity is
+    /// `0.1 W20` (MIL-F-8785C low altitude). (unit: m/s; valid: [0, 60]; default: 0)
+    pub(super) wind_mps: Option<Num>,
+    /// Quadrotor: the direction the mean wind blows towards, counter-clockwise from world x. (unit:
+    /// degrees; valid: finite; default: 0)
+    pub(super) wind_direction_deg: Option<Num>,
+    /// Quadrotor: add the Dryden gusts to the mean wind. (valid: bool; default: true)
+    pub(super) turbulence: Option<bool>,
+    /// Quadrotor: the seed of the gusts (each drone mixes in its index); recorded in `summary.json`.
+    /// (valid: integer ≥ 0; default: derived from `seed`)
+    pub(super) wind_seed: Option<u64>,
+    /// How far a drone may be from its commanded position (a bound on the tracking error):
+    /// `check` widens the safe set by it on both sides, as it does for the delay. (unit: m; valid:
+    /// [0, safety.d_min / 2); default: 0)
+    pub(super) tracking_error_m: Option<Num>,
 }

@@ -8,6 +8,7 @@ use super::raw::{
     RawEnvironment, RawMotion, RawPerception, RawQuantizer, RawRun, RawSafety, RawScenario,
     RawSwarm,
 };
+use super::vehicle::vehicle;
 use super::{
     DEFAULT_FRAMES_EVERY_VISION, DEFAULT_GEOFENCE_PER_D_MAX, DEFAULT_MAX_FAILED_ROUNDS,
     EnvironmentSection, OnUnsafe, Perception, PerceptionModel, Run, Safety, Scenario,
@@ -37,6 +38,8 @@ pub(super) fn scenario(
     let environment = environment(keys, raw.environment, &base_dir)?;
     let motion = motion(keys, raw.motion)?;
     let run = run(keys, raw.run, perception.model)?;
+    let lock_step = run.schedule != controller::Schedule::Async;
+    let vehicle = vehicle(keys, raw.vehicle, seed, swarm.altitude_m, safety, lock_step)?;
     Ok(Scenario {
         origin: keys.origin.to_string(),
         base_dir,
@@ -53,6 +56,7 @@ pub(super) fn scenario(
         environment,
         motion,
         run,
+        vehicle,
         overrides: Vec::new(),
     })
 }
