@@ -17,6 +17,8 @@ pub use swarm_protocol::{config, motion, trace};
 
 /// The agents' run configuration, built from the scenario.
 pub mod agents;
+/// The world's drones as vehicles: set-points commanded, steps, flown positions.
+pub mod airframes;
 /// The `async` schedule: answering queries, checking and timing every gossip's update.
 pub mod asynchronous;
 /// A host's clock offset, estimated NTP-style at registration.

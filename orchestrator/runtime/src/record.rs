@@ -90,6 +90,10 @@ pub struct RoundRecord {
     pub sim_time_s: f64,
     /// Whether the run has converged after this round.
     pub converged: bool,
+    /// What the vehicles' dynamics did in this round (absent for the kinematic model, so a
+    /// kinematic line is what it always was).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flown: Option<crate::airframes::FlownRound>,
 }
 
 /// One mover of an `async` update: its two captures and the skew between them, what it
@@ -300,6 +304,7 @@ mod tests {
             z: vec![[0, 0], [1, -1]],
             sim_time_s: 0.5,
             converged: false,
+            flown: None,
         }
     }
 

@@ -176,6 +176,7 @@ fn new_world(opts: &LaunchOptions, config: &AgentConfig) -> World {
             geofence_m: s.safety.geofence_m,
         },
     )
+    .with_vehicle(s.vehicle.model, s.vehicle.wind_seed)
 }
 
 /// Waits for every hello, then drives the rounds (inside the orchestrator's trace with

@@ -8,9 +8,11 @@
 //! cells (recomputed here independently), safety over the whole motion (not only at its ends),
 //! and convergence.
 
+use super::airframes::{Airframes, VehicleTotals};
 use super::motion::{PathKind, Vec2, norm, sampled_length};
 use super::record::{MoverRecord, RoundRecord};
 use super::safety::{Clearance, MoverPath, clearance};
+use controller::vehicle::VehicleModel;
 use controller::{AngleUpdate, Cell, GossipLaw};
 use swarm_protocol::agent_to_orchestrator::{Action, Estimate, Miss, RoundReport, Stay};
 use swarm_protocol::orchestrator_to_agent::RoundCommand;
@@ -63,6 +65,9 @@ pub struct Totals {
     pub worst_pair: (usize, usize),
     /// Commanded moves longer than the geofence, refused and not flown.
     pub refused_moves: u64,
+    /// What the vehicles' dynamics did (absent for the kinematic model).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<VehicleTotals>,
 }
 
 /// The true positions, controller cells and monitor totals of one launched run.
@@ -79,6 +84,7 @@ pub struct World {
     geofence_m: f64,
     sim_time_s: f64,
     totals: Totals,
+    airframes: Airframes,
 }
 
 /// How the drones of a world may fly: the safe set `d_min < |y_i| < d_max` the monitors check,
@@ -122,7 +128,9 @@ impl World {
             q.push(last + yi);
         }
         let start = clearance(&q, &[]);
+        let airframes = Airframes::new(VehicleModel::Kinematic, &q, 0);
         Self {
+            airframes,
             q,
             cells,
             targets,
@@ -141,6 +149,22 @@ impl World {
                 ..Totals::default()
             },
         }
+    }
+
+    /// The world's drones fly `model` from here on (from their positions at rest), drone `k`'s
+    /// gusts seeded `controller::vehicle::wind_seed(wind_seed, k)`.
+    pub fn with_vehicle(mut self, model: VehicleModel, wind_seed: u64) -> Self {
+        self.airframes = Airframes::new(model, &self.q, wind_seed);
+        if !model.is_kinematic() {
+            self.q = self.airframes.positions();
+            self.totals.vehicle = Some(VehicleTotals::default());
+        }
+        self
+    }
+
+    /// The drones' vehicles.
+    pub fn airframes(&self) -> &Airframes {
+        &self.airframes
     }
 
     /// Number of followers `N`.
@@ -315,17 +339,29 @@ impl World {
             skipped_pairs += usize::from(movers.len() - before < 2);
         }
         let skipped = skipped_pairs == los.len();
-        let c = clearance(&start, &movers);
-        // Move the world: agent k goes by the sum of the displacements of the movers <= k.
-        let mut acc = Vec2::zeros();
-        let mut next = 0;
-        for k in 0..self.q.len() {
-            while next < movers.len() && movers[next].agent <= k {
-                acc += movers[next].to - movers[next].from;
-                next += 1;
+        // The round lasts as long as the longest path at the speed limit.
+        let longest = self.longest_path(&movers);
+        let duration = longest / self.max_speed;
+        let (c, flown) = if self.airframes.model().is_kinematic() {
+            // Agent k goes by the sum of the displacements of the movers <= k; safety in
+            // closed form over the commanded motion.
+            let c = clearance(&start, &movers);
+            let mut shift = vec![Vec2::zeros(); self.q.len()];
+            let mut acc = Vec2::zeros();
+            let mut next = 0;
+            for (k, slot) in shift.iter_mut().enumerate() {
+                while next < movers.len() && movers[next].agent <= k {
+                    acc += movers[next].to - movers[next].from;
+                    next += 1;
+                }
+                *slot = acc;
             }
-            self.q[k] += acc;
-        }
+            self.airframes.shift(&mut self.q, &shift, duration);
+            (c, None)
+        } else {
+            let (c, flown) = self.airframes.fly(&mut self.q, &movers, duration);
+            (c, Some(flown))
+        };
         for (idx, r) in reports.iter().enumerate() {
             let m = r.agent as usize;
             if let Action::Moved { .. } = r.action
@@ -335,12 +371,14 @@ impl World {
             }
             records[idx].true_after = self.y(m).into();
         }
-        // Common timing: the round lasts as long as the longest path at the speed limit.
-        let longest = self.longest_path(&movers);
-        self.sim_time_s += longest / self.max_speed;
-        let safe = c.min_consecutive > self.d_min
-            && c.max_consecutive < self.d_max
-            && c.min_any > self.d_min;
+        let miss = flown.map_or(0.0, |f| f.sampling_bound_m);
+        self.sim_time_s += flown.map_or(duration, |f| f.seconds);
+        let safe = c.min_consecutive - miss > self.d_min
+            && c.max_consecutive + miss < self.d_max
+            && c.min_any - miss > self.d_min;
+        if self.totals.vehicle.is_some() {
+            self.totals.vehicle = Some(*self.airframes.totals());
+        }
         self.account(&c, safe, skipped, violations);
         let pairs: Vec<[u32; 2]> = los.iter().map(|&lo| [lo as u32, lo as u32 + 1]).collect();
         Ok(RoundRecord {
@@ -355,6 +393,7 @@ impl World {
             z: self.z(),
             sim_time_s: self.sim_time_s,
             converged: self.converged(),
+            flown,
         })
     }
 

@@ -69,6 +69,7 @@ impl AsyncLine {
                 z: r.z,
                 sim_time_s: r.sim_time_s,
                 converged: r.converged,
+                flown: None,
             },
             wall_time_s: self.wall_time_s,
             round_ms: self.round_ms,

@@ -449,6 +449,7 @@ mod tests {
             z: vec![[0, 0]; 3],
             sim_time_s: k as f64,
             converged: false,
+            flown: None,
         };
         RoundLine {
             record,
