@@ -30,7 +30,7 @@ pub const SETTLE_M: f64 = 0.02;
 /// ... and below this speed, m/s.
 pub const SETTLE_MPS: f64 = 0.05;
 /// The longest a round waits for the drones to settle after the set-points stop, seconds.
-pub const MAX_SETTLE_S: f64 = 10.0;
+pub const MAX_SETTLE_S: f64 = 5.0;
 
 /// What the dynamics did in one round (absent for the kinematic model).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]

@@ -1,0 +1,99 @@
+//! End-to-end: a launched swarm whose drones are quadrotors in Dryden wind (`[vehicle] model =
+//! "quadrotor"`): real `swarm` and `agent` processes, the world integrating the vehicles.
+//! The summary records the wind's seed and the dynamics' totals, every round records what was
+//! flown, the same seed repeats the run, and a bad `[vehicle]` key is refused by name.
+
+use serde_json::Value;
+use std::time::Duration;
+use swarm_e2e::{Launched, Scenario};
+
+const WATCHDOG: Duration = Duration::from_secs(300);
+
+fn quad_scenario(seed: u64, wind: f64) -> String {
+    Scenario::line("quad", seed, 4)
+        .perception("model = \"exact\"")
+        .max_rounds(400)
+        .extra(&format!(
+            "\n[vehicle]\nmodel = \"quadrotor\"\nwind_mps = {wind:?}\nwind_direction_deg = 30\n"
+        ))
+        .toml()
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// The rounds without the wall-clock fields (`wall_time_s`, `round_ms`), which no seed fixes.
+fn without_wall_time(mut rounds: Vec<Value>) -> Vec<Value> {
+    for r in &mut rounds {
+        if let Some(o) = r.as_object_mut() {
+            o.remove("wall_time_s");
+            o.remove("round_ms");
+        }
+    }
+    rounds
+}
+
+#[test]
+fn a_quadrotor_launch_records_its_wind_seed_and_what_every_round_flew() {
+    let run = Launched::run("quad-wind", Some(&quad_scenario(7, 6.0)), &[], WATCHDOG);
+    assert!(run.out.status.code().is_some(), "{}", run.out.stderr);
+    let summary = run.summary();
+    let vehicle = &summary["scenario"]["vehicle"];
+    assert_eq!(vehicle["model"], "quadrotor", "{vehicle}");
+    assert!(vehicle["wind_seed"].as_u64().is_some(), "{vehicle}");
+    assert_eq!(f(&vehicle["wind"]["speed_mps"]), 6.0);
+    let totals = &summary["monitors"]["vehicle"];
+    assert!(f(&totals["max_tilt_deg"]) > 0.0, "{totals}");
+    assert!(f(&totals["max_tracking_error_m"]) > 0.0, "{totals}");
+    let rounds = run.rounds();
+    assert!(!rounds.is_empty());
+    let mut t = 0.0;
+    for r in &rounds {
+        let flown = &r["flown"];
+        let secs = f(&flown["seconds"]);
+        assert!(secs > 0.0 && f(&flown["samples"]) >= 1.0, "{r}");
+        assert!(f(&flown["sampling_bound_m"]) < 0.05, "{r}");
+        // Simulated time is the flown time, round by round.
+        t += secs;
+        assert!((f(&r["sim_time_s"]) - t).abs() < 1e-6, "{r}");
+        // A round counts as safe only with the sampling bound kept from d_min and d_max.
+        let c = &r["clearance"];
+        let miss = f(&flown["sampling_bound_m"]);
+        let safe = f(&c["min_consecutive"]) - miss > 2.0
+            && f(&c["max_consecutive"]) + miss < 20.0
+            && f(&c["min_any"]) - miss > 2.0;
+        assert_eq!(r["safe"].as_bool(), Some(safe), "{r}");
+    }
+    // The same seed flies the same gusts: the same rounds, bit for bit.
+    let again = Launched::run(
+        "quad-wind-again",
+        Some(&quad_scenario(7, 6.0)),
+        &[],
+        WATCHDOG,
+    );
+    assert_eq!(without_wall_time(again.rounds()), without_wall_time(rounds));
+    // Another seed, other gusts.
+    let other = Launched::run(
+        "quad-wind-other",
+        Some(&quad_scenario(8, 6.0)),
+        &[],
+        WATCHDOG,
+    );
+    assert_ne!(
+        other.summary()["scenario"]["vehicle"]["wind_seed"],
+        vehicle["wind_seed"]
+    );
+}
+
+#[test]
+fn a_bad_vehicle_key_is_refused_with_its_name_and_value() {
+    let text = quad_scenario(1, 6.0).replace("wind_mps = 6.0", "wind_mps = -3.0");
+    let run = Launched::run("quad-bad", Some(&text), &[], WATCHDOG);
+    assert_eq!(run.out.status.code(), Some(2), "{}", run.out.stderr);
+    assert!(
+        run.out.stderr.contains("vehicle.wind_mps = -3"),
+        "{}",
+        run.out.stderr
+    );
+}
