@@ -111,7 +111,7 @@ impl Perception {
             return Ok(None);
         }
         let position = Vec2::from(cmd.position);
-        let attitude = v.camera.attitude(cmd.seed, id);
+        let attitude = capture_attitude(&v.camera, cmd, id);
         let own = (id == lo).then(|| v.camera.render_own(position, &attitude).is_ok());
         let _s = tracing::info_span!("capture", agent = id, round = cmd.round).entered();
         v.publish(id, cmd.round, position, &attitude, own == Some(true))?;
@@ -130,7 +130,11 @@ impl Perception {
     ) -> Result<Result<Vec2, Miss>, AgentError> {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds::perception_seed(cmd.seed, id));
         match self {
-            Self::Noise(model) => Ok(model.perceive(truth, &mut rng)),
+            // What a level-camera estimate sees: the truth shifted by the two cameras' tilts.
+            Self::Noise(model) => {
+                let shift = cmd.seen_shift.get().map_or(Vec2::zeros(), Vec2::from);
+                Ok(model.perceive(truth + shift, &mut rng))
+            }
             Self::Vision(v) => v.perceive(id, cmd, truth, deadline, own_rendered, &mut rng),
         }
     }
@@ -219,7 +223,7 @@ impl Vision {
             Some(ok) => ok,
             None => match self.camera.render_own(
                 Vec2::from(cmd.position),
-                &self.camera.attitude(cmd.seed, id),
+                &capture_attitude(&self.camera, cmd, id),
             ) {
                 Ok(()) => true,
                 Err(e) => {
@@ -280,16 +284,20 @@ impl Vision {
                 truth: truth.into(),
                 model: diag.map(|d| d.model.to_string()),
                 matches: diag.map(|d| d.inlier_pairs.clone()).unwrap_or_default(),
-                pred_attitude_deg: self.camera.tilts().then(|| {
-                    [
-                        pred_attitude.roll_rad.to_degrees(),
-                        pred_attitude.pitch_rad.to_degrees(),
-                    ]
-                }),
-                cur_attitude_deg: self.camera.tilts().then(|| {
-                    let a = self.camera.own_attitude();
-                    [a.roll_rad.to_degrees(), a.pitch_rad.to_degrees()]
-                }),
+                pred_attitude_deg: (self.camera.tilts() || cmd.attitude.get().is_some()).then(
+                    || {
+                        [
+                            pred_attitude.roll_rad.to_degrees(),
+                            pred_attitude.pitch_rad.to_degrees(),
+                        ]
+                    },
+                ),
+                cur_attitude_deg: (self.camera.tilts() || cmd.attitude.get().is_some()).then(
+                    || {
+                        let a = self.camera.own_attitude();
+                        [a.roll_rad.to_degrees(), a.pitch_rad.to_degrees()]
+                    },
+                ),
                 copy_ms: 0.0,
                 write_ms: 0.0,
             };
@@ -360,4 +368,20 @@ fn now_ns() -> u64 {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
         .unwrap_or(0)
+}
+
+/// The camera attitude of agent `id` at the capture of `cmd`: the vehicle's true attitude when
+/// the world sends one (a dynamic vehicle), else level or the seeded `attitude_sigma_deg` draw.
+fn capture_attitude(
+    camera: &crate::camera::OnboardCamera,
+    cmd: &RoundCommand,
+    id: u32,
+) -> vision::Attitude {
+    match cmd.attitude.get() {
+        Some([roll, pitch]) => vision::Attitude {
+            roll_rad: roll,
+            pitch_rad: pitch,
+        },
+        None => camera.attitude(cmd.seed, id),
+    }
 }

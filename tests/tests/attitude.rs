@@ -104,3 +104,31 @@ fn tilted_cameras_are_recorded_per_frame_and_imu_de_rotation_removes_their_error
         "de-rotated {e_imu:.3} m vs level {e_level:.3} m"
     );
 }
+
+#[test]
+fn quadrotor_cameras_render_from_the_vehicles_tilt_into_the_wind() {
+    // A 10 m/s wind at 20 ft blowing towards +x (11.4 m/s at 12 m): every drone hovers leaning
+    // into it, nose up by atan((c/m) W / g) = 13.1° (1.5 kg, 0.3 N·s/m), plus its own gusts.
+    let text = Scenario::line("quad-tilt", 11, 2)
+        .perception("model = \"vision\"")
+        .environment("neighborhood")
+        .round_timeout_ms(20_000)
+        .extra("frames_every = 1\n\n[vehicle]\nmodel = \"quadrotor\"\nwind_mps = 10.0\n")
+        .toml();
+    let l = Launched::run("quad-tilt", Some(&text), &["--rounds", "2"], WATCHDOG);
+    let s = l.summary();
+    assert_eq!(s["outcome"], "rounds-done", "{s:#}\n{}", l.out.stderr);
+    let frames = std::fs::read_to_string(l.out_dir().join("frames.jsonl")).expect("frames.jsonl");
+    let records: Vec<Value> = frames
+        .lines()
+        .map(|line| serde_json::from_str(line).expect("a frame record"))
+        .collect();
+    assert_eq!(records.len(), 2, "one record per round");
+    for r in &records {
+        for key in ["pred_attitude_deg", "cur_attitude_deg"] {
+            let [roll, pitch] = attitude(r, key);
+            assert!((8.0..18.0).contains(&pitch), "{key} pitch {pitch}: {r}");
+            assert!(roll.abs() < 5.0, "{key} roll {roll}: {r}");
+        }
+    }
+}

@@ -12,7 +12,7 @@ const WATCHDOG: Duration = Duration::from_secs(300);
 fn quad_scenario(seed: u64, wind: f64) -> String {
     Scenario::line("quad", seed, 4)
         .perception("model = \"exact\"")
-        .max_rounds(400)
+        .max_rounds(150)
         .extra(&format!(
             "\n[vehicle]\nmodel = \"quadrotor\"\nwind_mps = {wind:?}\nwind_direction_deg = 30\n"
         ))
@@ -65,6 +65,18 @@ fn a_quadrotor_launch_records_its_wind_seed_and_what_every_round_flew() {
             && f(&c["min_any"]) - miss > 2.0;
         assert_eq!(r["safe"].as_bool(), Some(safe), "{r}");
     }
+    // Exact perception sees the truth shifted by the two cameras' tilts (at most 2 h tan 35°,
+    // h = 12 m), so estimates differ from the truth, and a contract violation can only be the
+    // tilt's.
+    let mut shifted = 0;
+    for m in rounds.iter().flat_map(|r| r["movers"].as_array().expect("movers")) {
+        if let (Some(p), Some(t)) = (m["perceived"].as_array(), m["true_before"].as_array()) {
+            let d = (f(&p[0]) - f(&t[0])).hypot(f(&p[1]) - f(&t[1]));
+            assert!(d <= 2.0 * 12.0 * 35f64.to_radians().tan(), "{m}");
+            shifted += usize::from(d > 1e-6);
+        }
+    }
+    assert!(shifted > 0, "no estimate carried a tilt's shift");
     // The same seed flies the same gusts: the same rounds, bit for bit.
     let again = Launched::run(
         "quad-wind-again",

@@ -102,6 +102,26 @@ impl Attitude {
         Attitude::from_degrees(clamp(rho * c), clamp(rho * s))
     }
 
+    /// The attitude of a drone whose thrust axis is tilted by `tilt` (world axes, the tangent
+    /// of the tilt along world `x` and `y`: a quadrotor accelerating along `tilt`), heading
+    /// `heading_rad`, camera fixed to the body: its optical axis then meets the ground
+    /// `altitude · |tilt|` *behind* the tilt, at `−altitude · tilt` from the point below. Each
+    /// angle is clamped to ±[`MAX_TILT_DEG`].
+    pub fn from_thrust_tilt(tilt: (f64, f64), heading_rad: f64) -> Attitude {
+        let (s, c) = heading_rad.sin_cos();
+        let (fwd, right) = ((c, s), (s, -c));
+        let o = (-tilt.0, -tilt.1);
+        let f_off = o.0 * fwd.0 + o.1 * fwd.1;
+        let r_off = o.0 * right.0 + o.1 * right.1;
+        let max = MAX_TILT_DEG.to_radians();
+        let pitch = f_off.atan().clamp(-max, max);
+        let roll = (-r_off * pitch.cos()).atan().clamp(-max, max);
+        Attitude {
+            roll_rad: roll,
+            pitch_rad: pitch,
+        }
+    }
+
     /// The tilt `R = R_y(pitch) · R_x(roll)` in body (forward, right, down) axes.
     pub fn body_rotation(&self) -> Rotation3<f64> {
         Rotation3::from_euler_angles(self.roll_rad, self.pitch_rad, 0.0)
@@ -137,6 +157,28 @@ impl Attitude {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_thrust_tilt_points_the_camera_at_the_ground_behind_the_tilt() {
+        for (tilt, heading) in [
+            ((0.1, 0.0), 0.0),
+            ((0.0, -0.2), 0.0),
+            ((0.15, 0.25), 0.0),
+            ((0.15, 0.25), 0.9),
+        ] {
+            let a = Attitude::from_thrust_tilt(tilt, heading);
+            let (s, f) = Attitude::level_ray(&a.camera_rotation(), 0.0, 0.0).expect("down");
+            // (s, f) is the centre's right and forward offset per metre of descent, body axes.
+            let (sh, ch) = f64::sin_cos(heading);
+            let world = (f * ch + s * sh, f * sh - s * ch);
+            assert!(
+                (world.0 + tilt.0).abs() < 1e-12 && (world.1 + tilt.1).abs() < 1e-12,
+                "{tilt:?} {heading}: {world:?}"
+            );
+        }
+        let steep = Attitude::from_thrust_tilt((2.0, 0.0), 0.0);
+        assert!((steep.pitch_rad.to_degrees() + MAX_TILT_DEG).abs() < 1e-9);
+    }
 
     #[test]
     fn nose_up_looks_ahead_and_right_side_down_looks_left_by_the_tangent() {

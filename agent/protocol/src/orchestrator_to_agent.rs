@@ -60,4 +60,14 @@ pub struct RoundCommand {
     /// The receiving agent's true relative position `y = q_k - q_{k-1}`, world metres: sent to
     /// the two agents of the pair, none to the predecessor `i-1`.
     pub truth: Maybe<[f64; 2]>,
+    /// The receiving drone's true camera attitude at the capture, `[roll, pitch]` radians (the
+    /// vehicle's, `[vehicle] model = "quadrotor"`): a `vision` camera renders from it and its
+    /// frame header carries it. None for the kinematic model (level, or the seeded
+    /// `swarm.attitude_sigma_deg` draw).
+    pub attitude: Maybe<[f64; 2]>,
+    /// For the two agents of the pair under a dynamic vehicle: the shift the two cameras'
+    /// tilts make in an estimate that takes them for level, `−h (t_k − t_{k−1})` (`h` the
+    /// altitude, `t` each thrust axis' tilt tangent), world metres. The truth-plus-error models
+    /// perturb `truth + seen_shift`.
+    pub seen_shift: Maybe<[f64; 2]>,
 }

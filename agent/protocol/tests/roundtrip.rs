@@ -68,6 +68,8 @@ fn round_command(truth: Maybe<[f64; 2]>) -> RoundCommand {
         pair: [3, 4],
         position: [-1.5, 1e-9],
         truth,
+        attitude: Maybe::Some([0.05, -0.1]),
+        seen_shift: truth,
     }
 }
 

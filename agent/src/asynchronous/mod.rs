@@ -533,6 +533,8 @@ impl<'a> AsyncRun<'a> {
             pair,
             position: position.into(),
             truth: Maybe::None,
+            attitude: Maybe::None,
+            seen_shift: Maybe::None,
         }
     }
 

@@ -124,6 +124,30 @@ impl Airframes {
         &self.frames[k]
     }
 
+    /// Drone `k`'s camera attitude `[roll, pitch]` (radians, heading 0) from its thrust axis'
+    /// tilt; `None` for the kinematic model (its cameras are level or drawn by the agents).
+    pub fn attitude(&self, k: usize) -> Option<[f64; 2]> {
+        if self.model.is_kinematic() {
+            return None;
+        }
+        let t = self.frames[k].state().tilt;
+        let a = vision::Attitude::from_thrust_tilt((t.x, t.y), 0.0);
+        Some([a.roll_rad, a.pitch_rad])
+    }
+
+    /// The shift the tilts of drones `k` and `k − 1` make in an estimate of `y_k` that takes
+    /// both cameras for level: each camera sees the ground `h · t` behind its tilt `t`
+    /// ([`vision::Attitude::from_thrust_tilt`]), so `ŷ − y = −h (t_k − t_{k−1})`; `None` for the
+    /// kinematic model.
+    pub fn seen_shift(&self, k: usize) -> Option<[f64; 2]> {
+        let VehicleModel::Quadrotor(p) = &self.model else {
+            return None;
+        };
+        let t = |i: usize| self.frames[i].state().tilt;
+        let s = -(t(k) - t(k - 1)) * p.altitude_m;
+        Some([s.x, s.y])
+    }
+
     /// The totals so far.
     pub fn totals(&self) -> &VehicleTotals {
         &self.totals
@@ -250,7 +274,7 @@ pub fn merge(c: &mut Clearance, d: &Clearance) {
 mod tests {
     use crate::motion::{PathKind, Vec2};
     use crate::world::{Flight, World};
-    use controller::vehicle::{QuadrotorParams, VehicleModel, WindParams};
+    use controller::vehicle::{QuadrotorParams, Vehicle, VehicleModel, WindParams};
     use controller::{AngleUpdate, Cell, GossipLaw, LogPolarQuantizer, Omega};
     use swarm_protocol::agent_to_orchestrator::{Action, Estimate, Miss, RoundReport, Stay};
 
@@ -434,5 +458,38 @@ mod tests {
         let mut c = world(quad(windy), 12);
         round(&mut c);
         assert_ne!(c.position(2), a.position(2), "another seed, other gusts");
+    }
+
+    #[test]
+    fn the_command_carries_the_vehicles_attitude_and_the_shift_its_tilt_makes() {
+        let k = world(VehicleModel::Kinematic, 11);
+        let c = k.command(1, 5, 1, 2);
+        assert_eq!((c.attitude.get(), c.seen_shift.get()), (None, None));
+        let windy = QuadrotorParams {
+            wind: WindParams {
+                speed_mps: 10.0,
+                direction_deg: 0.0,
+                turbulence: true,
+            },
+            ..QuadrotorParams::DEFAULT
+        };
+        let mut w = world(quad(windy), 11);
+        round(&mut w);
+        let t = |i: usize| w.airframes().frame(i).state().tilt;
+        let c = w.command(2, 5, 1, 2);
+        let [roll, pitch] = c.attitude.get().expect("attitude");
+        let a = vision::Attitude::from_thrust_tilt((t(2).x, t(2).y), 0.0);
+        assert_eq!([roll, pitch], [a.roll_rad, a.pitch_rad]);
+        // Leaning into a wind towards +x: nose up.
+        assert!(pitch > 5f64.to_radians(), "{}", pitch.to_degrees());
+        let shift = Vec2::from(c.seen_shift.get().expect("shift"));
+        let want = -(t(2) - t(1)) * windy.altitude_m;
+        assert!(
+            (shift - want).norm() < 1e-15 && shift.norm() > 0.0,
+            "{shift:?}"
+        );
+        // Not for the predecessor of the pair.
+        assert_eq!(w.command(2, 5, 2, 1).seen_shift.get(), None);
+        assert!(w.command(2, 5, 2, 1).attitude.get().is_some());
     }
 }

@@ -271,7 +271,9 @@ impl World {
     }
 
     /// The command of round `round` (pair `(lo, lo + 1)`, perception seed `seed`) for agent `k`:
-    /// its true position, and for the two agents of the pair their true relative position.
+    /// its true position, and for the two agents of the pair their true relative position;
+    /// under a dynamic vehicle also its true camera attitude and, for the pair, the shift the
+    /// two cameras' tilts make.
     pub fn command(&self, round: u64, seed: u64, lo: u32, k: u32) -> RoundCommand {
         let in_pair = k == lo || k == lo + 1;
         RoundCommand {
@@ -280,6 +282,11 @@ impl World {
             pair: [lo, lo + 1],
             position: self.q[k as usize].into(),
             truth: in_pair.then(|| self.y(k as usize).into()).into(),
+            attitude: self.airframes.attitude(k as usize).into(),
+            seen_shift: in_pair
+                .then(|| self.airframes.seen_shift(k as usize))
+                .flatten()
+                .into(),
         }
     }
 
