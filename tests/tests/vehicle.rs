@@ -69,7 +69,10 @@ fn a_quadrotor_launch_records_its_wind_seed_and_what_every_round_flew() {
     // h = 12 m), so estimates differ from the truth, and a contract violation can only be the
     // tilt's.
     let mut shifted = 0;
-    for m in rounds.iter().flat_map(|r| r["movers"].as_array().expect("movers")) {
+    for m in rounds
+        .iter()
+        .flat_map(|r| r["movers"].as_array().expect("movers"))
+    {
         if let (Some(p), Some(t)) = (m["perceived"].as_array(), m["true_before"].as_array()) {
             let d = (f(&p[0]) - f(&t[0])).hypot(f(&p[1]) - f(&t[1]));
             assert!(d <= 2.0 * 12.0 * 35f64.to_radians().tan(), "{m}");

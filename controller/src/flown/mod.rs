@@ -113,6 +113,10 @@ pub struct FlightSpec<'a> {
     pub perception: PerceptionClass,
     /// `swarm.speed_mps`: the speed every motion is timed by.
     pub speed_mps: f64,
+    /// `[vehicle] tracking_error_m`: a bound on how far the distance of any two drones may be
+    /// from the distance of their commanded positions (the vehicles' relative tracking error);
+    /// the motion checks then decide the commanded motion against `d_min + e` and `d_max − e`.
+    pub tracking_error_m: f64,
 }
 
 /// What the cells-only checks established and the flight checks build on.
@@ -265,16 +269,54 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
     if spec.offsets.iter().any(|e| norm(*e) > 0.0) {
         checks.push(checks::initial_offsets(l, spec, &cell));
     }
+    // The vehicles' tracking error: every flown distance is within `e` of the commanded one, so
+    // the commanded motion must keep `e` away from both bounds.
+    let e = spec.tracking_error_m;
+    let widened = Lattice {
+        d_min: l.d_min + e,
+        d_max: l.d_max - e,
+        ..*l
+    };
+    if e > 0.0 {
+        checks.push(tracking_check(l, &widened, e));
+    }
     let tr = transitions(l.omega, rlo, rhi);
     let ta = transitions(l.omega, alo, ahi);
-    checks.push(checks::consecutive(l, spec, &cell, &tr, &ta, &mut report));
+    checks.push(checks::consecutive(
+        &widened,
+        spec,
+        &cell,
+        &tr,
+        &ta,
+        &mut report,
+    ));
     if n >= 2 {
-        checks.push(checks::any_pair(l, spec, &cell, &mut report));
+        checks.push(checks::any_pair(&widened, spec, &cell, &mut report));
     }
     // The capture skew of the schedule.
     checks.push(skew_check(l, spec, &tr, &cell, &mut report.skew_error_m));
     report.checks = checks;
     report
+}
+
+/// The `vehicle_tracking` check: the margin fits between the bounds.
+fn tracking_check(l: &Lattice<'_>, widened: &Lattice<'_>, e: f64) -> FlownCheck {
+    let holds = widened.d_min < widened.d_max;
+    FlownCheck {
+        id: "vehicle_tracking",
+        title: "the vehicles' tracking error fits inside the safe set",
+        holds,
+        detail: format!(
+            "every distance flown is within vehicle.tracking_error_m = {e} m of the commanded one: the motion checks below use d_min + {e} = {:.3} m and d_max − {e} = {:.3} m",
+            widened.d_min, widened.d_max
+        ),
+        reason: (!holds).then(|| {
+            format!(
+                "vehicle.tracking_error_m = {e} m leaves no distance between d_min = {} m and d_max = {} m: lower it (stiffer gains, less wind) or widen the safe set",
+                l.d_min, l.d_max
+            )
+        }),
+    }
 }
 
 #[cfg(test)]

@@ -28,6 +28,7 @@ fn spec(path: PathKind, schedule: Schedule, skew: SkewSpec) -> FlightSpec<'stati
         skew,
         perception: PerceptionClass::Exact,
         speed_mps: 5.0,
+        tracking_error_m: 0.0,
     }
 }
 
@@ -226,4 +227,49 @@ fn an_offset_that_leaves_its_cell_is_refused() {
     let r = check_flight(&l, &s);
     let c = r.get("initial_offsets").expect("check");
     assert!(c.holds, "{c:?}");
+}
+
+#[test]
+fn a_tracking_error_margin_widens_the_bounds_of_the_motion_checks() {
+    let q = LogPolarQuantizer::new(1.25, 16).expect("q");
+    let t = [Cell::new(7, 0); 3];
+    let l = lattice(q, &t, (-1, 1), (-1, 1));
+    let plain = check_flight(
+        &l,
+        &spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest),
+    );
+    assert!(plain.holds(), "{plain:?}");
+    assert!(plain.get("vehicle_tracking").is_none());
+    let closest = plain.min_consecutive_m;
+    // A margin just below the room left to d_min keeps the verdict, one just above breaks it.
+    for (e, holds) in [(closest - 2.0 - 0.01, true), (closest - 2.0 + 0.01, false)] {
+        let s = FlightSpec {
+            tracking_error_m: e,
+            ..spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest)
+        };
+        let r = check_flight(&l, &s);
+        assert!(r.get("vehicle_tracking").expect("check").holds);
+        assert_eq!(
+            r.get("motion_consecutive").expect("check").holds,
+            holds,
+            "e = {e}: {r:?}"
+        );
+        assert_eq!(
+            r.min_consecutive_m, closest,
+            "the commanded distances are the same"
+        );
+    }
+    let s = FlightSpec {
+        tracking_error_m: 9.5,
+        ..spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest)
+    };
+    let r = check_flight(&l, &s);
+    let c = r.get("vehicle_tracking").expect("check");
+    assert!(
+        !c.holds
+            && c.reason
+                .as_deref()
+                .is_some_and(|m| m.contains("tracking_error_m")),
+        "{c:?}"
+    );
 }

@@ -425,11 +425,16 @@ fn exact_motion(
         return f;
     }
     let q = input.quantizer;
+    // The vehicles' tracking error widens the bounds, as in the box checks (`check_flight`).
+    let (d_lo, d_hi) = (
+        input.d_min + spec.tracking_error_m,
+        input.d_max - spec.tracking_error_m,
+    );
     let problem = VerifyProblem {
         system: ZSystem::new(input.omega, input.update, q.sectors()),
         quantizer: q,
-        d_min: input.d_min,
-        d_max: input.d_max,
+        d_min: d_lo,
+        d_max: d_hi,
         targets: input.targets,
         initial: vec![z.clone()],
         max_states: EXACT_MOTION_STATES,
@@ -463,8 +468,7 @@ fn exact_motion(
     for c in f.checks.iter_mut() {
         match c.id {
             "motion_consecutive" if !c.holds => {
-                let bad = m.closest_consecutive_m <= input.d_min
-                    || m.farthest_consecutive_m >= input.d_max;
+                let bad = m.closest_consecutive_m <= d_lo || m.farthest_consecutive_m >= d_hi;
                 if bad {
                     c.detail = format!(
                         "exact exploration of the {} reachable states: a motion brings a follower within {:.3} m of its predecessor{example} (farthest {:.3} m)",
@@ -472,7 +476,7 @@ fn exact_motion(
                     );
                     c.reason = Some(format!(
                         "a reachable straight-line motion brings a follower within {:.3} m of its predecessor (d_min = {}){example}: use motion.path = \"log-polar\", whose radius stays between the two cells' radii, or a d_min with more margin",
-                        m.closest_consecutive_m, input.d_min
+                        m.closest_consecutive_m, d_lo
                     ));
                 } else if stopped {
                     c.detail.push_str(undecided);
@@ -490,7 +494,7 @@ fn exact_motion(
             }
             "motion_any_pair" if !c.holds => {
                 let (a, b) = m.closest_nonconsecutive_pair;
-                if m.closest_nonconsecutive_m <= input.d_min {
+                if m.closest_nonconsecutive_m <= d_lo {
                     c.detail = format!(
                         "exact exploration of the {} reachable states: drones {a} and {b} come within {:.3} m{example}",
                         r.states, m.closest_nonconsecutive_m

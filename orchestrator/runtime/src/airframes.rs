@@ -43,6 +43,10 @@ pub struct FlownRound {
     pub sampling_bound_m: f64,
     /// Largest distance of any drone from its set-point.
     pub max_tracking_error_m: f64,
+    /// Largest relative tracking error: over every two drones `a`, `b` and every sample,
+    /// `|(q_b − q_a) − (r_b − r_a)|` (`r` the set-points), the most a distance between two
+    /// drones differs from the distance of their set-points ([`relative_error`]).
+    pub max_relative_error_m: f64,
     /// Largest tilt of any drone, degrees.
     pub max_tilt_deg: f64,
     /// Whether every drone settled before [`MAX_SETTLE_S`].
@@ -54,6 +58,8 @@ pub struct FlownRound {
 pub struct VehicleTotals {
     /// Largest distance of any drone from its set-point over the run, metres.
     pub max_tracking_error_m: f64,
+    /// Largest relative tracking error over the run, metres ([`FlownRound`]).
+    pub max_relative_error_m: f64,
     /// Largest tilt of any drone over the run, degrees.
     pub max_tilt_deg: f64,
     /// Largest per-round sampling bound, metres.
@@ -196,10 +202,12 @@ impl Airframes {
             samples: 0,
             sampling_bound_m: 0.0,
             max_tracking_error_m: 0.0,
+            max_relative_error_m: 0.0,
             max_tilt_deg: 0.0,
             settled: false,
         };
         let (mut v_max, mut a_max) = (0.0f64, 0.0f64);
+        let mut errors = vec![Vec2::zeros(); n];
         let mut velocities: Vec<Vec2> = self.frames.iter().map(|f| f.state().velocity).collect();
         let eps = 1e-4;
         let mut t = 0.0;
@@ -234,7 +242,8 @@ impl Airframes {
             for (k, f) in self.frames.iter().enumerate() {
                 let st = f.state();
                 q[k] = st.position;
-                let err = (st.position - sp[k]).norm();
+                errors[k] = st.position - sp[k];
+                let err = errors[k].norm();
                 flown.max_tracking_error_m = flown.max_tracking_error_m.max(err);
                 flown.max_tilt_deg = flown.max_tilt_deg.max(st.tilt_angle().to_degrees());
                 v_max = v_max.max(st.velocity.norm());
@@ -242,6 +251,7 @@ impl Airframes {
                 velocities[k] = st.velocity;
                 settled &= err < SETTLE_M && st.velocity.norm() < SETTLE_MPS;
             }
+            flown.max_relative_error_m = flown.max_relative_error_m.max(relative_error(&errors));
             merge(&mut c, &clearance_at(q));
             if t >= duration && (settled || t >= duration + MAX_SETTLE_S) {
                 flown.settled = settled;
@@ -254,10 +264,30 @@ impl Airframes {
         let tt = &mut self.totals;
         tt.max_tracking_error_m = tt.max_tracking_error_m.max(flown.max_tracking_error_m);
         tt.max_tilt_deg = tt.max_tilt_deg.max(flown.max_tilt_deg);
+        tt.max_relative_error_m = tt.max_relative_error_m.max(flown.max_relative_error_m);
         tt.max_sampling_bound_m = tt.max_sampling_bound_m.max(flown.sampling_bound_m);
         tt.unsettled_rounds += u64::from(!flown.settled);
         (c, flown)
     }
+}
+
+/// Up to this many drones [`relative_error`] is exact.
+pub const EXACT_RELATIVE_ERROR_UP_TO: usize = 128;
+
+/// The largest `|e_b − e_a|` over the drones' tracking errors `e` (the diameter of the set):
+/// exact (all pairs) up to [`EXACT_RELATIVE_ERROR_UP_TO`] drones, above that the bound
+/// `2 max_k |e_k − e_0|` (at most twice the diameter).
+pub fn relative_error(e: &[Vec2]) -> f64 {
+    if e.len() > EXACT_RELATIVE_ERROR_UP_TO {
+        return 2.0 * e.iter().map(|x| (x - e[0]).norm()).fold(0.0, f64::max);
+    }
+    let mut d = 0.0f64;
+    for (i, a) in e.iter().enumerate() {
+        for b in &e[i + 1..] {
+            d = d.max((b - a).norm());
+        }
+    }
+    d
 }
 
 /// `c` widened by `d`: the smaller minima, the larger maximum.

@@ -509,6 +509,7 @@ impl Scenario {
                 _ => PerceptionClass::Assumed,
             },
             speed_mps: self.swarm.speed_mps,
+            tracking_error_m: self.vehicle.tracking_error_m,
         }
     }
 
