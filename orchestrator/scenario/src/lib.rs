@@ -11,6 +11,7 @@
 //! (the two sections with geometry and random draws), `validate` (the other sections and the
 //! whole file); each uses only the ones before it.
 
+mod check;
 mod formation;
 pub mod hosts;
 mod initial;

@@ -117,6 +117,25 @@ pub struct BenchArgs {
     /// `flight.json`, `flight.png` and `flight.svg`.
     #[arg(long, value_delimiter = ',', value_name = "SCHEDULES", value_parser = super::cli::schedule())]
     pub schedule: Vec<controller::Schedule>,
+    /// Instead of the step study: the guarantees under wind. Launches (in-process, the
+    /// runtime's world) of the scenario with quadrotor drones in Dryden wind of these mean
+    /// strengths at 6 m (m/s, comma-separated), `--trials` per (wind, gain), only of scenarios
+    /// `check` calls guaranteed; writes `wind.csv`, `wind.json`, `wind.png` and `wind.svg` and
+    /// prints the table with the calibrated `vehicle.tracking_error_m` margin.
+    #[arg(long, value_delimiter = ',', value_name = "M_PER_S")]
+    pub wind: Vec<f64>,
+    /// With `--wind`: the position loop's natural frequencies `ω_n` to sweep (rad/s,
+    /// comma-separated; the damping ratio is the scenario's).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "RAD_PER_S",
+        default_value = "2"
+    )]
+    pub gains: Vec<f64>,
+    /// With `--wind`: most rounds of one launch.
+    #[arg(long, default_value_t = 2000)]
+    pub wind_max_rounds: u64,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -140,6 +159,19 @@ pub fn run(args: &BenchArgs) -> CommandResult {
     let source = ScenarioSource::load_with(args.scenario.as_deref(), &args.set)?;
     let seed = args.seed.unwrap_or(source.base.seed);
     let sizes = checked_sizes(args)?;
+    if !args.wind.is_empty() {
+        let wind = super::bench_wind::WindArgs {
+            scenario: args.scenario.as_deref(),
+            set: &args.set,
+            wind: args.wind.clone(),
+            gains: args.gains.clone(),
+            trials: args.trials,
+            wind_max_rounds: args.wind_max_rounds,
+            out: &args.out,
+            pool: worker_pool(args.threads)?,
+        };
+        return super::bench_wind::run_wind(&wind, seed, started);
+    }
     if !args.schedule.is_empty() {
         return run_flight(args, &source, seed, &sizes, started);
     }

@@ -4,7 +4,7 @@
 
 use super::CommandResult;
 use anyhow::Context;
-use controller::theorems::{CheckInput, CheckReport, Verdict, check};
+use controller::theorems::{CheckReport, Verdict};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -73,25 +73,7 @@ pub fn check_scenario(s: &Scenario) -> CheckReport {
 
 /// [`check_scenario`] under `schedule` instead of the scenario's own (`--schedule`).
 pub fn check_scenario_under(s: &Scenario, schedule: controller::Schedule) -> CheckReport {
-    let offsets = s.initial_offsets();
-    let targets = s.target_cells();
-    let displacements: Vec<f64> = s
-        .formation
-        .targets
-        .iter()
-        .map(|t| t.displacement_m)
-        .collect();
-    check(&CheckInput {
-        quantizer: s.quantizer,
-        omega: s.omega,
-        update: s.angle_update,
-        d_min: s.safety.d_min,
-        d_max: s.safety.d_max,
-        targets: &targets,
-        initial: &s.initial.cells,
-        snap_displacements_m: &displacements,
-        flight: Some(s.flight_spec(schedule, &offsets)),
-    })
+    s.check_under(schedule)
 }
 
 /// Snapping moves a target by more than this fraction of its distance: `check` says so in its

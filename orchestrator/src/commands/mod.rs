@@ -7,6 +7,8 @@ pub type CommandResult = anyhow::Result<ExitCode>;
 
 /// `swarm bench`.
 pub mod bench;
+/// `swarm bench --wind`: the guarantees under wind.
+pub mod bench_wind;
 /// `swarm calibrate`.
 pub mod calibrate;
 /// `swarm check`.

@@ -35,3 +35,5 @@ pub mod report;
 pub mod simulate;
 /// Statistics and the log-log fit.
 pub mod stats;
+/// The guarantees under wind: quadrotor launches against wind strength and controller gain.
+pub mod wind;
