@@ -233,6 +233,7 @@ pub(super) fn any_pair(
                 t_lo: (f64::from(t.s) + alo as f64) * theta_b,
                 t_hi: (f64::from(t.s) + ahi as f64) * theta_b,
                 e: offset(i),
+                grow: spec.tracking_error_m,
             }
         })
         .collect();

@@ -113,9 +113,9 @@ pub struct FlightSpec<'a> {
     pub perception: PerceptionClass,
     /// `swarm.speed_mps`: the speed every motion is timed by.
     pub speed_mps: f64,
-    /// `[vehicle] tracking_error_m`: a bound on how far the distance of any two drones may be
-    /// from the distance of their commanded positions (the vehicles' relative tracking error);
-    /// the motion checks then decide the commanded motion against `d_min + e` and `d_max − e`.
+    /// `[vehicle] tracking_error_m`: a bound on how far a flown relative position `y_i` may be
+    /// from its commanded path (the vehicles' tracking error); the chords are then decided
+    /// against `d_min + e` and `d_max − e`, and each region of the any-pair bound grows by `e`.
     pub tracking_error_m: f64,
 }
 
@@ -269,8 +269,10 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
     if spec.offsets.iter().any(|e| norm(*e) > 0.0) {
         checks.push(checks::initial_offsets(l, spec, &cell));
     }
-    // The vehicles' tracking error: every flown distance is within `e` of the commanded one, so
-    // the commanded motion must keep `e` away from both bounds.
+    // The vehicles' tracking error: every flown relative position is within `e` of its
+    // commanded path, so consecutive distances are within `e` of the commanded ones (the chords
+    // are decided against `d_min + e`, `d_max − e`), and two drones `b − a` links apart within
+    // `(b − a) e` (each region of the any-pair bound grows by `e`).
     let e = spec.tracking_error_m;
     let widened = Lattice {
         d_min: l.d_min + e,
@@ -291,7 +293,7 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
         &mut report,
     ));
     if n >= 2 {
-        checks.push(checks::any_pair(&widened, spec, &cell, &mut report));
+        checks.push(checks::any_pair(l, spec, &cell, &mut report));
     }
     // The capture skew of the schedule.
     checks.push(skew_check(l, spec, &tr, &cell, &mut report.skew_error_m));
@@ -307,7 +309,7 @@ fn tracking_check(l: &Lattice<'_>, widened: &Lattice<'_>, e: f64) -> FlownCheck 
         title: "the vehicles' tracking error fits inside the safe set",
         holds,
         detail: format!(
-            "every distance flown is within vehicle.tracking_error_m = {e} m of the commanded one: the motion checks below use d_min + {e} = {:.3} m and d_max − {e} = {:.3} m",
+            "every relative position flown is within vehicle.tracking_error_m = {e} m of its commanded path: the chords are decided against d_min + {e} = {:.3} m and d_max − {e} = {:.3} m, and two drones k links apart may be k · {e} m closer than their commanded positions",
             widened.d_min, widened.d_max
         ),
         reason: (!holds).then(|| {

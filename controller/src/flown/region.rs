@@ -13,6 +13,9 @@ pub(super) struct SectorRegion {
     pub(super) t_lo: f64,
     pub(super) t_hi: f64,
     pub(super) e: Vec2,
+    /// The region grown by this distance (the vehicles' tracking error: a relative position
+    /// may stray this far from its commanded path).
+    pub(super) grow: f64,
 }
 
 impl SectorRegion {
@@ -37,7 +40,7 @@ impl SectorRegion {
     /// `min u · p` over the sector plus the offset.
     fn support_min(&self, u: Vec2) -> f64 {
         let (r, th) = self.argmin(u);
-        r * (u.x * th.cos() + u.y * th.sin()) + u.dot(&self.e)
+        r * (u.x * th.cos() + u.y * th.sin()) + u.dot(&self.e) - self.grow
     }
 }
 

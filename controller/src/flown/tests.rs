@@ -258,6 +258,13 @@ fn a_tracking_error_margin_widens_the_bounds_of_the_motion_checks() {
             r.min_consecutive_m, closest,
             "the commanded distances are the same"
         );
+        // Drones k links apart may be k e closer: the bound drops by at least 2 e here.
+        let (bp, br) = (
+            plain.min_any_lower_bound_m.expect("bound"),
+            r.min_any_lower_bound_m.expect("bound"),
+        );
+        assert!(br <= bp - 2.0 * e + 1e-9, "{bp} -> {br}");
+        assert!(br >= bp - 3.0 * e - 1e-9, "{bp} -> {br}");
     }
     let s = FlightSpec {
         tracking_error_m: 9.5,

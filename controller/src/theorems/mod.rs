@@ -424,12 +424,20 @@ fn exact_motion(
         }
         return f;
     }
+    if spec.tracking_error_m > 0.0 {
+        // The exact exploration knows no tracking margin: the box bound decides.
+        for c in f.checks.iter_mut() {
+            if !c.holds && (c.id == "motion_consecutive" || c.id == "motion_any_pair") {
+                c.detail.push_str(
+                    "; with vehicle.tracking_error_m the exact exploration is not made, so the bound decides",
+                );
+            }
+        }
+        return f;
+    }
     let q = input.quantizer;
-    // The vehicles' tracking error widens the bounds, as in the box checks (`check_flight`).
-    let (d_lo, d_hi) = (
-        input.d_min + spec.tracking_error_m,
-        input.d_max - spec.tracking_error_m,
-    );
+    // (Without a tracking margin these are the bounds themselves.)
+    let (d_lo, d_hi) = (input.d_min, input.d_max);
     let problem = VerifyProblem {
         system: ZSystem::new(input.omega, input.update, q.sectors()),
         quantizer: q,

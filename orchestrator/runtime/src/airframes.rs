@@ -21,7 +21,7 @@
 //! keep it away from `d_min` and `d_max`.
 
 use super::motion::Vec2;
-use super::safety::{Clearance, MoverPath, clearance_at};
+use super::safety::{Clearance, MoverPath, clearance_at, min_distance_linear};
 use controller::vehicle::{Airframe, SetPoint, Vehicle, VehicleModel, wind_seed};
 use serde::Serialize;
 
@@ -43,10 +43,11 @@ pub struct FlownRound {
     pub sampling_bound_m: f64,
     /// Largest distance of any drone from its set-point.
     pub max_tracking_error_m: f64,
-    /// Largest relative tracking error: over every two drones `a`, `b` and every sample,
-    /// `|(q_b − q_a) − (r_b − r_a)|` (`r` the set-points), the most a distance between two
-    /// drones differs from the distance of their set-points ([`relative_error`]).
-    pub max_relative_error_m: f64,
+    /// Largest path error: over every follower `i` and every sample, the distance of its flown
+    /// relative position `y_i = q_i − q_{i−1}` from its commanded path (the relative positions
+    /// its set-point and its predecessor's take over the round: the chord of a mover, a point
+    /// for the others). `check`'s `vehicle.tracking_error_m` bounds this.
+    pub max_path_error_m: f64,
     /// Largest tilt of any drone, degrees.
     pub max_tilt_deg: f64,
     /// Whether every drone settled before [`MAX_SETTLE_S`].
@@ -58,8 +59,8 @@ pub struct FlownRound {
 pub struct VehicleTotals {
     /// Largest distance of any drone from its set-point over the run, metres.
     pub max_tracking_error_m: f64,
-    /// Largest relative tracking error over the run, metres ([`FlownRound`]).
-    pub max_relative_error_m: f64,
+    /// Largest path error over the run, metres ([`FlownRound::max_path_error_m`]).
+    pub max_path_error_m: f64,
     /// Largest tilt of any drone over the run, degrees.
     pub max_tilt_deg: f64,
     /// Largest per-round sampling bound, metres.
@@ -202,12 +203,12 @@ impl Airframes {
             samples: 0,
             sampling_bound_m: 0.0,
             max_tracking_error_m: 0.0,
-            max_relative_error_m: 0.0,
+            max_path_error_m: 0.0,
             max_tilt_deg: 0.0,
             settled: false,
         };
         let (mut v_max, mut a_max) = (0.0f64, 0.0f64);
-        let mut errors = vec![Vec2::zeros(); n];
+        let paths = commanded_paths(&travel, movers, n);
         let mut velocities: Vec<Vec2> = self.frames.iter().map(|f| f.state().velocity).collect();
         let eps = 1e-4;
         let mut t = 0.0;
@@ -242,8 +243,7 @@ impl Airframes {
             for (k, f) in self.frames.iter().enumerate() {
                 let st = f.state();
                 q[k] = st.position;
-                errors[k] = st.position - sp[k];
-                let err = errors[k].norm();
+                let err = (st.position - sp[k]).norm();
                 flown.max_tracking_error_m = flown.max_tracking_error_m.max(err);
                 flown.max_tilt_deg = flown.max_tilt_deg.max(st.tilt_angle().to_degrees());
                 v_max = v_max.max(st.velocity.norm());
@@ -251,7 +251,7 @@ impl Airframes {
                 velocities[k] = st.velocity;
                 settled &= err < SETTLE_M && st.velocity.norm() < SETTLE_MPS;
             }
-            flown.max_relative_error_m = flown.max_relative_error_m.max(relative_error(&errors));
+            flown.max_path_error_m = flown.max_path_error_m.max(path_error(q, &paths));
             merge(&mut c, &clearance_at(q));
             if t >= duration && (settled || t >= duration + MAX_SETTLE_S) {
                 flown.settled = settled;
@@ -264,30 +264,57 @@ impl Airframes {
         let tt = &mut self.totals;
         tt.max_tracking_error_m = tt.max_tracking_error_m.max(flown.max_tracking_error_m);
         tt.max_tilt_deg = tt.max_tilt_deg.max(flown.max_tilt_deg);
-        tt.max_relative_error_m = tt.max_relative_error_m.max(flown.max_relative_error_m);
+        tt.max_path_error_m = tt.max_path_error_m.max(flown.max_path_error_m);
         tt.max_sampling_bound_m = tt.max_sampling_bound_m.max(flown.sampling_bound_m);
         tt.unsettled_rounds += u64::from(!flown.settled);
         (c, flown)
     }
 }
 
-/// Up to this many drones [`relative_error`] is exact.
-pub const EXACT_RELATIVE_ERROR_UP_TO: usize = 128;
+/// Points per commanded path of a log-polar mover (straight chords are exact segments).
+pub const PATH_POINTS: usize = 64;
 
-/// The largest `|e_b − e_a|` over the drones' tracking errors `e` (the diameter of the set):
-/// exact (all pairs) up to [`EXACT_RELATIVE_ERROR_UP_TO`] drones, above that the bound
-/// `2 max_k |e_k − e_0|` (at most twice the diameter).
-pub fn relative_error(e: &[Vec2]) -> f64 {
-    if e.len() > EXACT_RELATIVE_ERROR_UP_TO {
-        return 2.0 * e.iter().map(|x| (x - e[0]).norm()).fold(0.0, f64::max);
-    }
-    let mut d = 0.0f64;
-    for (i, a) in e.iter().enumerate() {
-        for b in &e[i + 1..] {
-            d = d.max((b - a).norm());
+/// Per follower `i` (index `i − 1`), the polyline of its commanded relative position over the
+/// round: `sp_i(s) − sp_{i−1}(s)` at `s = j / K` (`K` = 1 for straight movers, [`PATH_POINTS`]
+/// otherwise; one point for a follower whose relative position is not commanded to move).
+fn commanded_paths(travel: &Travel<'_>, movers: &[MoverPath], n: usize) -> Vec<Vec<Vec2>> {
+    let k = if movers
+        .iter()
+        .all(|m| m.kind == super::motion::PathKind::Straight)
+    {
+        1
+    } else {
+        PATH_POINTS
+    };
+    let mut at = vec![Vec2::zeros(); n];
+    let mut paths = vec![Vec::with_capacity(k + 1); n - 1];
+    for j in 0..=k {
+        travel.at(j as f64 / k as f64, &mut at);
+        for (i, p) in paths.iter_mut().enumerate() {
+            let y = at[i + 1] - at[i];
+            if j == 0 || movers.iter().any(|m| m.agent == i + 1) {
+                p.push(y);
+            }
         }
     }
-    d
+    paths
+}
+
+/// The largest distance of a flown relative position `q_i − q_{i−1}` from its commanded path.
+fn path_error(q: &[Vec2], paths: &[Vec<Vec2>]) -> f64 {
+    let mut worst = 0.0f64;
+    for (i, p) in paths.iter().enumerate() {
+        let y = q[i + 1] - q[i];
+        let d = if p.len() == 1 {
+            (y - p[0]).norm()
+        } else {
+            p.windows(2)
+                .map(|w| min_distance_linear(w[0] - y, w[1] - w[0]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        worst = worst.max(d);
+    }
+    worst
 }
 
 /// `c` widened by `d`: the smaller minima, the larger maximum.

@@ -73,14 +73,14 @@ pub fn run_wind(args: &WindArgs<'_>, seed: u64, started: Instant) -> CommandResu
     let progress = |c: &WindCell| {
         if !quiet {
             eprintln!(
-                "wind {:>5} m/s, ω_n {:>4} rad/s: {}/{} guaranteed, {:.0} % safe and converged, worst {:.3} m, relative error {:.3} m ({:.1} s)",
+                "wind {:>5} m/s, ω_n {:>4} rad/s: {}/{} guaranteed, {:.0} % safe and converged, worst {:.3} m, path error {:.3} m ({:.1} s)",
                 c.wind_mps,
                 c.omega_n,
                 c.guaranteed(),
                 c.trials.len(),
                 100.0 * c.safe_and_converged(),
                 c.worst_min_any_m(),
-                c.max_relative_error_m(0).max(c.max_relative_error_m(1)),
+                c.max_path_error_m(0).max(c.max_path_error_m(1)),
                 started.elapsed().as_secs_f64()
             );
         }
@@ -104,7 +104,7 @@ pub fn run_wind(args: &WindArgs<'_>, seed: u64, started: Instant) -> CommandResu
         "scenario": swarm_runtime::summary_scenario_json(&base),
         "rule": {
             "trial": "trial t is the scenario seeded seed + t with [vehicle] model = quadrotor, wind_mps = the wind, position_gain = ω_n², velocity_gain = 2 ζ ω_n; flown only if check calls it guaranteed; exact agents (ŷ = truth + the tilt's shift), move_from = cell, the runtime's world and scheduler",
-            "margin": format!("vehicle.tracking_error_m = {MARGIN_FACTOR} × the largest relative tracking error of the even trials under the strongest wind; the odd trials validate it"),
+            "margin": format!("vehicle.tracking_error_m = {MARGIN_FACTOR} × the largest path error of the even trials under the strongest wind; the odd trials validate it"),
         },
         "trials": args.trials,
         "threads": threads,

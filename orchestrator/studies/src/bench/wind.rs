@@ -12,7 +12,7 @@
 //! the `agent` binary does (estimate `ŷ = y + seen_shift`, the tilt's shift of the command;
 //! `move_from = "cell"`). With `exact` perception every contract violation is the tilt's.
 //!
-//! The margin: per gain, the largest relative tracking error (`max_relative_error_m`, over every
+//! The margin: per gain, the largest path error (`max_path_error_m`, over every
 //! two drones and sample) seen in the *calibration* half of the trials (even `t`) under the
 //! strongest wind, times [`MARGIN_FACTOR`], is the `vehicle.tracking_error_m` that `check` is then
 //! run with; the *validation* half (odd `t`) shows whether every trial's error stayed within it
@@ -36,7 +36,7 @@ use swarm_runtime::scheduler::Scheduler;
 use swarm_runtime::world::{Flight, World};
 use swarm_scenario::{Scenario, ScenarioError};
 
-/// The calibrated margin is the largest relative tracking error seen, times this.
+/// The calibrated margin is the largest path error seen, times this.
 pub const MARGIN_FACTOR: f64 = 1.25;
 
 /// One launch of the sweep.
@@ -60,8 +60,8 @@ pub struct WindTrial {
     pub estimates: u64,
     /// Estimates in another cell than the truth's (all the tilt's, with `exact` perception).
     pub contract_violations: u64,
-    /// Largest relative tracking error, metres.
-    pub max_relative_error_m: f64,
+    /// Largest path error, metres.
+    pub max_path_error_m: f64,
     /// Largest tilt, degrees.
     pub max_tilt_deg: f64,
     /// Flight seconds.
@@ -113,12 +113,12 @@ impl WindCell {
         });
         v as f64 / e.max(1) as f64
     }
-    /// Largest relative tracking error over the trials with index parity `parity` (0:
+    /// Largest path error over the trials with index parity `parity` (0:
     /// calibration, 1: validation).
-    pub fn max_relative_error_m(&self, parity: usize) -> f64 {
+    pub fn max_path_error_m(&self, parity: usize) -> f64 {
         self.flown()
             .filter(|t| t.trial % 2 == parity)
-            .map(|t| t.max_relative_error_m)
+            .map(|t| t.max_path_error_m)
             .fold(0.0, f64::max)
     }
     /// Largest tilt, degrees.
@@ -137,7 +137,7 @@ pub struct WindMargin {
     /// `vehicle.tracking_error_m`: [`MARGIN_FACTOR`] × the calibration half's largest relative
     /// tracking error.
     pub tracking_error_m: f64,
-    /// The validation half's largest relative tracking error (the margin holds if it is no
+    /// The validation half's largest path error (the margin holds if it is no
     /// larger).
     pub validation_error_m: f64,
     /// Whether `check` with that margin still calls the scenario (seeded `seed`) `guaranteed`.
@@ -241,7 +241,7 @@ pub fn wind_margins(plan: &WindPlan<'_>, cells: &[WindCell]) -> Result<Vec<WindM
     let strongest = plan.winds.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let mut out = Vec::new();
     for c in cells.iter().filter(|c| c.wind_mps == strongest) {
-        let e = MARGIN_FACTOR * c.max_relative_error_m(0);
+        let e = MARGIN_FACTOR * c.max_path_error_m(0);
         let s = plan.scenario(c.wind_mps, c.omega_n, 0, e);
         let guaranteed = match s {
             Ok(s) => s.check_under(s.run.schedule).verdict == Verdict::Guaranteed,
@@ -252,7 +252,7 @@ pub fn wind_margins(plan: &WindPlan<'_>, cells: &[WindCell]) -> Result<Vec<WindM
             omega_n: c.omega_n,
             wind_mps: c.wind_mps,
             tracking_error_m: e,
-            validation_error_m: c.max_relative_error_m(1),
+            validation_error_m: c.max_path_error_m(1),
             guaranteed_with_margin: guaranteed,
             worst_min_any_m: c.worst_min_any_m(),
         });
@@ -274,7 +274,7 @@ pub fn wind_trial(s: &Scenario, trial: usize, max_rounds: u64) -> Result<WindTri
         worst_max_consecutive_m: 0.0,
         estimates: 0,
         contract_violations: 0,
-        max_relative_error_m: 0.0,
+        max_path_error_m: 0.0,
         max_tilt_deg: 0.0,
         flight_s: 0.0,
     };
@@ -325,7 +325,7 @@ pub fn wind_trial(s: &Scenario, trial: usize, max_rounds: u64) -> Result<WindTri
     out.worst_max_consecutive_m = t.worst_max_consecutive_m;
     out.estimates = t.estimates;
     out.contract_violations = t.contract_violations;
-    out.max_relative_error_m = v.max_relative_error_m;
+    out.max_path_error_m = v.max_path_error_m;
     out.max_tilt_deg = v.max_tilt_deg;
     out.flight_s = w.sim_time_s();
     Ok(out)
@@ -381,7 +381,7 @@ fn exact_pair(w: &World, round: u64, lo: usize) -> [RoundReport; 2] {
 /// `wind.csv`: one row per trial.
 pub fn wind_csv(cells: &[WindCell]) -> String {
     let mut s = String::from(
-        "wind_mps,omega_n,trial,guaranteed,rounds,converged,unsafe_rounds,worst_min_any_m,worst_max_consecutive_m,estimates,contract_violations,max_relative_error_m,max_tilt_deg,flight_s\n",
+        "wind_mps,omega_n,trial,guaranteed,rounds,converged,unsafe_rounds,worst_min_any_m,worst_max_consecutive_m,estimates,contract_violations,max_path_error_m,max_tilt_deg,flight_s\n",
     );
     for c in cells {
         for t in &c.trials {
@@ -398,7 +398,7 @@ pub fn wind_csv(cells: &[WindCell]) -> String {
                 t.worst_max_consecutive_m,
                 t.estimates,
                 t.contract_violations,
-                t.max_relative_error_m,
+                t.max_path_error_m,
                 t.max_tilt_deg,
                 t.flight_s
             ));
@@ -410,7 +410,7 @@ pub fn wind_csv(cells: &[WindCell]) -> String {
 /// The table `swarm bench --wind` prints (and the guide shows).
 pub fn wind_table(cells: &[WindCell], margins: &[WindMargin]) -> String {
     let mut s = String::from(
-        "| wind W20 (m/s) | ω_n (rad/s) | guaranteed trials | safe | safe and converged | worst distance (m) | contract violations / estimate | max relative tracking error (m) | max tilt (°) |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| wind W20 (m/s) | ω_n (rad/s) | guaranteed trials | safe | safe and converged | worst distance (m) | contract violations / estimate | max path error (m) | max tilt (°) |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for c in cells {
         s.push_str(&format!(
@@ -423,7 +423,7 @@ pub fn wind_table(cells: &[WindCell], margins: &[WindMargin]) -> String {
             100.0 * c.safe_and_converged(),
             c.worst_min_any_m(),
             c.violation_rate(),
-            c.max_relative_error_m(0).max(c.max_relative_error_m(1)),
+            c.max_path_error_m(0).max(c.max_path_error_m(1)),
             c.max_tilt_deg()
         ));
     }

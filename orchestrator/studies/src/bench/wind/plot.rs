@@ -87,8 +87,8 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Drawing<'_>) -> R
             Some(d.d_min),
         ),
         (
-            "largest relative tracking error, m",
-            |c| c.max_relative_error_m(0).max(c.max_relative_error_m(1)),
+            "largest path error, m",
+            |c| c.max_path_error_m(0).max(c.max_path_error_m(1)),
             None,
         ),
     ];

@@ -32,7 +32,7 @@ fn a_calm_stiff_sweep_is_safe_and_converges_and_the_same_seed_repeats_it() -> an
     assert!(calm.max_tilt_deg() > 0.0);
     let windy = &cells[1];
     assert!(
-        windy.max_relative_error_m(0) > calm.max_relative_error_m(0),
+        windy.max_path_error_m(0) > calm.max_path_error_m(0),
         "{cells:?}"
     );
     assert_eq!(wind_sweep(&p, &|_| {})?, cells, "seeded");
@@ -40,7 +40,7 @@ fn a_calm_stiff_sweep_is_safe_and_converges_and_the_same_seed_repeats_it() -> an
     assert_eq!(margins.len(), 1);
     let m = &margins[0];
     assert_eq!(m.wind_mps, 8.0);
-    assert!((m.tracking_error_m - MARGIN_FACTOR * windy.max_relative_error_m(0)).abs() < 1e-12);
+    assert!((m.tracking_error_m - MARGIN_FACTOR * windy.max_path_error_m(0)).abs() < 1e-12);
     let table = wind_table(&cells, &margins);
     assert!(
         table.contains("| 8 | 3 |") && table.contains("guaranteed"),
