@@ -337,6 +337,6 @@ pub(super) struct RawVehicle {
     pub(super) wind_seed: Option<u64>,
     /// How far a drone may be from its commanded position (a bound on the tracking error):
     /// `check` widens the safe set by it on both sides, as it does for the delay. (unit: m; valid:
-    /// [0, safety.d_min / 2); default: 0)
+    /// [0, (safety.d_max − safety.d_min) / 2); default: 0)
     pub(super) tracking_error_m: Option<Num>,
 }

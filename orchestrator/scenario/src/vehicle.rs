@@ -52,13 +52,13 @@ pub(super) fn vehicle(
         &[KINEMATIC, QUADROTOR],
         |m| m,
     )?;
-    let half = safety.d_min / 2.0;
+    let half = (safety.d_max - safety.d_min) / 2.0;
     let tracking_error_m = keys.num(
         "vehicle.tracking_error_m",
         v.tracking_error_m,
         0.0,
         |x| (0.0..half).contains(&x),
-        &format!("a distance in [0, safety.d_min / 2 = {half}) (metres)"),
+        &format!("a distance in [0, (safety.d_max − safety.d_min) / 2 = {half}) (metres)"),
     )?;
     let wind_seed = v
         .wind_seed
@@ -210,8 +210,8 @@ mod tests {
                 "vehicle.wind_mps = NaN",
             ),
             (
-                "[vehicle]\ntracking_error_m = 1.5\n",
-                "vehicle.tracking_error_m = 1.5: expected a distance in [0, safety.d_min / 2 = 1)",
+                "[vehicle]\ntracking_error_m = 9.5\n",
+                "vehicle.tracking_error_m = 9.5: expected a distance in [0, (safety.d_max − safety.d_min) / 2 = 9)",
             ),
             (
                 "[vehicle]\nmodel = \"quadrotor\"\n[run]\nschedule = \"async\"\n",
