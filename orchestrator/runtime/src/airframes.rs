@@ -73,6 +73,7 @@ pub struct VehicleTotals {
 #[derive(Debug, Clone)]
 pub struct Airframes {
     model: VehicleModel,
+    derotate: bool,
     frames: Vec<Airframe>,
     set_points: Vec<Vec2>,
     totals: VehicleTotals,
@@ -110,10 +111,18 @@ impl Airframes {
             .collect();
         Self {
             model,
+            derotate: false,
             frames,
             set_points: positions.to_vec(),
             totals: VehicleTotals::default(),
         }
+    }
+
+    /// Estimates de-rotate by the IMU attitude (`perception.use_attitude`): the tilt then shifts
+    /// no estimate of the noise models ([`Airframes::seen_shift`] is `None`), as the `vision`
+    /// pipeline de-rotates its matched points itself.
+    pub fn derotating(&mut self, on: bool) {
+        self.derotate = on;
     }
 
     /// The model the drones fly.
@@ -145,11 +154,14 @@ impl Airframes {
     /// The shift the tilts of drones `k` and `k − 1` make in an estimate of `y_k` that takes
     /// both cameras for level: each camera sees the ground `h · t` behind its tilt `t`
     /// ([`vision::Attitude::from_thrust_tilt`]), so `ŷ − y = −h (t_k − t_{k−1})`; `None` for the
-    /// kinematic model.
+    /// kinematic model and when the estimates de-rotate ([`Airframes::derotating`]).
     pub fn seen_shift(&self, k: usize) -> Option<[f64; 2]> {
         let VehicleModel::Quadrotor(p) = &self.model else {
             return None;
         };
+        if self.derotate {
+            return None;
+        }
         let t = |i: usize| self.frames[i].state().tilt;
         let s = -(t(k) - t(k - 1)) * p.altitude_m;
         Some([s.x, s.y])
@@ -545,8 +557,11 @@ mod tests {
             (shift - want).norm() < 1e-15 && shift.norm() > 0.0,
             "{shift:?}"
         );
-        // Not for the predecessor of the pair.
+        // Not for the predecessor of the pair, nor when the estimates de-rotate.
         assert_eq!(w.command(2, 5, 2, 1).seen_shift.get(), None);
+        let w = w.with_derotation(true);
+        assert_eq!(w.command(2, 5, 1, 2).seen_shift.get(), None);
+        assert!(w.command(2, 5, 1, 2).attitude.get().is_some());
         assert!(w.command(2, 5, 2, 1).attitude.get().is_some());
     }
 }

@@ -177,6 +177,7 @@ fn new_world(opts: &LaunchOptions, config: &AgentConfig) -> World {
         },
     )
     .with_vehicle(s.vehicle.model, s.vehicle.wind_seed)
+    .with_derotation(s.perception.use_attitude)
 }
 
 /// Waits for every hello, then drives the rounds (inside the orchestrator's trace with

@@ -162,6 +162,13 @@ impl World {
         self
     }
 
+    /// Estimates de-rotate by the IMU attitude (`perception.use_attitude`): the commands then
+    /// carry no tilt shift for the noise models.
+    pub fn with_derotation(mut self, on: bool) -> Self {
+        self.airframes.derotating(on);
+        self
+    }
+
     /// The drones' vehicles.
     pub fn airframes(&self) -> &Airframes {
         &self.airframes

@@ -227,7 +227,8 @@ pub(super) struct RawPerception {
     /// Vision: feature detector. (valid: `"orb"`, `"sift"`, `"akaze"`; default: `"orb"`)
     pub(super) detector: Option<String>,
     /// Vision: de-rotate each frame's matched points by its camera attitude from the IMU (the frame
-    /// header's roll and pitch) before estimating. (valid: bool; default: false)
+    /// header's roll and pitch) before estimating; with a quadrotor (`vehicle.model`) the noise
+    /// models then get no tilt shift either. (valid: bool; default: false)
     pub(super) use_attitude: Option<bool>,
     /// Every `async` capture is delayed by a seeded uniform draw in `[0, delay_ms]`, which adds to
     /// the capture skew; lock-step rounds capture at rest, so there it moves nothing (see [What

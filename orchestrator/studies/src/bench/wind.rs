@@ -295,7 +295,8 @@ pub fn wind_trial(s: &Scenario, trial: usize, max_rounds: u64) -> Result<WindTri
             geofence_m: s.safety.geofence_m,
         },
     )
-    .with_vehicle(s.vehicle.model, s.vehicle.wind_seed);
+    .with_vehicle(s.vehicle.model, s.vehicle.wind_seed)
+    .with_derotation(s.perception.use_attitude);
     let n = w.followers();
     let mut sched = Scheduler::new(s.seed, n as u32);
     while !w.converged() && out.rounds < max_rounds {
