@@ -143,6 +143,14 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Drawing<'_>) -> R
                     PathElement::new(vec![(x, y), (x + 30, y)], BLACK.stroke_width(2))
                 });
         }
+        if k == 2 && !d.margins.is_empty() {
+            // The legend entry of the margins (drawn per gain below).
+            chart
+                .draw_series(std::iter::empty::<TriangleMarker<(f64, f64), i32>>())
+                .map_err(|x| e(&x))?
+                .label("▲ margin: 1.25 × calibration max")
+                .legend(|(x, y)| TriangleMarker::new((x + 15, y), 7, BLACK.filled()));
+        }
         for (g, color) in gains.iter().zip(COLORS.iter().cycle()) {
             let mut pts: Vec<(f64, f64)> = d
                 .cells
