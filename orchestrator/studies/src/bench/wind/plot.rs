@@ -148,7 +148,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Drawing<'_>) -> R
             chart
                 .draw_series(std::iter::empty::<TriangleMarker<(f64, f64), i32>>())
                 .map_err(|x| e(&x))?
-                .label("▲ margin: 1.25 × calibration max")
+                .label("margin: 1.25 × calibration max")
                 .legend(|(x, y)| TriangleMarker::new((x + 15, y), 7, BLACK.filled()));
         }
         for (g, color) in gains.iter().zip(COLORS.iter().cycle()) {
@@ -184,10 +184,10 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Drawing<'_>) -> R
         }
         chart
             .configure_series_labels()
-            .position(if k == 1 {
-                SeriesLabelPosition::LowerLeft
-            } else {
+            .position(if k == 2 {
                 SeriesLabelPosition::UpperLeft
+            } else {
+                SeriesLabelPosition::LowerLeft
             })
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
