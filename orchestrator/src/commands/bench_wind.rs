@@ -55,7 +55,7 @@ pub fn run_wind(args: &WindArgs<'_>, seed: u64, started: Instant) -> CommandResu
     if args.trials == 0 {
         anyhow::bail!("--trials 0: expected at least 1 trial per (wind, gain)");
     }
-    std::fs::create_dir_all(&args.out)
+    std::fs::create_dir_all(args.out)
         .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
     let plan = WindPlan {
         path: args.scenario,
