@@ -411,3 +411,74 @@ fn the_bench_plot_draws_a_standard_error_bar_on_every_measured_mean() {
     // Two caps per bar, one bar per row with a standard error.
     assert_eq!(error_bar_caps(&svg), 2 * with_se);
 }
+
+#[test]
+fn the_wind_study_writes_its_table_rows_and_plot_and_calibrates_a_margin() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("wind");
+    let f = bench(
+        &out,
+        &[
+            "--wind",
+            "0,6",
+            "--gains",
+            "3",
+            "--trials",
+            "2",
+            "--seed",
+            "1",
+            "--wind-max-rounds",
+            "200",
+            "--set",
+            "swarm.followers=4",
+            "--set",
+            "perception.use_attitude=true",
+        ],
+    );
+    assert!(f.status.success(), "stderr:\n{}", f.stderr);
+    let rows = read_csv(&out.join("wind.csv"));
+    assert_eq!(rows.len(), 4, "2 winds x 1 gain x 2 trials");
+    for r in &rows {
+        assert_eq!(r["guaranteed"], "true", "{r:?}");
+        assert_eq!(r["contract_violations"], "0", "de-rotated estimates: {r:?}");
+        assert!(
+            num(r, "max_path_error_m") > 0.0 && num(r, "max_tilt_deg") > 0.0,
+            "{r:?}"
+        );
+    }
+    let calm: f64 = rows
+        .iter()
+        .filter(|r| r["wind_mps"] == "0")
+        .map(|r| num(r, "max_path_error_m"))
+        .fold(0.0, f64::max);
+    let windy: f64 = rows
+        .iter()
+        .filter(|r| r["wind_mps"] == "6")
+        .map(|r| num(r, "max_path_error_m"))
+        .fold(0.0, f64::max);
+    assert!(
+        windy > calm,
+        "gusts move the drones off their paths: {windy} vs {calm}"
+    );
+    let doc = json_file(&out.join("wind.json"));
+    let m = &doc["margins"][0];
+    assert_eq!(m["wind_mps"], 6.0);
+    let even = rows
+        .iter()
+        .filter(|r| r["wind_mps"] == "6" && r["trial"] == "0")
+        .map(|r| num(r, "max_path_error_m"))
+        .fold(0.0, f64::max);
+    let e = m["tracking_error_m"].as_f64().expect("margin");
+    assert!((e - 1.25 * even).abs() < 1e-5, "{e} vs 1.25 x {even}");
+    assert!(f.stdout.contains("| 6 | 3 | 2/2 |"), "{}", f.stdout);
+    let png = std::fs::metadata(out.join("wind.png")).expect("wind.png");
+    assert!(png.len() > 10_000);
+    // A wind out of range is refused by name.
+    let bad = bench(&out, &["--wind", "70"]);
+    assert_eq!(bad.status.code(), Some(2), "{}", bad.stderr);
+    assert!(
+        bad.stderr.contains("--wind 70: expected wind speeds in [0, 60] m/s"),
+        "{}",
+        bad.stderr
+    );
+}
