@@ -477,7 +477,8 @@ fn the_wind_study_writes_its_table_rows_and_plot_and_calibrates_a_margin() {
     let bad = bench(&out, &["--wind", "70"]);
     assert_eq!(bad.status.code(), Some(2), "{}", bad.stderr);
     assert!(
-        bad.stderr.contains("--wind 70: expected wind speeds in [0, 60] m/s"),
+        bad.stderr
+            .contains("--wind 70: expected wind speeds in [0, 60] m/s"),
         "{}",
         bad.stderr
     );

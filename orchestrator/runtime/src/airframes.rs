@@ -387,15 +387,20 @@ mod tests {
 
     /// Three followers, the targets 5 m ahead, starting `dk` cells out of them.
     fn world_at(model: VehicleModel, seed: u64, dk: [i32; 3]) -> World {
+        world_of(model, seed, &dk)
+    }
+
+    /// `dk.len()` followers, the targets 5 m ahead, starting `dk` cells out of them.
+    fn world_of(model: VehicleModel, seed: u64, dk: &[i32]) -> World {
         let q = law().quantizer;
         let target = q.cell_of_cartesian(5.0, 0.0).expect("cell");
-        let start = dk.map(|d| Cell::new(target.k + d, 0));
+        let start: Vec<Cell> = dk.iter().map(|d| Cell::new(target.k + d, 0)).collect();
         let y: Vec<Vec2> = start.iter().map(|c| value(*c)).collect();
         World::new(
             Vec2::zeros(),
             &y,
-            start.to_vec(),
-            vec![target; 3],
+            start.clone(),
+            vec![target; dk.len()],
             law(),
             Flight {
                 d_min: 1.0,
@@ -527,6 +532,60 @@ mod tests {
         let mut c = world(quad(windy), 12);
         round(&mut c);
         assert_ne!(c.position(2), a.position(2), "another seed, other gusts");
+    }
+
+    #[test]
+    fn the_path_error_is_the_distance_to_the_commanded_chord_or_point() {
+        let q = [Vec2::zeros(), Vec2::new(1.0, 1.0), Vec2::new(1.0, 4.0)];
+        // Follower 1 commanded along (0,0)->(2,0): 1 m off it; follower 2 held at (0, 2): 1 m off.
+        let chord = vec![
+            vec![Vec2::zeros(), Vec2::new(2.0, 0.0)],
+            vec![Vec2::new(0.0, 2.0)],
+        ];
+        assert!((super::path_error(&q, &chord) - 1.0).abs() < 1e-12);
+        // Past the end of the chord: the distance to its end.
+        let q = [Vec2::zeros(), Vec2::new(5.0, 0.0), Vec2::new(5.0, 2.0)];
+        assert!((super::path_error(&q, &chord) - 3.0).abs() < 1e-12);
+        assert_eq!(
+            super::path_error(&[Vec2::zeros(), Vec2::new(2.0, 0.0)], &chord[..1]),
+            0.0
+        );
+    }
+
+    #[test]
+    fn a_parallel_round_flies_both_pairs_at_once_and_ends_where_the_kinematic_world_does() {
+        let unlimited = QuadrotorParams {
+            max_thrust_n: f64::INFINITY,
+            max_tilt_deg: 90.0,
+            ..QuadrotorParams::DEFAULT
+        };
+        let dk = [2, -2, 0, 2, -2, 0];
+        let mut k = world_of(VehicleModel::Kinematic, 3, &dk);
+        let mut d = world_of(quad(unlimited), 3, &dk);
+        let mut apply = |w: &mut World| {
+            let rs = [
+                report(w, 1, 2),
+                report(w, 2, 1),
+                report(w, 4, 5),
+                report(w, 5, 4),
+            ];
+            let refs: Vec<&RoundReport> = rs.iter().collect();
+            w.apply_set(1, &[1, 4], &refs).expect("consistent")
+        };
+        let (rk, rd) = (apply(&mut k), apply(&mut d));
+        assert_eq!(rk.pairs, rd.pairs);
+        let flown = rd.flown.expect("flown");
+        assert!(flown.settled, "{flown:?}");
+        for i in 0..=6 {
+            let e = (k.position(i) - d.position(i)).norm();
+            assert!(e < super::SETTLE_M, "agent {i}: {e}");
+        }
+        assert_eq!(k.cells(), d.cells());
+        // The path error bounds how far every flown relative position strayed from its chord.
+        assert!(
+            flown.max_path_error_m > 0.0 && flown.max_path_error_m < 0.5,
+            "{flown:?}"
+        );
     }
 
     #[test]

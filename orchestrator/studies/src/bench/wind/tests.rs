@@ -2,10 +2,16 @@
 
 use super::*;
 
-/// Four followers of the embedded default scenario: `check` calls seeds 1 and 2 guaranteed.
+/// Four followers of the embedded default scenario (`check` calls seeds 1 and 2 guaranteed),
+/// estimates de-rotated by the IMU (no tilt shift: the windy trials converge, and quickly).
 fn four() -> &'static [String] {
     static SETS: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
-    SETS.get_or_init(|| vec!["swarm.followers=4".to_owned()])
+    SETS.get_or_init(|| {
+        vec![
+            "swarm.followers=4".to_owned(),
+            "perception.use_attitude=true".to_owned(),
+        ]
+    })
 }
 
 fn plan(winds: Vec<f64>, gains: Vec<f64>, trials: usize) -> WindPlan<'static> {
@@ -28,8 +34,9 @@ fn a_calm_stiff_sweep_is_safe_and_converges_and_the_same_seed_repeats_it() -> an
     let calm = &cells[0];
     assert!(calm.guaranteed() > 0, "{calm:?}");
     assert_eq!(calm.safe_and_converged(), 1.0, "{calm:?}");
-    // Calm air: the drones lean only to accelerate; the contract breaks only by those tilts.
+    // Calm air: the drones lean only to accelerate; de-rotated, no estimate leaves its cell.
     assert!(calm.max_tilt_deg() > 0.0);
+    assert_eq!(calm.violation_rate(), 0.0);
     let windy = &cells[1];
     assert!(
         windy.max_path_error_m(0) > calm.max_path_error_m(0),
