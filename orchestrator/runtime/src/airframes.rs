@@ -562,7 +562,7 @@ mod tests {
         let dk = [2, -2, 0, 2, -2, 0];
         let mut k = world_of(VehicleModel::Kinematic, 3, &dk);
         let mut d = world_of(quad(unlimited), 3, &dk);
-        let mut apply = |w: &mut World| {
+        let apply = |w: &mut World| {
             let rs = [
                 report(w, 1, 2),
                 report(w, 2, 1),
