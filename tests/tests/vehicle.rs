@@ -112,3 +112,43 @@ fn a_bad_vehicle_key_is_refused_with_its_name_and_value() {
         run.out.stderr
     );
 }
+
+#[test]
+fn check_widens_the_flown_motion_by_the_tracking_margin() {
+    let check = |e: &str| {
+        swarm_e2e::run(
+            &swarm_e2e::bin("swarm"),
+            &[
+                "check",
+                "--json",
+                "--set",
+                &format!("vehicle.tracking_error_m={e}"),
+            ],
+            WATCHDOG,
+        )
+    };
+    // The embedded default's closest chord is 2.819 m, d_min = 2 m: 0.5 m of margin fits, 0.9 m
+    // does not.
+    let ok = check("0.5");
+    assert_eq!(ok.status.code(), Some(0), "{}", ok.stderr);
+    let v: Value = serde_json::from_str(&ok.stdout).expect("json");
+    assert_eq!(v["verdict"], "guaranteed");
+    let checks = v["flight"]["checks"].as_array().expect("checks");
+    let t = checks
+        .iter()
+        .find(|c| c["id"] == "vehicle_tracking")
+        .expect("vehicle_tracking");
+    assert_eq!(t["holds"], true, "{t}");
+    let bad = check("0.9");
+    assert_eq!(bad.status.code(), Some(1), "{}", bad.stderr);
+    let v: Value = serde_json::from_str(&bad.stdout).expect("json");
+    assert_eq!(v["verdict"], "not-guaranteed");
+    let c = v["flight"]["checks"]
+        .as_array()
+        .expect("checks")
+        .iter()
+        .find(|c| c["id"] == "motion_consecutive")
+        .cloned()
+        .expect("motion_consecutive");
+    assert_eq!(c["holds"], false, "{c}");
+}
