@@ -504,7 +504,13 @@ impl Scenario {
                 (controller::Schedule::Async, None) => SkewSpec::Unbounded,
                 _ => SkewSpec::AtRest,
             },
+            // A tilting camera shifts every estimate by the two tilts (`−h (t_i − t_{i−1})`)
+            // unless the estimates de-rotate by the IMU: no model keeps the contract by
+            // construction then.
             perception: match self.perception.model {
+                _ if !self.vehicle.model.is_kinematic() && !self.perception.use_attitude => {
+                    PerceptionClass::Assumed
+                }
                 PerceptionModel::Exact => PerceptionClass::Exact,
                 PerceptionModel::Contract => PerceptionClass::Contract,
                 _ => PerceptionClass::Assumed,

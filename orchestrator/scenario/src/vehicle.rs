@@ -174,6 +174,24 @@ mod tests {
     }
 
     #[test]
+    fn a_tilting_camera_makes_the_contract_an_assumption_unless_the_estimates_de_rotate() {
+        use controller::flown::PerceptionClass;
+        let class = |text: &str| {
+            let s = parse(text).expect("valid");
+            s.flight_spec(s.run.schedule, &[]).perception
+        };
+        let exact = "[perception]\nmodel = \"exact\"\n";
+        assert_eq!(class(exact), PerceptionClass::Exact);
+        let quad = format!("{exact}[vehicle]\nmodel = \"quadrotor\"\n");
+        assert_eq!(class(&quad), PerceptionClass::Assumed);
+        let derotated = quad.replace(
+            "model = \"exact\"\n",
+            "model = \"exact\"\nuse_attitude = true\n",
+        );
+        assert_eq!(class(&derotated), PerceptionClass::Exact);
+    }
+
+    #[test]
     fn bad_vehicle_keys_are_named_with_their_value_and_what_was_expected() {
         for (text, want) in [
             (
