@@ -210,10 +210,14 @@ pub enum ReceiveError {
     },
     /// A message arrived that is not of the subscriber's type (or is cut short); it is dropped.
     #[cfg(feature = "zenoh")]
-    #[error("refused a message on zenoh key {key:?}: {source}")]
+    #[error("refused a message on zenoh key {key:?} from {from}: {source}")]
     Wire {
         /// The key expression (`swarm/<run>/<topic>`).
         key: String,
+        /// Who sent it: the name the sending session signs with
+        /// ([`ZenohConfig::name`](crate::zenoh::ZenohConfig::name)), quoted, or
+        /// `an unsigned sender` when the message carries none.
+        from: String,
         /// What is wrong with its header or length.
         #[source]
         source: crate::zenoh::wire::WireError,

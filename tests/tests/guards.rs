@@ -116,6 +116,40 @@ fn on_unsafe_stop_ends_the_run_at_its_first_unsafe_round() {
 fn on_unsafe_hold_holds_every_drone_from_its_first_unsafe_round() {
     let l = launch("g-hold", &unstable("on_unsafe = \"hold\"", ""));
     assert_ends_at_first_unsafe_round(&l, "held");
+    let s = l.summary();
+    assert!(
+        s["message"]
+            .as_str()
+            .expect("message")
+            .contains("every drone holds its position"),
+        "{s:#}"
+    );
+    // The same seeded swarm without the guard: the held run is its prefix up to the first
+    // unsafe round, so holding changed nothing before it and nothing flew after it.
+    let free = launch("g-hold-free", &unstable("", ""));
+    let (held, flown) = (
+        swarm_e2e::seeded_rounds(&l.out_dir()),
+        swarm_e2e::seeded_rounds(&free.out_dir()),
+    );
+    assert!(
+        flown.len() > held.len(),
+        "the unguarded run went on past the unsafe round ({} rounds against {})",
+        flown.len(),
+        held.len()
+    );
+    assert_eq!(
+        held[..],
+        flown[..held.len()],
+        "the held run is the free run's prefix"
+    );
+    // Every drone is where the unsafe round left it: the controller state at the end is that
+    // round's, and each mover of that round ends at its `true_after`, not at a later cell.
+    let last = held.last().expect("a round");
+    assert_eq!(s["final_z"], last["z"], "{s:#}");
+    // Held, not killed: every agent was stopped by the launch and exited by itself.
+    for a in s["agents"].as_array().expect("agents") {
+        assert_eq!(a["stage"], "exited", "{a}");
+    }
 }
 
 #[test]
@@ -192,18 +226,36 @@ fn an_unknown_on_unsafe_policy_is_an_error_naming_the_key() {
 
 #[test]
 fn under_async_on_unsafe_stop_ends_the_run_at_the_first_unsafe_update() {
-    // The same swarm gossiping on its own clocks: the guard checks every update as it is
-    // recorded (at its motion's end), ends the run there and names it; the run broke safety,
-    // so it exits 4.
+    let l = async_guarded("stop", "g-async-stop");
+    assert_eq!(l.summary()["outcome"], "unsafe");
+}
+
+#[test]
+fn under_async_on_unsafe_hold_holds_every_drone_at_the_first_unsafe_update() {
+    let l = async_guarded("hold", "g-async-hold");
+    let s = l.summary();
+    assert_eq!(s["outcome"], "held");
+    let last = l.rounds().pop().expect("an update");
+    // The drones stay where the update left them: the controller state at the end is that
+    // update's, and every agent was stopped, not killed.
+    assert_eq!(s["final_z"], last["z"], "{s:#}");
+    for a in s["agents"].as_array().expect("agents") {
+        assert_eq!(a["stage"], "exited", "{a}");
+    }
+}
+
+/// The unstable swarm gossiping on its own clocks under `run.on_unsafe = policy`: the guard
+/// checks every update as it is recorded (at its motion's end), ends the run there and names
+/// it; the run broke safety, so it exits 4.
+fn async_guarded(policy: &str, tag: &str) -> Launched {
     let text = unstable(
-        "on_unsafe = \"stop\"\nschedule = \"async\"\ntick_hz = 8.0",
+        &format!("on_unsafe = \"{policy}\"\nschedule = \"async\"\ntick_hz = 8.0"),
         "",
     )
     .replace("followers = 6", "followers = 6\nspeed_mps = 40.0");
-    let l = launch("g-async-stop", &text);
+    let l = launch(tag, &text);
     let s = l.summary();
-    assert_eq!(s["outcome"], "unsafe", "{s:#}\n{}", l.out.stderr);
-    assert_eq!(l.out.status.code(), Some(4), "{}", l.out.stderr);
+    assert_eq!(l.out.status.code(), Some(4), "{s:#}\n{}", l.out.stderr);
     let rounds = l.rounds();
     let last = rounds.last().expect("an update was recorded");
     assert!(leaves_safe_set(last), "the last update is safe: {last:#}");
@@ -217,4 +269,5 @@ fn under_async_on_unsafe_stop_ends_the_run_at_the_first_unsafe_update() {
     );
     assert_eq!(s["event"]["round"], last["seq"], "{s:#}");
     assert_eq!(s["event"]["pair"], last["pair"]);
+    l
 }

@@ -228,7 +228,11 @@ fn an_agent_killed_by_a_signal_is_reported_with_the_signal() {
 
 #[test]
 fn a_silent_agent_is_reported_as_hung_and_stopped() {
-    let text = counterexample("paper", 1000).round_timeout_ms(800);
+    // The round timeout is the margin a healthy round has on a loaded machine (a round of
+    // these agents takes milliseconds; 800 ms once ran out for a healthy agent under a busy
+    // test suite): the silent agent is found after waiting it out, not before.
+    let timeout = Duration::from_millis(5000);
+    let text = counterexample("paper", 1000).round_timeout_ms(timeout.as_millis() as u64);
     let l = launch(
         "hang",
         Some(&text),
@@ -244,6 +248,10 @@ fn a_silent_agent_is_reported_as_hung_and_stopped() {
     assert_eq!(s["failed_agent"], 2);
     assert!(s["message"].as_str().expect("message").contains("agent 2"));
     assert_eq!(l.rounds().len(), 3);
+    assert!(
+        s["wall_seconds"].as_f64().expect("wall_seconds") >= timeout.as_secs_f64(),
+        "the hang was declared before the round timeout ran out: {s:#}"
+    );
     assert_eq!(l.out.status.code(), Some(3));
     assert_clean(&l, &s);
 }

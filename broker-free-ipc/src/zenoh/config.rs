@@ -31,6 +31,10 @@ pub struct ZenohConfig {
     /// two threads at once (eclipse-zenoh/zenoh#2557), and here it broke a link in 5 of 10
     /// two-host runs ("TX task failed: handshake not complete").
     pub tls: Option<TlsFiles>,
+    /// The name this session signs every message it publishes with (a Zenoh attachment), e.g.
+    /// `host drone-a` or `launch`: a receiver that refuses a message quotes it
+    /// ([`ReceiveError::Wire`](crate::ReceiveError::Wire)'s `from`). `None`: unsigned.
+    pub name: Option<String>,
 }
 
 /// The PEM files of a session's encrypted (QUIC) links. Every link is encrypted by TLS 1.3,

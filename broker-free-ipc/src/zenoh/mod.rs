@@ -186,6 +186,8 @@ impl ZenohTransport {
 pub struct ZenohPublisher<T: Message> {
     key: String,
     publisher: ::zenoh::pubsub::Publisher<'static>,
+    /// The session's [`ZenohConfig::name`], attached to every message.
+    signature: Option<Vec<u8>>,
     /// Whether a subscriber matches now, kept by a matching listener: asking Zenoh on every
     /// send cost a routing-table walk per message.
     matching: Arc<AtomicBool>,
@@ -221,8 +223,21 @@ impl<T: Message> ZenohSubscriber<T> {
             .map(Some)
             .map_err(|source| ReceiveError::Wire {
                 key: self.key.clone(),
+                from: sender(&sample),
                 source,
             })
+    }
+}
+
+/// Who sent `sample`: the name its session signs with (its attachment), quoted and cut to 64
+/// characters, or `an unsigned sender`.
+fn sender(sample: &Sample) -> String {
+    match sample.attachment() {
+        Some(a) => {
+            let name = String::from_utf8_lossy(&a.to_bytes()).into_owned();
+            format!("{:?}", name.chars().take(64).collect::<String>())
+        }
+        None => "an unsigned sender".to_owned(),
     }
 }
 
@@ -260,6 +275,7 @@ impl ZenohTransport {
                 let decoded = wire::decode::<T>(&sample.payload().to_bytes());
                 deliver(decoded.map_err(|source| ReceiveError::Wire {
                     key: inner.clone(),
+                    from: sender(&sample),
                     source,
                 }));
             })
@@ -316,6 +332,7 @@ impl Transport for ZenohTransport {
         Ok(ZenohPublisher {
             key,
             publisher,
+            signature: self.config.name.as_ref().map(|n| n.as_bytes().to_vec()),
             matching,
             _type: std::marker::PhantomData,
         })
@@ -349,13 +366,15 @@ impl<T: Message> Sender<T> for ZenohPublisher<T> {
     /// matches the key expression (on this host or another) as Zenoh's matching listener last
     /// reported it, else 0.
     fn send(&self, message: &T) -> Result<usize, SendError> {
-        self.publisher
-            .put(wire::encode(message))
-            .wait()
-            .map_err(|source| SendError::Zenoh {
-                key: self.key.clone(),
-                source,
-            })?;
+        let put = self.publisher.put(wire::encode(message));
+        let put = match &self.signature {
+            Some(name) => put.attachment(name.clone()),
+            None => put,
+        };
+        put.wait().map_err(|source| SendError::Zenoh {
+            key: self.key.clone(),
+            source,
+        })?;
         Ok(usize::from(self.matching.load(Ordering::Relaxed)))
     }
 }
@@ -592,6 +611,10 @@ mod tests {
             "{err}"
         );
         assert!(err.to_string().contains(&a.key(&topic)), "{err}");
+        assert!(
+            err.to_string().contains("from \"host test-a\""),
+            "the error names the sending session: {err}"
+        );
     }
 
     use iceoryx2::prelude::ZeroCopySend;
@@ -617,7 +640,7 @@ mod tests {
     impl Message for Tagged {}
 
     #[test]
-    fn a_forged_message_across_a_real_link_is_a_wire_error_naming_the_topic_and_the_next_one_arrives()
+    fn a_forged_message_across_a_real_link_is_a_wire_error_naming_the_topic_and_sender_and_the_next_one_arrives()
      {
         let run = RunId::unique("zenoh-forged");
         let (a, b) = two_sessions(&run);
@@ -659,8 +682,18 @@ mod tests {
         bad_kind[wire::HEADER_LEN..wire::HEADER_LEN + 4].copy_from_slice(&7u32.to_ne_bytes());
         let mut bad_flag = wire::encode(&good(2));
         bad_flag[wire::HEADER_LEN + 4] = 2;
-        for bytes in [bad_kind, bad_flag] {
-            a.session().put(&key, bytes).wait().expect("put");
+        // One signed as another host would be, one unsigned (a raw put).
+        for (bytes, from) in [
+            (bad_kind, "from \"host forger\""),
+            (bad_flag, "from an unsigned sender"),
+        ] {
+            let put = a.session().put(&key, bytes);
+            let put = if from.contains("forger") {
+                put.attachment("host forger")
+            } else {
+                put
+            };
+            put.wait().expect("put");
             let err = sub
                 .recv_timeout(Duration::from_secs(10))
                 .expect_err("a forged message is an error");
@@ -675,6 +708,7 @@ mod tests {
                 "{err}"
             );
             assert!(err.to_string().contains(&key), "{err}");
+            assert!(err.to_string().contains(from), "names the sender: {err}");
         }
         // The receiver goes on: the next valid message arrives whole.
         let next_one = Tagged {
@@ -695,6 +729,7 @@ mod tests {
         let port = free_port();
         let listen = ZenohConfig {
             listen: vec![format!("tcp/127.0.0.1:{port}")],
+            name: Some("host test-a".to_owned()),
             ..ZenohConfig::default()
         };
         let connect = ZenohConfig {

@@ -109,6 +109,7 @@ pub fn serve(opts: &HostOptions, interrupt: &AtomicBool) -> Result<(), HostError
         multicast: false,
         lease_ms: opts.lease_ms,
         tls: opts.tls.clone(),
+        name: Some(format!("host {}", opts.name)),
     };
     let idle_run = RunId::new("swarm-host").unwrap_or_else(|_| RunId::unique("host"));
     let zenoh = ZenohTransport::open(&idle_run, &config)?;

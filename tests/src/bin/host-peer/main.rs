@@ -114,6 +114,7 @@ impl PeerArgs for Args {
             dictionary_file: self.last("dict").map(Into::into),
             multicast: false,
             lease_ms: None,
+            name: self.last("name").map(str::to_owned),
             // `--tls-dir D`: D/ca.pem, D/peer.pem, D/peer.key (`bench --secure true`).
             tls: self.last("tls-dir").map(|d| {
                 let d = std::path::Path::new(d);

@@ -151,6 +151,7 @@ fn connect(plan: &HostsPlan, opts: &LaunchOptions) -> Result<ZenohTransport, Hos
         multicast: false,
         lease_ms: plan.lease_ms,
         tls: plan.tls.clone(),
+        name: Some("launch".to_owned()),
     };
     let zenoh = ZenohTransport::open(&run, &zc);
     if let Some(d) = &dict {
