@@ -219,6 +219,11 @@ impl Lab {
         c
     }
 
+    /// The processes running in host `h`'s network namespace now (`ip netns pids`).
+    pub fn processes(&self, h: usize) -> Vec<i32> {
+        ns::netns_pids(&self.hosts[h].netns)
+    }
+
     /// Pulls host `h`'s cable: its port on the bridge goes down.
     pub fn cut(&self, h: usize) {
         let port = &self.hosts[h].port;
