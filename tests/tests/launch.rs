@@ -311,6 +311,16 @@ fn ctrl_c_stops_the_swarm_in_stages_and_the_summary_says_interrupted() {
     assert_eq!(f.status.code(), Some(130), "stderr: {}", f.stderr);
     let s = summary(&out);
     assert_eq!(s["outcome"], "interrupted", "{s:#}");
+    // Said as an interruption at a round, whether the loop saw the signal first or the signal
+    // cut a wait short (not as the wait's error).
+    let message = s["message"].as_str().expect("message");
+    assert!(
+        ["interrupted before round ", "interrupted during round "]
+            .iter()
+            .any(|p| message.starts_with(p))
+            && !message.contains("receiving failed"),
+        "{message}"
+    );
     let lines = rounds(&out);
     assert!(lines.len() as u64 >= 20);
     assert_eq!(lines.len() as u64, s["rounds"].as_u64().expect("rounds"));

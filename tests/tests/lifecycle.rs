@@ -182,6 +182,16 @@ fn sigterm_to_the_orchestrator_stops_the_agents_and_writes_an_interrupted_summar
     assert_eq!(f.status.code(), Some(130), "stderr: {}", f.stderr);
     let s = summary(&out);
     assert_eq!(s["outcome"], "interrupted", "{s:#}");
+    // Said as an interruption at a round, whether the loop saw the signal first or the signal
+    // cut a wait short (not as the wait's error).
+    let message = s["message"].as_str().expect("message");
+    assert!(
+        ["interrupted before round ", "interrupted during round "]
+            .iter()
+            .any(|p| message.starts_with(p))
+            && !message.contains("receiving failed"),
+        "{message}"
+    );
     // rounds.jsonl is whole: every line parses (`rounds` fails the test otherwise), the
     // rounds run 1, 2, ... without a gap, and the summary counts them all.
     let lines = rounds(&out);

@@ -155,10 +155,16 @@ impl RoundDriver<'_> {
             std::thread::sleep(Duration::from_millis(5));
         }
         if self.interrupt.load(Ordering::SeqCst) {
-            let mut e = LoopEnd::new(
-                RunOutcome::Interrupted,
-                format!("interrupted ({})", end.message),
-            );
+            // Said as the loop says it when it sees the flag first, not as the wait's error.
+            let message = match (
+                &end.async_stats,
+                end.message.split_once(": receiving failed"),
+            ) {
+                (Some(a), _) => format!("interrupted after update {}", a.updates),
+                (None, Some((round, _))) => format!("interrupted during {round}"),
+                (None, None) => format!("interrupted ({})", end.message),
+            };
+            let mut e = LoopEnd::new(RunOutcome::Interrupted, message);
             e.converged_at = end.converged_at;
             e.async_stats = end.async_stats;
             return e;

@@ -158,6 +158,8 @@ struct RunReport {
     outcome: String,
     ended: String,
     leftovers: usize,
+    /// Resident memory (kB) of the long-lived `swarm host`s (h0, h1) after the run.
+    rss_after: Vec<u64>,
 }
 
 struct Soak {
@@ -308,6 +310,7 @@ impl Soak {
             outcome: text("outcome"),
             ended: text("message"),
             leftovers: left.len(),
+            rss_after: self.served[..2].iter().map(|h| usage(h.pid()).0).collect(),
         })
     }
 }
@@ -352,19 +355,20 @@ fn report(
     );
     let _ = writeln!(
         t,
-        "| run | fault | s | updates | outcome | what the fault ended | files left |"
+        "| run | fault | s | updates | outcome | what the fault ended | files left | RSS kB after (h0, h1) |"
     );
-    let _ = writeln!(t, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(t, "|---|---|---|---|---|---|---|---|");
     for (i, r) in runs.iter().enumerate() {
         let ended: String = r.ended.replace('|', "/").chars().take(140).collect();
         let _ = writeln!(
             t,
-            "| {i} | {} | {:.0} | {} | {} | {ended} | {} |",
+            "| {i} | {} | {:.0} | {} | {} | {ended} | {} | {:?} |",
             r.fault.name(args.flap_ms),
             r.seconds,
             r.updates,
             r.outcome,
-            r.leftovers
+            r.leftovers,
+            r.rss_after
         );
     }
     let total: u64 = runs.iter().map(|r| r.updates).sum();
