@@ -12,7 +12,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 use swarm_e2e::watchdog::{
     UNENDING, WATCHDOG, Watched, interrupt_launch, launch_args, lines, ok, signal, spawn, swarm,
-    wait, wait_rounds,
+    view_child, wait, wait_rounds,
 };
 use swarm_e2e::{Scenario, bin, unique_run_id, write_file};
 
@@ -362,35 +362,6 @@ fn proc_state(pid: u32) -> Option<char> {
         .next()?
         .chars()
         .next()
-}
-
-/// The `swarm view` child of process `parent` (`nice` execs it, so it keeps the pid), waited
-/// for under the watchdog.
-fn view_child(parent: u32) -> u32 {
-    let deadline = Instant::now() + WATCHDOG;
-    loop {
-        let found = std::fs::read_dir("/proc")
-            .expect("/proc")
-            .flatten()
-            .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-            .find(|pid| {
-                let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-                let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-                let ppid = stat
-                    .rsplit_once(')')
-                    .and_then(|(_, r)| r.split_whitespace().nth(1))
-                    .and_then(|p| p.parse::<u32>().ok());
-                ppid == Some(parent) && cmd.split(|b| *b == 0).any(|a| a == b"view")
-            });
-        if let Some(pid) = found {
-            return pid;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "no `swarm view` child of the launch {parent}"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
 }
 
 /// Polls until process `pid` is in one of the states `want` (or gone, if `None` is in it).

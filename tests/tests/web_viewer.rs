@@ -10,7 +10,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use swarm_e2e::watchdog::{WATCHDOG, Watched, launch_args, signal};
+use swarm_e2e::watchdog::{WATCHDOG, Watched, launch_args, signal, view_child};
 use swarm_e2e::{Scenario, bin, unique_run_id, write_file};
 
 /// Debian's chromium, which the check script drives.
@@ -77,34 +77,6 @@ fn check_in_browser(
         )
     });
     (out.status.success(), report, stderr)
-}
-
-/// The `swarm view` child of process `parent` (`nice` execs it, so it keeps the pid).
-fn view_child(parent: u32) -> u32 {
-    let deadline = Instant::now() + WATCHDOG;
-    loop {
-        let found = std::fs::read_dir("/proc")
-            .expect("/proc")
-            .flatten()
-            .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-            .find(|pid| {
-                let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-                let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-                let ppid = stat
-                    .rsplit_once(')')
-                    .and_then(|(_, r)| r.split_whitespace().nth(1))
-                    .and_then(|p| p.parse::<u32>().ok());
-                ppid == Some(parent) && cmd.split(|b| *b == 0).any(|a| a == b"view")
-            });
-        if let Some(pid) = found {
-            return pid;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "no `swarm view` child of the launch {parent}"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
 }
 
 #[test]
