@@ -5,7 +5,9 @@
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::BinaryHeap;
+
+use super::relay::UdpRelay;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -140,12 +142,25 @@ impl Queue {
     }
 }
 
-/// A UDP relay that impairs what it forwards ([`super::Lab::impaired_udp`]).
+impl super::relay::UdpSink for Queue {
+    fn toward(&self, bytes: &[u8], far: &Arc<UdpSocket>) {
+        self.offer(bytes, Dest::Far(far.clone()));
+    }
+
+    fn back(&self, bytes: &[u8], front: &Arc<UdpSocket>, peer: SocketAddr) {
+        self.offer(bytes, Dest::Back(front.clone(), peer));
+    }
+}
+
+/// A UDP relay that impairs what it forwards ([`super::Lab::impaired_udp`]): the lab's UDP
+/// relay with the held-datagram queue as its sink, and a thread that sends what is due.
 pub(super) struct ImpairedRelay {
     pub(super) addr: SocketAddr,
     stop: Arc<AtomicBool>,
     queue: Arc<Queue>,
-    threads: Arc<Mutex<Vec<JoinHandle<()>>>>,
+    sender: Option<JoinHandle<()>>,
+    /// Dropped after the sender has stopped.
+    _relay: UdpRelay,
 }
 
 impl std::fmt::Debug for ImpairedRelay {
@@ -163,11 +178,6 @@ impl ImpairedRelay {
         impairment: Impairment,
         stats: Arc<ImpairStats>,
     ) -> std::io::Result<Self> {
-        let front = Arc::new(UdpSocket::bind(listen)?);
-        front.set_read_timeout(Some(Duration::from_millis(50)))?;
-        let addr = front.local_addr()?;
-        let stop = Arc::new(AtomicBool::new(false));
-        let threads: Arc<Mutex<Vec<JoinHandle<()>>>> = Arc::default();
         let queue = Arc::new(Queue {
             held: Mutex::new((
                 BinaryHeap::new(),
@@ -178,64 +188,18 @@ impl ImpairedRelay {
             impairment,
             stats,
         });
+        let relay = UdpRelay::start_with(listen, to, queue.clone())?;
+        let stop = Arc::new(AtomicBool::new(false));
         let sender = {
             let (queue, stop) = (queue.clone(), stop.clone());
             std::thread::spawn(move || queue.run(&stop))
         };
-        let main = {
-            let (stop, threads, queue) = (stop.clone(), threads.clone(), queue.clone());
-            std::thread::spawn(move || {
-                let mut far: HashMap<SocketAddr, Arc<UdpSocket>> = HashMap::new();
-                let mut buf = vec![0u8; 65536];
-                while !stop.load(Ordering::Relaxed) {
-                    let Ok((n, peer)) = front.recv_from(&mut buf) else {
-                        continue;
-                    };
-                    let socket = match far.get(&peer) {
-                        Some(s) => s.clone(),
-                        None => {
-                            // Created on this thread, so in the relay's namespace.
-                            let Ok(s) = UdpSocket::bind(SocketAddr::new(listen.ip(), 0)) else {
-                                continue;
-                            };
-                            if s.connect(to).is_err()
-                                || s.set_read_timeout(Some(Duration::from_millis(50))).is_err()
-                            {
-                                continue;
-                            }
-                            let s = Arc::new(s);
-                            far.insert(peer, s.clone());
-                            let (s2, front, stop, queue) =
-                                (s.clone(), front.clone(), stop.clone(), queue.clone());
-                            let answers = std::thread::spawn(move || {
-                                let mut buf = vec![0u8; 65536];
-                                while !stop.load(Ordering::Relaxed) {
-                                    if let Ok(n) = s2.recv(&mut buf) {
-                                        queue.offer(&buf[..n], Dest::Back(front.clone(), peer));
-                                    }
-                                }
-                            });
-                            threads
-                                .lock()
-                                .unwrap_or_else(|p| p.into_inner())
-                                .push(answers);
-                            s
-                        }
-                    };
-                    queue.offer(&buf[..n], Dest::Far(socket));
-                }
-            })
-        };
-        {
-            let mut t = threads.lock().unwrap_or_else(|p| p.into_inner());
-            t.push(sender);
-            t.push(main);
-        }
         Ok(Self {
-            addr,
+            addr: relay.addr,
             stop,
             queue,
-            threads,
+            sender: Some(sender),
+            _relay: relay,
         })
     }
 }
@@ -244,14 +208,8 @@ impl Drop for ImpairedRelay {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         self.queue.wake.notify_all();
-        loop {
-            let next = self.threads.lock().unwrap_or_else(|p| p.into_inner()).pop();
-            match next {
-                Some(t) => {
-                    let _ = t.join();
-                }
-                None => break,
-            }
+        if let Some(t) = self.sender.take() {
+            let _ = t.join();
         }
     }
 }

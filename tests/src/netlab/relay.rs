@@ -1,8 +1,9 @@
 //! The relays of a [`Lab`](super::Lab): a TCP relay with a fixed delay per direction, and
 //! tapped relays (TCP and UDP) that keep a copy of every byte they forward.
 
+use std::collections::HashMap;
 use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -26,7 +27,30 @@ impl Tap {
     }
 }
 
-/// A UDP relay that keeps what it forwards (see [`Lab::tap_udp`]).
+/// What a UDP relay does with each datagram it receives: pass it on at once (a tap) or later,
+/// or never (an impairment, `super::impair`).
+pub(super) trait UdpSink: Send + Sync + 'static {
+    /// A datagram from a sender, for the far side (`far`: the relay's socket for that sender).
+    fn toward(&self, bytes: &[u8], far: &Arc<UdpSocket>);
+    /// An answer from the far side, for the sender `peer` (sent from `front`).
+    fn back(&self, bytes: &[u8], front: &Arc<UdpSocket>, peer: SocketAddr);
+}
+
+impl UdpSink for Tap {
+    fn toward(&self, bytes: &[u8], far: &Arc<UdpSocket>) {
+        self.record(bytes);
+        let _ = far.send(bytes);
+    }
+
+    fn back(&self, bytes: &[u8], front: &Arc<UdpSocket>, peer: SocketAddr) {
+        self.record(bytes);
+        let _ = front.send_to(bytes, peer);
+    }
+}
+
+/// A UDP relay (see [`Lab::tap_udp`]): receives datagrams on its address, sends each on to the
+/// far address from a socket of its own per sender, sends the answers back, and hands every
+/// datagram both ways to its [`UdpSink`].
 #[derive(Debug)]
 pub(super) struct UdpRelay {
     pub(super) addr: SocketAddr,
@@ -35,9 +59,17 @@ pub(super) struct UdpRelay {
 }
 
 impl UdpRelay {
+    /// A relay that keeps what it forwards in `tap`.
     pub(super) fn start(listen: SocketAddr, to: SocketAddr, tap: Tap) -> std::io::Result<Self> {
-        use std::collections::HashMap;
-        use std::net::UdpSocket;
+        Self::start_with(listen, to, Arc::new(tap))
+    }
+
+    /// A relay whose datagrams go through `sink`.
+    pub(super) fn start_with(
+        listen: SocketAddr,
+        to: SocketAddr,
+        sink: Arc<dyn UdpSink>,
+    ) -> std::io::Result<Self> {
         let front = Arc::new(UdpSocket::bind(listen)?);
         front.set_read_timeout(Some(Duration::from_millis(50)))?;
         let addr = front.local_addr()?;
@@ -52,29 +84,21 @@ impl UdpRelay {
                     let Ok((n, peer)) = front.recv_from(&mut buf) else {
                         continue;
                     };
-                    tap.record(&buf[..n]);
                     let back = match backs.get(&peer) {
                         Some(b) => b.clone(),
                         None => {
                             // Created on this thread, so in the relay's namespace.
-                            let Ok(b) = UdpSocket::bind(SocketAddr::new(listen.ip(), 0)) else {
+                            let Some(b) = far_socket(listen, to) else {
                                 continue;
                             };
-                            if b.connect(to).is_err()
-                                || b.set_read_timeout(Some(Duration::from_millis(50))).is_err()
-                            {
-                                continue;
-                            }
-                            let b = Arc::new(b);
                             backs.insert(peer, b.clone());
-                            let (b2, front, stop, tap) =
-                                (b.clone(), front.clone(), stop.clone(), tap.clone());
+                            let (b2, front, stop, sink) =
+                                (b.clone(), front.clone(), stop.clone(), sink.clone());
                             let answers = std::thread::spawn(move || {
                                 let mut buf = vec![0u8; 65536];
                                 while !stop.load(Ordering::Relaxed) {
                                     if let Ok(n) = b2.recv(&mut buf) {
-                                        tap.record(&buf[..n]);
-                                        let _ = front.send_to(&buf[..n], peer);
+                                        sink.back(&buf[..n], &front, peer);
                                     }
                                 }
                             });
@@ -85,7 +109,7 @@ impl UdpRelay {
                             b
                         }
                     };
-                    let _ = back.send(&buf[..n]);
+                    sink.toward(&buf[..n], &back);
                 }
             })
         };
@@ -96,6 +120,14 @@ impl UdpRelay {
             threads,
         })
     }
+}
+
+/// A socket on `listen`'s address connected to `to`, with the relay's read timeout.
+fn far_socket(listen: SocketAddr, to: SocketAddr) -> Option<Arc<UdpSocket>> {
+    let s = UdpSocket::bind(SocketAddr::new(listen.ip(), 0)).ok()?;
+    s.connect(to).ok()?;
+    s.set_read_timeout(Some(Duration::from_millis(50))).ok()?;
+    Some(Arc::new(s))
 }
 
 impl Drop for UdpRelay {
