@@ -257,17 +257,17 @@ impl Soak {
         let mut launch = self.launch(i, &out);
         let at = Duration::from_secs(self.args.fault_at_s);
         std::thread::sleep(at);
+        // The fault is injected into a running launch only; what stood in its way is noted.
+        let mut note = None;
         match fault {
-            Fault::KillAgent => {
-                let agents = children(self.served[2].pid());
-                let Some(&pid) = agents.first() else {
-                    return Err(format!("run {i}: host h2 runs no agent at {at:?}").into());
-                };
-                nix::sys::signal::kill(
+            _ if launch.exited() => note = Some(format!("the launch had ended before {at:?}")),
+            Fault::KillAgent => match children(self.served[2].pid()).first() {
+                Some(&pid) => nix::sys::signal::kill(
                     nix::unistd::Pid::from_raw(pid as i32),
                     nix::sys::signal::Signal::SIGKILL,
-                )?;
-            }
+                )?,
+                None => note = Some(format!("h2 ran no agent at {at:?}")),
+            },
             Fault::FlapLink => {
                 self.lab.cut(1);
                 std::thread::sleep(Duration::from_millis(self.args.flap_ms));
@@ -288,8 +288,20 @@ impl Soak {
         let exit = launch.wait(STEP_LIMIT);
         let seconds = started.elapsed().as_secs_f64();
         let summary: Value = std::fs::read_to_string(out.join("summary.json"))
-            .map_err(|e| format!("run {i}: no summary.json ({e}); stderr:\n{}", exit.stderr))
-            .and_then(|t| serde_json::from_str(&t).map_err(|e| format!("run {i}: {e}")))?;
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_else(|| {
+                // No summary: the launch failed before its run (exit 2); its error says why.
+                let why = exit.stderr.lines().last().unwrap_or("").to_owned();
+                serde_json::json!({
+                    "rounds": 0,
+                    "outcome": format!("no summary ({})", exit.status),
+                    "message": why,
+                })
+            });
+        if let Some(n) = &note {
+            eprintln!("soak: run {i}: {n}; the launch's stderr:\n{}", exit.stderr);
+        }
         if fault == Fault::RestartHost {
             let mut old = self.served.remove(2);
             stop_host(&mut old)?;
@@ -308,7 +320,10 @@ impl Soak {
             seconds,
             updates: summary["rounds"].as_u64().unwrap_or(0),
             outcome: text("outcome"),
-            ended: text("message"),
+            ended: match note {
+                Some(n) => format!("(fault not injected: {n}) {}", text("message")),
+                None => text("message"),
+            },
             leftovers: left.len(),
             rss_after: self.served[..2].iter().map(|h| usage(h.pid()).0).collect(),
         })
