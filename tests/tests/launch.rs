@@ -228,7 +228,11 @@ fn an_agent_killed_by_a_signal_is_reported_with_the_signal() {
 
 #[test]
 fn a_silent_agent_is_reported_as_hung_and_stopped() {
-    let text = counterexample("paper", 1000).round_timeout_ms(800);
+    // The round timeout is the margin a healthy round has on a loaded machine (a round of
+    // these agents takes milliseconds; 800 ms once ran out for a healthy agent under a busy
+    // test suite): the silent agent is found after waiting it out, not before.
+    let timeout = Duration::from_millis(5000);
+    let text = counterexample("paper", 1000).round_timeout_ms(timeout.as_millis() as u64);
     let l = launch(
         "hang",
         Some(&text),
@@ -244,6 +248,10 @@ fn a_silent_agent_is_reported_as_hung_and_stopped() {
     assert_eq!(s["failed_agent"], 2);
     assert!(s["message"].as_str().expect("message").contains("agent 2"));
     assert_eq!(l.rounds().len(), 3);
+    assert!(
+        s["wall_seconds"].as_f64().expect("wall_seconds") >= timeout.as_secs_f64(),
+        "the hang was declared before the round timeout ran out: {s:#}"
+    );
     assert_eq!(l.out.status.code(), Some(3));
     assert_clean(&l, &s);
 }
@@ -303,6 +311,16 @@ fn ctrl_c_stops_the_swarm_in_stages_and_the_summary_says_interrupted() {
     assert_eq!(f.status.code(), Some(130), "stderr: {}", f.stderr);
     let s = summary(&out);
     assert_eq!(s["outcome"], "interrupted", "{s:#}");
+    // Said as an interruption at a round, whether the loop saw the signal first or the signal
+    // cut a wait short (not as the wait's error).
+    let message = s["message"].as_str().expect("message");
+    assert!(
+        ["interrupted before round ", "interrupted during round "]
+            .iter()
+            .any(|p| message.starts_with(p))
+            && !message.contains("receiving failed"),
+        "{message}"
+    );
     let lines = rounds(&out);
     assert!(lines.len() as u64 >= 20);
     assert_eq!(lines.len() as u64, s["rounds"].as_u64().expect("rounds"));
