@@ -152,3 +152,50 @@ fn check_widens_the_flown_motion_by_the_tracking_margin() {
         .expect("motion_consecutive");
     assert_eq!(c["holds"], false, "{c}");
 }
+
+#[test]
+fn check_refuses_a_quadrotor_without_a_tracking_margin_and_takes_one_that_fits() {
+    // The embedded default, guaranteed with the kinematic vehicle: as quadrotors its drones do
+    // not fly the commanded paths the theorems are about, and without a bound on how far they
+    // stray `check` must not say `guaranteed`.
+    let check = |sets: &[&str]| {
+        let mut args = vec!["check", "--json"];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let out = swarm_e2e::run(&swarm_e2e::bin("swarm"), &args, WATCHDOG);
+        let v: Value = serde_json::from_str(&out.stdout).expect("json");
+        (out.status.code(), v)
+    };
+    let (code, v) = check(&[]);
+    assert_eq!((code, v["verdict"].as_str()), (Some(0), Some("guaranteed")));
+    let (code, v) = check(&["vehicle.model=\"quadrotor\""]);
+    assert_eq!(code, Some(1), "{v:#}");
+    assert_eq!(v["verdict"], "not-guaranteed");
+    let t = v["flight"]["checks"]
+        .as_array()
+        .expect("checks")
+        .iter()
+        .find(|c| c["id"] == "vehicle_tracking")
+        .cloned()
+        .expect("vehicle_tracking");
+    assert_eq!(t["holds"], false, "{t}");
+    assert!(
+        t["reason"]
+            .as_str()
+            .is_some_and(|r| r.contains("vehicle.tracking_error_m")),
+        "{t}"
+    );
+    // With a margin that fits (and estimates de-rotated by the IMU, so the contract holds by
+    // construction for `exact` perception), the quadrotor swarm is guaranteed again.
+    let (code, v) = check(&[
+        "vehicle.model=\"quadrotor\"",
+        "vehicle.tracking_error_m=0.5",
+        "perception.use_attitude=true",
+    ]);
+    assert_eq!(
+        (code, v["verdict"].as_str()),
+        (Some(0), Some("guaranteed")),
+        "{v:#}"
+    );
+}

@@ -117,6 +117,11 @@ pub struct FlightSpec<'a> {
     /// from its commanded path (the vehicles' tracking error); the chords are then decided
     /// against `d_min + e` and `d_max − e`, and each region of the any-pair bound grows by `e`.
     pub tracking_error_m: f64,
+    /// Whether the drones fly their commanded paths exactly (the kinematic vehicle). A dynamic
+    /// vehicle (a quadrotor) lags, overshoots and drifts in the wind: without a
+    /// [`FlightSpec::tracking_error_m`] nothing bounds its flown path, and the
+    /// `vehicle_tracking` check fails.
+    pub tracks_exactly: bool,
 }
 
 /// What the cells-only checks established and the flight checks build on.
@@ -281,6 +286,8 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
     };
     if e > 0.0 {
         checks.push(tracking_check(l, &widened, e));
+    } else if !spec.tracks_exactly {
+        checks.push(untracked_check());
     }
     let tr = transitions(l.omega, rlo, rhi);
     let ta = transitions(l.omega, alo, ahi);
@@ -299,6 +306,26 @@ pub fn check_flight(l: &Lattice<'_>, spec: &FlightSpec<'_>) -> FlownReport {
     checks.push(skew_check(l, spec, &tr, &cell, &mut report.skew_error_m));
     report.checks = checks;
     report
+}
+
+/// The `vehicle_tracking` check of a dynamic vehicle without a margin: the theorems are about
+/// the commanded paths, and nothing bounds how far the flown ones are from them.
+fn untracked_check() -> FlownCheck {
+    FlownCheck {
+        id: "vehicle_tracking",
+        title: "the vehicles' tracking error fits inside the safe set",
+        holds: false,
+        detail: "the vehicles are dynamic (vehicle.model = \"quadrotor\"): they lag, overshoot \
+                 and drift in the wind, so the flown relative positions leave the commanded \
+                 paths the other checks decide, by an amount no key bounds"
+            .to_owned(),
+        reason: Some(
+            "a dynamic vehicle does not fly its commanded path exactly and vehicle.tracking_error_m \
+             is not set: give the bound on its tracking error (measure it with `swarm bench \
+             --wind`) so the checks keep that margin from d_min and d_max"
+                .to_owned(),
+        ),
+    }
 }
 
 /// The `vehicle_tracking` check: the margin fits between the bounds.

@@ -29,6 +29,7 @@ fn spec(path: PathKind, schedule: Schedule, skew: SkewSpec) -> FlightSpec<'stati
         perception: PerceptionClass::Exact,
         speed_mps: 5.0,
         tracking_error_m: 0.0,
+        tracks_exactly: true,
     }
 }
 
@@ -266,6 +267,28 @@ fn a_tracking_error_margin_widens_the_bounds_of_the_motion_checks() {
         assert!(br <= bp - 2.0 * e + 1e-9, "{bp} -> {br}");
         assert!(br >= bp - 3.0 * e - 1e-9, "{bp} -> {br}");
     }
+    // A dynamic vehicle without a margin: nothing bounds its flown path, no guarantee.
+    let untracked = FlightSpec {
+        tracks_exactly: false,
+        ..spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest)
+    };
+    let r = check_flight(&l, &untracked);
+    let c = r.get("vehicle_tracking").expect("check");
+    assert!(
+        !c.holds
+            && !r.holds()
+            && c.reason
+                .as_deref()
+                .is_some_and(|m| m.contains("tracking_error_m")),
+        "{c:?}"
+    );
+    // With a margin that fits, the same dynamic vehicle is decided as above.
+    let tracked = FlightSpec {
+        tracks_exactly: false,
+        tracking_error_m: closest - 2.0 - 0.01,
+        ..spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest)
+    };
+    assert!(check_flight(&l, &tracked).holds());
     let s = FlightSpec {
         tracking_error_m: 9.5,
         ..spec(PathKind::LogPolar, Schedule::Sequential, SkewSpec::AtRest)

@@ -517,6 +517,7 @@ impl Scenario {
             },
             speed_mps: self.swarm.speed_mps,
             tracking_error_m: self.vehicle.tracking_error_m,
+            tracks_exactly: self.vehicle.model.is_kinematic(),
         }
     }
 

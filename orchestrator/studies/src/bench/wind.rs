@@ -260,10 +260,19 @@ pub fn wind_margins(plan: &WindPlan<'_>, cells: &[WindCell]) -> Result<Vec<WindM
     Ok(out)
 }
 
-/// `check` on `s`, then (if guaranteed) one launch of it with `exact` agents in the runtime's
+/// Whether `check` calls `s` `guaranteed` when its drones are taken to fly their commanded paths
+/// (the kinematic vehicle, no margin): the verdict the study puts to the test. (`check` on the
+/// quadrotor scenario itself refuses a dynamic vehicle without `vehicle.tracking_error_m`.)
+fn kinematic_verdict(s: &Scenario) -> bool {
+    let mut kinematic = s.clone();
+    kinematic.vehicle = swarm_scenario::VehicleSection::default();
+    kinematic.check_under(kinematic.run.schedule).verdict == Verdict::Guaranteed
+}
+
+/// `check` on `s`'s kinematic twin, then (if guaranteed) one launch of it with `exact` agents in the runtime's
 /// world, until converged or `max_rounds`.
 pub fn wind_trial(s: &Scenario, trial: usize, max_rounds: u64) -> Result<WindTrial, WindError> {
-    let guaranteed = s.check_under(s.run.schedule).verdict == Verdict::Guaranteed;
+    let guaranteed = kinematic_verdict(s);
     let mut out = WindTrial {
         trial,
         guaranteed,
