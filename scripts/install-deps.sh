@@ -29,3 +29,21 @@ if ! python3 -c 'import playwright.sync_api' 2>/dev/null; then
     PIP_ROOT_USER_ACTION=ignore python3 -m pip install --quiet --disable-pip-version-check \
       --break-system-packages "playwright==$PLAYWRIGHT_VERSION"
 fi
+
+# The readers the export and ROS 2 tests check our files and topics with, none written here
+# (tests/tests/export.rs, tests/python/): rosbags and mcap-ros2-support read the rosbag2 file,
+# pyarrow and pandas the Parquet and CSV tables, eclipse-zenoh subscribes to the live topics
+# as a Zenoh peer; matplotlib draws the guide's picture of an exported run.
+PY_READERS=("rosbags==0.11.9" "mcap-ros2-support==0.6.0" "pyarrow==26.0.1" "pandas==3.1.1"
+            "eclipse-zenoh==1.10.2" "matplotlib==3.11.2")
+if ! python3 -c 'import rosbags, mcap_ros2, pyarrow, pandas, zenoh, matplotlib' 2>/dev/null; then
+  echo "installing: ${PY_READERS[*]} (PyPI)" >&2
+  python3 -m pip --version >/dev/null 2>&1 || {
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends python3-pip
+  }
+  PIP_ROOT_USER_ACTION=ignore python3 -m pip install --quiet --disable-pip-version-check \
+    "${PY_READERS[@]}" ||
+    PIP_ROOT_USER_ACTION=ignore python3 -m pip install --quiet --disable-pip-version-check \
+      --break-system-packages "${PY_READERS[@]}"
+fi

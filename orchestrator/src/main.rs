@@ -62,6 +62,9 @@ enum Command {
     Bench(commands::bench::BenchArgs),
     /// Draw a launched run: formation error, z per follower, distances, contract verdicts.
     Plot(commands::plot::PlotArgs),
+    /// Export a launched run: a rosbag2 file (MCAP) for ROS 2 and Foxglove, or a flat table
+    /// (Parquet, CSV) for pandas and polars.
+    Export(commands::export::ExportArgs),
     /// Attach a Rerun viewer to a running swarm.
     View(commands::view::ViewArgs),
     /// Turn a recorded run into a Rerun recording.
@@ -94,6 +97,7 @@ impl Command {
                 | Command::Simulate(_)
                 | Command::Perceive(_)
                 | Command::Plot(_)
+                | Command::Export(_)
                 | Command::Completions { .. }
                 | Command::Man { .. }
         )
@@ -218,6 +222,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => commands::calibrate::run(&a),
         Command::Bench(a) => commands::bench::run(&a),
         Command::Plot(a) => commands::plot::run(&a),
+        Command::Export(a) => commands::export::run(&a),
         Command::View(a) => commands::view::run(&a),
         Command::Replay(a) => commands::replay::run(&a),
         Command::Completions { shell } => {

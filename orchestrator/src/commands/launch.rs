@@ -83,6 +83,11 @@ pub struct LaunchArgs {
     /// `swarm host`.
     #[arg(long, value_name = "HOSTS.toml")]
     pub hosts: Option<PathBuf>,
+    /// At the end of the run, export it into the run folder as `swarm export` does: `mcap`
+    /// (`run.mcap`, a rosbag2 file), `parquet` (`rounds.parquet`) or `csv` (`rounds.csv`);
+    /// several separated by commas.
+    #[arg(long, value_name = "FORMAT", value_delimiter = ',', value_parser = super::export::format())]
+    pub export: Vec<swarm_export::Format>,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -172,6 +177,16 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
             "swarm launch: the run broke safety: {} recorded rounds left the safe set (see rounds.jsonl, \"safe\": false)",
             s.safety_violations
         );
+    }
+    for format in &args.export {
+        let report = swarm_export::export(&out_dir, *format, None).with_context(|| {
+            format!(
+                "--export {}: the run is recorded in {}, but",
+                format.name(),
+                out_dir.display()
+            )
+        })?;
+        super::export::print_report(&report);
     }
     Ok(ExitCode::from(s.exit_code))
 }

@@ -13,6 +13,8 @@ pub mod calibrate;
 pub mod check;
 /// What the subcommands share on their command lines.
 pub mod cli;
+/// `swarm export`.
+pub mod export;
 /// `swarm host`.
 pub mod host;
 /// `swarm launch`.
