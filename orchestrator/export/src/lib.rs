@@ -15,10 +15,12 @@
 //! # }
 //! ```
 //!
-//! Modules, each using only those listed before it: `ros`, `run`, `table`, `parquet`.
+//! Modules, each using only those listed before it: `ros`, `run`, `table`, `parquet`, `live`.
 
 use std::path::{Path, PathBuf};
 
+/// Live ROS 2 topics over Zenoh, as rmw_zenoh publishes them.
+pub mod live;
 /// The flat table as a Parquet file.
 pub mod parquet;
 /// The run as ROS 2 messages and as a rosbag2 file.

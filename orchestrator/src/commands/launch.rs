@@ -88,6 +88,18 @@ pub struct LaunchArgs {
     /// several separated by commas.
     #[arg(long, value_name = "FORMAT", value_delimiter = ',', value_parser = super::export::format())]
     pub export: Vec<swarm_export::Format>,
+    /// Publish the run's ROS 2 topics while it flies (`/swarm/agent_K/pose`, `/tf`, ...), on
+    /// Zenoh as rmw_zenoh does, from a thread that follows `rounds.jsonl` (a round never
+    /// waits for it).
+    #[arg(long)]
+    pub ros2: bool,
+    /// With `--ros2`: the ROS domain (`ROS_DOMAIN_ID`) [default: 0].
+    #[arg(long, value_name = "N", requires = "ros2", default_value_t = 0)]
+    pub ros_domain: u32,
+    /// With `--ros2`: a Zenoh endpoint to connect to (repeatable) [default: tcp/localhost:7447,
+    /// where rmw_zenoh's router listens].
+    #[arg(long, value_name = "ENDPOINT", requires = "ros2")]
+    pub ros2_connect: Vec<String>,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -143,6 +155,16 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     .write(&out_dir)
     .context("writing the viewer header")?;
     let view = start_view(args, &out_dir)?;
+    let ros2 = args.ros2.then(|| {
+        let mut cfg = swarm_export::live::LiveConfig {
+            domain: args.ros_domain,
+            ..Default::default()
+        };
+        if !args.ros2_connect.is_empty() {
+            cfg.connect = args.ros2_connect.clone();
+        }
+        swarm_export::live::LiveHandle::start(&out_dir, cfg)
+    });
     let plan = match &args.hosts {
         Some(path) => {
             let n = u32::try_from(opts.scenario.swarm.followers).unwrap_or(u32::MAX);
@@ -158,6 +180,15 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     let s = swarm_runtime::launch_on(&opts, placement, &INTERRUPTED);
     if let Some(v) = view {
         v.finish(s.is_err(), opts.stop_grace);
+    }
+    if let Some(live) = ros2 {
+        match live.finish() {
+            Ok(r) => eprintln!(
+                "swarm launch: ROS 2: published {} rounds ({} messages on {} topics, domain {})",
+                r.rounds, r.messages, r.topics, args.ros_domain
+            ),
+            Err(e) => eprintln!("swarm launch: warning: ROS 2 topics: {e:#}"),
+        }
     }
     let s = s.with_context(|| format!("swarm launch of {}", opts.scenario.origin))?;
     let o = report_text(args, &opts, &s, &out_dir)?;
