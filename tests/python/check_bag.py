@@ -89,7 +89,7 @@ def main() -> None:
             elif conn.topic.endswith("/image/compressed"):
                 if msg.format != "png" or bytes(msg.data[:8]) != b"\x89PNG\r\n\x1a\n":
                     fail(f"{conn.topic}: not a PNG")
-                images.append(conn.topic)
+                images.append((conn.topic, bytes(msg.data)))
 
     # Every pose is the true position of rounds.jsonl: initially, then after each round.
     for k in range(n + 1):
@@ -124,6 +124,14 @@ def main() -> None:
         for s, m in zip([s for s in v.status if s.name != "swarm"], r["movers"]):
             if s.name != f"agent_{m['agent']}" or (s.level == 2) != (m["contract_ok"] is False):
                 fail(f"round {r['round']}: {s.name} level {s.level}, contract_ok {m['contract_ok']}")
+
+    # Every kept camera frame is an image on its camera's topic, byte for byte the PNG.
+    frames_file = run / "frames.jsonl"
+    frames = [json.loads(l) for l in frames_file.read_text().splitlines()] if frames_file.exists() else []
+    want_images = [(f"/swarm/agent_{pa}/image/compressed", (run / file).read_bytes())
+                   for f in frames for pa, file in ((f["pair"][0], f["pred"]), (f["agent"], f["cur"]))]
+    if [t for t, _ in images] != [t for t, _ in want_images] or any(a != b for (_, a), (_, b) in zip(images, want_images)):
+        fail(f"{len(images)} images on {sorted(set(t for t, _ in images))}, frames.jsonl names {len(want_images)}")
 
     # mcap-ros2-support decodes the same poses.
     second = {k: [] for k in range(n + 1)}

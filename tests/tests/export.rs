@@ -216,3 +216,31 @@ fn bad_run_folders_and_formats_are_errors_naming_what_is_wrong() {
         assert!(!f.stderr.contains("panicked"), "{}", f.stderr);
     }
 }
+
+#[test]
+fn a_vision_run_s_kept_frames_are_images_on_each_camera_s_topic() {
+    if !readers_present("export") {
+        return;
+    }
+    let text = Scenario::line("export-vision", 11, 2)
+        .perception("model = \"vision\"")
+        .environment("neighborhood")
+        .max_rounds(1000)
+        .round_timeout_ms(20_000)
+        .extra("frames_every = 2")
+        .toml();
+    let l = Launched::run(
+        "exvision",
+        Some(&text),
+        &["--rounds", "4", "--export", "mcap"],
+        WATCHDOG,
+    );
+    assert!(l.out.status.success(), "{}", l.out.stderr);
+    let dir = l.out_dir();
+    let frames = std::fs::read_to_string(dir.join("frames.jsonl")).expect("frames.jsonl");
+    assert_eq!(frames.lines().count(), 2, "frames at rounds 2 and 4");
+    let (ok, report, stderr) = python("check_bag.py", &[&dir, &dir.join("run.mcap")]);
+    assert!(ok, "{stderr}");
+    // Two frames per kept pair: the predecessor's and the follower's own.
+    assert_eq!(report["images"], 4);
+}

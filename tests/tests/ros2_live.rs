@@ -66,7 +66,15 @@ fn an_independent_zenoh_peer_reads_the_live_topics_as_rmw_zenoh_writes_them() {
         Some(&scenario),
         &run,
         sandbox.run_id(),
-        &["--ros2", "--ros-domain", "7", "--ros2-connect", &endpoint],
+        &[
+            "--ros2",
+            "--ros-domain",
+            "7",
+            "--ros2-connect",
+            &endpoint,
+            "--ros2-hz",
+            "0",
+        ],
         WATCHDOG,
     );
     assert!(launch.status.success(), "{}", launch.stderr);

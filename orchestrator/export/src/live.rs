@@ -15,7 +15,9 @@
 //!
 //! The swarm never waits for it: a thread of the launch follows the run folder's
 //! `rounds.jsonl` as a viewer does (the rounds are what was recorded, never a round's own data
-//! path), and after the run it publishes what is left, then undeclares its tokens.
+//! path), at the lowest CPU priority (nice 19, also Zenoh's threads it starts), publishing at
+//! most [`LiveConfig::max_hz`] rounds per second (the newest when the swarm is faster), and
+//! after the run it publishes the last round, then undeclares its tokens.
 
 use crate::ros::topics::{self, Sample};
 use std::collections::HashMap;
@@ -30,16 +32,23 @@ use swarm_viewer::rounds::RoundsReader;
 use swarm_viewer::state::WorldState;
 use zenoh::Wait as _;
 
+/// Rounds published per wall-clock second at most, by default.
+pub const DEFAULT_HZ: f64 = 50.0;
+
 /// The ROS 2 node the topics belong to.
 pub const NODE: &str = "swarm";
 
 /// How the live topics reach ROS 2.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct LiveConfig {
     /// The ROS domain (`ROS_DOMAIN_ID`), the first chunk of every key.
     pub domain: u32,
     /// Zenoh endpoints to connect to (rmw_zenoh's router listens on `tcp/localhost:7447`).
     pub connect: Vec<String>,
+    /// At most this many rounds per wall-clock second are published (the latest one when the
+    /// swarm is faster: a live view, as a display needs it; the bag has every round); 0 =
+    /// every round.
+    pub max_hz: f64,
 }
 
 impl Default for LiveConfig {
@@ -47,6 +56,7 @@ impl Default for LiveConfig {
         Self {
             domain: 0,
             connect: vec!["tcp/localhost:7447".to_owned()],
+            max_hz: DEFAULT_HZ,
         }
     }
 }
@@ -88,6 +98,8 @@ pub enum LiveError {
 pub struct LiveReport {
     /// Rounds published.
     pub rounds: u64,
+    /// Rounds read but not published (a newer one was, within the same `1/max_hz`).
+    pub coalesced: u64,
     /// Messages published.
     pub messages: u64,
     /// Topics (publishers declared).
@@ -281,6 +293,21 @@ impl Live {
     }
 }
 
+/// Lowers the calling thread's CPU priority to the lowest (nice 19), so that on a busy machine
+/// the swarm's own processes get the CPU first and the publisher catches up when they idle.
+/// Threads it starts (Zenoh's runtime, opened after this) inherit it.
+fn lower_priority() {
+    // SAFETY: gettid and setpriority take and return plain integers; they touch no memory of
+    // ours. PRIO_PROCESS with a thread id sets that thread's nice value on Linux.
+    let r = unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 19)
+    };
+    if r != 0 {
+        tracing::debug!(error = %std::io::Error::last_os_error(), "cannot lower the ROS 2 publisher's priority");
+    }
+}
+
 fn mtime(path: &Path) -> Option<SystemTime> {
     std::fs::metadata(path).and_then(|m| m.modified()).ok()
 }
@@ -301,6 +328,7 @@ pub fn follow(dir: &Path, cfg: &LiveConfig, done: &AtomicBool) -> Result<LiveRep
         }
     };
     let header_time = mtime(&dir.join(HEADER_FILE));
+    lower_priority();
     let mut live = Live::open(cfg)?;
     let mut state = WorldState::new(header);
     let run_id = state.header().run_id.clone();
@@ -314,26 +342,52 @@ pub fn follow(dir: &Path, cfg: &LiveConfig, done: &AtomicBool) -> Result<LiveRep
     {
         std::thread::sleep(Duration::from_millis(20));
     }
+    let gap = (cfg.max_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / cfg.max_hz));
+    let mut next_due = Instant::now();
+    // The newest round read and not yet published: (its messages' inputs).
+    let mut pending: Option<(swarm_viewer::rounds::RoundLine, Vec<[f64; 2]>, f64)> = None;
     loop {
         let finished = done.load(Ordering::SeqCst)
             || mtime(&dir.join("summary.json")).is_some_and(|t| header_time.is_none_or(|h| t >= h));
         let lines = reader.poll().map_err(crate::ExportError::from)?;
-        for line in &lines {
-            let frame = state.apply(line);
-            live.send(&topics::round(line, &frame.positions, start_s, &run_id))?;
+        let read = !lines.is_empty();
+        for line in lines {
+            let frame = state.apply(&line);
+            let round_start = start_s;
             start_s = line.record.sim_time_s;
-            live.report.rounds += 1;
+            if pending
+                .replace((line, frame.positions, round_start))
+                .is_some()
+            {
+                live.report.coalesced += 1;
+            }
+            let now = Instant::now();
+            if gap.is_none() || now >= next_due {
+                if let Some((line, positions, s)) = pending.take() {
+                    live.send(&topics::round(&line, &positions, s, &run_id))?;
+                    live.report.rounds += 1;
+                }
+                next_due = now + gap.unwrap_or_default();
+            }
         }
         for f in frames.poll().map_err(crate::ExportError::from)? {
             if let Ok(samples) = topics::camera(dir, &f, start_s) {
                 live.send(&samples)?;
             }
         }
-        if lines.is_empty() {
-            if finished {
+        if !read {
+            // Idle: the newest round goes out once its turn comes, and at the end at once.
+            if pending.is_some() && (finished || Instant::now() >= next_due) {
+                if let Some((line, positions, s)) = pending.take() {
+                    live.send(&topics::round(&line, &positions, s, &run_id))?;
+                    live.report.rounds += 1;
+                }
+                next_due = Instant::now() + gap.unwrap_or_default();
+            }
+            if finished && pending.is_none() {
                 break;
             }
-            std::thread::sleep(Duration::from_millis(10));
+            std::thread::sleep(Duration::from_millis(5));
         }
     }
     let report = live.report.clone();

@@ -100,6 +100,10 @@ pub struct LaunchArgs {
     /// where rmw_zenoh's router listens].
     #[arg(long, value_name = "ENDPOINT", requires = "ros2")]
     pub ros2_connect: Vec<String>,
+    /// With `--ros2`: publish at most this many rounds per second (the newest one, when the
+    /// swarm is faster; `--export mcap` keeps every round); 0 = every round.
+    #[arg(long, value_name = "HZ", requires = "ros2", default_value_t = swarm_export::live::DEFAULT_HZ)]
+    pub ros2_hz: f64,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -117,6 +121,11 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// Runs `swarm launch`.
 pub fn run(args: &LaunchArgs) -> CommandResult {
     let scenario = scenario_of(args)?;
+    anyhow::ensure!(
+        args.ros2_hz.is_finite() && args.ros2_hz >= 0.0,
+        "--ros2-hz {}: expected a number of rounds per second >= 0 (0 = every round)",
+        args.ros2_hz
+    );
     let run_id = match &args.run_id {
         Some(r) => RunId::new(r).with_context(|| format!("--run-id {r:?}"))?,
         None => RunId::unique(&scenario.name),
@@ -158,6 +167,7 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     let ros2 = args.ros2.then(|| {
         let mut cfg = swarm_export::live::LiveConfig {
             domain: args.ros_domain,
+            max_hz: args.ros2_hz,
             ..Default::default()
         };
         if !args.ros2_connect.is_empty() {
@@ -184,8 +194,8 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     if let Some(live) = ros2 {
         match live.finish() {
             Ok(r) => eprintln!(
-                "swarm launch: ROS 2: published {} rounds ({} messages on {} topics, domain {})",
-                r.rounds, r.messages, r.topics, args.ros_domain
+                "swarm launch: ROS 2: published {} rounds ({} messages on {} topics, domain {}; {} rounds coalesced at --ros2-hz {})",
+                r.rounds, r.messages, r.topics, args.ros_domain, r.coalesced, args.ros2_hz
             ),
             Err(e) => eprintln!("swarm launch: warning: ROS 2 topics: {e:#}"),
         }
