@@ -2,8 +2,8 @@
 """Draws an exported run with tools other than ours: the rosbag2 file read by rosbags, the
 Parquet table by pandas, the figure by matplotlib (the guide's docs/images/export-matplotlib.png).
 
-    swarm launch examples/v.toml --out runs/v --export mcap,parquet
-    python3 scripts/draw-exported-run.py runs/v/run.mcap runs/v/rounds.parquet -o export.png
+    swarm launch examples/circle.toml --out runs/circle --export mcap,parquet
+    python3 scripts/draw-exported-run.py runs/circle/run.mcap runs/circle/rounds.parquet --d-min 2.5 -o export.png
 
 Left: every drone's true path (`/swarm/agent_K/pose`) and the target formation
 (`/swarm/targets`, drawn at the leader). Right: the smallest distance between any two drones over
@@ -72,7 +72,7 @@ def main():
     b.set_title(f"{args.parquet.name} (pandas): {len(df)} rows, {df['round'].nunique()} rounds")
     h1, l1 = b.get_legend_handles_labels()
     h2, l2 = b2.get_legend_handles_labels()
-    b.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper right")
+    b.legend(h1 + h2, l1 + l2, fontsize=8, loc="center right")
     b.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
