@@ -24,6 +24,7 @@ import datetime
 import json
 import os
 import platform
+import shutil
 import socket
 import statistics
 import subprocess
@@ -122,6 +123,7 @@ def main():
             size = os.path.getsize(out)
         exports.append((fmt, statistics.median(times) * 1e4 / rounds, size * 1e4 / rounds))
     jsonl = os.path.getsize(os.path.join(run, "rounds.jsonl")) * 1e4 / rounds
+    shutil.rmtree(tmp)
 
     print(f"date {datetime.date.today()}, commit {commit}, {profile} build, {platform.machine()} "
           f"with {os.cpu_count()} cores (shared), load {os.getloadavg()[0]:.2f}; {args.runs} runs each, "

@@ -54,10 +54,11 @@ def expected_rows(run: Path) -> list[dict]:
     out = []
     for i, r in enumerate(rounds(run)):
         for m in r["movers"]:
+            pair = next((p for p in r.get("pairs", []) if m["agent"] in p), r["pair"])
             est, pc, tc = m["perceived"], m["perceived_cell"], m["true_cell"]
             out.append({
-                "round": r["round"], "sim_time_s": r["sim_time_s"], "pair_i": r["pair"][0],
-                "pair_j": r["pair"][1], "agent": m["agent"], "skipped": r["skipped"],
+                "round": r.get("round", i + 1), "sim_time_s": r["sim_time_s"], "pair_i": pair[0],
+                "pair_j": pair[1], "agent": m["agent"], "skipped": r["skipped"],
                 "perceived_x": est[0] if est else None, "perceived_y": est[1] if est else None,
                 "perceived_k": pc["k"] if pc else None, "perceived_s": pc["s"] if pc else None,
                 "true_x": m["true_before"][0], "true_y": m["true_before"][1],

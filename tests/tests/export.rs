@@ -244,3 +244,57 @@ fn a_vision_run_s_kept_frames_are_images_on_each_camera_s_topic() {
     // Two frames per kept pair: the predecessor's and the follower's own.
     assert_eq!(report["images"], 4);
 }
+
+#[test]
+fn an_async_run_exports_one_row_and_one_pose_per_update() {
+    if !readers_present("export") {
+        return;
+    }
+    let text = Scenario::line("export-async", 23, 4)
+        .max_rounds(400)
+        .extra("schedule = \"async\"")
+        .toml();
+    let l = Launched::run(
+        "exasync",
+        Some(&text),
+        &["--export", "mcap,parquet,csv"],
+        WATCHDOG,
+    );
+    assert!(l.out.status.success(), "{}", l.out.stderr);
+    let dir = l.out_dir();
+    let updates = l.rounds().len() as u64;
+    assert!(l.rounds()[0]["seq"].is_u64(), "not an async run");
+    let (ok, report, stderr) = python("check_bag.py", &[&dir, &dir.join("run.mcap")]);
+    assert!(ok, "{stderr}");
+    assert_eq!(report["poses"].as_u64(), Some(5 * (updates + 1)));
+    let (ok, report, stderr) = python(
+        "check_table.py",
+        &[&dir, &dir.join("rounds.parquet"), &dir.join("rounds.csv")],
+    );
+    assert!(ok, "{stderr}");
+    assert_eq!(report["rounds"].as_u64(), Some(updates));
+}
+
+#[test]
+fn a_parallel_run_s_rows_name_each_mover_s_own_pair() {
+    if !readers_present("export") {
+        return;
+    }
+    let text = Scenario::line("export-parallel", 25, 12)
+        .max_rounds(400)
+        .extra("schedule = \"parallel\"")
+        .toml();
+    let l = Launched::run("expar", Some(&text), &["--export", "parquet,csv"], WATCHDOG);
+    assert!(l.out.status.success(), "{}", l.out.stderr);
+    let dir = l.out_dir();
+    let (ok, report, stderr) = python(
+        "check_table.py",
+        &[&dir, &dir.join("rounds.parquet"), &dir.join("rounds.csv")],
+    );
+    assert!(ok, "{stderr}");
+    // Some round moved two pairs or more (four movers), each row with its own pair.
+    assert!(
+        report["max_movers_per_round"].as_u64() >= Some(4),
+        "{report}"
+    );
+}

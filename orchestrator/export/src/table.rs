@@ -74,8 +74,13 @@ pub const COLUMNS: &[Column] = &[
         true,
         "wall-clock seconds from the start of round 1 to the end of this one",
     ),
-    col("pair_i", U32, false, "the gossip pair's first agent i"),
-    col("pair_j", U32, false, "the gossip pair's second agent i+1"),
+    col(
+        "pair_i",
+        U32,
+        false,
+        "the mover's gossip pair (i, i+1): i (under parallel, its own pair of the round)",
+    ),
+    col("pair_j", U32, false, "the mover's gossip pair: i+1"),
     col("agent", U32, false, "the mover (1..=N)"),
     col(
         "skipped",
@@ -248,6 +253,14 @@ pub fn rows(run: &Run) -> Vec<Row> {
     for step in &run.steps {
         let r = &step.line.record;
         for m in &r.movers {
+            // Under `parallel` the mover's own pair of the round (pairs are three or more apart,
+            // so one holds it); else the round's pair.
+            let pair = r
+                .pairs
+                .iter()
+                .copied()
+                .find(|p| p.contains(&m.agent))
+                .unwrap_or(r.pair);
             let p = step
                 .positions
                 .get(m.agent as usize)
@@ -258,8 +271,8 @@ pub fn rows(run: &Run) -> Vec<Row> {
                 sim_time_s: r.sim_time_s,
                 start_s: step.start_s,
                 wall_time_s: step.line.wall_time_s,
-                pair_i: r.pair[0],
-                pair_j: r.pair[1],
+                pair_i: pair[0],
+                pair_j: pair[1],
                 agent: m.agent,
                 skipped: r.skipped,
                 perceived_x: m.perceived.map(|p| p[0]),

@@ -182,6 +182,20 @@ fn mover_status(round: u64, m: &MoverRecord) -> DiagnosticStatus {
     }
 }
 
+/// The round's pairs: `(i, i+1)`, or under `parallel` every pair, space-separated.
+fn pairs_text(r: &swarm_runtime::record::RoundRecord) -> String {
+    let pairs = if r.pairs.is_empty() {
+        std::slice::from_ref(&r.pair)
+    } else {
+        r.pairs.as_slice()
+    };
+    let text: Vec<String> = pairs
+        .iter()
+        .map(|p| format!("({}, {})", p[0], p[1]))
+        .collect();
+    text.join(" ")
+}
+
 fn swarm_status(line: &RoundLine, run_id: &str) -> DiagnosticStatus {
     let r = &line.record;
     let c = &r.clearance;
@@ -200,7 +214,7 @@ fn swarm_status(line: &RoundLine, run_id: &str) -> DiagnosticStatus {
         hardware_id: run_id.to_owned(),
         values: vec![
             kv("round", r.round),
-            kv("pair", format!("({}, {})", r.pair[0], r.pair[1])),
+            kv("pairs", pairs_text(r)),
             kv("safe", r.safe),
             kv("min_consecutive_m", c.min_consecutive),
             kv("max_consecutive_m", c.max_consecutive),
