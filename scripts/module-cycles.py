@@ -18,7 +18,8 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CRATES = ["controller/src", "vision/src", "broker-free-ipc/src", "agent/protocol/src",
           "agent/src", "orchestrator/src", "orchestrator/scenario/src",
-          "orchestrator/runtime/src", "orchestrator/studies/src", "orchestrator/viewer/src", "tests/src"]
+          "orchestrator/runtime/src", "orchestrator/studies/src", "orchestrator/viewer/src",
+          "orchestrator/export/src", "tests/src"]
 
 
 def modules(src):
