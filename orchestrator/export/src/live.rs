@@ -129,11 +129,11 @@ pub fn data_key(domain: u32, topic: &str, ty: &str, hash: &str) -> String {
 }
 
 /// The QoS chunk of a publisher's token: reliable and keep-last (rmw_zenoh's defaults, so
-/// empty), depth 10, volatile (`2`) or transient local (the default, empty); deadline,
-/// lifespan and liveliness at their defaults.
-fn qos_chunk(transient_local: bool) -> String {
-    let durability = if transient_local { "" } else { "2" };
-    format!(":{durability}:,10:,:,:,,")
+/// empty), depth 10, volatile (`2`: there is no publication cache for late subscribers, so
+/// not transient local, rmw_zenoh's default); deadline, lifespan and liveliness at their
+/// defaults.
+fn qos_chunk() -> String {
+    ":2:,10:,:,:,,".to_owned()
 }
 
 /// The node's liveliness token.
@@ -148,7 +148,7 @@ pub fn publisher_token(domain: u32, zid: &str, id: usize, s: &Sample) -> String 
         mangle(&s.topic),
         dds_type(s.ty.name),
         s.ty.hash,
-        qos_chunk(s.topic == "/swarm/targets")
+        qos_chunk()
     )
 }
 
@@ -332,7 +332,15 @@ pub fn follow(dir: &Path, cfg: &LiveConfig, done: &AtomicBool) -> Result<LiveRep
     let mut live = Live::open(cfg)?;
     let mut state = WorldState::new(header);
     let run_id = state.header().run_id.clone();
-    live.send(&topics::initial(&state.positions(), &state.targets()))?;
+    let initial = topics::initial(&state.positions(), &state.targets());
+    live.send(&initial)?;
+    // The target formation again every second, for subscribers that come late (volatile
+    // topics: there is no publication cache).
+    let targets: Vec<Sample> = initial
+        .into_iter()
+        .filter(|s| s.topic == "/swarm/targets")
+        .collect();
+    let mut targets_sent = Instant::now();
     let mut reader = RoundsReader::new(dir);
     let mut frames = FramesReader::new(dir);
     let mut start_s = 0.0;
@@ -374,6 +382,10 @@ pub fn follow(dir: &Path, cfg: &LiveConfig, done: &AtomicBool) -> Result<LiveRep
             if let Ok(samples) = topics::camera(dir, &f, start_s) {
                 live.send(&samples)?;
             }
+        }
+        if targets_sent.elapsed() >= Duration::from_secs(1) {
+            live.send(&targets)?;
+            targets_sent = Instant::now();
         }
         if !read {
             // Idle: the newest round goes out once its turn comes, and at the end at once.
@@ -462,7 +474,7 @@ mod tests {
             "3/swarm/agent_1/pose/geometry_msgs::msg::dds_::PoseStamped_/RIHS01_ab"
         );
         assert_eq!(node_token(0, "abc"), "@ros2_lv/0/abc/0/0/NN/%/%/swarm");
-        assert_eq!(qos_chunk(false), ":2:,10:,:,:,,");
+        assert_eq!(qos_chunk(), ":2:,10:,:,:,,");
     }
 
     #[test]
