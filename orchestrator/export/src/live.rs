@@ -308,6 +308,57 @@ fn lower_priority() {
     }
 }
 
+/// Which recorded rounds go out: every one (`max_hz` 0), or at most one per `1/max_hz`, the
+/// newest, the one held back going out when its turn comes or at the end.
+#[derive(Debug)]
+struct Pacer<T> {
+    gap: Option<Duration>,
+    next_due: Instant,
+    pending: Option<T>,
+    /// Rounds replaced by a newer one before they went out.
+    coalesced: u64,
+}
+
+impl<T> Pacer<T> {
+    fn new(max_hz: f64, now: Instant) -> Self {
+        Self {
+            gap: (max_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / max_hz)),
+            next_due: now,
+            pending: None,
+            coalesced: 0,
+        }
+    }
+
+    /// A new round read at `now`: what to publish now (it, or nothing yet).
+    fn offer(&mut self, item: T, now: Instant) -> Option<T> {
+        if self.pending.replace(item).is_some() {
+            self.coalesced += 1;
+        }
+        self.take_if(self.gap.is_none() || now >= self.next_due, now)
+    }
+
+    /// Nothing new at `now`: the round held back, when its turn has come or the run is over.
+    fn idle(&mut self, now: Instant, finished: bool) -> Option<T> {
+        self.take_if(finished || now >= self.next_due, now)
+    }
+
+    /// Whether a round is held back.
+    fn holds(&self) -> bool {
+        self.pending.is_some()
+    }
+
+    fn take_if(&mut self, due: bool, now: Instant) -> Option<T> {
+        if !due {
+            return None;
+        }
+        let out = self.pending.take();
+        if out.is_some() {
+            self.next_due = now + self.gap.unwrap_or_default();
+        }
+        out
+    }
+}
+
 fn mtime(path: &Path) -> Option<SystemTime> {
     std::fs::metadata(path).and_then(|m| m.modified()).ok()
 }
@@ -350,10 +401,7 @@ pub fn follow(dir: &Path, cfg: &LiveConfig, done: &AtomicBool) -> Result<LiveRep
     {
         std::thread::sleep(Duration::from_millis(20));
     }
-    let gap = (cfg.max_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / cfg.max_hz));
-    let mut next_due = Instant::now();
-    // The newest round read and not yet published: (its messages' inputs).
-    let mut pending: Option<(swarm_viewer::rounds::RoundLine, Vec<[f64; 2]>, f64)> = None;
+    let mut pacer = Pacer::new(cfg.max_hz, Instant::now());
     loop {
         let finished = done.load(Ordering::SeqCst)
             || mtime(&dir.join("summary.json")).is_some_and(|t| header_time.is_none_or(|h| t >= h));
@@ -363,19 +411,11 @@ pub fn follow(dir: &Path, cfg: &LiveConfig, done: &AtomicBool) -> Result<LiveRep
             let frame = state.apply(&line);
             let round_start = start_s;
             start_s = line.record.sim_time_s;
-            if pending
-                .replace((line, frame.positions, round_start))
-                .is_some()
+            if let Some((line, positions, s)) =
+                pacer.offer((line, frame.positions, round_start), Instant::now())
             {
-                live.report.coalesced += 1;
-            }
-            let now = Instant::now();
-            if gap.is_none() || now >= next_due {
-                if let Some((line, positions, s)) = pending.take() {
-                    live.send(&topics::round(&line, &positions, s, &run_id))?;
-                    live.report.rounds += 1;
-                }
-                next_due = now + gap.unwrap_or_default();
+                live.send(&topics::round(&line, &positions, s, &run_id))?;
+                live.report.rounds += 1;
             }
         }
         for f in frames.poll().map_err(crate::ExportError::from)? {
@@ -389,19 +429,17 @@ pub fn follow(dir: &Path, cfg: &LiveConfig, done: &AtomicBool) -> Result<LiveRep
         }
         if !read {
             // Idle: the newest round goes out once its turn comes, and at the end at once.
-            if pending.is_some() && (finished || Instant::now() >= next_due) {
-                if let Some((line, positions, s)) = pending.take() {
-                    live.send(&topics::round(&line, &positions, s, &run_id))?;
-                    live.report.rounds += 1;
-                }
-                next_due = Instant::now() + gap.unwrap_or_default();
+            if let Some((line, positions, s)) = pacer.idle(Instant::now(), finished) {
+                live.send(&topics::round(&line, &positions, s, &run_id))?;
+                live.report.rounds += 1;
             }
-            if finished && pending.is_none() {
+            if finished && !pacer.holds() {
                 break;
             }
             std::thread::sleep(Duration::from_millis(5));
         }
     }
+    live.report.coalesced = pacer.coalesced;
     let report = live.report.clone();
     drop(live.topics);
     live.session
@@ -475,6 +513,29 @@ mod tests {
         );
         assert_eq!(node_token(0, "abc"), "@ros2_lv/0/abc/0/0/NN/%/%/swarm");
         assert_eq!(qos_chunk(), ":2:,10:,:,:,,");
+    }
+
+    #[test]
+    fn the_pacer_sends_the_newest_round_at_most_once_per_gap_and_the_last_at_the_end() {
+        let t0 = Instant::now();
+        let ms = |n: u64| t0 + Duration::from_millis(n);
+        // 10 Hz: one round per 100 ms.
+        let mut p = Pacer::new(10.0, t0);
+        assert_eq!(p.offer(1, ms(0)), Some(1));
+        assert_eq!(p.offer(2, ms(10)), None);
+        assert_eq!(p.offer(3, ms(20)), None);
+        assert_eq!(p.idle(ms(50), false), None, "not its turn yet");
+        assert_eq!(p.idle(ms(101), false), Some(3), "the newest, when due");
+        assert_eq!(p.coalesced, 1, "round 2 was replaced by 3");
+        assert_eq!(p.offer(4, ms(120)), None);
+        assert!(p.holds());
+        assert_eq!(p.idle(ms(130), true), Some(4), "at the end at once");
+        assert!(!p.holds());
+        // 0: every round.
+        let mut every = Pacer::new(0.0, t0);
+        let sent: Vec<u32> = (1..=5).filter_map(|k| every.offer(k, t0)).collect();
+        assert_eq!(sent, vec![1, 2, 3, 4, 5]);
+        assert_eq!(every.coalesced, 0);
     }
 
     #[test]
