@@ -40,9 +40,13 @@ def main() -> None:
     # The container as rosbag2 writes it: profile, schema and message encodings, the channel
     # metadata rosbag2 keeps, each topic's type hash equal to ROS 2 Jazzy's.
     with bag.open("rb") as f:
-        reader = make_reader(f)
+        reader = make_reader(f, validate_crcs=True)
         head = reader.get_header()
         summary = reader.get_summary()
+        # Every chunk decompresses and matches its CRC; the statistics count every message.
+        streamed = sum(1 for _ in reader.iter_messages())
+    if summary.statistics is None or summary.statistics.message_count != streamed:
+        fail(f"statistics count {summary.statistics and summary.statistics.message_count}, the file holds {streamed}")
     if head.profile != "ros2":
         fail(f"profile {head.profile!r}, expected 'ros2'")
     schemas = summary.schemas
