@@ -83,6 +83,27 @@ pub struct LaunchArgs {
     /// `swarm host`.
     #[arg(long, value_name = "HOSTS.toml")]
     pub hosts: Option<PathBuf>,
+    /// At the end of the run, export it into the run folder as `swarm export` does: `mcap`
+    /// (`run.mcap`, a rosbag2 file), `parquet` (`rounds.parquet`) or `csv` (`rounds.csv`);
+    /// several separated by commas.
+    #[arg(long, value_name = "FORMAT", value_delimiter = ',', value_parser = super::export::format())]
+    pub export: Vec<swarm_export::Format>,
+    /// Publish the run's ROS 2 topics while it flies (`/swarm/agent_K/pose`, `/tf`, ...), on
+    /// Zenoh as rmw_zenoh does, from a thread that follows `rounds.jsonl` (a round never
+    /// waits for it).
+    #[arg(long)]
+    pub ros2: bool,
+    /// With `--ros2`: the ROS domain (`ROS_DOMAIN_ID`) [default: 0].
+    #[arg(long, value_name = "N", requires = "ros2", default_value_t = 0)]
+    pub ros_domain: u32,
+    /// With `--ros2`: a Zenoh endpoint to connect to (repeatable) [default: tcp/localhost:7447,
+    /// where rmw_zenoh's router listens].
+    #[arg(long, value_name = "ENDPOINT", requires = "ros2")]
+    pub ros2_connect: Vec<String>,
+    /// With `--ros2`: publish at most this many rounds per second (the newest one, when the
+    /// swarm is faster; `--export mcap` keeps every round); 0 = every round.
+    #[arg(long, value_name = "HZ", requires = "ros2", default_value_t = swarm_export::live::DEFAULT_HZ)]
+    pub ros2_hz: f64,
 }
 
 fn parse_fault(s: &str) -> Result<(u32, Fault), String> {
@@ -100,6 +121,11 @@ static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// Runs `swarm launch`.
 pub fn run(args: &LaunchArgs) -> CommandResult {
     let scenario = scenario_of(args)?;
+    anyhow::ensure!(
+        args.ros2_hz.is_finite() && args.ros2_hz >= 0.0,
+        "--ros2-hz {}: expected a number of rounds per second >= 0 (0 = every round)",
+        args.ros2_hz
+    );
     let run_id = match &args.run_id {
         Some(r) => RunId::new(r).with_context(|| format!("--run-id {r:?}"))?,
         None => RunId::unique(&scenario.name),
@@ -138,6 +164,17 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     .write(&out_dir)
     .context("writing the viewer header")?;
     let view = start_view(args, &out_dir)?;
+    let ros2 = args.ros2.then(|| {
+        let mut cfg = swarm_export::live::LiveConfig {
+            domain: args.ros_domain,
+            max_hz: args.ros2_hz,
+            ..Default::default()
+        };
+        if !args.ros2_connect.is_empty() {
+            cfg.connect = args.ros2_connect.clone();
+        }
+        swarm_export::live::LiveHandle::start(&out_dir, cfg)
+    });
     let plan = match &args.hosts {
         Some(path) => {
             let n = u32::try_from(opts.scenario.swarm.followers).unwrap_or(u32::MAX);
@@ -153,6 +190,15 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
     let s = swarm_runtime::launch_on(&opts, placement, &INTERRUPTED);
     if let Some(v) = view {
         v.finish(s.is_err(), opts.stop_grace);
+    }
+    if let Some(live) = ros2 {
+        match live.finish() {
+            Ok(r) => eprintln!(
+                "swarm launch: ROS 2: published {} rounds ({} messages on {} topics, domain {}; {} rounds coalesced at --ros2-hz {})",
+                r.rounds, r.messages, r.topics, args.ros_domain, r.coalesced, args.ros2_hz
+            ),
+            Err(e) => eprintln!("swarm launch: warning: ROS 2 topics: {e:#}"),
+        }
     }
     let s = s.with_context(|| format!("swarm launch of {}", opts.scenario.origin))?;
     let o = report_text(args, &opts, &s, &out_dir)?;
@@ -172,6 +218,16 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
             "swarm launch: the run broke safety: {} recorded rounds left the safe set (see rounds.jsonl, \"safe\": false)",
             s.safety_violations
         );
+    }
+    for format in &args.export {
+        let report = swarm_export::export(&out_dir, *format, None).with_context(|| {
+            format!(
+                "--export {}: the run is recorded in {}, but",
+                format.name(),
+                out_dir.display()
+            )
+        })?;
+        super::export::print_report(&report);
     }
     Ok(ExitCode::from(s.exit_code))
 }
