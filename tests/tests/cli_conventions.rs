@@ -297,13 +297,22 @@ fn errors_show_values_not_rust_syntax_and_name_an_unknown_table_as_itself() {
         "[[hosts]]\nname = \"a\"\nendpoint = \"10.0.0.2\"\n[[hosts]]\nname = \"b\"\nendpoint = \"tcp/10.0.0.3:7447\"\n",
     )
     .expect("write");
-    let out = swarm(&["launch", "--hosts", &hosts.display().to_string()]);
+    let run = dir.path().join("run");
+    let out = swarm(&[
+        "launch",
+        "--hosts",
+        &hosts.display().to_string(),
+        "--out",
+        &run.display().to_string(),
+    ]);
     assert_eq!(out.status.code(), Some(2));
     let e = stderr(&out);
     assert!(
         e.contains("hosts[0].endpoint = \"10.0.0.2\"") && !e.contains("Some("),
         "{e}"
     );
+    // Refused before anything was written: no run folder is left behind.
+    assert!(!run.exists(), "a refused launch left {}", run.display());
 }
 
 #[test]

@@ -136,6 +136,15 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         .unwrap_or_else(|| PathBuf::from("runs").join(run_id.as_str()));
     let agent_bin = agent_binary(args)?;
     check_faults(args, &scenario)?;
+    // The hosts file is read before anything is written or started: a refused launch leaves
+    // no run folder.
+    let plan = match &args.hosts {
+        Some(path) => {
+            let n = u32::try_from(scenario.swarm.followers).unwrap_or(u32::MAX);
+            Some(swarm_scenario::hosts::read_hosts(path, n)?)
+        }
+        None => None,
+    };
     // Ctrl-C and SIGTERM: stop the swarm in stages; the agents are in their own process group.
     if let Err(e) = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst)) {
         tracing::warn!(error = %e, "cannot install the Ctrl-C handler");
@@ -175,14 +184,6 @@ pub fn run(args: &LaunchArgs) -> CommandResult {
         }
         swarm_export::live::LiveHandle::start(&out_dir, cfg)
     });
-    let plan = match &args.hosts {
-        Some(path) => {
-            let n = u32::try_from(opts.scenario.swarm.followers).unwrap_or(u32::MAX);
-            let plan = swarm_scenario::hosts::read_hosts(path, n)?;
-            Some(plan)
-        }
-        None => None,
-    };
     let placement = plan.as_ref().map_or(
         swarm_runtime::Placement::ThisMachine,
         swarm_runtime::Placement::Hosts,
