@@ -310,8 +310,9 @@ pub(super) struct RawVehicle {
     /// Quadrotor: largest total thrust. (unit: N; valid: > mass_kg · 9.80665; default: twice the
     /// weight)
     pub(super) max_thrust_n: Option<Num>,
-    /// Quadrotor: largest tilt of the thrust axis (and the camera) from vertical. (unit: degrees;
-    /// valid: (0, 90], 90 = no limit; default: 35)
+    /// Quadrotor: largest tilt of the thrust axis (and the camera) from vertical; with
+    /// `perception.model = "vision"` at most 30, the tilts the camera renders. (unit: degrees;
+    /// valid: (0, 90], 90 = no limit, ≤ 30 with vision; default: 35, 30 with vision)
     pub(super) max_tilt_deg: Option<Num>,
     /// Quadrotor: the position loop's gain `k_p`: `ω_n = √k_p`. (unit: 1/s²; valid: > 0; default:
     /// 4.0)

@@ -39,7 +39,15 @@ pub(super) fn scenario(
     let motion = motion(keys, raw.motion)?;
     let run = run(keys, raw.run, perception.model)?;
     let lock_step = run.schedule != controller::Schedule::Async;
-    let vehicle = vehicle(keys, raw.vehicle, seed, swarm.altitude_m, safety, lock_step)?;
+    let vision = perception.model == super::PerceptionModel::Vision;
+    let vehicle = vehicle(
+        keys,
+        raw.vehicle,
+        seed,
+        (swarm.altitude_m, vision),
+        safety,
+        lock_step,
+    )?;
     Ok(Scenario {
         origin: keys.origin.to_string(),
         base_dir,

@@ -35,13 +35,14 @@ impl Default for VehicleSection {
 const KINEMATIC: &str = "kinematic";
 const QUADROTOR: &str = "quadrotor";
 
-/// Validates `[vehicle]`; `altitude_m` is `swarm.altitude_m`, `lock_step` whether the schedule
-/// is `sequential` or `parallel`.
+/// Validates `[vehicle]`; `altitude_m` is `swarm.altitude_m`, `vision` whether
+/// `perception.model = "vision"`, `lock_step` whether the schedule is `sequential` or
+/// `parallel`.
 pub(super) fn vehicle(
     keys: &Keys<'_>,
     v: RawVehicle,
     seed: u64,
-    altitude_m: f64,
+    (altitude_m, vision): (f64, bool),
     safety: Safety,
     lock_step: bool,
 ) -> Result<VehicleSection, ScenarioError> {
@@ -120,7 +121,7 @@ pub(super) fn vehicle(
             v.max_thrust_n,
             2.0 * v.mass_kg.map_or(d.mass_kg, |m| m.0) * controller::vehicle::quadrotor::G,
         )?,
-        max_tilt_deg: num("max_tilt_deg", v.max_tilt_deg, d.max_tilt_deg)?,
+        max_tilt_deg: max_tilt(keys, v.max_tilt_deg, d.max_tilt_deg, vision)?,
         position_gain: num("position_gain", v.position_gain, d.position_gain)?,
         velocity_gain: num("velocity_gain", v.velocity_gain, d.velocity_gain)?,
         attitude_time_constant_s: num(
@@ -144,6 +145,36 @@ pub(super) fn vehicle(
         wind_seed,
         tracking_error_m,
     })
+}
+
+/// `vehicle.max_tilt_deg`: with `vision` perception the camera renders tilts up to
+/// [`vision::attitude::MAX_TILT_DEG`], so that is the default there and a larger value is
+/// refused (a tilt beyond it would be rendered clamped, not as flown).
+fn max_tilt(
+    keys: &Keys<'_>,
+    v: Option<Num>,
+    default: f64,
+    vision: bool,
+) -> Result<f64, ScenarioError> {
+    let camera = vision::attitude::MAX_TILT_DEG;
+    if !vision {
+        return keys.num(
+            "vehicle.max_tilt_deg",
+            v,
+            default,
+            |_| true,
+            "a finite number",
+        );
+    }
+    keys.num(
+        "vehicle.max_tilt_deg",
+        v,
+        default.min(camera),
+        |x| x <= camera,
+        &format!(
+            "at most {camera} degrees with perception.model = \"vision\" (the camera renders tilts up to {camera}°)"
+        ),
+    )
 }
 
 #[cfg(test)]
@@ -189,6 +220,26 @@ mod tests {
             "model = \"exact\"\nuse_attitude = true\n",
         );
         assert_eq!(class(&derotated), PerceptionClass::Exact);
+    }
+
+    #[test]
+    fn with_vision_the_tilt_limit_is_the_cameras_and_a_larger_one_is_refused() {
+        let quad = "[vehicle]\nmodel = \"quadrotor\"\n";
+        let tilt = |text: &str| match parse(text).expect("valid").vehicle.model {
+            VehicleModel::Quadrotor(p) => p.max_tilt_deg,
+            VehicleModel::Kinematic => panic!("a quadrotor"),
+        };
+        let vision = "[perception]\nmodel = \"vision\"\n";
+        assert_eq!(tilt(quad), 35.0);
+        assert_eq!(tilt(&format!("{vision}{quad}")), 30.0);
+        assert_eq!(tilt(&format!("{vision}{quad}max_tilt_deg = 20\n")), 20.0);
+        let e = parse(&format!("{vision}{quad}max_tilt_deg = 35\n"))
+            .expect_err("beyond the camera's tilts")
+            .to_string();
+        assert!(
+            e.contains("vehicle.max_tilt_deg") && e.contains("35") && e.contains("at most 30"),
+            "{e}"
+        );
     }
 
     #[test]
