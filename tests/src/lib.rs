@@ -214,6 +214,12 @@ pub fn run_resources(run_id: &str) -> Vec<String> {
     out
 }
 
+/// Appends to `out` the paths under `dir` (up to 4 levels down) whose file name contains
+/// `needle`; a folder that matches is listed, not entered.
+pub fn files_with(dir: &Path, needle: &str, out: &mut Vec<String>) {
+    collect(dir, needle, out, 0);
+}
+
 fn collect(dir: &Path, needle: &str, out: &mut Vec<String>, depth: u32) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;

@@ -109,7 +109,7 @@ impl Setup {
     fn run_files(&self, h: usize) -> Vec<String> {
         let mut out = Vec::new();
         for dir in [&self.hosts.host(h).shm, &self.hosts.host(h).iox] {
-            collect(dir, &mut out, 0);
+            swarm_e2e::files_with(dir, "sw_tmh", &mut out);
         }
         out
     }
@@ -129,20 +129,6 @@ impl Setup {
                 &left[..left.len().min(5)]
             );
             std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-fn collect(dir: &Path, out: &mut Vec<String>, depth: u32) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if name.contains("sw_tmh") {
-            out.push(e.path().display().to_string());
-        } else if depth < 4 && e.file_type().is_ok_and(|t| t.is_dir()) {
-            collect(&e.path(), out, depth + 1);
         }
     }
 }

@@ -19,7 +19,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 use swarm_e2e::netlab::{HostChild, Lab, netns_list};
 use swarm_e2e::swarm_host::{SwarmHost, write_hosts_file};
-use swarm_e2e::{Scenario, children, write_file};
+use swarm_e2e::{Scenario, children, files_with, write_file};
 
 type BoxError = Box<dyn std::error::Error>;
 
@@ -136,20 +136,6 @@ fn usage(pid: u32) -> (u64, usize) {
     (rss, fds)
 }
 
-/// Files under `dir` (4 levels) whose name holds `needle`.
-fn files_with(dir: &Path, needle: &str, out: &mut Vec<String>, depth: u32) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        if e.file_name().to_string_lossy().contains(needle) {
-            out.push(e.path().display().to_string());
-        } else if depth < 4 && e.file_type().is_ok_and(|t| t.is_dir()) {
-            files_with(&e.path(), needle, out, depth + 1);
-        }
-    }
-}
-
 /// One run's line of the report.
 struct RunReport {
     fault: Fault,
@@ -242,7 +228,7 @@ impl Soak {
         for h in 0..HOSTS {
             let host = self.lab.host(h);
             for dir in [&host.shm, &host.iox] {
-                files_with(dir, &self.marker, &mut out, 0);
+                files_with(dir, &self.marker, &mut out);
             }
         }
         out
