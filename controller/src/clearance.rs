@@ -130,6 +130,17 @@ pub fn clearance_at(q: &[Vec2]) -> Clearance {
 }
 
 impl Clearance {
+    /// Widens `self` by `other`: the smaller minima (with `other`'s pair when it is closer),
+    /// the larger maximum. The clearance of a motion sampled in pieces.
+    pub fn widen(&mut self, other: &Clearance) {
+        self.min_consecutive = self.min_consecutive.min(other.min_consecutive);
+        self.max_consecutive = self.max_consecutive.max(other.max_consecutive);
+        if other.min_any < self.min_any {
+            self.min_any = other.min_any;
+            self.min_any_pair = other.min_any_pair;
+        }
+    }
+
     fn empty() -> Self {
         Self {
             min_consecutive: f64::INFINITY,

@@ -264,7 +264,7 @@ impl Airframes {
                 settled &= err < SETTLE_M && st.velocity.norm() < SETTLE_MPS;
             }
             flown.max_path_error_m = flown.max_path_error_m.max(path_error(q, &paths));
-            merge(&mut c, &clearance_at(q));
+            c.widen(&clearance_at(q));
             if t >= duration && (settled || t >= duration + MAX_SETTLE_S) {
                 flown.settled = settled;
                 break;
@@ -327,16 +327,6 @@ fn path_error(q: &[Vec2], paths: &[Vec<Vec2>]) -> f64 {
         worst = worst.max(d);
     }
     worst
-}
-
-/// `c` widened by `d`: the smaller minima, the larger maximum.
-pub fn merge(c: &mut Clearance, d: &Clearance) {
-    c.min_consecutive = c.min_consecutive.min(d.min_consecutive);
-    c.max_consecutive = c.max_consecutive.max(d.max_consecutive);
-    if d.min_any < c.min_any {
-        c.min_any = d.min_any;
-        c.min_any_pair = d.min_any_pair;
-    }
 }
 
 #[cfg(test)]

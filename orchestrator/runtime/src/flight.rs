@@ -127,10 +127,10 @@ impl FlightWorld {
     /// Samples the distances at `t` into the run's and every flying motion's record.
     fn sample(&mut self, t: f64) -> Clearance {
         let c = clearance(&self.positions_at(t), &[]);
-        merge(&mut self.worst, &c);
+        self.worst.widen(&c);
         for m in &mut self.motions {
             if m.t0 <= t {
-                merge(&mut m.clearance, &c);
+                m.clearance.widen(&c);
             }
         }
         c
@@ -217,15 +217,6 @@ pub fn longest_path(kind: PathKind, movers: &[MoverPath]) -> f64 {
         longest = longest.max(len);
     }
     longest
-}
-
-fn merge(into: &mut Clearance, c: &Clearance) {
-    into.min_consecutive = into.min_consecutive.min(c.min_consecutive);
-    into.max_consecutive = into.max_consecutive.max(c.max_consecutive);
-    if c.min_any < into.min_any {
-        into.min_any = c.min_any;
-        into.min_any_pair = c.min_any_pair;
-    }
 }
 
 #[cfg(test)]
